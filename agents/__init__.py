@@ -1,0 +1,1 @@
+"""Learned agents: hyperparameters, residual wrapper, shipped agents."""

@@ -1,0 +1,1 @@
+"""Baseline shift controllers (the paper controller and an open-loop ramp)."""

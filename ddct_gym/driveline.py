@@ -1,0 +1,733 @@
+"""Batched hybrid driveline of a dry dual-clutch transmission (DESIGN.md section 1).
+
+A ``Driveline`` advances N vehicles at once; every parameter may differ per vehicle.
+No Gymnasium here: the environment is a thin shell around this module.
+
+Method. Between clutch events the driveline is linear except the engine map and the
+aerodynamic drag. Per vehicle, gear pair and clutch mode (none locked, CL1 locked, CL2
+locked) the linear part is discretized exactly over one physics substep (matrix
+exponential, computed at reset), so the stiff input shaft (eigenvalues near -1170 1/s) and
+the shuffle mode are integrated without stability limit or phase error. The engine torque
+is linear in speed inside a cell of its map and the drag is linearized at the step's start
+speed; both enter as first-order-hold inputs whose end value follows from the predicted end
+speed, which makes the scheme second order in their (weak) coupling. Clutch events are
+located inside the substep: a slip zero crossing or a locked clutch's constraint torque
+reaching its static capacity is found by a safeguarded secant (Illinois) search on the
+exactly propagated linearized dynamics, the mode changes there (lock if the static capacity
+holds the constraint torque, otherwise the slip direction reverses; unlock in the direction
+of the constraint torque), and the rest of the substep is integrated in the new mode.
+
+Every per-substep operation is a whole-batch numpy call: one stacked 15x12 matrix product,
+one 2x12 product for the first-order hold and a handful of small array operations, so the
+cost per control step at N = 1 is a few dozen numpy calls and at large N is memory bound.
+
+State columns ``z``: omega_e, omega_w, theta_in, omega_in, omega_out, theta_out (rad/s,
+rad), and the integrals of the two slips over the current segment (rad), used for the
+friction work ``W_k = integral |T_clk s_k| dt``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ddct_gym.engine import EngineMap
+from ddct_gym.linalg import expm
+from ddct_gym.params import DDCTParams, check_gear
+
+# State z (8) and the full step vector w = [z, inputs] (15).
+W_E, W_W, TH_IN, W_IN, W_OUT, TH_OUT, Q1, Q2 = range(8)
+N_STATE = 8
+U_TE, U_TROAD, U_TCL1, U_TCL2, U_CAP1, U_CAP2, U_ONE = range(8, 15)
+N_W = 15
+N_INPUT = N_W - N_STATE
+# Outputs y of one substep: z at its end, then four event functions g (an event when < 0):
+# slip of CL1 and CL2 times their slip directions, and static capacity minus / plus the
+# constraint torque of the locked clutch. Inactive functions read a large constant.
+G_SLIP1, G_SLIP2, G_CAP_MINUS, G_CAP_PLUS = range(8, 12)
+N_Y = 12
+_INACTIVE = 1.0e30
+_MODES = (0, 1, 2)
+_MAX_EVENTS_PER_SUBSTEP = 8
+
+SIGNALS: tuple[str, ...] = (
+    "omega_e", "omega_in", "omega_cl1", "omega_cl2", "omega_out", "omega_w", "v", "accel",
+    "T_e", "T_in", "T_cl1", "T_cl2", "T_out", "T_road", "slip1", "slip2", "theta_in", "theta_out",
+)
+SIGNAL_INDEX = {name: i for i, name in enumerate(SIGNALS)}
+EVENT_KINDS = ("lock1", "lock2", "unlock1", "unlock2", "reverse1", "reverse2")
+
+
+@dataclass(frozen=True)
+class ActuatorConfig:
+    """Optional actuator dynamics, off by default (the paper assumes ideal actuators).
+
+    ``clutch_time_constant`` (s) and ``clutch_rate_limit`` (N/s) act on both clutch forces
+    (electromechanical actuator: first-order lag, then rate limit); ``engine_time_constant``
+    (s) is a first-order lag on engine torque. Zero or None disables a part. The lagged
+    quantities are updated once per physics substep and held within it.
+    """
+
+    clutch_time_constant: float = 0.0
+    clutch_rate_limit: float | None = None
+    engine_time_constant: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.clutch_time_constant < 0 or self.engine_time_constant < 0:
+            raise ValueError("ActuatorConfig time constants must be >= 0")
+        if self.clutch_rate_limit is not None and not self.clutch_rate_limit > 0:
+            raise ValueError("ActuatorConfig.clutch_rate_limit must be > 0 (or None)")
+
+    @property
+    def active(self) -> bool:
+        return self.clutch_time_constant > 0 or self.clutch_rate_limit is not None or self.engine_time_constant > 0
+
+
+def _matrix_key(p: DDCTParams, odd_gear: int, even_gear: int) -> tuple:
+    return (p.vehicle_mass, p.wheel_radius, p.ratio(odd_gear), p.ratio(even_gear), p.final_drive,
+            p.inertia_engine, p.inertia_input, p.stiffness_input, p.damping_input, p.inertia_cl1,
+            p.inertia_cl2, p.inertia_odd_gear, p.inertia_even_gear, p.inertia_output,
+            p.stiffness_output, p.damping_output, p.inertia_wheel)
+
+
+def _continuous(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Continuous-time matrices for each row of ``keys`` (see ``_matrix_key``) and mode.
+
+    Returns A (n, 3, 8, 8) and B (n, 3, 8, 7) of dz/dt = A z + B u, the event functions
+    Cg (n, 3, 4, 15) and the signals S (n, 3, K, 15), both linear in w.
+    """
+    (mass, radius, r1, r2, i_f, i_e, i_in, k1, c1, i_cl1, i_cl2, i_odd, i_even, i_out, k2, c2,
+     i_w) = keys.T
+    n = keys.shape[0]
+    j_o = i_out + i_f**2 * (i_odd + i_even) + r1**2 * i_cl1 + r2**2 * i_cl2
+    j_w = i_w + mass * radius**2
+    ratios = np.stack((r1, r2), axis=1)
+
+    def row() -> np.ndarray:
+        return np.zeros((n, N_W))
+
+    t_in = row()
+    t_in[:, TH_IN], t_in[:, W_E], t_in[:, W_IN] = k1, c1, -c1
+    t_out = row()
+    t_out[:, TH_OUT], t_out[:, W_OUT], t_out[:, W_W] = k2, c2, -c2
+    slips = [row(), row()]
+    for k in range(2):
+        slips[k][:, W_IN], slips[k][:, W_OUT] = 1.0, -ratios[:, k]
+    one = row()
+    one[:, U_ONE] = 1.0
+
+    a_all = np.zeros((n, 3, N_STATE, N_STATE))
+    b_all = np.zeros((n, 3, N_STATE, N_INPUT))
+    cg_all = np.zeros((n, 3, 4, N_W))
+    s_all = np.zeros((n, 3, len(SIGNALS), N_W))
+    for mode in _MODES:
+        rates = np.zeros((n, N_STATE, N_W))  # rows of dz/dt over w
+        rates[:, TH_IN, W_E], rates[:, TH_IN, W_IN] = 1.0, -1.0
+        rates[:, TH_OUT, W_OUT], rates[:, TH_OUT, W_W] = 1.0, -1.0
+        rates[:, W_E] = -t_in / i_e[:, None]
+        rates[:, W_E, U_TE] += 1.0 / i_e
+        rates[:, W_W] = t_out / j_w[:, None]
+        rates[:, W_W, U_TROAD] = -1.0 / j_w
+        rates[:, Q1], rates[:, Q2] = slips
+        clutch_torque = [row(), row()]
+        cg = np.zeros((n, 4, N_W))
+        if mode == 0:
+            clutch_torque[0][:, U_TCL1] = 1.0
+            clutch_torque[1][:, U_TCL2] = 1.0
+            rates[:, W_IN] = (t_in - clutch_torque[0] - clutch_torque[1]) / i_in[:, None]
+            rates[:, W_OUT] = (r1[:, None] * clutch_torque[0] + r2[:, None] * clutch_torque[1] - t_out) / j_o[:, None]
+            cg[:, 0], cg[:, 1] = slips
+            cg[:, 2] = cg[:, 3] = _INACTIVE * one
+        else:
+            k, j = mode - 1, 2 - mode
+            r_k, r_j = ratios[:, k][:, None], ratios[:, j][:, None]
+            other = row()
+            other[:, U_TCL1 + j] = 1.0
+            j_k = j_o + r_k[:, 0] ** 2 * i_in
+            rates[:, W_OUT] = (r_k * t_in + (r_j - r_k) * other - t_out) / j_k[:, None]
+            rates[:, W_IN] = r_k * rates[:, W_OUT]
+            constraint = t_in - other - i_in[:, None] * r_k * rates[:, W_OUT]
+            clutch_torque[k], clutch_torque[j] = constraint, other
+            cap = row()
+            cap[:, U_CAP1 + k] = 1.0
+            cg[:, k] = _INACTIVE * one
+            cg[:, j] = slips[j]
+            cg[:, 2], cg[:, 3] = cap - constraint, cap + constraint
+        a_all[:, mode] = rates[:, :, :N_STATE]
+        b_all[:, mode] = rates[:, :, N_STATE:]
+        cg_all[:, mode] = cg
+        unit = np.eye(N_W)[None]
+        e = lambda col: np.broadcast_to(unit[:, col], (n, N_W))  # noqa: E731
+        accel = radius[:, None] * rates[:, W_W]
+        signal_rows = (
+            e(W_E), e(W_IN), r1[:, None] * e(W_OUT), r2[:, None] * e(W_OUT), e(W_OUT), e(W_W),
+            radius[:, None] * e(W_W), accel, e(U_TE), t_in, clutch_torque[0], clutch_torque[1], t_out,
+            e(U_TROAD), slips[0], slips[1], e(TH_IN), e(TH_OUT),
+        )
+        s_all[:, mode] = np.stack(signal_rows, axis=1)
+    return a_all, b_all, cg_all, s_all
+
+
+def _discretize(a: np.ndarray, b: np.ndarray, cg: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """Step matrices for y = w @ M + d @ G1 over one substep h (first-order hold in d).
+
+    ``d`` holds the changes of engine torque and road torque over the substep. Works on
+    stacks (..., 8, 8); returns M (..., 15, 12) and G1 (..., 2, 12).
+    """
+    shape = a.shape[:-2]
+    size = N_STATE + N_INPUT + 4
+    aug = np.zeros((*shape, size, size))
+    aug[..., :N_STATE, :N_STATE] = a
+    aug[..., :N_STATE, N_STATE:N_W] = b
+    ramp = N_W
+    aug[..., :N_STATE, ramp:ramp + 2] = b[..., :, :2]  # T_e, T_road ramps
+    aug[..., ramp, ramp + 2] = aug[..., ramp + 1, ramp + 3] = 1.0
+    e = expm(aug * h)
+    top = e[..., :N_STATE, :N_W]  # [Phi, Gamma0]
+    hold = e[..., :N_STATE, ramp + 2:ramp + 4] / h
+    cg_z = np.swapaxes(cg[..., :N_STATE], -1, -2)
+    m = np.zeros((*shape, N_W, N_Y))
+    m[..., :N_STATE] = np.swapaxes(top, -1, -2)
+    m[..., N_STATE:] = m[..., :N_STATE] @ cg_z
+    m[..., N_STATE:, N_STATE:] += np.swapaxes(cg[..., N_STATE:], -1, -2)
+    g1 = np.zeros((*shape, 2, N_Y))
+    g1[..., :N_STATE] = np.swapaxes(hold, -1, -2)
+    g1[..., N_STATE:] = g1[..., :N_STATE] @ cg_z
+    return m, g1
+
+
+class Driveline:
+    """N DDCT drivelines stepped together; see the module docstring for the method.
+
+    Arguments:
+        num_vehicles: batch size N.
+        params: nominal parameters; ``reset`` may give each vehicle its own.
+        control_dt: control interval (s) over which ``step`` holds its inputs.
+        substeps: physics substeps per control interval (``control_dt / substeps`` <= 1 ms).
+        actuators: optional actuator dynamics (off by default).
+        record: keep an event log (``events``) and the substep states of the last step
+            (``last_substeps``), for tests and plots.
+    """
+
+    def __init__(self, num_vehicles: int, params: DDCTParams | None = None, control_dt: float = 0.01,
+                 substeps: int = 10, actuators: ActuatorConfig | None = None, record: bool = False) -> None:
+        if int(num_vehicles) < 1:
+            raise ValueError(f"num_vehicles must be >= 1, got {num_vehicles!r}")
+        if not control_dt > 0 or int(substeps) < 1:
+            raise ValueError("control_dt must be > 0 and substeps >= 1")
+        if control_dt / substeps > 1e-3 + 1e-12:
+            raise ValueError(f"physics substep {control_dt / substeps:g} s exceeds 1 ms: raise substeps")
+        self.num_vehicles = n = int(num_vehicles)
+        self.params = params if params is not None else DDCTParams()
+        self.engine = EngineMap(self.params)
+        self.control_dt = float(control_dt)
+        self.substeps = int(substeps)
+        self.h = self.control_dt / self.substeps
+        self.actuators = actuators if actuators is not None and actuators.active else None
+        self.record = record
+        self.events: list[tuple[float, int, str]] = []
+        self.last_substeps: np.ndarray | None = None
+        self._cache: dict[tuple, tuple[np.ndarray, ...]] = {}
+
+        self._w = np.zeros((n, N_W))
+        self._w[:, U_ONE] = 1.0
+        self._y = np.zeros((n, 1, N_Y))
+        self.lock = np.zeros(n, dtype=np.int8)
+        self.slip_dir = np.ones((n, 2))
+        self.friction_work = np.zeros((n, 2))
+        self.time = np.zeros(n)
+        self.force = np.zeros((n, 2))
+        self.force_command = np.zeros((n, 2))
+        self.throttle = np.zeros(n)
+        self.engine_torque_state = np.zeros(n)  # lagged engine torque (only with an engine lag)
+        self.odd_gear = np.ones(n, dtype=np.int8)
+        self.even_gear = np.full(n, 2, dtype=np.int8)
+        self.ratios = np.ones((n, 2))
+        self.params_list: list[DDCTParams] = [self.params] * n
+        self._kinetic_per_newton = np.zeros((n, 2))
+        self._static_per_newton = np.zeros((n, 2))
+        self._force_max = np.zeros((n, 1))
+        self._road_rolling = np.zeros(n)
+        self._road_grade = np.zeros(n)
+        self._drag = np.zeros(n)
+        self._offset = np.zeros((n, 2))
+        self._slope = np.zeros((n, 2))
+        self._kinetic = np.zeros((n, 2))
+        # Per vehicle: continuous matrices and step matrices of all three modes ...
+        self._a = np.zeros((n, 3, N_STATE, N_STATE))
+        self._b = np.zeros((n, 3, N_STATE, N_INPUT))
+        self._cg = np.zeros((n, 3, 4, N_W))
+        self._m = np.zeros((n, 3, N_W, N_Y))
+        self._g1 = np.zeros((n, 3, 2, N_Y))
+        self._s = np.zeros((n, 3, len(SIGNALS), N_W))
+        # ... and those of the current mode, with the slip directions folded in.
+        self._m_cur = np.zeros((n, N_W, N_Y))
+        self._g1_cur = np.zeros((n, 2, N_Y))
+        self._check_cur = np.zeros((n, N_W, 2))
+        self._s_cur = np.zeros((n, N_W, len(SIGNALS)))
+        self._signals = np.zeros((n, 1, len(SIGNALS)))
+        self._valid = np.zeros(n, dtype=bool)
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, odd_gear: int | np.ndarray, even_gear: int | np.ndarray, locked_clutch: int | np.ndarray,
+              speed: float | np.ndarray, throttle: float | np.ndarray,
+              params: DDCTParams | Sequence[DDCTParams] | None = None,
+              index: np.ndarray | Sequence[int] | None = None) -> dict[str, np.ndarray]:
+        """Put vehicles ``index`` (all by default) into the quasi-steady state of DESIGN.md 3.
+
+        The clutch ``locked_clutch`` (1 or 2) carries gear ``odd_gear`` or ``even_gear``
+        locked, the other clutch is open, the throttle is held, all shafts turn at the
+        kinematic speeds for vehicle ``speed`` (m/s) and accelerate together; the twists
+        carry exactly the torques that acceleration needs. Road grade and every other
+        parameter come from ``params`` (one for all, or one per vehicle). Returns the
+        initial commands: ``force`` (n, 2) with the clamp of 1.3 x the locked clutch's
+        torque at mu_kinetic (3 % to 100 % of clutch_force_max) and ``throttle`` (n,).
+        """
+        idx = np.arange(self.num_vehicles) if index is None else np.asarray(index, dtype=int).reshape(-1)
+        n = idx.size
+        if n == 0:
+            return {"force": np.zeros((0, 2)), "throttle": np.zeros(0)}
+        if idx.min() < 0 or idx.max() >= self.num_vehicles or np.unique(idx).size != n:
+            raise ValueError(f"index must hold distinct vehicle numbers in 0..{self.num_vehicles - 1}")
+        plist = self._param_list(params, n)
+        odd = self._gears(odd_gear, n, "odd_gear", 1)
+        even = self._gears(even_gear, n, "even_gear", 0)
+        locked = np.broadcast_to(np.asarray(locked_clutch), (n,)).astype(int)
+        if not np.isin(locked, (1, 2)).all():
+            raise ValueError(f"locked_clutch must be 1 or 2, got {locked_clutch!r}")
+        speed = self._finite(speed, n, "speed")
+        pedal = self._finite(throttle, n, "throttle")
+        if (speed <= 0).any():
+            raise ValueError(f"speed must be > 0 m/s, got {speed}")
+        if ((pedal < 0) | (pedal > 1)).any():
+            raise ValueError(f"throttle must be in [0, 1], got {pedal}")
+
+        self._load_params(idx, plist, odd, even)
+        r = self.ratios[idx]
+        r_k = np.where(locked == 1, r[:, 0], r[:, 1])
+        radius = np.array([p.wheel_radius for p in plist])
+        omega_w = speed / radius
+        omega_e = r_k * omega_w
+        # Rigid driveline: (I_e + I_in) r_k^2 + J_o + J_w reflected to the wheel.
+        k = self._matrix_keys(plist, odd, even)
+        mass, i_f, i_e, i_in = k[:, 0], k[:, 4], k[:, 5], k[:, 6]
+        j_o = k[:, 13] + i_f**2 * (k[:, 11] + k[:, 12]) + k[:, 2] ** 2 * k[:, 9] + k[:, 3] ** 2 * k[:, 10]
+        j_w = k[:, 16] + mass * radius**2
+        engine_torque = self.engine.torque(omega_e, pedal)
+        road = self._road_torque(idx, omega_w)
+        alpha_w = (r_k * engine_torque - road) / ((i_e + i_in) * r_k**2 + j_o + j_w)
+        t_in = engine_torque - i_e * r_k * alpha_w
+        t_clutch = t_in - i_in * r_k * alpha_w
+        t_out = r_k * t_clutch - j_o * alpha_w
+
+        z = np.zeros((n, N_STATE))
+        z[:, W_E] = z[:, W_IN] = omega_e
+        z[:, W_OUT] = z[:, W_W] = omega_w
+        z[:, TH_IN] = t_in / k[:, 7]
+        z[:, TH_OUT] = t_out / k[:, 14]
+        self._w[idx, :N_STATE] = z
+        self.lock[idx] = locked
+        other_slip = np.where(locked == 1, z[:, W_IN] - r[:, 1] * omega_w, z[:, W_IN] - r[:, 0] * omega_w)
+        dirs = np.ones((n, 2))
+        dirs[np.arange(n), 2 - locked] = np.where(other_slip < 0, -1.0, 1.0)
+        self.slip_dir[idx] = dirs
+        self.friction_work[idx] = 0.0
+        self.time[idx] = 0.0
+        force_max = self._force_max[idx, 0]
+        per_newton = self._kinetic_per_newton[idx, locked - 1] if n else np.zeros(0)
+        clamp = np.clip(1.3 * np.abs(t_clutch) / per_newton, 0.03 * force_max, force_max)
+        force = np.zeros((n, 2))
+        force[np.arange(n), locked - 1] = clamp
+        self.force[idx] = self.force_command[idx] = force
+        self.throttle[idx] = pedal
+        self.engine_torque_state[idx] = engine_torque
+        self._set_inputs(idx)
+        self._load_mode(idx)
+        self._valid[idx] = True
+        self._update_signals(idx)
+        return {"force": force, "throttle": pedal.copy()}
+
+    def _param_list(self, params: DDCTParams | Sequence[DDCTParams] | None, n: int) -> list[DDCTParams]:
+        if params is None:
+            plist = [self.params] * n
+        elif isinstance(params, DDCTParams):
+            plist = [params] * n
+        else:
+            plist = list(params)
+            if len(plist) != n or not all(isinstance(p, DDCTParams) for p in plist):
+                raise ValueError(f"params must be one DDCTParams or a sequence of {n} DDCTParams")
+        for p in plist:
+            if p is not self.params and not self.engine.same_map(EngineMap(p)):
+                raise ValueError("every vehicle of one Driveline must use the same engine map")
+        return plist
+
+    @staticmethod
+    def _gears(gear: int | np.ndarray, n: int, name: str, parity: int) -> np.ndarray:
+        gears = np.broadcast_to(np.asarray(gear), (n,))
+        out = np.array([check_gear(g) for g in gears.tolist()], dtype=int)
+        if (out % 2 != parity).any():
+            raise ValueError(f"{name} must be {'odd' if parity else 'even'}, got {gear!r}")
+        return out
+
+    @staticmethod
+    def _finite(value: float | np.ndarray, n: int, name: str) -> np.ndarray:
+        arr = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
+        if not np.isfinite(arr).all():
+            raise ValueError(f"{name} must be finite, got {value!r}")
+        return arr
+
+    @staticmethod
+    def _matrix_keys(plist: list[DDCTParams], odd: np.ndarray, even: np.ndarray) -> np.ndarray:
+        return np.array([_matrix_key(p, o, e) for p, o, e in zip(plist, odd.tolist(), even.tolist())])
+
+    def _load_params(self, idx: np.ndarray, plist: list[DDCTParams], odd: np.ndarray, even: np.ndarray) -> None:
+        for i, p in zip(idx.tolist(), plist):
+            self.params_list[i] = p
+        self.odd_gear[idx], self.even_gear[idx] = odd, even
+        keys = self._matrix_keys(plist, odd, even)
+        self.ratios[idx] = keys[:, 2:4]
+        scal = np.array([(p.n_surfaces * p.mu_kinetic, p.n_surfaces * p.mu_static, p.friction_radius_cl1,
+                          p.friction_radius_cl2, p.clutch_force_max, p.wheel_radius, p.vehicle_mass, p.gravity,
+                          p.rolling_resistance, p.road_grade, p.air_density * p.drag_coefficient * p.frontal_area)
+                         for p in plist])
+        n_mu_k, n_mu_s, rf1, rf2, fmax, radius, mass, grav, roll, grade, rho_cda = scal.T
+        self._kinetic_per_newton[idx] = np.stack((n_mu_k * rf1, n_mu_k * rf2), axis=1)
+        self._static_per_newton[idx] = np.stack((n_mu_s * rf1, n_mu_s * rf2), axis=1)
+        self._force_max[idx, 0] = fmax
+        self._road_rolling[idx] = radius * roll * mass * grav * np.cos(grade)
+        self._road_grade[idx] = radius * mass * grav * np.sin(grade)
+        self._drag[idx] = 0.5 * rho_cda * radius**3
+        # Step matrices: cached per distinct (parameters, gear pair), computed in one batch.
+        tkeys = [tuple(row) for row in keys.tolist()]
+        missing = sorted({t for t in tkeys if t not in self._cache})
+        if missing:
+            a, b, cg, s = _continuous(np.array(missing))
+            m, g1 = _discretize(a, b, cg, self.h)
+            if len(self._cache) > 512:
+                self._cache.clear()
+            for i, t in enumerate(missing):
+                self._cache[t] = (a[i], b[i], cg[i], s[i], m[i], g1[i])
+        for i, t in zip(idx.tolist(), tkeys):
+            self._a[i], self._b[i], self._cg[i], self._s[i], self._m[i], self._g1[i] = self._cache[t]
+
+    def _road_torque(self, idx: np.ndarray, omega_w: np.ndarray) -> np.ndarray:
+        return (self._road_rolling[idx] * np.sign(omega_w) + self._road_grade[idx]
+                + self._drag[idx] * omega_w * np.abs(omega_w))
+
+    def _load_mode(self, idx: np.ndarray) -> None:
+        """Copy the current mode's matrices of vehicles ``idx``, slip directions folded in."""
+        mode = self.lock[idx]
+        dirs = self._event_dirs(idx)
+        m = self._m[idx, mode].copy()
+        m[:, :, G_SLIP1:G_SLIP2 + 1] *= dirs[:, None, :]
+        self._m_cur[idx] = m
+        g1 = self._g1[idx, mode].copy()
+        g1[:, :, G_SLIP1:G_SLIP2 + 1] *= dirs[:, None, :]
+        self._g1_cur[idx] = g1
+        self._check_cur[idx] = np.swapaxes(self._cg[idx, mode, 2:4], -1, -2)
+        self._s_cur[idx] = np.swapaxes(self._s[idx, mode], -1, -2)
+
+    def _event_dirs(self, idx: np.ndarray) -> np.ndarray:
+        """Slip directions that sign the slip event functions; +1 for a locked clutch,
+        whose slip function is inactive."""
+        dirs = self.slip_dir[idx].copy()
+        locked = np.flatnonzero(self.lock[idx])
+        dirs[locked, self.lock[idx][locked] - 1] = 1.0
+        return dirs
+
+    def _set_inputs(self, idx: np.ndarray | slice) -> None:
+        """Clutch torque and capacity inputs of w from the applied forces."""
+        force = self.force[idx]
+        self._kinetic[idx] = force * self._kinetic_per_newton[idx]
+        self._w[idx, U_TCL1:U_TCL2 + 1] = self._kinetic[idx] * self.slip_dir[idx]
+        self._w[idx, U_CAP1:U_CAP2 + 1] = force * self._static_per_newton[idx]
+
+    # ------------------------------------------------------------------- step
+    def step(self, force: np.ndarray, throttle: np.ndarray) -> None:
+        """Advance every vehicle by one control interval.
+
+        ``force`` (N, 2): normal forces (N) of CL1 and CL2; ``throttle`` (N,): 0..1. Both are
+        held over the interval (after the optional actuator dynamics) and saturated at
+        their physical ranges (0..clutch_force_max, 0..1); NaN or inf raise ``ValueError``.
+        """
+        if not self._valid.all():
+            raise RuntimeError("reset every vehicle before step()")
+        force = np.asarray(force, dtype=float)
+        throttle = np.asarray(throttle, dtype=float)
+        n = self.num_vehicles
+        if force.shape != (n, 2) or throttle.shape != (n,):
+            raise ValueError(f"force must have shape ({n}, 2) and throttle ({n},); got {force.shape}, {throttle.shape}")
+        if not (np.isfinite(force).all() and np.isfinite(throttle).all()):
+            raise ValueError("force and throttle must be finite (got NaN or inf)")
+        np.minimum(np.maximum(force, 0.0), self._force_max, out=self.force_command)
+        np.minimum(np.maximum(throttle, 0.0), 1.0, out=self.throttle)
+        w = self._w
+        if self.actuators is None:
+            self.force[:] = self.force_command
+            self._set_inputs(slice(None))
+        self._linearize_loads(w)
+        w[:, Q1:Q2 + 1] = 0.0
+        log = np.empty((n, self.substeps + 1, 6)) if self.record else None
+        if log is not None:
+            log[:, 0] = w[:, [TH_IN, W_E, W_IN, W_OUT, TH_OUT, W_W]]
+        if self.actuators is None:
+            self._unlock_at_step_start()
+        w3, y3 = w[:, None, :], self._y
+        y = y3[:, 0, :]
+        hold = np.empty((n, 1, 2))
+        for i in range(self.substeps):
+            if self.actuators is not None:
+                self._actuate()
+                self._unlock_at_step_start(i * self.h)
+            np.multiply(self._slope, w[:, W_E:W_W + 1], out=w[:, U_TE:U_TROAD + 1])
+            w[:, U_TE:U_TROAD + 1] += self._offset
+            np.matmul(w3, self._m_cur, out=y3)
+            np.subtract(y[:, W_E:W_W + 1], w[:, W_E:W_W + 1], out=hold[:, 0])
+            hold *= self._slope[:, None, :]
+            y += np.matmul(hold, self._g1_cur)[:, 0]
+            if y[:, G_SLIP1:].min() < 0.0:
+                self._resolve_events(np.flatnonzero(y[:, G_SLIP1:].min(axis=1) < 0.0), i * self.h)
+            w[:, :N_STATE] = y[:, :N_STATE]
+            if log is not None:
+                log[:, i + 1] = w[:, [TH_IN, W_E, W_IN, W_OUT, TH_OUT, W_W]]
+        self.friction_work += w[:, U_TCL1:U_TCL2 + 1] * w[:, Q1:Q2 + 1]
+        self.time += self.control_dt
+        self.last_substeps = log
+        self._update_signals(slice(None))
+
+    def _linearize_loads(self, w: np.ndarray) -> None:
+        """Engine torque a + b omega_e of its map cell, road torque linearized in omega_w."""
+        omega_w = w[:, W_W]
+        if self.actuators is not None and self.actuators.engine_time_constant > 0:
+            self._offset[:, 0], self._slope[:, 0] = self.engine_torque_state, 0.0
+        else:
+            self._offset[:, 0], self._slope[:, 0] = self.engine.linearize(w[:, W_E], self.throttle)
+        drag_slope = 2.0 * self._drag * np.abs(omega_w)
+        self._slope[:, 1] = drag_slope
+        self._offset[:, 1] = (self._road_rolling * np.sign(omega_w) + self._road_grade
+                              - 0.5 * drag_slope * omega_w)
+
+    def _actuate(self) -> None:
+        """One substep of the optional actuator dynamics (held within the substep)."""
+        cfg, h = self.actuators, self.h
+        if cfg.clutch_time_constant > 0 or cfg.clutch_rate_limit is not None:
+            target = self.force_command
+            if cfg.clutch_time_constant > 0:
+                target = self.force + (target - self.force) * -np.expm1(-h / cfg.clutch_time_constant)
+            if cfg.clutch_rate_limit is not None:
+                step = cfg.clutch_rate_limit * h
+                target = np.clip(target, self.force - step, self.force + step)
+            self.force[:] = target
+        else:
+            self.force[:] = self.force_command
+        self._set_inputs(slice(None))
+        if cfg.engine_time_constant > 0:
+            demand = self.engine.torque(self._w[:, W_E], self.throttle)
+            self.engine_torque_state += (demand - self.engine_torque_state) * -np.expm1(-h / cfg.engine_time_constant)
+            self._offset[:, 0] = self.engine_torque_state
+
+    def _unlock_at_step_start(self, t0: float = 0.0) -> None:
+        """Unlock clutches whose capacity no longer holds the constraint torque at t0."""
+        locked = np.flatnonzero(self.lock)
+        if locked.size == 0:
+            return
+        g = np.matmul(self._w[locked, None, :], self._check_cur[locked])[:, 0]
+        breaking = g.min(axis=1) < 0.0
+        if breaking.any():
+            ids = locked[breaking]
+            self._unlock(ids, np.where(g[breaking, 0] < 0.0, 1.0, -1.0), t0)
+
+    def _unlock(self, ids: np.ndarray, direction: np.ndarray, t: float | np.ndarray) -> None:
+        k = self.lock[ids] - 1
+        self.slip_dir[ids, k] = direction
+        self.lock[ids] = 0
+        self._w[ids, U_TCL1 + k] = self._kinetic[ids, k] * direction
+        self._log(ids, t, [f"unlock{c + 1}" for c in k.tolist()])
+        self._load_mode(ids)
+
+    def _log(self, ids: np.ndarray, t: float | np.ndarray, kinds: list[str]) -> None:
+        if self.record:
+            times = self.time[ids] + t
+            self.events.extend(zip(times.tolist(), ids.tolist(), kinds))
+
+    # ----------------------------------------------------------------- events
+    def _segment(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Augmented matrix of the linearized dynamics of vehicles ``ids`` in their mode.
+
+        Engine torque a + b omega_e and road torque alpha + beta omega_w are folded into A;
+        returns (aug (n, 9, 9), g rows over z (n, 4, 8), g constants (n, 4)).
+        """
+        mode = self.lock[ids]
+        a = self._a[ids, mode].copy()
+        b = self._b[ids, mode]
+        a[:, :, W_E] += b[:, :, 0] * self._slope[ids, 0:1]
+        a[:, :, W_W] += b[:, :, 1] * self._slope[ids, 1:2]
+        u = self._w[ids, N_STATE:].copy()
+        u[:, 0:2] = self._offset[ids]
+        aug = np.zeros((ids.size, N_STATE + 1, N_STATE + 1))
+        aug[:, :N_STATE, :N_STATE] = a
+        aug[:, :N_STATE, N_STATE] = np.einsum("nij,nj->ni", b, u)
+        cg = self._cg[ids, mode].copy()
+        cg[:, 0:2] *= self._event_dirs(ids)[:, :, None]
+        return aug, cg[:, :, :N_STATE], np.einsum("nij,nj->ni", cg[:, :, N_STATE:], self._w[ids, N_STATE:])
+
+    @staticmethod
+    def _propagate(aug: np.ndarray, z0: np.ndarray, dt: np.ndarray) -> np.ndarray:
+        e = expm(aug * dt[:, None, None])
+        return np.einsum("nij,nj->ni", e[:, :N_STATE, :N_STATE], z0) + e[:, :N_STATE, N_STATE]
+
+    def _resolve_events(self, ids: np.ndarray, t_substep: float) -> None:
+        """Integrate substep ``t_substep`` of vehicles ``ids`` through their clutch events.
+
+        Writes the end-of-substep state into ``self._y``; updates mode, slip directions,
+        friction work and the current matrices.
+        """
+        y = self._y[:, 0, :]
+        z = self._w[ids, :N_STATE].copy()
+        done = np.zeros(ids.size)
+        fresh = np.full(ids.size, -1)  # event function that fired last (starts at zero)
+        active = np.ones(ids.size, dtype=bool)
+        for _ in range(_MAX_EVENTS_PER_SUBSTEP):
+            sel = np.flatnonzero(active)
+            if sel.size == 0:
+                break
+            vid = ids[sel]
+            aug, cgz, cg0 = self._segment(vid)
+            remaining = self.h - done[sel]
+
+            def phi(zz: np.ndarray, _cgz=cgz, _cg0=cg0, _sel=sel) -> np.ndarray:
+                g = np.einsum("nij,nj->ni", _cgz, zz) + _cg0
+                g[np.arange(_sel.size), fresh[_sel]] = np.where(fresh[_sel] >= 0, np.inf, g[np.arange(_sel.size), fresh[_sel]])
+                return g
+
+            z_end = self._propagate(aug, z[sel], remaining)
+            g_end = phi(z_end)
+            g_start = phi(z[sel])
+            crossing = (g_end.min(axis=1) < 0.0) | (g_start.min(axis=1) < 0.0)
+            finish = sel[~crossing]
+            z[finish] = z_end[~crossing]
+            active[finish] = False
+            if not crossing.any():
+                break
+            c = np.flatnonzero(crossing)
+            t_event, z_event = self._find_event(aug[c], cgz[c], cg0[c], z[sel[c]], g_start[c], g_end[c],
+                                                remaining[c], fresh[sel[c]])
+            g_event = np.einsum("nij,nj->ni", cgz[c], z_event) + cg0[c]
+            fresh_c = fresh[sel[c]]
+            g_event[np.arange(c.size), fresh_c] = np.where(fresh_c >= 0, np.inf, g_event[np.arange(c.size), fresh_c])
+            fired = g_event.argmin(axis=1)
+            hit = sel[c]
+            veh = ids[hit]
+            # Friction work of the segment, then the slip integrals restart at zero.
+            self.friction_work[veh] += self._w[veh, U_TCL1:U_TCL2 + 1] * z_event[:, Q1 - 0:Q2 + 1]
+            z_event[:, Q1:Q2 + 1] = 0.0
+            self._w[veh, Q1:Q2 + 1] = 0.0
+            done[hit] += t_event
+            self._transition(veh, fired, z_event, t_substep + done[hit])
+            z[hit] = z_event
+            fresh[hit] = fired
+        # The state at the end of the substep; slip integrals since the last event.
+        y[ids, :N_STATE] = z
+
+    def _find_event(self, aug: np.ndarray, cgz: np.ndarray, cg0: np.ndarray, z0: np.ndarray,
+                    g_start: np.ndarray, g_end: np.ndarray, span: np.ndarray,
+                    fresh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """First time in (0, span] where min(g) reaches zero (Illinois search)."""
+        n = z0.shape[0]
+        rows = np.arange(n)
+
+        def phi_at(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            zz = self._propagate(aug, z0, t)
+            g = np.einsum("nij,nj->ni", cgz, zz) + cg0
+            g[rows, fresh] = np.where(fresh >= 0, np.inf, g[rows, fresh])
+            return g.min(axis=1), zz
+
+        t_lo, f_lo = np.zeros(n), g_start.min(axis=1)
+        t_hi, f_hi = span.copy(), g_end.min(axis=1)
+        immediate = f_lo <= 0.0
+        t_hi[immediate], f_hi[immediate] = 0.0, 0.0
+        side = np.zeros(n)
+        open_ = ~immediate
+        for _ in range(60):
+            if not open_.any():
+                break
+            t = np.where(open_, t_hi - f_hi * (t_hi - t_lo) / np.where(f_hi != f_lo, f_hi - f_lo, 1.0), t_hi)
+            t = np.clip(t, t_lo, t_hi)
+            f, _ = phi_at(t)
+            low = open_ & (f > 0.0)
+            high = open_ & ~low
+            # Illinois: halve the stale end's value when the same side moves twice.
+            f_hi = np.where(low & (side > 0), 0.5 * f_hi, f_hi)
+            f_lo = np.where(high & (side < 0), 0.5 * f_lo, f_lo)
+            t_lo, f_lo = np.where(low, t, t_lo), np.where(low, f, f_lo)
+            t_hi, f_hi = np.where(high, t, t_hi), np.where(high, f, f_hi)
+            side = np.where(low, 1.0, np.where(high, -1.0, side))
+            open_ &= (t_hi - t_lo > 1e-13) & (np.abs(f) > 1e-12)
+        return t_hi, self._propagate(aug, z0, t_hi)
+
+    def _transition(self, veh: np.ndarray, fired: np.ndarray, z: np.ndarray, t: np.ndarray) -> None:
+        """Apply the mode change of event function ``fired`` at state ``z`` (in place)."""
+        mode = self.lock[veh].astype(int)
+        self._w[veh, :N_STATE] = z
+        kinds: list[str] = []
+        for row, (v, f, m) in enumerate(zip(veh.tolist(), fired.tolist(), mode.tolist())):
+            if f >= 2:  # capacity reached: unlock in the direction of the constraint torque
+                k = m - 1
+                direction = 1.0 if f == 2 else -1.0
+                self.slip_dir[v, k] = direction
+                self.lock[v] = 0
+                self._w[v, U_TCL1 + k] = self._kinetic[v, k] * direction
+                kinds.append(f"unlock{k + 1}")
+            elif m == 0 and self._lock_holds(v, f + 1, z[row]):
+                self.lock[v] = f + 1
+                z[row, W_IN] = self.ratios[v, f] * z[row, W_OUT]
+                self._w[v, :N_STATE] = z[row]
+                kinds.append(f"lock{f + 1}")
+            else:  # slip passes through zero: it reverses and the clutch keeps slipping
+                self.slip_dir[v, f] *= -1.0
+                self._w[v, U_TCL1 + f] = self._kinetic[v, f] * self.slip_dir[v, f]
+                kinds.append(f"reverse{f + 1}")
+        if self.record:
+            self.events.extend(zip((self.time[veh] + t).tolist(), veh.tolist(), kinds))
+        self._load_mode(veh)
+
+    def _lock_holds(self, v: int, clutch: int, z: np.ndarray) -> bool:
+        """Can the static capacity of ``clutch`` hold the locked-mode constraint torque?"""
+        w = self._w[v].copy()
+        w[:N_STATE] = z
+        g = self._cg[v, clutch, 2:4] @ w
+        return bool(g.min() >= 0.0)
+
+    # ---------------------------------------------------------------- outputs
+    def _update_signals(self, idx: np.ndarray | slice) -> None:
+        w = self._w
+        if self.actuators is None or self.actuators.engine_time_constant == 0:
+            w[idx, U_TE] = self.engine.torque(w[idx, W_E], self.throttle[idx])
+        else:
+            w[idx, U_TE] = self.engine_torque_state[idx]
+        w[idx, U_TROAD] = self._road_torque(np.arange(self.num_vehicles)[idx], w[idx, W_W])
+        self._signals[idx] = np.matmul(w[idx, None, :], self._s_cur[idx])
+
+    @property
+    def signals(self) -> np.ndarray:
+        """(N, K) truth signals in the order of ``SIGNALS``, SI units (a view)."""
+        return self._signals[:, 0, :]
+
+    def signal(self, name: str) -> np.ndarray:
+        return self._signals[:, 0, SIGNAL_INDEX[name]]
+
+    def truth(self) -> dict[str, np.ndarray]:
+        """Copies of every truth quantity at the current time, keyed by name (SI units)."""
+        out = {name: self._signals[:, 0, i].copy() for i, name in enumerate(SIGNALS)}
+        out.update(F1=self.force[:, 0].copy(), F2=self.force[:, 1].copy(), throttle=self.throttle.copy(),
+                   lock=self.lock.astype(int), friction_work1=self.friction_work[:, 0].copy(),
+                   friction_work2=self.friction_work[:, 1].copy(),
+                   friction_work=self.friction_work.sum(axis=1), time=self.time.copy())
+        return out
+
+    @property
+    def state(self) -> np.ndarray:
+        """(N, 6) physical state: theta_in, omega_e, omega_in, omega_out, theta_out, omega_w."""
+        return self._w[:, [TH_IN, W_E, W_IN, W_OUT, TH_OUT, W_W]].copy()
