@@ -34,15 +34,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from ddct_gym.engine import EngineMap
-from ddct_gym.linalg import expm
+from ddct_gym.linalg import balance, expm
 from ddct_gym.params import DDCTParams, check_gear
 
-# State z (8) and the full step vector w = [z, inputs] (15).
+# State z (8) and the full vector w = [z, inputs] (15) that the matrices act on. The
+# engine and road torques come last: within a control step they are linear in omega_e and
+# omega_w, so the step folds them into its matrix and multiplies only the first 13 columns.
 W_E, W_W, TH_IN, W_IN, W_OUT, TH_OUT, Q1, Q2 = range(8)
 N_STATE = 8
-U_TE, U_TROAD, U_TCL1, U_TCL2, U_CAP1, U_CAP2, U_ONE = range(8, 15)
+U_TCL1, U_TCL2, U_CAP1, U_CAP2, U_ONE, U_TE, U_TROAD = range(8, 15)
 N_W = 15
+N_V = 13
 N_INPUT = N_W - N_STATE
+B_TE, B_TROAD = U_TE - N_STATE, U_TROAD - N_STATE
 # Outputs y of one substep: z at its end, then four event functions g (an event when < 0):
 # slip of CL1 and CL2 times their slip directions, and static capacity minus / plus the
 # constraint torque of the locked clutch. Inactive functions read a large constant.
@@ -54,7 +58,7 @@ _MAX_EVENTS_PER_SUBSTEP = 8
 
 SIGNALS: tuple[str, ...] = (
     "omega_e", "omega_in", "omega_cl1", "omega_cl2", "omega_out", "omega_w", "v", "accel",
-    "T_e", "T_in", "T_cl1", "T_cl2", "T_out", "T_road", "slip1", "slip2", "theta_in", "theta_out",
+    "T_e", "T_in", "T_cl1", "T_cl2", "T_out",
 )
 SIGNAL_INDEX = {name: i for i, name in enumerate(SIGNALS)}
 EVENT_KINDS = ("lock1", "lock2", "unlock1", "unlock2", "reverse1", "reverse2")
@@ -158,13 +162,13 @@ def _continuous(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
         a_all[:, mode] = rates[:, :, :N_STATE]
         b_all[:, mode] = rates[:, :, N_STATE:]
         cg_all[:, mode] = cg
-        unit = np.eye(N_W)[None]
-        e = lambda col: np.broadcast_to(unit[:, col], (n, N_W))  # noqa: E731
+        def e(col: int) -> np.ndarray:
+            return np.broadcast_to(np.eye(N_W)[col], (n, N_W))
+
         accel = radius[:, None] * rates[:, W_W]
         signal_rows = (
             e(W_E), e(W_IN), r1[:, None] * e(W_OUT), r2[:, None] * e(W_OUT), e(W_OUT), e(W_W),
             radius[:, None] * e(W_W), accel, e(U_TE), t_in, clutch_torque[0], clutch_torque[1], t_out,
-            e(U_TROAD), slips[0], slips[1], e(TH_IN), e(TH_OUT),
         )
         s_all[:, mode] = np.stack(signal_rows, axis=1)
     return a_all, b_all, cg_all, s_all
@@ -182,7 +186,7 @@ def _discretize(a: np.ndarray, b: np.ndarray, cg: np.ndarray, h: float) -> tuple
     aug[..., :N_STATE, :N_STATE] = a
     aug[..., :N_STATE, N_STATE:N_W] = b
     ramp = N_W
-    aug[..., :N_STATE, ramp:ramp + 2] = b[..., :, :2]  # T_e, T_road ramps
+    aug[..., :N_STATE, ramp:ramp + 2] = b[..., :, B_TE:B_TROAD + 1]  # T_e, T_road ramps
     aug[..., ramp, ramp + 2] = aug[..., ramp + 1, ramp + 3] = 1.0
     e = expm(aug * h)
     top = e[..., :N_STATE, :N_W]  # [Phi, Gamma0]
@@ -198,6 +202,15 @@ def _discretize(a: np.ndarray, b: np.ndarray, cg: np.ndarray, h: float) -> tuple
     return m, g1
 
 
+def _event_values(cgz: np.ndarray, cg0: np.ndarray, z: np.ndarray, fresh: np.ndarray) -> np.ndarray:
+    """Event functions g (n, 4) at states z; the one that just fired (``fresh`` >= 0) is
+    masked, since it starts at zero."""
+    g = np.einsum("nij,nj->ni", cgz, z) + cg0
+    rows = np.flatnonzero(fresh >= 0)
+    g[rows, fresh[rows]] = np.inf
+    return g
+
+
 class Driveline:
     """N DDCT drivelines stepped together; see the module docstring for the method.
 
@@ -207,7 +220,8 @@ class Driveline:
         control_dt: control interval (s) over which ``step`` holds its inputs.
         substeps: physics substeps per control interval (``control_dt / substeps`` <= 1 ms).
         actuators: optional actuator dynamics (off by default).
-        record: keep an event log (``events``) and the substep states of the last step
+        record: keep an event log (``events``: (time since the vehicle's reset, vehicle,
+            kind), cumulative over resets) and the substep states of the last step
             (``last_substeps``), for tests and plots.
     """
 
@@ -238,6 +252,7 @@ class Driveline:
         self.slip_dir = np.ones((n, 2))
         self.friction_work = np.zeros((n, 2))
         self.time = np.zeros(n)
+        self.steps = np.zeros(n, dtype=np.int64)  # control steps since reset; time = steps * control_dt
         self.force = np.zeros((n, 2))
         self.force_command = np.zeros((n, 2))
         self.throttle = np.zeros(n)
@@ -260,11 +275,18 @@ class Driveline:
         self._b = np.zeros((n, 3, N_STATE, N_INPUT))
         self._cg = np.zeros((n, 3, 4, N_W))
         self._m = np.zeros((n, 3, N_W, N_Y))
-        self._g1 = np.zeros((n, 3, 2, N_Y))
+        self._g1 = np.zeros((n, 3, N_Y))
         self._s = np.zeros((n, 3, len(SIGNALS), N_W))
-        # ... and those of the current mode, with the slip directions folded in.
-        self._m_cur = np.zeros((n, N_W, N_Y))
-        self._g1_cur = np.zeros((n, 2, N_Y))
+        # ... and those of the current mode, with the slip directions folded in; the step
+        # matrix also has this step's engine and road linearization folded in (``_fold``).
+        self._m_eff = np.zeros((n, N_V, N_Y))
+        # rows omega_e, omega_w and one of the step matrix before folding
+        self._m_engine_row, self._m_wheel_row, self._m_one_row = (np.zeros((n, N_Y)) for _ in range(3))
+        self._fold_tmp = np.zeros((n, N_Y))
+        self._m_te = np.zeros((n, N_Y))
+        self._m_troad = np.zeros((n, N_Y))
+        self._g1_cur = np.zeros((n, N_Y))
+        self._g1_slope = np.zeros((n, N_Y))
         self._check_cur = np.zeros((n, N_W, 2))
         self._s_cur = np.zeros((n, N_W, len(SIGNALS)))
         self._signals = np.zeros((n, 1, len(SIGNALS)))
@@ -335,6 +357,7 @@ class Driveline:
         self.slip_dir[idx] = dirs
         self.friction_work[idx] = 0.0
         self.time[idx] = 0.0
+        self.steps[idx] = 0
         force_max = self._force_max[idx, 0]
         per_newton = self._kinetic_per_newton[idx, locked - 1] if n else np.zeros(0)
         clamp = np.clip(1.3 * np.abs(t_clutch) / per_newton, 0.03 * force_max, force_max)
@@ -343,6 +366,7 @@ class Driveline:
         self.force[idx] = self.force_command[idx] = force
         self.throttle[idx] = pedal
         self.engine_torque_state[idx] = engine_torque
+        self._linearize_loads(idx)
         self._set_inputs(idx)
         self._load_mode(idx)
         self._valid[idx] = True
@@ -380,10 +404,10 @@ class Driveline:
 
     @staticmethod
     def _matrix_keys(plist: list[DDCTParams], odd: np.ndarray, even: np.ndarray) -> np.ndarray:
-        return np.array([_matrix_key(p, o, e) for p, o, e in zip(plist, odd.tolist(), even.tolist())])
+        return np.array([_matrix_key(p, o, e) for p, o, e in zip(plist, odd.tolist(), even.tolist(), strict=False)])
 
     def _load_params(self, idx: np.ndarray, plist: list[DDCTParams], odd: np.ndarray, even: np.ndarray) -> None:
-        for i, p in zip(idx.tolist(), plist):
+        for i, p in zip(idx.tolist(), plist, strict=False):
             self.params_list[i] = p
         self.odd_gear[idx], self.even_gear[idx] = odd, even
         keys = self._matrix_keys(plist, odd, even)
@@ -408,8 +432,8 @@ class Driveline:
             if len(self._cache) > 512:
                 self._cache.clear()
             for i, t in enumerate(missing):
-                self._cache[t] = (a[i], b[i], cg[i], s[i], m[i], g1[i])
-        for i, t in zip(idx.tolist(), tkeys):
+                self._cache[t] = (a[i], b[i], cg[i], s[i], m[i], g1[i, :, 0])
+        for i, t in zip(idx.tolist(), tkeys, strict=False):
             self._a[i], self._b[i], self._cg[i], self._s[i], self._m[i], self._g1[i] = self._cache[t]
 
     def _road_torque(self, idx: np.ndarray, omega_w: np.ndarray) -> np.ndarray:
@@ -422,12 +446,38 @@ class Driveline:
         dirs = self._event_dirs(idx)
         m = self._m[idx, mode].copy()
         m[:, :, G_SLIP1:G_SLIP2 + 1] *= dirs[:, None, :]
-        self._m_cur[idx] = m
+        self._m_eff[idx] = m[:, :N_V]
+        self._m_engine_row[idx], self._m_wheel_row[idx], self._m_one_row[idx] = m[:, W_E], m[:, W_W], m[:, U_ONE]
+        self._m_te[idx] = m[:, U_TE]
+        self._m_troad[idx] = m[:, U_TROAD]
         g1 = self._g1[idx, mode].copy()
-        g1[:, :, G_SLIP1:G_SLIP2 + 1] *= dirs[:, None, :]
+        g1[:, G_SLIP1:G_SLIP2 + 1] *= dirs
         self._g1_cur[idx] = g1
         self._check_cur[idx] = np.swapaxes(self._cg[idx, mode, 2:4], -1, -2)
         self._s_cur[idx] = np.swapaxes(self._s[idx, mode], -1, -2)
+        self._fold(idx)
+
+    def _fold(self, idx: np.ndarray | slice) -> None:
+        """Fold T_e = a + b omega_e and T_road = alpha + beta omega_w into the step matrix."""
+        if not isinstance(idx, slice):
+            offset, slope, m_te, m_troad = self._offset[idx], self._slope[idx], self._m_te[idx], self._m_troad[idx]
+            self._m_eff[idx, W_E] = self._m_engine_row[idx] + slope[:, 0:1] * m_te
+            self._m_eff[idx, W_W] = self._m_wheel_row[idx] + slope[:, 1:2] * m_troad
+            self._m_eff[idx, U_ONE] = self._m_one_row[idx] + offset[:, 0:1] * m_te + offset[:, 1:2] * m_troad
+            self._g1_slope[idx] = slope[:, 0:1] * self._g1_cur[idx]
+            return
+        # Whole batch: the same arithmetic without temporaries (this runs every step).
+        tmp, m = self._fold_tmp, self._m_eff
+        engine_slope, wheel_slope = self._slope[:, 0:1], self._slope[:, 1:2]
+        np.multiply(engine_slope, self._m_te, out=tmp)
+        np.add(self._m_engine_row, tmp, out=m[:, W_E])
+        np.multiply(engine_slope, self._g1_cur, out=self._g1_slope)
+        np.multiply(wheel_slope, self._m_troad, out=tmp)
+        np.add(self._m_wheel_row, tmp, out=m[:, W_W])
+        np.multiply(self._offset[:, 0:1], self._m_te, out=tmp)
+        np.add(self._m_one_row, tmp, out=m[:, U_ONE])
+        np.multiply(self._offset[:, 1:2], self._m_troad, out=tmp)
+        np.add(m[:, U_ONE], tmp, out=m[:, U_ONE])
 
     def _event_dirs(self, idx: np.ndarray) -> np.ndarray:
         """Slip directions that sign the slip event functions; +1 for a locked clutch,
@@ -467,47 +517,54 @@ class Driveline:
         if self.actuators is None:
             self.force[:] = self.force_command
             self._set_inputs(slice(None))
-        self._linearize_loads(w)
+        self._linearize_loads(slice(None))
+        self._fold(slice(None))
         w[:, Q1:Q2 + 1] = 0.0
         log = np.empty((n, self.substeps + 1, 6)) if self.record else None
         if log is not None:
             log[:, 0] = w[:, [TH_IN, W_E, W_IN, W_OUT, TH_OUT, W_W]]
         if self.actuators is None:
             self._unlock_at_step_start()
-        w3, y3 = w[:, None, :], self._y
+        v3, y3 = w[:, None, :N_V], self._y
         y = y3[:, 0, :]
-        hold = np.empty((n, 1, 2))
+        y_events, y_state, w_state = y[:, G_SLIP1:], y[:, :N_STATE], w[:, :N_STATE]
+        y_engine, w_engine = y[:, W_E], w[:, W_E]
+        rise = np.empty((n, 1))
+        hold = np.empty((n, N_Y))
+        minimum = np.minimum.reduce
         for i in range(self.substeps):
             if self.actuators is not None:
                 self._actuate()
+                self._fold(slice(None))
                 self._unlock_at_step_start(i * self.h)
-            np.multiply(self._slope, w[:, W_E:W_W + 1], out=w[:, U_TE:U_TROAD + 1])
-            w[:, U_TE:U_TROAD + 1] += self._offset
-            np.matmul(w3, self._m_cur, out=y3)
-            np.subtract(y[:, W_E:W_W + 1], w[:, W_E:W_W + 1], out=hold[:, 0])
-            hold *= self._slope[:, None, :]
-            y += np.matmul(hold, self._g1_cur)[:, 0]
-            if y[:, G_SLIP1:].min() < 0.0:
-                self._resolve_events(np.flatnonzero(y[:, G_SLIP1:].min(axis=1) < 0.0), i * self.h)
-            w[:, :N_STATE] = y[:, :N_STATE]
+            np.matmul(v3, self._m_eff, out=y3)
+            # First-order hold of the engine torque: its rise b * (omega_e(end) - omega_e).
+            np.subtract(y_engine, w_engine, out=rise[:, 0])
+            np.multiply(rise, self._g1_slope, out=hold)
+            np.add(y, hold, out=y)
+            if minimum(y_events, axis=None) < 0.0:
+                self._resolve_events(np.flatnonzero(y_events.min(axis=1) < 0.0), i * self.h)
+            w_state[...] = y_state
             if log is not None:
                 log[:, i + 1] = w[:, [TH_IN, W_E, W_IN, W_OUT, TH_OUT, W_W]]
         self.friction_work += w[:, U_TCL1:U_TCL2 + 1] * w[:, Q1:Q2 + 1]
-        self.time += self.control_dt
+        self.steps += 1
+        np.multiply(self.steps, self.control_dt, out=self.time)
         self.last_substeps = log
         self._update_signals(slice(None))
 
-    def _linearize_loads(self, w: np.ndarray) -> None:
+    def _linearize_loads(self, idx: np.ndarray | slice) -> None:
         """Engine torque a + b omega_e of its map cell, road torque linearized in omega_w."""
-        omega_w = w[:, W_W]
+        omega_w = self._w[idx, W_W]
         if self.actuators is not None and self.actuators.engine_time_constant > 0:
-            self._offset[:, 0], self._slope[:, 0] = self.engine_torque_state, 0.0
+            self._offset[idx, 0], self._slope[idx, 0] = self.engine_torque_state[idx], 0.0
         else:
-            self._offset[:, 0], self._slope[:, 0] = self.engine.linearize(w[:, W_E], self.throttle)
-        drag_slope = 2.0 * self._drag * np.abs(omega_w)
-        self._slope[:, 1] = drag_slope
-        self._offset[:, 1] = (self._road_rolling * np.sign(omega_w) + self._road_grade
-                              - 0.5 * drag_slope * omega_w)
+            self._offset[idx, 0], self._slope[idx, 0] = self.engine.linearize(self._w[idx, W_E], self.throttle[idx])
+        drag = self._drag[idx]
+        drag_slope = 2.0 * drag * np.abs(omega_w)
+        self._slope[idx, 1] = drag_slope
+        self._offset[idx, 1] = (self._road_rolling[idx] * np.sign(omega_w) + self._road_grade[idx]
+                                - 0.5 * drag_slope * omega_w)
 
     def _actuate(self) -> None:
         """One substep of the optional actuator dynamics (held within the substep)."""
@@ -530,14 +587,10 @@ class Driveline:
 
     def _unlock_at_step_start(self, t0: float = 0.0) -> None:
         """Unlock clutches whose capacity no longer holds the constraint torque at t0."""
-        locked = np.flatnonzero(self.lock)
-        if locked.size == 0:
-            return
-        g = np.matmul(self._w[locked, None, :], self._check_cur[locked])[:, 0]
-        breaking = g.min(axis=1) < 0.0
-        if breaking.any():
-            ids = locked[breaking]
-            self._unlock(ids, np.where(g[breaking, 0] < 0.0, 1.0, -1.0), t0)
+        g = np.matmul(self._w[:, None, :], self._check_cur)[:, 0]  # inactive unless locked
+        if g.min() < 0.0:
+            ids = np.flatnonzero(g.min(axis=1) < 0.0)
+            self._unlock(ids, np.where(g[ids, 0] < 0.0, 1.0, -1.0), t0)
 
     def _unlock(self, ids: np.ndarray, direction: np.ndarray, t: float | np.ndarray) -> None:
         k = self.lock[ids] - 1
@@ -550,7 +603,7 @@ class Driveline:
     def _log(self, ids: np.ndarray, t: float | np.ndarray, kinds: list[str]) -> None:
         if self.record:
             times = self.time[ids] + t
-            self.events.extend(zip(times.tolist(), ids.tolist(), kinds))
+            self.events.extend(zip(times.tolist(), ids.tolist(), kinds, strict=False))
 
     # ----------------------------------------------------------------- events
     def _segment(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -562,10 +615,10 @@ class Driveline:
         mode = self.lock[ids]
         a = self._a[ids, mode].copy()
         b = self._b[ids, mode]
-        a[:, :, W_E] += b[:, :, 0] * self._slope[ids, 0:1]
-        a[:, :, W_W] += b[:, :, 1] * self._slope[ids, 1:2]
+        a[:, :, W_E] += b[:, :, B_TE] * self._slope[ids, 0:1]
+        a[:, :, W_W] += b[:, :, B_TROAD] * self._slope[ids, 1:2]
         u = self._w[ids, N_STATE:].copy()
-        u[:, 0:2] = self._offset[ids]
+        u[:, B_TE:B_TROAD + 1] = self._offset[ids]
         aug = np.zeros((ids.size, N_STATE + 1, N_STATE + 1))
         aug[:, :N_STATE, :N_STATE] = a
         aug[:, :N_STATE, N_STATE] = np.einsum("nij,nj->ni", b, u)
@@ -574,8 +627,8 @@ class Driveline:
         return aug, cg[:, :, :N_STATE], np.einsum("nij,nj->ni", cg[:, :, N_STATE:], self._w[ids, N_STATE:])
 
     @staticmethod
-    def _propagate(aug: np.ndarray, z0: np.ndarray, dt: np.ndarray) -> np.ndarray:
-        e = expm(aug * dt[:, None, None])
+    def _propagate(aug: np.ndarray, z0: np.ndarray, dt: np.ndarray, scaling: np.ndarray) -> np.ndarray:
+        e = expm(aug * dt[:, None, None], scaling)
         return np.einsum("nij,nj->ni", e[:, :N_STATE, :N_STATE], z0) + e[:, :N_STATE, N_STATE]
 
     def _resolve_events(self, ids: np.ndarray, t_substep: float) -> None:
@@ -595,16 +648,11 @@ class Driveline:
                 break
             vid = ids[sel]
             aug, cgz, cg0 = self._segment(vid)
+            scaling = balance(aug)
             remaining = self.h - done[sel]
-
-            def phi(zz: np.ndarray, _cgz=cgz, _cg0=cg0, _sel=sel) -> np.ndarray:
-                g = np.einsum("nij,nj->ni", _cgz, zz) + _cg0
-                g[np.arange(_sel.size), fresh[_sel]] = np.where(fresh[_sel] >= 0, np.inf, g[np.arange(_sel.size), fresh[_sel]])
-                return g
-
-            z_end = self._propagate(aug, z[sel], remaining)
-            g_end = phi(z_end)
-            g_start = phi(z[sel])
+            z_end = self._propagate(aug, z[sel], remaining, scaling)
+            g_end = _event_values(cgz, cg0, z_end, fresh[sel])
+            g_start = _event_values(cgz, cg0, z[sel], fresh[sel])
             crossing = (g_end.min(axis=1) < 0.0) | (g_start.min(axis=1) < 0.0)
             finish = sel[~crossing]
             z[finish] = z_end[~crossing]
@@ -612,12 +660,9 @@ class Driveline:
             if not crossing.any():
                 break
             c = np.flatnonzero(crossing)
-            t_event, z_event = self._find_event(aug[c], cgz[c], cg0[c], z[sel[c]], g_start[c], g_end[c],
-                                                remaining[c], fresh[sel[c]])
-            g_event = np.einsum("nij,nj->ni", cgz[c], z_event) + cg0[c]
-            fresh_c = fresh[sel[c]]
-            g_event[np.arange(c.size), fresh_c] = np.where(fresh_c >= 0, np.inf, g_event[np.arange(c.size), fresh_c])
-            fired = g_event.argmin(axis=1)
+            t_event, z_event = self._find_event(aug[c], scaling[c], cgz[c], cg0[c], z[sel[c]], g_start[c],
+                                                g_end[c], remaining[c], fresh[sel[c]])
+            fired = _event_values(cgz[c], cg0[c], z_event, fresh[sel[c]]).argmin(axis=1)
             hit = sel[c]
             veh = ids[hit]
             # Friction work of the segment, then the slip integrals restart at zero.
@@ -631,18 +676,11 @@ class Driveline:
         # The state at the end of the substep; slip integrals since the last event.
         y[ids, :N_STATE] = z
 
-    def _find_event(self, aug: np.ndarray, cgz: np.ndarray, cg0: np.ndarray, z0: np.ndarray,
+    def _find_event(self, aug: np.ndarray, scaling: np.ndarray, cgz: np.ndarray, cg0: np.ndarray, z0: np.ndarray,
                     g_start: np.ndarray, g_end: np.ndarray, span: np.ndarray,
                     fresh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """First time in (0, span] where min(g) reaches zero (Illinois search)."""
         n = z0.shape[0]
-        rows = np.arange(n)
-
-        def phi_at(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            zz = self._propagate(aug, z0, t)
-            g = np.einsum("nij,nj->ni", cgz, zz) + cg0
-            g[rows, fresh] = np.where(fresh >= 0, np.inf, g[rows, fresh])
-            return g.min(axis=1), zz
 
         t_lo, f_lo = np.zeros(n), g_start.min(axis=1)
         t_hi, f_hi = span.copy(), g_end.min(axis=1)
@@ -655,7 +693,7 @@ class Driveline:
                 break
             t = np.where(open_, t_hi - f_hi * (t_hi - t_lo) / np.where(f_hi != f_lo, f_hi - f_lo, 1.0), t_hi)
             t = np.clip(t, t_lo, t_hi)
-            f, _ = phi_at(t)
+            f = _event_values(cgz, cg0, self._propagate(aug, z0, t, scaling), fresh).min(axis=1)
             low = open_ & (f > 0.0)
             high = open_ & ~low
             # Illinois: halve the stale end's value when the same side moves twice.
@@ -665,14 +703,14 @@ class Driveline:
             t_hi, f_hi = np.where(high, t, t_hi), np.where(high, f, f_hi)
             side = np.where(low, 1.0, np.where(high, -1.0, side))
             open_ &= (t_hi - t_lo > 1e-13) & (np.abs(f) > 1e-12)
-        return t_hi, self._propagate(aug, z0, t_hi)
+        return t_hi, self._propagate(aug, z0, t_hi, scaling)
 
     def _transition(self, veh: np.ndarray, fired: np.ndarray, z: np.ndarray, t: np.ndarray) -> None:
         """Apply the mode change of event function ``fired`` at state ``z`` (in place)."""
         mode = self.lock[veh].astype(int)
         self._w[veh, :N_STATE] = z
         kinds: list[str] = []
-        for row, (v, f, m) in enumerate(zip(veh.tolist(), fired.tolist(), mode.tolist())):
+        for row, (v, f, m) in enumerate(zip(veh.tolist(), fired.tolist(), mode.tolist(), strict=False)):
             if f >= 2:  # capacity reached: unlock in the direction of the constraint torque
                 k = m - 1
                 direction = 1.0 if f == 2 else -1.0
@@ -690,7 +728,7 @@ class Driveline:
                 self._w[v, U_TCL1 + f] = self._kinetic[v, f] * self.slip_dir[v, f]
                 kinds.append(f"reverse{f + 1}")
         if self.record:
-            self.events.extend(zip((self.time[veh] + t).tolist(), veh.tolist(), kinds))
+            self.events.extend(zip((self.time[veh] + t).tolist(), veh.tolist(), kinds, strict=False))
         self._load_mode(veh)
 
     def _lock_holds(self, v: int, clutch: int, z: np.ndarray) -> bool:
@@ -702,13 +740,16 @@ class Driveline:
 
     # ---------------------------------------------------------------- outputs
     def _update_signals(self, idx: np.ndarray | slice) -> None:
+        """Truth signals; engine and road torque from the step's linearization (exact in
+        the engine map cell the step started in)."""
         w = self._w
-        if self.actuators is None or self.actuators.engine_time_constant == 0:
-            w[idx, U_TE] = self.engine.torque(w[idx, W_E], self.throttle[idx])
+        if isinstance(idx, slice):
+            np.multiply(self._slope, w[:, W_E:W_W + 1], out=w[:, U_TE:U_TROAD + 1])
+            w[:, U_TE:U_TROAD + 1] += self._offset
+            np.matmul(w[:, None, :], self._s_cur, out=self._signals)
         else:
-            w[idx, U_TE] = self.engine_torque_state[idx]
-        w[idx, U_TROAD] = self._road_torque(np.arange(self.num_vehicles)[idx], w[idx, W_W])
-        self._signals[idx] = np.matmul(w[idx, None, :], self._s_cur[idx])
+            w[idx, U_TE:U_TROAD + 1] = self._offset[idx] + self._slope[idx] * w[idx, W_E:W_W + 1]
+            self._signals[idx] = np.matmul(w[idx, None, :], self._s_cur[idx])
 
     @property
     def signals(self) -> np.ndarray:
@@ -721,6 +762,10 @@ class Driveline:
     def truth(self) -> dict[str, np.ndarray]:
         """Copies of every truth quantity at the current time, keyed by name (SI units)."""
         out = {name: self._signals[:, 0, i].copy() for i, name in enumerate(SIGNALS)}
+        w = self._w
+        out.update(T_road=w[:, U_TROAD].copy(), slip1=w[:, W_IN] - self.ratios[:, 0] * w[:, W_OUT],
+                   slip2=w[:, W_IN] - self.ratios[:, 1] * w[:, W_OUT], theta_in=w[:, TH_IN].copy(),
+                   theta_out=w[:, TH_OUT].copy())
         out.update(F1=self.force[:, 0].copy(), F2=self.force[:, 1].copy(), throttle=self.throttle.copy(),
                    lock=self.lock.astype(int), friction_work1=self.friction_work[:, 0].copy(),
                    friction_work2=self.friction_work[:, 1].copy(),

@@ -6,22 +6,49 @@ import numpy as np
 
 _TAYLOR_DEGREE = 12
 _SCALED_NORM = 0.25  # after scaling, ||A||_1 <= 0.25: the degree-12 Taylor tail is < 1e-17
+_BALANCE_SWEEPS = 4
 
 
-def expm(a: np.ndarray) -> np.ndarray:
+def _balance(a: np.ndarray) -> np.ndarray:
+    """Power-of-two diagonal scaling d with small ||diag(1/d) A diag(d)|| (Osborne).
+
+    The driveline mixes twists (rad) and speeds (rad/s) with stiffness over inertia near
+    1e5 1/s^2; balancing cuts the norm, hence the squarings, by two orders of magnitude.
+    """
+    d = np.ones(a.shape[:-1])
+    off = np.abs(a) * (1.0 - np.eye(a.shape[-1]))
+    for _ in range(_BALANCE_SWEEPS):
+        scaled = off * d[..., None, :] / d[..., :, None]
+        col = scaled.sum(axis=-2)
+        row = scaled.sum(axis=-1)
+        ok = (col > 0) & (row > 0)
+        factor = np.where(ok, np.exp2(np.round(0.5 * np.log2(np.where(ok, row / np.where(ok, col, 1), 1)))), 1.0)
+        d = d * factor
+    return d
+
+
+def balance(a: np.ndarray) -> np.ndarray:
+    """The scaling ``expm`` uses for ``a``; it is the same for ``a * t``, any t > 0."""
+    return _balance(np.asarray(a, dtype=float))
+
+
+def expm(a: np.ndarray, scaling: np.ndarray | None = None) -> np.ndarray:
     """exp(A) for a stack of square matrices ``(..., n, n)``.
 
-    Scaling and squaring with a Taylor polynomial. The number of squarings is chosen per
-    matrix, so each result does not depend on what else is in the batch.
+    Balancing (or the given ``scaling`` from ``balance``), then scaling and squaring with a
+    Taylor polynomial. The number of squarings is chosen per matrix, so each result does
+    not depend on what else is in the batch.
     """
     a = np.asarray(a, dtype=float)
-    norm = np.abs(a).sum(axis=-2).max(axis=-1)
+    d = _balance(a) if scaling is None else scaling
+    b = a * d[..., None, :] / d[..., :, None]
+    norm = np.abs(b).sum(axis=-2).max(axis=-1)
     squarings = np.ceil(np.log2(np.maximum(norm, 1e-300) / _SCALED_NORM)).clip(0, 60).astype(int)
-    scaled = a / np.ldexp(1.0, squarings)[..., None, None]
+    scaled = b / np.ldexp(1.0, squarings)[..., None, None]
     eye = np.broadcast_to(np.eye(a.shape[-1]), a.shape)
     result = eye + scaled / _TAYLOR_DEGREE
     for k in range(_TAYLOR_DEGREE - 1, 0, -1):
         result = eye + (scaled @ result) / k
     for i in range(int(squarings.max(initial=0))):
         result = np.where((squarings > i)[..., None, None], result @ result, result)
-    return result
+    return result * d[..., :, None] / d[..., None, :]

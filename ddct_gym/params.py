@@ -10,6 +10,7 @@ torque) so that a measured map can be dropped in by overriding three fields;
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -34,7 +35,7 @@ def _default_speed_nodes_rpm() -> tuple[float, ...]:
 
 def _default_torque_table() -> tuple[tuple[float, ...], ...]:
     full = (float(_FULL_LOAD_NM[0]), *map(float, _FULL_LOAD_NM), float(_FULL_LOAD_NM[-1]))
-    return tuple((_drag_torque(rpm), f) for rpm, f in zip(_default_speed_nodes_rpm(), full))
+    return tuple((_drag_torque(rpm), f) for rpm, f in zip(_default_speed_nodes_rpm(), full, strict=False))
 
 
 # Fields that must be strictly positive (masses, inertias, stiffnesses, geometry).
@@ -135,10 +136,10 @@ class DDCTParams:
 
 def _check_engine_table(p: DDCTParams) -> None:
     speeds, throttles, table = p.engine_speed_nodes_rpm, p.engine_throttle_nodes, p.engine_torque_table
-    if len(speeds) < 2 or any(b <= a for a, b in zip(speeds, speeds[1:])):
+    if len(speeds) < 2 or any(b <= a for a, b in itertools.pairwise(speeds)):
         raise ValueError("DDCTParams.engine_speed_nodes_rpm must be >= 2 strictly increasing values")
     if len(throttles) < 2 or throttles[0] != 0.0 or throttles[-1] != 1.0 or any(
-        b <= a for a, b in zip(throttles, throttles[1:])
+        b <= a for a, b in itertools.pairwise(throttles)
     ):
         raise ValueError("DDCTParams.engine_throttle_nodes must increase strictly from 0.0 to 1.0")
     if len(table) != len(speeds) or any(len(row) != len(throttles) for row in table):
@@ -146,7 +147,7 @@ def _check_engine_table(p: DDCTParams) -> None:
             "DDCTParams.engine_torque_table must have one row per speed node and one column per throttle node"
         )
     for row in table:
-        if not all(math.isfinite(t) for t in row) or any(b < a for a, b in zip(row, row[1:])):
+        if not all(math.isfinite(t) for t in row) or any(b < a for a, b in itertools.pairwise(row)):
             raise ValueError("DDCTParams.engine_torque_table: torque must be finite and non-decreasing in throttle")
 
 

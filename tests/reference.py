@@ -119,7 +119,7 @@ class Model:
 
     def rhs(self, t, y, mode, d1, d2, F1, F2, throttle):
         f = self.forces(y, mode, d1, d2, F1, F2, throttle)
-        th_in, we, win, wout, th_out, ww = y[:N_MECH]
+        _th_in, we, win, wout, _th_out, ww = y[:N_MECH]
         s1 = win - self.r1 * wout
         s2 = win - self.r2 * wout
         dy = np.empty(N_STATES)
@@ -252,7 +252,7 @@ def simulate(params: DDCTParams, odd_gear: int, even_gear: int, y0, lock0: int, 
     t = 0.0
 
     def record(tt, yy, md, F1, F2, thr):
-        for ti, yi in zip(np.atleast_1d(tt), np.atleast_2d(yy)):
+        for ti, yi in zip(np.atleast_1d(tt), np.atleast_2d(yy), strict=False):
             f = m.forces(yi, md, d[0], d[1], F1, F2, thr)
             ts.append(ti)
             ys.append(yi.copy())
@@ -287,7 +287,7 @@ def simulate(params: DDCTParams, odd_gear: int, even_gear: int, y0, lock0: int, 
                 if md == k:
                     cap = m.cs[k - 1] * (F1 if k == 1 else F2)
 
-                    def ev_unlock(tt, yy, *_args, k=k, cap=cap):
+                    def ev_unlock(tt, yy, *_args, k=k, cap=cap, dd=dd, F1=F1, F2=F2, thr=thr):
                         f = m.forces(yy, k, dd[0], dd[1], F1, F2, thr)
                         return cap - abs(f["T_cl1" if k == 1 else "T_cl2"])
 
