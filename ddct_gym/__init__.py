@@ -5,3 +5,12 @@ from ddct_gym.engine import EngineMap
 from ddct_gym.params import DDCTParams
 
 __all__ = ["ActuatorConfig", "DDCTParams", "Driveline", "EngineMap"]
+
+import gymnasium as _gym
+
+if "DDCTShift-v0" not in _gym.registry:
+    _gym.register(
+        id="DDCTShift-v0",
+        entry_point="ddct_gym.env:DDCTShiftEnv",
+        vector_entry_point="ddct_gym.env:DDCTShiftVectorEnv",
+    )

@@ -55,6 +55,9 @@ N_Y = 12
 _INACTIVE = 1.0e30
 _MODES = (0, 1, 2)
 _MAX_EVENTS_PER_SUBSTEP = 8
+_MAX_NEWTON = 30
+_EVENT_TOL = 1e-10  # rad/s for slips, N m for capacities
+_TIME_TOL = 1e-13  # s
 
 SIGNALS: tuple[str, ...] = (
     "omega_e", "omega_in", "omega_cl1", "omega_cl2", "omega_out", "omega_w", "v", "accel",
@@ -211,6 +214,51 @@ def _event_values(cgz: np.ndarray, cg0: np.ndarray, z: np.ndarray, fresh: np.nda
     return g
 
 
+def _locate(aug: np.ndarray, scaling: np.ndarray, a: np.ndarray, f: np.ndarray, cgz: np.ndarray, cg0: np.ndarray,
+            z0: np.ndarray, g_start: np.ndarray, g_end: np.ndarray, span: np.ndarray, flow
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """First zero of the event functions in (0, span]: (time, state there, function index).
+
+    The function is the one whose linear interpolation crosses first; its zero is found by
+    Newton steps on the exact flow (derivative from the dynamics), kept inside the bracket
+    by bisection. A function already below zero at the start fires at once.
+    """
+    n = z0.shape[0]
+    rows = np.arange(n)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        guess = np.where(g_end < 0.0, span[:, None] * g_start / (g_start - g_end), np.inf)
+    guess = np.where(g_start < 0.0, 0.0, guess)
+    fired = guess.argmin(axis=1)
+    t = np.clip(guess[rows, fired], 0.0, span)
+    lo, hi = np.zeros(n), span.copy()
+    immediate = g_start[rows, fired] < 0.0
+    hi[immediate] = 0.0
+    z = z0.copy()
+    c = cgz[rows, fired]
+    c0 = cg0[rows, fired]
+    open_ = ~immediate
+    for _ in range(_MAX_NEWTON):
+        o = np.flatnonzero(open_)
+        if o.size == 0:
+            break
+        z_t = flow(aug[o], scaling[o], z0[o], t[o])
+        z[o] = z_t
+        g = np.einsum("ni,ni->n", c[o], z_t) + c0[o]
+        slope = np.einsum("ni,ni->n", c[o], np.einsum("nij,nj->ni", a[o], z_t) + f[o])
+        above = g > 0.0
+        lo[o] = np.where(above, t[o], lo[o])
+        hi[o] = np.where(above, hi[o], t[o])
+        converged = (np.abs(g) <= _EVENT_TOL) | (hi[o] - lo[o] <= _TIME_TOL)
+        open_[o[converged]] = False
+        with np.errstate(divide="ignore", invalid="ignore"):
+            step = t[o] - g / slope
+        inside = (step > lo[o]) & (step < hi[o])
+        t[o] = np.where(converged, t[o], np.where(inside, step, 0.5 * (lo[o] + hi[o])))
+    # t and z are those of the last evaluation, where the function is zero to tolerance.
+    t[immediate] = 0.0
+    return t, z, fired
+
+
 class Driveline:
     """N DDCT drivelines stepped together; see the module docstring for the method.
 
@@ -277,6 +325,7 @@ class Driveline:
         self._m = np.zeros((n, 3, N_W, N_Y))
         self._g1 = np.zeros((n, 3, N_Y))
         self._s = np.zeros((n, 3, len(SIGNALS), N_W))
+        self._scaling = np.ones((n, 3, N_STATE + 1))
         # ... and those of the current mode, with the slip directions folded in; the step
         # matrix also has this step's engine and road linearization folded in (``_fold``).
         self._m_eff = np.zeros((n, N_V, N_Y))
@@ -431,10 +480,17 @@ class Driveline:
             m, g1 = _discretize(a, b, cg, self.h)
             if len(self._cache) > 512:
                 self._cache.clear()
+            # Balancing of the event path's augmented matrices, for typical torque inputs.
+            typical = np.zeros(N_INPUT)
+            typical[[U_TCL1 - N_STATE, U_TCL2 - N_STATE, B_TE, B_TROAD]] = 100.0
+            aug = np.zeros((*a.shape[:2], N_STATE + 1, N_STATE + 1))
+            aug[..., :N_STATE, :N_STATE], aug[..., :N_STATE, N_STATE] = a, b @ typical
+            scaling = balance(aug * self.h)
             for i, t in enumerate(missing):
-                self._cache[t] = (a[i], b[i], cg[i], s[i], m[i], g1[i, :, 0])
-        for i, t in zip(idx.tolist(), tkeys, strict=False):
-            self._a[i], self._b[i], self._cg[i], self._s[i], self._m[i], self._g1[i] = self._cache[t]
+                self._cache[t] = (a[i], b[i], cg[i], s[i], m[i], g1[i, :, 0], scaling[i])
+        for i, t in zip(idx.tolist(), tkeys, strict=True):
+            (self._a[i], self._b[i], self._cg[i], self._s[i], self._m[i], self._g1[i],
+             self._scaling[i]) = self._cache[t]
 
     def _road_torque(self, idx: np.ndarray, omega_w: np.ndarray) -> np.ndarray:
         return (self._road_rolling[idx] * np.sign(omega_w) + self._road_grade[idx]
@@ -606,11 +662,11 @@ class Driveline:
             self.events.extend(zip(times.tolist(), ids.tolist(), kinds, strict=False))
 
     # ----------------------------------------------------------------- events
-    def _segment(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Augmented matrix of the linearized dynamics of vehicles ``ids`` in their mode.
+    def _segment(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Linearized dynamics dz/dt = A z + f of vehicles ``ids`` in their current mode.
 
-        Engine torque a + b omega_e and road torque alpha + beta omega_w are folded into A;
-        returns (aug (n, 9, 9), g rows over z (n, 4, 8), g constants (n, 4)).
+        Engine torque a + b omega_e and road torque alpha + beta omega_w are folded into A.
+        Returns A (n, 8, 8), f (n, 8), event rows over z (n, 4, 8) and their constants (n, 4).
         """
         mode = self.lock[ids]
         a = self._a[ids, mode].copy()
@@ -619,124 +675,95 @@ class Driveline:
         a[:, :, W_W] += b[:, :, B_TROAD] * self._slope[ids, 1:2]
         u = self._w[ids, N_STATE:].copy()
         u[:, B_TE:B_TROAD + 1] = self._offset[ids]
-        aug = np.zeros((ids.size, N_STATE + 1, N_STATE + 1))
-        aug[:, :N_STATE, :N_STATE] = a
-        aug[:, :N_STATE, N_STATE] = np.einsum("nij,nj->ni", b, u)
         cg = self._cg[ids, mode].copy()
         cg[:, 0:2] *= self._event_dirs(ids)[:, :, None]
-        return aug, cg[:, :, :N_STATE], np.einsum("nij,nj->ni", cg[:, :, N_STATE:], self._w[ids, N_STATE:])
+        return (a, np.einsum("nij,nj->ni", b, u), cg[:, :, :N_STATE],
+                np.einsum("nij,nj->ni", cg[:, :, N_STATE:], self._w[ids, N_STATE:]))
 
     @staticmethod
-    def _propagate(aug: np.ndarray, z0: np.ndarray, dt: np.ndarray, scaling: np.ndarray) -> np.ndarray:
+    def _flow(aug: np.ndarray, scaling: np.ndarray, z0: np.ndarray, dt: np.ndarray) -> np.ndarray:
+        """Exact solution of the linearized dynamics after ``dt`` (n,) from ``z0``."""
         e = expm(aug * dt[:, None, None], scaling)
         return np.einsum("nij,nj->ni", e[:, :N_STATE, :N_STATE], z0) + e[:, :N_STATE, N_STATE]
 
     def _resolve_events(self, ids: np.ndarray, t_substep: float) -> None:
         """Integrate substep ``t_substep`` of vehicles ``ids`` through their clutch events.
 
-        Writes the end-of-substep state into ``self._y``; updates mode, slip directions,
-        friction work and the current matrices.
+        Each segment between events is integrated exactly (linearized loads); the event
+        time is found by a safeguarded Newton search. Writes the end-of-substep state into
+        ``self._y``; updates mode, slip directions, friction work and current matrices.
         """
-        y = self._y[:, 0, :]
         z = self._w[ids, :N_STATE].copy()
         done = np.zeros(ids.size)
-        fresh = np.full(ids.size, -1)  # event function that fired last (starts at zero)
-        active = np.ones(ids.size, dtype=bool)
+        fresh = np.full(ids.size, -1)  # event function that starts at zero after an event
+        active = np.arange(ids.size)
         for _ in range(_MAX_EVENTS_PER_SUBSTEP):
-            sel = np.flatnonzero(active)
-            if sel.size == 0:
-                break
-            vid = ids[sel]
-            aug, cgz, cg0 = self._segment(vid)
-            scaling = balance(aug)
-            remaining = self.h - done[sel]
-            z_end = self._propagate(aug, z[sel], remaining, scaling)
-            g_end = _event_values(cgz, cg0, z_end, fresh[sel])
-            g_start = _event_values(cgz, cg0, z[sel], fresh[sel])
+            vid = ids[active]
+            a, f, cgz, cg0 = self._segment(vid)
+            aug = np.zeros((vid.size, N_STATE + 1, N_STATE + 1))
+            aug[:, :N_STATE, :N_STATE], aug[:, :N_STATE, N_STATE] = a, f
+            scaling = self._scaling[vid, self.lock[vid]]
+            span = self.h - done[active]
+            z_end = self._flow(aug, scaling, z[active], span)
+            g_start = _event_values(cgz, cg0, z[active], fresh[active])
+            g_end = _event_values(cgz, cg0, z_end, fresh[active])
             crossing = (g_end.min(axis=1) < 0.0) | (g_start.min(axis=1) < 0.0)
-            finish = sel[~crossing]
-            z[finish] = z_end[~crossing]
-            active[finish] = False
+            z[active[~crossing]] = z_end[~crossing]
             if not crossing.any():
                 break
             c = np.flatnonzero(crossing)
-            t_event, z_event = self._find_event(aug[c], scaling[c], cgz[c], cg0[c], z[sel[c]], g_start[c],
-                                                g_end[c], remaining[c], fresh[sel[c]])
-            fired = _event_values(cgz[c], cg0[c], z_event, fresh[sel[c]]).argmin(axis=1)
-            hit = sel[c]
-            veh = ids[hit]
+            t_event, z_event, fired = _locate(aug[c], scaling[c], a[c], f[c], cgz[c], cg0[c], z[active[c]],
+                                              g_start[c], g_end[c], span[c], self._flow)
+            hit, veh = active[c], vid[c]
             # Friction work of the segment, then the slip integrals restart at zero.
-            self.friction_work[veh] += self._w[veh, U_TCL1:U_TCL2 + 1] * z_event[:, Q1 - 0:Q2 + 1]
+            self.friction_work[veh] += self._w[veh, U_TCL1:U_TCL2 + 1] * z_event[:, Q1:Q2 + 1]
             z_event[:, Q1:Q2 + 1] = 0.0
-            self._w[veh, Q1:Q2 + 1] = 0.0
             done[hit] += t_event
-            self._transition(veh, fired, z_event, t_substep + done[hit])
+            fresh[hit] = self._transition(veh, fired, z_event, t_substep + done[hit])
             z[hit] = z_event
-            fresh[hit] = fired
-        # The state at the end of the substep; slip integrals since the last event.
-        y[ids, :N_STATE] = z
+            active = hit
+        else:  # pathological chatter: finish the substep in the mode reached, unchecked
+            vid = ids[active]
+            a, f, _, _ = self._segment(vid)
+            aug = np.zeros((vid.size, N_STATE + 1, N_STATE + 1))
+            aug[:, :N_STATE, :N_STATE], aug[:, :N_STATE, N_STATE] = a, f
+            z[active] = self._flow(aug, self._scaling[vid, self.lock[vid]], z[active], self.h - done[active])
+        self._y[ids, 0, :N_STATE] = z
 
-    def _find_event(self, aug: np.ndarray, scaling: np.ndarray, cgz: np.ndarray, cg0: np.ndarray, z0: np.ndarray,
-                    g_start: np.ndarray, g_end: np.ndarray, span: np.ndarray,
-                    fresh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """First time in (0, span] where min(g) reaches zero (Illinois search)."""
-        n = z0.shape[0]
+    def _transition(self, veh: np.ndarray, fired: np.ndarray, z: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Apply the mode change of event function ``fired`` at state ``z`` (edited in place).
 
-        t_lo, f_lo = np.zeros(n), g_start.min(axis=1)
-        t_hi, f_hi = span.copy(), g_end.min(axis=1)
-        immediate = f_lo <= 0.0
-        t_hi[immediate], f_hi[immediate] = 0.0, 0.0
-        side = np.zeros(n)
-        open_ = ~immediate
-        for _ in range(60):
-            if not open_.any():
-                break
-            t = np.where(open_, t_hi - f_hi * (t_hi - t_lo) / np.where(f_hi != f_lo, f_hi - f_lo, 1.0), t_hi)
-            t = np.clip(t, t_lo, t_hi)
-            f = _event_values(cgz, cg0, self._propagate(aug, z0, t, scaling), fresh).min(axis=1)
-            low = open_ & (f > 0.0)
-            high = open_ & ~low
-            # Illinois: halve the stale end's value when the same side moves twice.
-            f_hi = np.where(low & (side > 0), 0.5 * f_hi, f_hi)
-            f_lo = np.where(high & (side < 0), 0.5 * f_lo, f_lo)
-            t_lo, f_lo = np.where(low, t, t_lo), np.where(low, f, f_lo)
-            t_hi, f_hi = np.where(high, t, t_hi), np.where(high, f, f_hi)
-            side = np.where(low, 1.0, np.where(high, -1.0, side))
-            open_ &= (t_hi - t_lo > 1e-13) & (np.abs(f) > 1e-12)
-        return t_hi, self._propagate(aug, z0, t_hi, scaling)
-
-    def _transition(self, veh: np.ndarray, fired: np.ndarray, z: np.ndarray, t: np.ndarray) -> None:
-        """Apply the mode change of event function ``fired`` at state ``z`` (in place)."""
+        Returns, per vehicle, the event function that starts at zero in the new mode (the
+        slip of a clutch that just unlocked or reversed), or -1.
+        """
         mode = self.lock[veh].astype(int)
         self._w[veh, :N_STATE] = z
-        kinds: list[str] = []
-        for row, (v, f, m) in enumerate(zip(veh.tolist(), fired.tolist(), mode.tolist(), strict=False)):
-            if f >= 2:  # capacity reached: unlock in the direction of the constraint torque
-                k = m - 1
-                direction = 1.0 if f == 2 else -1.0
-                self.slip_dir[v, k] = direction
-                self.lock[v] = 0
-                self._w[v, U_TCL1 + k] = self._kinetic[v, k] * direction
-                kinds.append(f"unlock{k + 1}")
-            elif m == 0 and self._lock_holds(v, f + 1, z[row]):
-                self.lock[v] = f + 1
-                z[row, W_IN] = self.ratios[v, f] * z[row, W_OUT]
-                self._w[v, :N_STATE] = z[row]
-                kinds.append(f"lock{f + 1}")
-            else:  # slip passes through zero: it reverses and the clutch keeps slipping
-                self.slip_dir[v, f] *= -1.0
-                self._w[v, U_TCL1 + f] = self._kinetic[v, f] * self.slip_dir[v, f]
-                kinds.append(f"reverse{f + 1}")
+        unlock = fired >= 2
+        clutch = np.where(unlock, mode - 1, fired)  # 0: CL1, 1: CL2
+        candidate = ~unlock & (mode == 0)
+        holds = np.zeros(veh.size, dtype=bool)
+        if candidate.any():
+            cv = veh[candidate]
+            g = np.einsum("nij,nj->ni", self._cg[cv, clutch[candidate] + 1, 2:4], self._w[cv])
+            holds[candidate] = g.min(axis=1) >= 0.0
+        reverse = ~unlock & ~holds
+        rows = np.arange(veh.size)
+        dirs = self.slip_dir[veh]
+        dirs[rows[unlock], clutch[unlock]] = np.where(fired[unlock] == 2, 1.0, -1.0)
+        dirs[rows[reverse], clutch[reverse]] *= -1.0
+        self.slip_dir[veh] = dirs
+        lock = np.where(unlock, 0, np.where(holds, clutch + 1, mode))
+        self.lock[veh] = lock
+        if holds.any():
+            z[holds, W_IN] = self.ratios[veh[holds], clutch[holds]] * z[holds, W_OUT]
+            self._w[veh[holds], W_IN] = z[holds, W_IN]
+        self._w[veh, U_TCL1:U_TCL2 + 1] = self._kinetic[veh] * dirs
         if self.record:
-            self.events.extend(zip((self.time[veh] + t).tolist(), veh.tolist(), kinds, strict=False))
+            kinds = np.where(unlock, "unlock", np.where(holds, "lock", "reverse"))
+            labels = [f"{k}{c + 1}" for k, c in zip(kinds.tolist(), clutch.tolist(), strict=False)]
+            self.events.extend(zip((self.time[veh] + t).tolist(), veh.tolist(), labels, strict=False))
         self._load_mode(veh)
-
-    def _lock_holds(self, v: int, clutch: int, z: np.ndarray) -> bool:
-        """Can the static capacity of ``clutch`` hold the locked-mode constraint torque?"""
-        w = self._w[v].copy()
-        w[:N_STATE] = z
-        g = self._cg[v, clutch, 2:4] @ w
-        return bool(g.min() >= 0.0)
+        return np.where(holds, -1, clutch)
 
     # ---------------------------------------------------------------- outputs
     def _update_signals(self, idx: np.ndarray | slice) -> None:

@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 _TAYLOR_DEGREE = 12
 _SCALED_NORM = 0.25  # after scaling, ||A||_1 <= 0.25: the degree-12 Taylor tail is < 1e-17
 _BALANCE_SWEEPS = 4
+_INV_FACTORIAL = [1.0 / math.factorial(k) for k in range(_TAYLOR_DEGREE + 1)]
+_PS_COEFFICIENTS = np.array([_INV_FACTORIAL[0:4], _INV_FACTORIAL[4:8], _INV_FACTORIAL[8:12],
+                             [_INV_FACTORIAL[12], 0.0, 0.0, 0.0]])
 
 
 def _balance(a: np.ndarray) -> np.ndarray:
@@ -45,10 +50,15 @@ def expm(a: np.ndarray, scaling: np.ndarray | None = None) -> np.ndarray:
     norm = np.abs(b).sum(axis=-2).max(axis=-1)
     squarings = np.ceil(np.log2(np.maximum(norm, 1e-300) / _SCALED_NORM)).clip(0, 60).astype(int)
     scaled = b / np.ldexp(1.0, squarings)[..., None, None]
+    # Degree-12 Taylor polynomial by Paterson-Stockmeyer: 6 matrix products.
     eye = np.broadcast_to(np.eye(a.shape[-1]), a.shape)
-    result = eye + scaled / _TAYLOR_DEGREE
-    for k in range(_TAYLOR_DEGREE - 1, 0, -1):
-        result = eye + (scaled @ result) / k
+    a2 = scaled @ scaled
+    powers = np.stack((eye, scaled, a2, a2 @ scaled), axis=-3)
+    a4 = a2 @ a2
+    blocks = np.einsum("kl,...lij->...kij", _PS_COEFFICIENTS, powers)
+    result = blocks[..., 2, :, :] + a4 @ blocks[..., 3, :, :]
+    result = blocks[..., 1, :, :] + a4 @ result
+    result = blocks[..., 0, :, :] + a4 @ result
     for i in range(int(squarings.max(initial=0))):
         result = np.where((squarings > i)[..., None, None], result @ result, result)
     return result * d[..., :, None] / d[..., None, :]

@@ -1,0 +1,109 @@
+"""Speed of DDCTShift-v0 with random actions: native vector env, single env, SyncVectorEnv.
+
+Prints env steps per second and the cost of the env layer (action mapping, observation,
+reward, termination, info, autoreset) on top of the bare physics step it wraps.
+
+    python benchmarks/bench_env.py [--sizes 1 64 1024 4096] [--steps 200]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
+from ddct_gym.env import DDCTShiftEnv, DDCTShiftVectorEnv
+
+
+def random_actions(n: int, steps: int, seed: int = 0) -> np.ndarray:
+    # Random but shift-like: the oncoming force and throttle mostly high, so episodes end
+    # by success as well as by failure and autoreset is exercised.
+    rng = np.random.default_rng(seed)
+    return rng.uniform(-1, 1, size=(steps, n, 3)).astype(np.float32)
+
+
+def time_vector(n: int, steps: int) -> tuple[float, float]:
+    env = DDCTShiftVectorEnv(num_envs=n)
+    env.reset(seed=0)
+    actions = random_actions(n, steps)
+    dl = env.core.driveline
+    physics = 0.0
+    step = dl.step
+
+    def timed_step(force: np.ndarray, throttle: np.ndarray) -> None:
+        nonlocal physics
+        t0 = time.perf_counter()
+        step(force, throttle)
+        physics += time.perf_counter() - t0
+
+    dl.step = timed_step
+    env.step(actions[0])
+    physics = 0.0
+    start = time.perf_counter()
+    for k in range(1, steps):
+        env.step(actions[k])
+    total = time.perf_counter() - start
+    return total / (steps - 1), physics / (steps - 1)
+
+
+def time_single(steps: int) -> tuple[float, float]:
+    env = DDCTShiftEnv()
+    env.reset(seed=0)
+    actions = random_actions(1, steps)[:, 0]
+    dl = env.core.driveline
+    physics = 0.0
+    step = dl.step
+
+    def timed_step(force: np.ndarray, throttle: np.ndarray) -> None:
+        nonlocal physics
+        t0 = time.perf_counter()
+        step(force, throttle)
+        physics += time.perf_counter() - t0
+
+    dl.step = timed_step
+    start = time.perf_counter()
+    for k in range(steps):
+        _, _, terminated, truncated, _ = env.step(actions[k])
+        if terminated or truncated:
+            env.reset()
+    total = time.perf_counter() - start
+    return total / steps, physics / steps
+
+
+def time_sync(n: int, steps: int) -> float:
+    env = gym.vector.SyncVectorEnv([lambda: gym.make("DDCTShift-v0") for _ in range(n)],
+                                   autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+    env.reset(seed=0)
+    actions = random_actions(n, steps)
+    start = time.perf_counter()
+    for k in range(steps):
+        env.step(actions[k])
+    return (time.perf_counter() - start) / steps
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 1024, 4096])
+    parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument("--sync-sizes", type=int, nargs="+", default=[64, 1024])
+    args = parser.parse_args()
+    total, physics = time_single(args.steps * 5)
+    print(f"single env (gymnasium.Env, unwrapped): {total * 1e6:.1f} us/step, physics {physics * 1e6:.1f} us, "
+          f"env layer +{100 * (total / physics - 1):.0f} %")
+    print(f"{'N':>6} {'us/step':>10} {'env-steps/s':>13} {'physics us':>11} {'env layer':>10}")
+    native = {}
+    for n in args.sizes:
+        total, physics = time_vector(n, args.steps)
+        native[n] = n / total
+        print(f"{n:>6} {total * 1e6:>10.1f} {n / total:>13,.0f} {physics * 1e6:>11.1f} {100 * (total / physics - 1):>9.0f}%")
+    for n in args.sync_sizes:
+        per = time_sync(n, max(10, args.steps // 10))
+        ratio = f" (native is {native[n] / (n / per):.0f}x)" if n in native else ""
+        print(f"SyncVectorEnv N={n}: {n / per:,.0f} env-steps/s{ratio}")
+
+
+if __name__ == "__main__":
+    main()

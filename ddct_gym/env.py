@@ -1,0 +1,541 @@
+"""DDCTShift-v0: one gear shift of a dry dual-clutch transmission as a Gymnasium task.
+
+## Description
+
+A passenger car with a dry dual-clutch transmission (the driveline of "Gearshift control
+for dry dual-clutch transmissions": engine, torsional input shaft, two dry clutches with
+stick-slip, gearbox, output shaft, wheel and vehicle) drives in the old gear with its clutch
+locked; the next gear is preselected on the other shaft. At t = 0 the shift is commanded.
+The agent moves both clutch normal forces and the engine throttle every 10 ms to hand the
+torque over to the oncoming clutch, synchronize the engine with it, lock it and give the
+throttle back to the driver, smoothly (low jerk) and with little clutch friction work.
+Ten shift types (``"1-2"`` ... ``"5-6"``, ``"2-1"`` ... ``"6-5"``), power-on and power-off
+(pedal 0), at the speeds of the shift schedule unless given.
+
+## Action Space
+
+``Box(-1, 1, (3,), float32)``: (CL1 force, CL2 force, throttle). Values outside [-1, 1]
+are clipped; NaN, inf or a wrong shape raise ``ValueError``.
+
+- ``action_mode="absolute"`` (default): ``x = clip((a + 0.9) / 1.9, 0, 1)``, force
+  ``= clutch_force_max * x`` (N), throttle ``= x``; the dead band at the bottom makes
+  "fully open" reachable without perfect precision. ``action_from_commands`` inverts it.
+- ``action_mode="delta"``: each step adds ``a * 300 N`` to each force and ``a * 0.05`` to
+  the throttle (clipped to their ranges): the zero action holds the current commands.
+
+The applied forces and throttle are in ``info`` (``F1``, ``F2``, ``throttle``).
+
+## Observation Space
+
+``Box(LOW, HIGH, (18,), float32)``: what a transmission control unit measures, scaled to
+order one and clipped into finite bounds (``ddct_gym.observation`` holds the layout):
+
+| index | name | meaning | scale |
+|---|---|---|---|
+| 0 | omega_e | engine speed | 733 rad/s |
+| 1, 2 | omega_cl1, omega_cl2 | clutch disc speeds | 733 rad/s |
+| 3, 4 | slip1, slip2 | flywheel minus disc speed | 314 rad/s |
+| 5 | v | vehicle speed | 40 m/s |
+| 6 | accel | measured acceleration | 5 m/s^2 |
+| 7 | T_e_est | engine torque estimate (engine map at speed and throttle) | 200 N m |
+| 8, 9 | F1, F2 | applied clutch forces | 6000 N |
+| 10, 11 | throttle, pedal | applied throttle, driver's pedal | 1 |
+| 12, 13 | ratio_old, ratio_new | overall ratios of old and new gear | 15 |
+| 14 | direction | +1 upshift, -1 downshift | 1 |
+| 15 | time | time since the shift command | 2 s |
+| 16, 17 | T_cl1_est, T_cl2_est | clutch torque capacities from the nominal friction model | 200 N m |
+
+Never observed: the true mass, friction coefficient or grade. Optional Gaussian sensor
+noise (``obs_noise``, in observation units, on the measured entries 0-6) and a one-step
+measurement delay (``obs_delay``), both off by default.
+
+## Rewards
+
+Per step: ``-(w_jerk * min((J / 10)^2, jerk_cap) + w_work * dW / 1 kJ + w_time
++ w_comfort * [|J| > 10])``, plus ``success_bonus`` on success and ``-failure_penalty`` on
+failure. ``J`` is the jerk (change of acceleration over the 10 ms step, m/s^3), ``dW`` the
+clutch friction work of the step (J). Defaults (``RewardWeights``): 0.02, 0.2, 0.01, 0.1,
+cap 25, bonus 5, penalty 150. The worst cumulative step cost of a slow (2 s) success is
+200 x (0.02 x 25 + 0.01 + 0.1) + 0.2 x W/kJ = 122 + 0.2 W/kJ, below the failure penalty for
+any W up to 140 kJ (a shift dissipates a few kJ). Every component is in ``info``
+(``reward_jerk``, ``reward_work``, ``reward_time``, ``reward_comfort``, ``reward_terminal``).
+
+## Episode End
+
+Termination with success once the oncoming clutch is locked, the off-going force is below
+1 % of ``clutch_force_max`` and the throttle is within 0.02 of the pedal, all held for
+200 ms (``shift_duration`` is the time at which that window began). Termination with
+failure on engine stall (< 250 rpm), over-rev (> 7000 rpm), or at 2.0 s without success:
+time is observed, so the limit is a termination, not a truncation. A ``max_episode_steps``
+given to the vector env truncates as usual.
+
+## Arguments
+
+``gymnasium.make("DDCTShift-v0", ...)`` / ``gymnasium.make_vec("DDCTShift-v0", num_envs=N, ...)``:
+
+- ``params``: nominal ``DDCTParams`` (default: the paper's Table 1 plus the assumed values).
+- ``shifts``, ``pedal_range``: the scenario distribution of ``reset`` (default: all ten
+  shifts, pedal uniform in [0, 1]); ``randomize``: True or a ``Randomization`` for domain
+  randomization of mass (+-15 %), friction (+-20 %) and grade (-0.05..0.08 rad); off.
+- ``action_mode``: ``"absolute"`` or ``"delta"``.
+- ``reward_weights``: a ``RewardWeights``.
+- ``obs_noise``, ``obs_delay``: sensor noise std (observation units) and one-step delay.
+- ``actuators``: optional ``ActuatorConfig`` (clutch lag and rate limit, engine lag).
+- ``render_mode``: ``"rgb_array"`` draws the shift so far (speeds, forces, jerk).
+
+``reset(seed=..., options={...})`` takes a scenario: ``shift``, ``speed_kmh``, ``pedal``,
+``grade`` (rad), ``params`` (a dict of ``DDCTParams`` overrides); unspecified parts are
+drawn. The vector env also takes ``options={"scenarios": [one dict per sub-env]}`` and a
+list of seeds; sub-env i is seeded with ``seed + i`` and equals a single env seeded so.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from ddct_gym import observation as ob
+from ddct_gym.driveline import SIGNALS, ActuatorConfig, Driveline
+from ddct_gym.params import DDCTParams
+from ddct_gym.scenarios import SHIFTS, Randomization, ScenarioDistribution, parse_shift
+
+CONTROL_DT = 0.01  # s
+EPISODE_LIMIT = 2.0  # s
+SUCCESS_HOLD_STEPS = 20  # 200 ms
+COMFORT_JERK = 10.0  # m/s^3
+DELTA_FORCE = 300.0  # N per step at |a| = 1
+DELTA_THROTTLE = 0.05
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Reward weights (see the module docstring, Rewards)."""
+
+    jerk: float = 0.02
+    friction_work: float = 0.2
+    time: float = 0.01
+    comfort: float = 0.1
+    jerk_cap: float = 25.0
+    success_bonus: float = 5.0
+    failure_penalty: float = 150.0
+
+    def __post_init__(self) -> None:
+        for name, value in vars(self).items():
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"RewardWeights.{name} must be finite and >= 0, got {value!r}")
+
+
+# Float info block: the truth signals, then the episode figures and reward components.
+INFO_KEYS: tuple[str, ...] = (
+    *SIGNALS, "jerk", "F1", "F2", "throttle", "lock", "friction_work1", "friction_work2", "friction_work",
+    "peak_jerk", "rms_jerk", "time", "phase", "success",
+    "reward_jerk", "reward_work", "reward_time", "reward_comfort", "reward_terminal",
+)
+_I = {k: i for i, k in enumerate(INFO_KEYS)}
+_INT_KEYS = ("lock", "phase")
+_BOOL_KEYS = ("success",)
+_REWARD_SLICE = slice(_I["reward_jerk"], _I["reward_terminal"] + 1)
+
+
+def action_from_commands(force: np.ndarray, throttle: np.ndarray, force_max: float) -> np.ndarray:
+    """Absolute-mode action (float32) that applies ``force`` (..., 2) in N and ``throttle``.
+
+    Zero force or throttle maps to -0.9, the bottom of the dead band.
+    """
+    x = np.concatenate((np.asarray(force, dtype=float) / force_max, np.asarray(throttle, dtype=float)[..., None]), -1)
+    return (np.clip(x, 0.0, 1.0) * 1.9 - 0.9).astype(np.float32)
+
+
+class ShiftCore:
+    """Batched episode logic of DDCTShift-v0 on one ``Driveline``: scenarios, actions,
+    observation, reward, termination and info. The single env is the batch of one; the
+    vector env adds autoreset. Holds no random generator: callers pass theirs.
+    """
+
+    def __init__(self, num_envs: int, params: DDCTParams | None = None, shifts: Sequence[str] = SHIFTS,
+                 pedal_range: tuple[float, float] = (0.0, 1.0), randomize: bool | Randomization = False,
+                 action_mode: str = "absolute", reward_weights: RewardWeights | None = None,
+                 obs_noise: float = 0.0, obs_delay: bool = False, actuators: ActuatorConfig | None = None,
+                 substeps: int = 10) -> None:
+        if action_mode not in ("absolute", "delta"):
+            raise ValueError(f"action_mode must be 'absolute' or 'delta', got {action_mode!r}")
+        if not (np.isfinite(obs_noise) and obs_noise >= 0):
+            raise ValueError(f"obs_noise must be >= 0, got {obs_noise!r}")
+        if isinstance(shifts, str):
+            shifts = (shifts,)
+        rnd = Randomization() if randomize is True else (randomize or None)
+        self.num_envs = n = int(num_envs)
+        self.params = params if params is not None else DDCTParams()
+        self.distribution = ScenarioDistribution(tuple(shifts), tuple(pedal_range), rnd)
+        self.action_mode = action_mode
+        self.reward_weights = reward_weights or RewardWeights()
+        self.obs_noise = float(obs_noise)
+        self.obs_delay = bool(obs_delay)
+        self.driveline = Driveline(n, self.params, CONTROL_DT, substeps, actuators)
+        self.force_max = self.params.clutch_force_max
+        kinetic = self.params.n_surfaces * self.params.mu_kinetic
+        self._nominal_torque_per_newton = kinetic * np.array(
+            [self.params.friction_radius_cl1, self.params.friction_radius_cl2])
+        self._inv_scale = 1.0 / ob.SCALE
+        self._raw = np.zeros((n, ob.SIZE))
+        self._obs = np.zeros((n, ob.SIZE), dtype=np.float32)
+        self._prev_obs = np.zeros((n, ob.SIZE), dtype=np.float32)
+        self._info = np.zeros((n, len(INFO_KEYS)))
+        self._rewards = np.zeros((n, 5))
+        self.pedal = np.zeros(n)
+        self.new_clutch = np.ones(n, dtype=np.int8)
+        self.old_clutch = np.ones(n, dtype=np.int8)
+        self.shift_index = np.zeros(n, dtype=np.int64)
+        self.scenarios: list[Any] = [None] * n
+        self._prev_accel = np.zeros(n)
+        self._prev_work = np.zeros(n)
+        self._jerk2 = np.zeros(n)
+        self._peak = np.zeros(n)
+        self._hold = np.zeros(n, dtype=np.int64)
+        self.duration = np.full(n, EPISODE_LIMIT)
+        self._cmd_force = np.zeros((n, 2))
+        self._cmd_throttle = np.zeros(n)
+        self._stall = self.driveline.engine.stall_speed
+        self._overrev = self.driveline.engine.overrev_speed
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, idx: np.ndarray, rngs: Sequence[np.random.Generator],
+              options: Sequence[Mapping[str, Any] | None]) -> None:
+        """Draw and start the scenarios of sub-environments ``idx`` (one rng and options each)."""
+        scen = [self.distribution.draw(rngs[k], self.params, options[k]) for k in range(len(idx))]
+        shifts = [parse_shift(s.shift) for s in scen]
+        dl = self.driveline
+        init = dl.reset(odd_gear=np.array([s.odd_gear for s in shifts]), even_gear=np.array([s.even_gear for s in shifts]),
+                        locked_clutch=np.array([s.old_clutch for s in shifts]), speed=np.array([s.speed for s in scen]),
+                        throttle=np.array([s.pedal for s in scen]), params=[s.params for s in scen], index=idx)
+        for k, i in enumerate(idx.tolist()):
+            self.scenarios[i] = scen[k]
+        self.pedal[idx] = [s.pedal for s in scen]
+        self.old_clutch[idx] = [s.old_clutch for s in shifts]
+        self.new_clutch[idx] = [s.new_clutch for s in shifts]
+        self.shift_index[idx] = [SHIFTS.index(s.name) for s in shifts]
+        r = dl.ratios[idx]
+        old = np.where(self.old_clutch[idx] == 1, r[:, 0], r[:, 1])
+        new = np.where(self.old_clutch[idx] == 1, r[:, 1], r[:, 0])
+        raw = self._raw
+        raw[idx, ob.INDEX["pedal"]] = self.pedal[idx]
+        raw[idx, ob.INDEX["ratio_old"]] = old
+        raw[idx, ob.INDEX["ratio_new"]] = new
+        raw[idx, ob.INDEX["direction"]] = np.where(new < old, 1.0, -1.0)
+        self._cmd_force[idx] = init["force"]
+        self._cmd_throttle[idx] = init["throttle"]
+        self._prev_accel[idx] = dl.signal("accel")[idx]
+        self._prev_work[idx] = 0.0
+        self._jerk2[idx] = 0.0
+        self._peak[idx] = 0.0
+        self._hold[idx] = 0
+        self.duration[idx] = EPISODE_LIMIT
+        self._rewards[idx] = 0.0
+        self._observe(idx, rngs)
+        self._prev_obs[idx] = self._obs[idx]
+        self._fill_info(idx, np.zeros(len(idx)), np.zeros(len(idx), dtype=bool))
+
+    def initial_action(self, idx: np.ndarray | slice = slice(None)) -> np.ndarray:
+        """The action that holds the reset state (absolute mode; zeros in delta mode)."""
+        if self.action_mode == "delta":
+            return np.zeros((self._cmd_force[idx].shape[0], 3), dtype=np.float32)
+        return action_from_commands(self._cmd_force[idx], self._cmd_throttle[idx], self.force_max)
+
+    # ------------------------------------------------------------------- step
+    def commands(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Validate the actions (N, 3) and map them to forces (N, 2) and throttle (N,)."""
+        a = np.asarray(action, dtype=float)
+        if a.shape != (self.num_envs, 3):
+            raise ValueError(f"action must have shape {(3,) if self.num_envs == 1 else (self.num_envs, 3)}, "
+                             f"got {np.shape(action)}")
+        if not np.isfinite(a).all():
+            raise ValueError(f"action must be finite, got {action!r}")
+        a = np.minimum(np.maximum(a, -1.0), 1.0)
+        if self.action_mode == "absolute":
+            x = np.minimum(np.maximum((a + 0.9) * (1.0 / 1.9), 0.0), 1.0)
+            self._cmd_force[:] = x[:, :2] * self.force_max
+            self._cmd_throttle[:] = x[:, 2]
+        else:
+            np.clip(self._cmd_force + a[:, :2] * DELTA_FORCE, 0.0, self.force_max, out=self._cmd_force)
+            np.clip(self._cmd_throttle + a[:, 2] * DELTA_THROTTLE, 0.0, 1.0, out=self._cmd_throttle)
+        return self._cmd_force, self._cmd_throttle
+
+    def step(self, action: np.ndarray, rngs: Sequence[np.random.Generator] | None = None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Advance all sub-environments; returns (obs, reward, terminated, failed).
+
+        ``failed`` marks terminations by stall, over-rev or time limit.
+        """
+        force, throttle = self.commands(action)
+        dl = self.driveline
+        dl.step(force, throttle)
+        sig = dl.signals
+        accel = sig[:, 7]
+        jerk = (accel - self._prev_accel) * (1.0 / CONTROL_DT)
+        self._prev_accel[:] = accel
+        self._jerk2 += jerk * jerk
+        abs_jerk = np.abs(jerk)
+        np.maximum(self._peak, abs_jerk, out=self._peak)
+        work = dl.friction_work.sum(axis=1)
+        work_step = work - self._prev_work
+        self._prev_work[:] = work
+
+        steps = dl.steps
+        ok = (dl.lock == self.new_clutch) & (np.abs(throttle - self.pedal) <= 0.02)
+        ok &= np.where(self.old_clutch == 1, force[:, 0], force[:, 1]) < 0.01 * self.force_max
+        self._hold = np.where(ok, self._hold + 1, 0)
+        success = self._hold >= SUCCESS_HOLD_STEPS
+        omega_e = sig[:, 0]
+        failed = ((omega_e < self._stall) | (omega_e > self._overrev) | (steps >= round(EPISODE_LIMIT / CONTROL_DT)))
+        failed &= ~success
+        terminated = success | failed
+        if success.any():
+            self.duration[success] = (steps[success] - SUCCESS_HOLD_STEPS + 1) * CONTROL_DT
+
+        w = self.reward_weights
+        r = self._rewards
+        np.multiply(np.minimum((jerk * (1.0 / COMFORT_JERK)) ** 2, w.jerk_cap), -w.jerk, out=r[:, 0])
+        np.multiply(work_step, -w.friction_work * 1e-3, out=r[:, 1])
+        r[:, 2] = -w.time
+        np.multiply(abs_jerk > COMFORT_JERK, -w.comfort, out=r[:, 3])
+        r[:, 4] = success * w.success_bonus - failed * w.failure_penalty
+        reward = r.sum(axis=1)
+        self._observe(slice(None), rngs)
+        self._fill_info(slice(None), jerk, success)
+        return self.observation(), reward, terminated, failed
+
+    # ----------------------------------------------------------- observation
+    def _observe(self, idx: np.ndarray | slice, rngs: Sequence[np.random.Generator] | None) -> None:
+        dl, raw = self.driveline, self._raw
+        sig = dl.signals
+        raw[idx, 0] = sig[idx, 0]
+        raw[idx, 1:3] = sig[idx, 2:4]
+        raw[idx, 3:5] = sig[idx, 1:2] - sig[idx, 2:4]
+        raw[idx, 5:8] = sig[idx, 6:9]
+        raw[idx, 8:10] = dl.force[idx]
+        raw[idx, 10] = dl.throttle[idx]
+        raw[idx, 15] = dl.time[idx]
+        raw[idx, 16:18] = dl.force[idx] * self._nominal_torque_per_newton
+        scaled = raw[idx] * self._inv_scale
+        if self.obs_noise > 0 and rngs is not None:
+            rows = np.arange(self.num_envs)[idx]
+            noise = np.stack([rngs[k].standard_normal(ob.MEASURED.size) for k in range(rows.size)])
+            scaled[:, ob.MEASURED] += self.obs_noise * noise
+        if self.obs_delay:
+            self._prev_obs[idx] = self._obs[idx]
+        self._obs[idx] = np.minimum(np.maximum(scaled, ob.LOW), ob.HIGH)
+
+    def observation(self) -> np.ndarray:
+        """The observations (N, 18) of the last step (or the delayed ones), a copy."""
+        return (self._prev_obs if self.obs_delay else self._obs).copy()
+
+    def observation_rows(self, idx: np.ndarray) -> np.ndarray:
+        return (self._prev_obs if self.obs_delay else self._obs)[idx]
+
+    # ------------------------------------------------------------------ info
+    def _fill_info(self, idx: np.ndarray | slice, jerk: np.ndarray, success: np.ndarray) -> None:
+        dl, info = self.driveline, self._info
+        n_sig = len(SIGNALS)
+        info[idx, :n_sig] = dl.signals[idx]
+        info[idx, n_sig] = jerk
+        info[idx, n_sig + 1:n_sig + 3] = dl.force[idx]
+        info[idx, n_sig + 3] = dl.throttle[idx]
+        lock = dl.lock[idx]
+        info[idx, n_sig + 4] = lock
+        fw = dl.friction_work[idx]
+        info[idx, n_sig + 5:n_sig + 7] = fw
+        info[idx, n_sig + 7] = fw[:, 0] + fw[:, 1]
+        info[idx, _I["peak_jerk"]] = self._peak[idx]
+        info[idx, _I["rms_jerk"]] = np.sqrt(self._jerk2[idx] / np.maximum(dl.steps[idx], 1))
+        info[idx, _I["time"]] = dl.time[idx]
+        info[idx, _I["phase"]] = np.where(lock == self.old_clutch[idx], 0, np.where(lock == 0, 1, 2))
+        info[idx, _I["success"]] = success
+        info[idx, _REWARD_SLICE] = self._rewards[idx]
+
+    def info_arrays(self, ended: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """Batched info dict (fresh arrays), with Gymnasium's ``_key`` masks."""
+        block = self._info.copy()
+        everyone = np.ones(self.num_envs, dtype=bool)
+        out: dict[str, np.ndarray] = {}
+        for k, name in enumerate(INFO_KEYS):
+            col = block[:, k]
+            out[name] = col.astype(np.int64) if name in _INT_KEYS else col.astype(bool) if name in _BOOL_KEYS else col
+            out[f"_{name}"] = everyone
+        dl = self.driveline
+        out["gear_odd"], out["_gear_odd"] = dl.odd_gear.astype(np.int64), everyone
+        out["gear_even"], out["_gear_even"] = dl.even_gear.astype(np.int64), everyone
+        out["shift"], out["_shift"] = np.array(SHIFTS, dtype=object)[self.shift_index], everyone
+        if ended is not None and ended.any():
+            out["shift_duration"], out["_shift_duration"] = self.duration.copy(), ended.copy()
+        return out
+
+    def info_row(self, i: int, ended: bool) -> dict[str, Any]:
+        """Info of sub-environment ``i`` as Python scalars (the single env's info)."""
+        out: dict[str, Any] = dict(zip(INFO_KEYS, self._info[i].tolist(), strict=False))
+        out["lock"], out["phase"], out["success"] = int(out["lock"]), int(out["phase"]), bool(out["success"])
+        dl = self.driveline
+        out["gear_odd"], out["gear_even"] = int(dl.odd_gear[i]), int(dl.even_gear[i])
+        out["shift"] = SHIFTS[self.shift_index[i]]
+        if ended:
+            out["shift_duration"] = float(self.duration[i])
+        return out
+
+
+OBSERVATION_SPACE = gym.spaces.Box(ob.LOW, ob.HIGH, (ob.SIZE,), np.float32)
+ACTION_SPACE = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+
+
+class DDCTShiftEnv(gym.Env):
+    """Single DDCTShift-v0 environment (the batch of one of ``ShiftCore``); see the module docstring."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
+
+    def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
+        self.core = ShiftCore(1, **kwargs)
+        self.params = self.core.params
+        self.render_mode = render_mode
+        self.observation_space = OBSERVATION_SPACE
+        self.action_space = ACTION_SPACE
+        self._index = np.zeros(1, dtype=np.int64)
+        self._trace: list[dict[str, Any]] = []
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        self.core.reset(self._index, [self.np_random], [options])
+        info = self.core.info_row(0, False)
+        self._trace = [info] if self.render_mode else []
+        return self.core.observation()[0], info
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        a = np.asarray(action, dtype=float)
+        if a.shape != (3,):
+            raise ValueError(f"action must have shape (3,), got {a.shape}")
+        obs, reward, terminated, _ = self.core.step(a[None], [self.np_random])
+        done = bool(terminated[0])
+        info = self.core.info_row(0, done)
+        if self.render_mode:
+            self._trace.append(info)
+        return obs[0], float(reward[0]), done, False, info
+
+    def initial_action(self) -> np.ndarray:
+        """The action that holds the state reached by ``reset``."""
+        return self.core.initial_action()[0]
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array":
+            return None
+        from ddct_gym.rendering import trace_arrays, trace_rgb
+
+        return trace_rgb(trace_arrays(self._trace), title=self._trace[0]["shift"] if self._trace else "")
+
+
+class DDCTShiftVectorEnv(VectorEnv):
+    """Native batched DDCTShift-v0: N sub-environments on one ``ShiftCore``.
+
+    Autoreset ``SAME_STEP``: a sub-environment that ends is reset within the same ``step``;
+    its last observation and info are in ``info["final_obs"]`` / ``info["final_info"]``,
+    and its top-level info is already the new episode's reset info.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.SAME_STEP}
+
+    def __init__(self, num_envs: int = 1, render_mode: str | None = None, max_episode_steps: int | None = None,
+                 **kwargs: Any) -> None:
+        if int(num_envs) < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs!r}")
+        if max_episode_steps is not None and int(max_episode_steps) < 1:
+            raise ValueError("max_episode_steps must be >= 1 or None")
+        self.num_envs = int(num_envs)
+        self.core = ShiftCore(self.num_envs, **kwargs)
+        self.params = self.core.params
+        self.render_mode = render_mode
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        self.single_observation_space = OBSERVATION_SPACE
+        self.single_action_space = ACTION_SPACE
+        self.observation_space = batch_space(OBSERVATION_SPACE, self.num_envs)
+        self.action_space = batch_space(ACTION_SPACE, self.num_envs)
+        self.rngs: list[np.random.Generator] = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
+        self._all = np.arange(self.num_envs)
+        self._options: list[Mapping[str, Any] | None] = [None] * self.num_envs
+        self._steps = np.zeros(self.num_envs, dtype=np.int64)
+        self._trace: list[dict[str, Any]] = []
+
+    def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        n = self.num_envs
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        idx = self._all if mask is None else np.flatnonzero(np.asarray(mask, dtype=bool))
+        if mask is not None and np.shape(mask) != (n,):
+            raise ValueError(f"reset_mask must have shape ({n},)")
+        if seed is not None:
+            seeds = [seed + i for i in range(n)] if isinstance(seed, (int, np.integer)) else list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"seed must be an int or a list of {n} seeds, got {len(seeds)}")
+            for i in idx.tolist():
+                self.rngs[i] = seeding.np_random(seeds[i])[0]
+        scenarios = options.pop("scenarios", None)
+        if scenarios is not None:
+            if options:
+                raise ValueError(f"pass either 'scenarios' or one scenario's keys, not both: {sorted(options)}")
+            if len(scenarios) != n:
+                raise ValueError(f"options['scenarios'] must hold {n} dicts (one per sub-env), got {len(scenarios)}")
+            per_env = [dict(s) if s is not None else None for s in scenarios]
+        else:
+            per_env = [options or None] * n
+        self._options = per_env
+        self.core.reset(idx, [self.rngs[i] for i in idx.tolist()], [per_env[i] for i in idx.tolist()])
+        self._steps[idx] = 0
+        self._trace = [self.core.info_row(0, False)] if self.render_mode else []
+        return self.core.observation(), self.core.info_arrays()
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        core = self.core
+        obs, reward, terminated, _ = core.step(actions, self.rngs if core.obs_noise > 0 else None)
+        self._steps += 1
+        truncated = (self._steps >= self.max_episode_steps) & ~terminated if self.max_episode_steps else \
+            np.zeros(self.num_envs, dtype=bool)
+        ended = terminated | truncated
+        info = core.info_arrays(ended)
+        if self.render_mode:
+            self._trace.append(core.info_row(0, bool(ended[0])))
+        if ended.any():
+            idx = np.flatnonzero(ended)
+            final_obs = np.full(self.num_envs, None, dtype=object)
+            for i in idx.tolist():
+                final_obs[i] = obs[i].copy()
+            final_info = {k: v for k, v in info.items() if not k.startswith("_")}
+            for k in list(final_info):
+                final_info[f"_{k}"] = ended
+            # Autoreset: each ended sub-env starts its next scenario from its own generator,
+            # drawn like its first one (the options of the last reset apply again).
+            core.reset(idx, [self.rngs[i] for i in idx.tolist()], [self._options[i] for i in idx.tolist()])
+            self._steps[idx] = 0
+            obs[idx] = core.observation_rows(idx)
+            info = core.info_arrays()
+            info.update(final_obs=final_obs, _final_obs=ended, final_info=final_info, _final_info=ended)
+            if self.render_mode and ended[0]:
+                self._trace = [core.info_row(0, False)]
+        return obs, reward, terminated, truncated, info
+
+    def render(self) -> np.ndarray | None:
+        """The shift so far of sub-environment 0."""
+        if self.render_mode != "rgb_array":
+            return None
+        from ddct_gym.rendering import trace_arrays, trace_rgb
+
+        return trace_rgb(trace_arrays(self._trace), title=self._trace[0]["shift"] if self._trace else "")
+
+    def initial_action(self) -> np.ndarray:
+        """Actions (N, 3) that hold the states reached by the last reset of each sub-env."""
+        return self.core.initial_action()

@@ -1,0 +1,60 @@
+"""Observation layout of DDCTShift-v0: what a transmission control unit measures.
+
+Shared by the environment and by controllers that read observations (``baselines``), so
+that both agree on what index holds what and in which scale. The observation is
+``raw / SCALE``, clipped into ``[LOW, HIGH]`` and cast to float32; ``decode`` undoes the
+scaling.
+
+Never observed: the true vehicle mass, friction coefficient or road grade.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ddct_gym.params import RPM_TO_RAD_S
+
+# (name, scale, low, high, meaning); raw value = observation * scale.
+_LAYOUT: tuple[tuple[str, float, float, float, str], ...] = (
+    ("omega_e", 7000 * RPM_TO_RAD_S, 0.0, 1.5, "engine speed (rad/s)"),
+    ("omega_cl1", 7000 * RPM_TO_RAD_S, -0.5, 3.0, "CL1 disc speed (rad/s)"),
+    ("omega_cl2", 7000 * RPM_TO_RAD_S, -0.5, 3.0, "CL2 disc speed (rad/s)"),
+    ("slip1", 3000 * RPM_TO_RAD_S, -5.0, 5.0, "CL1 slip, flywheel minus disc (rad/s)"),
+    ("slip2", 3000 * RPM_TO_RAD_S, -5.0, 5.0, "CL2 slip, flywheel minus disc (rad/s)"),
+    ("v", 40.0, -0.5, 1.5, "vehicle speed (m/s)"),
+    ("accel", 5.0, -5.0, 5.0, "measured longitudinal acceleration (m/s^2)"),
+    ("T_e_est", 200.0, -1.0, 1.5, "engine torque estimate of the control unit (N m)"),
+    ("F1", 6000.0, 0.0, 1.5, "applied CL1 normal force (N)"),
+    ("F2", 6000.0, 0.0, 1.5, "applied CL2 normal force (N)"),
+    ("throttle", 1.0, 0.0, 1.0, "applied throttle (0..1)"),
+    ("pedal", 1.0, 0.0, 1.0, "driver's pedal (0..1)"),
+    ("ratio_old", 15.0, 0.0, 1.5, "overall ratio of the old gear (gear x final drive)"),
+    ("ratio_new", 15.0, 0.0, 1.5, "overall ratio of the new gear"),
+    ("direction", 1.0, -1.0, 1.0, "+1 upshift, -1 downshift"),
+    ("time", 2.0, 0.0, 1.0, "time since the shift command (s)"),
+    ("T_cl1_est", 200.0, 0.0, 3.0, "CL1 torque capacity from the nominal friction model (N m)"),
+    ("T_cl2_est", 200.0, 0.0, 3.0, "CL2 torque capacity from the nominal friction model (N m)"),
+)
+
+NAMES: tuple[str, ...] = tuple(row[0] for row in _LAYOUT)
+INDEX: dict[str, int] = {name: i for i, name in enumerate(NAMES)}
+SCALE = np.array([row[1] for row in _LAYOUT])
+LOW = np.array([row[2] for row in _LAYOUT], dtype=np.float32)
+HIGH = np.array([row[3] for row in _LAYOUT], dtype=np.float32)
+MEANING: dict[str, str] = {row[0]: row[4] for row in _LAYOUT}
+SIZE = len(_LAYOUT)
+# Entries a sensor measures; optional sensor noise acts on these only.
+MEASURED = np.array([INDEX[n] for n in ("omega_e", "omega_cl1", "omega_cl2", "slip1", "slip2", "v", "accel")])
+
+
+def decode(obs: np.ndarray) -> np.ndarray:
+    """Raw SI values from (a batch of) observations."""
+    return np.asarray(obs, dtype=float) * SCALE
+
+
+def table() -> str:
+    """Markdown table of the layout (for docs)."""
+    rows = ["| index | name | meaning | scale | bounds |", "|---|---|---|---|---|"]
+    for i, (name, scale, low, high, meaning) in enumerate(_LAYOUT):
+        rows.append(f"| {i} | `{name}` | {meaning} | {scale:.4g} | [{low:g}, {high:g}] |")
+    return "\n".join(rows)
