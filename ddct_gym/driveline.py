@@ -214,19 +214,38 @@ def _event_values(cgz: np.ndarray, cg0: np.ndarray, z: np.ndarray, fresh: np.nda
     return g
 
 
+def _hermite_root(g0: np.ndarray, g1: np.ndarray, d0: np.ndarray, d1: np.ndarray) -> np.ndarray:
+    """Root in [0, 1] of the cubic with values g0, g1 and slopes d0, d1 (per unit s) at the
+    ends, where g0 > 0 > g1: Newton from the secant root, kept in [0, 1]."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.clip(g0 / (g0 - g1), 0.0, 1.0)
+        for _ in range(4):
+            s2 = s * s
+            h00, h10, h01, h11 = 2 * s2 * s - 3 * s2 + 1, s2 * s - 2 * s2 + s, -2 * s2 * s + 3 * s2, s2 * s - s2
+            p = h00 * g0 + h10 * d0 + h01 * g1 + h11 * d1
+            dp = (6 * s2 - 6 * s) * (g0 - g1) + (3 * s2 - 4 * s + 1) * d0 + (3 * s2 - 2 * s) * d1
+            s = np.clip(np.where(dp != 0.0, s - p / dp, s), 0.0, 1.0)
+    return np.nan_to_num(s, nan=0.5)
+
+
 def _locate(aug: np.ndarray, scaling: np.ndarray, a: np.ndarray, f: np.ndarray, cgz: np.ndarray, cg0: np.ndarray,
-            z0: np.ndarray, g_start: np.ndarray, g_end: np.ndarray, span: np.ndarray, flow
+            z0: np.ndarray, z1: np.ndarray, g_start: np.ndarray, g_end: np.ndarray, span: np.ndarray, flow
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """First zero of the event functions in (0, span]: (time, state there, function index).
 
-    The function is the one whose linear interpolation crosses first; its zero is found by
-    Newton steps on the exact flow (derivative from the dynamics), kept inside the bracket
-    by bisection. A function already below zero at the start fires at once.
+    Each crossing function's zero is estimated from the cubic through its values and rates
+    at both ends (states z0, z1); the earliest one is refined by Newton steps on the exact
+    flow (derivative from the dynamics), kept inside the bracket by bisection. A function
+    already below zero at the start fires at once.
     """
     n = z0.shape[0]
     rows = np.arange(n)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        guess = np.where(g_end < 0.0, span[:, None] * g_start / (g_start - g_end), np.inf)
+    rate0 = np.einsum("nij,nj->ni", cgz, np.einsum("nij,nj->ni", a, z0) + f) * span[:, None]
+    rate1 = np.einsum("nij,nj->ni", cgz, np.einsum("nij,nj->ni", a, z1) + f) * span[:, None]
+    cross = (g_end < 0.0) & (g_start >= 0.0) & np.isfinite(g_start)
+    guess = np.where(cross, span[:, None] * _hermite_root(np.where(cross, g_start, 1.0), np.where(cross, g_end, -1.0),
+                                                         np.where(cross, rate0, 0.0), np.where(cross, rate1, 0.0)),
+                     np.inf)
     guess = np.where(g_start < 0.0, 0.0, guess)
     fired = guess.argmin(axis=1)
     t = np.clip(guess[rows, fired], 0.0, span)
@@ -713,7 +732,7 @@ class Driveline:
                 break
             c = np.flatnonzero(crossing)
             t_event, z_event, fired = _locate(aug[c], scaling[c], a[c], f[c], cgz[c], cg0[c], z[active[c]],
-                                              g_start[c], g_end[c], span[c], self._flow)
+                                              z_end[c], g_start[c], g_end[c], span[c], self._flow)
             hit, veh = active[c], vid[c]
             # Friction work of the segment, then the slip integrals restart at zero.
             self.friction_work[veh] += self._w[veh, U_TCL1:U_TCL2 + 1] * z_event[:, Q1:Q2 + 1]

@@ -8,8 +8,9 @@ Usage::
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    venv = SB3VecEnv(gymnasium.make_vec("DDCTShift-v0", num_envs=16))
-    venv = VecNormalize(VecMonitor(venv, info_keywords=("friction_work", "peak_jerk", "success")))
+    keys = ("friction_work", "peak_jerk", "success")
+    venv = SB3VecEnv(gymnasium.make_vec("DDCTShift-v0", num_envs=16), final_info_keys=keys)
+    venv = VecNormalize(VecMonitor(venv, info_keywords=keys))  # VecMonitor inside: logs raw returns
     model = PPO("MlpPolicy", venv).learn(100_000)
 
 Why an adapter and not ``DummyVecEnv`` / ``SubprocVecEnv``: the DDCT physics is batched, one
@@ -45,11 +46,12 @@ Semantics (the contract the wrapped vector env must follow, design section 4):
 
 * Cost: SB3 wants a list of N dicts per step. Building N empty dicts is unavoidable; beyond that,
   the adapter does no per-env Python work over all keys. It loops only over the ended sub-envs
-  (times the keys of their ``final_info``, one fancy-index and ``tolist()`` per key) and over the
-  requested ``info_keys`` (one ``tolist()`` per key). Measured at N = 1024 with 30 info keys on
-  a trivial vector env: about 50 us per step with no ended sub-env (mostly building 1024 empty
-  dicts), about 50 us more per requested ``info_keys`` entry, and about 100 us more when ~3 % of
-  the sub-envs end (all 30 ``final_info`` keys copied; a few us with ``final_info_keys`` set).
+  (times the keys taken from their ``final_info``, one fancy-index and ``tolist()`` per key) and
+  over the requested ``info_keys`` (one ``tolist()`` per key). Measured at N = 1024 on a trivial
+  vector env with 30 info keys (2-core machine): about 50 us per step over the raw env with no
+  sub-env ending, mostly building the 1024 dicts; about 45 us more per ``info_keys`` entry; with
+  ~3 % of the sub-envs ending per step about 170 us in all when every ``final_info`` key is
+  copied, 90 us with ``final_info_keys`` set to three keys (``refresh_reset_infos`` adds ~140 us).
 
 * ``reset()`` uses SB3's pending seeds and options (``seed()`` / ``set_options()``), then clears
   them, as SB3 does:
@@ -63,8 +65,10 @@ Semantics (the contract the wrapped vector env must follow, design section 4):
     per-env dicts raise ``ValueError``: per-sub-env scenarios go through the vector env's own
     batch form, ``set_options({"scenarios": [one dict per sub-env]})``.
 
-  Options apply to the explicit ``reset()`` only; automatic resets inside ``step`` draw from the
-  env's scenario distribution.
+  SB3 forgets the options after that ``reset()``; what the vector env's automatic resets inside
+  ``step`` do with them is its own business (``DDCTShift-v0`` re-applies the options of the last
+  explicit reset, so a scenario set with ``set_options`` repeats until the next ``reset()``, which
+  then passes ``options=None`` unless set again).
 
 * ``get_attr`` / ``set_attr`` / ``env_method`` act on the vector env (the first object in its
   wrapper chain that has the attribute, else ``venv.unwrapped``), not on sub-environments: a
@@ -88,9 +92,6 @@ from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
 __all__ = ["SB3VecEnv"]
-
-_MISSING = object()
-
 
 def _copy_obs(obs: Any) -> Any:
     """Copy a (batched or single) observation: array, dict of arrays or tuple of arrays."""
@@ -124,13 +125,10 @@ def _unbatch_into(
 
     All keys but ``skip``, or only the keys ``only`` (those present).
 
-    Per key one fancy-index and one ``tolist()``; the per-row Python work is one ``dict.update`` per
-    row for all keys whose ``_key`` mask is set on every selected row. Other masks are honoured row
-    by row (a masked-out row does not get the key); nested dicts recurse; a value that is not a
-    batched array is given to every row as is.
+    Per key one fancy-index and one ``tolist()``, then one dict store per selected row. ``_key``
+    masks are honoured (a masked-out row does not get the key); nested dicts recurse; a value that
+    is not a batched array is given to every row as is.
     """
-    keys: list[Any] = []
-    cols: list[list[Any]] = []
     mask_cache: dict[int, list[bool] | None] = {}  # id(mask) -> None if all selected rows set, else the rows
     items = batched.items() if only is None else [(k, batched[k]) for k in only if k in batched]
     for key, value in items:
@@ -161,11 +159,8 @@ def _unbatch_into(
                     if k:
                         d[key] = v
                 continue
-        keys.append(key)
-        cols.append(rows)
-    if keys:
-        for d, row in zip(out, zip(*cols, strict=True), strict=True):
-            d.update(zip(keys, row, strict=True))
+        for d, v in zip(out, rows, strict=True):
+            d[key] = v
 
 
 class SB3VecEnv(VecEnv):
@@ -276,11 +271,12 @@ class SB3VecEnv(VecEnv):
                 full_cols.append(rows)
             else:
                 partial.append((key, rows, np.flatnonzero(mask).tolist()))
-        if len(full_keys) == 1:
+        if full_keys:  # (faster than dict(zip(keys, row)) per row)
             key = full_keys[0]
             infos: list[dict[str, Any]] = [{key: v} for v in full_cols[0]]
-        elif full_keys:
-            infos = [dict(zip(full_keys, row, strict=True)) for row in zip(*full_cols, strict=True)]
+            for key, rows in zip(full_keys[1:], full_cols[1:], strict=True):
+                for d, v in zip(infos, rows, strict=True):
+                    d[key] = v
         else:
             infos = [{} for _ in range(n)]
         for key, rows, where in partial:

@@ -4,11 +4,12 @@ Every check compares the adapter with a second, identically seeded copy of the r
 by the same actions, so it holds for any vector env that follows the contract of design section 4.
 To run the suite on the project's env, change only the `make_venv` fixture, e.g.::
 
-    return lambda num_envs=4: gymnasium.make_vec("DDCTShift-v0", num_envs=num_envs)
+    def factory(num_envs=4, max_episode_steps=40):
+        return gymnasium.make_vec("DDCTShift-v0", num_envs=num_envs, max_episode_steps=max_episode_steps)
 
-(and, if its episodes are long, raise MAX_STEPS). Until then the fixture builds a SyncVectorEnv
-(AutoresetMode.SAME_STEP) over CartPole-v1 cut at 25 steps, with a Box(-1, 1, (3,)) action and the
-DDCT info keys, so that both termination and truncation occur within a few dozen steps.
+(episodes that end naturally must do so within MAX_STEPS). Until then the fixture builds a
+SyncVectorEnv (AutoresetMode.SAME_STEP) over CartPole-v1 cut at 25 steps by default, with a
+Box(-1, 1, (3,)) action and the DDCT info keys, so that both endings occur within a few dozen steps.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from ddct_gym.sb3 import SB3VecEnv
 EPISODE_KEYS = ("friction_work", "peak_jerk", "success")  # episode figures, read from final_info
 STEP_KEY = "accel"  # a per-step info key
 MAX_STEPS = 600  # cap on vector steps when waiting for enough episode ends
+TRUNCATE_AT = 5  # a max_episode_steps that cuts every episode before it can terminate
 SEED = 11
 
 
@@ -64,10 +66,14 @@ def _toy_env():
 
 @pytest.fixture
 def make_venv():
-    """Factory `num_envs -> gymnasium VectorEnv` with same-step autoreset. Swap here for DDCTShift-v0."""
+    """Factory `(num_envs, max_episode_steps) -> gymnasium VectorEnv` with same-step autoreset.
 
-    def factory(num_envs: int = 4):
-        return SyncVectorEnv([_toy_env for _ in range(num_envs)], autoreset_mode=AutoresetMode.SAME_STEP)
+    The default `max_episode_steps` keeps episodes short for speed; `None` must mean no extra limit,
+    so that episodes end by termination; TRUNCATE_AT must cut every episode before it can terminate.
+    """
+
+    def factory(num_envs: int = 4, max_episode_steps: int | None = 40):
+        return gymnasium.make_vec("DDCTShift-v0", num_envs=num_envs, max_episode_steps=max_episode_steps)
 
     return factory
 
@@ -249,21 +255,26 @@ class _MaskStepKeyOfEnv0(VectorWrapper):
         return obs, rew, term, trunc, {**info, f"_{STEP_KEY}": mask}
 
 
-@pytest.mark.parametrize("both_flags", [False, True])
-def test_timelimit_truncated_flag(make_venv, both_flags):
-    n, seen_term, seen_trunc = 4, 0, 0
-    factory = (lambda k: _AlsoTruncated(make_venv(k))) if both_flags else make_venv
+@pytest.mark.parametrize("regime", ["truncated", "terminated", "both_flags"])
+def test_timelimit_truncated_flag(make_venv, regime):
+    """TimeLimit.truncated = truncated and not terminated: cut at TRUNCATE_AT steps, natural ends, and
+    ends flagged both ways (failing on the last allowed step)."""
+    if regime == "truncated":
+        factory = lambda k: make_venv(k, max_episode_steps=TRUNCATE_AT)  # noqa: E731
+    elif regime == "terminated":
+        factory = lambda k: make_venv(k, max_episode_steps=None)  # noqa: E731
+    else:
+        factory = lambda k: _AlsoTruncated(make_venv(k, max_episode_steps=None))  # noqa: E731
+    n, ended = 4, 0
     for (_, _, r_term, r_trunc, _), (_, _, dones, infos) in _lockstep(factory, n):
         for i in np.flatnonzero(dones):
             expected = bool(r_trunc[i] and not r_term[i])
+            assert expected is (regime == "truncated"), "the fixture env does not end as this regime needs"
             assert infos[i]["TimeLimit.truncated"] is expected
-            seen_trunc += expected
-            seen_term += bool(r_term[i])
-        if seen_term >= 2 and seen_trunc >= 2:
+            ended += 1
+        if ended >= 4:
             break
-    assert seen_term >= 2 and seen_trunc >= 2, (
-        f"the fixture env must produce both endings: {seen_term} terminations, {seen_trunc} truncations"
-    )
+    assert ended >= 4, f"only {ended} episodes ended in {MAX_STEPS} steps"
 
 
 def test_info_keys_copied_every_step(make_venv):
