@@ -98,7 +98,8 @@ def main() -> None:
     for n in args.sizes:
         total, physics = time_vector(n, args.steps)
         native[n] = n / total
-        print(f"{n:>6} {total * 1e6:>10.1f} {n / total:>13,.0f} {physics * 1e6:>11.1f} {100 * (total / physics - 1):>9.0f}%")
+        layer = 100 * (total / physics - 1)
+        print(f"{n:>6} {total * 1e6:>10.1f} {n / total:>13,.0f} {physics * 1e6:>11.1f} {layer:>9.0f}%")
     for n in args.sync_sizes:
         per = time_sync(n, max(10, args.steps // 10))
         ratio = f" (native is {native[n] / (n / per):.0f}x)" if n in native else ""

@@ -588,6 +588,17 @@ class Driveline:
             raise ValueError("force and throttle must be finite (got NaN or inf)")
         np.minimum(np.maximum(force, 0.0), self._force_max, out=self.force_command)
         np.minimum(np.maximum(throttle, 0.0), 1.0, out=self.throttle)
+        self._advance()
+
+    def step_in_range(self, force: np.ndarray, throttle: np.ndarray) -> None:
+        """``step`` for callers that guarantee finite inputs of the right shapes, forces in
+        [0, clutch_force_max] and throttle in [0, 1] (the environment): no checks."""
+        self.force_command[:] = force
+        self.throttle[:] = throttle
+        self._advance()
+
+    def _advance(self) -> None:
+        n = self.num_vehicles
         w = self._w
         if self.actuators is None:
             self.force[:] = self.force_command

@@ -93,7 +93,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -202,6 +202,8 @@ class ShiftCore:
         self.duration = np.full(n, EPISODE_LIMIT)
         self._cmd_force = np.zeros((n, 2))
         self._cmd_throttle = np.zeros(n)
+        self._init_force = np.zeros((n, 2))  # the reset commands, for initial_action
+        self._init_throttle = np.zeros(n)
         self._stall = self.driveline.engine.stall_speed
         self._overrev = self.driveline.engine.overrev_speed
 
@@ -212,7 +214,8 @@ class ShiftCore:
         scen = [self.distribution.draw(rngs[k], self.params, options[k]) for k in range(len(idx))]
         shifts = [parse_shift(s.shift) for s in scen]
         dl = self.driveline
-        init = dl.reset(odd_gear=np.array([s.odd_gear for s in shifts]), even_gear=np.array([s.even_gear for s in shifts]),
+        init = dl.reset(odd_gear=np.array([s.odd_gear for s in shifts]),
+                        even_gear=np.array([s.even_gear for s in shifts]),
                         locked_clutch=np.array([s.old_clutch for s in shifts]), speed=np.array([s.speed for s in scen]),
                         throttle=np.array([s.pedal for s in scen]), params=[s.params for s in scen], index=idx)
         for k, i in enumerate(idx.tolist()):
@@ -229,8 +232,8 @@ class ShiftCore:
         raw[idx, ob.INDEX["ratio_old"]] = old
         raw[idx, ob.INDEX["ratio_new"]] = new
         raw[idx, ob.INDEX["direction"]] = np.where(new < old, 1.0, -1.0)
-        self._cmd_force[idx] = init["force"]
-        self._cmd_throttle[idx] = init["throttle"]
+        self._cmd_force[idx] = self._init_force[idx] = init["force"]
+        self._cmd_throttle[idx] = self._init_throttle[idx] = init["throttle"]
         self._prev_accel[idx] = dl.signal("accel")[idx]
         self._prev_work[idx] = 0.0
         self._jerk2[idx] = 0.0
@@ -243,10 +246,13 @@ class ShiftCore:
         self._fill_info(idx, np.zeros(len(idx)), np.zeros(len(idx), dtype=bool))
 
     def initial_action(self, idx: np.ndarray | slice = slice(None)) -> np.ndarray:
-        """The action that holds the reset state (absolute mode; zeros in delta mode)."""
+        """The action that holds the reset state (absolute mode; zeros in delta mode).
+
+        The reset's commands, also after steps (not the last commanded ones).
+        """
         if self.action_mode == "delta":
-            return np.zeros((self._cmd_force[idx].shape[0], 3), dtype=np.float32)
-        return action_from_commands(self._cmd_force[idx], self._cmd_throttle[idx], self.force_max)
+            return np.zeros((self._init_force[idx].shape[0], 3), dtype=np.float32)
+        return action_from_commands(self._init_force[idx], self._init_throttle[idx], self.force_max)
 
     # ------------------------------------------------------------------- step
     def commands(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -395,7 +401,7 @@ ACTION_SPACE = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
 class DDCTShiftEnv(gym.Env):
     """Single DDCTShift-v0 environment (the batch of one of ``ShiftCore``); see the module docstring."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 25}
 
     def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -447,7 +453,7 @@ class DDCTShiftVectorEnv(VectorEnv):
     and its top-level info is already the new episode's reset info.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.SAME_STEP}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.SAME_STEP}
 
     def __init__(self, num_envs: int = 1, render_mode: str | None = None, max_episode_steps: int | None = None,
                  **kwargs: Any) -> None:
@@ -493,8 +499,10 @@ class DDCTShiftVectorEnv(VectorEnv):
             per_env = [dict(s) if s is not None else None for s in scenarios]
         else:
             per_env = [options or None] * n
-        self._options = per_env
         self.core.reset(idx, [self.rngs[i] for i in idx.tolist()], [per_env[i] for i in idx.tolist()])
+        # only options that reset accepted are reused by autoreset
+        for i in idx.tolist():
+            self._options[i] = per_env[i]
         self._steps[idx] = 0
         self._trace = [self.core.info_row(0, False)] if self.render_mode else []
         return self.core.observation(), self.core.info_arrays()

@@ -1,0 +1,61 @@
+"""Shift-quality metrics on arrays (DESIGN.md section 5): one definition, used everywhere.
+
+All functions take per-step traces sampled at the control steps (10 ms) and return SI
+values; leading axes are batch axes, the last axis is time.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+COMFORT_JERK = 10.0  # m/s^3, the paper's recommended bound
+
+
+def jerk(accel: np.ndarray, dt: float = 0.01) -> np.ndarray:
+    """J_k = (a(t_k) - a(t_{k-1})) / dt; J_0 = 0 (the shift command)."""
+    accel = np.asarray(accel, dtype=float)
+    out = np.zeros_like(accel)
+    out[..., 1:] = np.diff(accel, axis=-1) / dt
+    return out
+
+
+def peak_jerk(accel: np.ndarray, dt: float = 0.01) -> np.ndarray:
+    """max |J| over the trace (m/s^3)."""
+    return np.abs(jerk(accel, dt)).max(axis=-1)
+
+
+def rms_jerk(accel: np.ndarray, dt: float = 0.01) -> np.ndarray:
+    """sqrt(mean J^2) over the steps after the shift command (m/s^3)."""
+    j = jerk(accel, dt)[..., 1:]
+    return np.sqrt((j * j).mean(axis=-1)) if j.shape[-1] else np.zeros(j.shape[:-1])
+
+
+def vibration_dose_value(accel: np.ndarray, accel_pre: np.ndarray | float, dt: float = 0.01) -> np.ndarray:
+    """VDV of the acceleration change a - a_pre: (integral (a - a_pre)^4 dt)^(1/4), m/s^1.75."""
+    dev = np.asarray(accel, dtype=float) - np.asarray(accel_pre, dtype=float)[..., None]
+    return (np.sum(dev**4, axis=-1) * dt) ** 0.25
+
+
+def torque_hole(t_out: np.ndarray, t_pre: np.ndarray | float, t_post: np.ndarray | float) -> np.ndarray:
+    """Deepest drop of the output torque below the lower of its pre- and post-shift values
+    (N m, >= 0): an upshift's natural step down to the new gear's torque is not a hole."""
+    floor = np.minimum(np.asarray(t_pre, dtype=float), np.asarray(t_post, dtype=float))
+    return np.maximum(floor - np.asarray(t_out, dtype=float).min(axis=-1), 0.0)
+
+
+def shift_speed_change(ratio_old: np.ndarray, ratio_new: np.ndarray, omega_w: np.ndarray) -> np.ndarray:
+    """Engine speed change the shift demands (rad/s): (r_old - r_new) * omega_w at the command."""
+    return np.abs(np.asarray(ratio_old) - np.asarray(ratio_new)) * np.asarray(omega_w)
+
+
+def normalized_friction_work(work: np.ndarray, inertia_engine: float, inertia_input: float,
+                             delta_omega: np.ndarray) -> np.ndarray:
+    """W / (0.5 (I_e + I_in) delta_omega^2): friction work over the kinetic energy the
+    engine side must shed or gain, so that shifts of different size compare."""
+    return np.asarray(work) / (0.5 * (inertia_engine + inertia_input) * np.asarray(delta_omega) ** 2)
+
+
+def comfort_share(peak: np.ndarray) -> float:
+    """Share of shifts with peak |J| <= 10 m/s^3."""
+    peak = np.asarray(peak, dtype=float)
+    return float(np.mean(peak <= COMFORT_JERK)) if peak.size else float("nan")

@@ -1,0 +1,78 @@
+"""Metric functions against hand-computed cases."""
+
+import numpy as np
+import pytest
+
+from ddct_gym import metrics
+
+
+def test_jerk_peak_and_rms_of_a_known_acceleration_trace():
+    # 10 ms steps: a rises 0 -> 0.05 -> 0.15 -> 0.15 -> 0.05 m/s^2: J = 0, 5, 10, 0, -10 m/s^3.
+    a = np.array([0.0, 0.05, 0.15, 0.15, 0.05])
+    np.testing.assert_allclose(metrics.jerk(a), [0, 5, 10, 0, -10], atol=1e-12)
+    assert metrics.peak_jerk(a) == pytest.approx(10.0)
+    assert metrics.rms_jerk(a) == pytest.approx(np.sqrt((25 + 100 + 0 + 100) / 4))
+
+
+def test_vibration_dose_value_of_a_constant_offset():
+    # (a - a_pre) = 2 for 100 steps of 10 ms: VDV = (16 * 1 s)^(1/4) = 2.
+    a = np.full(100, 2.5)
+    assert metrics.vibration_dose_value(a, 0.5) == pytest.approx(2.0)
+
+
+def test_torque_hole_ignores_the_upshift_step_and_measures_the_dip():
+    # Upshift: 300 N m before, 180 after; the trace dips to 150: hole 30, not 150.
+    t = np.array([300, 290, 250, 150, 170, 180, 180.0])
+    assert metrics.torque_hole(t, 300.0, 180.0) == pytest.approx(30.0)
+    assert metrics.torque_hole(np.array([300, 250, 180.0]), 300.0, 180.0) == 0.0
+
+
+def test_normalized_friction_work_and_speed_change():
+    dw = metrics.shift_speed_change(12.894, 7.675, 15.2)
+    assert dw == pytest.approx((12.894 - 7.675) * 15.2)
+    w = 0.5 * (0.33 + 0.1) * dw**2
+    assert metrics.normalized_friction_work(w, 0.33, 0.1, dw) == pytest.approx(1.0)
+
+
+def test_friction_work_equals_the_integral_of_slip_power():
+    # CL2 slips under a constant force while CL1 stays locked: W2 = n mu F r_f2 * integral |s2| dt.
+    from ddct_gym.driveline import Driveline
+
+    dl = Driveline(1, substeps=50, record=True)
+    init = dl.reset(1, 2, 1, 17.51 / 3.6, 0.3)
+    p = dl.params
+    force = np.array([[init["force"][0, 0] * 3.0, 1000.0]])
+    integral = 0.0
+    for _ in range(30):
+        dl.step(force, init["throttle"])
+        states = dl.last_substeps[0]  # theta_in, omega_e, omega_in, omega_out, theta_out, omega_w
+        slip2 = states[:, 2] - dl.ratios[0, 1] * states[:, 3]
+        integral += np.trapezoid(np.abs(slip2), dx=dl.h)
+    assert dl.lock[0] == 1 and dl.events == []
+    expected = p.n_surfaces * p.mu_kinetic * 1000.0 * p.friction_radius_cl2 * integral
+    assert dl.friction_work[0, 1] == pytest.approx(expected, rel=1e-5)
+    assert dl.friction_work[0, 0] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_comfort_share():
+    assert metrics.comfort_share(np.array([3.0, 12.0, 9.9, 10.0])) == 0.75
+
+
+def test_suites_ship_as_generated_and_round_trip(tmp_path):
+    from ddct_gym import suites
+
+    for name in suites.SUITES:
+        assert suites.load(name) == suites.generate(name), f"{name}.json differs from its generator"
+    assert len(suites.load("paper")) == 2 and len(suites.load("standard")) == 40
+    assert len(suites.load("robust")) == 40 * suites.ROBUST_DRAWS
+    seeds = [s["seed"] for name in suites.SUITES for s in suites.load(name)]
+    assert min(seeds) >= suites.EVAL_SEED_BASE
+    custom = [{"shift": "3-4", "pedal": 0.5, "speed_kmh": 40.0, "grade": 0.02, "params": {"vehicle_mass": 1800.0},
+               "seed": 7}]
+    suites.save(custom, tmp_path / "mine.json")
+    assert suites.load(tmp_path / "mine.json") == custom
+    for bad in ([], [{"shift": "9-8", "seed": 1}], [{"shift": "1-2"}], [{"shift": "1-2", "seed": 1, "colour": 3}],
+                [{"shift": "1-2", "seed": 1, "params": {"mass": 3}}]):
+        (tmp_path / "bad.json").write_text(__import__("json").dumps(bad))
+        with pytest.raises(ValueError):
+            suites.load(tmp_path / "bad.json")
