@@ -1,0 +1,159 @@
+"""Run a policy over a list of scenarios as one batch, and measure every shift.
+
+Any policy with SB3's ``predict(obs, state=None, episode_start=None, deterministic=True)``
+works: the paper controller, the open-loop ramp, a loaded SB3 model. Sub-environment i runs
+scenario i (reset options plus its ``seed``) once; the run stops when every shift has ended.
+The metrics are those of ``ddct_gym.metrics`` (DESIGN.md section 5).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from ddct_gym import metrics
+from ddct_gym.env import CONTROL_DT, DDCTShiftVectorEnv
+
+TRACE_KEYS = ("time", "omega_e", "omega_in", "omega_cl1", "omega_cl2", "omega_out", "omega_w", "v", "accel", "jerk",
+              "T_e", "T_in", "T_cl1", "T_cl2", "T_out", "F1", "F2", "throttle", "lock", "friction_work")
+METRIC_KEYS = ("success", "peak_jerk", "rms_jerk", "comfort", "friction_work", "friction_work_norm",
+               "shift_duration", "torque_hole", "vdv")
+
+
+class Policy(Protocol):
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]: ...
+
+
+@dataclass
+class RolloutResult:
+    """Per-scenario metrics (arrays of length n) and per-step traces (n, steps), NaN after the end."""
+
+    scenarios: list[dict[str, Any]]
+    metrics: dict[str, np.ndarray]
+    traces: dict[str, np.ndarray]
+    failure: list[str] = field(default_factory=list)
+
+    def row(self, i: int) -> dict[str, Any]:
+        return {k: v[i].item() for k, v in self.metrics.items()}
+
+
+def rollout(policy: Policy, scenarios: Sequence[dict[str, Any]], env_kwargs: dict[str, Any] | None = None,
+            wrap: Callable[[Any], Any] | None = None, deterministic: bool = True, max_steps: int = 400
+            ) -> RolloutResult:
+    """Run ``policy`` once on every scenario (one sub-env each) and measure the shifts.
+
+    ``wrap`` may wrap the vector env (e.g. a residual agent's observation augmentation)
+    before the policy sees it; the measurements always come from the base env's info.
+    """
+    scenarios = [dict(s) for s in scenarios]
+    n = len(scenarios)
+    base = DDCTShiftVectorEnv(num_envs=n, **(env_kwargs or {}))
+    env = wrap(base) if wrap is not None else base
+    seeds = [int(s.get("seed", i)) for i, s in enumerate(scenarios)]
+    options = [{k: v for k, v in s.items() if k != "seed"} for s in scenarios]
+    obs, info = env.reset(seed=seeds, options={"scenarios": options})
+    traces = {k: np.full((n, max_steps + 1), np.nan) for k in TRACE_KEYS}
+    _record(traces, info, 0, np.ones(n, dtype=bool))
+    running = np.ones(n, dtype=bool)
+    length = np.zeros(n, dtype=int)
+    state, episode_start = None, np.ones(n, dtype=bool)
+    final: dict[str, np.ndarray] = {}
+    for step in range(1, max_steps + 1):
+        action, state = policy.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
+        obs, _, terminated, truncated, info = env.step(action)
+        ended = terminated | truncated
+        episode_start = ended
+        source = info
+        if ended.any():
+            final_info = info["final_info"]
+            source = {k: np.where(ended, final_info[k], info[k]) if k in final_info else info[k] for k in TRACE_KEYS}
+            newly = ended & running
+            for k in ("success", "peak_jerk", "rms_jerk", "friction_work", "shift_duration", "omega_e"):
+                final.setdefault(k, np.full(n, np.nan))
+                final[k][newly] = final_info[k][newly]
+        _record(traces, source, step, running)
+        length[running] = step
+        running &= ~ended
+        if not running.any():
+            break
+    if running.any():
+        raise RuntimeError(f"{running.sum()} shifts did not end within {max_steps} steps")
+    return _measure(base, scenarios, traces, final, length)
+
+
+def _record(traces: dict[str, np.ndarray], info: dict[str, Any], step: int, mask: np.ndarray) -> None:
+    for k in TRACE_KEYS:
+        traces[k][mask, step] = np.asarray(info[k], dtype=float)[mask]
+
+
+def _measure(env: DDCTShiftVectorEnv, scenarios: list[dict[str, Any]], traces: dict[str, np.ndarray],
+             final: dict[str, np.ndarray], length: np.ndarray) -> RolloutResult:
+    n = len(scenarios)
+    steps = traces["time"].shape[1]
+    valid = np.arange(steps)[None, :] <= length[:, None]
+    accel = np.where(valid, traces["accel"], np.nan)
+    jerk = np.where(valid, traces["jerk"], np.nan)
+    t_out = np.where(valid, traces["T_out"], np.nan)
+    last = length
+    rows = np.arange(n)
+    t_pre, t_post = t_out[:, 0], t_out[rows, last]
+    hole = np.maximum(np.minimum(t_pre, t_post) - np.nanmin(t_out, axis=1), 0.0)
+    dev = np.where(valid, accel - accel[:, :1], 0.0)
+    vdv = (np.sum(dev**4, axis=1) * CONTROL_DT) ** 0.25
+    core = env.core
+    # Autoreset restarted every sub-env with its own scenario, so the gear pair is the same.
+    ratios = core.driveline.ratios
+    old_is_cl1 = core.old_clutch == 1
+    ratio_old = np.where(old_is_cl1, ratios[:, 0], ratios[:, 1])
+    ratio_new = np.where(old_is_cl1, ratios[:, 1], ratios[:, 0])
+    omega_w0 = traces["omega_w"][:, 0]
+    delta = metrics.shift_speed_change(ratio_old, ratio_new, omega_w0)
+    p = core.params
+    work = final["friction_work"]
+    success = final["success"].astype(bool)
+    duration = np.where(success, final["shift_duration"], 2.0)
+    peak = final["peak_jerk"]
+    failure = []
+    for i in range(n):
+        if success[i]:
+            failure.append("")
+        elif final["omega_e"][i] < core.driveline.engine.stall_speed:
+            failure.append("stall")
+        elif final["omega_e"][i] > core.driveline.engine.overrev_speed:
+            failure.append("overrev")
+        else:
+            failure.append("timeout")
+    m = {
+        "success": success,
+        "peak_jerk": peak,
+        "rms_jerk": np.sqrt(np.nanmean(np.where(valid[:, 1:], jerk[:, 1:], np.nan) ** 2, axis=1)),
+        "comfort": peak <= metrics.COMFORT_JERK,
+        "friction_work": work,
+        "friction_work_norm": metrics.normalized_friction_work(work, p.inertia_engine, p.inertia_input, delta),
+        "shift_duration": duration,
+        "torque_hole": hole,
+        "vdv": vdv,
+    }
+    return RolloutResult(scenarios, m, {k: np.where(valid, v, np.nan) for k, v in traces.items()}, failure)
+
+
+def summarize(result: RolloutResult) -> dict[str, float]:
+    """Suite-level figures (DESIGN.md section 7); a failed shift counts 2.0 s, never NaN."""
+    m = result.metrics
+    return {
+        "n": float(len(result.scenarios)),
+        "success_rate": float(np.mean(m["success"])),
+        "peak_jerk_mean": float(np.mean(m["peak_jerk"])),
+        "peak_jerk_max": float(np.max(m["peak_jerk"])),
+        "rms_jerk_mean": float(np.mean(m["rms_jerk"])),
+        "comfort_share": float(np.mean(m["comfort"])),
+        "friction_work_mean": float(np.mean(m["friction_work"])),
+        "friction_work_norm_mean": float(np.mean(m["friction_work_norm"])),
+        "shift_duration_mean": float(np.mean(m["shift_duration"])),
+        "torque_hole_mean": float(np.mean(m["torque_hole"])),
+        "vdv_mean": float(np.mean(m["vdv"])),
+    }

@@ -1,0 +1,260 @@
+"""Train a PPO or SAC shift policy on DDCTShift-v0 (native vector env, no subprocesses).
+
+    python train.py --algo ppo --total-timesteps 2000000 --randomize --out runs/ppo
+    python train.py --algo sac --residual --out runs/sac_residual
+    python train.py --resume runs/ppo/checkpoints/ppo_400000_steps.zip --out runs/ppo
+
+Writes into ``--out``: ``model.zip``, ``vecnormalize.pkl``, ``config.json`` (algorithm,
+residual, env kwargs, hyperparameters, seed, timing), ``progress.csv`` and TensorBoard logs,
+``checkpoints/``, and ``learning_curve.png`` (validation metrics over training). The folder is
+an agent that ``evaluate.py --policy FOLDER`` evaluates.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import dataclasses
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import yaml
+
+import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
+from agents.loading import ALGOS, SB3Policy, _algo_class, residual_wrapper
+from ddct_gym.rollout import rollout, summarize
+from ddct_gym.sb3 import SB3VecEnv
+from ddct_gym.scenarios import SHIFTS, scenario_dicts
+
+EPISODE_KEYS = ("friction_work", "peak_jerk", "success")
+VALIDATION_SEED_BASE = 500_000_000  # disjoint from training seeds (< 5e8) and evaluation seeds (>= 1e9)
+
+
+@dataclass
+class Args:
+    algo: str = "ppo"
+    """ppo or sac"""
+    residual: bool = False
+    """the policy adds a bounded correction to the paper controller's action"""
+    residual_scale: float = 0.3
+    """bound of the residual correction (action units)"""
+    total_timesteps: int = 200_000
+    """environment steps to train for (in total, counting a resumed run's steps)"""
+    n_envs: int = 0
+    """parallel sub-environments (0: from the hyperparameter file)"""
+    seed: int = 1
+    """training seed (sub-env i gets seed + i); must be below 5e8"""
+    randomize: bool = False
+    """domain randomization of mass, friction and grade"""
+    shifts: str = "all"
+    """comma-separated shift names, or 'all', 'up', 'down'"""
+    pedal_min: float = 0.0
+    pedal_max: float = 1.0
+    action_mode: str = "absolute"
+    """absolute or delta"""
+    hyperparams: str = ""
+    """rl-zoo3-style YAML (default agents/hyperparams/<algo>.yml)"""
+    out: str = "runs/agent"
+    eval_freq: int = 50_000
+    """environment steps between validation runs (0: never)"""
+    checkpoint_freq: int = 100_000
+    """environment steps between checkpoints (0: never)"""
+    resume: str = ""
+    """a checkpoint zip to continue from (its vecnormalize pkl is found beside it)"""
+    progress_bar: bool = True
+    torch_threads: int = 2
+
+
+def parse_args(argv: list[str] | None = None) -> Args:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    for f in dataclasses.fields(Args):
+        flag = "--" + f.name.replace("_", "-")
+        if f.type in ("bool", bool):
+            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=f.default)
+        else:
+            kind = {"int": int, "float": float, "str": str}[f.type if isinstance(f.type, str) else f.type.__name__]
+            parser.add_argument(flag, type=kind, default=f.default)
+    args = Args(**vars(parser.parse_args(argv)))
+    if args.algo not in ALGOS:
+        parser.error(f"--algo must be one of {ALGOS}")
+    if not 0 <= args.seed < VALIDATION_SEED_BASE:
+        parser.error(f"--seed must be in [0, {VALIDATION_SEED_BASE}) so that training never sees evaluation seeds")
+    return args
+
+
+def shift_list(spec: str) -> tuple[str, ...]:
+    if spec == "all":
+        return SHIFTS
+    if spec in ("up", "down"):
+        return SHIFTS[:5] if spec == "up" else SHIFTS[5:]
+    return tuple(s.strip() for s in spec.split(","))
+
+
+def load_hyperparams(args: Args) -> dict[str, Any]:
+    path = Path(args.hyperparams or Path(__file__).parent / "agents" / "hyperparams" / f"{args.algo}.yml")
+    hp = dict(yaml.safe_load(path.read_text())["DDCTShift-v0"])
+    hp.pop("n_timesteps", None)
+    hp["normalize"] = ast.literal_eval(hp.get("normalize", "{}")) if isinstance(hp.get("normalize"), str) else {}
+    if isinstance(hp.get("policy_kwargs"), str):  # rl-zoo3 writes them as Python expressions
+        hp["policy_kwargs"] = eval(hp["policy_kwargs"], {"__builtins__": {}, "dict": dict})
+    return hp
+
+
+class Validation:
+    """Runs the current policy on a fixed validation set and logs evaluate.py's metrics."""
+
+    def __init__(self, env_kwargs: dict[str, Any], wrap: Any) -> None:
+        self.scenarios = [{**s, "seed": VALIDATION_SEED_BASE + i}
+                          for i, s in enumerate(scenario_dicts(env_kwargs["shifts"], (0.0, 0.3, 0.6, 0.9)))]
+        self.env_kwargs = {k: v for k, v in env_kwargs.items() if k not in ("shifts", "pedal_range")}
+        self.wrap = wrap
+
+    def __call__(self, model: Any, vecnorm: Any) -> dict[str, float]:
+        obs_rms = vecnorm.obs_rms if vecnorm.norm_obs else None
+        policy = SB3Policy(model, obs_rms, vecnorm.clip_obs, vecnorm.epsilon)
+        return summarize(rollout(policy, self.scenarios, self.env_kwargs, wrap=self.wrap))
+
+
+def main(argv: list[str] | None = None) -> None:
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    args = parse_args(argv)
+    torch.set_num_threads(args.torch_threads)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    hp = load_hyperparams(args)
+    n_envs = args.n_envs or int(hp.pop("n_envs", 16))
+    hp.pop("n_envs", None)
+    normalize = hp.pop("normalize")
+    policy_name = hp.pop("policy", "MlpPolicy")
+    env_kwargs = {"shifts": shift_list(args.shifts), "pedal_range": (args.pedal_min, args.pedal_max),
+                  "randomize": args.randomize, "action_mode": args.action_mode}
+
+    # Environment: native vector env -> (residual) -> SB3 adapter -> monitor -> normalization.
+    venv = gym.make_vec("DDCTShift-v0", num_envs=n_envs, **env_kwargs)
+    config = {"algo": args.algo, "residual": args.residual, "residual_scale": args.residual_scale,
+              "env_kwargs": {**env_kwargs, "shifts": list(env_kwargs["shifts"]),
+                             "pedal_range": list(env_kwargs["pedal_range"])},
+              "hyperparams": {**hp, "policy": policy_name, "normalize": normalize, "n_envs": n_envs},
+              "seed": args.seed, "args": dataclasses.asdict(args),
+              "command": " ".join(["python", "train.py", *(argv if argv is not None else sys.argv[1:])])}
+    wrap = residual_wrapper(config)
+    if wrap is not None:
+        venv = wrap(venv)
+    adapter = SB3VecEnv(venv, final_info_keys=(*EPISODE_KEYS, "shift_duration"))
+    env_seconds = 0.0
+    step_wait = adapter.step_wait
+
+    def timed_step_wait() -> Any:
+        nonlocal env_seconds
+        t0 = time.perf_counter()
+        result = step_wait()
+        env_seconds += time.perf_counter() - t0
+        return result
+
+    adapter.step_wait = timed_step_wait
+    adapter.seed(args.seed)
+    monitored = VecMonitor(adapter, info_keywords=EPISODE_KEYS)
+    algo = _algo_class(args.algo)
+    if args.resume:
+        resume = Path(args.resume)
+        # CheckpointCallback writes <algo>_<n>_steps.zip beside <algo>_vecnormalize_<n>_steps.pkl.
+        norm_name = resume.name.replace(f"{args.algo}_", f"{args.algo}_vecnormalize_", 1).replace(".zip", ".pkl")
+        norm_path = resume.with_name(norm_name)
+        if not norm_path.exists():
+            raise SystemExit(f"--resume: no normalization statistics {norm_path} beside the checkpoint")
+        vecnorm = VecNormalize.load(str(norm_path), monitored)
+        model = algo.load(resume, env=vecnorm, device="cpu")
+        print(f"resumed from {resume} at {model.num_timesteps} steps")
+    else:
+        vecnorm = VecNormalize(monitored, gamma=hp.get("gamma", 0.99), **normalize)
+        model = algo(policy_name, vecnorm, seed=args.seed, device="cpu", verbose=0, **hp)
+    model.set_logger(configure(str(out), ["stdout", "csv", "tensorboard"]))
+
+    validation = Validation(env_kwargs, wrap)
+
+    class ValidationCallback(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.next_at = model.num_timesteps + args.eval_freq if args.eval_freq else None
+
+        def _on_step(self) -> bool:
+            if self.next_at is not None and self.num_timesteps >= self.next_at:
+                self.next_at += args.eval_freq
+                for k, v in validation(self.model, vecnorm).items():
+                    self.logger.record(f"validation/{k}", v)
+            return True
+
+    callbacks: list[BaseCallback] = [ValidationCallback()]
+    if args.checkpoint_freq:
+        callbacks.append(CheckpointCallback(max(args.checkpoint_freq // n_envs, 1), str(out / "checkpoints"),
+                                            name_prefix=args.algo, save_vecnormalize=True))
+    start_steps = model.num_timesteps
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=max(args.total_timesteps - start_steps, 1), callback=CallbackList(callbacks),
+                progress_bar=args.progress_bar, reset_num_timesteps=not args.resume)
+    wall = time.perf_counter() - t0
+    steps = model.num_timesteps - start_steps
+
+    model.save(out / "model.zip")
+    vecnorm.save(str(out / "vecnormalize.pkl"))
+    final = validation(model, vecnorm) if args.eval_freq else {}
+    config["timing"] = {"steps": int(steps), "wall_s": wall, "steps_per_s": steps / max(wall, 1e-9),
+                        "env_s": env_seconds, "env_share": env_seconds / max(wall, 1e-9),
+                        "total_timesteps": int(model.num_timesteps)}
+    config["validation"] = final
+    (out / "config.json").write_text(json.dumps(config, indent=1, default=str) + "\n")
+    plot_learning_curve(out)
+    print(f"trained {steps} steps in {wall:.0f} s ({steps / max(wall, 1e-9):.0f} steps/s, "
+          f"env {100 * env_seconds / max(wall, 1e-9):.0f} % of the time); wrote {out}")
+    if final:
+        print("validation:", json.dumps({k: round(v, 3) for k, v in final.items()}))
+
+
+def plot_learning_curve(out: Path) -> None:
+    import csv
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = out / "progress.csv"
+    if not path.exists():
+        return
+    rows = list(csv.DictReader(path.open()))
+    if not rows:
+        return
+
+    def series(key: str) -> tuple[np.ndarray, np.ndarray]:
+        pts = [(float(r["time/total_timesteps"]), float(r[key])) for r in rows
+               if r.get(key) not in (None, "") and r.get("time/total_timesteps") not in (None, "")]
+        return (np.array([p[0] for p in pts]), np.array([p[1] for p in pts])) if pts else (np.zeros(0), np.zeros(0))
+
+    panels = [("rollout/ep_rew_mean", "episode return (raw)"), ("validation/success_rate", "validation success rate"),
+              ("validation/peak_jerk_mean", "validation mean peak jerk (m/s$^3$)"),
+              ("validation/friction_work_mean", "validation mean friction work (J)")]
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7))
+    for ax, (key, label) in zip(axes.ravel(), panels, strict=True):
+        x, y = series(key)
+        ax.plot(x, y, marker="o" if x.size < 30 else None)
+        ax.set_title(label, fontsize=9)
+        ax.set_xlabel("environment steps")
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"learning curve: {out.name}")
+    fig.tight_layout()
+    fig.savefig(out / "learning_curve.png", dpi=100)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()
