@@ -103,7 +103,7 @@ from gymnasium.vector.utils import batch_space
 
 from ddct_gym import observation as ob
 from ddct_gym.driveline import SIGNALS, ActuatorConfig, Driveline
-from ddct_gym.params import DDCTParams
+from ddct_gym.params import RPM_TO_RAD_S, DDCTParams
 from ddct_gym.scenarios import SHIFTS, Randomization, ScenarioDistribution, parse_shift
 
 CONTROL_DT = 0.01  # s
@@ -147,10 +147,11 @@ _REWARD_SLICE = slice(_I["reward_jerk"], _I["reward_terminal"] + 1)
 def action_from_commands(force: np.ndarray, throttle: np.ndarray, force_max: float) -> np.ndarray:
     """Absolute-mode action (float32) that applies ``force`` (..., 2) in N and ``throttle``.
 
-    Zero force or throttle maps to -0.9, the bottom of the dead band.
+    Zero (or negative) force or throttle maps to -1, inside the dead band, so that it is
+    exactly zero (float32 -0.9 lies just above the band's edge).
     """
     x = np.concatenate((np.asarray(force, dtype=float) / force_max, np.asarray(throttle, dtype=float)[..., None]), -1)
-    return (np.clip(x, 0.0, 1.0) * 1.9 - 0.9).astype(np.float32)
+    return np.where(x > 0.0, np.clip(x, 0.0, 1.0) * 1.9 - 0.9, -1.0).astype(np.float32)
 
 
 class ShiftCore:
@@ -204,8 +205,9 @@ class ShiftCore:
         self._cmd_throttle = np.zeros(n)
         self._init_force = np.zeros((n, 2))  # the reset commands, for initial_action
         self._init_throttle = np.zeros(n)
-        self._stall = self.driveline.engine.stall_speed
-        self._overrev = self.driveline.engine.overrev_speed
+        # stall and over-rev limits per sub-env: a scenario's params may override them
+        self._stall = np.full(n, self.driveline.engine.stall_speed)
+        self._overrev = np.full(n, self.driveline.engine.overrev_speed)
 
     # ------------------------------------------------------------------ reset
     def reset(self, idx: np.ndarray, rngs: Sequence[np.random.Generator],
@@ -221,6 +223,8 @@ class ShiftCore:
         for k, i in enumerate(idx.tolist()):
             self.scenarios[i] = scen[k]
         self.pedal[idx] = [s.pedal for s in scen]
+        self._stall[idx] = [s.params.engine_stall_rpm * RPM_TO_RAD_S for s in scen]
+        self._overrev[idx] = [s.params.engine_overrev_rpm * RPM_TO_RAD_S for s in scen]
         self.old_clutch[idx] = [s.old_clutch for s in shifts]
         self.new_clutch[idx] = [s.new_clutch for s in shifts]
         self.shift_index[idx] = [SHIFTS.index(s.name) for s in shifts]

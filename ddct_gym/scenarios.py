@@ -149,9 +149,10 @@ class ScenarioDistribution:
         speed_kmh = float(options.get("speed_kmh", schedule_speed_kmh(shift, pedal)))
         if not (math.isfinite(speed_kmh) and speed_kmh > 0):
             raise ValueError(f"speed_kmh must be > 0, got {options.get('speed_kmh')!r}")
-        overrides = dict(options.get("params") or {})
-        if not isinstance(overrides, dict):
-            raise ValueError("reset option 'params' must be a dict of DDCTParams field overrides")
+        overrides = options.get("params") or {}
+        if not isinstance(overrides, Mapping):
+            raise ValueError(f"reset option 'params' must be a dict of DDCTParams field overrides, got {overrides!r}")
+        overrides = dict(overrides)
         params = with_overrides(nominal, overrides)
         rnd = self.randomization
         changes: dict[str, float] = {}

@@ -1,0 +1,235 @@
+"""Evaluate shift policies on fixed scenario suites: one table, one set of figures, every policy alike.
+
+    python evaluate.py --policy paper --policy ramp --suite standard --out out/eval
+    python evaluate.py --policy paper:time_scale=0.7 --policy runs/ppo --suite robust --front
+    python evaluate.py --policy paper --suite my_suite.json
+
+Policies: ``paper`` (the paper's controller, default knob), ``paper:time_scale=X``, ``ramp``
+(open-loop clutch-to-clutch ramp), a folder written by ``train.py`` (``model.zip``,
+``vecnormalize.pkl``, ``config.json``) or an rl-zoo3 run folder. Suites: ``paper``, ``standard``,
+``robust`` (``ddct_gym/suites/*.json``) or a JSON file of scenarios (reset options plus ``seed``);
+several with commas. Each policy runs each suite as one batch on the native vector env.
+
+Writes into ``--out``: ``report.md`` (a table per suite), ``metrics.csv`` (one row per policy
+and suite), ``fig7_upshift_1-2.png`` / ``fig8_downshift_2-1.png`` (the paper's two shifts,
+all policies overlaid), ``bars_<suite>.png`` (peak jerk and friction work per shift type),
+``front_<suite>.png`` (with ``--front``: the paper controller's time_scale sweep as its
+jerk-versus-friction-work front, every other policy as a point), and
+``traces/<policy>__<suite>.npz`` (every per-step trace, for users' own plots).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
+from ddct_gym import suites
+from ddct_gym.rendering import shift_figure
+from ddct_gym.rollout import RolloutResult, rollout, summarize
+
+COLUMNS = ("policy", "suite", "n", "success_rate", "peak_jerk_mean", "peak_jerk_max", "rms_jerk_mean",
+           "comfort_share", "friction_work_mean", "friction_work_norm_mean", "shift_duration_mean",
+           "torque_hole_mean", "vdv_mean")
+FRONT_SCALES = (0.6, 0.8, 1.0, 1.25, 1.6, 2.0)
+
+
+@dataclass
+class Args:
+    policy: list[str] = field(default_factory=lambda: ["paper", "ramp"])
+    suite: str = "standard"
+    out: str = "out/eval"
+    front: bool = False
+    front_scales: str = ",".join(str(s) for s in FRONT_SCALES)
+
+
+def parse_args(argv: list[str] | None = None) -> Args:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--policy", action="append", help="policy spec (repeatable); default: paper and ramp")
+    parser.add_argument("--suite", default=Args.suite, help="suite name(s) or JSON file(s), comma-separated")
+    parser.add_argument("--out", default=Args.out)
+    parser.add_argument("--front", action="store_true", help="also sweep the paper controller's time_scale")
+    parser.add_argument("--front-scales", default=Args.front_scales)
+    ns = parser.parse_args(argv)
+    return Args(policy=ns.policy or ["paper", "ramp"], suite=ns.suite, out=ns.out, front=ns.front,
+                front_scales=ns.front_scales)
+
+
+def make_policy(spec: str) -> tuple[Any, Any]:
+    """(policy, env wrapper or None) for a policy spec."""
+    from baselines import OpenLoopRamp, PaperController
+
+    if spec == "paper":
+        return PaperController(), None
+    match = re.fullmatch(r"paper:time_scale=([0-9.eE+-]+)", spec)
+    if match:
+        return PaperController(time_scale=float(match.group(1))), None
+    if spec == "ramp":
+        return OpenLoopRamp(), None
+    if Path(spec).is_dir():
+        from agents.loading import load_agent
+
+        policy, wrap, _ = load_agent(spec)
+        return policy, wrap
+    raise ValueError(f"unknown policy {spec!r}: use paper, paper:time_scale=X, ramp, or an agent folder")
+
+
+def label_of(spec: str) -> str:
+    return Path(spec).name if Path(spec).is_dir() else spec
+
+
+def run(spec: str, scenarios: list[dict[str, Any]]) -> RolloutResult:
+    policy, wrap = make_policy(spec)
+    return rollout(policy, scenarios, wrap=wrap)
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parse_args(argv)
+    out = Path(args.out)
+    (out / "traces").mkdir(parents=True, exist_ok=True)
+    suite_names = [s.strip() for s in args.suite.split(",") if s.strip()]
+    loaded = {name: suites.load(name) for name in suite_names}
+    scales = [float(s) for s in args.front_scales.split(",")] if args.front else []
+    jobs = [(p, s) for s in suite_names for p in args.policy]
+    jobs += [(f"paper:time_scale={x:g}", s) for s in suite_names for x in scales]
+    jobs += [(p, "paper") for p in args.policy if "paper" not in suite_names]  # for the Fig. 7/8 traces
+    results: dict[tuple[str, str], RolloutResult] = {}
+    for spec, suite in tqdm(jobs, desc="evaluating", unit="run"):
+        if (spec, suite) not in results:
+            results[(spec, suite)] = run(spec, loaded.get(suite) or suites.load(suite))
+
+    rows = []
+    for (spec, suite), result in results.items():
+        if suite not in suite_names:
+            continue
+        rows.append({"policy": label_of(spec), "suite": Path(suite).stem, **summarize(result)})
+        np.savez_compressed(out / "traces" / f"{_safe(label_of(spec))}__{_safe(Path(suite).stem)}.npz",
+                            scenarios=json.dumps(result.scenarios), failure=np.array(result.failure),
+                            **{f"trace_{k}": v for k, v in result.traces.items()},
+                            **{f"metric_{k}": v for k, v in result.metrics.items()})
+    with open(out / "metrics.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=COLUMNS)
+        writer.writeheader()
+        for r in rows:
+            writer.writerow({k: int(r[k]) if k == "n" else r[k] for k in COLUMNS})
+    write_report(out, rows, results, args, suite_names)
+    print((out / "report.md").read_text())
+
+
+def _safe(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.=-]+", "_", name)
+
+
+def write_report(out: Path, rows: list[dict[str, Any]], results: dict[tuple[str, str], RolloutResult], args: Args,
+                 suite_names: list[str]) -> None:
+    figures = paper_figures(out, results, args.policy)
+    command = " ".join(["python evaluate.py", *(f"--policy {p}" for p in args.policy), f"--suite {args.suite}",
+                        *(["--front"] if args.front else [])])
+    lines = ["# Evaluation report", "", f"Command: `{command}`", "",
+             "Metrics as DESIGN.md section 5: peak and RMS jerk (m/s^3) from the acceleration at 10 ms steps, comfort "
+             "share = shifts with peak |J| <= 10, friction work (J) and normalized friction work, shift duration (s; a "
+             "failed shift counts 2.0), torque hole (N m), vibration dose value of a - a_pre (m/s^1.75).", ""]
+    for suite in suite_names:
+        name = Path(suite).stem
+        lines += [f"## Suite `{name}` ({len(suites.load(suite))} shifts)", "",
+                  "| policy | success | peak jerk mean | max | RMS jerk | comfort | friction work (J) | norm. work | "
+                  "duration (s) | torque hole | VDV |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for r in rows:
+            if r["suite"] == name:
+                lines.append(f"| {r['policy']} | {r['success_rate']:.0%} | {r['peak_jerk_mean']:.2f} | "
+                             f"{r['peak_jerk_max']:.2f} | {r['rms_jerk_mean']:.2f} | {r['comfort_share']:.0%} | "
+                             f"{r['friction_work_mean']:.0f} | {r['friction_work_norm_mean']:.2f} | "
+                             f"{r['shift_duration_mean']:.2f} | {r['torque_hole_mean']:.1f} | {r['vdv_mean']:.3f} |")
+        lines.append("")
+        bars = bar_figure(out, name, {label_of(p): results[(p, suite)] for p in args.policy})
+        lines += [f"![{name} per shift type]({bars})", ""]
+        if args.front:
+            front = front_figure(out, name, results, args, suite)
+            lines += [f"![{name} front]({front})", ""]
+    lines += ["## The paper's two shifts", ""] + [f"![{f}]({f})" for f in figures] + [""]
+    (out / "report.md").write_text("\n".join(lines))
+
+
+def paper_figures(out: Path, results: dict[tuple[str, str], RolloutResult], policies: list[str]) -> list[str]:
+    import matplotlib.pyplot as plt
+
+    names = []
+    for index, (fname, title) in enumerate((("fig7_upshift_1-2.png", "1-2 upshift at 17.51 km/h, pedal 0.3"),
+                                            ("fig8_downshift_2-1.png", "2-1 downshift at 7.069 km/h, pedal 0.3"))):
+        traces = {}
+        for p in policies:
+            tr = results[(p, "paper")].traces
+            valid = ~np.isnan(tr["time"][index])
+            traces[label_of(p)] = {k: v[index][valid] for k, v in tr.items()}
+        fig = shift_figure(traces, title=title)
+        fig.savefig(out / fname, dpi=100)
+        plt.close(fig)
+        names.append(fname)
+    return names
+
+
+def bar_figure(out: Path, suite: str, results: dict[str, RolloutResult]) -> str:
+    import matplotlib.pyplot as plt
+
+    from ddct_gym.scenarios import SHIFTS
+
+    fig, axes = plt.subplots(2, 1, figsize=(11, 7), sharex=True)
+    width = 0.8 / max(len(results), 1)
+    x = np.arange(len(SHIFTS))
+    for k, (label, res) in enumerate(results.items()):
+        shifts = np.array([s["shift"] for s in res.scenarios])
+        for ax, key in zip(axes, ("peak_jerk", "friction_work"), strict=True):
+            values = [res.metrics[key][shifts == s].mean() if (shifts == s).any() else np.nan for s in SHIFTS]
+            ax.bar(x + (k - (len(results) - 1) / 2) * width, values, width, label=label)
+    axes[0].axhline(10, color="grey", ls=":", lw=0.8)
+    axes[0].set_ylabel("mean peak jerk (m/s$^3$)")
+    axes[1].set_ylabel("mean friction work (J)")
+    axes[1].set_xticks(x, SHIFTS)
+    axes[0].legend(fontsize=8)
+    for ax in axes:
+        ax.grid(alpha=0.3, axis="y")
+    fig.suptitle(f"suite {suite}: per shift type")
+    fig.tight_layout()
+    name = f"bars_{suite}.png"
+    fig.savefig(out / name, dpi=100)
+    plt.close(fig)
+    return name
+
+
+def front_figure(out: Path, suite: str, results: dict[tuple[str, str], RolloutResult], args: Args,
+                 suite_key: str) -> str:
+    import matplotlib.pyplot as plt
+
+    scales = [float(s) for s in args.front_scales.split(",")]
+    pts = [summarize(results[(f"paper:time_scale={x:g}", suite_key)]) for x in scales]
+    fig, ax = plt.subplots(figsize=(7, 5))
+    ax.plot([p["peak_jerk_mean"] for p in pts], [p["friction_work_mean"] for p in pts], "o-", color="k",
+            label="paper controller, time_scale sweep")
+    for x, p in zip(scales, pts, strict=True):
+        ax.annotate(f"{x:g}", (p["peak_jerk_mean"], p["friction_work_mean"]), fontsize=7, xytext=(3, 3),
+                    textcoords="offset points")
+    for spec in args.policy:
+        s = summarize(results[(spec, suite_key)])
+        ax.plot(s["peak_jerk_mean"], s["friction_work_mean"], "*", ms=12, label=label_of(spec))
+    ax.set_xlabel("mean peak jerk (m/s$^3$)")
+    ax.set_ylabel("mean friction work (J)")
+    ax.set_title(f"suite {suite}: jerk versus friction work")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    name = f"front_{suite}.png"
+    fig.savefig(out / name, dpi=100)
+    plt.close(fig)
+    return name
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,121 @@
+"""Scenarios (DESIGN.md section 3): shift names, the shift schedule, scenario draws and randomization."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ddct_gym.params import DDCTParams
+from ddct_gym.scenarios import (
+    DOWNSHIFTS,
+    SHIFTS,
+    UPSHIFTS,
+    Randomization,
+    ScenarioDistribution,
+    parse_shift,
+    scenario_dicts,
+    schedule_speed_kmh,
+)
+
+P = DDCTParams()
+# DESIGN.md section 3: upshift k -> k+1 and downshift k+1 -> k speeds (km/h) = offset + slope * pedal
+UP_LINES = {"1-2": (11.5, 20), "2-3": (20, 35), "3-4": (30, 45), "4-5": (40, 55), "5-6": (50, 60)}
+DOWN_LINES = {"2-1": (5, 7), "3-2": (14, 25), "4-3": (22, 35), "5-4": (30, 45), "6-5": (40, 50)}
+
+
+def test_paper_cases_on_the_schedule():
+    assert schedule_speed_kmh("1-2", 0.3) == 17.5
+    assert schedule_speed_kmh("2-1", 0.3) == 7.1
+
+
+@pytest.mark.parametrize("pedal", [0.0, 0.45, 1.0])
+def test_schedule_lines(pedal):
+    for name, (offset, slope) in {**UP_LINES, **DOWN_LINES}.items():
+        assert schedule_speed_kmh(name, pedal) == pytest.approx(offset + slope * pedal, abs=1e-12), name
+    # hysteresis: each upshift happens at a higher speed than the downshift between the same gears
+    for k in range(1, 6):
+        assert schedule_speed_kmh(f"{k}-{k + 1}", pedal) > schedule_speed_kmh(f"{k + 1}-{k}", pedal)
+
+
+def test_shift_names_and_clutches():
+    assert SHIFTS == UPSHIFTS + DOWNSHIFTS and len(set(SHIFTS)) == 10
+    for name in SHIFTS:
+        s = parse_shift(name)
+        assert abs(s.new_gear - s.old_gear) == 1 and s.upshift == (name in UPSHIFTS)
+        # odd gears on CL1, even on CL2; the old gear's clutch is the off-going one
+        assert s.old_clutch == (1 if s.old_gear % 2 else 2) and s.new_clutch == 3 - s.old_clutch
+        assert s.odd_gear % 2 == 1 and s.even_gear % 2 == 0
+        assert {s.odd_gear, s.even_gear} == {s.old_gear, s.new_gear}
+    for bad in ("1-3", "0-1", "6-7", "12", "", "2 -1"):
+        with pytest.raises(ValueError, match="unknown shift"):
+            parse_shift(bad)
+
+
+def test_draws_follow_the_distribution():
+    dist = ScenarioDistribution(shifts=("2-3", "5-4"), pedal_range=(0.25, 0.5))
+    rng = np.random.default_rng(0)
+    scen = [dist.draw(rng, P) for _ in range(200)]
+    assert {s.shift for s in scen} == {"2-3", "5-4"}
+    pedals = np.array([s.pedal for s in scen])
+    assert pedals.min() >= 0.25 and pedals.max() <= 0.5 and pedals.std() > 0.05
+    for s in scen:
+        assert s.speed_kmh == schedule_speed_kmh(s.shift, s.pedal)
+        assert s.params is P and s.grade == P.road_grade  # no randomization: the nominal params
+    all_shifts = ScenarioDistribution()
+    counts = {name: 0 for name in SHIFTS}
+    for _ in range(500):
+        counts[all_shifts.draw(rng, P).shift] += 1
+    assert min(counts.values()) > 20, counts  # uniform over all ten
+
+
+def test_options_override_the_draw_and_keep_the_stream_aligned():
+    dist = ScenarioDistribution(randomization=Randomization())
+    a, b = np.random.default_rng(3), np.random.default_rng(3)
+    s = dist.draw(a, P, {"shift": "4-3", "speed_kmh": 33.0, "pedal": 0.7, "grade": 0.01,
+                         "params": {"vehicle_mass": 1800.0, "mu_kinetic": 0.31, "mu_static": 0.33}})
+    assert (s.shift, s.speed_kmh, s.pedal, s.grade) == ("4-3", 33.0, 0.7, 0.01)
+    assert (s.params.vehicle_mass, s.params.mu_kinetic, s.params.mu_static) == (1800.0, 0.31, 0.33)
+    dist.draw(b, P)  # the same five numbers are drawn whatever the options say
+    assert a.random() == b.random()
+
+
+def test_randomization_ranges_and_one_friction_factor():
+    rnd = Randomization()
+    nominal = P.replace(mu_static=0.36)  # mu_static / mu_kinetic = 1.2
+    dist = ScenarioDistribution(randomization=rnd)
+    rng = np.random.default_rng(1)
+    scen = [dist.draw(rng, nominal) for _ in range(300)]
+    mass = np.array([s.params.vehicle_mass for s in scen]) / nominal.vehicle_mass
+    mu_k = np.array([s.params.mu_kinetic for s in scen]) / nominal.mu_kinetic
+    mu_s = np.array([s.params.mu_static for s in scen]) / nominal.mu_static
+    grade = np.array([s.grade for s in scen])
+    assert rnd.mass[0] <= mass.min() and mass.max() <= rnd.mass[1] and np.ptp(mass) > 0.2
+    assert rnd.mu[0] <= mu_k.min() and mu_k.max() <= rnd.mu[1] and np.ptp(mu_k) > 0.3
+    np.testing.assert_allclose(mu_s, mu_k, rtol=1e-12)  # one factor for both
+    assert rnd.grade[0] <= grade.min() and grade.max() <= rnd.grade[1] and np.ptp(grade) > 0.1
+    assert all(s.grade == s.params.road_grade for s in scen)
+    # the three draws are independent of each other
+    assert abs(np.corrcoef(mass, mu_k)[0, 1]) < 0.2 and abs(np.corrcoef(mass, grade)[0, 1]) < 0.2
+    # a parameter given in the options is not randomized
+    s = dist.draw(rng, nominal, {"params": {"vehicle_mass": 1234.0}})
+    assert s.params.vehicle_mass == 1234.0 and s.params.mu_kinetic != nominal.mu_kinetic
+
+
+def test_distribution_and_randomization_validation():
+    with pytest.raises(ValueError, match="empty"):
+        ScenarioDistribution(shifts=())
+    with pytest.raises(ValueError, match="unknown shift"):
+        ScenarioDistribution(shifts=("1-2", "3-1"))
+    for bad in ((-0.1, 0.5), (0.6, 0.5), (0.0, 1.1)):
+        with pytest.raises(ValueError, match="pedal_range"):
+            ScenarioDistribution(pedal_range=bad)
+    with pytest.raises(ValueError, match="mass"):
+        Randomization(mass=(1.1, 0.9))
+    with pytest.raises(ValueError, match="> 0"):
+        Randomization(mu=(0.0, 1.2))
+
+
+def test_scenario_dicts_cover_every_shift_and_pedal():
+    dicts = scenario_dicts()
+    assert len(dicts) == 40
+    assert {(d["shift"], d["pedal"]) for d in dicts} == {(s, p) for s in SHIFTS for p in (0.0, 0.3, 0.6, 0.9)}
