@@ -31,15 +31,15 @@ def time_vector(n: int, steps: int) -> tuple[float, float]:
     actions = random_actions(n, steps)
     dl = env.core.driveline
     physics = 0.0
-    step = dl.step
+    advance = dl._advance  # the physics step proper, behind step() and step_in_range()
 
-    def timed_step(force: np.ndarray, throttle: np.ndarray) -> None:
+    def timed_advance() -> None:
         nonlocal physics
         t0 = time.perf_counter()
-        step(force, throttle)
+        advance()
         physics += time.perf_counter() - t0
 
-    dl.step = timed_step
+    dl._advance = timed_advance
     env.step(actions[0])
     physics = 0.0
     start = time.perf_counter()
@@ -55,15 +55,15 @@ def time_single(steps: int) -> tuple[float, float]:
     actions = random_actions(1, steps)[:, 0]
     dl = env.core.driveline
     physics = 0.0
-    step = dl.step
+    advance = dl._advance  # the physics step proper, behind step() and step_in_range()
 
-    def timed_step(force: np.ndarray, throttle: np.ndarray) -> None:
+    def timed_advance() -> None:
         nonlocal physics
         t0 = time.perf_counter()
-        step(force, throttle)
+        advance()
         physics += time.perf_counter() - t0
 
-    dl.step = timed_step
+    dl._advance = timed_advance
     start = time.perf_counter()
     for k in range(steps):
         _, _, terminated, truncated, _ = env.step(actions[k])

@@ -633,7 +633,9 @@ class Driveline:
             w_state[...] = y_state
             if log is not None:
                 log[:, i + 1] = w[:, [TH_IN, W_E, W_IN, W_OUT, TH_OUT, W_W]]
-        self.friction_work += w[:, U_TCL1:U_TCL2 + 1] * w[:, Q1:Q2 + 1]
+        # |T s| integrated: the slip keeps its sign within a segment, so |T| |q| is exact;
+        # the absolute value only keeps rounding (a locked clutch's q ~ 1e-16) from subtracting.
+        self.friction_work += np.abs(w[:, U_TCL1:U_TCL2 + 1] * w[:, Q1:Q2 + 1])
         self.steps += 1
         np.multiply(self.steps, self.control_dt, out=self.time)
         self.last_substeps = log
@@ -746,7 +748,7 @@ class Driveline:
                                               z_end[c], g_start[c], g_end[c], span[c], self._flow)
             hit, veh = active[c], vid[c]
             # Friction work of the segment, then the slip integrals restart at zero.
-            self.friction_work[veh] += self._w[veh, U_TCL1:U_TCL2 + 1] * z_event[:, Q1:Q2 + 1]
+            self.friction_work[veh] += np.abs(self._w[veh, U_TCL1:U_TCL2 + 1] * z_event[:, Q1:Q2 + 1])
             z_event[:, Q1:Q2 + 1] = 0.0
             done[hit] += t_event
             fresh[hit] = self._transition(veh, fired, z_event, t_substep + done[hit])

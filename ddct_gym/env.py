@@ -132,16 +132,38 @@ class RewardWeights:
                 raise ValueError(f"RewardWeights.{name} must be finite and >= 0, got {value!r}")
 
 
-# Float info block: the truth signals, then the episode figures and reward components.
+# Float info block: the truth signals, the episode figures, the reward components and the
+# scenario's constants. The observation is a fixed linear map of this block.
 INFO_KEYS: tuple[str, ...] = (
     *SIGNALS, "jerk", "F1", "F2", "throttle", "lock", "friction_work1", "friction_work2", "friction_work",
     "peak_jerk", "rms_jerk", "time", "phase", "success",
     "reward_jerk", "reward_work", "reward_time", "reward_comfort", "reward_terminal",
+    "pedal", "ratio_old", "ratio_new", "direction",
 )
 _I = {k: i for i, k in enumerate(INFO_KEYS)}
 _INT_KEYS = ("lock", "phase")
 _BOOL_KEYS = ("success",)
 _REWARD_SLICE = slice(_I["reward_jerk"], _I["reward_terminal"] + 1)
+_N_SIG = len(SIGNALS)
+_MASK_KEYS = tuple(f"_{k}" for k in (*INFO_KEYS, "gear_odd", "gear_even", "shift"))
+_SHIFT_NAMES = np.array(SHIFTS, dtype=object)
+# phase by [old clutch, lock]: 0 old gear locked, 1 neither, 2 new gear locked
+_PHASE = np.array([[0, 0, 0], [1, 0, 2], [1, 2, 0]], dtype=float)
+
+
+def _observation_map(torque_per_newton: np.ndarray) -> np.ndarray:
+    """Matrix P with raw observation = info block @ P (then scaled): what the TCU measures."""
+    p = np.zeros((len(INFO_KEYS), ob.SIZE))
+    direct = {"omega_e": "omega_e", "omega_cl1": "omega_cl1", "omega_cl2": "omega_cl2", "v": "v", "accel": "accel",
+              "T_e_est": "T_e", "F1": "F1", "F2": "F2", "throttle": "throttle", "pedal": "pedal",
+              "ratio_old": "ratio_old", "ratio_new": "ratio_new", "direction": "direction", "time": "time"}
+    for dst, src in direct.items():
+        p[_I[src], ob.INDEX[dst]] = 1.0
+    for k in (1, 2):
+        p[_I["omega_in"], ob.INDEX[f"slip{k}"]] = 1.0
+        p[_I[f"omega_cl{k}"], ob.INDEX[f"slip{k}"]] = -1.0
+        p[_I[f"F{k}"], ob.INDEX[f"T_cl{k}_est"]] = torque_per_newton[k - 1]
+    return p / ob.SCALE
 
 
 def action_from_commands(force: np.ndarray, throttle: np.ndarray, force_max: float) -> np.ndarray:
@@ -184,12 +206,11 @@ class ShiftCore:
         kinetic = self.params.n_surfaces * self.params.mu_kinetic
         self._nominal_torque_per_newton = kinetic * np.array(
             [self.params.friction_radius_cl1, self.params.friction_radius_cl2])
-        self._inv_scale = 1.0 / ob.SCALE
-        self._raw = np.zeros((n, ob.SIZE))
+        self._obs_map = _observation_map(self._nominal_torque_per_newton)
+        self._rows = np.arange(n)
         self._obs = np.zeros((n, ob.SIZE), dtype=np.float32)
         self._prev_obs = np.zeros((n, ob.SIZE), dtype=np.float32)
         self._info = np.zeros((n, len(INFO_KEYS)))
-        self._rewards = np.zeros((n, 5))
         self.pedal = np.zeros(n)
         self.new_clutch = np.ones(n, dtype=np.int8)
         self.old_clutch = np.ones(n, dtype=np.int8)
@@ -215,6 +236,11 @@ class ShiftCore:
         """Draw and start the scenarios of sub-environments ``idx`` (one rng and options each)."""
         scen = [self.distribution.draw(rngs[k], self.params, options[k]) for k in range(len(idx))]
         shifts = [parse_shift(s.shift) for s in scen]
+        for s, sh in zip(scen, shifts, strict=True):
+            rpm = s.speed / s.params.wheel_radius * s.params.ratio(sh.old_gear) / RPM_TO_RAD_S
+            if not s.params.engine_stall_rpm <= rpm <= s.params.engine_overrev_rpm:
+                raise ValueError(f"scenario {s.shift} at {s.speed_kmh:g} km/h starts the engine at {rpm:.0f} rpm, "
+                                 f"outside {s.params.engine_stall_rpm:g}..{s.params.engine_overrev_rpm:g} rpm")
         dl = self.driveline
         init = dl.reset(odd_gear=np.array([s.odd_gear for s in shifts]),
                         even_gear=np.array([s.even_gear for s in shifts]),
@@ -231,11 +257,11 @@ class ShiftCore:
         r = dl.ratios[idx]
         old = np.where(self.old_clutch[idx] == 1, r[:, 0], r[:, 1])
         new = np.where(self.old_clutch[idx] == 1, r[:, 1], r[:, 0])
-        raw = self._raw
-        raw[idx, ob.INDEX["pedal"]] = self.pedal[idx]
-        raw[idx, ob.INDEX["ratio_old"]] = old
-        raw[idx, ob.INDEX["ratio_new"]] = new
-        raw[idx, ob.INDEX["direction"]] = np.where(new < old, 1.0, -1.0)
+        info = self._info
+        info[idx, _I["pedal"]] = self.pedal[idx]
+        info[idx, _I["ratio_old"]] = old
+        info[idx, _I["ratio_new"]] = new
+        info[idx, _I["direction"]] = np.where(new < old, 1.0, -1.0)
         self._cmd_force[idx] = self._init_force[idx] = init["force"]
         self._cmd_throttle[idx] = self._init_throttle[idx] = init["throttle"]
         self._prev_accel[idx] = dl.signal("accel")[idx]
@@ -244,10 +270,13 @@ class ShiftCore:
         self._peak[idx] = 0.0
         self._hold[idx] = 0
         self.duration[idx] = EPISODE_LIMIT
-        self._rewards[idx] = 0.0
+        info[idx, _N_SIG:_REWARD_SLICE.stop] = 0.0
+        info[idx, :_N_SIG] = dl.signals[idx]
+        info[idx, _I["F1"]:_I["throttle"] + 1] = np.concatenate((dl.force[idx], dl.throttle[idx, None]), axis=1)
+        info[idx, _I["lock"]] = dl.lock[idx]
+        info[idx, _I["phase"]] = _PHASE[self.old_clutch[idx], dl.lock[idx]]
         self._observe(idx, rngs)
         self._prev_obs[idx] = self._obs[idx]
-        self._fill_info(idx, np.zeros(len(idx)), np.zeros(len(idx), dtype=bool))
 
     def initial_action(self, idx: np.ndarray | slice = slice(None)) -> np.ndarray:
         """The action that holds the reset state (absolute mode; zeros in delta mode).
@@ -267,12 +296,13 @@ class ShiftCore:
                              f"got {np.shape(action)}")
         if not np.isfinite(a).all():
             raise ValueError(f"action must be finite, got {action!r}")
-        a = np.minimum(np.maximum(a, -1.0), 1.0)
         if self.action_mode == "absolute":
-            x = np.minimum(np.maximum((a + 0.9) * (1.0 / 1.9), 0.0), 1.0)
-            self._cmd_force[:] = x[:, :2] * self.force_max
+            # Clipping x to [0, 1] also clips the action to [-1, 1].
+            x = np.minimum(np.maximum((a + 0.9) / 1.9, 0.0), 1.0)
+            np.multiply(x[:, :2], self.force_max, out=self._cmd_force)
             self._cmd_throttle[:] = x[:, 2]
         else:
+            a = np.minimum(np.maximum(a, -1.0), 1.0)
             np.clip(self._cmd_force + a[:, :2] * DELTA_FORCE, 0.0, self.force_max, out=self._cmd_force)
             np.clip(self._cmd_throttle + a[:, 2] * DELTA_THROTTLE, 0.0, 1.0, out=self._cmd_throttle)
         return self._cmd_force, self._cmd_throttle
@@ -285,55 +315,55 @@ class ShiftCore:
         """
         force, throttle = self.commands(action)
         dl = self.driveline
-        dl.step(force, throttle)
-        sig = dl.signals
-        accel = sig[:, 7]
-        jerk = (accel - self._prev_accel) * (1.0 / CONTROL_DT)
-        self._prev_accel[:] = accel
+        dl.step_in_range(force, throttle)
+        info, w = self._info, self.reward_weights
+        info[:, :_N_SIG] = dl.signals
+        jerk = info[:, _I["jerk"]]
+        np.subtract(info[:, _I["accel"]], self._prev_accel, out=jerk)
+        jerk *= 1.0 / CONTROL_DT
+        self._prev_accel[:] = info[:, _I["accel"]]
         self._jerk2 += jerk * jerk
         abs_jerk = np.abs(jerk)
         np.maximum(self._peak, abs_jerk, out=self._peak)
-        work = dl.friction_work.sum(axis=1)
+        info[:, _I["F1"]:_I["F2"] + 1] = dl.force
+        info[:, _I["throttle"]] = dl.throttle
+        info[:, _I["lock"]] = dl.lock
+        work = info[:, _I["friction_work"]]
+        info[:, _I["friction_work1"]:_I["friction_work2"] + 1] = dl.friction_work
+        np.add(info[:, _I["friction_work1"]], info[:, _I["friction_work2"]], out=work)
         work_step = work - self._prev_work
         self._prev_work[:] = work
-
+        info[:, _I["peak_jerk"]] = self._peak
         steps = dl.steps
+        info[:, _I["rms_jerk"]] = np.sqrt(self._jerk2 / steps)
+        info[:, _I["time"]] = dl.time
+        info[:, _I["phase"]] = _PHASE[self.old_clutch, dl.lock]
+
         ok = (dl.lock == self.new_clutch) & (np.abs(throttle - self.pedal) <= 0.02)
-        ok &= np.where(self.old_clutch == 1, force[:, 0], force[:, 1]) < 0.01 * self.force_max
-        self._hold = np.where(ok, self._hold + 1, 0)
+        ok &= force[self._rows, self.old_clutch - 1] < 0.01 * self.force_max
+        self._hold += 1
+        self._hold *= ok
         success = self._hold >= SUCCESS_HOLD_STEPS
-        omega_e = sig[:, 0]
-        failed = ((omega_e < self._stall) | (omega_e > self._overrev) | (steps >= round(EPISODE_LIMIT / CONTROL_DT)))
+        omega_e = info[:, 0]
+        failed = (omega_e < self._stall) | (omega_e > self._overrev) | (steps >= round(EPISODE_LIMIT / CONTROL_DT))
         failed &= ~success
-        terminated = success | failed
         if success.any():
             self.duration[success] = (steps[success] - SUCCESS_HOLD_STEPS + 1) * CONTROL_DT
+        info[:, _I["success"]] = success
 
-        w = self.reward_weights
-        r = self._rewards
-        np.multiply(np.minimum((jerk * (1.0 / COMFORT_JERK)) ** 2, w.jerk_cap), -w.jerk, out=r[:, 0])
-        np.multiply(work_step, -w.friction_work * 1e-3, out=r[:, 1])
-        r[:, 2] = -w.time
-        np.multiply(abs_jerk > COMFORT_JERK, -w.comfort, out=r[:, 3])
-        r[:, 4] = success * w.success_bonus - failed * w.failure_penalty
-        reward = r.sum(axis=1)
+        np.multiply(np.minimum(np.square(jerk * (1.0 / COMFORT_JERK)), w.jerk_cap), -w.jerk,
+                    out=info[:, _I["reward_jerk"]])
+        np.multiply(work_step, -w.friction_work * 1e-3, out=info[:, _I["reward_work"]])
+        info[:, _I["reward_time"]] = -w.time
+        np.multiply(abs_jerk > COMFORT_JERK, -w.comfort, out=info[:, _I["reward_comfort"]])
+        np.subtract(success * w.success_bonus, failed * w.failure_penalty, out=info[:, _I["reward_terminal"]])
+        reward = info[:, _REWARD_SLICE].sum(axis=1)
         self._observe(slice(None), rngs)
-        self._fill_info(slice(None), jerk, success)
-        return self.observation(), reward, terminated, failed
+        return self.observation(), reward, success | failed, failed
 
     # ----------------------------------------------------------- observation
     def _observe(self, idx: np.ndarray | slice, rngs: Sequence[np.random.Generator] | None) -> None:
-        dl, raw = self.driveline, self._raw
-        sig = dl.signals
-        raw[idx, 0] = sig[idx, 0]
-        raw[idx, 1:3] = sig[idx, 2:4]
-        raw[idx, 3:5] = sig[idx, 1:2] - sig[idx, 2:4]
-        raw[idx, 5:8] = sig[idx, 6:9]
-        raw[idx, 8:10] = dl.force[idx]
-        raw[idx, 10] = dl.throttle[idx]
-        raw[idx, 15] = dl.time[idx]
-        raw[idx, 16:18] = dl.force[idx] * self._nominal_torque_per_newton
-        scaled = raw[idx] * self._inv_scale
+        scaled = self._info[idx] @ self._obs_map
         if self.obs_noise > 0 and rngs is not None:
             rows = np.arange(self.num_envs)[idx]
             noise = np.stack([rngs[k].standard_normal(ob.MEASURED.size) for k in range(rows.size)])
@@ -350,38 +380,18 @@ class ShiftCore:
         return (self._prev_obs if self.obs_delay else self._obs)[idx]
 
     # ------------------------------------------------------------------ info
-    def _fill_info(self, idx: np.ndarray | slice, jerk: np.ndarray, success: np.ndarray) -> None:
-        dl, info = self.driveline, self._info
-        n_sig = len(SIGNALS)
-        info[idx, :n_sig] = dl.signals[idx]
-        info[idx, n_sig] = jerk
-        info[idx, n_sig + 1:n_sig + 3] = dl.force[idx]
-        info[idx, n_sig + 3] = dl.throttle[idx]
-        lock = dl.lock[idx]
-        info[idx, n_sig + 4] = lock
-        fw = dl.friction_work[idx]
-        info[idx, n_sig + 5:n_sig + 7] = fw
-        info[idx, n_sig + 7] = fw[:, 0] + fw[:, 1]
-        info[idx, _I["peak_jerk"]] = self._peak[idx]
-        info[idx, _I["rms_jerk"]] = np.sqrt(self._jerk2[idx] / np.maximum(dl.steps[idx], 1))
-        info[idx, _I["time"]] = dl.time[idx]
-        info[idx, _I["phase"]] = np.where(lock == self.old_clutch[idx], 0, np.where(lock == 0, 1, 2))
-        info[idx, _I["success"]] = success
-        info[idx, _REWARD_SLICE] = self._rewards[idx]
-
     def info_arrays(self, ended: np.ndarray | None = None) -> dict[str, np.ndarray]:
-        """Batched info dict (fresh arrays), with Gymnasium's ``_key`` masks."""
-        block = self._info.copy()
+        """Batched info dict (fresh, contiguous arrays), with Gymnasium's ``_key`` masks."""
         everyone = np.ones(self.num_envs, dtype=bool)
-        out: dict[str, np.ndarray] = {}
-        for k, name in enumerate(INFO_KEYS):
-            col = block[:, k]
-            out[name] = col.astype(np.int64) if name in _INT_KEYS else col.astype(bool) if name in _BOOL_KEYS else col
-            out[f"_{name}"] = everyone
+        out: dict[str, np.ndarray] = dict(zip(INFO_KEYS, self._info.T.copy(), strict=True))
+        for name in _INT_KEYS:
+            out[name] = out[name].astype(np.int64)
+        for name in _BOOL_KEYS:
+            out[name] = out[name].astype(bool)
         dl = self.driveline
-        out["gear_odd"], out["_gear_odd"] = dl.odd_gear.astype(np.int64), everyone
-        out["gear_even"], out["_gear_even"] = dl.even_gear.astype(np.int64), everyone
-        out["shift"], out["_shift"] = np.array(SHIFTS, dtype=object)[self.shift_index], everyone
+        out["gear_odd"], out["gear_even"] = dl.odd_gear.astype(np.int64), dl.even_gear.astype(np.int64)
+        out["shift"] = _SHIFT_NAMES[self.shift_index]
+        out.update(dict.fromkeys(_MASK_KEYS, everyone))
         if ended is not None and ended.any():
             out["shift_duration"], out["_shift_duration"] = self.duration.copy(), ended.copy()
         return out
