@@ -136,6 +136,8 @@ def main(argv: list[str] | None = None) -> None:
     hp.pop("n_envs", None)
     normalize = hp.pop("normalize")
     policy_name = hp.pop("policy", "MlpPolicy")
+    if args.algo == "ppo" and "n_steps" in hp:  # a minibatch no larger than one rollout
+        hp["batch_size"] = min(int(hp.get("batch_size", 64)), int(hp["n_steps"]) * n_envs)
     env_kwargs = {"shifts": shift_list(args.shifts), "pedal_range": (args.pedal_min, args.pedal_max),
                   "randomize": args.randomize, "action_mode": args.action_mode}
 

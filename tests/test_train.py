@@ -1,0 +1,75 @@
+"""train.py end to end at smoke scale: PPO and SAC through the SB3 adapter, save/load, resume."""
+
+import json
+
+import numpy as np
+import pytest
+
+import train
+from agents.loading import load_agent
+from ddct_gym import suites
+from ddct_gym.rollout import rollout
+
+
+@pytest.fixture(scope="module")
+def ppo_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ppo")
+    train.main(["--algo", "ppo", "--total-timesteps", "2048", "--n-envs", "8", "--eval-freq", "1024",
+                "--checkpoint-freq", "1024", "--out", str(out), "--no-progress-bar", "--shifts", "1-2,2-1",
+                "--torch-threads", "1"])
+    return out
+
+
+def test_ppo_smoke_run_writes_an_agent_folder(ppo_run):
+    for name in ("model.zip", "vecnormalize.pkl", "config.json", "progress.csv", "learning_curve.png"):
+        assert (ppo_run / name).exists(), name
+    config = json.loads((ppo_run / "config.json").read_text())
+    assert config["algo"] == "ppo" and config["residual"] is False
+    assert config["env_kwargs"]["shifts"] == ["1-2", "2-1"]
+    assert config["timing"]["steps"] >= 2048 and 0 < config["timing"]["env_share"] < 1
+    assert set(config["validation"]) >= {"success_rate", "peak_jerk_mean", "friction_work_mean"}
+    assert "validation/success_rate" in (ppo_run / "progress.csv").read_text()
+
+
+def test_saved_agent_reloads_with_identical_deterministic_predictions(ppo_run):
+    from stable_baselines3 import PPO
+
+    policy, wrap, _ = load_agent(ppo_run)
+    assert wrap is None
+    obs = np.random.default_rng(0).uniform(-1, 1, size=(16, 18)).astype(np.float32)
+    again = PPO.load(ppo_run / "model.zip", device="cpu")
+    a1, _ = policy.predict(obs, deterministic=True)
+    a2, _ = again.predict(obs, deterministic=True)
+    np.testing.assert_array_equal(a1, a2)
+    result = rollout(policy, suites.load("paper"))
+    assert result.metrics["peak_jerk"].shape == (2,) and np.isfinite(result.metrics["friction_work"]).all()
+
+
+def test_resume_continues_the_step_count(ppo_run, tmp_path):
+    checkpoint = ppo_run / "checkpoints" / "ppo_1024_steps.zip"
+    assert checkpoint.exists()
+    train.main(["--algo", "ppo", "--total-timesteps", "3072", "--n-envs", "8", "--eval-freq", "0",
+                "--checkpoint-freq", "0", "--resume", str(checkpoint), "--out", str(tmp_path), "--no-progress-bar",
+                "--shifts", "1-2,2-1", "--torch-threads", "1"])
+    timing = json.loads((tmp_path / "config.json").read_text())["timing"]
+    assert timing["total_timesteps"] >= 3072
+    assert timing["steps"] == timing["total_timesteps"] - 1024
+
+
+def test_sac_smoke_run(tmp_path):
+    hp = tmp_path / "sac.yml"
+    hp.write_text("DDCTShift-v0:\n  policy: MlpPolicy\n  learning_starts: 256\n  batch_size: 64\n  buffer_size: 5000\n"
+                  "  train_freq: 1\n  gradient_steps: 1\n  normalize: \"{'norm_obs': False, 'norm_reward': True}\"\n"
+                  "  policy_kwargs: \"dict(net_arch=[32, 32])\"\n")
+    train.main(["--algo", "sac", "--total-timesteps", "800", "--n-envs", "8", "--eval-freq", "0",
+                "--checkpoint-freq", "0", "--hyperparams", str(hp), "--out", str(tmp_path / "sac"),
+                "--no-progress-bar", "--torch-threads", "1"])
+    policy, _, config = load_agent(tmp_path / "sac")
+    assert config["algo"] == "sac" and config["timing"]["steps"] >= 800
+    action, _ = policy.predict(np.zeros((3, 18), dtype=np.float32))
+    assert action.shape == (3, 3) and np.all(np.abs(action) <= 1)
+
+
+def test_training_refuses_evaluation_seeds():
+    with pytest.raises(SystemExit):
+        train.parse_args(["--seed", str(suites.EVAL_SEED_BASE)])
