@@ -56,7 +56,7 @@ _INACTIVE = 1.0e30
 _MODES = (0, 1, 2)
 _MAX_EVENTS_PER_SUBSTEP = 8
 _MAX_NEWTON = 30
-_EVENT_TOL = 1e-10  # rad/s for slips, N m for capacities
+_EVENT_TOL = 1e-8  # rad/s for slips, N m for capacities
 _TIME_TOL = 1e-13  # s
 
 SIGNALS: tuple[str, ...] = (
@@ -219,7 +219,7 @@ def _hermite_root(g0: np.ndarray, g1: np.ndarray, d0: np.ndarray, d1: np.ndarray
     ends, where g0 > 0 > g1: Newton from the secant root, kept in [0, 1]."""
     with np.errstate(divide="ignore", invalid="ignore"):
         s = np.clip(g0 / (g0 - g1), 0.0, 1.0)
-        for _ in range(4):
+        for _ in range(3):
             s2 = s * s
             h00, h10, h01, h11 = 2 * s2 * s - 3 * s2 + 1, s2 * s - 2 * s2 + s, -2 * s2 * s + 3 * s2, s2 * s - s2
             p = h00 * g0 + h10 * d0 + h01 * g1 + h11 * d1
@@ -729,14 +729,16 @@ class Driveline:
         done = np.zeros(ids.size)
         fresh = np.full(ids.size, -1)  # event function that starts at zero after an event
         active = np.arange(ids.size)
-        for _ in range(_MAX_EVENTS_PER_SUBSTEP):
+        for segment in range(_MAX_EVENTS_PER_SUBSTEP):
             vid = ids[active]
             a, f, cgz, cg0 = self._segment(vid)
             aug = np.zeros((vid.size, N_STATE + 1, N_STATE + 1))
             aug[:, :N_STATE, :N_STATE], aug[:, :N_STATE, N_STATE] = a, f
             scaling = self._scaling[vid, self.lock[vid]]
             span = self.h - done[active]
-            z_end = self._flow(aug, scaling, z[active], span)
+            # The first segment's end is the substep's own result (it found the crossing);
+            # after an event the rest of the substep is integrated exactly in the new mode.
+            z_end = self._y[vid, 0, :N_STATE].copy() if segment == 0 else self._flow(aug, scaling, z[active], span)
             g_start = _event_values(cgz, cg0, z[active], fresh[active])
             g_end = _event_values(cgz, cg0, z_end, fresh[active])
             crossing = (g_end.min(axis=1) < 0.0) | (g_start.min(axis=1) < 0.0)
