@@ -20,7 +20,7 @@ def _step_response(config: ActuatorConfig, steps: int = 30) -> tuple[Driveline, 
 
 def test_actuators_are_off_by_default_and_a_force_step_is_immediate():
     assert Driveline(1).actuators is None
-    dl, forces = _step_response(ActuatorConfig())
+    _, forces = _step_response(ActuatorConfig())
     assert forces[0] == 3000.0
 
 
