@@ -28,7 +28,7 @@ SUITE_DIR = Path(__file__).with_name("suites")
 SUITES = ("paper", "standard", "robust")
 EVAL_SEED_BASE = 1_000_000_000
 ROBUST_DRAWS = 3
-_ROBUST_GENERATOR_SEED = 20261213
+_ROBUST_GENERATOR_SEED = 31_415_926  # drawn after the controller was tuned: no tuning run saw it
 
 
 def generate(name: str) -> list[dict[str, Any]]:
