@@ -97,7 +97,10 @@ def shift_list(spec: str) -> tuple[str, ...]:
 
 
 def load_hyperparams(args: Args) -> dict[str, Any]:
-    path = Path(args.hyperparams or Path(__file__).parent / "agents" / "hyperparams" / f"{args.algo}.yml")
+    folder = Path(__file__).parent / "agents" / "hyperparams"
+    residual_file = folder / f"{args.algo}_residual.yml"
+    default = residual_file if args.residual and residual_file.exists() else folder / f"{args.algo}.yml"
+    path = Path(args.hyperparams or default)
     hp = dict(yaml.safe_load(path.read_text())["DDCTShift-v0"])
     hp.pop("n_timesteps", None)
     hp["normalize"] = ast.literal_eval(hp.get("normalize", "{}")) if isinstance(hp.get("normalize"), str) else {}

@@ -2,7 +2,8 @@
 
 ``ResidualVectorEnv`` wraps the native DDCTShift-v0 vector env: each step it asks the base
 policy (the paper controller by default) for its action, appends that action to the
-observation the agent sees, and applies ``clip(base + scale * agent_action, -1, 1)``. The
+observation the agent sees, and applies ``clip(base + scale * agent_action, -1, 1)`` (the throttle's scale a third of the
+forces'). The
 zero action therefore reproduces the base controller exactly, so training starts from it.
 """
 
@@ -15,16 +16,22 @@ import numpy as np
 from gymnasium.vector import VectorWrapper
 from gymnasium.vector.utils import batch_space
 
+THROTTLE_SHARE = 1.0 / 3.0
+
 
 class ResidualVectorEnv(VectorWrapper):
     """Observation: the env's 18 entries plus the base action (3); action: the correction."""
 
-    def __init__(self, env: gym.vector.VectorEnv, base_policy: Any, scale: float = 0.3) -> None:
+    def __init__(self, env: gym.vector.VectorEnv, base_policy: Any, scale: float = 0.3,
+                 throttle_share: float = THROTTLE_SHARE) -> None:
         super().__init__(env)
         if not 0 < scale <= 2:
             raise ValueError(f"residual scale must be in (0, 2], got {scale!r}")
         self.base_policy = base_policy
         self.scale = float(scale)
+        # The throttle's correction is smaller: success needs the throttle within 0.02 of
+        # the pedal for 200 ms, which exploration noise at the forces' scale would prevent.
+        self._scales = np.array([scale, scale, scale * throttle_share], dtype=np.float32)
         low = np.concatenate((env.single_observation_space.low, -np.ones(3, np.float32)))
         high = np.concatenate((env.single_observation_space.high, np.ones(3, np.float32)))
         self.single_observation_space = gym.spaces.Box(low, high, dtype=np.float32)
@@ -46,7 +53,7 @@ class ResidualVectorEnv(VectorWrapper):
         correction = np.asarray(actions, dtype=np.float32)
         if correction.shape != (self.num_envs, 3) or not np.isfinite(correction).all():
             raise ValueError(f"residual actions must be finite with shape ({self.num_envs}, 3)")
-        applied = np.clip(self._base_action + self.scale * np.clip(correction, -1, 1), -1.0, 1.0)
+        applied = np.clip(self._base_action + self._scales * np.clip(correction, -1, 1), -1.0, 1.0)
         obs, reward, terminated, truncated, info = self.env.step(applied)
         ended = terminated | truncated
         if ended.any() and "final_obs" in info:
