@@ -2,9 +2,9 @@
 
 ``ResidualVectorEnv`` wraps the native DDCTShift-v0 vector env: each step it asks the base
 policy (the paper controller by default) for its action, appends that action to the
-observation the agent sees, and applies ``clip(base + scale * agent_action, -1, 1)`` (the throttle's scale a third of the
-forces'). The
-zero action therefore reproduces the base controller exactly, so training starts from it.
+observation the agent sees, and applies ``clip(base + scale * agent_action, -1, 1)`` (the
+throttle's scale a third of the forces'). The zero action therefore reproduces the base
+controller exactly, so training starts from it.
 """
 
 from __future__ import annotations
