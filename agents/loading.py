@@ -69,8 +69,11 @@ def load_agent(folder: str | Path) -> tuple[SB3Policy, Callable[[Any], Any] | No
             raise ValueError(f"{folder}: no config.json (train.py) and no model zip (rl-zoo3) found")
         model_path = zips[0]
         norm_path = folder / model_path.stem / "vecnormalize.pkl"
-        algo = folder.name.split("_")[0].lower()
-        config = {"algo": algo if algo in ALGOS else "ppo", "residual": False, "env_kwargs": {}}
+        algo = folder.parent.name.lower()  # rl-zoo3 writes logs/<algo>/<env id>_<run>/
+        if algo not in ALGOS:
+            raise ValueError(f"{folder}: an rl-zoo3 run folder must sit in a folder named after its algorithm "
+                             f"({', '.join(ALGOS)}), got {folder.parent.name!r}")
+        config = {"algo": algo, "residual": False, "env_kwargs": {}}
     model = _algo_class(config["algo"]).load(model_path, device="cpu")
     obs_rms, clip_obs, epsilon = None, 10.0, 1e-8
     if norm_path.exists():
