@@ -28,6 +28,7 @@ import yaml
 
 import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
 from agents.loading import ALGOS, SB3Policy, _algo_class, residual_wrapper
+from ddct_gym.env import RewardWeights
 from ddct_gym.rollout import rollout, summarize
 from ddct_gym.sb3 import SB3VecEnv
 from ddct_gym.scenarios import SHIFTS, scenario_dicts
@@ -58,6 +59,8 @@ class Args:
     pedal_max: float = 1.0
     action_mode: str = "absolute"
     """absolute or delta"""
+    reward: str = ""
+    """reward weight overrides, e.g. 'time=0.002,friction_work=1.0' (fields of RewardWeights)"""
     hyperparams: str = ""
     """rl-zoo3-style YAML (default agents/hyperparams/<algo>.yml)"""
     out: str = "runs/agent"
@@ -94,6 +97,18 @@ def shift_list(spec: str) -> tuple[str, ...]:
     if spec in ("up", "down"):
         return SHIFTS[:5] if spec == "up" else SHIFTS[5:]
     return tuple(s.strip() for s in spec.split(","))
+
+
+def reward_weights(spec: str) -> RewardWeights:
+    """RewardWeights from 'name=value,...' overrides of the defaults."""
+    values = {}
+    for item in filter(None, (part.strip() for part in spec.split(","))):
+        name, _, value = item.partition("=")
+        if name not in {f.name for f in dataclasses.fields(RewardWeights)}:
+            raise SystemExit(f"--reward: unknown weight {name!r}; known: "
+                             f"{', '.join(f.name for f in dataclasses.fields(RewardWeights))}")
+        values[name] = float(value)
+    return RewardWeights(**values)
 
 
 def load_hyperparams(args: Args) -> dict[str, Any]:
@@ -143,12 +158,15 @@ def main(argv: list[str] | None = None) -> None:
         hp["batch_size"] = min(int(hp.get("batch_size", 64)), int(hp["n_steps"]) * n_envs)
     env_kwargs = {"shifts": shift_list(args.shifts), "pedal_range": (args.pedal_min, args.pedal_max),
                   "randomize": args.randomize, "action_mode": args.action_mode}
+    if args.reward:
+        env_kwargs["reward_weights"] = reward_weights(args.reward)
 
     # Environment: native vector env -> (residual) -> SB3 adapter -> monitor -> normalization.
     venv = gym.make_vec("DDCTShift-v0", num_envs=n_envs, **env_kwargs)
     config = {"algo": args.algo, "residual": args.residual, "residual_scale": args.residual_scale,
               "env_kwargs": {**env_kwargs, "shifts": list(env_kwargs["shifts"]),
-                             "pedal_range": list(env_kwargs["pedal_range"])},
+                             "pedal_range": list(env_kwargs["pedal_range"]),
+                             "reward_weights": dataclasses.asdict(env_kwargs.get("reward_weights", RewardWeights()))},
               "hyperparams": {**hp, "policy": policy_name, "normalize": normalize, "n_envs": n_envs},
               "seed": args.seed, "args": dataclasses.asdict(args),
               "command": " ".join(["python", "train.py", *(argv if argv is not None else sys.argv[1:])])}

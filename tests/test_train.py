@@ -73,3 +73,10 @@ def test_sac_smoke_run(tmp_path):
 def test_training_refuses_evaluation_seeds():
     with pytest.raises(SystemExit):
         train.parse_args(["--seed", str(suites.EVAL_SEED_BASE)])
+
+
+def test_reward_weight_overrides():
+    w = train.reward_weights("time=0.002, friction_work=1.0")
+    assert w.time == 0.002 and w.friction_work == 1.0 and w.jerk == train.RewardWeights().jerk
+    with pytest.raises(SystemExit):
+        train.reward_weights("speed=3")
