@@ -44,7 +44,9 @@ class Args:
     residual: bool = False
     """the policy adds a bounded correction to the paper controller's action"""
     residual_scale: float = 0.3
-    """bound of the residual correction (action units)"""
+    """bound of the residual correction of the forces (action units)"""
+    residual_throttle_share: float = 1.0 / 3.0
+    """the throttle correction's bound as a share of the forces'"""
     total_timesteps: int = 200_000
     """environment steps to train for (in total, counting a resumed run's steps)"""
     n_envs: int = 0
@@ -164,6 +166,7 @@ def main(argv: list[str] | None = None) -> None:
     # Environment: native vector env -> (residual) -> SB3 adapter -> monitor -> normalization.
     venv = gym.make_vec("DDCTShift-v0", num_envs=n_envs, **env_kwargs)
     config = {"algo": args.algo, "residual": args.residual, "residual_scale": args.residual_scale,
+              "residual_throttle_share": args.residual_throttle_share,
               "env_kwargs": {**env_kwargs, "shifts": list(env_kwargs["shifts"]),
                              "pedal_range": list(env_kwargs["pedal_range"]),
                              "reward_weights": dataclasses.asdict(env_kwargs.get("reward_weights", RewardWeights()))},

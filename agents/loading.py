@@ -49,11 +49,12 @@ def _algo_class(name: str) -> Any:
 def residual_wrapper(config: dict[str, Any]) -> Callable[[Any], Any] | None:
     if not config.get("residual"):
         return None
-    from agents.residual import ResidualVectorEnv
+    from agents.residual import THROTTLE_SHARE, ResidualVectorEnv
     from baselines import PaperController
 
     scale = float(config.get("residual_scale", 0.3))
-    return lambda venv: ResidualVectorEnv(venv, PaperController(), scale)
+    share = float(config.get("residual_throttle_share", THROTTLE_SHARE))
+    return lambda venv: ResidualVectorEnv(venv, PaperController(), scale, share)
 
 
 def load_agent(folder: str | Path) -> tuple[SB3Policy, Callable[[Any], Any] | None, dict[str, Any]]:

@@ -1,0 +1,52 @@
+"""The residual wrapper: the zero correction is the base controller; bounds; augmented observations."""
+
+import numpy as np
+import pytest
+
+from agents.residual import THROTTLE_SHARE, ResidualVectorEnv
+from baselines import PaperController
+from ddct_gym import suites
+from ddct_gym.env import DDCTShiftVectorEnv
+from ddct_gym.rollout import rollout
+
+
+class _Zero:
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        return np.zeros((len(obs), 3), dtype=np.float32), state
+
+
+def test_zero_correction_reproduces_the_base_controller():
+    scenarios = suites.load("paper")
+    base = rollout(PaperController(), scenarios)
+    residual = rollout(_Zero(), scenarios, wrap=lambda venv: ResidualVectorEnv(venv, PaperController(), 0.3))
+    for key in ("peak_jerk", "friction_work", "shift_duration"):
+        np.testing.assert_array_equal(base.metrics[key], residual.metrics[key])
+
+
+def test_observation_carries_the_base_action_and_corrections_are_bounded():
+    env = ResidualVectorEnv(DDCTShiftVectorEnv(num_envs=2), PaperController(), scale=0.3)
+    obs, _ = env.reset(seed=0, options={"shift": "1-2", "pedal": 0.3})
+    assert obs.shape == (2, 21) and env.observation_space.contains(obs)
+    base_action = obs[:, 18:].copy()
+    _, _, _, _, info = env.step(np.full((2, 3), 5.0, dtype=np.float32))  # clipped to +1
+    applied = np.clip(base_action + 0.3 * np.array([1.0, 1.0, THROTTLE_SHARE]), -1, 1)
+    x = np.clip((applied + 0.9) / 1.9, 0, 1)
+    np.testing.assert_allclose(info["F2"], x[:, 1] * 6000.0, rtol=1e-6)
+    np.testing.assert_allclose(info["throttle"], x[:, 2], rtol=1e-6)
+    with pytest.raises(ValueError, match="residual actions"):
+        env.step(np.full((2, 3), np.nan, dtype=np.float32))
+    with pytest.raises(ValueError, match="residual scale"):
+        ResidualVectorEnv(DDCTShiftVectorEnv(num_envs=1), PaperController(), scale=0.0)
+
+
+def test_final_observations_of_ended_episodes_are_augmented_too():
+    env = ResidualVectorEnv(DDCTShiftVectorEnv(num_envs=2), PaperController(), scale=0.3)
+    env.reset(seed=1, options={"shift": "2-1", "pedal": 0.3, "speed_kmh": 7.069})
+    for _ in range(300):
+        _, _, terminated, truncated, info = env.step(np.zeros((2, 3), dtype=np.float32))
+        if (terminated | truncated).any():
+            i = int(np.flatnonzero(terminated | truncated)[0])
+            assert info["final_obs"][i].shape == (21,)
+            assert info["final_info"]["success"][i]
+            return
+    pytest.fail("no episode ended")
