@@ -136,7 +136,7 @@ class RewardWeights:
 # scenario's constants. The observation is a fixed linear map of this block.
 INFO_KEYS: tuple[str, ...] = (
     *SIGNALS, "jerk", "F1", "F2", "throttle", "lock", "friction_work1", "friction_work2", "friction_work",
-    "peak_jerk", "rms_jerk", "time", "phase", "success",
+    "peak_jerk", "time", "phase", "success",
     "reward_jerk", "reward_work", "reward_time", "reward_comfort", "reward_terminal",
     "pedal", "ratio_old", "ratio_new", "direction",
 )
@@ -214,11 +214,11 @@ class ShiftCore:
         self.pedal = np.zeros(n)
         self.new_clutch = np.ones(n, dtype=np.int8)
         self.old_clutch = np.ones(n, dtype=np.int8)
+        self._off_col = np.zeros(n, dtype=np.int64)  # force column of the off-going clutch
         self.shift_index = np.zeros(n, dtype=np.int64)
         self.scenarios: list[Any] = [None] * n
         self._prev_accel = np.zeros(n)
         self._prev_work = np.zeros(n)
-        self._jerk2 = np.zeros(n)
         self._peak = np.zeros(n)
         self._hold = np.zeros(n, dtype=np.int64)
         self.duration = np.full(n, EPISODE_LIMIT)
@@ -227,6 +227,11 @@ class ShiftCore:
         self._init_force = np.zeros((n, 2))  # the reset commands, for initial_action
         self._init_throttle = np.zeros(n)
         # stall and over-rev limits per sub-env: a scenario's params may override them
+        everyone = np.ones(n, dtype=bool)
+        everyone.flags.writeable = False
+        self._masks = dict.fromkeys(_MASK_KEYS, everyone)
+        self._gears = np.zeros((2, n), dtype=np.int64)  # odd and even gear of each episode
+        self._shift_names = np.full(n, SHIFTS[0], dtype=object)
         self._stall = np.full(n, self.driveline.engine.stall_speed)
         self._overrev = np.full(n, self.driveline.engine.overrev_speed)
 
@@ -252,8 +257,11 @@ class ShiftCore:
         self._stall[idx] = [s.params.engine_stall_rpm * RPM_TO_RAD_S for s in scen]
         self._overrev[idx] = [s.params.engine_overrev_rpm * RPM_TO_RAD_S for s in scen]
         self.old_clutch[idx] = [s.old_clutch for s in shifts]
+        self._off_col[idx] = self.old_clutch[idx] - 1
         self.new_clutch[idx] = [s.new_clutch for s in shifts]
         self.shift_index[idx] = [SHIFTS.index(s.name) for s in shifts]
+        self._gears[:, idx] = np.array([[s.odd_gear for s in shifts], [s.even_gear for s in shifts]])
+        self._shift_names[idx] = [s.name for s in shifts]
         r = dl.ratios[idx]
         old = np.where(self.old_clutch[idx] == 1, r[:, 0], r[:, 1])
         new = np.where(self.old_clutch[idx] == 1, r[:, 1], r[:, 0])
@@ -266,7 +274,6 @@ class ShiftCore:
         self._cmd_throttle[idx] = self._init_throttle[idx] = init["throttle"]
         self._prev_accel[idx] = dl.signal("accel")[idx]
         self._prev_work[idx] = 0.0
-        self._jerk2[idx] = 0.0
         self._peak[idx] = 0.0
         self._hold[idx] = 0
         self.duration[idx] = EPISODE_LIMIT
@@ -322,7 +329,6 @@ class ShiftCore:
         np.subtract(info[:, _I["accel"]], self._prev_accel, out=jerk)
         jerk *= 1.0 / CONTROL_DT
         self._prev_accel[:] = info[:, _I["accel"]]
-        self._jerk2 += jerk * jerk
         abs_jerk = np.abs(jerk)
         np.maximum(self._peak, abs_jerk, out=self._peak)
         info[:, _I["F1"]:_I["F2"] + 1] = dl.force
@@ -335,12 +341,11 @@ class ShiftCore:
         self._prev_work[:] = work
         info[:, _I["peak_jerk"]] = self._peak
         steps = dl.steps
-        info[:, _I["rms_jerk"]] = np.sqrt(self._jerk2 / steps)
         info[:, _I["time"]] = dl.time
         info[:, _I["phase"]] = _PHASE[self.old_clutch, dl.lock]
 
         ok = (dl.lock == self.new_clutch) & (np.abs(throttle - self.pedal) <= 0.02)
-        ok &= force[self._rows, self.old_clutch - 1] < 0.01 * self.force_max
+        ok &= force[self._rows, self._off_col] < 0.01 * self.force_max
         self._hold += 1
         self._hold *= ok
         success = self._hold >= SUCCESS_HOLD_STEPS
@@ -381,17 +386,18 @@ class ShiftCore:
 
     # ------------------------------------------------------------------ info
     def info_arrays(self, ended: np.ndarray | None = None) -> dict[str, np.ndarray]:
-        """Batched info dict (fresh, contiguous arrays), with Gymnasium's ``_key`` masks."""
-        everyone = np.ones(self.num_envs, dtype=bool)
+        """Batched info dict (fresh, contiguous arrays), with Gymnasium's ``_key`` masks.
+
+        The masks are one shared read-only all-True array (every sub-env has every key).
+        """
         out: dict[str, np.ndarray] = dict(zip(INFO_KEYS, self._info.T.copy(), strict=True))
         for name in _INT_KEYS:
             out[name] = out[name].astype(np.int64)
         for name in _BOOL_KEYS:
             out[name] = out[name].astype(bool)
-        dl = self.driveline
-        out["gear_odd"], out["gear_even"] = dl.odd_gear.astype(np.int64), dl.even_gear.astype(np.int64)
-        out["shift"] = _SHIFT_NAMES[self.shift_index]
-        out.update(dict.fromkeys(_MASK_KEYS, everyone))
+        out["gear_odd"], out["gear_even"] = self._gears[0].copy(), self._gears[1].copy()
+        out["shift"] = self._shift_names.copy()
+        out.update(self._masks)
         if ended is not None and ended.any():
             out["shift_duration"], out["_shift_duration"] = self.duration.copy(), ended.copy()
         return out

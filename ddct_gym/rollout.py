@@ -72,7 +72,7 @@ def rollout(policy: Policy, scenarios: Sequence[dict[str, Any]], env_kwargs: dic
             final_info = info["final_info"]
             source = {k: np.where(ended, final_info[k], info[k]) if k in final_info else info[k] for k in TRACE_KEYS}
             newly = ended & running
-            for k in ("success", "peak_jerk", "rms_jerk", "friction_work", "shift_duration", "omega_e"):
+            for k in ("success", "peak_jerk", "friction_work", "shift_duration", "omega_e"):
                 final.setdefault(k, np.full(n, np.nan))
                 final[k][newly] = final_info[k][newly]
         _record(traces, source, step, running)
