@@ -24,6 +24,7 @@ import argparse
 import csv
 import json
 import re
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -102,9 +103,12 @@ def main(argv: list[str] | None = None) -> None:
     jobs += [(f"paper:time_scale={x:g}", s) for s in suite_names for x in scales]
     jobs += [(p, "paper") for p in args.policy if "paper" not in suite_names]  # for the Fig. 7/8 traces
     results: dict[tuple[str, str], RolloutResult] = {}
+    seconds: dict[tuple[str, str], float] = {}
     for spec, suite in tqdm(jobs, desc="evaluating", unit="run"):
         if (spec, suite) not in results:
+            start = time.perf_counter()
             results[(spec, suite)] = run(spec, loaded.get(suite) or suites.load(suite))
+            seconds[(spec, suite)] = time.perf_counter() - start
 
     rows = []
     for (spec, suite), result in results.items():
@@ -120,7 +124,7 @@ def main(argv: list[str] | None = None) -> None:
         writer.writeheader()
         for r in rows:
             writer.writerow({k: int(r[k]) if k == "n" else r[k] for k in COLUMNS})
-    write_report(out, rows, results, args, suite_names)
+    write_report(out, rows, results, args, suite_names, seconds)
     print((out / "report.md").read_text())
 
 
@@ -129,7 +133,7 @@ def _safe(name: str) -> str:
 
 
 def write_report(out: Path, rows: list[dict[str, Any]], results: dict[tuple[str, str], RolloutResult], args: Args,
-                 suite_names: list[str]) -> None:
+                 suite_names: list[str], seconds: dict[tuple[str, str], float]) -> None:
     figures = paper_figures(out, results, args.policy)
     command = " ".join(["python evaluate.py", *(f"--policy {p}" for p in args.policy), f"--suite {args.suite}",
                         *(["--front"] if args.front else [])])
@@ -155,6 +159,9 @@ def write_report(out: Path, rows: list[dict[str, Any]], results: dict[tuple[str,
             front = front_figure(out, name, results, args, suite)
             lines += [f"![{name} front]({front})", ""]
     lines += ["## The paper's two shifts", ""] + [f"![{f}]({f})" for f in figures] + [""]
+    lines += ["## Wall time per run (one batch on the native vector env)", "",
+              "| policy | suite | s |", "|---|---|---|"]
+    lines += [f"| {label_of(p)} | {Path(su).stem} | {t:.2f} |" for (p, su), t in seconds.items()] + [""]
     (out / "report.md").write_text("\n".join(lines))
 
 
