@@ -69,6 +69,17 @@ failure on engine stall (< 250 rpm), over-rev (> 7000 rpm), or at 2.0 s without 
 time is observed, so the limit is a termination, not a truncation. A ``max_episode_steps``
 given to the vector env truncates as usual.
 
+## Info
+
+The truth in SI units (arrays with ``_key`` masks in the vector env, Python scalars in the
+single env): ``omega_e, omega_in, omega_cl1, omega_cl2, omega_out, omega_w`` (rad/s), ``v``
+(m/s), ``accel`` (m/s^2), ``jerk`` (m/s^3), ``T_e, T_in, T_cl1, T_cl2, T_out`` (N m), ``F1, F2``
+(N), ``throttle``, ``lock`` (0 none, 1, 2), ``friction_work1, friction_work2, friction_work``
+(cumulative, J), ``peak_jerk`` (so far), ``time`` (s), ``phase`` (0 old clutch locked, 1 neither,
+2 new clutch locked), ``success``, the reward components, the scenario's ``pedal``,
+``ratio_old``, ``ratio_new``, ``direction``, ``gear_odd``, ``gear_even``, ``shift``, and
+``shift_duration`` (s) once the episode has ended.
+
 ## Arguments
 
 ``gymnasium.make("DDCTShift-v0", ...)`` / ``gymnasium.make_vec("DDCTShift-v0", num_envs=N, ...)``:
