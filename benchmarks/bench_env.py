@@ -25,8 +25,8 @@ def random_actions(n: int, steps: int, seed: int = 0) -> np.ndarray:
     return rng.uniform(-1, 1, size=(steps, n, 3)).astype(np.float32)
 
 
-def time_vector(n: int, steps: int) -> tuple[float, float]:
-    env = DDCTShiftVectorEnv(num_envs=n)
+def time_vector(n: int, steps: int, mode: str) -> tuple[float, float]:
+    env = DDCTShiftVectorEnv(num_envs=n, action_mode=mode)
     env.reset(seed=0)
     actions = random_actions(n, steps)
     dl = env.core.driveline
@@ -49,8 +49,8 @@ def time_vector(n: int, steps: int) -> tuple[float, float]:
     return total / (steps - 1), physics / (steps - 1)
 
 
-def time_single(steps: int) -> tuple[float, float]:
-    env = DDCTShiftEnv()
+def time_single(steps: int, mode: str) -> tuple[float, float]:
+    env = DDCTShiftEnv(action_mode=mode)
     env.reset(seed=0)
     actions = random_actions(1, steps)[:, 0]
     dl = env.core.driveline
@@ -73,8 +73,8 @@ def time_single(steps: int) -> tuple[float, float]:
     return total / steps, physics / steps
 
 
-def time_sync(n: int, steps: int) -> float:
-    env = gym.vector.SyncVectorEnv([lambda: gym.make("DDCTShift-v0") for _ in range(n)],
+def time_sync(n: int, steps: int, mode: str) -> float:
+    env = gym.vector.SyncVectorEnv([lambda: gym.make("DDCTShift-v0", action_mode=mode) for _ in range(n)],
                                    autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
     env.reset(seed=0)
     actions = random_actions(n, steps)
@@ -84,24 +84,37 @@ def time_sync(n: int, steps: int) -> float:
     return (time.perf_counter() - start) / steps
 
 
+def clutch_events(mode: str, n: int = 256, steps: int = 50) -> float:
+    """Lock, unlock and reversal events per env-step under random actions."""
+    env = DDCTShiftVectorEnv(num_envs=n, action_mode=mode)
+    env.reset(seed=0)
+    env.core.driveline.record = True
+    for a in random_actions(n, steps, seed=1):
+        env.step(a)
+    return len(env.core.driveline.events) / (n * steps)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 1024, 4096])
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--sync-sizes", type=int, nargs="+", default=[64, 1024])
+    parser.add_argument("--action-mode", default="absolute", choices=("absolute", "delta"))
     args = parser.parse_args()
-    total, physics = time_single(args.steps * 5)
+    events = clutch_events(args.action_mode)
+    print(f"random actions, action_mode={args.action_mode}: {events:.3f} clutch events per env-step")
+    total, physics = time_single(args.steps * 5, args.action_mode)
     print(f"single env (gymnasium.Env, unwrapped): {total * 1e6:.1f} us/step, physics {physics * 1e6:.1f} us, "
           f"env layer +{100 * (total / physics - 1):.0f} %")
     print(f"{'N':>6} {'us/step':>10} {'env-steps/s':>13} {'physics us':>11} {'env layer':>10}")
     native = {}
     for n in args.sizes:
-        total, physics = time_vector(n, args.steps)
+        total, physics = time_vector(n, args.steps, args.action_mode)
         native[n] = n / total
         layer = 100 * (total / physics - 1)
         print(f"{n:>6} {total * 1e6:>10.1f} {n / total:>13,.0f} {physics * 1e6:>11.1f} {layer:>9.0f}%")
     for n in args.sync_sizes:
-        per = time_sync(n, max(10, args.steps // 10))
+        per = time_sync(n, max(10, args.steps // 10), args.action_mode)
         ratio = f" (native is {native[n] / (n / per):.0f}x)" if n in native else ""
         print(f"SyncVectorEnv N={n}: {n / per:,.0f} env-steps/s{ratio}")
 
