@@ -16,12 +16,11 @@ from typing import Any
 
 import numpy as np
 
+from baselines.observations import as_batch, new_episodes
 from ddct_gym.engine import EngineMap
 from ddct_gym.env import action_from_commands
 from ddct_gym.observation import INDEX, decode
 from ddct_gym.params import DDCTParams
-
-CONTROL_DT = 0.01
 
 
 class OpenLoopRamp:
@@ -53,18 +52,13 @@ class OpenLoopRamp:
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
         """Absolute-mode actions (N, 3) float32 for observations (N, 18); (3,) for one (18,)."""
-        obs = np.asarray(observation, dtype=float)
-        single = obs.ndim == 1
-        if single:
-            obs = obs[None]
+        obs, single = as_batch(observation)
         n = obs.shape[0]
         if n != self._n:
             self._alloc(n)
         x = decode(obs)
         t = x[:, INDEX["time"]]
-        new = ~self.started | (t < 0.5 * CONTROL_DT) | (t < self.last_time - 1e-9)
-        if episode_start is not None:
-            new |= np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (n,))
+        new = new_episodes(t, self.last_time, ~self.started, episode_start)
         self.last_time = t.copy()
         if new.any():
             i = np.flatnonzero(new)

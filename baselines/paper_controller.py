@@ -61,12 +61,11 @@ from typing import Any
 
 import numpy as np
 
+from baselines.observations import CONTROL_DT, as_batch, new_episodes
 from ddct_gym.engine import EngineMap
 from ddct_gym.env import action_from_commands
 from ddct_gym.observation import INDEX, decode
 from ddct_gym.params import DDCTParams
-
-CONTROL_DT = 0.01
 
 TP, IPN, IPO, TPL, HB, DONE = 1, 2, 3, 4, 5, 6
 PHASE_NAMES = {0: "-", TP: "TP", IPN: "IP(new)", IPO: "IP(old)", TPL: "TP(lock)", HB: "hand-back", DONE: "done"}
@@ -413,18 +412,13 @@ class PaperController:
         A sub-env starts a new shift plan when ``episode_start`` says so, or when its time
         since the shift command is 0 or went backwards (an autoreset), or on the first call.
         """
-        obs = np.asarray(observation, dtype=float)
-        single = obs.ndim == 1
-        if single:
-            obs = obs[None]
+        obs, single = as_batch(observation)
         n = obs.shape[0]
         if n != self._n:
             self._alloc(n)
         raw = decode(obs)
         t = raw[:, INDEX["time"]]
-        new = (self.phase == 0) | (t < 0.5 * CONTROL_DT) | (t < self.last_time - 1e-9)
-        if episode_start is not None:
-            new |= np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (n,))
+        new = new_episodes(t, self.last_time, self.phase == 0, episode_start)
         self.last_time = t.copy()
         if new.any():
             self._start(np.flatnonzero(new), raw)
