@@ -25,52 +25,47 @@ def random_actions(n: int, steps: int, seed: int = 0) -> np.ndarray:
     return rng.uniform(-1, 1, size=(steps, n, 3)).astype(np.float32)
 
 
+class PhysicsClock:
+    """Accumulates the time spent in the physics step proper (behind step/step_in_range)."""
+
+    def __init__(self, driveline: object) -> None:
+        self.seconds = 0.0
+        advance = driveline._advance
+
+        def timed_advance() -> None:
+            t0 = time.perf_counter()
+            advance()
+            self.seconds += time.perf_counter() - t0
+
+        driveline._advance = timed_advance
+
+
 def time_vector(n: int, steps: int, mode: str) -> tuple[float, float]:
     env = DDCTShiftVectorEnv(num_envs=n, action_mode=mode)
     env.reset(seed=0)
     actions = random_actions(n, steps)
-    dl = env.core.driveline
-    physics = 0.0
-    advance = dl._advance  # the physics step proper, behind step() and step_in_range()
-
-    def timed_advance() -> None:
-        nonlocal physics
-        t0 = time.perf_counter()
-        advance()
-        physics += time.perf_counter() - t0
-
-    dl._advance = timed_advance
+    clock = PhysicsClock(env.core.driveline)
     env.step(actions[0])
-    physics = 0.0
+    clock.seconds = 0.0
     start = time.perf_counter()
     for k in range(1, steps):
         env.step(actions[k])
     total = time.perf_counter() - start
-    return total / (steps - 1), physics / (steps - 1)
+    return total / (steps - 1), clock.seconds / (steps - 1)
 
 
 def time_single(steps: int, mode: str) -> tuple[float, float]:
     env = DDCTShiftEnv(action_mode=mode)
     env.reset(seed=0)
     actions = random_actions(1, steps)[:, 0]
-    dl = env.core.driveline
-    physics = 0.0
-    advance = dl._advance  # the physics step proper, behind step() and step_in_range()
-
-    def timed_advance() -> None:
-        nonlocal physics
-        t0 = time.perf_counter()
-        advance()
-        physics += time.perf_counter() - t0
-
-    dl._advance = timed_advance
+    clock = PhysicsClock(env.core.driveline)
     start = time.perf_counter()
     for k in range(steps):
         _, _, terminated, truncated, _ = env.step(actions[k])
         if terminated or truncated:
             env.reset()
     total = time.perf_counter() - start
-    return total / steps, physics / steps
+    return total / steps, clock.seconds / steps
 
 
 def time_sync(n: int, steps: int, mode: str) -> float:
