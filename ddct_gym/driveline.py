@@ -678,20 +678,10 @@ class Driveline:
         g = np.matmul(self._w[:, None, :], self._check_cur)[:, 0]  # inactive unless locked
         if g.min() < 0.0:
             ids = np.flatnonzero(g.min(axis=1) < 0.0)
-            self._unlock(ids, np.where(g[ids, 0] < 0.0, 1.0, -1.0), t0)
-
-    def _unlock(self, ids: np.ndarray, direction: np.ndarray, t: float | np.ndarray) -> None:
-        k = self.lock[ids] - 1
-        self.slip_dir[ids, k] = direction
-        self.lock[ids] = 0
-        self._w[ids, U_TCL1 + k] = self._kinetic[ids, k] * direction
-        self._log(ids, t, [f"unlock{c + 1}" for c in k.tolist()])
-        self._load_mode(ids)
-
-    def _log(self, ids: np.ndarray, t: float | np.ndarray, kinds: list[str]) -> None:
-        if self.record:
-            times = self.time[ids] + t
-            self.events.extend(zip(times.tolist(), ids.tolist(), kinds, strict=False))
+            # Event function 2 is capacity minus the constraint torque: its breach unlocks
+            # in the positive direction, function 3's in the negative one.
+            fired = np.where(g[ids, 0] < 0.0, G_CAP_MINUS - G_SLIP1, G_CAP_PLUS - G_SLIP1)
+            self._transition(ids, fired, self._w[ids, :N_STATE].copy(), np.full(ids.size, t0))
 
     # ----------------------------------------------------------------- events
     def _segment(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
