@@ -1,7 +1,8 @@
 """Shift-quality metrics on arrays (DESIGN.md section 5): one definition, used everywhere.
 
 All functions take per-step traces sampled at the control steps (10 ms) and return SI
-values; leading axes are batch axes, the last axis is time.
+values; leading axes are batch axes, the last axis is time. NaN marks steps after a
+shift ended (batches of shifts of different lengths) and is ignored.
 """
 
 from __future__ import annotations
@@ -21,26 +22,26 @@ def jerk(accel: np.ndarray, dt: float = 0.01) -> np.ndarray:
 
 def peak_jerk(accel: np.ndarray, dt: float = 0.01) -> np.ndarray:
     """max |J| over the trace (m/s^3)."""
-    return np.abs(jerk(accel, dt)).max(axis=-1)
+    return np.nanmax(np.abs(jerk(accel, dt)), axis=-1)
 
 
 def rms_jerk(accel: np.ndarray, dt: float = 0.01) -> np.ndarray:
     """sqrt(mean J^2) over the steps after the shift command (m/s^3)."""
     j = jerk(accel, dt)[..., 1:]
-    return np.sqrt((j * j).mean(axis=-1)) if j.shape[-1] else np.zeros(j.shape[:-1])
+    return np.sqrt(np.nanmean(j * j, axis=-1)) if j.shape[-1] else np.zeros(j.shape[:-1])
 
 
 def vibration_dose_value(accel: np.ndarray, accel_pre: np.ndarray | float, dt: float = 0.01) -> np.ndarray:
     """VDV of the acceleration change a - a_pre: (integral (a - a_pre)^4 dt)^(1/4), m/s^1.75."""
     dev = np.asarray(accel, dtype=float) - np.asarray(accel_pre, dtype=float)[..., None]
-    return (np.sum(dev**4, axis=-1) * dt) ** 0.25
+    return (np.nansum(dev**4, axis=-1) * dt) ** 0.25
 
 
 def torque_hole(t_out: np.ndarray, t_pre: np.ndarray | float, t_post: np.ndarray | float) -> np.ndarray:
     """Deepest drop of the output torque below the lower of its pre- and post-shift values
     (N m, >= 0): an upshift's natural step down to the new gear's torque is not a hole."""
     floor = np.minimum(np.asarray(t_pre, dtype=float), np.asarray(t_post, dtype=float))
-    return np.maximum(floor - np.asarray(t_out, dtype=float).min(axis=-1), 0.0)
+    return np.maximum(floor - np.nanmin(np.asarray(t_out, dtype=float), axis=-1), 0.0)
 
 
 def shift_speed_change(ratio_old: np.ndarray, ratio_new: np.ndarray, omega_w: np.ndarray) -> np.ndarray:

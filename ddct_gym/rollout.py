@@ -96,14 +96,9 @@ def _measure(env: DDCTShiftVectorEnv, scenarios: list[dict[str, Any]], traces: d
     steps = traces["time"].shape[1]
     valid = np.arange(steps)[None, :] <= length[:, None]
     accel = np.where(valid, traces["accel"], np.nan)
-    jerk = np.where(valid, traces["jerk"], np.nan)
     t_out = np.where(valid, traces["T_out"], np.nan)
-    last = length
-    rows = np.arange(n)
-    t_pre, t_post = t_out[:, 0], t_out[rows, last]
-    hole = np.maximum(np.minimum(t_pre, t_post) - np.nanmin(t_out, axis=1), 0.0)
-    dev = np.where(valid, accel - accel[:, :1], 0.0)
-    vdv = (np.sum(dev**4, axis=1) * CONTROL_DT) ** 0.25
+    hole = metrics.torque_hole(t_out, t_out[:, 0], t_out[np.arange(n), length])
+    vdv = metrics.vibration_dose_value(accel, accel[:, 0], CONTROL_DT)
     core = env.core
     # Autoreset restarted every sub-env with its own scenario, so the gear pair is the same.
     ratios = core.driveline.ratios
@@ -130,7 +125,7 @@ def _measure(env: DDCTShiftVectorEnv, scenarios: list[dict[str, Any]], traces: d
     m = {
         "success": success,
         "peak_jerk": peak,
-        "rms_jerk": np.sqrt(np.nanmean(np.where(valid[:, 1:], jerk[:, 1:], np.nan) ** 2, axis=1)),
+        "rms_jerk": metrics.rms_jerk(accel, CONTROL_DT),
         "comfort": peak <= metrics.COMFORT_JERK,
         "friction_work": work,
         "friction_work_norm": metrics.normalized_friction_work(work, p.inertia_engine, p.inertia_input, delta),
