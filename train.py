@@ -47,6 +47,8 @@ class Args:
     """bound of the residual correction of the forces (action units)"""
     residual_throttle_share: float = 1.0 / 3.0
     """the throttle correction's bound as a share of the forces'"""
+    residual_tempo: str = ""
+    """'lo,hi': a fourth action sets the controller's time_scale per shift in [lo, hi] (agents/residual.py)"""
     total_timesteps: int = 200_000
     """environment steps to train for (in total, counting a resumed run's steps)"""
     n_envs: int = 0
@@ -88,6 +90,8 @@ def parse_args(argv: list[str] | None = None) -> Args:
     args = Args(**vars(parser.parse_args(argv)))
     if args.algo not in ALGOS:
         parser.error(f"--algo must be one of {ALGOS}")
+    if args.residual_tempo and (not args.residual or len(args.residual_tempo.split(",")) != 2):
+        parser.error("--residual-tempo takes 'lo,hi' and needs --residual")
     if not 0 <= args.seed < VALIDATION_SEED_BASE:
         parser.error(f"--seed must be in [0, {VALIDATION_SEED_BASE}) so that training never sees evaluation seeds")
     return args
@@ -167,6 +171,7 @@ def main(argv: list[str] | None = None) -> None:
     venv = gym.make_vec("DDCTShift-v0", num_envs=n_envs, **env_kwargs)
     config = {"algo": args.algo, "residual": args.residual, "residual_scale": args.residual_scale,
               "residual_throttle_share": args.residual_throttle_share,
+              "residual_tempo": [float(x) for x in args.residual_tempo.split(",")] if args.residual_tempo else None,
               "env_kwargs": {**env_kwargs, "shifts": list(env_kwargs["shifts"]),
                              "pedal_range": list(env_kwargs["pedal_range"]),
                              "reward_weights": dataclasses.asdict(env_kwargs.get("reward_weights", RewardWeights()))},

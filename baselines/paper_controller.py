@@ -191,12 +191,15 @@ class PaperController:
         self.c_old = np.zeros(n, dtype=int)  # 0: CL1, 1: CL2
         self.up = np.zeros(n, dtype=bool)
         self.last_time = np.full(n, np.inf)
+        self.ts = np.full(n, self.time_scale)  # per sub-env: replan() may set its own
         self.k_mu = np.ones((n, 2))        # estimated friction / nominal friction, per clutch
         self.prev_raw = np.zeros((n, len(INDEX)))
         self.prev_phase = np.zeros(n, dtype=int)
         self.b_grid = np.zeros((n, _G))
         self.B_grid = np.zeros((n, _G))
         self.c_grid = np.zeros((n, _G))  # planned torque of the slipping clutch over tau
+        self._state_names = [k for k, v in vars(self).items() if isinstance(v, np.ndarray) and v.shape[:1] == (n,)
+                             and not k.startswith("_")]
 
     def reset(self, mask: np.ndarray | None = None) -> None:
         """Forget the plans of the sub-envs in ``mask`` (all if None): they start over."""
@@ -254,6 +257,7 @@ class PaperController:
         self.T0[idx] = T0
         self.T_road[idx] = r_old * T0 - self.J_v[idx] * a0 / self._R
         self.integ[idx] = 0.0
+        self.last_te[idx] = 0.0  # as at allocation: nothing of the previous shift carries over
         self.k_mu[idx] = 1.0
         self.F_init[idx] = np.where(self.c_old[idx] == 0, x[:, INDEX["F1"]], x[:, INDEX["F2"]])
         flow_d = (~self.up[idx]) & (T0 > 0.0)
@@ -268,7 +272,7 @@ class PaperController:
     def _plan_tp(self, idx: np.ndarray, raw: np.ndarray) -> None:
         """Flow U torque phase: eq. 20 blend from T0 to T_n1."""
         g = self.gains
-        ts = self.time_scale
+        ts = self.ts[idx]
         x = raw[idx]
         we, _, w_new = self._speeds(x, idx)
         T0, r_o, r_n, up = self.T0[idx], self.r_old[idx], self.r_new[idx], self.up[idx]
@@ -298,7 +302,7 @@ class PaperController:
         """
         g = self.gains
         head = np.maximum(np.where(direction[:, None] > 0, bound[:, None] - c_grid, c_grid - bound[:, None]), 1.0)
-        t_des = np.maximum(t_des, self.time_scale * g.t_ip_min)
+        t_des = np.maximum(t_des, self.ts[idx] * g.t_ip_min)
         dur = np.full(idx.size, 0.5)
         for _ in range(3):  # the window depends on the duration (a landing of at least t_land)
             share = np.clip(np.maximum(g.ramp_out, g.t_land / dur), 0.0, 0.6)[:, None]
@@ -319,7 +323,7 @@ class PaperController:
     def _plan_ipn(self, idx: np.ndarray, raw: np.ndarray) -> None:
         """Flow U inertia phase on the new clutch (old open), T_n1 -> T_n2."""
         g = self.gains
-        ts = self.time_scale
+        ts = self.ts[idx]
         x = raw[idx]
         we, _, w_new = self._speeds(x, idx)
         up, Tn1, r_n = self.up[idx], self.Tn1[idx], self.r_new[idx]
@@ -340,7 +344,7 @@ class PaperController:
     def _plan_ipo(self, idx: np.ndarray, raw: np.ndarray) -> None:
         """Flow D inertia phase on the old clutch: the engine up to the new disc speed."""
         g = self.gains
-        ts = self.time_scale
+        ts = self.ts[idx]
         x = raw[idx]
         we, _, w_new = self._speeds(x, idx)
         T0, r_o = self.T0[idx], self.r_old[idx]
@@ -354,10 +358,10 @@ class PaperController:
         w_mean = np.trapezoid(self._window, _TAU)
         ws_mean = np.trapezoid(self._window * s_phi, _TAU)
         k = np.arange(40)
-        t_c = ts * g.t_ipo * (1.0 + 0.08 * k)[None, :]  # candidate durations
+        t_c = ts[:, None] * g.t_ipo * (1.0 + 0.08 * k)[None, :]  # candidate durations
         head0 = (t_hi - T0)[:, None]
         dip_need = np.maximum(0.0, (need[:, None] / t_c - w_mean * head0) / ws_mean)
-        j_eff = g.jerk_budget / ts
+        j_eff = (g.jerk_budget / ts)[:, None]
         dip_max = np.minimum(np.maximum(T0 - 2.0, 0.0)[:, None],
                              j_eff * self._mass(idx, r_o, False)[:, None] * phi * t_c / (_peak(g.shape) * r_o[:, None]))
         ok = dip_need <= dip_max
@@ -367,13 +371,13 @@ class PaperController:
         c_grid = T0[:, None] - dip[:, None] * s_phi[None, :]
         self.To1[idx] = T0 - dip
         self.sig0[idx], self.dsig[idx] = we - w_new, dsig
-        self._enter(idx, x, IPO, self._ip_plan(idx, c_grid, t_hi, np.ones(idx.size), dsig, t_c[0, first],
+        self._enter(idx, x, IPO, self._ip_plan(idx, c_grid, t_hi, np.ones(idx.size), dsig, t_c[rows, first],
                                                    g.t_release))
 
     def _plan_tpl(self, idx: np.ndarray, raw: np.ndarray) -> None:
         """Flow D torque phase, new clutch locked: T_old T_o1 -> 0, output to its post-shift value."""
         g = self.gains
-        ts = self.time_scale
+        ts = self.ts[idx]
         x = raw[idx]
         _, _, w_new = self._speeds(x, idx)
         r_o, r_n = self.r_old[idx], self.r_new[idx]
@@ -386,7 +390,7 @@ class PaperController:
     def _plan_hb(self, idx: np.ndarray, raw: np.ndarray) -> None:
         """Hand-back after the lock: throttle to the pedal, new clutch to its clamp."""
         g = self.gains
-        ts = self.time_scale
+        ts = self.ts[idx]
         x = raw[idx]
         we = x[:, INDEX["omega_e"]]
         r_n = self.r_new[idx]
@@ -429,6 +433,27 @@ class PaperController:
         self.prev_phase = self.phase.copy()
         action = action_from_commands(force, throttle, self.force_max)
         return (action[0] if single else action), state
+
+    def replan(self, observation: np.ndarray, mask: np.ndarray, time_scale: np.ndarray) -> np.ndarray:
+        """Start the shifts of the sub-envs in ``mask`` over, each with its own ``time_scale``.
+
+        ``observation`` is the batch the last ``predict`` saw (their first of the episode).
+        Returns their first actions (rows outside ``mask`` are zeros); every other sub-env's
+        plan and integrator state is left exactly as it was.
+        """
+        obs, _ = as_batch(observation)
+        mask = np.asarray(mask, dtype=bool)
+        time_scale = np.broadcast_to(np.asarray(time_scale, dtype=float), mask.shape)
+        if obs.shape[0] != self._n or mask.shape != (self._n,):
+            raise ValueError("replan needs the batch of the last predict and a mask of its size")
+        if not (np.isfinite(time_scale[mask]).all() and (time_scale[mask] > 0).all()):
+            raise ValueError("time_scale must be finite and > 0")
+        saved = {k: getattr(self, k).copy() for k in self._state_names}
+        self.ts[mask] = time_scale[mask]
+        action, _ = self.predict(obs, episode_start=mask)
+        for k, v in saved.items():
+            getattr(self, k)[~mask] = v[~mask]
+        return np.where(mask[:, None], action, 0.0).astype(np.float32)
 
     # ------------------------------------------------------------- estimate
     def _estimate(self, raw: np.ndarray, ok: np.ndarray) -> None:

@@ -50,3 +50,46 @@ def test_final_observations_of_ended_episodes_are_augmented_too():
             assert info["final_info"]["success"][i]
             return
     pytest.fail("no episode ended")
+
+
+class _Tempo:
+    """Zero correction, one fixed tempo action for every shift."""
+
+    def __init__(self, tempo: np.ndarray) -> None:
+        self.tempo = np.asarray(tempo, dtype=np.float32)
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        action = np.zeros((len(obs), 4), dtype=np.float32)
+        action[:, 3] = self.tempo[: len(obs)]
+        return action, state
+
+
+def test_tempo_action_runs_each_shift_at_its_own_time_scale():
+    # tempo range (0.25, 1): action -1 -> 0.25, 0 -> 0.5, +1 -> 1.0, all exact in binary
+    scenarios = suites.load("paper") * 3
+    tempo = np.array([-1.0, -1.0, 0.0, 0.0, 1.0, 1.0])
+    wrap = lambda venv: ResidualVectorEnv(venv, PaperController(), 0.3, tempo_range=(0.25, 1.0))  # noqa: E731
+    mixed = rollout(_Tempo(tempo), scenarios, wrap=wrap)
+    for k, scale in enumerate((0.25, 0.5, 1.0)):
+        alone = rollout(PaperController(time_scale=scale), scenarios[2 * k: 2 * k + 2])
+        for key in ("peak_jerk", "friction_work", "shift_duration"):
+            np.testing.assert_array_equal(mixed.metrics[key][2 * k: 2 * k + 2], alone.metrics[key])
+    assert mixed.metrics["shift_duration"][0] < mixed.metrics["shift_duration"][4]
+
+
+def test_tempo_observation_and_bad_input():
+    env = ResidualVectorEnv(DDCTShiftVectorEnv(num_envs=2), PaperController(), 0.3, tempo_range=(0.3, 2.0))
+    assert env.single_action_space.shape == (4,)
+    obs, _ = env.reset(seed=0, options={"shift": "1-2", "pedal": 0.3})
+    assert obs.shape == (2, 22) and (obs[:, 21] == 0).all()
+    obs, *_ = env.step(np.array([[0, 0, 0, -0.5], [0, 0, 0, 0.5]], dtype=np.float32))
+    np.testing.assert_array_equal(obs[:, 21], [-0.5, 0.5])
+    np.testing.assert_allclose(env.tempo, 0.3 * (2.0 / 0.3) ** np.array([0.25, 0.75]), rtol=1e-6)
+    obs, *_ = env.step(np.array([[0, 0, 0, 1], [0, 0, 0, 1]], dtype=np.float32))  # ignored after the first step
+    np.testing.assert_array_equal(obs[:, 21], [-0.5, 0.5])
+    with pytest.raises(ValueError, match=r"shape \(2, 4\)"):
+        env.step(np.zeros((2, 3), dtype=np.float32))
+    with pytest.raises(ValueError, match="tempo_range"):
+        ResidualVectorEnv(DDCTShiftVectorEnv(num_envs=1), PaperController(), 0.3, tempo_range=(2.0, 0.3))
+    with pytest.raises(ValueError, match="time_scale"):
+        env.base_policy.replan(env._obs, np.ones(2, dtype=bool), 0.0)
