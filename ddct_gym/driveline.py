@@ -55,6 +55,7 @@ N_Y = 12
 _INACTIVE = 1.0e30
 _MODES = (0, 1, 2)
 _MAX_EVENTS_PER_SUBSTEP = 8
+_LOG_COLUMNS = [TH_IN, W_E, W_IN, W_OUT, TH_OUT, W_W]  # the substep log of ``record``
 _MAX_NEWTON = 30
 _EVENT_TOL = 1e-8  # rad/s for slips, N m for capacities
 _TIME_TOL = 1e-13  # s
@@ -348,6 +349,10 @@ class Driveline:
         # ... and those of the current mode, with the slip directions folded in; the step
         # matrix also has this step's engine and road linearization folded in (``_fold``).
         self._m_eff = np.zeros((n, N_V, N_Y))
+        # Step matrix of a vehicle waiting for its event resolution: state unchanged, events off.
+        self._hold_matrix = np.zeros((N_V, N_Y))
+        self._hold_matrix[:N_STATE, :N_STATE] = np.eye(N_STATE)
+        self._hold_matrix[U_ONE, G_SLIP1:] = _INACTIVE
         # rows omega_e, omega_w and one of the step matrix before folding
         self._m_engine_row, self._m_wheel_row, self._m_one_row = (np.zeros((n, N_Y)) for _ in range(3))
         self._fold_tmp = np.zeros((n, N_Y))
@@ -606,33 +611,14 @@ class Driveline:
         self._linearize_loads(slice(None))
         self._fold(slice(None))
         w[:, Q1:Q2 + 1] = 0.0
-        log = np.empty((n, self.substeps + 1, 6)) if self.record else None
+        log = np.empty((n, self.substeps + 1, len(_LOG_COLUMNS))) if self.record else None
         if log is not None:
-            log[:, 0] = w[:, [TH_IN, W_E, W_IN, W_OUT, TH_OUT, W_W]]
+            log[:, 0] = w[:, _LOG_COLUMNS]
         if self.actuators is None:
             self._unlock_at_step_start()
-        v3, y3 = w[:, None, :N_V], self._y
-        y = y3[:, 0, :]
-        y_events, y_state, w_state = y[:, G_SLIP1:], y[:, :N_STATE], w[:, :N_STATE]
-        y_engine, w_engine = y[:, W_E], w[:, W_E]
-        rise = np.empty((n, 1))
-        hold = np.empty((n, N_Y))
-        minimum = np.minimum.reduce
-        for i in range(self.substeps):
-            if self.actuators is not None:
-                self._actuate()
-                self._fold(slice(None))
-                self._unlock_at_step_start(i * self.h)
-            np.matmul(v3, self._m_eff, out=y3)
-            # First-order hold of the engine torque: its rise b * (omega_e(end) - omega_e).
-            np.subtract(y_engine, w_engine, out=rise[:, 0])
-            np.multiply(rise, self._g1_slope, out=hold)
-            np.add(y, hold, out=y)
-            if minimum(y_events, axis=None) < 0.0:
-                self._resolve_events(np.flatnonzero(y_events.min(axis=1) < 0.0), i * self.h)
-            w_state[...] = y_state
-            if log is not None:
-                log[:, i + 1] = w[:, [TH_IN, W_E, W_IN, W_OUT, TH_OUT, W_W]]
+            self._substeps_deferred(log)
+        else:
+            self._substeps_actuated(log)
         # |T s| integrated: the slip keeps its sign within a segment, so |T| |q| is exact;
         # the absolute value only keeps rounding (a locked clutch's q ~ 1e-16) from subtracting.
         self.friction_work += np.abs(w[:, U_TCL1:U_TCL2 + 1] * w[:, Q1:Q2 + 1])
@@ -640,6 +626,118 @@ class Driveline:
         np.multiply(self.steps, self.control_dt, out=self.time)
         self.last_substeps = log
         self._update_signals(slice(None))
+
+    def _substeps_deferred(self, log: np.ndarray | None) -> None:
+        """The substeps of one control step, events resolved in batches across substeps.
+
+        Inputs are constant within the step, so a vehicle whose substep crosses an event can
+        wait: it is frozen where that substep began while the others run on, then the events
+        of all frozen vehicles, whatever their substep, are resolved in one batched call, and
+        those vehicles continue from their next substep in a pass of their own. The number of
+        event resolutions per step is then one per pass (1 + the most events any vehicle
+        meets in a step), not one per substep, and each vehicle's arithmetic is unchanged.
+        """
+        ids, start = None, None
+        while True:
+            frozen, at = self._substep_pass(ids, start, log)
+            if frozen.size == 0:
+                return
+            self._resolve_events(frozen, at * self.h)
+            self._w[frozen, :N_STATE] = self._y[frozen, 0, :N_STATE]
+            if log is not None:
+                log[frozen, at + 1] = self._w[frozen][:, _LOG_COLUMNS]
+            more = at + 1 < self.substeps
+            ids, start = frozen[more], at[more] + 1
+            if ids.size == 0:
+                return
+
+    def _substep_pass(self, ids: np.ndarray | None, start: np.ndarray | None, log: np.ndarray | None
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """Run vehicles ``ids`` (None: all, from substep 0, in place) from substep ``start``
+        to the step's end or their first event. Returns the vehicles stopped by an event and
+        the substep each stopped in; their state is left at that substep's start and
+        ``self._y`` holds the substep's event-free result (where the event search starts)."""
+        whole = ids is None
+        if whole:
+            w, m_eff, y3, g1_slope = self._w, self._m_eff, self._y, self._g1_slope
+            first, count = np.zeros(self.num_vehicles, dtype=int), self.substeps
+        else:
+            w, m_eff, g1_slope = self._w[ids], self._m_eff[ids], self._g1_slope[ids]
+            y3 = np.empty((ids.size, 1, N_Y))
+            first, count = start, self.substeps - int(start.min())
+        v3, y = w[:, None, :N_V], y3[:, 0, :]
+        y_events, y_state, w_state = y[:, G_SLIP1:], y[:, :N_STATE], w[:, :N_STATE]
+        y_engine, w_engine = y[:, W_E], w[:, W_E]
+        rise = np.empty((w.shape[0], 1))
+        hold = np.empty((w.shape[0], N_Y))
+        minimum = np.minimum.reduce
+        stopped: list[np.ndarray] = []
+        stopped_at: list[np.ndarray] = []
+        stopped_end: list[np.ndarray] = []
+        saved: list[np.ndarray] = []
+        for j in range(count):
+            if not whole:
+                ended = np.flatnonzero(first + j == self.substeps)
+                if ended.size:
+                    m_eff[ended] = self._hold_matrix
+            np.matmul(v3, m_eff, out=y3)
+            # First-order hold of the engine torque: its rise b * (omega_e(end) - omega_e).
+            np.subtract(y_engine, w_engine, out=rise[:, 0])
+            np.multiply(rise, g1_slope, out=hold)
+            np.add(y, hold, out=y)
+            if minimum(y_events, axis=None) < 0.0:
+                hit = np.flatnonzero(y_events.min(axis=1) < 0.0)
+                stopped.append(hit)
+                stopped_at.append(first[hit] + j)
+                stopped_end.append(y[hit].copy())
+                if whole:
+                    saved.append(m_eff[hit].copy())
+                # Frozen: its state maps to itself and its event functions stay inactive.
+                m_eff[hit] = self._hold_matrix
+                y_state[hit] = w_state[hit]
+            w_state[...] = y_state
+            if log is not None:
+                if whole:
+                    log[:, j + 1] = w[:, _LOG_COLUMNS]
+                else:
+                    live = np.flatnonzero(first + j < self.substeps)
+                    log[ids[live], first[live] + j + 1] = w[live][:, _LOG_COLUMNS]
+        if whole:
+            for hit, rows in zip(stopped, saved, strict=True):
+                m_eff[hit] = rows
+        else:
+            self._w[ids] = w
+        if not stopped:
+            return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
+        local, at = np.concatenate(stopped), np.concatenate(stopped_at)
+        vehicles = local if whole else ids[local]
+        self._y[vehicles, 0] = np.concatenate(stopped_end)
+        return vehicles, at
+
+    def _substeps_actuated(self, log: np.ndarray | None) -> None:
+        """The substeps of one control step with actuator dynamics: the inputs change every
+        substep, so events are resolved in the substep they occur in."""
+        w = self._w
+        v3, y3 = w[:, None, :N_V], self._y
+        y = y3[:, 0, :]
+        y_events, y_state, w_state = y[:, G_SLIP1:], y[:, :N_STATE], w[:, :N_STATE]
+        y_engine, w_engine = y[:, W_E], w[:, W_E]
+        rise = np.empty((self.num_vehicles, 1))
+        hold = np.empty((self.num_vehicles, N_Y))
+        for i in range(self.substeps):
+            self._actuate()
+            self._fold(slice(None))
+            self._unlock_at_step_start(i * self.h)
+            np.matmul(v3, self._m_eff, out=y3)
+            np.subtract(y_engine, w_engine, out=rise[:, 0])
+            np.multiply(rise, self._g1_slope, out=hold)
+            np.add(y, hold, out=y)
+            if y_events.min() < 0.0:
+                ids = np.flatnonzero(y_events.min(axis=1) < 0.0)
+                self._resolve_events(ids, np.full(ids.size, i * self.h))
+            w_state[...] = y_state
+            if log is not None:
+                log[:, i + 1] = w[:, _LOG_COLUMNS]
 
     def _linearize_loads(self, idx: np.ndarray | slice) -> None:
         """Engine torque a + b omega_e of its map cell, road torque linearized in omega_w."""
@@ -708,8 +806,9 @@ class Driveline:
         e = expm(aug * dt[:, None, None], scaling)
         return np.einsum("nij,nj->ni", e[:, :N_STATE, :N_STATE], z0) + e[:, :N_STATE, N_STATE]
 
-    def _resolve_events(self, ids: np.ndarray, t_substep: float) -> None:
-        """Integrate substep ``t_substep`` of vehicles ``ids`` through their clutch events.
+    def _resolve_events(self, ids: np.ndarray, t_substep: np.ndarray) -> None:
+        """Integrate the substeps starting at ``t_substep`` (s, per vehicle) of vehicles
+        ``ids`` through their clutch events.
 
         Each segment between events is integrated exactly (linearized loads); the event
         time is found by a safeguarded Newton search. Writes the end-of-substep state into
@@ -743,7 +842,7 @@ class Driveline:
             self.friction_work[veh] += np.abs(self._w[veh, U_TCL1:U_TCL2 + 1] * z_event[:, Q1:Q2 + 1])
             z_event[:, Q1:Q2 + 1] = 0.0
             done[hit] += t_event
-            fresh[hit] = self._transition(veh, fired, z_event, t_substep + done[hit])
+            fresh[hit] = self._transition(veh, fired, z_event, t_substep[hit] + done[hit])
             z[hit] = z_event
             active = hit
         else:  # pathological chatter: finish the substep in the mode reached, unchecked
@@ -826,4 +925,4 @@ class Driveline:
     @property
     def state(self) -> np.ndarray:
         """(N, 6) physical state: theta_in, omega_e, omega_in, omega_out, theta_out, omega_w."""
-        return self._w[:, [TH_IN, W_E, W_IN, W_OUT, TH_OUT, W_W]].copy()
+        return self._w[:, _LOG_COLUMNS].copy()
