@@ -40,7 +40,7 @@ from ddct_gym.rollout import RolloutResult, rollout, summarize
 COLUMNS = ("policy", "suite", "n", "success_rate", "peak_jerk_mean", "peak_jerk_max", "rms_jerk_mean",
            "comfort_share", "friction_work_mean", "friction_work_norm_mean", "shift_duration_mean",
            "torque_hole_mean", "vdv_mean")
-FRONT_SCALES = (0.6, 0.8, 1.0, 1.25, 1.6, 2.0)
+FRONT_SCALES = (0.3, 0.4, 0.5, 0.6, 0.8, 1.0, 1.25, 1.6, 2.0)
 
 
 @dataclass
@@ -157,7 +157,7 @@ def write_report(out: Path, rows: list[dict[str, Any]], results: dict[tuple[str,
         lines += [f"![{name} per shift type]({bars})", ""]
         if args.front:
             front = front_figure(out, name, results, args, suite)
-            lines += [f"![{name} front]({front})", ""]
+            lines += [*front_table(results, args, suite), f"![{name} front]({front})", ""]
     lines += ["## The paper's two shifts", ""] + [f"![{f}]({f})" for f in figures] + [""]
     lines += ["## Wall time per run (one batch on the native vector env)", "",
               "| policy | suite | s |", "|---|---|---|"]
@@ -209,6 +209,34 @@ def bar_figure(out: Path, suite: str, results: dict[str, RolloutResult]) -> str:
     fig.savefig(out / name, dpi=100)
     plt.close(fig)
     return name
+
+
+def front_work(jerk: float, front_jerk: np.ndarray, front_work_values: np.ndarray) -> float:
+    """The front's friction work at mean peak jerk ``jerk``: linear between its points
+    (ordered by jerk), its nearest end beyond them."""
+    order = np.argsort(front_jerk)
+    return float(np.interp(jerk, np.asarray(front_jerk)[order], np.asarray(front_work_values)[order]))
+
+
+def front_table(results: dict[tuple[str, str], RolloutResult], args: Args, suite_key: str) -> list[str]:
+    """Each policy against the controller's time_scale front at its own mean peak jerk,
+    with issue 6's target: every shift succeeds, >= 99 % within 10 m/s^3, >= 15 % less work."""
+    scales = [float(s) for s in args.front_scales.split(",")]
+    pts = [summarize(results[(f"paper:time_scale={x:g}", suite_key)]) for x in scales]
+    jerk = np.array([p["peak_jerk_mean"] for p in pts])
+    work = np.array([p["friction_work_mean"] for p in pts])
+    lines = [f"Against the paper controller's front (time_scale {args.front_scales}; linear between its points, "
+             "its nearest end beyond them). Target: success 100 %, comfort >= 99 %, friction work >= 15 % below.", "",
+             "| policy | peak jerk mean | friction work (J) | front at that jerk (J) | below the front | comfort | "
+             "success | target |", "|---|---|---|---|---|---|---|---|"]
+    for spec in args.policy:
+        s = summarize(results[(spec, suite_key)])
+        at = front_work(s["peak_jerk_mean"], jerk, work)
+        below = 1.0 - s["friction_work_mean"] / at
+        met = s["success_rate"] == 1.0 and s["comfort_share"] >= 0.99 and below >= 0.15
+        lines.append(f"| {label_of(spec)} | {s['peak_jerk_mean']:.2f} | {s['friction_work_mean']:.0f} | {at:.0f} | "
+                     f"{below:+.1%} | {s['comfort_share']:.1%} | {s['success_rate']:.0%} | {'met' if met else 'no'} |")
+    return [*lines, ""]
 
 
 def front_figure(out: Path, suite: str, results: dict[tuple[str, str], RolloutResult], args: Args,

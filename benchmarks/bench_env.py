@@ -1,9 +1,11 @@
-"""Speed of DDCTShift-v0 with random actions: native vector env, single env, SyncVectorEnv.
+"""Speed of DDCTShift-v0: native vector env, single env, SyncVectorEnv.
 
 Prints env steps per second and the cost of the env layer (action mapping, observation,
-reward, termination, info, autoreset) on top of the bare physics step it wraps.
+reward, termination, info, autoreset) on top of the bare physics step it wraps. Actions are
+uniformly random by default; ``--policy paper`` drives every env with the paper controller
+instead (its own time is not counted), the clutch-event rate of real shifts.
 
-    python benchmarks/bench_env.py [--sizes 1 64 1024 4096] [--steps 200]
+    python benchmarks/bench_env.py [--sizes 1 64 1024 4096] [--steps 200] [--policy paper]
 """
 
 from __future__ import annotations
@@ -25,6 +27,23 @@ def random_actions(n: int, steps: int, seed: int = 0) -> np.ndarray:
     return rng.uniform(-1, 1, size=(steps, n, 3)).astype(np.float32)
 
 
+class Actions:
+    """Per-step actions for n envs: pre-drawn random ones, or the paper controller's."""
+
+    def __init__(self, n: int, steps: int, policy: str, seed: int = 0) -> None:
+        self.random = random_actions(n, steps, seed) if policy == "random" else None
+        self.controller = None
+        if policy == "paper":
+            from baselines import PaperController
+
+            self.controller = PaperController()
+
+    def __call__(self, k: int, obs: np.ndarray) -> np.ndarray:
+        if self.controller is None:
+            return self.random[k] if obs.ndim == 2 else self.random[k, 0]
+        return self.controller.predict(obs)[0]
+
+
 class PhysicsClock:
     """Accumulates the time spent in the physics step proper (behind step/step_in_range)."""
 
@@ -40,52 +59,59 @@ class PhysicsClock:
         driveline._advance = timed_advance
 
 
-def time_vector(n: int, steps: int, mode: str) -> tuple[float, float]:
+def time_vector(n: int, steps: int, mode: str, policy: str) -> tuple[float, float]:
     env = DDCTShiftVectorEnv(num_envs=n, action_mode=mode)
-    env.reset(seed=0)
-    actions = random_actions(n, steps)
+    obs, _ = env.reset(seed=0)
+    actions = Actions(n, steps, policy)
     clock = PhysicsClock(env.core.driveline)
-    env.step(actions[0])
-    clock.seconds = 0.0
-    start = time.perf_counter()
+    obs = env.step(actions(0, obs))[0]
+    clock.seconds = total = 0.0
     for k in range(1, steps):
-        env.step(actions[k])
-    total = time.perf_counter() - start
+        action = actions(k, obs)
+        start = time.perf_counter()
+        obs = env.step(action)[0]
+        total += time.perf_counter() - start
     return total / (steps - 1), clock.seconds / (steps - 1)
 
 
-def time_single(steps: int, mode: str) -> tuple[float, float]:
+def time_single(steps: int, mode: str, policy: str) -> tuple[float, float]:
     env = DDCTShiftEnv(action_mode=mode)
-    env.reset(seed=0)
-    actions = random_actions(1, steps)[:, 0]
+    obs, _ = env.reset(seed=0)
+    actions = Actions(1, steps, policy)
     clock = PhysicsClock(env.core.driveline)
-    start = time.perf_counter()
+    total = 0.0
     for k in range(steps):
-        _, _, terminated, truncated, _ = env.step(actions[k])
+        action = actions(k, obs)
+        start = time.perf_counter()
+        obs, _, terminated, truncated, _ = env.step(action)
         if terminated or truncated:
-            env.reset()
-    total = time.perf_counter() - start
+            obs, _ = env.reset()
+        total += time.perf_counter() - start
     return total / steps, clock.seconds / steps
 
 
-def time_sync(n: int, steps: int, mode: str) -> float:
+def time_sync(n: int, steps: int, mode: str, policy: str) -> float:
     env = gym.vector.SyncVectorEnv([lambda: gym.make("DDCTShift-v0", action_mode=mode) for _ in range(n)],
                                    autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
-    env.reset(seed=0)
-    actions = random_actions(n, steps)
-    start = time.perf_counter()
+    obs, _ = env.reset(seed=0)
+    actions = Actions(n, steps, policy)
+    total = 0.0
     for k in range(steps):
-        env.step(actions[k])
-    return (time.perf_counter() - start) / steps
+        action = actions(k, obs)
+        start = time.perf_counter()
+        obs = env.step(action)[0]
+        total += time.perf_counter() - start
+    return total / steps
 
 
-def clutch_events(mode: str, n: int = 256, steps: int = 50) -> float:
-    """Lock, unlock and reversal events per env-step under random actions."""
+def clutch_events(mode: str, policy: str, n: int = 256, steps: int = 50) -> float:
+    """Lock, unlock and reversal events per env-step."""
     env = DDCTShiftVectorEnv(num_envs=n, action_mode=mode)
-    env.reset(seed=0)
+    obs, _ = env.reset(seed=0)
     env.core.driveline.record = True
-    for a in random_actions(n, steps, seed=1):
-        env.step(a)
+    actions = Actions(n, steps, policy, seed=1)
+    for k in range(steps):
+        obs = env.step(actions(k, obs))[0]
     return len(env.core.driveline.events) / (n * steps)
 
 
@@ -95,21 +121,24 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--sync-sizes", type=int, nargs="+", default=[64, 1024])
     parser.add_argument("--action-mode", default="absolute", choices=("absolute", "delta"))
+    parser.add_argument("--policy", default="random", choices=("random", "paper"))
     args = parser.parse_args()
-    events = clutch_events(args.action_mode)
-    print(f"random actions, action_mode={args.action_mode}: {events:.3f} clutch events per env-step")
-    total, physics = time_single(args.steps * 5, args.action_mode)
+    if args.policy == "paper" and args.action_mode != "absolute":
+        parser.error("the paper controller acts in absolute mode")
+    events = clutch_events(args.action_mode, args.policy)
+    print(f"{args.policy} actions, action_mode={args.action_mode}: {events:.3f} clutch events per env-step")
+    total, physics = time_single(args.steps * 5, args.action_mode, args.policy)
     print(f"single env (gymnasium.Env, unwrapped): {total * 1e6:.1f} us/step, physics {physics * 1e6:.1f} us, "
           f"env layer +{100 * (total / physics - 1):.0f} %")
     print(f"{'N':>6} {'us/step':>10} {'env-steps/s':>13} {'physics us':>11} {'env layer':>10}")
     native = {}
     for n in args.sizes:
-        total, physics = time_vector(n, args.steps, args.action_mode)
+        total, physics = time_vector(n, args.steps, args.action_mode, args.policy)
         native[n] = n / total
         layer = 100 * (total / physics - 1)
         print(f"{n:>6} {total * 1e6:>10.1f} {n / total:>13,.0f} {physics * 1e6:>11.1f} {layer:>9.0f}%")
     for n in args.sync_sizes:
-        per = time_sync(n, max(10, args.steps // 10), args.action_mode)
+        per = time_sync(n, max(10, args.steps // 10), args.action_mode, args.policy)
         ratio = f" (native is {native[n] / (n / per):.0f}x)" if n in native else ""
         print(f"SyncVectorEnv N={n}: {n / per:,.0f} env-steps/s{ratio}")
 

@@ -36,6 +36,9 @@ def test_evaluation_writes_a_full_report(small_suite, tmp_path):
             assert np.isfinite(float(r[k])), (r["policy"], k)
     report = (tmp_path / "report.md").read_text()
     assert "## Suite `small` (3 shifts)" in report and "| paper |" in report and "| ramp |" in report
+    # The default knob is a point of the front: 0 % below it, target not met.
+    work = float(rows[0]["friction_work_mean"])
+    assert f"| paper | {float(rows[0]['peak_jerk_mean']):.2f} | {work:.0f} | {work:.0f} | +0.0% |" in report
     for name in ("fig7_upshift_1-2.png", "fig8_downshift_2-1.png", "bars_small.png", "front_small.png"):
         assert (tmp_path / name).stat().st_size > 10_000, name
     traces = np.load(tmp_path / "traces" / "paper__small.npz")
@@ -57,3 +60,10 @@ def test_unknown_policy_and_suite_are_clear_errors(tmp_path):
         evaluate.make_policy("pid-of-my-dreams")
     with pytest.raises(ValueError, match="no suite"):
         evaluate.main(["--policy", "ramp", "--suite", "nonexistent", "--out", str(tmp_path)])
+
+
+def test_front_is_interpolated_by_jerk_and_held_beyond_its_ends():
+    jerk, work = np.array([3.0, 1.0, 2.0]), np.array([1000.0, 3000.0, 2000.0])  # any order
+    assert evaluate.front_work(1.5, jerk, work) == pytest.approx(2500.0)
+    assert evaluate.front_work(2.5, jerk, work) == pytest.approx(1500.0)
+    assert evaluate.front_work(9.0, jerk, work) == 1000.0 and evaluate.front_work(0.1, jerk, work) == 3000.0
