@@ -57,6 +57,11 @@ _MODES = (0, 1, 2)
 _MAX_EVENTS_PER_SUBSTEP = 8
 _LOG_COLUMNS = [TH_IN, W_E, W_IN, W_OUT, TH_OUT, W_W]  # the substep log of ``record``
 _MAX_NEWTON = 30
+_SERIES_TERMS = 31   # Taylor terms of a segment's flow; with ||B h|| <= 4.5 the tail is < 1e-16
+_SERIES_BLOCK = 16
+_SERIES_NORM = 4.5
+_SERIES_POWERS = np.arange(_SERIES_TERMS + 1)
+_SERIES_INV_FACTORIAL = 1.0 / np.cumprod(np.maximum(_SERIES_POWERS, 1)).astype(float)
 _EVENT_TOL = 1e-8  # rad/s for slips, N m for capacities
 _TIME_TOL = 1e-13  # s
 
@@ -229,8 +234,57 @@ def _hermite_root(g0: np.ndarray, g1: np.ndarray, d0: np.ndarray, d1: np.ndarray
     return np.nan_to_num(s, nan=0.5)
 
 
-def _locate(aug: np.ndarray, scaling: np.ndarray, a: np.ndarray, f: np.ndarray, cgz: np.ndarray, cg0: np.ndarray,
-            z0: np.ndarray, z1: np.ndarray, g_start: np.ndarray, g_end: np.ndarray, span: np.ndarray, flow
+class _Flow:
+    """Exact flows z(t), 0 <= t <= h, of linear segments dz/dt = A z + f from states z0.
+
+    The flow is exp(aug t) [z0, 1] with aug = [[A, f], [0, 0]]. Balanced (D^-1 aug D, the
+    scaling of ``linalg.balance``), ||aug h|| stays below 2 on this driveline, so the Taylor
+    series of the flow applied to its start vector converges fast: the vectors (B h)^k x0
+    (x0 = D^-1 [z0, 1]) are built once, by matrix-vector products, and every z(t) is then one
+    weighted sum, instead of a matrix exponential per time asked for. Rows whose norm is
+    too large for the series' terms fall back to ``expm``.
+    """
+
+    def __init__(self, aug: np.ndarray, scaling: np.ndarray, z0: np.ndarray, h: float) -> None:
+        n = z0.shape[0]
+        self.aug, self.scaling, self.z0, self.h = aug, scaling, z0, h
+        b = aug * (h * scaling[:, None, :] / scaling[:, :, None])
+        self.exact = np.flatnonzero(np.abs(b).sum(axis=-2).max(axis=-1) > _SERIES_NORM)
+        # Columns (B h)^k x0, k < 32, by doubling: [B^m x0 ... B^(2m-1) x0] = B^m [x0 ... B^(m-1) x0].
+        u = np.empty((n, N_STATE + 1, 2 * _SERIES_BLOCK))
+        u[:, :N_STATE, 0] = z0 / scaling[:, :N_STATE]
+        u[:, N_STATE, 0] = 1.0 / scaling[:, N_STATE]
+        power, m = b, 1
+        while m < _SERIES_BLOCK * 2:
+            np.matmul(power, u[:, :, :m], out=u[:, :, m:2 * m])
+            m *= 2
+            if m < _SERIES_BLOCK * 2:
+                power = power @ power
+        self.u = np.swapaxes(u[:, :, :_SERIES_TERMS + 1], 1, 2)
+
+    def rows(self, rows: np.ndarray) -> _Flow:
+        sub = object.__new__(_Flow)
+        sub.aug, sub.scaling, sub.z0, sub.h, sub.u = (self.aug[rows], self.scaling[rows], self.z0[rows], self.h,
+                                                      self.u[rows])
+        sub.exact = np.flatnonzero(np.isin(rows, self.exact)) if self.exact.size else self.exact
+        return sub
+
+    def at(self, t: np.ndarray, rows: np.ndarray | slice = slice(None)) -> np.ndarray:
+        """States at times t (s) of the segments ``rows``."""
+        weights = np.power((t / self.h)[:, None], _SERIES_POWERS) * _SERIES_INV_FACTORIAL
+        z = np.einsum("nk,nki->ni", weights, self.u[rows])[:, :N_STATE] * self.scaling[rows, :N_STATE]
+        if self.exact.size:
+            chosen = np.arange(self.u.shape[0])[rows]
+            hit = np.flatnonzero(np.isin(chosen, self.exact))
+            if hit.size:
+                c = chosen[hit]
+                e = expm(self.aug[c] * t[hit, None, None], self.scaling[c])
+                z[hit] = np.einsum("nij,nj->ni", e[:, :N_STATE, :N_STATE], self.z0[c]) + e[:, :N_STATE, N_STATE]
+        return z
+
+
+def _locate(flow: _Flow, a: np.ndarray, f: np.ndarray, cgz: np.ndarray, cg0: np.ndarray,
+            z0: np.ndarray, z1: np.ndarray, g_start: np.ndarray, g_end: np.ndarray, span: np.ndarray
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """First zero of the event functions in (0, span]: (time, state there, function index).
 
@@ -261,7 +315,7 @@ def _locate(aug: np.ndarray, scaling: np.ndarray, a: np.ndarray, f: np.ndarray, 
         o = np.flatnonzero(open_)
         if o.size == 0:
             break
-        z_t = flow(aug[o], scaling[o], z0[o], t[o])
+        z_t = flow.at(t[o], o)
         z[o] = z_t
         g = np.einsum("ni,ni->n", c[o], z_t) + c0[o]
         slope = np.einsum("ni,ni->n", c[o], np.einsum("nij,nj->ni", a[o], z_t) + f[o])
@@ -800,12 +854,6 @@ class Driveline:
         return (a, np.einsum("nij,nj->ni", b, u), cg[:, :, :N_STATE],
                 np.einsum("nij,nj->ni", cg[:, :, N_STATE:], self._w[ids, N_STATE:]))
 
-    @staticmethod
-    def _flow(aug: np.ndarray, scaling: np.ndarray, z0: np.ndarray, dt: np.ndarray) -> np.ndarray:
-        """Exact solution of the linearized dynamics after ``dt`` (n,) from ``z0``."""
-        e = expm(aug * dt[:, None, None], scaling)
-        return np.einsum("nij,nj->ni", e[:, :N_STATE, :N_STATE], z0) + e[:, :N_STATE, N_STATE]
-
     def _resolve_events(self, ids: np.ndarray, t_substep: np.ndarray) -> None:
         """Integrate the substeps starting at ``t_substep`` (s, per vehicle) of vehicles
         ``ids`` through their clutch events.
@@ -827,7 +875,8 @@ class Driveline:
             span = self.h - done[active]
             # The first segment's end is the substep's own result (it found the crossing);
             # after an event the rest of the substep is integrated exactly in the new mode.
-            z_end = self._y[vid, 0, :N_STATE].copy() if segment == 0 else self._flow(aug, scaling, z[active], span)
+            flow = None if segment == 0 else _Flow(aug, scaling, z[active], self.h)
+            z_end = self._y[vid, 0, :N_STATE].copy() if flow is None else flow.at(span)
             g_start = _event_values(cgz, cg0, z[active], fresh[active])
             g_end = _event_values(cgz, cg0, z_end, fresh[active])
             crossing = (g_end.min(axis=1) < 0.0) | (g_start.min(axis=1) < 0.0)
@@ -835,8 +884,9 @@ class Driveline:
             if not crossing.any():
                 break
             c = np.flatnonzero(crossing)
-            t_event, z_event, fired = _locate(aug[c], scaling[c], a[c], f[c], cgz[c], cg0[c], z[active[c]],
-                                              z_end[c], g_start[c], g_end[c], span[c], self._flow)
+            located = _Flow(aug[c], scaling[c], z[active[c]], self.h) if flow is None else flow.rows(c)
+            t_event, z_event, fired = _locate(located, a[c], f[c], cgz[c], cg0[c], z[active[c]],
+                                              z_end[c], g_start[c], g_end[c], span[c])
             hit, veh = active[c], vid[c]
             # Friction work of the segment, then the slip integrals restart at zero.
             self.friction_work[veh] += np.abs(self._w[veh, U_TCL1:U_TCL2 + 1] * z_event[:, Q1:Q2 + 1])
@@ -850,7 +900,7 @@ class Driveline:
             a, f, _, _ = self._segment(vid)
             aug = np.zeros((vid.size, N_STATE + 1, N_STATE + 1))
             aug[:, :N_STATE, :N_STATE], aug[:, :N_STATE, N_STATE] = a, f
-            z[active] = self._flow(aug, self._scaling[vid, self.lock[vid]], z[active], self.h - done[active])
+            z[active] = _Flow(aug, self._scaling[vid, self.lock[vid]], z[active], self.h).at(self.h - done[active])
         self._y[ids, 0, :N_STATE] = z
 
     def _transition(self, veh: np.ndarray, fired: np.ndarray, z: np.ndarray, t: np.ndarray) -> np.ndarray:
