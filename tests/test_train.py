@@ -80,3 +80,15 @@ def test_reward_weight_overrides():
     assert w.time == 0.002 and w.friction_work == 1.0 and w.jerk == train.RewardWeights().jerk
     with pytest.raises(SystemExit):
         train.reward_weights("speed=3")
+
+
+def test_residual_tempo_smoke_run(tmp_path):
+    train.main(["--algo", "ppo", "--residual", "--residual-tempo", "0.5,2", "--total-timesteps", "1024",
+                "--n-envs", "8", "--eval-freq", "0", "--checkpoint-freq", "0", "--out", str(tmp_path),
+                "--no-progress-bar", "--shifts", "1-2,2-1", "--torch-threads", "1"])
+    policy, wrap, config = load_agent(tmp_path)
+    assert config["residual_tempo"] == [0.5, 2.0]
+    result = rollout(policy, suites.load("paper"), wrap=wrap)
+    assert result.metrics["success"].all()
+    with pytest.raises(SystemExit):
+        train.parse_args(["--residual-tempo", "0.5,2"])  # needs --residual
