@@ -33,6 +33,7 @@ import numpy as np
 from tqdm import tqdm
 
 import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
+from baselines import FRONT_TIME_SCALES
 from ddct_gym import suites
 from ddct_gym.rendering import shift_figure
 from ddct_gym.rollout import RolloutResult, rollout, summarize
@@ -40,7 +41,6 @@ from ddct_gym.rollout import RolloutResult, rollout, summarize
 COLUMNS = ("policy", "suite", "n", "success_rate", "peak_jerk_mean", "peak_jerk_max", "rms_jerk_mean",
            "comfort_share", "friction_work_mean", "friction_work_norm_mean", "shift_duration_mean",
            "torque_hole_mean", "vdv_mean")
-FRONT_SCALES = (0.3, 0.4, 0.5, 0.6, 0.8, 1.0, 1.25, 1.6, 2.0)
 
 
 @dataclass
@@ -49,7 +49,7 @@ class Args:
     suite: str = "standard"
     out: str = "out/eval"
     front: bool = False
-    front_scales: str = ",".join(str(s) for s in FRONT_SCALES)
+    front_scales: str = ",".join(str(s) for s in FRONT_TIME_SCALES)
 
 
 def parse_args(argv: list[str] | None = None) -> Args:

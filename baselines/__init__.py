@@ -7,6 +7,6 @@ batched observations of ``DDCTShift-v0`` (absolute action mode) and need no argu
 """
 
 from baselines.open_loop import OpenLoopRamp
-from baselines.paper_controller import PaperController, PaperGains
+from baselines.paper_controller import FRONT_TIME_SCALES, PaperController, PaperGains
 
-__all__ = ["OpenLoopRamp", "PaperController", "PaperGains"]
+__all__ = ["FRONT_TIME_SCALES", "OpenLoopRamp", "PaperController", "PaperGains"]

@@ -70,6 +70,10 @@ from ddct_gym.params import DDCTParams
 TP, IPN, IPO, TPL, HB, DONE = 1, 2, 3, 4, 5, 6
 PHASE_NAMES = {0: "-", TP: "TP", IPN: "IP(new)", IPO: "IP(old)", TPL: "TP(lock)", HB: "hand-back", DONE: "done"}
 
+# The time_scale settings that trace the controller's jerk-versus-friction-work front (every
+# one completes every shift of the suites); evaluate.py --front sweeps them.
+FRONT_TIME_SCALES = (0.3, 0.35, 0.4, 0.45, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.25, 1.6, 2.0)
+
 _G = 81  # grid points of an inertia-phase plan over tau in [0, 1]
 _TAU = np.linspace(0.0, 1.0, _G)
 

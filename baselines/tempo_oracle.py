@@ -1,0 +1,63 @@
+"""How much a per-shift choice of the controller's time_scale could gain, by hindsight.
+
+    python -m baselines.tempo_oracle [--suite robust] [--weights 100,200,400]
+
+Runs the paper controller over the suite at a grid of ``time_scale`` settings, then, for
+each jerk weight lam (J per m/s^3), picks per shift the setting with the least
+``friction work + lam * peak jerk`` among those within 10 m/s^3 (the least jerky one where
+none is). Two pickers: ``oracle`` sees each shift's true parameters (an upper bound no
+policy reaches), ``by scenario`` one setting per (shift, pedal) group, which is what an
+observing policy could learn. Prints each allocation against the single-setting front,
+the comparison ``evaluate.py --front`` makes for a learned agent.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections import defaultdict
+
+import numpy as np
+
+from baselines import FRONT_TIME_SCALES, PaperController
+from ddct_gym import suites
+from ddct_gym.rollout import rollout
+
+SCALES = FRONT_TIME_SCALES
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--suite", default="robust")
+    parser.add_argument("--weights", default="50,100,200,400")
+    args = parser.parse_args()
+    scenarios = suites.load(args.suite)
+    runs = [rollout(PaperController(time_scale=x), scenarios).metrics for x in SCALES]
+    jerk = np.array([m["peak_jerk"] for m in runs])
+    work = np.array([m["friction_work"] for m in runs])
+    front_jerk, front_work = jerk.mean(axis=1), work.mean(axis=1)
+    order = np.argsort(front_jerk)
+    groups = defaultdict(list)
+    for i, s in enumerate(scenarios):
+        groups[(s["shift"], s.get("pedal"))].append(i)
+    print(f"suite {args.suite}: {len(scenarios)} shifts, time_scale grid {SCALES}")
+    print("front:", ", ".join(f"{x:g}: {j:.2f} m/s^3 {w:.0f} J" for x, j, w in zip(SCALES, front_jerk, front_work,
+                                                                                     strict=True)))
+    print(f"{'lam':>5} {'picker':>12} {'jerk':>6} {'work J':>7} {'front J':>8} {'below':>7} {'comfort':>8}")
+    for lam in (float(x) for x in args.weights.split(",")):
+        cost = work + lam * jerk + 1e9 * (jerk > 10.0)
+        for name, pick in (("oracle", cost.argmin(axis=0)), ("by scenario", _by_group(cost, groups))):
+            j, w = jerk[pick, np.arange(len(scenarios))], work[pick, np.arange(len(scenarios))]
+            at = np.interp(j.mean(), front_jerk[order], front_work[order])
+            print(f"{lam:>5.0f} {name:>12} {j.mean():>6.2f} {w.mean():>7.0f} {at:>8.0f} {1 - w.mean() / at:>7.1%} "
+                  f"{np.mean(j <= 10.0):>8.1%}")
+
+
+def _by_group(cost: np.ndarray, groups: dict[tuple, list[int]]) -> np.ndarray:
+    pick = np.zeros(cost.shape[1], dtype=int)
+    for idx in groups.values():
+        pick[idx] = cost[:, idx].sum(axis=1).argmin()
+    return pick
+
+
+if __name__ == "__main__":
+    main()
