@@ -44,19 +44,23 @@ def main() -> None:
                                                                                      strict=True)))
     print(f"{'lam':>5} {'picker':>12} {'jerk':>6} {'work J':>7} {'front J':>8} {'below':>7} {'comfort':>8}")
     for lam in (float(x) for x in args.weights.split(",")):
-        cost = work + lam * jerk + 1e9 * (jerk > 10.0)
-        for name, pick in (("oracle", cost.argmin(axis=0)), ("by scenario", _by_group(cost, groups))):
+        for name, pick in zip(("oracle", "by scenario"), allocations(jerk, work, list(groups.values()), lam),
+                              strict=True):
             j, w = jerk[pick, np.arange(len(scenarios))], work[pick, np.arange(len(scenarios))]
             at = np.interp(j.mean(), front_jerk[order], front_work[order])
             print(f"{lam:>5.0f} {name:>12} {j.mean():>6.2f} {w.mean():>7.0f} {at:>8.0f} {1 - w.mean() / at:>7.1%} "
                   f"{np.mean(j <= 10.0):>8.1%}")
 
 
-def _by_group(cost: np.ndarray, groups: dict[tuple, list[int]]) -> np.ndarray:
-    pick = np.zeros(cost.shape[1], dtype=int)
-    for idx in groups.values():
-        pick[idx] = cost[:, idx].sum(axis=1).argmin()
-    return pick
+def allocations(jerk: np.ndarray, work: np.ndarray, groups: list[list[int]], lam: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Setting index per shift (arrays are settings x shifts): the per-shift oracle, and one
+    setting per group; both minimise work + lam * jerk, a shift above 10 m/s^3 counting 1e9."""
+    cost = work + lam * jerk + 1e9 * (jerk > 10.0)
+    by_group = np.zeros(cost.shape[1], dtype=int)
+    for idx in groups:
+        by_group[idx] = cost[:, idx].sum(axis=1).argmin()
+    return cost.argmin(axis=0), by_group
 
 
 if __name__ == "__main__":

@@ -110,3 +110,18 @@ def test_autoreset_restarts_the_plan():
         if ended.any():
             success += ended & info["final_info"]["success"]
     assert ends[0] >= 2 and (success == ends).all()
+
+
+def test_tempo_oracle_allocations_rank_as_they_must():
+    from baselines.tempo_oracle import allocations
+
+    rng = np.random.default_rng(0)
+    jerk, work = rng.uniform(0, 12, (5, 30)), rng.uniform(500, 3000, (5, 30))
+    groups = [list(range(k, k + 5)) for k in range(0, 30, 5)]
+    oracle, by_group = allocations(jerk, work, groups, lam=100.0)
+    cost = work + 100.0 * jerk + 1e9 * (jerk > 10.0)
+    cols = np.arange(30)
+    single = cost.sum(axis=1).min()
+    assert cost[oracle, cols].sum() <= cost[by_group, cols].sum() <= single
+    for idx in groups:
+        assert len(set(by_group[idx])) == 1
