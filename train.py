@@ -49,6 +49,8 @@ class Args:
     """the throttle correction's bound as a share of the forces'"""
     residual_tempo: str = ""
     """'lo,hi': a fourth action sets the controller's time_scale per shift in [lo, hi] (agents/residual.py)"""
+    residual_release: float = 0.0
+    """> 0 (s, with --residual-tempo): a fifth action sets the controller's t_release per shift in [0, this]"""
     total_timesteps: int = 200_000
     """environment steps to train for (in total, counting a resumed run's steps)"""
     n_envs: int = 0
@@ -92,6 +94,8 @@ def parse_args(argv: list[str] | None = None) -> Args:
         parser.error(f"--algo must be one of {ALGOS}")
     if args.residual_tempo and (not args.residual or len(args.residual_tempo.split(",")) != 2):
         parser.error("--residual-tempo takes 'lo,hi' and needs --residual")
+    if args.residual_release and not args.residual_tempo:
+        parser.error("--residual-release needs --residual-tempo")
     if not 0 <= args.seed < VALIDATION_SEED_BASE:
         parser.error(f"--seed must be in [0, {VALIDATION_SEED_BASE}) so that training never sees evaluation seeds")
     return args
@@ -172,6 +176,7 @@ def main(argv: list[str] | None = None) -> None:
     config = {"algo": args.algo, "residual": args.residual, "residual_scale": args.residual_scale,
               "residual_throttle_share": args.residual_throttle_share,
               "residual_tempo": [float(x) for x in args.residual_tempo.split(",")] if args.residual_tempo else None,
+              "residual_release": args.residual_release or None,
               "env_kwargs": {**env_kwargs, "shifts": list(env_kwargs["shifts"]),
                              "pedal_range": list(env_kwargs["pedal_range"]),
                              "reward_weights": dataclasses.asdict(env_kwargs.get("reward_weights", RewardWeights()))},

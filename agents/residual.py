@@ -6,13 +6,16 @@ observation the agent sees, and applies ``clip(base + scale * agent_action, -1, 
 throttle's scale a third of the forces'). The zero action therefore reproduces the base
 controller exactly, so training starts from it.
 
-With ``tempo_range=(lo, hi)`` the action has a fourth entry, the tempo: at the first step of
-each episode it sets the base controller's ``time_scale`` for that shift, log-uniformly from
-``lo`` (action -1) to ``hi`` (+1), and the controller plans the shift with it (the entry is
-ignored after the first step). The observation then ends with the chosen tempo in action
-units (0 at the first step, before the choice), so that the value of a state can depend on it.
-The policy can then choose per situation where the controller's
-trade-off between jerk and friction work should sit, which a single ``time_scale`` cannot.
+Plan actions. With ``tempo_range=(lo, hi)`` the action has a fourth entry, the tempo: at the
+first step of each episode it sets the base controller's ``time_scale`` for that shift,
+log-uniformly from ``lo`` (action -1) to ``hi`` (+1). With ``release_max`` as well, a fifth
+entry sets the controller's ``t_release`` for the shift (how long the off-going clutch of a
+power-on downshift takes from its clamp to the plan), linearly from 0 (-1) to ``release_max``
+s (+1). The controller plans the shift with them; the entries are ignored after the first
+step. The observation then ends with the chosen plan actions (0 at the first step, before
+the choice), so that the value of a state can depend on them. The policy can so choose per
+situation where the controller's trade-off between jerk and friction work should sit, which
+a single ``time_scale`` cannot.
 """
 
 from __future__ import annotations
@@ -28,48 +31,59 @@ THROTTLE_SHARE = 1.0 / 3.0
 
 
 class ResidualVectorEnv(VectorWrapper):
-    """Observation: the env's 18 entries plus the base action (3); action: the correction."""
+    """Observation: the env's 18 entries, the base action (3), the plan actions; action: the
+    correction (3), then the plan actions."""
 
     def __init__(self, env: gym.vector.VectorEnv, base_policy: Any, scale: float = 0.3,
-                 throttle_share: float = THROTTLE_SHARE, tempo_range: tuple[float, float] | None = None) -> None:
+                 throttle_share: float = THROTTLE_SHARE, tempo_range: tuple[float, float] | None = None,
+                 release_max: float | None = None) -> None:
         super().__init__(env)
         if not 0 < scale <= 2:
             raise ValueError(f"residual scale must be in (0, 2], got {scale!r}")
+        self.tempo_range: tuple[float, float] | None = None
+        self.release_max: float | None = None
         if tempo_range is not None:
             lo, hi = (float(x) for x in tempo_range)
             if not (np.isfinite([lo, hi]).all() and 0 < lo < hi):
                 raise ValueError(f"tempo_range must be 0 < lo < hi, got {tempo_range!r}")
             if not hasattr(base_policy, "replan"):
-                raise ValueError("a tempo action needs a base policy with replan() (PaperController)")
-            self.single_action_space = gym.spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
+                raise ValueError("plan actions need a base policy with replan() (PaperController)")
+            self.tempo_range = (lo, hi)
+        if release_max is not None:
+            if self.tempo_range is None:
+                raise ValueError("release_max needs tempo_range (the plan actions come in that order)")
+            if not (np.isfinite(release_max) and release_max > 0):
+                raise ValueError(f"release_max must be > 0 s, got {release_max!r}")
+            self.release_max = float(release_max)
+        self.n_plan = (self.tempo_range is not None) + (self.release_max is not None)
+        if self.n_plan:
+            self.single_action_space = gym.spaces.Box(-1.0, 1.0, (3 + self.n_plan,), dtype=np.float32)
             self.action_space = batch_space(self.single_action_space, env.num_envs)
-        self.tempo_range = None if tempo_range is None else (lo, hi)
-        self.tempo = np.ones(env.num_envs)  # the time_scale each sub-env's current shift runs at
-        self._tempo_action = np.zeros(env.num_envs, dtype=np.float32)
-        self._fresh = np.ones(env.num_envs, dtype=bool)
-        self._obs = np.zeros((env.num_envs, env.single_observation_space.shape[0]), dtype=np.float32)
+        n = env.num_envs
+        self.tempo = np.ones(n)  # the time_scale each sub-env's current shift runs at
+        self.release = np.zeros(n)  # and its t_release (s), when chosen
+        self._plan_action = np.zeros((n, self.n_plan), dtype=np.float32)
+        self._fresh = np.ones(n, dtype=bool)
+        self._obs = np.zeros((n, env.single_observation_space.shape[0]), dtype=np.float32)
         self.base_policy = base_policy
         self.scale = float(scale)
         # The throttle's correction is smaller: success needs the throttle within 0.02 of
         # the pedal for 200 ms, which exploration noise at the forces' scale would prevent.
         self._scales = np.array([scale, scale, scale * throttle_share], dtype=np.float32)
-        extra = 3 if tempo_range is None else 4
+        extra = 3 + self.n_plan
         low = np.concatenate((env.single_observation_space.low, -np.ones(extra, np.float32)))
         high = np.concatenate((env.single_observation_space.high, np.ones(extra, np.float32)))
         self.single_observation_space = gym.spaces.Box(low, high, dtype=np.float32)
-        self.observation_space = batch_space(self.single_observation_space, env.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, n)
         self.metadata = env.metadata
-        self._base_action = np.zeros((env.num_envs, 3), dtype=np.float32)
+        self._base_action = np.zeros((n, 3), dtype=np.float32)
         self._state: Any = None
 
     def _augment(self, obs: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
         self._obs, self._fresh = obs, episode_start
         self._base_action, self._state = self.base_policy.predict(obs, state=self._state, episode_start=episode_start)
-        parts = [obs, self._base_action]
-        if self.tempo_range is not None:
-            self._tempo_action[episode_start] = 0.0
-            parts.append(self._tempo_action[:, None])
-        return np.concatenate(parts, axis=1).astype(np.float32)
+        self._plan_action[episode_start] = 0.0
+        return np.concatenate((obs, self._base_action, self._plan_action), axis=1).astype(np.float32)
 
     def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
         obs, info = self.env.reset(**kwargs)
@@ -78,11 +92,11 @@ class ResidualVectorEnv(VectorWrapper):
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         correction = np.asarray(actions, dtype=np.float32)
-        width = 3 if self.tempo_range is None else 4
+        width = 3 + self.n_plan
         if correction.shape != (self.num_envs, width) or not np.isfinite(correction).all():
             raise ValueError(f"residual actions must be finite with shape ({self.num_envs}, {width})")
-        if self.tempo_range is not None:
-            self._set_tempo(correction[:, 3])
+        if self.n_plan:
+            self._plan(np.clip(correction[:, 3:].astype(np.float64), -1.0, 1.0))
             correction = correction[:, :3]
         applied = np.clip(self._base_action + self._scales * np.clip(correction, -1, 1), -1.0, 1.0)
         obs, reward, terminated, truncated, info = self.env.step(applied)
@@ -91,20 +105,23 @@ class ResidualVectorEnv(VectorWrapper):
             # The last observation of an ended episode, with the base action applied at it.
             final = info["final_obs"].copy()
             for i in np.flatnonzero(ended):
-                tail = [self._tempo_action[i:i + 1]] if self.tempo_range is not None else []
-                final[i] = np.concatenate((final[i], self._base_action[i], *tail)).astype(np.float32)
+                final[i] = np.concatenate((final[i], self._base_action[i], self._plan_action[i])).astype(np.float32)
             info = {**info, "final_obs": final}
         return self._augment(obs, ended), reward, terminated, truncated, info
 
-    def _set_tempo(self, action: np.ndarray) -> None:
-        """Replan the shifts that start this step at the time_scale their tempo action asks for."""
+    def _plan(self, action: np.ndarray) -> None:
+        """Replan the shifts that start this step with the plan their actions ask for."""
         fresh = self._fresh
         if not fresh.any():
             return
         lo, hi = self.tempo_range
-        scale = lo * (hi / lo) ** ((np.clip(action, -1.0, 1.0) + 1.0) / 2.0)
+        scale = lo * (hi / lo) ** ((action[:, 0] + 1.0) / 2.0)
         self.tempo[fresh] = scale[fresh]
-        self._tempo_action[fresh] = np.clip(action, -1.0, 1.0)[fresh]
-        first = self.base_policy.replan(self._obs, fresh, scale)
+        release = None
+        if self.release_max is not None:
+            release = self.release_max * (action[:, 1] + 1.0) / 2.0
+            self.release[fresh] = release[fresh]
+        self._plan_action[fresh] = action[fresh]
+        first = self.base_policy.replan(self._obs, fresh, scale, release)
         self._base_action[fresh] = first[fresh]
         self._fresh = np.zeros_like(fresh)

@@ -196,6 +196,7 @@ class PaperController:
         self.up = np.zeros(n, dtype=bool)
         self.last_time = np.full(n, np.inf)
         self.ts = np.full(n, self.time_scale)  # per sub-env: replan() may set its own
+        self.release = np.full(n, self.gains.t_release)  # likewise
         self.k_mu = np.ones((n, 2))        # estimated friction / nominal friction, per clutch
         self.prev_raw = np.zeros((n, len(INDEX)))
         self.prev_phase = np.zeros(n, dtype=int)
@@ -296,7 +297,7 @@ class PaperController:
         self._enter(idx, x, TP, ts * np.maximum(g.t_tp, t_j))
 
     def _ip_plan(self, idx: np.ndarray, c_grid: np.ndarray, bound: np.ndarray, direction: np.ndarray,
-                 dsig: np.ndarray, t_des: np.ndarray, t_rise: float = 0.0) -> np.ndarray:
+                 dsig: np.ndarray, t_des: np.ndarray, t_rise: float | np.ndarray = 0.0) -> np.ndarray:
         """Speed plan of an inertia phase (rate shape b over tau, its integral B); returns its duration.
 
         ``direction`` +1: the engine goes up (torque headroom ``bound - T_c``), -1: down
@@ -376,7 +377,7 @@ class PaperController:
         self.To1[idx] = T0 - dip
         self.sig0[idx], self.dsig[idx] = we - w_new, dsig
         self._enter(idx, x, IPO, self._ip_plan(idx, c_grid, t_hi, np.ones(idx.size), dsig, t_c[rows, first],
-                                                   g.t_release))
+                                                   self.release[idx]))
 
     def _plan_tpl(self, idx: np.ndarray, raw: np.ndarray) -> None:
         """Flow D torque phase, new clutch locked: T_old T_o1 -> 0, output to its post-shift value."""
@@ -438,8 +439,10 @@ class PaperController:
         action = action_from_commands(force, throttle, self.force_max)
         return (action[0] if single else action), state
 
-    def replan(self, observation: np.ndarray, mask: np.ndarray, time_scale: np.ndarray) -> np.ndarray:
-        """Start the shifts of the sub-envs in ``mask`` over, each with its own ``time_scale``.
+    def replan(self, observation: np.ndarray, mask: np.ndarray, time_scale: np.ndarray,
+               release: np.ndarray | None = None) -> np.ndarray:
+        """Start the shifts of the sub-envs in ``mask`` over, each with its own ``time_scale``
+        (and, if given, its own ``t_release``, s).
 
         ``observation`` is the batch the last ``predict`` saw (their first of the episode).
         Returns their first actions (rows outside ``mask`` are zeros); every other sub-env's
@@ -452,8 +455,14 @@ class PaperController:
             raise ValueError("replan needs the batch of the last predict and a mask of its size")
         if not (np.isfinite(time_scale[mask]).all() and (time_scale[mask] > 0).all()):
             raise ValueError("time_scale must be finite and > 0")
+        if release is not None:
+            release = np.broadcast_to(np.asarray(release, dtype=float), mask.shape)
+            if not (np.isfinite(release[mask]).all() and (release[mask] >= 0).all()):
+                raise ValueError("release must be finite and >= 0")
         saved = {k: getattr(self, k).copy() for k in self._state_names}
         self.ts[mask] = time_scale[mask]
+        if release is not None:
+            self.release[mask] = release[mask]
         action, _ = self.predict(obs, episode_start=mask)
         for k, v in saved.items():
             getattr(self, k)[~mask] = v[~mask]
@@ -594,8 +603,9 @@ class PaperController:
         m = ph == TP  # old clutch held locked with a margin that vanishes at the end of the phase
         F_old[m] = self._cap(g.hold_margin * np.abs(T_old[m]) + g.hold_offset * (1.0 - S[m]), c_old[m], rows[m])
         m = ph == IPO  # release the old clutch from its clamp to the plan, not in one step
-        if g.t_release > 0 and m.any():
-            fade = 1.0 - _smooth((t[m] - self.t0[m]) / g.t_release, "cubic")
+        m &= self.release > 0
+        if m.any():
+            fade = 1.0 - _smooth((t[m] - self.t0[m]) / self.release[m], "cubic")
             F_old[m] = F_old[m] + np.maximum(self.F_init[m] - F_old[m], 0.0) * fade
         m = ph == TPL  # new clutch held locked
         hold_new = g.hold_margin * np.abs(T_new[m] + self.inertia * ff_rate[m]) + g.hold_offset

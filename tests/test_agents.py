@@ -53,15 +53,14 @@ def test_final_observations_of_ended_episodes_are_augmented_too():
 
 
 class _Tempo:
-    """Zero correction, one fixed tempo action for every shift."""
+    """Zero correction, fixed plan actions (tempo, and release if given) per sub-env."""
 
-    def __init__(self, tempo: np.ndarray) -> None:
-        self.tempo = np.asarray(tempo, dtype=np.float32)
+    def __init__(self, tempo: np.ndarray, release: np.ndarray | None = None) -> None:
+        self.plan = np.asarray(tempo if release is None else np.stack((tempo, release), axis=1), dtype=np.float32)
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
-        action = np.zeros((len(obs), 4), dtype=np.float32)
-        action[:, 3] = self.tempo[: len(obs)]
-        return action, state
+        plan = self.plan[: len(obs)].reshape(len(obs), -1)
+        return np.concatenate((np.zeros((len(obs), 3), dtype=np.float32), plan), axis=1), state
 
 
 def test_tempo_action_runs_each_shift_at_its_own_time_scale():
@@ -93,3 +92,20 @@ def test_tempo_observation_and_bad_input():
         ResidualVectorEnv(DDCTShiftVectorEnv(num_envs=1), PaperController(), 0.3, tempo_range=(2.0, 0.3))
     with pytest.raises(ValueError, match="time_scale"):
         env.base_policy.replan(env._obs, np.ones(2, dtype=bool), 0.0)
+
+
+def test_release_action_sets_the_off_going_clutch_release_per_shift():
+    # power-on downshifts at pedal 0.9 whose old clutch is weaker than nominal
+    scenarios = [suites.load("robust")[i] for i in (113, 117, 119)]
+    wrap = lambda venv: ResidualVectorEnv(venv, PaperController(), 0.3, tempo_range=(0.25, 1.0),  # noqa: E731
+                                          release_max=0.1)
+    for release_action, release in ((-1.0, 0.0), (0.0, 0.05), (1.0, 0.1)):
+        plan = _Tempo(np.ones(3), np.full(3, release_action))
+        mixed = rollout(plan, scenarios, wrap=wrap)
+        alone = rollout(PaperController(t_release=release), scenarios)
+        for key in ("peak_jerk", "friction_work", "shift_duration"):
+            np.testing.assert_array_equal(mixed.metrics[key], alone.metrics[key])
+    # the gentler release is what keeps these shifts within the comfort bound
+    assert rollout(PaperController(t_release=0.1), scenarios).metrics["peak_jerk"].max() < 10.0
+    with pytest.raises(ValueError, match="release_max needs tempo_range"):
+        ResidualVectorEnv(DDCTShiftVectorEnv(num_envs=1), PaperController(), 0.3, release_max=0.1)
