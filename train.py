@@ -23,7 +23,6 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 import yaml
 
 import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
@@ -257,39 +256,9 @@ def main(argv: list[str] | None = None) -> None:
 
 
 def plot_learning_curve(out: Path) -> None:
-    import csv
+    from agents.curves import plot
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    path = out / "progress.csv"
-    if not path.exists():
-        return
-    rows = list(csv.DictReader(path.open()))
-    if not rows:
-        return
-
-    def series(key: str) -> tuple[np.ndarray, np.ndarray]:
-        pts = [(float(r["time/total_timesteps"]), float(r[key])) for r in rows
-               if r.get(key) not in (None, "") and r.get("time/total_timesteps") not in (None, "")]
-        return (np.array([p[0] for p in pts]), np.array([p[1] for p in pts])) if pts else (np.zeros(0), np.zeros(0))
-
-    panels = [("rollout/ep_rew_mean", "episode return (raw)"), ("validation/success_rate", "validation success rate"),
-              ("validation/peak_jerk_mean", "validation mean peak jerk (m/s$^3$)"),
-              ("validation/friction_work_mean", "validation mean friction work (J)")]
-    fig, axes = plt.subplots(2, 2, figsize=(10, 7))
-    for ax, (key, label) in zip(axes.ravel(), panels, strict=True):
-        x, y = series(key)
-        ax.plot(x, y, marker="o" if x.size < 30 else None)
-        ax.set_title(label, fontsize=9)
-        ax.set_xlabel("environment steps")
-        ax.grid(alpha=0.3)
-    fig.suptitle(f"learning curve: {out.name}")
-    fig.tight_layout()
-    fig.savefig(out / "learning_curve.png", dpi=100)
-    plt.close(fig)
+    plot([out], out / "learning_curve.png")
 
 
 if __name__ == "__main__":
