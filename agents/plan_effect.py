@@ -1,0 +1,73 @@
+"""Split a plan-action agent's result into its plan and its correction.
+
+    python -m agents.plan_effect agents/pretrained/ppo_tempo [--suite robust]
+
+Runs the agent over the suite and records the plan (tempo, release) it chose for each shift,
+then runs the paper controller alone with exactly those plans and no correction. The
+difference between the two rows is what the learned correction adds; the second row against
+the front is what the learned plan choice adds.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+import numpy as np
+
+from agents.loading import load_agent
+from agents.residual import ResidualVectorEnv
+from baselines import PaperController
+from ddct_gym import suites
+from ddct_gym.rollout import rollout, summarize
+
+
+class _Plans:
+    """Zero correction and fixed plan actions per sub-env."""
+
+    def __init__(self, plan: np.ndarray) -> None:
+        self.plan = plan.astype(np.float32)
+
+    def predict(self, obs: np.ndarray, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        zeros = np.zeros((len(obs), 3), dtype=np.float32)
+        return np.concatenate((zeros, self.plan[: len(obs)]), axis=1), state
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("folder")
+    parser.add_argument("--suite", default="robust")
+    args = parser.parse_args()
+    policy, wrap, config = load_agent(args.folder)
+    if not config.get("residual_tempo"):
+        raise SystemExit(f"{args.folder} has no plan actions (train.py --residual-tempo)")
+    scenarios = suites.load(args.suite)
+    envs: list[ResidualVectorEnv] = []
+    plans: list[np.ndarray] = []
+    predict = policy.predict
+
+    def recording(obs: np.ndarray, *a: Any, **k: Any) -> tuple[np.ndarray, Any]:
+        action, state = predict(obs, *a, **k)
+        if not plans:  # the first call sees every shift's first step: its plan
+            plans.append(np.clip(action[:, 3:], -1.0, 1.0))
+        return action, state
+
+    policy.predict = recording  # type: ignore[method-assign]
+    agent = rollout(policy, scenarios, wrap=lambda venv: envs.append(wrap(venv)) or envs[-1])
+    env = envs[0]
+    alone = rollout(_Plans(plans[0]), scenarios, wrap=lambda venv: ResidualVectorEnv(
+        venv, PaperController(), env.scale, tempo_range=env.tempo_range, release_max=env.release_max))
+    lo, hi = env.tempo_range
+    tempo = lo * (hi / lo) ** ((plans[0][:, 0].astype(float) + 1.0) / 2.0)
+    print(f"suite {args.suite}, {len(scenarios)} shifts; time_scale chosen: median {np.median(tempo):.2f}, "
+          f"range {tempo.min():.2f}-{tempo.max():.2f}")
+    for name, result in (("agent", agent), ("controller with the agent's plans", alone)):
+        s = summarize(result)
+        print(f"{name:>34}: success {s['success_rate']:.0%}, peak jerk mean {s['peak_jerk_mean']:.2f} "
+              f"(max {s['peak_jerk_max']:.1f}), comfort {s['comfort_share']:.1%}, "
+              f"friction work {s['friction_work_mean']:.0f} J")
+
+
+if __name__ == "__main__":
+    main()
