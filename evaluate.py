@@ -35,6 +35,7 @@ from tqdm import tqdm
 import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
 from baselines import FRONT_TIME_SCALES
 from ddct_gym import suites
+from ddct_gym.metrics import front_work
 from ddct_gym.rendering import shift_figure
 from ddct_gym.rollout import RolloutResult, rollout, summarize
 
@@ -211,18 +212,17 @@ def bar_figure(out: Path, suite: str, results: dict[str, RolloutResult]) -> str:
     return name
 
 
-def front_work(jerk: float, front_jerk: np.ndarray, front_work_values: np.ndarray) -> float:
-    """The front's friction work at mean peak jerk ``jerk``: linear between its points
-    (ordered by jerk), its nearest end beyond them."""
-    order = np.argsort(front_jerk)
-    return float(np.interp(jerk, np.asarray(front_jerk)[order], np.asarray(front_work_values)[order]))
+def front_points(results: dict[tuple[str, str], RolloutResult], args: Args, suite_key: str
+                 ) -> tuple[list[float], list[dict[str, float]]]:
+    """The controller's time_scale settings and their summaries on one suite."""
+    scales = [float(s) for s in args.front_scales.split(",")]
+    return scales, [summarize(results[(f"paper:time_scale={x:g}", suite_key)]) for x in scales]
 
 
 def front_table(results: dict[tuple[str, str], RolloutResult], args: Args, suite_key: str) -> list[str]:
     """Each policy against the controller's time_scale front at its own mean peak jerk,
     with issue 6's target: every shift succeeds, >= 99 % within 10 m/s^3, >= 15 % less work."""
-    scales = [float(s) for s in args.front_scales.split(",")]
-    pts = [summarize(results[(f"paper:time_scale={x:g}", suite_key)]) for x in scales]
+    _, pts = front_points(results, args, suite_key)
     jerk = np.array([p["peak_jerk_mean"] for p in pts])
     work = np.array([p["friction_work_mean"] for p in pts])
     lines = [f"Against the paper controller's front (time_scale {args.front_scales}; linear between its points, "
@@ -243,8 +243,7 @@ def front_figure(out: Path, suite: str, results: dict[tuple[str, str], RolloutRe
                  suite_key: str) -> str:
     import matplotlib.pyplot as plt
 
-    scales = [float(s) for s in args.front_scales.split(",")]
-    pts = [summarize(results[(f"paper:time_scale={x:g}", suite_key)]) for x in scales]
+    scales, pts = front_points(results, args, suite_key)
     fig, ax = plt.subplots(figsize=(7, 5))
     ax.plot([p["peak_jerk_mean"] for p in pts], [p["friction_work_mean"] for p in pts], "o-", color="k",
             label="paper controller, time_scale sweep")

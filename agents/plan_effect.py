@@ -16,22 +16,10 @@ from typing import Any
 import numpy as np
 
 from agents.loading import load_agent
-from agents.residual import ResidualVectorEnv
+from agents.residual import FixedPlans, ResidualVectorEnv
 from baselines import PaperController
 from ddct_gym import suites
 from ddct_gym.rollout import rollout, summarize
-
-
-class _Plans:
-    """Zero correction and fixed plan actions per sub-env."""
-
-    def __init__(self, plan: np.ndarray) -> None:
-        self.plan = plan.astype(np.float32)
-
-    def predict(self, obs: np.ndarray, state: Any = None, episode_start: Any = None,
-                deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        zeros = np.zeros((len(obs), 3), dtype=np.float32)
-        return np.concatenate((zeros, self.plan[: len(obs)]), axis=1), state
 
 
 def main() -> None:
@@ -56,7 +44,7 @@ def main() -> None:
     policy.predict = recording  # type: ignore[method-assign]
     agent = rollout(policy, scenarios, wrap=lambda venv: envs.append(wrap(venv)) or envs[-1])
     env = envs[0]
-    alone = rollout(_Plans(plans[0]), scenarios, wrap=lambda venv: ResidualVectorEnv(
+    alone = rollout(FixedPlans(plans[0]), scenarios, wrap=lambda venv: ResidualVectorEnv(
         venv, PaperController(), env.scale, tempo_range=env.tempo_range, release_max=env.release_max))
     lo, hi = env.tempo_range
     tempo = lo * (hi / lo) ** ((plans[0][:, 0].astype(float) + 1.0) / 2.0)

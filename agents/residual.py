@@ -125,3 +125,17 @@ class ResidualVectorEnv(VectorWrapper):
         first = self.base_policy.replan(self._obs, fresh, scale, release)
         self._base_action[fresh] = first[fresh]
         self._fresh = np.zeros_like(fresh)
+
+
+class FixedPlans:
+    """A policy for ``ResidualVectorEnv`` with plan actions: zero correction, and plan actions
+    fixed per sub-env (rows of ``plan``, shape (N, number of plan actions))."""
+
+    def __init__(self, plan: np.ndarray) -> None:
+        plan = np.asarray(plan, dtype=np.float32)
+        self.plan = plan[:, None] if plan.ndim == 1 else plan
+
+    def predict(self, obs: np.ndarray, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        zeros = np.zeros((len(obs), 3), dtype=np.float32)
+        return np.concatenate((zeros, self.plan[: len(obs)]), axis=1), state

@@ -20,6 +20,7 @@ import numpy as np
 
 from baselines import FRONT_TIME_SCALES, PaperController
 from ddct_gym import suites
+from ddct_gym.metrics import front_work
 from ddct_gym.rollout import rollout
 
 SCALES = FRONT_TIME_SCALES
@@ -34,20 +35,19 @@ def main() -> None:
     runs = [rollout(PaperController(time_scale=x), scenarios).metrics for x in SCALES]
     jerk = np.array([m["peak_jerk"] for m in runs])
     work = np.array([m["friction_work"] for m in runs])
-    front_jerk, front_work = jerk.mean(axis=1), work.mean(axis=1)
-    order = np.argsort(front_jerk)
+    front_jerk, front_mean = jerk.mean(axis=1), work.mean(axis=1)
     groups = defaultdict(list)
     for i, s in enumerate(scenarios):
         groups[(s["shift"], s.get("pedal"))].append(i)
     print(f"suite {args.suite}: {len(scenarios)} shifts, time_scale grid {SCALES}")
-    print("front:", ", ".join(f"{x:g}: {j:.2f} m/s^3 {w:.0f} J" for x, j, w in zip(SCALES, front_jerk, front_work,
+    print("front:", ", ".join(f"{x:g}: {j:.2f} m/s^3 {w:.0f} J" for x, j, w in zip(SCALES, front_jerk, front_mean,
                                                                                      strict=True)))
     print(f"{'lam':>5} {'picker':>12} {'jerk':>6} {'work J':>7} {'front J':>8} {'below':>7} {'comfort':>8}")
     for lam in (float(x) for x in args.weights.split(",")):
         for name, pick in zip(("oracle", "by scenario"), allocations(jerk, work, list(groups.values()), lam),
                               strict=True):
             j, w = jerk[pick, np.arange(len(scenarios))], work[pick, np.arange(len(scenarios))]
-            at = np.interp(j.mean(), front_jerk[order], front_work[order])
+            at = front_work(j.mean(), front_jerk, front_mean)
             print(f"{lam:>5.0f} {name:>12} {j.mean():>6.2f} {w.mean():>7.0f} {at:>8.0f} {1 - w.mean() / at:>7.1%} "
                   f"{np.mean(j <= 10.0):>8.1%}")
 

@@ -60,3 +60,10 @@ def comfort_share(peak: np.ndarray) -> float:
     """Share of shifts with peak |J| <= 10 m/s^3."""
     peak = np.asarray(peak, dtype=float)
     return float(np.mean(peak <= COMFORT_JERK)) if peak.size else float("nan")
+
+
+def front_work(jerk: float, front_jerk: np.ndarray, front_work_values: np.ndarray) -> float:
+    """A jerk-versus-friction-work front's work at mean peak jerk ``jerk``: linear between its
+    points (ordered by jerk), its nearest end beyond them."""
+    order = np.argsort(front_jerk)
+    return float(np.interp(jerk, np.asarray(front_jerk)[order], np.asarray(front_work_values)[order]))

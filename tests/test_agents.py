@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from agents.residual import THROTTLE_SHARE, ResidualVectorEnv
+from agents.residual import THROTTLE_SHARE, FixedPlans, ResidualVectorEnv
 from baselines import PaperController
 from ddct_gym import suites
 from ddct_gym.env import DDCTShiftVectorEnv
@@ -52,23 +52,12 @@ def test_final_observations_of_ended_episodes_are_augmented_too():
     pytest.fail("no episode ended")
 
 
-class _Tempo:
-    """Zero correction, fixed plan actions (tempo, and release if given) per sub-env."""
-
-    def __init__(self, tempo: np.ndarray, release: np.ndarray | None = None) -> None:
-        self.plan = np.asarray(tempo if release is None else np.stack((tempo, release), axis=1), dtype=np.float32)
-
-    def predict(self, obs, state=None, episode_start=None, deterministic=True):
-        plan = self.plan[: len(obs)].reshape(len(obs), -1)
-        return np.concatenate((np.zeros((len(obs), 3), dtype=np.float32), plan), axis=1), state
-
-
 def test_tempo_action_runs_each_shift_at_its_own_time_scale():
     # tempo range (0.25, 1): action -1 -> 0.25, 0 -> 0.5, +1 -> 1.0, all exact in binary
     scenarios = suites.load("paper") * 3
     tempo = np.array([-1.0, -1.0, 0.0, 0.0, 1.0, 1.0])
     wrap = lambda venv: ResidualVectorEnv(venv, PaperController(), 0.3, tempo_range=(0.25, 1.0))  # noqa: E731
-    mixed = rollout(_Tempo(tempo), scenarios, wrap=wrap)
+    mixed = rollout(FixedPlans(tempo), scenarios, wrap=wrap)
     for k, scale in enumerate((0.25, 0.5, 1.0)):
         alone = rollout(PaperController(time_scale=scale), scenarios[2 * k: 2 * k + 2])
         for key in ("peak_jerk", "friction_work", "shift_duration"):
@@ -100,7 +89,7 @@ def test_release_action_sets_the_off_going_clutch_release_per_shift():
     wrap = lambda venv: ResidualVectorEnv(venv, PaperController(), 0.3, tempo_range=(0.25, 1.0),  # noqa: E731
                                           release_max=0.1)
     for release_action, release in ((-1.0, 0.0), (0.0, 0.05), (1.0, 0.1)):
-        plan = _Tempo(np.ones(3), np.full(3, release_action))
+        plan = FixedPlans(np.stack((np.ones(3), np.full(3, release_action)), axis=1))
         mixed = rollout(plan, scenarios, wrap=wrap)
         alone = rollout(PaperController(t_release=release), scenarios)
         for key in ("peak_jerk", "friction_work", "shift_duration"):

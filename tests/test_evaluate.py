@@ -8,6 +8,7 @@ import pytest
 
 import evaluate
 from ddct_gym import suites
+from ddct_gym.metrics import front_work
 
 
 @pytest.fixture(scope="module")
@@ -64,6 +65,6 @@ def test_unknown_policy_and_suite_are_clear_errors(tmp_path):
 
 def test_front_is_interpolated_by_jerk_and_held_beyond_its_ends():
     jerk, work = np.array([3.0, 1.0, 2.0]), np.array([1000.0, 3000.0, 2000.0])  # any order
-    assert evaluate.front_work(1.5, jerk, work) == pytest.approx(2500.0)
-    assert evaluate.front_work(2.5, jerk, work) == pytest.approx(1500.0)
-    assert evaluate.front_work(9.0, jerk, work) == 1000.0 and evaluate.front_work(0.1, jerk, work) == 3000.0
+    assert front_work(1.5, jerk, work) == pytest.approx(2500.0)
+    assert front_work(2.5, jerk, work) == pytest.approx(1500.0)
+    assert front_work(9.0, jerk, work) == 1000.0 and front_work(0.1, jerk, work) == 3000.0
