@@ -26,6 +26,7 @@ import gymnasium as gym
 import yaml
 
 import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
+from agents.shaping import PeakJerkShaping
 from agents.loading import ALGOS, SB3Policy, _algo_class, residual_wrapper
 from ddct_gym.env import RewardWeights
 from ddct_gym.rollout import rollout, summarize
@@ -50,6 +51,10 @@ class Args:
     """'lo,hi': a fourth action sets the controller's time_scale per shift in [lo, hi] (agents/residual.py)"""
     residual_release: float = 0.0
     """> 0 (s, with --residual-tempo): a fifth action sets the controller's t_release per shift in [0, this]"""
+    peak_jerk_weight: float = 0.0
+    """training-only shaping: reward per m/s^3 of each shift's peak |jerk| (agents/shaping.py)"""
+    over_jerk_weight: float = 0.0
+    """training-only shaping: reward per m/s^3 of each shift's peak |jerk| above 10 m/s^3"""
     total_timesteps: int = 200_000
     """environment steps to train for (in total, counting a resumed run's steps)"""
     n_envs: int = 0
@@ -180,11 +185,14 @@ def main(argv: list[str] | None = None) -> None:
                              "pedal_range": list(env_kwargs["pedal_range"]),
                              "reward_weights": dataclasses.asdict(env_kwargs.get("reward_weights", RewardWeights()))},
               "hyperparams": {**hp, "policy": policy_name, "normalize": normalize, "n_envs": n_envs},
+              "shaping": {"peak_jerk_weight": args.peak_jerk_weight, "over_jerk_weight": args.over_jerk_weight},
               "seed": args.seed, "args": dataclasses.asdict(args),
               "command": " ".join(["python", "train.py", *(argv if argv is not None else sys.argv[1:])])}
     wrap = residual_wrapper(config)
     if wrap is not None:
         venv = wrap(venv)
+    if args.peak_jerk_weight or args.over_jerk_weight:
+        venv = PeakJerkShaping(venv, args.peak_jerk_weight, args.over_jerk_weight)
     adapter = SB3VecEnv(venv, final_info_keys=(*EPISODE_KEYS, "shift_duration"))
     env_seconds = 0.0
     step_wait = adapter.step_wait

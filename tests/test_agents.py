@@ -98,3 +98,29 @@ def test_release_action_sets_the_off_going_clutch_release_per_shift():
     assert rollout(PaperController(t_release=0.1), scenarios).metrics["peak_jerk"].max() < 10.0
     with pytest.raises(ValueError, match="release_max needs tempo_range"):
         ResidualVectorEnv(DDCTShiftVectorEnv(num_envs=1), PaperController(), 0.3, release_max=0.1)
+
+
+def test_peak_jerk_shaping_sums_to_the_peak_cost_of_each_shift():
+    from agents.shaping import PeakJerkShaping
+
+    n = 4
+    plain = ResidualVectorEnv(DDCTShiftVectorEnv(num_envs=n), PaperController(), 0.3)
+    shaped = PeakJerkShaping(ResidualVectorEnv(DDCTShiftVectorEnv(num_envs=n), PaperController(), 0.3), 0.3, 2.0)
+    options = {"shift": "2-3", "pedal": 0.3}
+    plain.reset(seed=3, options=options)
+    shaped.reset(seed=3, options=options)
+    rng = np.random.default_rng(0)
+    added, finished = np.zeros(n), []
+    for _ in range(400):  # random corrections on two sub-envs (peaks above 10 m/s^3), none or tiny on two
+        action = (rng.uniform(-1, 1, (n, 3)) * np.array([[1.0], [0.01], [0.0], [1.0]])).astype(np.float32)
+        _, r_plain, term, trunc, info = plain.step(action)
+        _, r_shaped, *_ = shaped.step(action)
+        added += r_shaped - r_plain
+        for i in np.flatnonzero(term | trunc):
+            peak = info["final_info"]["peak_jerk"][i]
+            finished.append((added[i], -(0.3 * peak + 2.0 * max(peak - 10.0, 0.0)), peak))
+            added[i] = 0.0
+    assert len(finished) >= 8 and any(p > 10 for *_, p in finished) and any(p < 10 for *_, p in finished)
+    np.testing.assert_allclose([a for a, *_ in finished], [b for _, b, _ in finished], rtol=1e-9, atol=1e-9)
+    with pytest.raises(ValueError, match="shaping weights"):
+        PeakJerkShaping(DDCTShiftVectorEnv(num_envs=1), -1.0)
