@@ -26,8 +26,8 @@ import gymnasium as gym
 import yaml
 
 import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
-from agents.shaping import PeakJerkShaping
 from agents.loading import ALGOS, SB3Policy, _algo_class, residual_wrapper
+from agents.shaping import PeakJerkShaping
 from ddct_gym.env import RewardWeights
 from ddct_gym.rollout import rollout, summarize
 from ddct_gym.sb3 import SB3VecEnv
@@ -51,6 +51,9 @@ class Args:
     """'lo,hi': a fourth action sets the controller's time_scale per shift in [lo, hi] (agents/residual.py)"""
     residual_release: float = 0.0
     """> 0 (s, with --residual-tempo): a fifth action sets the controller's t_release per shift in [0, this]"""
+    plan_mask: bool = False
+    """(PPO, with --residual-tempo) the plan actions' log-probability counts only at the step that sets
+    the plan (agents/plan_policy.py); the observation gets a 'plan pending' flag"""
     peak_jerk_weight: float = 0.0
     """training-only shaping: reward per m/s^3 of each shift's peak |jerk| (agents/shaping.py)"""
     over_jerk_weight: float = 0.0
@@ -100,6 +103,8 @@ def parse_args(argv: list[str] | None = None) -> Args:
         parser.error("--residual-tempo takes 'lo,hi' and needs --residual")
     if args.residual_release and not args.residual_tempo:
         parser.error("--residual-release needs --residual-tempo")
+    if args.plan_mask and (args.algo != "ppo" or not args.residual_tempo):
+        parser.error("--plan-mask needs --algo ppo and --residual-tempo")
     if not 0 <= args.seed < VALIDATION_SEED_BASE:
         parser.error(f"--seed must be in [0, {VALIDATION_SEED_BASE}) so that training never sees evaluation seeds")
     return args
@@ -168,6 +173,12 @@ def main(argv: list[str] | None = None) -> None:
     hp.pop("n_envs", None)
     normalize = hp.pop("normalize")
     policy_name = hp.pop("policy", "MlpPolicy")
+    policy: Any = policy_name
+    if args.plan_mask:
+        from agents.plan_policy import PlanMaskedPolicy
+
+        policy, policy_name = PlanMaskedPolicy, "agents.plan_policy.PlanMaskedPolicy"
+        hp["policy_kwargs"] = {**hp.get("policy_kwargs", {}), "n_plan": 1 + bool(args.residual_release)}
     if args.algo == "ppo" and "n_steps" in hp:  # a minibatch no larger than one rollout
         hp["batch_size"] = min(int(hp.get("batch_size", 64)), int(hp["n_steps"]) * n_envs)
     env_kwargs = {"shifts": shift_list(args.shifts), "pedal_range": (args.pedal_min, args.pedal_max),
@@ -181,6 +192,7 @@ def main(argv: list[str] | None = None) -> None:
               "residual_throttle_share": args.residual_throttle_share,
               "residual_tempo": [float(x) for x in args.residual_tempo.split(",")] if args.residual_tempo else None,
               "residual_release": args.residual_release or None,
+              "residual_plan_flag": args.plan_mask,
               "env_kwargs": {**env_kwargs, "shifts": list(env_kwargs["shifts"]),
                              "pedal_range": list(env_kwargs["pedal_range"]),
                              "reward_weights": dataclasses.asdict(env_kwargs.get("reward_weights", RewardWeights()))},
@@ -220,7 +232,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f"resumed from {resume} at {model.num_timesteps} steps")
     else:
         vecnorm = VecNormalize(monitored, gamma=hp.get("gamma", 0.99), **normalize)
-        model = algo(policy_name, vecnorm, seed=args.seed, device="cpu", verbose=0, **hp)
+        model = algo(policy, vecnorm, seed=args.seed, device="cpu", verbose=0, **hp)
     model.set_logger(configure(str(out), ["stdout", "csv", "tensorboard"]))
 
     validation = Validation(env_kwargs, wrap)

@@ -55,7 +55,8 @@ def residual_wrapper(config: dict[str, Any]) -> Callable[[Any], Any] | None:
     scale = float(config.get("residual_scale", 0.3))
     share = float(config.get("residual_throttle_share", THROTTLE_SHARE))
     tempo, release = config.get("residual_tempo"), config.get("residual_release")
-    return lambda venv: ResidualVectorEnv(venv, PaperController(), scale, share, tempo, release)
+    flag = bool(config.get("residual_plan_flag", False))
+    return lambda venv: ResidualVectorEnv(venv, PaperController(), scale, share, tempo, release, flag)
 
 
 def load_agent(folder: str | Path) -> tuple[SB3Policy, Callable[[Any], Any] | None, dict[str, Any]]:

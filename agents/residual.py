@@ -15,7 +15,9 @@ s (+1). The controller plans the shift with them; the entries are ignored after 
 step. The observation then ends with the chosen plan actions (0 at the first step, before
 the choice), so that the value of a state can depend on them. The policy can so choose per
 situation where the controller's trade-off between jerk and friction work should sit, which
-a single ``time_scale`` cannot.
+a single ``time_scale`` cannot. With ``plan_flag=True`` the observation ends with one more
+entry, 1 while the shift's plan is still to be chosen (its first step) and 0 after, which
+``agents.plan_policy.PlanMaskedPolicy`` reads.
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ class ResidualVectorEnv(VectorWrapper):
 
     def __init__(self, env: gym.vector.VectorEnv, base_policy: Any, scale: float = 0.3,
                  throttle_share: float = THROTTLE_SHARE, tempo_range: tuple[float, float] | None = None,
-                 release_max: float | None = None) -> None:
+                 release_max: float | None = None, plan_flag: bool = False) -> None:
         super().__init__(env)
         if not 0 < scale <= 2:
             raise ValueError(f"residual scale must be in (0, 2], got {scale!r}")
@@ -56,6 +58,9 @@ class ResidualVectorEnv(VectorWrapper):
                 raise ValueError(f"release_max must be > 0 s, got {release_max!r}")
             self.release_max = float(release_max)
         self.n_plan = (self.tempo_range is not None) + (self.release_max is not None)
+        if plan_flag and not self.n_plan:
+            raise ValueError("plan_flag needs plan actions (tempo_range)")
+        self.plan_flag = int(bool(plan_flag))  # the number of flag entries (0 or 1)
         if self.n_plan:
             self.single_action_space = gym.spaces.Box(-1.0, 1.0, (3 + self.n_plan,), dtype=np.float32)
             self.action_space = batch_space(self.single_action_space, env.num_envs)
@@ -70,8 +75,9 @@ class ResidualVectorEnv(VectorWrapper):
         # The throttle's correction is smaller: success needs the throttle within 0.02 of
         # the pedal for 200 ms, which exploration noise at the forces' scale would prevent.
         self._scales = np.array([scale, scale, scale * throttle_share], dtype=np.float32)
-        extra = 3 + self.n_plan
-        low = np.concatenate((env.single_observation_space.low, -np.ones(extra, np.float32)))
+        extra = 3 + self.n_plan + self.plan_flag
+        low = np.concatenate((env.single_observation_space.low, -np.ones(extra - self.plan_flag, np.float32),
+                              np.zeros(self.plan_flag, np.float32)))
         high = np.concatenate((env.single_observation_space.high, np.ones(extra, np.float32)))
         self.single_observation_space = gym.spaces.Box(low, high, dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, n)
@@ -83,7 +89,11 @@ class ResidualVectorEnv(VectorWrapper):
         self._obs, self._fresh = obs, episode_start
         self._base_action, self._state = self.base_policy.predict(obs, state=self._state, episode_start=episode_start)
         self._plan_action[episode_start] = 0.0
-        return np.concatenate((obs, self._base_action, self._plan_action), axis=1).astype(np.float32)
+        return self._observation(obs, self._base_action, self._plan_action, episode_start)
+
+    def _observation(self, obs: np.ndarray, base: np.ndarray, plan: np.ndarray, pending: np.ndarray) -> np.ndarray:
+        parts = (obs, base, plan, pending.reshape(-1, 1)) if self.plan_flag else (obs, base, plan)
+        return np.concatenate(parts, axis=-1).astype(np.float32)
 
     def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
         obs, info = self.env.reset(**kwargs)
@@ -105,7 +115,8 @@ class ResidualVectorEnv(VectorWrapper):
             # The last observation of an ended episode, with the base action applied at it.
             final = info["final_obs"].copy()
             for i in np.flatnonzero(ended):
-                final[i] = np.concatenate((final[i], self._base_action[i], self._plan_action[i])).astype(np.float32)
+                final[i] = self._observation(final[i][None], self._base_action[i:i + 1], self._plan_action[i:i + 1],
+                                             np.zeros(1, dtype=bool))[0]
             info = {**info, "final_obs": final}
         return self._augment(obs, ended), reward, terminated, truncated, info
 

@@ -124,3 +124,24 @@ def test_peak_jerk_shaping_sums_to_the_peak_cost_of_each_shift():
     np.testing.assert_allclose([a for a, *_ in finished], [b for _, b, _ in finished], rtol=1e-9, atol=1e-9)
     with pytest.raises(ValueError, match="shaping weights"):
         PeakJerkShaping(DDCTShiftVectorEnv(num_envs=1), -1.0)
+
+
+def test_plan_flag_marks_the_first_step_of_each_shift():
+    with pytest.raises(ValueError, match="plan_flag"):
+        ResidualVectorEnv(DDCTShiftVectorEnv(num_envs=1), PaperController(), plan_flag=True)
+    env = ResidualVectorEnv(DDCTShiftVectorEnv(num_envs=2), PaperController(), 0.3, tempo_range=(0.5, 2.0),
+                            plan_flag=True)
+    obs, _ = env.reset(seed=1, options={"shift": "2-1", "pedal": 0.3, "speed_kmh": 7.069})
+    assert obs.shape == (2, 23) and env.observation_space.contains(obs) and (obs[:, -1] == 1).all()
+    action = np.zeros((2, 4), dtype=np.float32)
+    action[:, 3] = 0.5
+    for _ in range(300):
+        obs, _, terminated, truncated, info = env.step(action)
+        ended = terminated | truncated
+        np.testing.assert_array_equal(obs[:, -1], ended.astype(np.float32))  # a new shift starts pending
+        np.testing.assert_array_equal(obs[~ended, -2], 0.5)
+        if ended.any():
+            i = int(np.flatnonzero(ended)[0])
+            assert info["final_obs"][i][-1] == 0.0 and info["final_obs"][i][-2] == 0.5
+            return
+    pytest.fail("no episode ended")

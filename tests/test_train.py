@@ -92,3 +92,32 @@ def test_residual_tempo_smoke_run(tmp_path):
     assert result.metrics["success"].all()
     with pytest.raises(SystemExit):
         train.parse_args(["--residual-tempo", "0.5,2"])  # needs --residual
+
+
+def test_plan_masked_policy_scores_plan_actions_only_where_the_plan_is_set(tmp_path):
+    import torch as th
+
+    from agents.plan_policy import PlanMaskedPolicy
+
+    train.main(["--algo", "ppo", "--residual", "--residual-tempo", "0.5,2", "--residual-release", "0.1",
+                "--plan-mask", "--peak-jerk-weight", "0.3", "--total-timesteps", "1024", "--n-envs", "8",
+                "--eval-freq", "0", "--checkpoint-freq", "0", "--out", str(tmp_path), "--no-progress-bar",
+                "--shifts", "1-2,2-1", "--torch-threads", "1"])
+    policy, wrap, config = load_agent(tmp_path)
+    model = policy.model
+    assert isinstance(model.policy, PlanMaskedPolicy) and model.policy.n_plan == 2
+    assert config["residual_plan_flag"] and config["shaping"]["peak_jerk_weight"] == 0.3
+    obs = th.zeros(4, model.observation_space.shape[0])
+    obs[:2, -1] = 1.0  # rows 0, 1: the plan is pending
+    actions = th.zeros(4, 5)
+    moved = actions.clone()
+    moved[:, 3:] = 0.7  # other plan entries
+    _, logp, entropy = model.policy.evaluate_actions(obs, actions)
+    _, logp_moved, _ = model.policy.evaluate_actions(obs, moved)
+    assert (logp_moved[:2] != logp[:2]).all()
+    assert th.equal(logp_moved[2:], logp[2:])
+    log_std = model.policy.log_std.detach()
+    per_entry = 0.5 + 0.5 * np.log(2 * np.pi) + log_std.numpy()
+    np.testing.assert_allclose(entropy.detach().numpy(), [per_entry.sum()] * 2 + [per_entry[:3].sum()] * 2, rtol=1e-5)
+    result = rollout(policy, suites.load("paper"), wrap=wrap)
+    assert result.metrics["success"].all()
