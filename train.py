@@ -26,7 +26,8 @@ import gymnasium as gym
 import yaml
 
 import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
-from agents.loading import ALGOS, SB3Policy, _algo_class, residual_wrapper
+from agents.loading import ALGOS, _algo_class, agent_policy, residual_wrapper
+from agents.plan_bandit import PlanBanditVectorEnv
 from agents.shaping import PeakJerkShaping
 from ddct_gym.env import RewardWeights
 from ddct_gym.rollout import rollout, summarize
@@ -51,6 +52,9 @@ class Args:
     """'lo,hi': a fourth action sets the controller's time_scale per shift in [lo, hi] (agents/residual.py)"""
     residual_release: float = 0.0
     """> 0 (s, with --residual-tempo): a fifth action sets the controller's t_release per shift in [0, this]"""
+    plan_only: bool = False
+    """(with --residual-tempo) learn the plan alone, one step per shift, the controller driving it
+    (agents/plan_bandit.py); --total-timesteps then counts shifts"""
     plan_mask: bool = False
     """(PPO, with --residual-tempo) the plan actions' log-probability counts only at the step that sets
     the plan (agents/plan_policy.py); the observation gets a 'plan pending' flag"""
@@ -103,6 +107,8 @@ def parse_args(argv: list[str] | None = None) -> Args:
         parser.error("--residual-tempo takes 'lo,hi' and needs --residual")
     if args.residual_release and not args.residual_tempo:
         parser.error("--residual-release needs --residual-tempo")
+    if args.plan_only and (not args.residual_tempo or args.plan_mask):
+        parser.error("--plan-only needs --residual-tempo, and excludes --plan-mask")
     if args.plan_mask and (args.algo != "ppo" or not args.residual_tempo):
         parser.error("--plan-mask needs --algo ppo and --residual-tempo")
     if not 0 <= args.seed < VALIDATION_SEED_BASE:
@@ -134,6 +140,8 @@ def load_hyperparams(args: Args) -> dict[str, Any]:
     folder = Path(__file__).parent / "agents" / "hyperparams"
     residual_file = folder / f"{args.algo}_residual.yml"
     default = residual_file if args.residual and residual_file.exists() else folder / f"{args.algo}.yml"
+    if args.plan_only:
+        default = folder / f"{args.algo}_plan.yml"
     path = Path(args.hyperparams or default)
     hp = dict(yaml.safe_load(path.read_text())["DDCTShift-v0"])
     hp.pop("n_timesteps", None)
@@ -146,15 +154,16 @@ def load_hyperparams(args: Args) -> dict[str, Any]:
 class Validation:
     """Runs the current policy on a fixed validation set and logs evaluate.py's metrics."""
 
-    def __init__(self, env_kwargs: dict[str, Any], wrap: Any) -> None:
+    def __init__(self, env_kwargs: dict[str, Any], wrap: Any, config: dict[str, Any]) -> None:
         self.scenarios = [{**s, "seed": VALIDATION_SEED_BASE + i}
                           for i, s in enumerate(scenario_dicts(env_kwargs["shifts"], (0.0, 0.3, 0.6, 0.9)))]
         self.env_kwargs = {k: v for k, v in env_kwargs.items() if k not in ("shifts", "pedal_range")}
         self.wrap = wrap
+        self.config = config
 
     def __call__(self, model: Any, vecnorm: Any) -> dict[str, float]:
         obs_rms = vecnorm.obs_rms if vecnorm.norm_obs else None
-        policy = SB3Policy(model, obs_rms, vecnorm.clip_obs, vecnorm.epsilon)
+        policy = agent_policy(model, self.config, obs_rms, vecnorm.clip_obs, vecnorm.epsilon)
         return summarize(rollout(policy, self.scenarios, self.env_kwargs, wrap=self.wrap))
 
 
@@ -192,7 +201,7 @@ def main(argv: list[str] | None = None) -> None:
               "residual_throttle_share": args.residual_throttle_share,
               "residual_tempo": [float(x) for x in args.residual_tempo.split(",")] if args.residual_tempo else None,
               "residual_release": args.residual_release or None,
-              "residual_plan_flag": args.plan_mask,
+              "residual_plan_flag": args.plan_mask, "plan_only": args.plan_only,
               "env_kwargs": {**env_kwargs, "shifts": list(env_kwargs["shifts"]),
                              "pedal_range": list(env_kwargs["pedal_range"]),
                              "reward_weights": dataclasses.asdict(env_kwargs.get("reward_weights", RewardWeights()))},
@@ -205,6 +214,8 @@ def main(argv: list[str] | None = None) -> None:
         venv = wrap(venv)
     if args.peak_jerk_weight or args.over_jerk_weight:
         venv = PeakJerkShaping(venv, args.peak_jerk_weight, args.over_jerk_weight)
+    if args.plan_only:
+        venv = PlanBanditVectorEnv(venv)
     adapter = SB3VecEnv(venv, final_info_keys=(*EPISODE_KEYS, "shift_duration"))
     env_seconds = 0.0
     step_wait = adapter.step_wait
@@ -235,7 +246,7 @@ def main(argv: list[str] | None = None) -> None:
         model = algo(policy, vecnorm, seed=args.seed, device="cpu", verbose=0, **hp)
     model.set_logger(configure(str(out), ["stdout", "csv", "tensorboard"]))
 
-    validation = Validation(env_kwargs, wrap)
+    validation = Validation(env_kwargs, wrap, config)
 
     class ValidationCallback(BaseCallback):
         def __init__(self) -> None:

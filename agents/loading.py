@@ -38,6 +38,17 @@ class SB3Policy:
         return np.asarray(action, dtype=np.float32), state
 
 
+def agent_policy(model: Any, config: dict[str, Any], obs_rms: Any | None = None, clip_obs: float = 10.0,
+                 epsilon: float = 1e-8) -> Any:
+    """The policy of a trained model for the step-level env (a plan agent acts through its plans)."""
+    policy = SB3Policy(model, obs_rms, clip_obs, epsilon)
+    if config.get("plan_only"):
+        from agents.plan_bandit import PlanPolicy
+
+        return PlanPolicy(policy)
+    return policy
+
+
 def _algo_class(name: str) -> Any:
     from stable_baselines3 import PPO, SAC
 
@@ -59,7 +70,7 @@ def residual_wrapper(config: dict[str, Any]) -> Callable[[Any], Any] | None:
     return lambda venv: ResidualVectorEnv(venv, PaperController(), scale, share, tempo, release, flag)
 
 
-def load_agent(folder: str | Path) -> tuple[SB3Policy, Callable[[Any], Any] | None, dict[str, Any]]:
+def load_agent(folder: str | Path) -> tuple[Any, Callable[[Any], Any] | None, dict[str, Any]]:
     """(policy, env wrapper or None, config) of a train.py agent folder or an rl-zoo3 run folder."""
     folder = Path(folder)
     config_path = folder / "config.json"
@@ -84,4 +95,4 @@ def load_agent(folder: str | Path) -> tuple[SB3Policy, Callable[[Any], Any] | No
             vecnorm = pickle.load(f)
         if getattr(vecnorm, "norm_obs", False):
             obs_rms, clip_obs, epsilon = vecnorm.obs_rms, vecnorm.clip_obs, vecnorm.epsilon
-    return SB3Policy(model, obs_rms, clip_obs, epsilon), residual_wrapper(config), config
+    return agent_policy(model, config, obs_rms, clip_obs, epsilon), residual_wrapper(config), config

@@ -145,3 +145,50 @@ def test_plan_flag_marks_the_first_step_of_each_shift():
             assert info["final_obs"][i][-1] == 0.0 and info["final_obs"][i][-2] == 0.5
             return
     pytest.fail("no episode ended")
+
+
+def test_plan_bandit_step_is_one_whole_shift_of_the_controller_with_that_plan():
+    from agents.plan_bandit import PlanBanditVectorEnv
+    from agents.shaping import PeakJerkShaping
+
+    scenarios = suites.load("paper") * 2
+    n = len(scenarios)
+    plan = np.array([[-1.0, 0.0], [0.5, 1.0], [0.0, -1.0], [1.0, 0.5]], dtype=np.float32)
+    seeds = [int(s.get("seed", i)) for i, s in enumerate(scenarios)]
+    options = {"scenarios": [{k: v for k, v in s.items() if k != "seed"} for s in scenarios]}
+
+    def shaped() -> PeakJerkShaping:
+        inner = ResidualVectorEnv(DDCTShiftVectorEnv(num_envs=n), PaperController(), 0.3, tempo_range=(0.3, 2.0),
+                                  release_max=0.15)
+        return PeakJerkShaping(inner, 0.3, 2.0)
+
+    bandit = PlanBanditVectorEnv(shaped())
+    first, _ = bandit.reset(seed=seeds, options=options)
+    obs, reward, terminated, truncated, info = bandit.step(plan)
+    assert terminated.all() and not truncated.any() and obs.shape == first.shape
+    np.testing.assert_array_equal(info["final_obs"][0], first[0])
+    assert not np.array_equal(obs, first)  # the next shifts are new draws
+
+    # The same shifts step by step: the summed reward and the measured shift agree exactly.
+    steps = shaped()
+    steps.reset(seed=seeds, options=options)
+    total, running = np.zeros(n), np.ones(n, dtype=bool)
+    action = np.concatenate((np.zeros((n, 3), np.float32), plan), axis=1)
+    while running.any():
+        _, r, term, trunc, step_info = steps.step(action)
+        total += np.where(running, r, 0.0)
+        for i in np.flatnonzero((term | trunc) & running):
+            for key in ("friction_work", "peak_jerk", "success"):
+                assert info["final_info"][key][i] == step_info["final_info"][key][i]
+        running &= ~(term | trunc)
+    np.testing.assert_allclose(reward, total, rtol=1e-12)
+    measured = rollout(FixedPlans(plan), scenarios, wrap=lambda venv: ResidualVectorEnv(
+        venv, PaperController(), 0.3, tempo_range=(0.3, 2.0), release_max=0.15))
+    np.testing.assert_array_equal(measured.metrics["friction_work"], info["final_info"]["friction_work"])
+
+    with pytest.raises(ValueError, match="plan actions must be finite"):
+        bandit.step(np.full((n, 2), np.nan, dtype=np.float32))
+    with pytest.raises(ValueError, match="plan actions must be finite"):
+        bandit.step(np.zeros((n, 3), dtype=np.float32))
+    with pytest.raises(ValueError, match="plan actions"):
+        PlanBanditVectorEnv(ResidualVectorEnv(DDCTShiftVectorEnv(num_envs=1), PaperController()))

@@ -121,3 +121,22 @@ def test_plan_masked_policy_scores_plan_actions_only_where_the_plan_is_set(tmp_p
     np.testing.assert_allclose(entropy.detach().numpy(), [per_entry.sum()] * 2 + [per_entry[:3].sum()] * 2, rtol=1e-5)
     result = rollout(policy, suites.load("paper"), wrap=wrap)
     assert result.metrics["success"].all()
+
+
+def test_plan_only_smoke_run_learns_one_plan_per_shift(tmp_path):
+    from agents.plan_bandit import PlanPolicy
+
+    train.main(["--algo", "ppo", "--residual", "--residual-tempo", "0.3,2", "--residual-release", "0.15",
+                "--plan-only", "--peak-jerk-weight", "0.3", "--total-timesteps", "64", "--n-envs", "16",
+                "--eval-freq", "32", "--checkpoint-freq", "0", "--out", str(tmp_path), "--no-progress-bar",
+                "--shifts", "1-2,2-1", "--torch-threads", "1"])
+    policy, wrap, config = load_agent(tmp_path)
+    assert config["plan_only"] and isinstance(policy, PlanPolicy)
+    assert policy.plan_policy.model.action_space.shape == (2,)
+    assert config["timing"]["total_timesteps"] == 64  # shifts, one step each
+    rows = (tmp_path / "progress.csv").read_text()
+    assert "rollout/ep_len_mean" in rows and "validation/friction_work_mean" in rows
+    result = rollout(policy, suites.load("paper"), wrap=wrap)
+    assert result.metrics["success"].all()
+    with pytest.raises(SystemExit):
+        train.parse_args(["--residual", "--plan-only"])  # needs --residual-tempo
