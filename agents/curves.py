@@ -1,6 +1,10 @@
 """Learning curves from train.py's ``progress.csv``: one run, or several runs side by side.
 
-    python -m agents.curves runs/a runs/b ... --out agents/learning_curves.png
+    python -m agents.curves runs/a runs/b ... --out agents/learning_curves.png [--x time]
+
+``--x time`` draws against wall-clock minutes instead of environment steps: the axis on which
+runs of different kinds (a step-level residual agent, a plan agent whose step is a whole shift)
+compare on one machine.
 """
 
 from __future__ import annotations
@@ -16,15 +20,20 @@ PANELS = (("rollout/ep_rew_mean", "episode return (raw)"), ("validation/success_
           ("validation/friction_work_mean", "validation mean friction work (J)"))
 
 
-def series(progress: Path, key: str) -> tuple[np.ndarray, np.ndarray]:
-    """(environment steps, values) of one logged key; empty where the run never logged it."""
+X_AXES = {"steps": ("time/total_timesteps", 1.0, "environment steps"),
+          "time": ("time/time_elapsed", 1.0 / 60.0, "wall-clock time (min)")}
+
+
+def series(progress: Path, key: str, x: str = "steps") -> tuple[np.ndarray, np.ndarray]:
+    """(x, values) of one logged key, x in environment steps or minutes; empty where never logged."""
+    x_key, x_scale, _ = X_AXES[x]
     rows = list(csv.DictReader(progress.open())) if progress.exists() else []
-    pts = [(float(r["time/total_timesteps"]), float(r[key])) for r in rows
-           if r.get(key) not in (None, "") and r.get("time/total_timesteps") not in (None, "")]
+    pts = [(float(r[x_key]) * x_scale, float(r[key])) for r in rows
+           if r.get(key) not in (None, "") and r.get(x_key) not in (None, "")]
     return (np.array([p[0] for p in pts]), np.array([p[1] for p in pts])) if pts else (np.zeros(0), np.zeros(0))
 
 
-def plot(folders: list[Path], out: Path, labels: list[str] | None = None) -> bool:
+def plot(folders: list[Path], out: Path, labels: list[str] | None = None, x: str = "steps") -> bool:
     """Draw the four panels for every run folder with a progress.csv; False if none has one."""
     folders = [f for f in folders if (f / "progress.csv").exists()]
     if not folders:
@@ -38,11 +47,11 @@ def plot(folders: list[Path], out: Path, labels: list[str] | None = None) -> boo
     for k, folder in enumerate(folders):
         label = labels[k] if labels else folder.name
         for ax, (key, _) in zip(axes.ravel(), PANELS, strict=True):
-            x, y = series(folder / "progress.csv", key)
-            ax.plot(x, y, marker="o" if 0 < x.size < 30 else None, ms=3, label=label)
+            xs, ys = series(folder / "progress.csv", key, x)
+            ax.plot(xs, ys, marker="o" if 0 < xs.size < 30 else None, ms=3, label=label)
     for ax, (_, title) in zip(axes.ravel(), PANELS, strict=True):
         ax.set_title(title, fontsize=9)
-        ax.set_xlabel("environment steps")
+        ax.set_xlabel(X_AXES[x][2])
         ax.grid(alpha=0.3)
     if len(folders) > 1:
         axes[0, 0].legend(fontsize=7)
@@ -57,8 +66,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("folders", nargs="+", type=Path)
     parser.add_argument("--out", type=Path, default=Path("learning_curves.png"))
+    parser.add_argument("--x", choices=sorted(X_AXES), default="steps")
     args = parser.parse_args()
-    if not plot(args.folders, args.out):
+    if not plot(args.folders, args.out, x=args.x):
         raise SystemExit("none of the folders has a progress.csv")
     print(f"wrote {args.out}")
 

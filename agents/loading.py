@@ -43,7 +43,7 @@ def agent_policy(model: Any, config: dict[str, Any], obs_rms: Any | None = None,
     """The policy of a trained model for the step-level env (a plan agent acts through its plans)."""
     policy = SB3Policy(model, obs_rms, clip_obs, epsilon)
     if config.get("plan_only"):
-        from agents.plan_bandit import PlanPolicy
+        from agents.residual import PlanPolicy
 
         return PlanPolicy(policy)
     return policy

@@ -16,9 +16,9 @@ poses it as one: one step of it is one whole shift.
   success and duration, so ``VecMonitor`` logs them per shift.
 
 All sub-envs run their shifts as one batch until the last one ends; a sub-env whose shift has
-ended runs on (its next shift, at the slowest tempo, is discarded), then all reset together. ``PlanPolicy`` turns a
-trained plan model into a policy for the step-level residual env, which is how evaluate.py
-runs it.
+ended runs on (its next shift, at the slowest tempo, is discarded), then all reset together.
+``agents.residual.PlanPolicy`` turns a trained plan model into a policy for the step-level
+residual env, which is how evaluate.py runs it.
 """
 
 from __future__ import annotations
@@ -29,7 +29,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector.utils import batch_space
 
-from agents.residual import ResidualVectorEnv
+from agents.residual import PlanPolicy, ResidualVectorEnv
+
+__all__ = ["PlanBanditVectorEnv", "PlanPolicy"]
 
 FINAL_KEYS = ("friction_work", "peak_jerk", "success", "shift_duration")
 
@@ -105,17 +107,3 @@ class PlanBanditVectorEnv(gym.vector.VectorEnv):
 
     def close(self, **kwargs: Any) -> None:
         self.env.close(**kwargs)
-
-
-class PlanPolicy:
-    """A trained plan model as a policy for the step-level residual env: zero correction,
-    and the model's plan (read at a shift's first step, ignored after it)."""
-
-    def __init__(self, plan_policy: Any) -> None:
-        self.plan_policy = plan_policy
-
-    def predict(self, obs: np.ndarray, state: Any = None, episode_start: Any = None,
-                deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        plan, _ = self.plan_policy.predict(obs, deterministic=deterministic)
-        zeros = np.zeros((len(obs), 3), dtype=np.float32)
-        return np.concatenate((zeros, np.asarray(plan, dtype=np.float32)), axis=1), state

@@ -138,15 +138,32 @@ class ResidualVectorEnv(VectorWrapper):
         self._fresh = np.zeros_like(fresh)
 
 
-class FixedPlans:
-    """A policy for ``ResidualVectorEnv`` with plan actions: zero correction, and plan actions
-    fixed per sub-env (rows of ``plan``, shape (N, number of plan actions))."""
+class PlanPolicy:
+    """A policy for ``ResidualVectorEnv`` with plan actions from a policy of the plan alone:
+    zero correction, and that policy's plan (read at a shift's first step, ignored after it)."""
 
-    def __init__(self, plan: np.ndarray) -> None:
-        plan = np.asarray(plan, dtype=np.float32)
-        self.plan = plan[:, None] if plan.ndim == 1 else plan
+    def __init__(self, plan_policy: Any) -> None:
+        self.plan_policy = plan_policy
 
     def predict(self, obs: np.ndarray, state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        plan, _ = self.plan_policy.predict(obs, deterministic=deterministic)
         zeros = np.zeros((len(obs), 3), dtype=np.float32)
-        return np.concatenate((zeros, self.plan[: len(obs)]), axis=1), state
+        return np.concatenate((zeros, np.asarray(plan, dtype=np.float32)), axis=1), state
+
+
+class _Constant:
+    def __init__(self, plan: np.ndarray) -> None:
+        self.plan = plan
+
+    def predict(self, obs: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
+        return self.plan[: len(obs)], None
+
+
+class FixedPlans(PlanPolicy):
+    """Zero correction and plan actions fixed per sub-env (rows of ``plan``, shape (N, number
+    of plan actions))."""
+
+    def __init__(self, plan: np.ndarray) -> None:
+        plan = np.asarray(plan, dtype=np.float32)
+        super().__init__(_Constant(plan[:, None] if plan.ndim == 1 else plan))

@@ -124,7 +124,7 @@ def test_plan_masked_policy_scores_plan_actions_only_where_the_plan_is_set(tmp_p
 
 
 def test_plan_only_smoke_run_learns_one_plan_per_shift(tmp_path):
-    from agents.plan_bandit import PlanPolicy
+    from agents.residual import PlanPolicy
 
     train.main(["--algo", "ppo", "--residual", "--residual-tempo", "0.3,2", "--residual-release", "0.15",
                 "--plan-only", "--peak-jerk-weight", "0.3", "--total-timesteps", "64", "--n-envs", "16",
@@ -140,3 +140,19 @@ def test_plan_only_smoke_run_learns_one_plan_per_shift(tmp_path):
     assert result.metrics["success"].all()
     with pytest.raises(SystemExit):
         train.parse_args(["--residual", "--plan-only"])  # needs --residual-tempo
+
+
+def test_learning_curves_against_steps_or_wall_clock_minutes(tmp_path):
+    from agents.curves import plot, series
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "progress.csv").write_text("time/total_timesteps,time/time_elapsed,validation/peak_jerk_mean\n"
+                                      "1000,60,4.0\n2000,120,\n3000,180,3.0\n")
+    x, y = series(run / "progress.csv", "validation/peak_jerk_mean")
+    np.testing.assert_array_equal(x, [1000, 3000])
+    np.testing.assert_array_equal(y, [4.0, 3.0])
+    x, _ = series(run / "progress.csv", "validation/peak_jerk_mean", x="time")
+    np.testing.assert_array_equal(x, [1.0, 3.0])
+    assert plot([run], tmp_path / "curves.png", x="time") and (tmp_path / "curves.png").stat().st_size > 0
+    assert not plot([tmp_path / "missing"], tmp_path / "none.png")
