@@ -52,6 +52,9 @@ class Args:
     """'lo,hi': a fourth action sets the controller's time_scale per shift in [lo, hi] (agents/residual.py)"""
     residual_release: float = 0.0
     """> 0 (s, with --residual-tempo): a fifth action sets the controller's t_release per shift in [0, this]"""
+    residual_planner: str = ""
+    """a plan agent's folder (train.py --plan-only): it sets each shift's plan, the policy learns
+    the correction on top; the plan ranges come from its config"""
     plan_only: bool = False
     """(with --residual-tempo) learn the plan alone, one step per shift, the controller driving it
     (agents/plan_bandit.py); --total-timesteps then counts shifts"""
@@ -107,6 +110,9 @@ def parse_args(argv: list[str] | None = None) -> Args:
         parser.error("--residual-tempo takes 'lo,hi' and needs --residual")
     if args.residual_release and not args.residual_tempo:
         parser.error("--residual-release needs --residual-tempo")
+    if args.residual_planner and (not args.residual or args.residual_tempo or args.plan_only or args.plan_mask):
+        parser.error("--residual-planner needs --residual and takes the plan ranges from the planner's config "
+                     "(no --residual-tempo, --plan-only or --plan-mask)")
     if args.plan_only and (not args.residual_tempo or args.plan_mask):
         parser.error("--plan-only needs --residual-tempo, and excludes --plan-mask")
     if args.plan_mask and (args.algo != "ppo" or not args.residual_tempo):
@@ -209,6 +215,12 @@ def main(argv: list[str] | None = None) -> None:
               "shaping": {"peak_jerk_weight": args.peak_jerk_weight, "over_jerk_weight": args.over_jerk_weight},
               "seed": args.seed, "args": dataclasses.asdict(args),
               "command": " ".join(["python", "train.py", *(argv if argv is not None else sys.argv[1:])])}
+    if args.residual_planner:
+        planner_config = json.loads((Path(args.residual_planner) / "config.json").read_text())
+        if not planner_config.get("plan_only"):
+            raise SystemExit(f"--residual-planner: {args.residual_planner} is not a plan agent (train.py --plan-only)")
+        config.update(residual_planner=str(args.residual_planner), residual_tempo=planner_config["residual_tempo"],
+                      residual_release=planner_config["residual_release"])
     wrap = residual_wrapper(config)
     if wrap is not None:
         venv = wrap(venv)

@@ -57,16 +57,24 @@ def _algo_class(name: str) -> Any:
     return {"ppo": PPO, "sac": SAC}[name]
 
 
-def residual_wrapper(config: dict[str, Any]) -> Callable[[Any], Any] | None:
+def residual_wrapper(config: dict[str, Any], folder: str | Path | None = None) -> Callable[[Any], Any] | None:
+    """The env wrapper a residual agent acts through; ``folder`` is where a ``residual_planner``
+    path is looked up first (an agent folder ships its planner inside it)."""
     if not config.get("residual"):
         return None
-    from agents.residual import THROTTLE_SHARE, ResidualVectorEnv
+    from agents.residual import THROTTLE_SHARE, PlannedResidual, ResidualVectorEnv
     from baselines import PaperController
 
     scale = float(config.get("residual_scale", 0.3))
     share = float(config.get("residual_throttle_share", THROTTLE_SHARE))
     tempo, release = config.get("residual_tempo"), config.get("residual_release")
     flag = bool(config.get("residual_plan_flag", False))
+    planner_path = config.get("residual_planner")
+    if planner_path:
+        inside = Path(folder or ".") / planner_path
+        planner = load_agent(inside if inside.exists() else planner_path)[0].plan_policy
+        return lambda venv: PlannedResidual(ResidualVectorEnv(venv, PaperController(), scale, share, tempo, release),
+                                            planner)
     return lambda venv: ResidualVectorEnv(venv, PaperController(), scale, share, tempo, release, flag)
 
 
@@ -95,4 +103,4 @@ def load_agent(folder: str | Path) -> tuple[Any, Callable[[Any], Any] | None, di
             vecnorm = pickle.load(f)
         if getattr(vecnorm, "norm_obs", False):
             obs_rms, clip_obs, epsilon = vecnorm.obs_rms, vecnorm.clip_obs, vecnorm.epsilon
-    return agent_policy(model, config, obs_rms, clip_obs, epsilon), residual_wrapper(config), config
+    return agent_policy(model, config, obs_rms, clip_obs, epsilon), residual_wrapper(config, folder), config

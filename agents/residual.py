@@ -138,6 +138,38 @@ class ResidualVectorEnv(VectorWrapper):
         self._fresh = np.zeros_like(fresh)
 
 
+class PlannedResidual(VectorWrapper):
+    """A correction on top of a learned plan: the agent's action is the correction (3) alone;
+    at each shift's first step ``planner`` (a plan agent's policy, ``train.py --plan-only``)
+    chooses the plan from the same observation it was trained on. ``env`` is the
+    ``ResidualVectorEnv`` with the plan actions the planner was trained with."""
+
+    def __init__(self, env: ResidualVectorEnv, planner: Any) -> None:
+        super().__init__(env)
+        if not isinstance(env, ResidualVectorEnv) or not env.n_plan or env.plan_flag:
+            raise ValueError("PlannedResidual needs a ResidualVectorEnv with plan actions and no plan flag")
+        self.planner = planner
+        self.single_action_space = gym.spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
+        self.action_space = batch_space(self.single_action_space, env.num_envs)
+        self._obs: np.ndarray | None = None
+
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        self._obs, info = self.env.reset(**kwargs)
+        return self._obs, info
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        correction = np.asarray(actions, dtype=np.float32)
+        if correction.shape != (self.num_envs, 3) or not np.isfinite(correction).all():
+            raise ValueError(f"residual actions must be finite with shape ({self.num_envs}, 3)")
+        env: ResidualVectorEnv = self.env  # type: ignore[assignment]
+        plan = np.zeros((self.num_envs, env.n_plan), dtype=np.float32)
+        if env._fresh.any():  # the plan is read at first steps only
+            plan = np.asarray(self.planner.predict(self._obs, deterministic=True)[0], dtype=np.float32)
+        obs, reward, terminated, truncated, info = env.step(np.concatenate((correction, plan), axis=1))
+        self._obs = obs
+        return obs, reward, terminated, truncated, info
+
+
 class PlanPolicy:
     """A policy for ``ResidualVectorEnv`` with plan actions from a policy of the plan alone:
     zero correction, and that policy's plan (read at a shift's first step, ignored after it)."""

@@ -156,3 +156,36 @@ def test_learning_curves_against_steps_or_wall_clock_minutes(tmp_path):
     np.testing.assert_array_equal(x, [1.0, 3.0])
     assert plot([run], tmp_path / "curves.png", x="time") and (tmp_path / "curves.png").stat().st_size > 0
     assert not plot([tmp_path / "missing"], tmp_path / "none.png")
+
+
+def test_correction_on_a_learned_plan(tmp_path):
+    from agents.residual import PlannedResidual
+
+    planner = tmp_path / "planner"
+    train.main(["--algo", "ppo", "--residual", "--residual-tempo", "0.3,2", "--residual-release", "0.15",
+                "--plan-only", "--total-timesteps", "64", "--n-envs", "16", "--eval-freq", "0",
+                "--checkpoint-freq", "0", "--out", str(planner), "--no-progress-bar", "--shifts", "1-2,2-1",
+                "--torch-threads", "1"])
+    agent = tmp_path / "agent"
+    train.main(["--algo", "ppo", "--residual", "--residual-planner", str(planner), "--total-timesteps", "1024",
+                "--n-envs", "8", "--eval-freq", "0", "--checkpoint-freq", "0", "--out", str(agent),
+                "--no-progress-bar", "--shifts", "1-2,2-1", "--torch-threads", "1"])
+    policy, wrap, config = load_agent(agent)
+    assert config["residual_tempo"] == [0.3, 2.0] and config["residual_release"] == 0.15
+    assert policy.model.action_space.shape == (3,)
+    scenarios = suites.load("paper")
+    envs = []
+    result = rollout(policy, scenarios, wrap=lambda venv: envs.append(wrap(venv)) or envs[-1])
+    assert isinstance(envs[0], PlannedResidual) and result.metrics["success"].all()
+    # the plan a shift runs with is the planner's choice for its first observation
+    from ddct_gym.env import DDCTShiftVectorEnv
+
+    env = wrap(DDCTShiftVectorEnv(num_envs=4))
+    first, _ = env.reset(seed=0)
+    env.step(np.zeros((4, 3), dtype=np.float32))
+    plan_policy, _, _ = load_agent(planner)
+    np.testing.assert_array_equal(env.env._plan_action, plan_policy.predict(first)[0][:, 3:])
+    with pytest.raises(ValueError, match="residual actions"):
+        env.step(np.zeros((4, 5), dtype=np.float32))
+    with pytest.raises(SystemExit):
+        train.parse_args(["--residual", "--residual-planner", str(planner), "--residual-tempo", "0.3,2"])
