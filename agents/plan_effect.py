@@ -1,6 +1,6 @@
 """Split a plan-action agent's result into its plan and its correction.
 
-    python -m agents.plan_effect agents/pretrained/ppo_tempo [--suite robust]
+    python -m agents.plan_effect agents/pretrained/ppo_plan [--suite robust]
 
 Runs the agent over the suite and records the plan (tempo, release) it chose for each shift,
 then runs the paper controller alone with exactly those plans and no correction. The

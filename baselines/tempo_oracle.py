@@ -1,6 +1,6 @@
 """How much a per-shift choice of the controller's time_scale could gain, by hindsight.
 
-    python -m baselines.tempo_oracle [--suite robust] [--weights 100,200,400]
+    python -m baselines.tempo_oracle [--suite robust] [--weights 100,200,400] [--releases 0,0.05,0.1,0.15]
 
 Runs the paper controller over the suite at a grid of ``time_scale`` settings, then, for
 each jerk weight lam (J per m/s^3), picks per shift the setting with the least
@@ -8,7 +8,10 @@ each jerk weight lam (J per m/s^3), picks per shift the setting with the least
 none is). Two pickers: ``oracle`` sees each shift's true parameters (an upper bound no
 policy reaches), ``by scenario`` one setting per (shift, pedal) group, which is what an
 observing policy could learn. Prints each allocation against the single-setting front,
-the comparison ``evaluate.py --front`` makes for a learned agent.
+the comparison ``evaluate.py --front`` makes for a learned agent. ``--releases`` adds the
+off-going clutch's release time (``t_release``, s) as a second choice: the grid is then every
+(time_scale, release) pair, the front still the single-``time_scale`` one at the default
+release.
 """
 
 from __future__ import annotations
@@ -30,16 +33,23 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--suite", default="robust")
     parser.add_argument("--weights", default="50,100,200,400")
+    parser.add_argument("--releases", default="", help="comma-separated t_release grid (s) as a second choice")
     args = parser.parse_args()
     scenarios = suites.load(args.suite)
-    runs = [rollout(PaperController(time_scale=x), scenarios).metrics for x in SCALES]
+    releases = [float(r) for r in args.releases.split(",")] if args.releases else [None]
+    runs = [rollout(PaperController(time_scale=x) if r is None else PaperController(time_scale=x, t_release=r),
+                    scenarios).metrics for r in releases for x in SCALES]
     jerk = np.array([m["peak_jerk"] for m in runs])
     work = np.array([m["friction_work"] for m in runs])
-    front_jerk, front_mean = jerk.mean(axis=1), work.mean(axis=1)
+    front = runs[: len(SCALES)] if releases == [None] else \
+        [rollout(PaperController(time_scale=x), scenarios).metrics for x in SCALES]
+    front_jerk = np.array([m["peak_jerk"].mean() for m in front])
+    front_mean = np.array([m["friction_work"].mean() for m in front])
     groups = defaultdict(list)
     for i, s in enumerate(scenarios):
         groups[(s["shift"], s.get("pedal"))].append(i)
-    print(f"suite {args.suite}: {len(scenarios)} shifts, time_scale grid {SCALES}")
+    print(f"suite {args.suite}: {len(scenarios)} shifts, time_scale grid {SCALES}"
+          + (f", release grid {releases} s" if releases != [None] else ""))
     print("front:", ", ".join(f"{x:g}: {j:.2f} m/s^3 {w:.0f} J" for x, j, w in zip(SCALES, front_jerk, front_mean,
                                                                                      strict=True)))
     print(f"{'lam':>5} {'picker':>12} {'jerk':>6} {'work J':>7} {'front J':>8} {'below':>7} {'comfort':>8}")
