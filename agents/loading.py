@@ -96,6 +96,13 @@ def load_agent(folder: str | Path) -> tuple[Any, Callable[[Any], Any] | None, di
             raise ValueError(f"{folder}: an rl-zoo3 run folder must sit in a folder named after its algorithm "
                              f"({', '.join(ALGOS)}), got {folder.parent.name!r}")
         config = {"algo": algo, "residual": False, "env_kwargs": {}}
+    return load_model(model_path, norm_path, config, folder)
+
+
+def load_model(model_path: Path, norm_path: Path, config: dict[str, Any], folder: Path | None = None
+               ) -> tuple[Any, Callable[[Any], Any] | None, dict[str, Any]]:
+    """(policy, env wrapper or None, config) of one saved model (a folder's, or a checkpoint's)
+    and its normalization statistics, under a run's ``config``."""
     model = _algo_class(config["algo"]).load(model_path, device="cpu")
     obs_rms, clip_obs, epsilon = None, 10.0, 1e-8
     if norm_path.exists():

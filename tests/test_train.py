@@ -189,3 +189,28 @@ def test_correction_on_a_learned_plan(tmp_path):
         env.step(np.zeros((4, 5), dtype=np.float32))
     with pytest.raises(SystemExit):
         train.parse_args(["--residual", "--residual-planner", str(planner), "--residual-tempo", "0.3,2"])
+
+
+def test_front_curve_measures_every_checkpoint_against_the_front(tmp_path, monkeypatch, capsys):
+    import sys
+
+    from agents import front_curve
+
+    run = tmp_path / "run"
+    train.main(["--algo", "ppo", "--residual", "--residual-tempo", "0.3,2", "--plan-only", "--total-timesteps", "128",
+                "--n-envs", "16", "--eval-freq", "0", "--checkpoint-freq", "64", "--out", str(run),
+                "--no-progress-bar", "--shifts", "1-2,2-1", "--torch-threads", "1"])
+    found = front_curve.checkpoints(run)
+    assert [steps for steps, *_ in found] == [64, 128] and all(m.exists() and n.exists() for _, m, n in found)
+    assert 0 <= front_curve.minutes_at(run, 64) <= front_curve.minutes_at(run, 128)
+    out = tmp_path / "curve.png"
+    argv = ["front_curve", str(run), "--suite", "paper", "--labels", "plan", "--out", str(out)]
+    monkeypatch.setattr(sys, "argv", argv)
+    front_curve.main()
+    rows = [line.split() for line in capsys.readouterr().out.splitlines() if line.startswith(" ") and "plan" in line]
+    assert [int(r[1]) for r in rows] == [64, 128] and out.stat().st_size > 0
+    # a checkpoint measures as evaluating it does
+    policy, wrap, _ = front_curve.load_model(found[0][1], found[0][2], json.loads((run / "config.json").read_text()))
+    m = rollout(policy, suites.load("paper"), wrap=wrap).metrics
+    assert float(rows[0][3]) == pytest.approx(m["peak_jerk"].mean(), abs=0.006)
+    assert float(rows[0][4]) == pytest.approx(m["friction_work"].mean(), abs=0.6)
