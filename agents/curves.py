@@ -1,6 +1,6 @@
 """Learning curves from train.py's ``progress.csv``: one run, or several runs side by side.
 
-    python -m agents.curves runs/a runs/b ... --out agents/learning_curves.png [--x time]
+    python -m agents.curves runs/a runs/b ... --out agents/learning_curves.png [--x time] [--labels A,B]
 
 ``--x time`` draws against wall-clock minutes instead of environment steps: the axis on which
 runs of different kinds (a step-level residual agent, a plan agent whose step is a whole shift)
@@ -35,8 +35,8 @@ def series(progress: Path, key: str, x: str = "steps") -> tuple[np.ndarray, np.n
 
 def plot(folders: list[Path], out: Path, labels: list[str] | None = None, x: str = "steps") -> bool:
     """Draw the four panels for every run folder with a progress.csv; False if none has one."""
-    folders = [f for f in folders if (f / "progress.csv").exists()]
-    if not folders:
+    named = [(f, labels[k] if labels else f.name) for k, f in enumerate(folders) if (f / "progress.csv").exists()]
+    if not named:
         return False
     import matplotlib
 
@@ -44,8 +44,7 @@ def plot(folders: list[Path], out: Path, labels: list[str] | None = None, x: str
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(2, 2, figsize=(11, 7.5))
-    for k, folder in enumerate(folders):
-        label = labels[k] if labels else folder.name
+    for folder, label in named:
         for ax, (key, _) in zip(axes.ravel(), PANELS, strict=True):
             xs, ys = series(folder / "progress.csv", key, x)
             ax.plot(xs, ys, marker="o" if 0 < xs.size < 30 else None, ms=3, label=label)
@@ -53,9 +52,9 @@ def plot(folders: list[Path], out: Path, labels: list[str] | None = None, x: str
         ax.set_title(title, fontsize=9)
         ax.set_xlabel(X_AXES[x][2])
         ax.grid(alpha=0.3)
-    if len(folders) > 1:
+    if len(named) > 1:
         axes[0, 0].legend(fontsize=7)
-    fig.suptitle("learning curve: " + (folders[0].name if len(folders) == 1 else f"{len(folders)} runs"))
+    fig.suptitle("learning curve: " + (named[0][1] if len(named) == 1 else f"{len(named)} runs"))
     fig.tight_layout()
     fig.savefig(out, dpi=100)
     plt.close(fig)
@@ -67,8 +66,12 @@ def main() -> None:
     parser.add_argument("folders", nargs="+", type=Path)
     parser.add_argument("--out", type=Path, default=Path("learning_curves.png"))
     parser.add_argument("--x", choices=sorted(X_AXES), default="steps")
+    parser.add_argument("--labels", default="", help="comma-separated names for the runs (default: folder names)")
     args = parser.parse_args()
-    if not plot(args.folders, args.out, x=args.x):
+    labels = args.labels.split(",") if args.labels else None
+    if labels is not None and len(labels) != len(args.folders):
+        parser.error(f"--labels names {len(labels)} runs, but {len(args.folders)} were given")
+    if not plot(args.folders, args.out, labels, x=args.x):
         raise SystemExit("none of the folders has a progress.csv")
     print(f"wrote {args.out}")
 
