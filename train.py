@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 import yaml
 
 import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
@@ -30,6 +31,7 @@ from agents.loading import ALGOS, _algo_class, agent_policy, residual_wrapper
 from agents.plan_bandit import PlanBanditVectorEnv
 from agents.shaping import PeakJerkShaping
 from ddct_gym.env import RewardWeights
+from ddct_gym.metrics import front_work
 from ddct_gym.rollout import rollout, summarize
 from ddct_gym.sb3 import SB3VecEnv
 from ddct_gym.scenarios import SHIFTS, scenario_dicts
@@ -158,7 +160,9 @@ def load_hyperparams(args: Args) -> dict[str, Any]:
 
 
 class Validation:
-    """Runs the current policy on a fixed validation set and logs evaluate.py's metrics."""
+    """Runs the current policy on a fixed validation set and logs evaluate.py's metrics, and
+    ``below_front``: the friction work saved against the paper controller's front on the same
+    set at the policy's mean peak jerk (the issue's target measure, as ``evaluate.py --front``)."""
 
     def __init__(self, env_kwargs: dict[str, Any], wrap: Any, config: dict[str, Any]) -> None:
         self.scenarios = [{**s, "seed": VALIDATION_SEED_BASE + i}
@@ -166,11 +170,25 @@ class Validation:
         self.env_kwargs = {k: v for k, v in env_kwargs.items() if k not in ("shifts", "pedal_range")}
         self.wrap = wrap
         self.config = config
+        self._front: tuple[np.ndarray, np.ndarray] | None = None
+
+    def front(self) -> tuple[np.ndarray, np.ndarray]:
+        """(mean peak jerk, mean friction work) of the controller's time_scale settings here."""
+        if self._front is None:
+            from baselines import FRONT_TIME_SCALES, PaperController
+
+            runs = [summarize(rollout(PaperController(time_scale=x), self.scenarios, self.env_kwargs))
+                    for x in FRONT_TIME_SCALES]
+            self._front = (np.array([r["peak_jerk_mean"] for r in runs]),
+                           np.array([r["friction_work_mean"] for r in runs]))
+        return self._front
 
     def __call__(self, model: Any, vecnorm: Any) -> dict[str, float]:
         obs_rms = vecnorm.obs_rms if vecnorm.norm_obs else None
         policy = agent_policy(model, self.config, obs_rms, vecnorm.clip_obs, vecnorm.epsilon)
-        return summarize(rollout(policy, self.scenarios, self.env_kwargs, wrap=self.wrap))
+        metrics = summarize(rollout(policy, self.scenarios, self.env_kwargs, wrap=self.wrap))
+        at = front_work(metrics["peak_jerk_mean"], *self.front())
+        return {**metrics, "below_front": 1.0 - metrics["friction_work_mean"] / at}
 
 
 def main(argv: list[str] | None = None) -> None:

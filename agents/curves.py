@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+BELOW_FRONT = ("validation/below_front", "validation: friction work below the controller's front (share)")
 PANELS = (("rollout/ep_rew_mean", "episode return (raw)"), ("validation/success_rate", "validation success rate"),
           ("validation/peak_jerk_mean", "validation mean peak jerk (m/s$^3$)"),
           ("validation/friction_work_mean", "validation mean friction work (J)"))
@@ -43,12 +44,15 @@ def plot(folders: list[Path], out: Path, labels: list[str] | None = None, x: str
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    panels = list(PANELS)
+    if any(series(f / "progress.csv", BELOW_FRONT[0])[0].size for f, _ in named):
+        panels[1] = BELOW_FRONT  # runs since it is logged: the target's measure replaces success
     fig, axes = plt.subplots(2, 2, figsize=(11, 7.5))
     for folder, label in named:
-        for ax, (key, _) in zip(axes.ravel(), PANELS, strict=True):
+        for ax, (key, _) in zip(axes.ravel(), panels, strict=True):
             xs, ys = series(folder / "progress.csv", key, x)
             ax.plot(xs, ys, marker="o" if 0 < xs.size < 30 else None, ms=3, label=label)
-    for ax, (_, title) in zip(axes.ravel(), PANELS, strict=True):
+    for ax, (_, title) in zip(axes.ravel(), panels, strict=True):
         ax.set_title(title, fontsize=9)
         ax.set_xlabel(X_AXES[x][2])
         ax.grid(alpha=0.3)

@@ -27,7 +27,8 @@ def test_ppo_smoke_run_writes_an_agent_folder(ppo_run):
     assert config["algo"] == "ppo" and config["residual"] is False
     assert config["env_kwargs"]["shifts"] == ["1-2", "2-1"]
     assert config["timing"]["steps"] >= 2048 and 0 < config["timing"]["env_share"] < 1
-    assert set(config["validation"]) >= {"success_rate", "peak_jerk_mean", "friction_work_mean"}
+    assert set(config["validation"]) >= {"success_rate", "peak_jerk_mean", "friction_work_mean", "below_front"}
+    assert np.isfinite(config["validation"]["below_front"])
     assert "validation/success_rate" in (ppo_run / "progress.csv").read_text()
 
 
@@ -214,3 +215,18 @@ def test_front_curve_measures_every_checkpoint_against_the_front(tmp_path, monke
     m = rollout(policy, suites.load("paper"), wrap=wrap).metrics
     assert float(rows[0][3]) == pytest.approx(m["peak_jerk"].mean(), abs=0.006)
     assert float(rows[0][4]) == pytest.approx(m["friction_work"].mean(), abs=0.6)
+
+
+def test_validation_measures_the_paper_controller_on_its_own_front():
+    from types import SimpleNamespace
+
+    from baselines import PaperController
+
+    env_kwargs = {"shifts": train.shift_list("all"), "pedal_range": (0.0, 1.0), "randomize": True}
+    validation = train.Validation(env_kwargs, None, {})
+    no_normalization = SimpleNamespace(norm_obs=False, clip_obs=10.0, epsilon=1e-8)
+    default = validation(PaperController(), no_normalization)  # time_scale 1 is a point of the front
+    assert default["n"] == 40 and default["below_front"] == pytest.approx(0.0, abs=1e-12)
+    faster = validation(PaperController(time_scale=0.7), no_normalization)
+    assert faster["below_front"] == pytest.approx(0.0, abs=1e-12)
+    assert faster["peak_jerk_mean"] > default["peak_jerk_mean"]
