@@ -38,21 +38,30 @@ def generate(name: str) -> list[dict[str, Any]]:
     elif name == "standard":
         scen = scenario_dicts(SHIFTS, (0.0, 0.3, 0.6, 0.9))
     elif name == "robust":
-        rnd = Randomization()
-        rng = np.random.default_rng(_ROBUST_GENERATOR_SEED)
-        scen = []
-        for base in scenario_dicts(SHIFTS, (0.0, 0.3, 0.6, 0.9)):
-            for _ in range(ROBUST_DRAWS):
-                mass, mu, grade = rng.random(3)
-                mass_factor = rnd.mass[0] + mass * (rnd.mass[1] - rnd.mass[0])
-                mu_factor = rnd.mu[0] + mu * (rnd.mu[1] - rnd.mu[0])
-                scen.append({**base, "grade": round(rnd.grade[0] + grade * (rnd.grade[1] - rnd.grade[0]), 6),
-                             "params": {"vehicle_mass": round(1660.0 * mass_factor, 3),
-                                        "mu_kinetic": round(0.3 * mu_factor, 6),
-                                        "mu_static": round(0.3 * mu_factor, 6)}})
+        return randomized(_ROBUST_GENERATOR_SEED, ROBUST_DRAWS)
     else:
         raise ValueError(f"unknown suite {name!r}; shipped suites: {', '.join(SUITES)}")
     return [{**s, "seed": EVAL_SEED_BASE + i} for i, s in enumerate(scen)]
+
+
+def randomized(generator_seed: int, draws: int, seed_offset: int = 0) -> list[dict[str, Any]]:
+    """The standard set under domain randomization, ``draws`` draws per scenario from
+    ``generator_seed``; scenario seeds from ``EVAL_SEED_BASE + seed_offset``. With the shipped
+    generator seed and 3 draws this is ``robust``; other generator seeds give held-out suites
+    of the same distribution."""
+    rnd = Randomization()
+    rng = np.random.default_rng(generator_seed)
+    scen = []
+    for base in scenario_dicts(SHIFTS, (0.0, 0.3, 0.6, 0.9)):
+        for _ in range(draws):
+            mass, mu, grade = rng.random(3)
+            mass_factor = rnd.mass[0] + mass * (rnd.mass[1] - rnd.mass[0])
+            mu_factor = rnd.mu[0] + mu * (rnd.mu[1] - rnd.mu[0])
+            scen.append({**base, "grade": round(rnd.grade[0] + grade * (rnd.grade[1] - rnd.grade[0]), 6),
+                         "params": {"vehicle_mass": round(1660.0 * mass_factor, 3),
+                                    "mu_kinetic": round(0.3 * mu_factor, 6),
+                                    "mu_static": round(0.3 * mu_factor, 6)}})
+    return [{**s, "seed": EVAL_SEED_BASE + seed_offset + i} for i, s in enumerate(scen)]
 
 
 def validate(scenarios: Any, source: str = "suite") -> list[dict[str, Any]]:
@@ -91,6 +100,21 @@ def save(scenarios: list[dict[str, Any]], path: str | Path) -> None:
 
 
 def main() -> None:
+    """``python -m ddct_gym.suites`` rewrites the shipped suites; ``--holdout FILE
+    [--generator-seed S] [--draws D]`` writes a held-out randomized suite instead."""
+    import argparse
+
+    parser = argparse.ArgumentParser(description=main.__doc__)
+    parser.add_argument("--holdout", type=Path, help="write a held-out randomized suite to this file")
+    parser.add_argument("--generator-seed", type=int, default=271_828)
+    parser.add_argument("--draws", type=int, default=10)
+    args = parser.parse_args()
+    if args.holdout:
+        if args.generator_seed == _ROBUST_GENERATOR_SEED:
+            parser.error("that generator seed draws the shipped robust suite")
+        save(randomized(args.generator_seed, args.draws, seed_offset=100_000), args.holdout)
+        print(f"wrote {args.holdout}")
+        return
     SUITE_DIR.mkdir(exist_ok=True)
     for name in SUITES:
         save(generate(name), SUITE_DIR / f"{name}.json")

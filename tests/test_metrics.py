@@ -76,3 +76,16 @@ def test_suites_ship_as_generated_and_round_trip(tmp_path):
         (tmp_path / "bad.json").write_text(__import__("json").dumps(bad))
         with pytest.raises(ValueError):
             suites.load(tmp_path / "bad.json")
+
+
+def test_held_out_randomized_suites_share_the_robust_layout_but_not_its_draws_or_seeds():
+    from ddct_gym import suites
+
+    robust = suites.load("robust")
+    held_out = suites.randomized(271_828, 3, seed_offset=100_000)
+    assert [(s["shift"], s["pedal"]) for s in held_out] == [(s["shift"], s["pedal"]) for s in robust]
+    assert all(a["params"] != b["params"] for a, b in zip(held_out, robust, strict=True))
+    assert not {s["seed"] for s in held_out} & {s["seed"] for s in robust}
+    assert min(s["seed"] for s in held_out) >= 1_000_000_000
+    mass = np.array([s["params"]["vehicle_mass"] for s in held_out])
+    assert ((mass >= 1660 * 0.85) & (mass <= 1660 * 1.15)).all()
