@@ -175,12 +175,9 @@ class Validation:
     def front(self) -> tuple[np.ndarray, np.ndarray]:
         """(mean peak jerk, mean friction work) of the controller's time_scale settings here."""
         if self._front is None:
-            from baselines import FRONT_TIME_SCALES, PaperController
+            from baselines.rollout import controller_front
 
-            runs = [summarize(rollout(PaperController(time_scale=x), self.scenarios, self.env_kwargs))
-                    for x in FRONT_TIME_SCALES]
-            self._front = (np.array([r["peak_jerk_mean"] for r in runs]),
-                           np.array([r["friction_work_mean"] for r in runs]))
+            self._front = controller_front(self.scenarios, self.env_kwargs)
         return self._front
 
     def __call__(self, model: Any, vecnorm: Any) -> dict[str, float]:

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from agents.loading import load_model
-from baselines import FRONT_TIME_SCALES, PaperController
+from baselines.rollout import controller_front
 from ddct_gym import suites
 from ddct_gym.metrics import COMFORT_JERK, front_work
 from ddct_gym.rollout import rollout
@@ -58,9 +58,7 @@ def main() -> None:
     if len(labels) != len(args.runs):
         parser.error(f"--labels names {len(labels)} runs, but {len(args.runs)} were given")
     scenarios = suites.load(args.suite)
-    front = [rollout(PaperController(time_scale=x), scenarios).metrics for x in FRONT_TIME_SCALES]
-    front_jerk = np.array([m["peak_jerk"].mean() for m in front])
-    front_mean = np.array([m["friction_work"].mean() for m in front])
+    front_jerk, front_mean = controller_front(scenarios)
     curves: dict[str, list[tuple[float, float, float]]] = {}
     print(f"{'run':>28} {'steps':>10} {'min':>6} {'jerk':>6} {'work J':>7} {'below':>7} {'comfort':>8}")
     for run, label in zip(args.runs, labels, strict=True):

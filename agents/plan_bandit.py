@@ -29,9 +29,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector.utils import batch_space
 
-from agents.residual import PlanPolicy, ResidualVectorEnv
-
-__all__ = ["PlanBanditVectorEnv", "PlanPolicy"]
+from agents.residual import ResidualVectorEnv
 
 FINAL_KEYS = ("friction_work", "peak_jerk", "success", "shift_duration")
 

@@ -47,3 +47,14 @@ def rollout(policy: Any, scenarios: Sequence[dict[str, Any]], seed: int = 0, env
             rows.append({k: v[i][valid] for k, v in res.traces.items()})
         out["traces"] = rows
     return out
+
+
+def controller_front(scenarios: Sequence[dict[str, Any]], env_kwargs: dict[str, Any] | None = None
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """The paper controller's front on ``scenarios``: mean peak jerk (m/s^3) and mean friction
+    work (J) at each setting of ``FRONT_TIME_SCALES``, the curve learned agents are judged against
+    (``ddct_gym.metrics.front_work`` interpolates it)."""
+    from baselines.paper_controller import FRONT_TIME_SCALES, PaperController
+
+    runs = [_rollout(PaperController(time_scale=x), scenarios, env_kwargs).metrics for x in FRONT_TIME_SCALES]
+    return np.array([m["peak_jerk"].mean() for m in runs]), np.array([m["friction_work"].mean() for m in runs])

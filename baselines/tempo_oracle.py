@@ -22,6 +22,7 @@ from collections import defaultdict
 import numpy as np
 
 from baselines import FRONT_TIME_SCALES, PaperController
+from baselines.rollout import controller_front
 from ddct_gym import suites
 from ddct_gym.metrics import front_work
 from ddct_gym.rollout import rollout
@@ -41,10 +42,10 @@ def main() -> None:
                     scenarios).metrics for r in releases for x in SCALES]
     jerk = np.array([m["peak_jerk"] for m in runs])
     work = np.array([m["friction_work"] for m in runs])
-    front = runs[: len(SCALES)] if releases == [None] else \
-        [rollout(PaperController(time_scale=x), scenarios).metrics for x in SCALES]
-    front_jerk = np.array([m["peak_jerk"].mean() for m in front])
-    front_mean = np.array([m["friction_work"].mean() for m in front])
+    if releases == [None]:  # the grid is the front's own settings
+        front_jerk, front_mean = jerk.mean(axis=1), work.mean(axis=1)
+    else:
+        front_jerk, front_mean = controller_front(scenarios)
     groups = defaultdict(list)
     for i, s in enumerate(scenarios):
         groups[(s["shift"], s.get("pedal"))].append(i)

@@ -11,6 +11,13 @@ from ddct_gym import suites
 from ddct_gym.rollout import rollout
 
 
+def smoke_train(out, *flags, steps=1024, n_envs=8, eval_freq=0, checkpoint_freq=0):
+    """train.main at smoke scale on two shift types, one torch thread, no progress bar."""
+    train.main([*flags, "--total-timesteps", str(steps), "--n-envs", str(n_envs), "--eval-freq", str(eval_freq),
+                "--checkpoint-freq", str(checkpoint_freq), "--out", str(out), "--no-progress-bar",
+                "--shifts", "1-2,2-1", "--torch-threads", "1"])
+
+
 @pytest.fixture(scope="module")
 def ppo_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("ppo")
@@ -84,9 +91,7 @@ def test_reward_weight_overrides():
 
 
 def test_residual_tempo_smoke_run(tmp_path):
-    train.main(["--algo", "ppo", "--residual", "--residual-tempo", "0.5,2", "--total-timesteps", "1024",
-                "--n-envs", "8", "--eval-freq", "0", "--checkpoint-freq", "0", "--out", str(tmp_path),
-                "--no-progress-bar", "--shifts", "1-2,2-1", "--torch-threads", "1"])
+    smoke_train(tmp_path, "--algo", "ppo", "--residual", "--residual-tempo", "0.5,2")
     policy, wrap, config = load_agent(tmp_path)
     assert config["residual_tempo"] == [0.5, 2.0]
     result = rollout(policy, suites.load("paper"), wrap=wrap)
@@ -100,10 +105,8 @@ def test_plan_masked_policy_scores_plan_actions_only_where_the_plan_is_set(tmp_p
 
     from agents.plan_policy import PlanMaskedPolicy
 
-    train.main(["--algo", "ppo", "--residual", "--residual-tempo", "0.5,2", "--residual-release", "0.1",
-                "--plan-mask", "--peak-jerk-weight", "0.3", "--total-timesteps", "1024", "--n-envs", "8",
-                "--eval-freq", "0", "--checkpoint-freq", "0", "--out", str(tmp_path), "--no-progress-bar",
-                "--shifts", "1-2,2-1", "--torch-threads", "1"])
+    smoke_train(tmp_path, "--algo", "ppo", "--residual", "--residual-tempo", "0.5,2", "--residual-release", "0.1",
+                "--plan-mask", "--peak-jerk-weight", "0.3")
     policy, wrap, config = load_agent(tmp_path)
     model = policy.model
     assert isinstance(model.policy, PlanMaskedPolicy) and model.policy.n_plan == 2
@@ -127,10 +130,8 @@ def test_plan_masked_policy_scores_plan_actions_only_where_the_plan_is_set(tmp_p
 def test_plan_only_smoke_run_learns_one_plan_per_shift(tmp_path):
     from agents.residual import PlanPolicy
 
-    train.main(["--algo", "ppo", "--residual", "--residual-tempo", "0.3,2", "--residual-release", "0.15",
-                "--plan-only", "--peak-jerk-weight", "0.3", "--total-timesteps", "64", "--n-envs", "16",
-                "--eval-freq", "32", "--checkpoint-freq", "0", "--out", str(tmp_path), "--no-progress-bar",
-                "--shifts", "1-2,2-1", "--torch-threads", "1"])
+    smoke_train(tmp_path, "--algo", "ppo", "--residual", "--residual-tempo", "0.3,2", "--residual-release", "0.15",
+                "--plan-only", "--peak-jerk-weight", "0.3", steps=64, n_envs=16, eval_freq=32)
     policy, wrap, config = load_agent(tmp_path)
     assert config["plan_only"] and isinstance(policy, PlanPolicy)
     assert policy.plan_policy.model.action_space.shape == (2,)
@@ -163,14 +164,10 @@ def test_correction_on_a_learned_plan(tmp_path):
     from agents.residual import PlannedResidual
 
     planner = tmp_path / "planner"
-    train.main(["--algo", "ppo", "--residual", "--residual-tempo", "0.3,2", "--residual-release", "0.15",
-                "--plan-only", "--total-timesteps", "64", "--n-envs", "16", "--eval-freq", "0",
-                "--checkpoint-freq", "0", "--out", str(planner), "--no-progress-bar", "--shifts", "1-2,2-1",
-                "--torch-threads", "1"])
+    smoke_train(planner, "--algo", "ppo", "--residual", "--residual-tempo", "0.3,2", "--residual-release", "0.15",
+                "--plan-only", steps=64, n_envs=16)
     agent = tmp_path / "agent"
-    train.main(["--algo", "ppo", "--residual", "--residual-planner", str(planner), "--total-timesteps", "1024",
-                "--n-envs", "8", "--eval-freq", "0", "--checkpoint-freq", "0", "--out", str(agent),
-                "--no-progress-bar", "--shifts", "1-2,2-1", "--torch-threads", "1"])
+    smoke_train(agent, "--algo", "ppo", "--residual", "--residual-planner", str(planner))
     policy, wrap, config = load_agent(agent)
     assert config["residual_tempo"] == [0.3, 2.0] and config["residual_release"] == 0.15
     assert policy.model.action_space.shape == (3,)
@@ -198,9 +195,8 @@ def test_front_curve_measures_every_checkpoint_against_the_front(tmp_path, monke
     from agents import front_curve
 
     run = tmp_path / "run"
-    train.main(["--algo", "ppo", "--residual", "--residual-tempo", "0.3,2", "--plan-only", "--total-timesteps", "128",
-                "--n-envs", "16", "--eval-freq", "0", "--checkpoint-freq", "64", "--out", str(run),
-                "--no-progress-bar", "--shifts", "1-2,2-1", "--torch-threads", "1"])
+    smoke_train(run, "--algo", "ppo", "--residual", "--residual-tempo", "0.3,2", "--plan-only", steps=128, n_envs=16,
+                checkpoint_freq=64)
     found = front_curve.checkpoints(run)
     assert [steps for steps, *_ in found] == [64, 128] and all(m.exists() and n.exists() for _, m, n in found)
     assert 0 <= front_curve.minutes_at(run, 64) <= front_curve.minutes_at(run, 128)
