@@ -121,8 +121,17 @@ CONTROL_DT = 0.01  # s
 EPISODE_LIMIT = 2.0  # s
 SUCCESS_HOLD_STEPS = 20  # 200 ms
 COMFORT_JERK = 10.0  # m/s^3
+ACTION_MODES = ("absolute", "delta", "shift")
 DELTA_FORCE = 300.0  # N per step at |a| = 1
 DELTA_THROTTLE = 0.05
+# action_mode="shift": wide bands that make "open", "clamped" and "no intervention" easy to hit,
+# and command ramps as a control unit's setpoint shaping does.
+SHIFT_OPEN = -0.5  # force action at or below this: force 0
+SHIFT_CLAMP = 0.8  # force action at or above this: clutch_force_max
+SHIFT_NO_INTERVENTION = 0.3  # |throttle action| at or below this: throttle = pedal
+SHIFT_FORCE_RATE = 100.0  # N per 10 ms step: the fastest ramp of a force command
+SHIFT_THROTTLE_RATE = 0.04  # per 10 ms step: the fastest ramp of the throttle command
+SLIP_SCALE = ob.SCALE[ob.INDEX["slip1"]]  # rad/s: the progress potential's slip unit
 
 
 @dataclass(frozen=True)
@@ -136,11 +145,15 @@ class RewardWeights:
     jerk_cap: float = 25.0
     success_bonus: float = 5.0
     failure_penalty: float = 150.0
+    progress: float = 0.0
+    progress_discount: float = 0.99
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"RewardWeights.{name} must be finite and >= 0, got {value!r}")
+        if not 0.0 < self.progress_discount <= 1.0:
+            raise ValueError(f"RewardWeights.progress_discount must be in (0, 1], got {self.progress_discount!r}")
 
 
 # Float info block: the truth signals, the episode figures, the reward components and the
@@ -148,7 +161,7 @@ class RewardWeights:
 INFO_KEYS: tuple[str, ...] = (
     *SIGNALS, "jerk", "F1", "F2", "throttle", "lock", "friction_work1", "friction_work2", "friction_work",
     "peak_jerk", "time", "phase", "success",
-    "reward_jerk", "reward_work", "reward_time", "reward_comfort", "reward_terminal",
+    "reward_jerk", "reward_work", "reward_time", "reward_comfort", "reward_progress", "reward_terminal",
     "pedal", "ratio_old", "ratio_new", "direction",
 )
 _I = {k: i for i, k in enumerate(INFO_KEYS)}
@@ -162,19 +175,31 @@ _SHIFT_NAMES = np.array(SHIFTS, dtype=object)
 _PHASE = np.array([[0, 0, 0], [1, 0, 2], [1, 2, 0]], dtype=float)
 
 
-def _observation_map(torque_per_newton: np.ndarray) -> np.ndarray:
-    """Matrix P with raw observation = info block @ P (then scaled): what the TCU measures."""
-    p = np.zeros((len(INFO_KEYS), ob.SIZE))
-    direct = {"omega_e": "omega_e", "omega_cl1": "omega_cl1", "omega_cl2": "omega_cl2", "v": "v", "accel": "accel",
-              "T_e_est": "T_e", "F1": "F1", "F2": "F2", "throttle": "throttle", "pedal": "pedal",
-              "ratio_old": "ratio_old", "ratio_new": "ratio_new", "direction": "direction", "time": "time"}
+def _observation_map(torque_per_newton: np.ndarray, frame: tuple[int, int] | None = None) -> np.ndarray:
+    """Matrix P with scaled observation = info block @ P: what the TCU measures.
+
+    ``frame=None``: the CL1/CL2 layout (``ob.NAMES``). ``frame=(off, on)``: the shift's own
+    layout (``ob.SHIFT_NAMES``) for off-going clutch ``off`` and oncoming clutch ``on``; its
+    lock flags are not linear in the info block and stay zero here.
+    """
+    names, scale = (ob.NAMES, ob.SCALE) if frame is None else (ob.SHIFT_NAMES, ob.SHIFT_SCALE)
+    clutches = (1, 2) if frame is None else frame
+    p = np.zeros((len(INFO_KEYS), len(names)))
+    direct = {"omega_e": "omega_e", "v": "v", "accel": "accel", "T_e_est": "T_e", "throttle": "throttle",
+              "pedal": "pedal", "ratio_old": "ratio_old", "ratio_new": "ratio_new", "direction": "direction",
+              "time": "time", "jerk": "jerk"}
     for dst, src in direct.items():
-        p[_I[src], ob.INDEX[dst]] = 1.0
-    for k in (1, 2):
-        p[_I["omega_in"], ob.INDEX[f"slip{k}"]] = 1.0
-        p[_I[f"omega_cl{k}"], ob.INDEX[f"slip{k}"]] = -1.0
-        p[_I[f"F{k}"], ob.INDEX[f"T_cl{k}_est"]] = torque_per_newton[k - 1]
-    return p / ob.SCALE
+        if dst in names:
+            p[_I[src], names.index(dst)] = 1.0
+    for slot, k in enumerate(clutches):
+        own = ("1", "2")[slot] if frame is None else ("_off", "_on")[slot]
+        disc = names.index(f"omega_cl{own}" if frame is None else f"omega{own}")
+        p[_I[f"omega_cl{k}"], disc] = 1.0
+        p[_I["omega_in"], names.index(f"slip{own}")] = 1.0
+        p[_I[f"omega_cl{k}"], names.index(f"slip{own}")] = -1.0
+        p[_I[f"F{k}"], names.index(f"F{own}")] = 1.0
+        p[_I[f"F{k}"], names.index(f"T_cl{own}_est" if frame is None else f"T{own}_est")] = torque_per_newton[k - 1]
+    return p / scale
 
 
 def action_from_commands(force: np.ndarray, throttle: np.ndarray, force_max: float) -> np.ndarray:
@@ -198,8 +223,8 @@ class ShiftCore:
                  action_mode: str = "absolute", reward_weights: RewardWeights | None = None,
                  obs_noise: float = 0.0, obs_delay: bool = False, actuators: ActuatorConfig | None = None,
                  substeps: int = 10) -> None:
-        if action_mode not in ("absolute", "delta"):
-            raise ValueError(f"action_mode must be 'absolute' or 'delta', got {action_mode!r}")
+        if action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
         if not (np.isfinite(obs_noise) and obs_noise >= 0):
             raise ValueError(f"obs_noise must be >= 0, got {obs_noise!r}")
         if isinstance(shifts, str):
@@ -217,10 +242,19 @@ class ShiftCore:
         kinetic = self.params.n_surfaces * self.params.mu_kinetic
         self._nominal_torque_per_newton = kinetic * np.array(
             [self.params.friction_radius_cl1, self.params.friction_radius_cl2])
-        self._obs_map = _observation_map(self._nominal_torque_per_newton)
+        self.framed = action_mode == "shift"
+        if self.framed:
+            self._obs_maps = (_observation_map(self._nominal_torque_per_newton, (1, 2)),
+                              _observation_map(self._nominal_torque_per_newton, (2, 1)))
+            self._obs_low, self._obs_high = ob.SHIFT_LOW, ob.SHIFT_HIGH
+        else:
+            self._obs_map = _observation_map(self._nominal_torque_per_newton)
+            self._obs_low, self._obs_high = ob.LOW, ob.HIGH
+        size = self._obs_low.size
         self._rows = np.arange(n)
-        self._obs = np.zeros((n, ob.SIZE), dtype=np.float32)
-        self._prev_obs = np.zeros((n, ob.SIZE), dtype=np.float32)
+        self._obs = np.zeros((n, size), dtype=np.float32)
+        self._prev_obs = np.zeros((n, size), dtype=np.float32)
+        self._potential = np.zeros(n)
         self._info = np.zeros((n, len(INFO_KEYS)))
         self.pedal = np.zeros(n)
         self.new_clutch = np.ones(n, dtype=np.int8)
@@ -293,6 +327,7 @@ class ShiftCore:
         info[idx, _I["F1"]:_I["throttle"] + 1] = np.concatenate((dl.force[idx], dl.throttle[idx, None]), axis=1)
         info[idx, _I["lock"]] = dl.lock[idx]
         info[idx, _I["phase"]] = _PHASE[self.old_clutch[idx], dl.lock[idx]]
+        self._potential[idx] = self._progress_potential(idx)
         self._observe(idx, rngs)
         self._prev_obs[idx] = self._obs[idx]
 
@@ -303,6 +338,12 @@ class ShiftCore:
         """
         if self.action_mode == "delta":
             return np.zeros((self._init_force[idx].shape[0], 3), dtype=np.float32)
+        if self.action_mode == "shift":
+            rows = self._rows[idx]
+            off, on = self._init_force[rows, self._off_col[rows]], self._init_force[rows, 1 - self._off_col[rows]]
+            force = np.stack((off, on), axis=1) / self.force_max
+            u = np.where(force > 0.0, force * (SHIFT_CLAMP - SHIFT_OPEN) + SHIFT_OPEN, -1.0)
+            return np.concatenate((u, np.zeros((rows.size, 1))), axis=1).astype(np.float32)
         return action_from_commands(self._init_force[idx], self._init_throttle[idx], self.force_max)
 
     # ------------------------------------------------------------------- step
@@ -319,11 +360,29 @@ class ShiftCore:
             x = np.minimum(np.maximum((a + 0.9) / 1.9, 0.0), 1.0)
             np.multiply(x[:, :2], self.force_max, out=self._cmd_force)
             self._cmd_throttle[:] = x[:, 2]
-        else:
+        elif self.action_mode == "delta":
             a = np.minimum(np.maximum(a, -1.0), 1.0)
             np.clip(self._cmd_force + a[:, :2] * DELTA_FORCE, 0.0, self.force_max, out=self._cmd_force)
             np.clip(self._cmd_throttle + a[:, 2] * DELTA_THROTTLE, 0.0, 1.0, out=self._cmd_throttle)
+        else:
+            self._shift_commands(a)
         return self._cmd_force, self._cmd_throttle
+
+    def _shift_commands(self, a: np.ndarray) -> None:
+        """``action_mode="shift"``: (off-going force, oncoming force, throttle intervention) set
+        targets in wide bands; each command ramps toward its target at a bounded rate."""
+        x = np.minimum(np.maximum((a[:, :2] - SHIFT_OPEN) * (1.0 / (SHIFT_CLAMP - SHIFT_OPEN)), 0.0), 1.0)
+        x *= self.force_max
+        # (off, on) -> (CL1, CL2): reversed where the off-going clutch is CL2
+        target = np.where(self._off_col[:, None] == 0, x, x[:, ::-1])
+        target -= self._cmd_force
+        self._cmd_force += np.minimum(np.maximum(target, -SHIFT_FORCE_RATE), SHIFT_FORCE_RATE)
+        u = a[:, 2]
+        band = 1.0 / (1.0 - SHIFT_NO_INTERVENTION)
+        raise_ = np.minimum(np.maximum((u - SHIFT_NO_INTERVENTION) * band, 0.0), 1.0)
+        cut = np.minimum(np.maximum((-u - SHIFT_NO_INTERVENTION) * band, 0.0), 1.0)
+        change = raise_ * (1.0 - self.pedal) - cut * self.pedal + self.pedal - self._cmd_throttle
+        self._cmd_throttle += np.minimum(np.maximum(change, -SHIFT_THROTTLE_RATE), SHIFT_THROTTLE_RATE)
 
     def step(self, action: np.ndarray, rngs: Sequence[np.random.Generator] | None = None
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -373,20 +432,39 @@ class ShiftCore:
         info[:, _I["reward_time"]] = -w.time
         np.multiply(abs_jerk > COMFORT_JERK, -w.comfort, out=info[:, _I["reward_comfort"]])
         np.subtract(success * w.success_bonus, failed * w.failure_penalty, out=info[:, _I["reward_terminal"]])
+        if w.progress:
+            potential = self._progress_potential(slice(None))
+            np.subtract(w.progress_discount * potential, self._potential, out=info[:, _I["reward_progress"]])
+            self._potential[:] = potential
         reward = info[:, _REWARD_SLICE].sum(axis=1)
         self._observe(slice(None), rngs)
         return self.observation(), reward, success | failed, failed
 
+    def _progress_potential(self, idx: np.ndarray | slice) -> np.ndarray:
+        """Phi = -progress x |oncoming slip| / 314 rad/s (0 once the oncoming clutch is locked)."""
+        info, rows = self._info, self._rows[idx]
+        slip = info[rows, _I["omega_in"]] - np.where(self.new_clutch[rows] == 1, info[rows, _I["omega_cl1"]],
+                                                     info[rows, _I["omega_cl2"]])
+        return np.abs(slip) * (-self.reward_weights.progress / SLIP_SCALE)
+
     # ----------------------------------------------------------- observation
     def _observe(self, idx: np.ndarray | slice, rngs: Sequence[np.random.Generator] | None) -> None:
-        scaled = self._info[idx] @ self._obs_map
+        if self.framed:
+            info = self._info[idx]
+            rows = self._rows[idx]
+            scaled = np.where((self.old_clutch[rows] == 1)[:, None], info @ self._obs_maps[0], info @ self._obs_maps[1])
+            lock = info[:, _I["lock"]]
+            scaled[:, ob.SHIFT_INDEX["locked_off"]] = lock == self.old_clutch[rows]
+            scaled[:, ob.SHIFT_INDEX["locked_on"]] = lock == self.new_clutch[rows]
+        else:
+            scaled = self._info[idx] @ self._obs_map
         if self.obs_noise > 0 and rngs is not None:
             rows = np.arange(self.num_envs)[idx]
             noise = np.stack([rngs[k].standard_normal(ob.MEASURED.size) for k in range(rows.size)])
             scaled[:, ob.MEASURED] += self.obs_noise * noise
         if self.obs_delay:
             self._prev_obs[idx] = self._obs[idx]
-        self._obs[idx] = np.minimum(np.maximum(scaled, ob.LOW), ob.HIGH)
+        self._obs[idx] = np.minimum(np.maximum(scaled, self._obs_low), self._obs_high)
 
     def observation(self) -> np.ndarray:
         """The observations (N, 18) of the last step (or the delayed ones), a copy."""
@@ -426,7 +504,13 @@ class ShiftCore:
 
 
 OBSERVATION_SPACE = gym.spaces.Box(ob.LOW, ob.HIGH, (ob.SIZE,), np.float32)
+SHIFT_OBSERVATION_SPACE = gym.spaces.Box(ob.SHIFT_LOW, ob.SHIFT_HIGH, (ob.SHIFT_SIZE,), np.float32)
 ACTION_SPACE = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+
+
+def observation_space(action_mode: str) -> gym.spaces.Box:
+    """The observation space that goes with an action mode (the shift frame for ``"shift"``)."""
+    return SHIFT_OBSERVATION_SPACE if action_mode == "shift" else OBSERVATION_SPACE
 
 
 class DDCTShiftEnv(gym.Env):
@@ -440,7 +524,7 @@ class DDCTShiftEnv(gym.Env):
         self.core = ShiftCore(1, **kwargs)
         self.params = self.core.params
         self.render_mode = render_mode
-        self.observation_space = OBSERVATION_SPACE
+        self.observation_space = observation_space(self.core.action_mode)
         self.action_space = ACTION_SPACE
         self._index = np.zeros(1, dtype=np.int64)
         self._trace: list[dict[str, Any]] = []
@@ -497,9 +581,9 @@ class DDCTShiftVectorEnv(VectorEnv):
         self.params = self.core.params
         self.render_mode = render_mode
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
-        self.single_observation_space = OBSERVATION_SPACE
+        self.single_observation_space = observation_space(self.core.action_mode)
         self.single_action_space = ACTION_SPACE
-        self.observation_space = batch_space(OBSERVATION_SPACE, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(ACTION_SPACE, self.num_envs)
         self.rngs: list[np.random.Generator] = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
         self._all = np.arange(self.num_envs)

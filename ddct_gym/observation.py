@@ -36,13 +36,34 @@ _LAYOUT: tuple[tuple[str, float, float, float, str], ...] = (
     ("T_cl2_est", 200.0, 0.0, 3.0, "CL2 torque capacity from the nominal friction model (N m)"),
 )
 
+# The shift's own frame (``action_mode="shift"``): the clutch entries as off-going and oncoming
+# clutch instead of CL1 and CL2, and what a control unit derives beside them: lock flags and jerk.
+_FRAMED = {"omega_cl1": ("omega_off", "off-going clutch disc speed (rad/s)"),
+           "omega_cl2": ("omega_on", "oncoming clutch disc speed (rad/s)"),
+           "slip1": ("slip_off", "off-going clutch slip, flywheel minus disc (rad/s)"),
+           "slip2": ("slip_on", "oncoming clutch slip, flywheel minus disc (rad/s)"),
+           "F1": ("F_off", "applied off-going clutch force (N)"), "F2": ("F_on", "applied oncoming clutch force (N)"),
+           "T_cl1_est": ("T_off_est", "off-going clutch capacity from the nominal friction model (N m)"),
+           "T_cl2_est": ("T_on_est", "oncoming clutch capacity from the nominal friction model (N m)")}
+_SHIFT_LAYOUT: tuple[tuple[str, float, float, float, str], ...] = (
+    *((_FRAMED[r[0]][0], r[1], r[2], r[3], _FRAMED[r[0]][1]) if r[0] in _FRAMED else r for r in _LAYOUT),
+    ("locked_off", 1.0, 0.0, 1.0, "1 while the off-going clutch is locked"),
+    ("locked_on", 1.0, 0.0, 1.0, "1 while the oncoming clutch is locked"),
+    ("jerk", 50.0, -5.0, 5.0, "change of the measured acceleration over the last step (m/s^3)"),
+)
+
 NAMES: tuple[str, ...] = tuple(row[0] for row in _LAYOUT)
 INDEX: dict[str, int] = {name: i for i, name in enumerate(NAMES)}
 SCALE = np.array([row[1] for row in _LAYOUT])
 LOW = np.array([row[2] for row in _LAYOUT], dtype=np.float32)
 HIGH = np.array([row[3] for row in _LAYOUT], dtype=np.float32)
-MEANING: dict[str, str] = {row[0]: row[4] for row in _LAYOUT}
 SIZE = len(_LAYOUT)
+SHIFT_NAMES: tuple[str, ...] = tuple(row[0] for row in _SHIFT_LAYOUT)
+SHIFT_INDEX: dict[str, int] = {name: i for i, name in enumerate(SHIFT_NAMES)}
+SHIFT_SCALE = np.array([row[1] for row in _SHIFT_LAYOUT])
+SHIFT_LOW = np.array([row[2] for row in _SHIFT_LAYOUT], dtype=np.float32)
+SHIFT_HIGH = np.array([row[3] for row in _SHIFT_LAYOUT], dtype=np.float32)
+SHIFT_SIZE = len(_SHIFT_LAYOUT)
 # Entries a sensor measures; optional sensor noise acts on these only.
 MEASURED = np.array([INDEX[n] for n in ("omega_e", "omega_cl1", "omega_cl2", "slip1", "slip2", "v", "accel")])
 
@@ -51,10 +72,3 @@ def decode(obs: np.ndarray) -> np.ndarray:
     """Raw SI values from (a batch of) observations."""
     return np.asarray(obs, dtype=float) * SCALE
 
-
-def table() -> str:
-    """Markdown table of the layout (for docs)."""
-    rows = ["| index | name | meaning | scale | bounds |", "|---|---|---|---|---|"]
-    for i, (name, scale, low, high, meaning) in enumerate(_LAYOUT):
-        rows.append(f"| {i} | `{name}` | {meaning} | {scale:.4g} | [{low:g}, {high:g}] |")
-    return "\n".join(rows)
