@@ -56,5 +56,7 @@ def controller_front(scenarios: Sequence[dict[str, Any]], env_kwargs: dict[str, 
     (``ddct_gym.metrics.front_work`` interpolates it)."""
     from baselines.paper_controller import FRONT_TIME_SCALES, PaperController
 
+    # The controller acts in the env's absolute mode, whatever mode an agent trains in.
+    env_kwargs = {**(env_kwargs or {}), "action_mode": "absolute"}
     runs = [_rollout(PaperController(time_scale=x), scenarios, env_kwargs).metrics for x in FRONT_TIME_SCALES]
     return np.array([m["peak_jerk"].mean() for m in runs]), np.array([m["friction_work"].mean() for m in runs])

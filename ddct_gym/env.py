@@ -126,11 +126,11 @@ DELTA_FORCE = 300.0  # N per step at |a| = 1
 DELTA_THROTTLE = 0.05
 # action_mode="shift": wide bands that make "open", "clamped" and "no intervention" easy to hit,
 # and command ramps as a control unit's setpoint shaping does.
-SHIFT_OPEN = -0.5  # force action at or below this: force 0
-SHIFT_CLAMP = 0.8  # force action at or above this: clutch_force_max
-SHIFT_NO_INTERVENTION = 0.3  # |throttle action| at or below this: throttle = pedal
-SHIFT_FORCE_RATE = 100.0  # N per 10 ms step: the fastest ramp of a force command
-SHIFT_THROTTLE_RATE = 0.04  # per 10 ms step: the fastest ramp of the throttle command
+SHIFT_OPEN = -0.3  # force action at or below this: force 0
+SHIFT_CLAMP = 0.9  # force action at or above this: clutch_force_max
+SHIFT_NO_INTERVENTION = 0.5  # |throttle action| at or below this: throttle = pedal
+SHIFT_FORCE_RATE = 200  # N per 10 ms step: the fastest ramp of a force command
+SHIFT_THROTTLE_RATE = 0.05  # per 10 ms step: the fastest ramp of the throttle command
 SLIP_SCALE = ob.SCALE[ob.INDEX["slip1"]]  # rad/s: the progress potential's slip unit
 
 
@@ -210,6 +210,22 @@ def action_from_commands(force: np.ndarray, throttle: np.ndarray, force_max: flo
     """
     x = np.concatenate((np.asarray(force, dtype=float) / force_max, np.asarray(throttle, dtype=float)[..., None]), -1)
     return np.where(x > 0.0, np.clip(x, 0.0, 1.0) * 1.9 - 0.9, -1.0).astype(np.float32)
+
+
+def shift_action_from_commands(force: np.ndarray, throttle: np.ndarray, pedal: np.ndarray,
+                               force_max: float) -> np.ndarray:
+    """Shift-mode action (float32) whose targets are ``force`` (..., 2) = (off-going, oncoming)
+    in N and ``throttle``, for the driver's ``pedal``: zero force maps to -1 and throttle = pedal
+    to 0, deep inside their bands, so that a command held there tolerates action noise."""
+    x = np.asarray(force, dtype=float) / force_max
+    u_force = np.where(x > 0.0, np.clip(x, 0.0, 1.0) * (SHIFT_CLAMP - SHIFT_OPEN) + SHIFT_OPEN, -1.0)
+    thr, ped = np.asarray(throttle, dtype=float), np.asarray(pedal, dtype=float)
+    rest = 1.0 - SHIFT_NO_INTERVENTION
+    up = SHIFT_NO_INTERVENTION + rest * (thr - ped) / np.maximum(1.0 - ped, 1e-9)
+    down = -SHIFT_NO_INTERVENTION - rest * (ped - thr) / np.maximum(ped, 1e-9)
+    # within 0.005 of the pedal (well inside the success tolerance): no intervention
+    u_throttle = np.where(np.abs(thr - ped) < 0.005, 0.0, np.where(thr > ped, up, down))
+    return np.concatenate((u_force, u_throttle[..., None]), -1).clip(-1.0, 1.0).astype(np.float32)
 
 
 class ShiftCore:

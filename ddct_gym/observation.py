@@ -72,3 +72,13 @@ def decode(obs: np.ndarray) -> np.ndarray:
     """Raw SI values from (a batch of) observations."""
     return np.asarray(obs, dtype=float) * SCALE
 
+
+def clutch_frame(obs: np.ndarray, old_is_cl1: np.ndarray) -> np.ndarray:
+    """The CL1/CL2 layout (N, ``SIZE``) of shift-frame observations (N, ``SHIFT_SIZE``), given
+    which sub-envs shift away from CL1: for controllers written for the CL1/CL2 frame."""
+    obs = np.asarray(obs)
+    framed = obs[:, :SIZE]
+    swapped = framed.copy()
+    for off, on in ((1, 2), (3, 4), (8, 9), (16, 17)):
+        swapped[:, [off, on]] = framed[:, [on, off]]
+    return np.where(np.asarray(old_is_cl1, dtype=bool)[:, None], framed, swapped)

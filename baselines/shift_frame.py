@@ -1,0 +1,44 @@
+"""Run a controller written for the CL1/CL2 frame on ``action_mode="shift"``.
+
+``InShiftFrame(policy)`` turns each shift-frame observation back into the CL1/CL2 layout
+(the old gear's overall ratio says which clutch is off-going: odd gears run on CL1), asks the
+policy for its absolute-mode action and maps the commands it stands for to shift-mode targets
+(``ddct_gym.env.shift_action_from_commands``). The env then ramps them at its bounded rates.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ddct_gym.env import shift_action_from_commands
+from ddct_gym.observation import INDEX, SHIFT_INDEX, SHIFT_SCALE, clutch_frame
+from ddct_gym.params import DDCTParams
+
+
+class InShiftFrame:
+    """A CL1/CL2-frame policy (SB3's ``predict``) acting on DDCTShift-v0 in ``action_mode="shift"``."""
+
+    def __init__(self, policy: Any, params: DDCTParams | None = None) -> None:
+        self.policy = policy
+        self.params = params or DDCTParams()
+        self._ratios = np.array([self.params.ratio(g) for g in range(1, len(self.params.gear_ratios) + 1)])
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        obs = np.asarray(observation, dtype=float)
+        single = obs.ndim == 1
+        obs = obs[None] if single else obs
+        ratio_old = obs[:, SHIFT_INDEX["ratio_old"]] * SHIFT_SCALE[SHIFT_INDEX["ratio_old"]]
+        old_gear = 1 + np.argmin(np.abs(ratio_old[:, None] - self._ratios[None, :]), axis=1)
+        old_is_cl1 = old_gear % 2 == 1
+        action, state = self.policy.predict(clutch_frame(obs, old_is_cl1).astype(np.float32), state=state,
+                                            episode_start=episode_start, deterministic=deterministic)
+        x = np.clip((np.asarray(action, dtype=float).reshape(-1, 3) + 0.9) / 1.9, 0.0, 1.0)
+        force = x[:, :2] * self.params.clutch_force_max
+        off_on = np.where(old_is_cl1[:, None], force, force[:, ::-1])
+        pedal = obs[:, SHIFT_INDEX["pedal"]]
+        out = shift_action_from_commands(off_on, x[:, 2], pedal, self.params.clutch_force_max)
+        return (out[0] if single else out), state
+
