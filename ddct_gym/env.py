@@ -129,8 +129,8 @@ DELTA_THROTTLE = 0.05
 SHIFT_OPEN = -0.3  # force action at or below this: force 0
 SHIFT_CLAMP = 0.9  # force action at or above this: clutch_force_max
 SHIFT_NO_INTERVENTION = 0.5  # |throttle action| at or below this: throttle = pedal
-SHIFT_FORCE_RATE = 200  # N per 10 ms step: the fastest ramp of a force command
-SHIFT_THROTTLE_RATE = 0.05  # per 10 ms step: the fastest ramp of the throttle command
+SHIFT_FORCE_RATE = 300.0  # N per 10 ms step: the fastest ramp of a force command
+SHIFT_THROTTLE_RATE = 0.1  # per 10 ms step: the fastest ramp of the throttle command
 SLIP_SCALE = ob.SCALE[ob.INDEX["slip1"]]  # rad/s: the progress potential's slip unit
 
 
