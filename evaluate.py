@@ -65,22 +65,22 @@ def parse_args(argv: list[str] | None = None) -> Args:
                 front_scales=ns.front_scales)
 
 
-def make_policy(spec: str) -> tuple[Any, Any]:
-    """(policy, env wrapper or None) for a policy spec."""
+def make_policy(spec: str) -> tuple[Any, Any, dict[str, Any]]:
+    """(policy, env wrapper or None, the env arguments it acts under) for a policy spec."""
     from baselines import OpenLoopRamp, PaperController
 
     if spec == "paper":
-        return PaperController(), None
+        return PaperController(), None, {}
     match = re.fullmatch(r"paper:time_scale=([0-9.eE+-]+)", spec)
     if match:
-        return PaperController(time_scale=float(match.group(1))), None
+        return PaperController(time_scale=float(match.group(1))), None, {}
     if spec == "ramp":
-        return OpenLoopRamp(), None
+        return OpenLoopRamp(), None, {}
     if Path(spec).is_dir():
-        from agents.loading import load_agent
+        from agents.loading import acting_env_kwargs, load_agent
 
-        policy, wrap, _ = load_agent(spec)
-        return policy, wrap
+        policy, wrap, config = load_agent(spec)
+        return policy, wrap, acting_env_kwargs(config)
     raise ValueError(f"unknown policy {spec!r}: use paper, paper:time_scale=X, ramp, or an agent folder")
 
 
@@ -89,8 +89,8 @@ def label_of(spec: str) -> str:
 
 
 def run(spec: str, scenarios: list[dict[str, Any]]) -> RolloutResult:
-    policy, wrap = make_policy(spec)
-    return rollout(policy, scenarios, wrap=wrap)
+    policy, wrap, env_kwargs = make_policy(spec)
+    return rollout(policy, scenarios, env_kwargs, wrap=wrap)
 
 
 def main(argv: list[str] | None = None) -> None:

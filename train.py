@@ -40,10 +40,17 @@ EPISODE_KEYS = ("friction_work", "peak_jerk", "success")
 VALIDATION_SEED_BASE = 500_000_000  # disjoint from training seeds (< 5e8) and evaluation seeds (>= 1e9)
 
 
+AGENTS = ("scratch", "plain")
+
+
 @dataclass
 class Args:
     algo: str = "ppo"
     """ppo or sac"""
+    agent: str = "scratch"
+    """scratch: the env's own actions in the shift frame, learned from random weights with the progress
+    potential and a curriculum (agents/hyperparams/<algo>_scratch.yml); plain: the env's defaults as they
+    are (absolute actions, no shaping); --residual and --plan-only select the controller-in-the-loop kinds"""
     residual: bool = False
     """the policy adds a bounded correction to the paper controller's action"""
     residual_scale: float = 0.3
@@ -79,8 +86,8 @@ class Args:
     """comma-separated shift names, or 'all', 'up', 'down'"""
     pedal_min: float = 0.0
     pedal_max: float = 1.0
-    action_mode: str = "absolute"
-    """absolute or delta"""
+    action_mode: str = ""
+    """absolute, delta or shift (default: the preset's, else absolute)"""
     reward: str = ""
     """reward weight overrides, e.g. 'time=0.002,friction_work=1.0' (fields of RewardWeights)"""
     hyperparams: str = ""
@@ -108,6 +115,10 @@ def parse_args(argv: list[str] | None = None) -> Args:
     args = Args(**vars(parser.parse_args(argv)))
     if args.algo not in ALGOS:
         parser.error(f"--algo must be one of {ALGOS}")
+    if args.agent not in AGENTS:
+        parser.error(f"--agent must be one of {AGENTS}")
+    if args.residual:
+        args.agent = "plain"  # the residual and plan kinds have presets of their own
     if args.residual_tempo and (not args.residual or len(args.residual_tempo.split(",")) != 2):
         parser.error("--residual-tempo takes 'lo,hi' and needs --residual")
     if args.residual_release and not args.residual_tempo:
@@ -148,12 +159,15 @@ def load_hyperparams(args: Args) -> dict[str, Any]:
     folder = Path(__file__).parent / "agents" / "hyperparams"
     residual_file = folder / f"{args.algo}_residual.yml"
     default = residual_file if args.residual and residual_file.exists() else folder / f"{args.algo}.yml"
+    if args.agent == "scratch":
+        default = folder / f"{args.algo}_scratch.yml"
     if args.plan_only:
         default = folder / f"{args.algo}_plan.yml"
     path = Path(args.hyperparams or default)
     hp = dict(yaml.safe_load(path.read_text())["DDCTShift-v0"])
     hp.pop("n_timesteps", None)
     hp["normalize"] = ast.literal_eval(hp.get("normalize", "{}")) if isinstance(hp.get("normalize"), str) else {}
+    hp.setdefault("env_kwargs", {})
     if isinstance(hp.get("policy_kwargs"), str):  # rl-zoo3 writes them as Python expressions
         hp["policy_kwargs"] = eval(hp["policy_kwargs"], {"__builtins__": {}, "dict": dict})
     return hp
@@ -211,13 +225,23 @@ def main(argv: list[str] | None = None) -> None:
         hp["policy_kwargs"] = {**hp.get("policy_kwargs", {}), "n_plan": 1 + bool(args.residual_release)}
     if args.algo == "ppo" and "n_steps" in hp:  # a minibatch no larger than one rollout
         hp["batch_size"] = min(int(hp.get("batch_size", 64)), int(hp["n_steps"]) * n_envs)
+    preset = dict(hp.pop("env_kwargs"))
+    comfort_weights = hp.pop("comfort_reward_weights", None)
+    curriculum_name = hp.pop("curriculum", None)
     env_kwargs = {"shifts": shift_list(args.shifts), "pedal_range": (args.pedal_min, args.pedal_max),
-                  "randomize": args.randomize, "action_mode": args.action_mode}
-    if args.reward:
-        env_kwargs["reward_weights"] = reward_weights(args.reward)
+                  "randomize": args.randomize or bool(preset.get("randomize", False)),
+                  "action_mode": args.action_mode or preset.get("action_mode", "absolute")}
+    preset_weights = ",".join(f"{k}={v}" for k, v in preset.get("reward_weights", {}).items())
+    env_kwargs["reward_weights"] = reward_weights(",".join(filter(None, (preset_weights, args.reward))))
 
     # Environment: native vector env -> (residual) -> SB3 adapter -> monitor -> normalization.
     venv = gym.make_vec("DDCTShift-v0", num_envs=n_envs, **env_kwargs)
+    curriculum = None
+    if curriculum_name:
+        from agents.curriculum import CURRICULA, make_callback
+
+        comfort = dataclasses.replace(env_kwargs["reward_weights"], **(comfort_weights or {}))
+        curriculum = make_callback(CURRICULA[curriculum_name], env_kwargs["reward_weights"], comfort)
     config = {"algo": args.algo, "residual": args.residual, "residual_scale": args.residual_scale,
               "residual_throttle_share": args.residual_throttle_share,
               "residual_tempo": [float(x) for x in args.residual_tempo.split(",")] if args.residual_tempo else None,
@@ -228,6 +252,7 @@ def main(argv: list[str] | None = None) -> None:
                              "reward_weights": dataclasses.asdict(env_kwargs.get("reward_weights", RewardWeights()))},
               "hyperparams": {**hp, "policy": policy_name, "normalize": normalize, "n_envs": n_envs},
               "shaping": {"peak_jerk_weight": args.peak_jerk_weight, "over_jerk_weight": args.over_jerk_weight},
+              "agent": args.agent, "curriculum": curriculum_name, "comfort_reward_weights": comfort_weights,
               "seed": args.seed, "args": dataclasses.asdict(args),
               "command": " ".join(["python", "train.py", *(argv if argv is not None else sys.argv[1:])])}
     if args.residual_planner:
@@ -287,7 +312,7 @@ def main(argv: list[str] | None = None) -> None:
                     self.logger.record(f"validation/{k}", v)
             return True
 
-    callbacks: list[BaseCallback] = [ValidationCallback()]
+    callbacks: list[BaseCallback] = [ValidationCallback(), *([curriculum] if curriculum else [])]
     if args.checkpoint_freq:
         callbacks.append(CheckpointCallback(max(args.checkpoint_freq // n_envs, 1), str(out / "checkpoints"),
                                             name_prefix=args.algo, save_vecnormalize=True))

@@ -49,6 +49,13 @@ def agent_policy(model: Any, config: dict[str, Any], obs_rms: Any | None = None,
     return policy
 
 
+def acting_env_kwargs(config: dict[str, Any]) -> dict[str, Any]:
+    """The env arguments an agent must be evaluated under: the action mode it acts in (the
+    scenarios, and so the cars, come from the suite)."""
+    mode = config.get("env_kwargs", {}).get("action_mode", "absolute")
+    return {"action_mode": mode} if mode != "absolute" else {}
+
+
 def _algo_class(name: str) -> Any:
     from stable_baselines3 import PPO, SAC
 

@@ -132,6 +132,8 @@ SHIFT_NO_INTERVENTION = 0.5  # |throttle action| at or below this: throttle = pe
 SHIFT_FORCE_RATE = 300.0  # N per 10 ms step: the fastest ramp of a force command
 SHIFT_THROTTLE_RATE = 0.1  # per 10 ms step: the fastest ramp of the throttle command
 SLIP_SCALE = ob.SCALE[ob.INDEX["slip1"]]  # rad/s: the progress potential's slip unit
+PROGRESS_LOCK = 0.1  # the potential's distance of an unlocked oncoming clutch (slip units)
+PROGRESS_HAND_BACK = 0.05  # ... per unit of throttle off the pedal and of off-going force / max, once locked
 
 
 @dataclass(frozen=True)
@@ -296,6 +298,21 @@ class ShiftCore:
         self._stall = np.full(n, self.driveline.engine.stall_speed)
         self._overrev = np.full(n, self.driveline.engine.overrev_speed)
 
+    def set_distribution(self, shifts: Sequence[str] | None = None, pedal_range: tuple[float, float] | None = None,
+                         randomize: bool | Randomization | None = None) -> None:
+        """Change the scenario distribution that later resets draw from (None keeps a part)."""
+        d = self.distribution
+        rnd = d.randomization if randomize is None else (Randomization() if randomize is True else (randomize or None))
+        self.distribution = ScenarioDistribution(d.shifts if shifts is None else tuple(shifts),
+                                                 d.pedal_range if pedal_range is None else tuple(pedal_range), rnd)
+
+    def set_reward_weights(self, weights: RewardWeights) -> None:
+        """Use ``weights`` from the next step on (the progress potential restarts from now)."""
+        if not isinstance(weights, RewardWeights):
+            raise ValueError(f"reward weights must be a RewardWeights, got {type(weights).__name__}")
+        self.reward_weights = weights
+        self._potential[:] = self._progress_potential(slice(None))
+
     # ------------------------------------------------------------------ reset
     def reset(self, idx: np.ndarray, rngs: Sequence[np.random.Generator],
               options: Sequence[Mapping[str, Any] | None]) -> None:
@@ -457,11 +474,16 @@ class ShiftCore:
         return self.observation(), reward, success | failed, failed
 
     def _progress_potential(self, idx: np.ndarray | slice) -> np.ndarray:
-        """Phi = -progress x |oncoming slip| / 314 rad/s (0 once the oncoming clutch is locked)."""
+        """The progress potential Phi (see the module docstring, Rewards): 0 exactly in the
+        success state, lower the further the shift is from it."""
         info, rows = self._info, self._rows[idx]
-        slip = info[rows, _I["omega_in"]] - np.where(self.new_clutch[rows] == 1, info[rows, _I["omega_cl1"]],
-                                                     info[rows, _I["omega_cl2"]])
-        return np.abs(slip) * (-self.reward_weights.progress / SLIP_SCALE)
+        new_is_cl1 = self.new_clutch[rows] == 1
+        slip = info[rows, _I["omega_in"]] - np.where(new_is_cl1, info[rows, _I["omega_cl1"]], info[rows, _I["omega_cl2"]])
+        locked = info[rows, _I["lock"]] == self.new_clutch[rows]
+        off_force = np.where(new_is_cl1, info[rows, _I["F2"]], info[rows, _I["F1"]]) / self.force_max
+        hand_back = np.abs(info[rows, _I["throttle"]] - self.pedal[rows]) + off_force
+        distance = np.abs(slip) / SLIP_SCALE + np.where(locked, PROGRESS_HAND_BACK * hand_back, PROGRESS_LOCK)
+        return distance * -self.reward_weights.progress
 
     # ----------------------------------------------------------- observation
     def _observe(self, idx: np.ndarray | slice, rngs: Sequence[np.random.Generator] | None) -> None:
@@ -678,3 +700,12 @@ class DDCTShiftVectorEnv(VectorEnv):
     def initial_action(self) -> np.ndarray:
         """Actions (N, 3) that hold the states reached by the last reset of each sub-env."""
         return self.core.initial_action()
+
+    def set_distribution(self, shifts: Sequence[str] | None = None, pedal_range: tuple[float, float] | None = None,
+                         randomize: bool | Randomization | None = None) -> None:
+        """Change the scenario distribution of later (auto)resets; for curricula."""
+        self.core.set_distribution(shifts, pedal_range, randomize)
+
+    def set_reward_weights(self, weights: RewardWeights) -> None:
+        """Change the reward weights from the next step on; for curricula."""
+        self.core.set_reward_weights(weights)

@@ -1,0 +1,114 @@
+"""A curriculum over scenario difficulty and over what the reward asks, for learning from scratch.
+
+A policy that starts from random weights first has to find out how a shift is done at all:
+hand the torque over, synchronize, lock, give the throttle back. Comfort is a second lesson.
+``SCRATCH`` goes from easy shifts to the full randomized distribution, and only then turns the
+comfort terms of the reward up:
+
+| stage | scenarios | reward |
+|---|---|---|
+| ``light`` | nominal car, pedal 0-0.3 | the preset's learning weights |
+| ``nominal`` | nominal car, pedal 0-1 | the same |
+| ``randomized`` | mass, friction and grade randomized (``Randomization()``), pedal 0-1 | the same |
+| ``comfort`` | as ``randomized`` | the preset's comfort weights |
+
+A stage ends once the success rate over the last ``window`` shifts that started in it reaches
+``threshold``. The last stage never ends. ``CurriculumCallback`` drives it inside SB3's
+``learn``; it reads each ended shift's ``success`` from the step infos and changes the vector
+env through ``set_distribution`` and ``set_reward_weights``.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ddct_gym.env import RewardWeights
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One step of a curriculum: the scenarios to draw and which reward weights to use."""
+
+    name: str
+    pedal_range: tuple[float, float]
+    randomize: bool
+    comfort: bool = False  # use the comfort weights instead of the learning weights
+    threshold: float = 0.9  # success rate over the window that ends the stage
+
+
+SCRATCH: tuple[Stage, ...] = (
+    Stage("light", (0.0, 0.3), False),
+    Stage("nominal", (0.0, 1.0), False),
+    Stage("randomized", (0.0, 1.0), True, threshold=0.95),
+    Stage("comfort", (0.0, 1.0), True, comfort=True),
+)
+CURRICULA: dict[str, tuple[Stage, ...]] = {"scratch": SCRATCH}
+
+
+class Schedule:
+    """Which stage a run is in, from the successes of the shifts it ended (no SB3 needed)."""
+
+    def __init__(self, stages: tuple[Stage, ...], window: int = 1000) -> None:
+        if not stages:
+            raise ValueError("a curriculum needs at least one stage")
+        if window < 1:
+            raise ValueError(f"window must be >= 1, got {window!r}")
+        self.stages, self.window = stages, int(window)
+        self.index = 0
+        self._results: deque[bool] = deque(maxlen=self.window)
+
+    @property
+    def stage(self) -> Stage:
+        return self.stages[self.index]
+
+    @property
+    def success_rate(self) -> float:
+        return float(np.mean(self._results)) if self._results else 0.0
+
+    def record(self, successes: np.ndarray) -> bool:
+        """Count ended shifts (bools); True when this moved the run to the next stage."""
+        self._results.extend(bool(s) for s in np.asarray(successes).reshape(-1))
+        last = self.index == len(self.stages) - 1
+        if last or len(self._results) < self.window or self.success_rate < self.stage.threshold:
+            return False
+        self.index += 1
+        self._results.clear()
+        return True
+
+
+def apply(env: Any, stage: Stage, learning: RewardWeights, comfort: RewardWeights) -> None:
+    """Set a vector env (or SB3 VecEnv around one, through ``env_method``) to ``stage``."""
+    call = env.env_method if hasattr(env, "env_method") else (lambda name, *a: getattr(env, name)(*a))
+    call("set_distribution", None, stage.pedal_range, stage.randomize)
+    call("set_reward_weights", comfort if stage.comfort else learning)
+
+
+def make_callback(stages: tuple[Stage, ...], learning: RewardWeights, comfort: RewardWeights,
+                  window: int = 1000) -> Any:
+    """An SB3 callback that runs the curriculum and logs ``curriculum/stage`` and its success rate."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class CurriculumCallback(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__(verbose=1)
+            self.schedule = Schedule(stages, window)
+
+        def _on_training_start(self) -> None:
+            apply(self.training_env, self.schedule.stage, learning, comfort)
+
+        def _on_step(self) -> bool:
+            ended = [info["success"] for info, done in zip(self.locals["infos"], self.locals["dones"], strict=True)
+                     if done and "success" in info]
+            if ended and self.schedule.record(np.array(ended)):
+                apply(self.training_env, self.schedule.stage, learning, comfort)
+                if self.verbose:
+                    print(f"curriculum: stage {self.schedule.stage.name} at {self.num_timesteps} steps")
+            self.logger.record("curriculum/stage", self.schedule.index)
+            self.logger.record("curriculum/success_rate", self.schedule.success_rate)
+            return True
+
+    return CurriculumCallback()
