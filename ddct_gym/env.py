@@ -14,14 +14,23 @@ Ten shift types (``"1-2"`` ... ``"5-6"``, ``"2-1"`` ... ``"6-5"``), power-on and
 
 ## Action Space
 
-``Box(-1, 1, (3,), float32)``: (CL1 force, CL2 force, throttle). Values outside [-1, 1]
-are clipped; NaN, inf or a wrong shape raise ``ValueError``.
+``Box(-1, 1, (3,), float32)``. Values outside [-1, 1] are clipped; NaN, inf or a wrong shape
+raise ``ValueError``. Three modes (``action_mode``):
 
-- ``action_mode="absolute"`` (default): ``x = clip((a + 0.9) / 1.9, 0, 1)``, force
-  ``= clutch_force_max * x`` (N), throttle ``= x``; the dead band at the bottom makes
+- ``"absolute"`` (default): (CL1 force, CL2 force, throttle), ``x = clip((a + 0.9) / 1.9, 0, 1)``,
+  force ``= clutch_force_max * x`` (N), throttle ``= x``; the dead band at the bottom makes
   "fully open" reachable without perfect precision. ``action_from_commands`` inverts it.
-- ``action_mode="delta"``: each step adds ``a * 300 N`` to each force and ``a * 0.05`` to
-  the throttle (clipped to their ranges): the zero action holds the current commands.
+- ``"delta"``: (CL1, CL2, throttle); each step adds ``a * 300 N`` to each force and ``a * 0.05``
+  to the throttle (clipped to their ranges): the zero action holds the current commands.
+- ``"shift"``: the shift's own frame, (off-going force, oncoming force, throttle intervention),
+  made for learning from scratch. Each action sets a target in wide bands: force 0 for
+  ``a <= -0.3``, ``clutch_force_max`` for ``a >= 0.9``, linear between; throttle exactly the
+  pedal for ``|a| <= 0.5`` (no intervention), rising linearly to 1 at ``a = 1`` and falling to 0
+  at ``a = -1``. The applied commands ramp toward their targets by at most 300 N and 0.1 throttle
+  per step, as a control unit shapes its setpoints, so that a noisy policy still reaches the
+  exact "open", "clamped" and "handed back" states the success test asks for, and a single
+  action cannot slam a clutch shut. ``shift_action_from_commands`` maps commands to targets.
+  One policy serves odd-to-even and even-to-odd shifts alike; the CL1/CL2 truth stays in ``info``.
 
 The applied forces and throttle are in ``info`` (``F1``, ``F2``, ``throttle``).
 
@@ -45,6 +54,13 @@ order one and clipped into finite bounds (``ddct_gym.observation`` holds the lay
 | 15 | time | time since the shift command | 2 s |
 | 16, 17 | T_cl1_est, T_cl2_est | clutch torque capacities from the nominal friction model | 200 N m |
 
+In ``action_mode="shift"`` the observation is ``Box(SHIFT_LOW, SHIFT_HIGH, (21,), float32)`` in
+the shift's frame: the same entries with the clutch pairs as off-going and oncoming (indices 1-4,
+8-9 and 16-17 become ``omega_off, omega_on, slip_off, slip_on, F_off, F_on, T_off_est,
+T_on_est``), and three more that a control unit derives: ``locked_off`` and ``locked_on`` (18,
+19: 1 while that clutch is locked) and ``jerk`` (20: the change of the measured acceleration
+over the step, 50 m/s^3).
+
 Never observed: the true mass, friction coefficient or grade. Optional Gaussian sensor
 noise (``obs_noise``, in observation units, on the measured entries 0-6) and a one-step
 measurement delay (``obs_delay``), both off by default.
@@ -53,12 +69,20 @@ measurement delay (``obs_delay``), both off by default.
 
 Per step: ``-(w_jerk * min((J / 10)^2, jerk_cap) + w_work * dW / 1 kJ + w_time
 + w_comfort * [|J| > 10])``, plus ``success_bonus`` on success and ``-failure_penalty`` on
-failure. ``J`` is the jerk (change of acceleration over the 10 ms step, m/s^3), ``dW`` the
+failure, plus the progress term ``gamma * Phi(s') - Phi(s)`` (``RewardWeights.progress``,
+default 0, off; discount ``progress_discount``). The potential is
+``Phi = -progress * (|s_on| / 314 rad/s + 0.1 [oncoming clutch not locked]
++ 0.05 [locked] (|throttle - pedal| + F_off / clutch_force_max))``, with ``s_on`` the oncoming
+slip: 0 exactly in the success state. Over an episode the term sums to
+``gamma^T Phi(s_T) - Phi(s_0)`` (potential-based shaping, Ng, Harada and Russell 1999), so
+among successful shifts (``Phi(s_T) = 0``) it ranks returns exactly as the unshaped reward does,
+and a failed shift pays extra for how far from synchronized it ended. ``J`` is the jerk (change of acceleration over the 10 ms step, m/s^3), ``dW`` the
 clutch friction work of the step (J). Defaults (``RewardWeights``): 0.02, 0.2, 0.01, 0.1,
 cap 25, bonus 5, penalty 150. The worst cumulative step cost of a slow (2 s) success is
 200 x (0.02 x 25 + 0.01 + 0.1) + 0.2 x W/kJ = 122 + 0.2 W/kJ, below the failure penalty for
 any W up to 140 kJ (a shift dissipates a few kJ). Every component is in ``info``
-(``reward_jerk``, ``reward_work``, ``reward_time``, ``reward_comfort``, ``reward_terminal``).
+(``reward_jerk``, ``reward_work``, ``reward_time``, ``reward_comfort``, ``reward_progress``,
+``reward_terminal``).
 
 ## Episode End
 
@@ -88,7 +112,7 @@ single env): ``omega_e, omega_in, omega_cl1, omega_cl2, omega_out, omega_w`` (ra
 - ``shifts``, ``pedal_range``: the scenario distribution of ``reset`` (default: all ten
   shifts, pedal uniform in [0, 1]); ``randomize``: True or a ``Randomization`` for domain
   randomization of mass (+-15 %), friction (+-20 %) and grade (-0.05..0.08 rad); off.
-- ``action_mode``: ``"absolute"`` or ``"delta"``.
+- ``action_mode``: ``"absolute"``, ``"delta"`` or ``"shift"``.
 - ``reward_weights``: a ``RewardWeights``.
 - ``obs_noise``, ``obs_delay``: sensor noise std (observation units) and one-step delay.
 - ``actuators``: optional ``ActuatorConfig`` (clutch lag and rate limit, engine lag).
@@ -98,6 +122,8 @@ single env): ``omega_e, omega_in, omega_cl1, omega_cl2, omega_out, omega_w`` (ra
 ``grade`` (rad), ``params`` (a dict of ``DDCTParams`` overrides); unspecified parts are
 drawn. The vector env also takes ``options={"scenarios": [one dict per sub-env]}`` and a
 list of seeds; sub-env i is seeded with ``seed + i`` and equals a single env seeded so.
+The vector env's ``set_distribution`` and ``set_reward_weights`` change the scenario
+distribution of later resets and the reward weights of later steps (for curricula).
 """
 
 from __future__ import annotations
