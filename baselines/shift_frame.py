@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from ddct_gym.env import shift_action_from_commands
-from ddct_gym.observation import INDEX, SHIFT_INDEX, SHIFT_SCALE, clutch_frame
+from ddct_gym.observation import SHIFT_INDEX, SHIFT_SCALE, clutch_frame
 from ddct_gym.params import DDCTParams
 
 

@@ -76,7 +76,8 @@ default 0, off; discount ``progress_discount``). The potential is
 slip: 0 exactly in the success state. Over an episode the term sums to
 ``gamma^T Phi(s_T) - Phi(s_0)`` (potential-based shaping, Ng, Harada and Russell 1999), so
 among successful shifts (``Phi(s_T) = 0``) it ranks returns exactly as the unshaped reward does,
-and a failed shift pays extra for how far from synchronized it ended. ``J`` is the jerk (change of acceleration over the 10 ms step, m/s^3), ``dW`` the
+and a failed shift pays extra for how far from synchronized it ended.
+``J`` is the jerk (change of acceleration over the 10 ms step, m/s^3), ``dW`` the
 clutch friction work of the step (J). Defaults (``RewardWeights``): 0.02, 0.2, 0.01, 0.1,
 cap 25, bonus 5, penalty 150. The worst cumulative step cost of a slow (2 s) success is
 200 x (0.02 x 25 + 0.01 + 0.1) + 0.2 x W/kJ = 122 + 0.2 W/kJ, below the failure penalty for
@@ -504,7 +505,8 @@ class ShiftCore:
         success state, lower the further the shift is from it."""
         info, rows = self._info, self._rows[idx]
         new_is_cl1 = self.new_clutch[rows] == 1
-        slip = info[rows, _I["omega_in"]] - np.where(new_is_cl1, info[rows, _I["omega_cl1"]], info[rows, _I["omega_cl2"]])
+        disc = np.where(new_is_cl1, info[rows, _I["omega_cl1"]], info[rows, _I["omega_cl2"]])
+        slip = info[rows, _I["omega_in"]] - disc
         locked = info[rows, _I["lock"]] == self.new_clutch[rows]
         off_force = np.where(new_is_cl1, info[rows, _I["F2"]], info[rows, _I["F1"]]) / self.force_max
         hand_back = np.abs(info[rows, _I["throttle"]] - self.pedal[rows]) + off_force
