@@ -1,0 +1,217 @@
+"""The learnable task: the shift action mode, the progress potential, the curriculum, and the
+presets' reward weights."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import gymnasium
+import numpy as np
+import pytest
+import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
+from agents.curriculum import SCRATCH, Schedule, apply
+from baselines import PaperController
+from baselines.shift_frame import InShiftFrame
+from ddct_gym import observation as ob
+from ddct_gym import suites
+from ddct_gym.env import (
+    EPISODE_LIMIT,
+    PROGRESS_HAND_BACK,
+    PROGRESS_LOCK,
+    SHIFT_FORCE_RATE,
+    SHIFT_THROTTLE_RATE,
+    SLIP_SCALE,
+    DDCTShiftVectorEnv,
+    RewardWeights,
+)
+from ddct_gym.params import DDCTParams
+from ddct_gym.rollout import rollout
+from ddct_gym.scenarios import SHIFTS, Randomization, ScenarioDistribution
+
+FMAX = DDCTParams().clutch_force_max
+HYPERPARAMS = Path(__file__).resolve().parents[1] / "agents" / "hyperparams"
+
+
+def potential(info: dict, i: int, progress: float) -> float:
+    """The progress potential as the env docstring defines it, from the info truth alone."""
+    new = 2 if info["gear_even"][i] == int(info["shift"][i][-1]) else 1
+    slip = info["omega_in"][i] - info[f"omega_cl{new}"][i]
+    locked = info["lock"][i] == new
+    off_force = info[f"F{3 - new}"][i] / FMAX
+    hand_back = abs(info["throttle"][i] - info["pedal"][i]) + off_force
+    return -progress * (abs(slip) / SLIP_SCALE + (PROGRESS_HAND_BACK * hand_back if locked else PROGRESS_LOCK))
+
+
+@settings(max_examples=12, deadline=None)
+@given(seed=st.integers(0, 10_000), discount=st.sampled_from([0.9, 0.99, 0.995, 1.0]),
+       bias=st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1)))
+def test_progress_term_telescopes(seed, discount, bias):
+    """Over a whole episode the progress term sums to gamma^T Phi(s_T) - Phi(s_0)."""
+    w = RewardWeights(progress=300.0, progress_discount=discount)
+    env = DDCTShiftVectorEnv(2, action_mode="shift", randomize=True, reward_weights=w)
+    _, info = env.reset(seed=seed)
+    phi0 = [potential(info, i, w.progress) for i in range(2)]
+    rng = np.random.default_rng(seed)
+    total, gamma_t, done = np.zeros(2), np.ones(2), np.zeros(2, dtype=bool)
+    phi_end = np.zeros(2)
+    for _ in range(round(EPISODE_LIMIT / 0.01)):
+        action = np.clip(np.array(bias) + 0.5 * rng.standard_normal((2, 3)), -1, 1).astype(np.float32)
+        _, _, terminated, _, info = env.step(action)
+        final = info.get("final_info", info)
+        step_info = {k: np.where(terminated, final[k], info[k]) if k in final else info[k] for k in info}
+        total += np.where(done, 0.0, gamma_t * step_info["reward_progress"])
+        gamma_t = np.where(done, gamma_t, gamma_t * discount)
+        for i in np.flatnonzero(terminated & ~done):
+            phi_end[i] = potential(step_info, i, w.progress)
+        done |= terminated
+        if done.all():
+            break
+    assert done.all()
+    np.testing.assert_allclose(total, gamma_t * phi_end - np.array(phi0), rtol=1e-9, atol=1e-9)
+
+
+def test_progress_is_off_by_default_and_zero_when_synchronized():
+    env = DDCTShiftVectorEnv(1)
+    env.reset(seed=0, options={"shift": "1-2", "pedal": 0.3})
+    _, _, _, _, info = env.step(env.initial_action())
+    assert info["reward_progress"][0] == 0.0
+
+
+def test_shift_mode_bands_and_ramps():
+    env = DDCTShiftVectorEnv(1, action_mode="shift")
+    _, info = env.reset(seed=0, options={"shift": "2-1", "pedal": 0.6})  # off-going clutch is CL2
+    clamp = info["F2"][0]
+    hold = env.initial_action()
+    _, _, _, _, info = env.step(hold)
+    assert info["F2"][0] == pytest.approx(clamp) and info["F1"][0] == 0.0 and info["throttle"][0] == pytest.approx(0.6)
+    clamp = info["F2"][0]
+    # anywhere in the open band: the off-going force ramps to exactly 0 at the bounded rate
+    forces = []
+    for k in range(int(clamp / SHIFT_FORCE_RATE) + 2):
+        _, _, terminated, _, info = env.step(np.array([[-0.3 - 0.7 * (k % 3) / 2, -1.0, 0.45]], np.float32))
+        forces.append(info["F2"][0])
+        if terminated[0]:
+            break
+    assert len(forces) > 2 and np.all(np.diff([clamp, *forces]) >= -SHIFT_FORCE_RATE - 1e-9)
+    assert forces[-1] == 0.0
+    assert info["throttle"][0] == 0.6  # |a| <= 0.5: exactly the pedal
+
+
+def test_shift_mode_throttle_intervention_ramps():
+    env = DDCTShiftVectorEnv(1, action_mode="shift")
+    env.reset(seed=0, options={"shift": "1-2", "pedal": 0.5})
+    hold = env.initial_action()
+    throttles = []
+    for _ in range(8):
+        a = hold.copy()
+        a[0, 2] = -1.0  # full cut
+        _, _, _, _, info = env.step(a)
+        throttles.append(info["throttle"][0])
+    assert throttles[0] == pytest.approx(0.5 - SHIFT_THROTTLE_RATE)
+    assert throttles[-1] == 0.0
+
+
+def test_shift_frame_observation_swaps_the_clutches():
+    up = DDCTShiftVectorEnv(1, action_mode="shift")
+    obs, info = up.reset(seed=0, options={"shift": "2-3", "pedal": 0.5})  # off-going CL2, oncoming CL1
+    assert obs.shape == (1, ob.SHIFT_SIZE) and up.single_observation_space.contains(obs[0])
+    i = ob.SHIFT_INDEX
+    assert obs[0, i["F_off"]] == pytest.approx(info["F2"][0] / ob.SHIFT_SCALE[i["F_off"]], rel=1e-6)
+    assert obs[0, i["F_on"]] == 0.0
+    assert obs[0, i["omega_on"]] == pytest.approx(info["omega_cl1"][0] / ob.SHIFT_SCALE[i["omega_on"]], rel=1e-6)
+    assert obs[0, i["locked_off"]] == 1.0 and obs[0, i["locked_on"]] == 0.0
+
+
+def test_vector_equals_singles_shift_mode():
+    """The native vector env in the shift mode equals single envs step for step, across
+    autoresets with successes (the controller in the shift frame, noisy) and failures."""
+    n, kwargs = 4, {"action_mode": "shift", "randomize": True}
+    venv = DDCTShiftVectorEnv(n, **kwargs)
+    singles = [gymnasium.make("DDCTShift-v0", **kwargs) for _ in range(n)]
+    vobs, _ = venv.reset(seed=7)
+    for i, env in enumerate(singles):
+        obs, _ = env.reset(seed=7 + i)
+        np.testing.assert_array_equal(vobs[i], obs)
+    policy, rng = InShiftFrame(PaperController()), np.random.default_rng(1)
+    outcomes = set()
+    for k in range(400):
+        actions, _ = policy.predict(vobs)
+        noise = (0.05 if k < 200 else 0.8) * rng.standard_normal(actions.shape)  # late: some failures
+        actions = np.clip(actions + noise, -1, 1).astype(np.float32)
+        vobs, vrew, vterm, _, vinfo = venv.step(actions)
+        for i, env in enumerate(singles):
+            obs, reward, terminated, _, info = env.step(actions[i])
+            assert terminated == bool(vterm[i]) and reward == pytest.approx(vrew[i], rel=1e-9, abs=1e-9)
+            if terminated:
+                np.testing.assert_array_equal(vinfo["final_obs"][i], obs)
+                outcomes.add(info["success"])
+                obs, _ = env.reset()
+            np.testing.assert_array_equal(vobs[i], obs)
+    assert outcomes == {True, False}
+
+
+def test_single_env_spaces_follow_the_action_mode():
+    env = gymnasium.make("DDCTShift-v0", action_mode="shift")
+    obs, _ = env.reset(seed=3)
+    assert env.observation_space.shape == (ob.SHIFT_SIZE,) and env.observation_space.contains(obs)
+
+
+def test_controller_in_the_shift_frame_tolerates_action_noise():
+    """Exploration tolerance: the paper controller acting in the shift mode, with Gaussian noise of
+    std 0.2 on every action, still completes at least 90 % of the standard shifts."""
+
+    class Noisy:
+        def __init__(self) -> None:
+            self.policy, self.rng = InShiftFrame(PaperController()), np.random.default_rng(0)
+
+        def predict(self, obs, **kwargs):
+            action, state = self.policy.predict(obs, **kwargs)
+            return np.clip(action + 0.2 * self.rng.standard_normal(action.shape), -1, 1).astype(np.float32), state
+
+    scenarios = suites.load("standard")
+    clean = rollout(InShiftFrame(PaperController()), scenarios, {"action_mode": "shift"})
+    assert clean.metrics["success"].all()
+    noisy = rollout(Noisy(), scenarios, {"action_mode": "shift"})
+    assert noisy.metrics["success"].mean() >= 0.9, noisy.failure
+
+
+def test_curriculum_reaches_the_full_distribution():
+    schedule = Schedule(SCRATCH, window=50)
+    env = DDCTShiftVectorEnv(4, action_mode="shift")
+    learning, comfort = RewardWeights(progress=300.0), RewardWeights(progress=300.0, comfort=1.0)
+    apply(env, schedule.stage, learning, comfort)
+    assert env.core.distribution.pedal_range == (0.0, 0.3) and env.core.distribution.randomization is None
+    seen = [schedule.stage.name]
+    schedule.record(np.zeros(500, dtype=bool))  # failures never advance it
+    assert schedule.index == 0
+    while schedule.index < len(SCRATCH) - 1:
+        assert schedule.record(np.ones(50, dtype=bool))
+        apply(env, schedule.stage, learning, comfort)
+        seen.append(schedule.stage.name)
+    assert seen == [s.name for s in SCRATCH]
+    assert env.core.distribution == ScenarioDistribution(SHIFTS, (0.0, 1.0), Randomization())
+    assert env.core.reward_weights == comfort
+    assert not schedule.record(np.ones(500, dtype=bool))  # the last stage never ends
+
+
+def _preset_weights() -> list[tuple[str, RewardWeights]]:
+    out = []
+    for path in sorted(HYPERPARAMS.glob("*.yml")):
+        hp = yaml.safe_load(path.read_text())["DDCTShift-v0"]
+        base = RewardWeights(**hp.get("env_kwargs", {}).get("reward_weights", {}))
+        out.append((path.name, base))
+        if "comfort_reward_weights" in hp:
+            out.append((f"{path.name} comfort", RewardWeights(**hp["comfort_reward_weights"])))
+    return out
+
+
+@pytest.mark.parametrize(("name", "w"), _preset_weights(), ids=[n for n, _ in _preset_weights()])
+def test_every_preset_keeps_failure_the_most_expensive_outcome(name, w):
+    """The worst step cost of a 2 s success (200 steps of the capped jerk, the comfort and time
+    costs, 100 kJ of friction work) stays below the failure penalty."""
+    worst = round(EPISODE_LIMIT / 0.01) * (w.jerk * w.jerk_cap + w.time + w.comfort) + w.friction_work * 100.0
+    assert worst < w.failure_penalty, (name, worst)
