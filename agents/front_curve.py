@@ -7,7 +7,8 @@ stopped early needs its ``config.json`` written by hand), evaluates each checkpo
 suite and measures it as ``evaluate.py --front`` does: the friction work saved against the
 paper controller's ``time_scale`` front at the checkpoint's own mean peak jerk, and the share
 of shifts within 10 m/s^3. Draws both against the wall-clock training time of the checkpoint
-(from ``progress.csv``), with the issue's target (15 %, 99 %), and prints the table.
+(from ``progress.csv``), with the target (15 % below the front, 99 % of the shifts within
+10 m/s^3), and prints the table.
 """
 
 from __future__ import annotations

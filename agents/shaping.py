@@ -1,6 +1,6 @@
 """Training-only reward shaping toward the metrics agents are judged by.
 
-DDCTShift-v0's reward (DESIGN.md) penalizes the squared jerk of every step, and a step above
+DDCTShift-v0's reward (ddct_gym/env.py) penalizes the squared jerk of every step, and a step above
 10 m/s^3. Agents are judged on each shift's *peak* |jerk| and on the share of shifts that stay
 within 10 m/s^3. A sum of squared jerks favours short shifts whose single peak is high.
 

@@ -1,8 +1,9 @@
 """Run a policy over a list of scenarios as one batch and return per-scenario metrics.
 
-A thin front end to ``ddct_gym.rollout`` (one definition of the metrics, DESIGN.md section 5,
-shared with ``evaluate.py``): sub-env i runs ``scenarios[i]`` once, seeded ``seed + i``
-unless the scenario carries its own ``seed``; the run stops when every shift has ended.
+A thin front end to ``ddct_gym.rollout`` (one definition of the metrics, that of
+docs/environment.md, shared with ``evaluate.py``): sub-env i runs ``scenarios[i]`` once,
+seeded ``seed + i`` unless the scenario carries its own ``seed``; the run stops when every
+shift has ended.
 
     from baselines import PaperController
     from baselines.rollout import rollout

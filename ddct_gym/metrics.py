@@ -1,4 +1,4 @@
-"""Shift-quality metrics on arrays (DESIGN.md section 5): one definition, used everywhere.
+"""Shift-quality metrics on arrays (docs/environment.md): one definition, used everywhere.
 
 All functions take per-step traces sampled at the control steps (10 ms) and return SI
 values; leading axes are batch axes, the last axis is time. NaN marks steps after a

@@ -1,8 +1,8 @@
-"""Driveline parameters: one frozen dataclass, SI units (DESIGN.md section 2).
+"""Driveline parameters: one frozen dataclass, SI units (docs/physics.md lists their sources).
 
 Defaults come from Table 1 of the paper ("Gearshift control for dry dual-clutch
-transmissions"). Fields the paper does not give are marked *assumed* below and in the
-README. The engine map is stored as plain tables here (speed nodes, throttle nodes,
+transmissions"). Fields the paper does not give are marked *assumed* below and in
+docs/physics.md. The engine map is stored as plain tables here (speed nodes, throttle nodes,
 torque) so that a measured map can be dropped in by overriding three fields;
 ``ddct_gym.engine`` evaluates it.
 """
@@ -17,7 +17,7 @@ from typing import Any
 
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 
-# Full-load curve (rpm: N m) of DESIGN.md section 2 (*assumed*; the paper's Fig. 3 shape).
+# Full-load curve (rpm: N m), *assumed*: the shape of the paper's Fig. 3.
 _FULL_LOAD_RPM = (300, 800, 1000, 1500, 2000, 2500, 3000, 3500, 4000, 4500, 5000, 5500, 6000, 6500)
 _FULL_LOAD_NM = (45, 125, 140, 165, 182, 193, 200, 205, 205, 202, 196, 188, 176, 160)
 

@@ -3,7 +3,7 @@
 Any policy with SB3's ``predict(obs, state=None, episode_start=None, deterministic=True)``
 works: the paper controller, the open-loop ramp, a loaded SB3 model. Sub-environment i runs
 scenario i (reset options plus its ``seed``) once; the run stops when every shift has ended.
-The metrics are those of ``ddct_gym.metrics`` (DESIGN.md section 5).
+The metrics are those of ``ddct_gym.metrics`` (defined in docs/environment.md).
 """
 
 from __future__ import annotations
@@ -137,7 +137,7 @@ def _measure(env: DDCTShiftVectorEnv, scenarios: list[dict[str, Any]], traces: d
 
 
 def summarize(result: RolloutResult) -> dict[str, float]:
-    """Suite-level figures (DESIGN.md section 7); a failed shift counts 2.0 s, never NaN."""
+    """Suite-level figures (means and maxima over the suite); a failed shift counts 2.0 s, never NaN."""
     m = result.metrics
     return {
         "n": float(len(result.scenarios)),

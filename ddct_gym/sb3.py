@@ -19,7 +19,7 @@ over N single environments in Python (or in N processes), which would throw that
 adapter runs the batched env in the calling process (no subprocesses, no pickling) and only
 translates the calling convention.
 
-Semantics (the contract the wrapped vector env must follow, design section 4):
+Semantics (the contract the wrapped vector env must follow):
 
 * The vector env autoresets in the same step (``AutoresetMode.SAME_STEP``, declared in
   ``venv.metadata["autoreset_mode"]``; anything else is rejected in the constructor, because with

@@ -2,7 +2,7 @@
 
 A scenario is the shift (``"1-2"`` ... ``"5-6"`` up, ``"2-1"`` ... ``"6-5"`` down), the vehicle
 speed at the shift command (km/h), the driver's pedal (0..1; 0 is a power-off shift), the
-road grade (rad) and optional parameter overrides (DESIGN.md section 3).
+road grade (rad) and optional parameter overrides (docs/environment.md, Scenarios).
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ SCENARIO_KEYS = ("shift", "speed_kmh", "pedal", "grade", "params")
 
 @dataclass(frozen=True)
 class Shift:
-    """A shift between adjacent gears; both gears' clutches as DESIGN.md section 1 assigns."""
+    """A shift between adjacent gears; odd gears run on CL1, even gears on CL2."""
 
     name: str
     old_gear: int
@@ -75,7 +75,7 @@ def schedule_speed_kmh(shift: str, pedal: float) -> float:
 
 @dataclass(frozen=True)
 class Randomization:
-    """Domain randomization ranges (DESIGN.md section 3): mass and friction factors, grade.
+    """Domain randomization ranges: mass and friction factors, grade (rad).
 
     One factor scales both ``mu_kinetic`` and ``mu_static``.
     """

@@ -1,6 +1,6 @@
-"""Independent stiff reference model of the DDCT driveline (DESIGN.md section 1).
+"""Independent stiff reference model of the DDCT driveline (the model of docs/physics.md).
 
-Coded afresh from DESIGN.md, not from ``ddct_gym.driveline``: only the parameter dataclass
+Coded afresh from the model equations, not from ``ddct_gym.driveline``: only the parameter dataclass
 and the engine map are shared with the package. The model is a hybrid system with three
 modes (no clutch locked, CL1 locked, CL2 locked). In every mode the slip direction of each
 slipping clutch is frozen; it changes only at a located zero crossing of that slip. The
@@ -148,7 +148,7 @@ class Model:
 
 def quasi_steady_state(params: DDCTParams, odd_gear: int, even_gear: int, locked_clutch: int,
                        speed: float, throttle: float):
-    """Rigid quasi-steady initial state (DESIGN.md section 3), the other clutch open.
+    """Rigid quasi-steady initial state (the env's start of a shift), the other clutch open.
 
     Returns (y0 of 6 states, clamp force of the locked clutch). Only used to exercise the
     reference on its own; the validation tests start from the integrator's reset state.

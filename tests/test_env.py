@@ -1,4 +1,4 @@
-"""Acceptance tests of DDCTShift-v0 (DESIGN.md sections 3-5; the contract is ddct_gym/env.py's docstring).
+"""Acceptance tests of DDCTShift-v0 (the contract is ddct_gym/env.py's docstring; docs/environment.md).
 
 All fast: the whole module runs in well under a minute on two cores. Physics values are never
 compared with today's floats; every check is a behaviour of the contract (equalities between

@@ -1,7 +1,7 @@
 """SB3VecEnv (ddct_gym.sb3): the adapter from a same-step-autoreset Gymnasium VectorEnv to SB3's VecEnv.
 
 Every check compares the adapter with a second, identically seeded copy of the raw vector env driven
-by the same actions, so it holds for any vector env that follows the contract of design section 4.
+by the same actions, so it holds for any vector env that follows the contract in ddct_gym/sb3.py's docstring.
 To run the suite on the project's env, change only the `make_venv` fixture, e.g.::
 
     def factory(num_envs=4, max_episode_steps=40):

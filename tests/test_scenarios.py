@@ -1,4 +1,4 @@
-"""Scenarios (DESIGN.md section 3): shift names, the shift schedule, scenario draws and randomization."""
+"""Scenarios: shift names, the shift schedule, scenario draws and randomization."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ from ddct_gym.scenarios import (
 )
 
 P = DDCTParams()
-# DESIGN.md section 3: upshift k -> k+1 and downshift k+1 -> k speeds (km/h) = offset + slope * pedal
+# The shift schedule (paper Fig. 6): upshift k -> k+1 and downshift k+1 -> k speeds (km/h) = offset + slope * pedal
 UP_LINES = {"1-2": (11.5, 20), "2-3": (20, 35), "3-4": (30, 45), "4-5": (40, 55), "5-6": (50, 60)}
 DOWN_LINES = {"2-1": (5, 7), "3-2": (14, 25), "4-3": (22, 35), "5-4": (30, 45), "6-5": (40, 50)}
 
