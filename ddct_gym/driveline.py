@@ -1,29 +1,80 @@
-"""Batched hybrid driveline of a dry dual-clutch transmission (DESIGN.md section 1).
+"""Batched hybrid driveline of a dry dual-clutch transmission (the model of docs/physics.md).
 
 A ``Driveline`` advances N vehicles at once; every parameter may differ per vehicle.
 No Gymnasium here: the environment is a thin shell around this module.
 
-Method. Between clutch events the driveline is linear except the engine map and the
-aerodynamic drag. Per vehicle, gear pair and clutch mode (none locked, CL1 locked, CL2
-locked) the linear part is discretized exactly over one physics substep (matrix
-exponential, computed at reset), so the stiff input shaft (eigenvalues near -1170 1/s) and
-the shuffle mode are integrated without stability limit or phase error. The engine torque
-is linear in speed inside a cell of its map and the drag is linearized at the step's start
-speed; both enter as first-order-hold inputs whose end value follows from the predicted end
-speed, which makes the scheme second order in their (weak) coupling. Clutch events are
-located inside the substep: a slip zero crossing or a locked clutch's constraint torque
-reaching its static capacity is found by a safeguarded secant (Illinois) search on the
-exactly propagated linearized dynamics, the mode changes there (lock if the static capacity
-holds the constraint torque, otherwise the slip direction reverses; unlock in the direction
-of the constraint torque), and the rest of the substep is integrated in the new mode.
+State. The vector ``w`` (15 columns) holds the state ``z`` (8): omega_e, omega_w, theta_in,
+omega_in, omega_out, theta_out (rad/s, rad) and the integrals q1, q2 of the two slips over
+the current segment (rad); then the inputs (7): the kinetic torques of CL1 and CL2, signed by
+their frozen slip directions, their static capacities, a constant 1, the engine torque and
+the road torque. There are three clutch modes: none locked, CL1 locked, CL2 locked.
 
-Every per-substep operation is a whole-batch numpy call: one stacked 15x12 matrix product,
-one 2x12 product for the first-order hold and a handful of small array operations, so the
-cost per control step at N = 1 is a few dozen numpy calls and at large N is memory bound.
+Step matrices. Per vehicle, gear pair and mode the dynamics are linear in ``w`` and are
+discretized exactly over one physics substep h: the matrix exponential (``linalg.expm``) of
+the system augmented by its inputs and by two unit ramps. It gives a 15 x 12 matrix from
+``w`` at the substep's start to ``y``: ``z`` at its end and four event functions, an event
+when one turns negative (the slips of CL1 and CL2 times their slip directions; the locked
+clutch's static capacity minus and plus its constraint torque; an inactive function reads a
+large constant), and the 12-column response to a ramp of the engine torque. The matrices
+are computed at reset, in one batch for the (parameters, gear pair) keys not yet cached.
+The stiff input shaft (eigenvalues near -1170 1/s) and the shuffle mode therefore carry
+no stability limit and no discretization error.
 
-State columns ``z``: omega_e, omega_w, theta_in, omega_in, omega_out, theta_out (rad/s,
-rad), and the integrals of the two slips over the current segment (rad), used for the
-friction work ``W_k = integral |T_clk s_k| dt``.
+Loads. At the start of each control step the engine torque is taken as ``a + b omega_e`` of
+the map cell that holds the engine speed (exact inside the cell: the map is linear in speed
+at fixed throttle; above the fuel-cut speed the closed-throttle line), and the road torque
+as rolling resistance and grade plus the tangent of the aerodynamic drag at the current
+wheel speed. Both are folded into the rows omega_e, omega_w and 1 of the step matrix, which
+then acts on the first 13 columns of ``w``: a substep is one batched 13 x 12 product per
+vehicle. Within a substep the folded loads hold their values at the substep's start; the
+engine torque's rise over the substep, ``b`` times the change of omega_e that the product
+predicts, is added through the ramp response (a first-order hold, second order in the weak
+engine-speed coupling). A substep is that product plus a handful of element-wise calls (the
+hold, the event test, the state copy); ``benchmarks/bench_driveline.py`` counts the calls of
+an event-free control step.
+
+Events, batched across substeps. A vehicle whose substep ends with a negative event
+function is frozen at that substep's start (its step matrix becomes an identity with the
+events off) while the others run on to the end of the control step. Without actuator
+dynamics the inputs are constant within a control step, so the events of all frozen
+vehicles, whatever substep they fall in, are resolved in one batched call; those vehicles
+then continue from their next substep in a pass of their own. A control step costs one
+resolution per pass (1 + the most events any vehicle meets in it), and each vehicle's
+arithmetic is the same as if it ran alone. Locked clutches are checked against the new
+forces at the start of every control step and unlock there if their capacity no longer
+holds.
+
+Event resolution. Each segment between events follows the linearized dynamics
+dz/dt = A z + f exactly. Its flow exp(aug t) [z0, 1], aug = [[A, f], [0, 0]], balanced by
+the per-vehicle scaling computed at reset, is the Taylor series applied to the start
+vector: the vectors (B h)^k x0, k = 0..31, are built by doubling (five batched products,
+with B squared between them), and the state at any time t is then one weighted sum. Rows
+whose balanced norm exceeds 4.5 use the matrix exponential instead. The first segment of a
+substep ends at the product's own result. The zero of each function that crossed is first
+guessed from the cubic Hermite interpolant of its values and rates at the segment's two
+ends; the earliest guess is refined by Newton steps on the exact flow (the slope from the
+dynamics), with bisection whenever a step leaves the bracket, until |g| <= 1e-8 (rad/s or
+N m) or the bracket is 1e-13 s wide (at most 30 steps). A function already negative at the
+segment's start fires at once. At the event the mode changes: a slip reaching zero with no
+clutch locked locks that clutch if its static capacity holds the constraint torque of the
+locked mode (omega_in is then set to r_k omega_out), and otherwise reverses; a slip
+reaching zero while the other clutch is locked reverses; a capacity function reaching zero
+unlocks the locked clutch, its slip starting in the direction of the constraint torque. The
+function that fired starts the next segment at zero and is masked there. The rest of the
+substep is integrated in the new mode, up to 8 events per substep; past that the substep
+is finished in the mode reached, unchecked.
+
+Friction work ``W_k = integral |T_clk s_k| dt``: within a segment the slip keeps its sign,
+so each segment adds |T_clk| |q_k| and q restarts at zero after an event.
+
+Actuator dynamics (``ActuatorConfig``) change the forces or the engine torque every
+substep (an engine lag replaces the map's torque by the lag's state, held over the
+substep): the loads are folded anew and the locked clutches checked each substep, events
+are resolved in the substep they occur in, and the friction work of a stretch without
+events uses the clutch torque of its last substep.
+
+Truth signals are rows linear in ``w`` per mode; the engine and road torque in them come
+from the control step's linearization (exact in the engine map cell the step started in).
 """
 
 from __future__ import annotations
