@@ -1,0 +1,105 @@
+"""How fast plain PPO learns DDCTShift-v0 from scratch, on three fixed difficulty levels.
+
+PPO from random weights, on the env's own actions in the shift mode, with the scratch preset's
+hyperparameters and learning reward weights (``agents/hyperparams/ppo_scratch.yml``), and no
+curriculum: each level's distribution stays fixed for the whole run.
+
+- level 1: one nominal 1-2 upshift at pedal 0.3 (the paper's first case, at its schedule speed);
+- level 2: the ten shift types on the nominal car, pedal uniform in [0, 1];
+- level 3: the ten shift types under randomized mass, friction and grade (the distribution
+  the ``robust`` suite is drawn from).
+
+For each level it prints the env steps and the wall-clock seconds until the training success
+rate (over the last ``--window`` ended shifts) first reaches 90 % and then 99 %, or "-" when the
+level's step budget ran out first.
+
+    python benchmarks/learnability.py [--levels 1 2 3] [--max-steps 8000000] [--seed 0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # train.py sits at the top of the checkout
+import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
+import train
+from ddct_gym.sb3 import SB3VecEnv
+
+LEVELS: dict[int, dict[str, Any]] = {
+    1: {"shifts": ("1-2",), "pedal_range": (0.3, 0.3), "randomize": False},
+    2: {"pedal_range": (0.0, 1.0), "randomize": False},
+    3: {"pedal_range": (0.0, 1.0), "randomize": True},
+}
+MARKS = (0.9, 0.99)
+
+
+def learn_level(level: int, max_steps: int, seed: int, window: int) -> dict[float, tuple[int, float]]:
+    """Train on one level; the (steps, seconds) at which each success mark was first reached."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    hp = train.load_hyperparams(train.parse_args(["--agent", "scratch"]))
+    preset = hp.pop("env_kwargs")
+    for key in ("comfort_reward_weights", "curriculum", "n_timesteps"):
+        hp.pop(key, None)
+    n_envs = int(hp.pop("n_envs"))
+    normalize = hp.pop("normalize")
+    policy = hp.pop("policy")
+    weights = train.reward_weights(",".join(f"{k}={v}" for k, v in preset["reward_weights"].items()))
+    venv = gym.make_vec("DDCTShift-v0", num_envs=n_envs, action_mode=preset["action_mode"], reward_weights=weights,
+                        **LEVELS[level])
+    adapter = SB3VecEnv(venv, final_info_keys=("success",))
+    adapter.seed(seed)
+    env = VecNormalize(VecMonitor(adapter), gamma=hp["gamma"], **normalize)
+    model = PPO(policy, env, seed=seed, device="cpu", verbose=0, **hp)
+    reached: dict[float, tuple[int, float]] = {}
+    start = time.perf_counter()
+
+    class Marks(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.results: deque[bool] = deque(maxlen=window)
+
+        def _on_step(self) -> bool:
+            for info, done in zip(self.locals["infos"], self.locals["dones"], strict=True):
+                if done:
+                    self.results.append(bool(info["success"]))
+            rate = np.mean(self.results) if len(self.results) == window else 0.0
+            for mark in MARKS:
+                if mark not in reached and rate >= mark:
+                    reached[mark] = (self.num_timesteps, time.perf_counter() - start)
+            return len(reached) < len(MARKS)
+
+    model.learn(total_timesteps=max_steps, callback=Marks())
+    return reached
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--levels", type=int, nargs="+", default=[1, 2, 3], choices=sorted(LEVELS))
+    parser.add_argument("--max-steps", type=int, default=8_000_000, help="step budget per level")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--window", type=int, default=500, help="ended shifts the success rate is taken over")
+    args = parser.parse_args()
+    import torch
+
+    torch.set_num_threads(2)
+    print("| level | 90 % success: steps | s | 99 % success: steps | s |")
+    print("|---|---|---|---|---|")
+    for level in args.levels:
+        reached = learn_level(level, args.max_steps, args.seed, args.window)
+        cells = [f"{reached[m][0]:,} | {reached[m][1]:.0f}" if m in reached else "- | -" for m in MARKS]
+        print(f"| {level} | {' | '.join(cells)} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
