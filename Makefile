@@ -6,10 +6,11 @@ STAMP := $(VENV)/.installed
 # Shipped policies: the baselines, plus every agent folder under agents/pretrained/.
 RUN_POLICIES := --policy paper --policy ramp $(foreach d,$(wildcard agents/pretrained/*/config.json),--policy $(dir $(d)))
 
-.PHONY: install run demo test bench lint clean
+.PHONY: install run demo test bench lint docs clean
 
-# torch first, pinned exactly: this machine serves a CPU build of 2.13.0 from disk,
-# anything else pulls a multi-GB CUDA build.
+# torch first, pinned exactly: on the benchmark machine (2 cores, no GPU, Python 3.11) the pin
+# gets the CPU build of 2.13.0, and any other version would pull a multi-GB CUDA build.
+# Elsewhere the pin may be loosened (or a CPU wheel installed first).
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --upgrade pip >/dev/null
@@ -26,7 +27,8 @@ run: $(STAMP)
 demo: $(STAMP)
 	$(PY) -m ddct_gym.demo --out out/demo
 
-test: $(STAMP)
+# ruff, the test suite, and the strict docs build (about 1 s; broken links or anchors fail it).
+test: $(STAMP) docs
 	$(PY) -m ruff check .
 	$(PY) -m pytest -q
 
@@ -37,5 +39,14 @@ bench: $(STAMP)
 lint: $(STAMP)
 	$(PY) -m ruff check .
 
+# The documentation site -> out/site. mkdocs needs the figures under docs/: they are copied
+# from where they are drawn into docs/img/ (untracked), so the repository holds each once.
+DOC_IMAGES := $(wildcard baselines/figures/*.png agents/*.png agents/pretrained/*/*.png)
+docs: $(STAMP)
+	$(PY) -c "import material" 2>/dev/null || $(PY) -m pip install 'mkdocs-material>=9.5,<10'
+	rm -rf docs/img/baselines docs/img/agents
+	cp --parents $(DOC_IMAGES) docs/img/
+	NO_MKDOCS_2_WARNING=1 $(PY) -m mkdocs build --strict -d out/site
+
 clean:
-	rm -rf $(VENV) out *.egg-info
+	rm -rf $(VENV) out *.egg-info docs/img/baselines docs/img/agents
