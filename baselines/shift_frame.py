@@ -2,8 +2,9 @@
 
 ``InShiftFrame(policy)`` turns each shift-frame observation back into the CL1/CL2 layout
 (the old gear's overall ratio says which clutch is off-going: odd gears run on CL1), asks the
-policy for its absolute-mode action and maps the commands it stands for to shift-mode targets
-(``ddct_gym.env.shift_action_from_commands``). The env then ramps them at its bounded rates.
+policy for its absolute-mode action and maps the commands it stands for to shift-mode actions
+(``ddct_gym.env.shift_action_from_commands``): force rates toward the commanded forces, and the
+throttle target.
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ class InShiftFrame:
         x = np.clip((np.asarray(action, dtype=float).reshape(-1, 3) + 0.9) / 1.9, 0.0, 1.0)
         force = x[:, :2] * self.params.clutch_force_max
         off_on = np.where(old_is_cl1[:, None], force, force[:, ::-1])
-        pedal = obs[:, SHIFT_INDEX["pedal"]]
-        out = shift_action_from_commands(off_on, x[:, 2], pedal, self.params.clutch_force_max)
+        now = obs[:, [SHIFT_INDEX["F_off"], SHIFT_INDEX["F_on"]]] * SHIFT_SCALE[SHIFT_INDEX["F_off"]]
+        out = shift_action_from_commands(off_on, now, x[:, 2], obs[:, SHIFT_INDEX["pedal"]])
         return (out[0] if single else out), state
 

@@ -22,14 +22,17 @@ raise ``ValueError``. Three modes (``action_mode``):
   "fully open" reachable without perfect precision. ``action_from_commands`` inverts it.
 - ``"delta"``: (CL1, CL2, throttle); each step adds ``a * 300 N`` to each force and ``a * 0.05``
   to the throttle (clipped to their ranges): the zero action holds the current commands.
-- ``"shift"``: the shift's own frame, (off-going force, oncoming force, throttle intervention),
-  made for learning from scratch. Each action sets a target in wide bands: force 0 for
-  ``a <= -0.3``, ``clutch_force_max`` for ``a >= 0.9``, linear between; throttle exactly the
-  pedal for ``|a| <= 0.5`` (no intervention), rising linearly to 1 at ``a = 1`` and falling to 0
-  at ``a = -1``. The applied commands ramp toward their targets by at most 300 N and 0.1 throttle
-  per step, as a control unit shapes its setpoints, so that a noisy policy still reaches the
-  exact "open", "clamped" and "handed back" states the success test asks for, and a single
-  action cannot slam a clutch shut. ``shift_action_from_commands`` maps commands to targets.
+- ``"shift"``: the shift's own frame, (off-going force rate, oncoming force rate, throttle
+  intervention), made for learning from scratch. Each force action moves its applied force by
+  ``a * 300 N`` per step (clipped to [0, ``clutch_force_max``]): the zero action holds, a held
+  negative action opens the clutch fully, and how gently a clutch engages is how small the
+  action is. The throttle action is an engine intervention with a wide "none" band: for
+  ``|a| <= 0.5`` the throttle returns to exactly the pedal at 0.02 per step (the torque
+  hand-back to the driver); above it the target rises linearly to 1 at ``a = 1``, below it
+  falls to 0 at ``a = -1``, and the throttle moves toward that target at up to 0.1 per step.
+  So a noisy policy still reaches the exact "open", "clamped" and "handed back" states the
+  success test asks for. ``shift_action_from_commands`` maps force and throttle commands to
+  these actions (``baselines.shift_frame.InShiftFrame`` runs the paper controller so).
   One policy serves odd-to-even and even-to-odd shifts alike; the CL1/CL2 truth stays in ``info``.
 
 The applied forces and throttle are in ``info`` (``F1``, ``F2``, ``throttle``).
@@ -153,11 +156,10 @@ DELTA_FORCE = 300.0  # N per step at |a| = 1
 DELTA_THROTTLE = 0.05
 # action_mode="shift": wide bands that make "open", "clamped" and "no intervention" easy to hit,
 # and command ramps as a control unit's setpoint shaping does.
-SHIFT_OPEN = -0.3  # force action at or below this: force 0
-SHIFT_CLAMP = 0.9  # force action at or above this: clutch_force_max
-SHIFT_NO_INTERVENTION = 0.5  # |throttle action| at or below this: throttle = pedal
-SHIFT_FORCE_RATE = 300.0  # N per 10 ms step: the fastest ramp of a force command
-SHIFT_THROTTLE_RATE = 0.1  # per 10 ms step: the fastest ramp of the throttle command
+SHIFT_FORCE_RATE = 300.0  # N per 10 ms step at |a| = 1: the force actions are rates
+SHIFT_NO_INTERVENTION = 0.5  # |throttle action| at or below this: the throttle returns to the pedal
+SHIFT_THROTTLE_RATE = 0.1  # per 10 ms step: how fast an engine intervention moves the throttle
+SHIFT_HAND_BACK_RATE = 0.02  # per 10 ms step: how fast the throttle returns to the pedal
 SLIP_SCALE = ob.SCALE[ob.INDEX["slip1"]]  # rad/s: the progress potential's slip unit
 PROGRESS_LOCK = 0.1  # the potential's distance of an unlocked oncoming clutch (slip units)
 PROGRESS_HAND_BACK = 0.05  # ... per unit of throttle off the pedal and of off-going force / max, once locked
@@ -241,13 +243,15 @@ def action_from_commands(force: np.ndarray, throttle: np.ndarray, force_max: flo
     return np.where(x > 0.0, np.clip(x, 0.0, 1.0) * 1.9 - 0.9, -1.0).astype(np.float32)
 
 
-def shift_action_from_commands(force: np.ndarray, throttle: np.ndarray, pedal: np.ndarray,
-                               force_max: float) -> np.ndarray:
-    """Shift-mode action (float32) whose targets are ``force`` (..., 2) = (off-going, oncoming)
-    in N and ``throttle``, for the driver's ``pedal``: zero force maps to -1 and throttle = pedal
-    to 0, deep inside their bands, so that a command held there tolerates action noise."""
-    x = np.asarray(force, dtype=float) / force_max
-    u_force = np.where(x > 0.0, np.clip(x, 0.0, 1.0) * (SHIFT_CLAMP - SHIFT_OPEN) + SHIFT_OPEN, -1.0)
+def shift_action_from_commands(force: np.ndarray, force_now: np.ndarray, throttle: np.ndarray,
+                               pedal: np.ndarray) -> np.ndarray:
+    """Shift-mode action (float32) that moves the applied forces ``force_now`` (..., 2) =
+    (off-going, oncoming), N, toward ``force`` as fast as the rate allows, and sets the throttle
+    target ``throttle`` for the driver's ``pedal`` (throttle = pedal maps to 0, the middle of
+    the no-intervention band, so that a command held there tolerates action noise)."""
+    u_force = np.clip((np.asarray(force, dtype=float) - np.asarray(force_now, dtype=float)) / SHIFT_FORCE_RATE,
+                      -1.0, 1.0)
+    u_force = np.where(np.asarray(force) <= 0.0, -1.0, u_force)  # open: always the full release rate
     thr, ped = np.asarray(throttle, dtype=float), np.asarray(pedal, dtype=float)
     rest = 1.0 - SHIFT_NO_INTERVENTION
     up = SHIFT_NO_INTERVENTION + rest * (thr - ped) / np.maximum(1.0 - ped, 1e-9)
@@ -396,14 +400,8 @@ class ShiftCore:
 
         The reset's commands, also after steps (not the last commanded ones).
         """
-        if self.action_mode == "delta":
+        if self.action_mode in ("delta", "shift"):
             return np.zeros((self._init_force[idx].shape[0], 3), dtype=np.float32)
-        if self.action_mode == "shift":
-            rows = self._rows[idx]
-            off, on = self._init_force[rows, self._off_col[rows]], self._init_force[rows, 1 - self._off_col[rows]]
-            force = np.stack((off, on), axis=1) / self.force_max
-            u = np.where(force > 0.0, force * (SHIFT_CLAMP - SHIFT_OPEN) + SHIFT_OPEN, -1.0)
-            return np.concatenate((u, np.zeros((rows.size, 1))), axis=1).astype(np.float32)
         return action_from_commands(self._init_force[idx], self._init_throttle[idx], self.force_max)
 
     # ------------------------------------------------------------------- step
@@ -429,20 +427,19 @@ class ShiftCore:
         return self._cmd_force, self._cmd_throttle
 
     def _shift_commands(self, a: np.ndarray) -> None:
-        """``action_mode="shift"``: (off-going force, oncoming force, throttle intervention) set
-        targets in wide bands; each command ramps toward its target at a bounded rate."""
-        x = np.minimum(np.maximum((a[:, :2] - SHIFT_OPEN) * (1.0 / (SHIFT_CLAMP - SHIFT_OPEN)), 0.0), 1.0)
-        x *= self.force_max
+        """``action_mode="shift"``: (off-going force rate, oncoming force rate, throttle
+        intervention); see the module docstring, Action Space."""
+        rate = np.minimum(np.maximum(a[:, :2], -1.0), 1.0) * SHIFT_FORCE_RATE
         # (off, on) -> (CL1, CL2): reversed where the off-going clutch is CL2
-        target = np.where(self._off_col[:, None] == 0, x, x[:, ::-1])
-        target -= self._cmd_force
-        self._cmd_force += np.minimum(np.maximum(target, -SHIFT_FORCE_RATE), SHIFT_FORCE_RATE)
+        rate = np.where(self._off_col[:, None] == 0, rate, rate[:, ::-1])
+        np.clip(self._cmd_force + rate, 0.0, self.force_max, out=self._cmd_force)
         u = a[:, 2]
         band = 1.0 / (1.0 - SHIFT_NO_INTERVENTION)
         raise_ = np.minimum(np.maximum((u - SHIFT_NO_INTERVENTION) * band, 0.0), 1.0)
         cut = np.minimum(np.maximum((-u - SHIFT_NO_INTERVENTION) * band, 0.0), 1.0)
         change = raise_ * (1.0 - self.pedal) - cut * self.pedal + self.pedal - self._cmd_throttle
-        self._cmd_throttle += np.minimum(np.maximum(change, -SHIFT_THROTTLE_RATE), SHIFT_THROTTLE_RATE)
+        limit = np.where(np.abs(u) <= SHIFT_NO_INTERVENTION, SHIFT_HAND_BACK_RATE, SHIFT_THROTTLE_RATE)
+        self._cmd_throttle += np.minimum(np.maximum(change, -limit), limit)
 
     def step(self, action: np.ndarray, rngs: Sequence[np.random.Generator] | None = None
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -23,6 +23,7 @@ from ddct_gym.env import (
     PROGRESS_HAND_BACK,
     PROGRESS_LOCK,
     SHIFT_FORCE_RATE,
+    SHIFT_HAND_BACK_RATE,
     SHIFT_THROTTLE_RATE,
     SLIP_SCALE,
     DDCTShiftVectorEnv,
@@ -81,38 +82,37 @@ def test_progress_is_off_by_default_and_zero_when_synchronized():
     assert info["reward_progress"][0] == 0.0
 
 
-def test_shift_mode_bands_and_ramps():
+def test_shift_mode_force_rates():
     env = DDCTShiftVectorEnv(1, action_mode="shift")
     _, info = env.reset(seed=0, options={"shift": "2-1", "pedal": 0.6})  # off-going clutch is CL2
     clamp = info["F2"][0]
-    hold = env.initial_action()
-    _, _, _, _, info = env.step(hold)
-    assert info["F2"][0] == pytest.approx(clamp) and info["F1"][0] == 0.0 and info["throttle"][0] == pytest.approx(0.6)
-    clamp = info["F2"][0]
-    # anywhere in the open band: the off-going force ramps to exactly 0 at the bounded rate
-    forces = []
-    for k in range(int(clamp / SHIFT_FORCE_RATE) + 2):
-        _, _, terminated, _, info = env.step(np.array([[-0.3 - 0.7 * (k % 3) / 2, -1.0, 0.45]], np.float32))
-        forces.append(info["F2"][0])
-        if terminated[0]:
-            break
-    assert len(forces) > 2 and np.all(np.diff([clamp, *forces]) >= -SHIFT_FORCE_RATE - 1e-9)
-    assert forces[-1] == 0.0
-    assert info["throttle"][0] == 0.6  # |a| <= 0.5: exactly the pedal
+    _, _, _, _, info = env.step(env.initial_action())  # the zero action holds
+    assert (info["F2"][0], info["F1"][0], info["throttle"][0]) == (clamp, 0.0, 0.6)
+    _, _, _, _, info = env.step(np.array([[-0.25, 0.5, 0.0]], np.float32))
+    assert info["F2"][0] == pytest.approx(clamp - 0.25 * SHIFT_FORCE_RATE)
+    assert info["F1"][0] == pytest.approx(0.5 * SHIFT_FORCE_RATE)
+    # a held negative action opens the clutch fully, and the force stays exactly 0
+    for _ in range(int(clamp / (0.4 * SHIFT_FORCE_RATE)) + 2):
+        _, _, terminated, _, info = env.step(np.array([[-0.4, 0.0, 0.3]], np.float32))
+    assert info["F2"][0] == 0.0 and not terminated[0]
+    _, _, _, _, info = env.step(np.array([[-1.0, 0.0, 0.0]], np.float32))
+    assert info["F2"][0] == 0.0 and info["F1"][0] == pytest.approx(0.5 * SHIFT_FORCE_RATE)
 
 
-def test_shift_mode_throttle_intervention_ramps():
+def test_shift_mode_throttle_intervention_and_hand_back():
     env = DDCTShiftVectorEnv(1, action_mode="shift")
     env.reset(seed=0, options={"shift": "1-2", "pedal": 0.5})
-    hold = env.initial_action()
     throttles = []
-    for _ in range(8):
-        a = hold.copy()
-        a[0, 2] = -1.0  # full cut
-        _, _, _, _, info = env.step(a)
+    for _ in range(8):  # a full cut moves at the intervention rate
+        _, _, _, _, info = env.step(np.array([[0.0, 0.0, -1.0]], np.float32))
         throttles.append(info["throttle"][0])
-    assert throttles[0] == pytest.approx(0.5 - SHIFT_THROTTLE_RATE)
-    assert throttles[-1] == 0.0
+    assert throttles[0] == pytest.approx(0.5 - SHIFT_THROTTLE_RATE) and throttles[-1] == 0.0
+    for k in range(30):  # anywhere in the band: back to exactly the pedal, at the hand-back rate
+        _, _, _, _, info = env.step(np.array([[0.0, 0.0, 0.5 * np.sin(k)]], np.float32))
+        throttles.append(info["throttle"][0])
+    steps = np.diff(throttles[7:])
+    assert np.all(steps >= 0) and np.all(steps <= SHIFT_HAND_BACK_RATE + 1e-12)
+    assert throttles[-1] == 0.5
 
 
 def test_shift_frame_observation_swaps_the_clutches():
