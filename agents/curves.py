@@ -17,8 +17,9 @@ import numpy as np
 
 BELOW_FRONT = ("validation/below_front", "validation: friction work below the controller's front (share)")
 PANELS = (("rollout/ep_rew_mean", "episode return (raw)"), ("validation/success_rate", "validation success rate"),
+          ("validation/comfort_share", "validation share of shifts within 10 m/s$^3$"),
           ("validation/peak_jerk_mean", "validation mean peak jerk (m/s$^3$)"),
-          ("validation/friction_work_mean", "validation mean friction work (J)"))
+          ("validation/friction_work_mean", "validation mean friction work (J)"), BELOW_FRONT)
 
 
 X_AXES = {"steps": ("time/total_timesteps", 1.0, "environment steps"),
@@ -35,7 +36,7 @@ def series(progress: Path, key: str, x: str = "steps") -> tuple[np.ndarray, np.n
 
 
 def plot(folders: list[Path], out: Path, labels: list[str] | None = None, x: str = "steps") -> bool:
-    """Draw the four panels for every run folder with a progress.csv; False if none has one."""
+    """Draw the six panels for every run folder with a progress.csv; False if none has one."""
     named = [(f, labels[k] if labels else f.name) for k, f in enumerate(folders) if (f / "progress.csv").exists()]
     if not named:
         return False
@@ -45,9 +46,7 @@ def plot(folders: list[Path], out: Path, labels: list[str] | None = None, x: str
     import matplotlib.pyplot as plt
 
     panels = list(PANELS)
-    if any(series(f / "progress.csv", BELOW_FRONT[0])[0].size for f, _ in named):
-        panels[1] = BELOW_FRONT  # runs since it is logged: the target's measure replaces success
-    fig, axes = plt.subplots(2, 2, figsize=(11, 7.5))
+    fig, axes = plt.subplots(2, 3, figsize=(15, 7.5))
     for folder, label in named:
         for ax, (key, _) in zip(axes.ravel(), panels, strict=True):
             xs, ys = series(folder / "progress.csv", key, x)
