@@ -1,26 +1,67 @@
-"""Load a trained agent folder (``model.zip``, ``vecnormalize.pkl``, ``config.json``) as a policy.
+"""Load a trained agent folder as a policy, without running any code that the folder holds.
 
-The folder is what ``train.py`` writes; an rl-zoo3 run folder (``DDCTShift-v0.zip`` plus
-``DDCTShift-v0/vecnormalize.pkl``) loads too. ``load_agent`` returns a policy with SB3's
-``predict`` for raw DDCTShift-v0 observations and, for residual agents, the env wrapper the
-policy expects (``ddct_gym.rollout.rollout(policy, scenarios, wrap=wrap)``).
+An agent folder, as ``train.py`` writes it:
+
+- ``config.json``: what the agent is (algorithm, residual and plan settings, env arguments,
+  hyperparameters including the policy class name and ``policy_kwargs``).
+- ``policy.pth``: the SB3 policy's ``state_dict``, read with ``torch.load(weights_only=True)``
+  (tensors only) into a policy built afresh from ``config.json`` and the observation and action
+  spaces the agent acts in.
+- ``normalization.json``: the observation and return normalization statistics (SB3's
+  ``VecNormalize``: ``obs_rms`` mean, var and count, ``clip_obs``, ``epsilon``, ``norm_obs``, ...).
+- ``model.zip`` (optional): SB3's own format, for ``PPO.load`` / ``SAC.load``. This module never
+  opens it: SB3 unpickles parts of it, and unpickling can run arbitrary code.
+
+``load_agent`` returns a policy with SB3's ``predict`` for raw DDCTShift-v0 observations and,
+for residual agents, the env wrapper the policy expects
+(``ddct_gym.rollout.rollout(policy, scenarios, wrap=wrap)``).
+
+Legacy folders (``model.zip`` plus ``vecnormalize.pkl`` only, as train.py wrote them before, or
+an rl-zoo3 run folder) load only with ``trust_pickles=True``, with a warning. Convert a trusted
+one once into the format above with
+
+    python -m agents.loading convert FOLDER [--delete-pickles]
 """
 
 from __future__ import annotations
 
+import argparse
 import json
-import pickle
+import math
+import os
+import shutil
+import sys
+import warnings
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 ALGOS = ("ppo", "sac")
+CONFIG_FILE = "config.json"
+POLICY_FILE = "policy.pth"
+NORMALIZATION_FILE = "normalization.json"
+TRAINING_STATE_FILE = "training_state.pth"  # optimizer state and counters, for train.py --resume
+LEGACY_MODEL_FILE = "model.zip"
+LEGACY_NORMALIZATION_FILE = "vecnormalize.pkl"
+# Policy classes a config may name, per algorithm ("MlpPolicy" is SB3's for each).
+POLICY_CLASSES = {"ppo": ("MlpPolicy", "agents.plan_policy.PlanMaskedPolicy"), "sac": ("MlpPolicy",)}
+# Activation functions a policy_kwargs ``activation_fn`` may name (torch.nn classes).
+ACTIVATIONS = ("ReLU", "Tanh", "ELU", "LeakyReLU", "GELU", "SiLU", "Sigmoid")
+
+
+class AgentFormatError(ValueError):
+    """An agent folder that cannot be loaded as it is (the message says what and how to fix it)."""
+
+
+# ---------------------------------------------------------------------------------------------
+# Policies
 
 
 class SB3Policy:
-    """A trained SB3 model behind the observation normalization it was trained with."""
+    """A trained SB3 model (or ``LoadedModel``) behind the observation normalization it was trained with."""
 
     def __init__(self, model: Any, obs_rms: Any | None = None, clip_obs: float = 10.0, epsilon: float = 1e-8) -> None:
         self.model = model
@@ -38,6 +79,19 @@ class SB3Policy:
         return np.asarray(action, dtype=np.float32), state
 
 
+class LoadedModel:
+    """The part of an SB3 model that acting needs: its policy and spaces, and ``predict``."""
+
+    def __init__(self, policy: Any) -> None:
+        self.policy = policy
+        self.observation_space = policy.observation_space
+        self.action_space = policy.action_space
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        return self.policy.predict(observation, state=state, episode_start=episode_start, deterministic=deterministic)
+
+
 def agent_policy(model: Any, config: dict[str, Any], obs_rms: Any | None = None, clip_obs: float = 10.0,
                  epsilon: float = 1e-8) -> Any:
     """The policy of a trained model for the step-level env (a plan agent acts through its plans)."""
@@ -52,7 +106,7 @@ def agent_policy(model: Any, config: dict[str, Any], obs_rms: Any | None = None,
 def acting_env_kwargs(config: dict[str, Any]) -> dict[str, Any]:
     """The env arguments an agent must be evaluated under: the action mode it acts in (the
     scenarios, and so the cars, come from the suite)."""
-    mode = config.get("env_kwargs", {}).get("action_mode", "absolute")
+    mode = (config.get("env_kwargs") or {}).get("action_mode", "absolute")
     return {"action_mode": mode} if mode != "absolute" else {}
 
 
@@ -64,9 +118,297 @@ def _algo_class(name: str) -> Any:
     return {"ppo": PPO, "sac": SAC}[name]
 
 
-def residual_wrapper(config: dict[str, Any], folder: str | Path | None = None) -> Callable[[Any], Any] | None:
-    """The env wrapper a residual agent acts through; ``folder`` is where a ``residual_planner``
-    path is looked up first (an agent folder ships its planner inside it)."""
+def policy_kwargs_for_sb3(kwargs: dict[str, Any], source: str = "policy_kwargs") -> dict[str, Any]:
+    """JSON ``policy_kwargs`` (``activation_fn`` by name, e.g. "ReLU") as SB3 takes them."""
+    import torch.nn as nn
+
+    if not isinstance(kwargs, dict):
+        raise AgentFormatError(f"{source}: policy_kwargs must be a dict, got {type(kwargs).__name__}")
+    out = dict(kwargs)
+    if "activation_fn" in out:
+        name = out["activation_fn"]
+        if name not in ACTIVATIONS:
+            raise AgentFormatError(f"{source}: activation_fn {name!r} is not one of {', '.join(ACTIVATIONS)}")
+        out["activation_fn"] = getattr(nn, name)
+    return out
+
+
+def policy_kwargs_to_json(kwargs: dict[str, Any], source: str = "policy_kwargs") -> dict[str, Any]:
+    """SB3 ``policy_kwargs`` as JSON data (``activation_fn`` by name); anything else that is
+    not plain data is refused."""
+    import torch.nn as nn
+
+    out = {}
+    for key, value in kwargs.items():
+        if key == "activation_fn" and isinstance(value, type):
+            if not (issubclass(value, nn.Module) and value.__name__ in ACTIVATIONS
+                    and getattr(nn, value.__name__) is value):
+                raise AgentFormatError(f"{source}: activation_fn {value!r} is not one of {', '.join(ACTIVATIONS)}")
+            value = value.__name__
+        try:
+            if json.loads(json.dumps(value)) != _listed(value):
+                raise TypeError
+        except (TypeError, ValueError):
+            raise AgentFormatError(f"{source}: policy_kwargs[{key!r}] = {value!r} is not plain data") from None
+        out[key] = _listed(value)
+    return out
+
+
+def _listed(value: Any) -> Any:
+    if isinstance(value, tuple | list):
+        return [_listed(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _listed(v) for k, v in value.items()}
+    return value
+
+
+def _policy_class(algo: str, name: str, source: str) -> Any:
+    if name not in POLICY_CLASSES.get(algo, ()):
+        raise AgentFormatError(f"{source}: policy class {name!r} is not one a {algo} agent may use "
+                               f"({', '.join(POLICY_CLASSES.get(algo, ()))})")
+    if name == "agents.plan_policy.PlanMaskedPolicy":
+        from agents.plan_policy import PlanMaskedPolicy
+
+        return PlanMaskedPolicy
+    if algo == "ppo":
+        from stable_baselines3.ppo import MlpPolicy
+    else:
+        from stable_baselines3.sac import MlpPolicy
+    return MlpPolicy
+
+
+def agent_spaces(config: dict[str, Any], wrap: Callable[[Any], Any] | None) -> tuple[Any, Any]:
+    """(observation space, action space) of one sub-env as the agent saw it in training: the
+    env in the agent's action mode (``ddct_gym.env.observation_space(mode)``, ``ACTION_SPACE``),
+    through its residual wrapper, and for a plan agent through ``PlanBanditVectorEnv``."""
+    from ddct_gym.env import DDCTShiftVectorEnv
+
+    venv = DDCTShiftVectorEnv(num_envs=1, **acting_env_kwargs(config))
+    if wrap is not None:
+        venv = wrap(venv)
+    if config.get("plan_only"):
+        from agents.plan_bandit import PlanBanditVectorEnv
+
+        venv = PlanBanditVectorEnv(venv)
+    return venv.single_observation_space, venv.single_action_space
+
+
+def build_policy(config: dict[str, Any], observation_space: Any, action_space: Any,
+                 source: str = CONFIG_FILE) -> Any:
+    """A freshly constructed SB3 policy of the class and ``policy_kwargs`` the config names."""
+    import torch
+
+    algo = config.get("algo")
+    if algo not in ALGOS:
+        raise AgentFormatError(f"{source}: algo must be one of {', '.join(ALGOS)}, got {algo!r}")
+    hp = config.get("hyperparams") or {}
+    cls = _policy_class(algo, hp.get("policy", "MlpPolicy"), source)
+    kwargs = policy_kwargs_for_sb3(hp.get("policy_kwargs") or {}, source)
+    kwargs.setdefault("use_sde", bool(hp.get("use_sde", False)))  # SB3's algorithms pass it on
+    with torch.random.fork_rng(devices=[]):  # building draws initial weights: leave torch's RNG as it was
+        try:
+            policy = cls(observation_space, action_space, lambda _: 0.0, **kwargs)
+        except (TypeError, ValueError) as e:
+            raise AgentFormatError(f"{source}: cannot build the {algo} policy {hp.get('policy', 'MlpPolicy')} "
+                                   f"from its policy_kwargs {hp.get('policy_kwargs') or {}}: {e}") from None
+    return policy.to("cpu")
+
+
+def _weights_algo(state: dict[str, Any]) -> str | None:
+    """Which algorithm's policy a state_dict is, from its parameter names."""
+    if any(k.startswith(("actor.", "critic.")) for k in state):
+        return "sac"
+    if any(k.startswith(("mlp_extractor.", "value_net.", "action_net.")) for k in state):
+        return "ppo"
+    return None
+
+
+def read_weights(path: Path) -> dict[str, Any]:
+    """A state_dict file, read as tensors only (no code runs)."""
+    import torch
+
+    if not path.is_file():
+        raise AgentFormatError(f"{path}: missing (the policy weights)")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:
+        raise AgentFormatError(f"{path}: not a plain tensor file (torch.load with weights_only=True refused it: "
+                               f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})") from None
+    if not (isinstance(state, dict) and all(isinstance(k, str) and isinstance(v, torch.Tensor)
+                                            for k, v in state.items())):
+        raise AgentFormatError(f"{path}: not a state_dict (a dict of named tensors)")
+    return state
+
+
+def load_weights(policy: Any, path: Path, config: dict[str, Any], source: str = CONFIG_FILE) -> None:
+    """Load ``path``'s weights into ``policy``; a disagreement with the config says what disagrees."""
+    state = read_weights(path)
+    algo, held = config.get("algo"), _weights_algo(state)
+    if held is not None and held != algo:
+        raise AgentFormatError(f"{source} says algo {algo!r}, but {path} holds {held.upper()} weights "
+                               f"(parameters {', '.join(sorted(state)[:3])}, ...)")
+    expected = policy.state_dict()
+    missing, unexpected = sorted(set(expected) - set(state)), sorted(set(state) - set(expected))
+    if missing or unexpected:
+        raise AgentFormatError(f"{path} does not fit the policy {source} describes: missing {missing[:4]}, "
+                               f"unexpected {unexpected[:4]} (the policy class or policy_kwargs disagree)")
+    for name, tensor in expected.items():
+        if tuple(state[name].shape) != tuple(tensor.shape):
+            raise AgentFormatError(
+                f"{path} does not fit the policy {source} describes: {name} has shape {tuple(state[name].shape)} "
+                f"in the weights, {tuple(tensor.shape)} from the config (net_arch, or the observation or action size "
+                "of the agent's action mode and residual/plan settings)")
+    policy.load_state_dict(state, strict=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# Normalization statistics
+
+
+@dataclass
+class RunningStats:
+    mean: np.ndarray
+    var: np.ndarray
+    count: float
+
+
+@dataclass
+class Normalization:
+    """VecNormalize's statistics and settings, as plain data (``obs_rms`` is None when the run
+    did not normalize observations: VecNormalize then keeps none)."""
+
+    obs_rms: RunningStats | None
+    ret_rms: RunningStats | None
+    norm_obs: bool = True
+    norm_reward: bool = True
+    clip_obs: float = 10.0
+    clip_reward: float = 10.0
+    gamma: float = 0.99
+    epsilon: float = 1e-8
+
+    @classmethod
+    def of(cls, vecnorm: Any) -> Normalization:
+        state = vars(vecnorm)  # an unpickled VecNormalize has no venv to forward missing attributes to
+
+        def stats(name: str) -> RunningStats | None:
+            rms = state.get(name)
+            if rms is None:
+                return None
+            return RunningStats(np.asarray(rms.mean, dtype=np.float64), np.asarray(rms.var, dtype=np.float64),
+                                float(rms.count))
+
+        return cls(stats("obs_rms"), stats("ret_rms"), bool(state["norm_obs"]), bool(state["norm_reward"]),
+                   float(state["clip_obs"]), float(state["clip_reward"]), float(state["gamma"]),
+                   float(state["epsilon"]))
+
+    def to_json(self) -> dict[str, Any]:
+        def stats(rms: RunningStats | None) -> dict[str, Any] | None:
+            return None if rms is None else {"mean": rms.mean.tolist(), "var": rms.var.tolist(), "count": rms.count}
+
+        return {"norm_obs": self.norm_obs, "norm_reward": self.norm_reward, "clip_obs": self.clip_obs,
+                "clip_reward": self.clip_reward, "gamma": self.gamma, "epsilon": self.epsilon,
+                "obs_rms": stats(self.obs_rms), "ret_rms": stats(self.ret_rms)}
+
+    @classmethod
+    def read(cls, path: Path) -> Normalization:
+        def stats(data: Any) -> RunningStats | None:
+            if data is None:
+                return None
+            return RunningStats(np.asarray(data["mean"], dtype=np.float64), np.asarray(data["var"], dtype=np.float64),
+                                float(data["count"]))
+
+        try:
+            data = json.loads(path.read_text())
+            flags = {k: data[k] for k in ("norm_obs", "norm_reward")}
+            numbers = {k: float(data[k]) for k in ("clip_obs", "clip_reward", "gamma", "epsilon")}
+            obs, ret = stats(data["obs_rms"]), stats(data["ret_rms"])
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            raise AgentFormatError(f"{path}: not a normalization file ({type(e).__name__}: {e})") from None
+        if not all(isinstance(v, bool) for v in flags.values()):
+            raise AgentFormatError(f"{path}: norm_obs and norm_reward must be true or false")
+        if flags["norm_obs"] and obs is None:
+            raise AgentFormatError(f"{path}: norm_obs is true, but obs_rms is missing")
+        for name, rms in (("obs_rms", obs), ("ret_rms", ret)):
+            if rms is not None and (rms.mean.shape != rms.var.shape or not (
+                    np.isfinite(rms.mean).all() and np.isfinite(rms.var).all() and (rms.var >= 0).all()
+                    and math.isfinite(rms.count))):
+                raise AgentFormatError(f"{path}: {name} must hold finite mean and var (var >= 0) of one shape")
+        return cls(obs, ret, **flags, **numbers)
+
+    def write(self, path: Path) -> None:
+        _atomic_write_text(path, json.dumps(self.to_json()) + "\n")
+
+    def apply_to(self, vecnorm: Any) -> None:
+        """Set a ``VecNormalize``'s statistics and settings to these (train.py --resume)."""
+        for name in ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "gamma", "epsilon"):
+            if name in ("norm_obs", "norm_reward") and getattr(vecnorm, name) != getattr(self, name):
+                raise AgentFormatError(f"{name} is {getattr(self, name)} in the saved statistics, "
+                                       f"{getattr(vecnorm, name)} for the env")
+            setattr(vecnorm, name, getattr(self, name))
+        for name in ("obs_rms", "ret_rms"):
+            mine, rms = getattr(self, name), vars(vecnorm).get(name)
+            if mine is None or rms is None:
+                continue
+            if np.shape(rms.mean) != mine.mean.shape:
+                raise AgentFormatError(f"{name} has shape {mine.mean.shape}, the env's {np.shape(rms.mean)}")
+            rms.mean, rms.var, rms.count = mine.mean.copy(), mine.var.copy(), mine.count
+
+
+def trained_with_obs_norm(config: dict[str, Any]) -> bool | None:
+    """Whether the config's run normalized observations (VecNormalize's default is yes); None: unknown."""
+    hp = config.get("hyperparams")
+    if not isinstance(hp, dict):
+        return None
+    normalize = hp.get("normalize")
+    return bool((normalize or {}).get("norm_obs", True)) if isinstance(normalize, dict | type(None)) else None
+
+
+def _check_normalization(norm: Normalization | None, config: dict[str, Any], norm_path: Path, obs_shape: tuple,
+                         source: str) -> Normalization | None:
+    wanted = trained_with_obs_norm(config)
+    if norm is None:
+        if wanted:
+            raise AgentFormatError(f"{source}: the agent was trained with observation normalization "
+                                   f"(hyperparams.normalize.norm_obs), but its statistics {norm_path} are missing")
+        return None
+    if wanted is not None and norm.norm_obs != wanted:
+        raise AgentFormatError(f"{norm_path} says norm_obs {norm.norm_obs}, {source} says {wanted}: they disagree")
+    if norm.norm_obs and norm.obs_rms.mean.shape != tuple(obs_shape):
+        raise AgentFormatError(f"{norm_path}: obs_rms has shape {norm.obs_rms.mean.shape}, but the agent observes "
+                               f"{tuple(obs_shape)}")
+    return norm
+
+
+def _policy_with(model: Any, norm: Normalization | None, config: dict[str, Any]) -> Any:
+    if norm is not None and norm.norm_obs:
+        return agent_policy(model, config, norm.obs_rms, norm.clip_obs, norm.epsilon)
+    return agent_policy(model, config)
+
+
+# ---------------------------------------------------------------------------------------------
+# Loading
+
+
+def _inside(folder: Path | None, relative: Any, what: str) -> Path:
+    """``folder / relative``, refused unless it lies strictly inside ``folder`` (symlinks resolved)."""
+    if folder is None:
+        raise AgentFormatError(f"{what} needs the agent folder it is relative to")
+    if not isinstance(relative, str) or not relative or Path(relative).is_absolute():
+        raise AgentFormatError(f"{Path(folder) / CONFIG_FILE}: {what} must be a relative path inside the agent "
+                               f"folder, got {relative!r}")
+    root = Path(folder).resolve()
+    target = (root / relative).resolve()
+    if root not in target.parents:
+        raise AgentFormatError(f"{Path(folder) / CONFIG_FILE}: {what} {relative!r} points outside the agent folder "
+                               f"{folder} (it must name a folder inside it)")
+    return target
+
+
+def residual_wrapper(config: dict[str, Any], folder: str | Path | None = None,
+                     trust_pickles: bool = False) -> Callable[[Any], Any] | None:
+    """The env wrapper a residual agent acts through. A ``residual_planner`` is a plan agent's
+    folder inside ``folder`` (the agent folder ships its planner inside it); paths outside it
+    are refused."""
     if not config.get("residual"):
         return None
     from agents.residual import THROTTLE_SHARE, PlannedResidual, ResidualVectorEnv
@@ -78,43 +420,275 @@ def residual_wrapper(config: dict[str, Any], folder: str | Path | None = None) -
     flag = bool(config.get("residual_plan_flag", False))
     planner_path = config.get("residual_planner")
     if planner_path:
-        inside = Path(folder or ".") / planner_path
-        planner = load_agent(inside if inside.exists() else planner_path)[0].plan_policy
+        inside = _inside(Path(folder) if folder is not None else None, planner_path, "residual_planner")
+        planner_policy, _, planner_config = load_agent(inside, trust_pickles=trust_pickles)
+        if not planner_config.get("plan_only"):
+            raise AgentFormatError(f"{inside}: the residual_planner must be a plan agent (train.py --plan-only)")
+        planner = planner_policy.plan_policy
         return lambda venv: PlannedResidual(ResidualVectorEnv(venv, PaperController(), scale, share, tempo, release),
                                             planner)
     return lambda venv: ResidualVectorEnv(venv, PaperController(), scale, share, tempo, release, flag)
 
 
-def load_agent(folder: str | Path) -> tuple[Any, Callable[[Any], Any] | None, dict[str, Any]]:
-    """(policy, env wrapper or None, config) of a train.py agent folder or an rl-zoo3 run folder."""
-    folder = Path(folder)
-    config_path = folder / "config.json"
-    if config_path.exists():
-        config = json.loads(config_path.read_text())
-        model_path, norm_path = folder / "model.zip", folder / "vecnormalize.pkl"
-    else:  # rl-zoo3: <folder>/DDCTShift-v0.zip and <folder>/DDCTShift-v0/vecnormalize.pkl
-        zips = sorted(folder.glob("*.zip"))
-        if not zips:
-            raise ValueError(f"{folder}: no config.json (train.py) and no model zip (rl-zoo3) found")
-        model_path = zips[0]
-        norm_path = folder / model_path.stem / "vecnormalize.pkl"
-        algo = folder.parent.name.lower()  # rl-zoo3 writes logs/<algo>/<env id>_<run>/
-        if algo not in ALGOS:
-            raise ValueError(f"{folder}: an rl-zoo3 run folder must sit in a folder named after its algorithm "
-                             f"({', '.join(ALGOS)}), got {folder.parent.name!r}")
-        config = {"algo": algo, "residual": False, "env_kwargs": {}}
-    return load_model(model_path, norm_path, config, folder)
+def read_config(path: Path) -> dict[str, Any]:
+    try:
+        config = json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        raise AgentFormatError(f"{path}: not a readable JSON file ({type(e).__name__}: {e})") from None
+    if not isinstance(config, dict):
+        raise AgentFormatError(f"{path}: must hold a JSON object")
+    return config
 
 
-def load_model(model_path: Path, norm_path: Path, config: dict[str, Any], folder: Path | None = None
+def _convert_hint(folder: Path) -> str:
+    return (f"loading pickles can run arbitrary code. If you trust where {folder} comes from, convert it once with "
+            f"`python -m agents.loading convert {folder}` (or load it with trust_pickles=True, evaluate.py "
+            "--trust-pickles)")
+
+
+def load_agent(folder: str | Path, trust_pickles: bool = False
                ) -> tuple[Any, Callable[[Any], Any] | None, dict[str, Any]]:
-    """(policy, env wrapper or None, config) of one saved model (a folder's, or a checkpoint's)
-    and its normalization statistics, under a run's ``config``."""
+    """(policy, env wrapper or None, config) of an agent folder.
+
+    Reads ``config.json``, ``policy.pth`` and ``normalization.json``; no code from the folder
+    runs. A legacy folder (``model.zip`` and ``vecnormalize.pkl`` only, or an rl-zoo3 run folder)
+    loads only with ``trust_pickles=True``, with a warning; otherwise ``AgentFormatError`` says how to
+    convert it."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise AgentFormatError(f"{folder}: no such agent folder")
+    config_path = folder / CONFIG_FILE
+    if config_path.exists():
+        config = read_config(config_path)
+        if (folder / POLICY_FILE).exists():
+            return load_model(folder / POLICY_FILE, folder / NORMALIZATION_FILE, config, folder, trust_pickles)
+        legacy = folder / LEGACY_MODEL_FILE
+        if not legacy.exists():
+            raise AgentFormatError(f"{folder}: {POLICY_FILE} is missing (the policy weights train.py writes beside "
+                                   f"{CONFIG_FILE})")
+        if not trust_pickles:
+            raise AgentFormatError(f"{folder}: only the legacy pickle files ({LEGACY_MODEL_FILE}, "
+                                   f"{LEGACY_NORMALIZATION_FILE}) hold this agent, no {POLICY_FILE}; "
+                                   + _convert_hint(folder))
+        return _load_legacy(legacy, folder / LEGACY_NORMALIZATION_FILE, config, folder)
+    # rl-zoo3: <folder>/DDCTShift-v0.zip and <folder>/DDCTShift-v0/vecnormalize.pkl
+    zips = sorted(folder.glob("*.zip"))
+    if not zips:
+        raise AgentFormatError(f"{folder}: not an agent folder (no {CONFIG_FILE}: neither train.py's format nor an "
+                               "rl-zoo3 run folder)")
+    if not trust_pickles:
+        raise AgentFormatError(f"{folder}: an rl-zoo3 run folder ({zips[0].name}, no {CONFIG_FILE}) holds pickles; "
+                               + _convert_hint(folder))
+    return _load_legacy(zips[0], folder / zips[0].stem / LEGACY_NORMALIZATION_FILE, _zoo_config(folder), folder)
+
+
+def _zoo_config(folder: Path) -> dict[str, Any]:
+    algo = folder.parent.name.lower()  # rl-zoo3 writes logs/<algo>/<env id>_<run>/
+    if algo not in ALGOS:
+        raise AgentFormatError(f"{folder}: an rl-zoo3 run folder must sit in a folder named after its algorithm "
+                               f"({', '.join(ALGOS)}), got {folder.parent.name!r}")
+    return {"algo": algo, "residual": False, "env_kwargs": {}}
+
+
+def load_model(model_path: Path, norm_path: Path, config: dict[str, Any], folder: Path | None = None,
+               trust_pickles: bool = False) -> tuple[Any, Callable[[Any], Any] | None, dict[str, Any]]:
+    """(policy, env wrapper or None, config) of one saved model under a run's ``config``: its
+    weights (``*.pth``) and normalization statistics (``*.json``). Given SB3's checkpoint names
+    (``<algo>_<n>_steps.zip``, ``<algo>_vecnormalize_<n>_steps.pkl``, as ``agents.front_curve``
+    lists them), it reads the ``.pth`` and ``.json`` train.py writes beside them; the pickles only
+    with ``trust_pickles=True``."""
+    model_path, norm_path = Path(model_path), Path(norm_path)
+    weights = model_path.with_suffix(".pth") if model_path.suffix == ".zip" else model_path
+    norm_json = norm_path.with_suffix(".json") if norm_path.suffix == ".pkl" else norm_path
+    if not weights.exists() and model_path.suffix == ".zip" and model_path.exists():
+        if not trust_pickles:
+            raise AgentFormatError(f"{model_path}: a legacy SB3 checkpoint without {weights.name}; "
+                                   + _convert_hint(model_path))
+        return _load_legacy(model_path, norm_path, config, folder)
+    source = str(Path(folder) / CONFIG_FILE) if folder is not None else CONFIG_FILE
+    wrap = residual_wrapper(config, folder, trust_pickles)
+    observation_space, action_space = agent_spaces(config, wrap)
+    policy = build_policy(config, observation_space, action_space, source)
+    load_weights(policy, weights, config, source)
+    norm = Normalization.read(norm_json) if norm_json.exists() else None
+    norm = _check_normalization(norm, config, norm_json, observation_space.shape, source)
+    return _policy_with(LoadedModel(policy), norm, config), wrap, config
+
+
+def _load_legacy(model_path: Path, norm_path: Path, config: dict[str, Any], folder: Path | None
+                 ) -> tuple[Any, Callable[[Any], Any] | None, dict[str, Any]]:
+    """The pickled format: SB3's ``load`` and ``pickle.load``. Only for trusted files."""
+    import pickle
+
+    warnings.warn(f"loading the pickled agent files {model_path} and {norm_path.name} (trust_pickles=True): "
+                  "this runs any code they hold", UserWarning, stacklevel=3)
     model = _algo_class(config["algo"]).load(model_path, device="cpu")
-    obs_rms, clip_obs, epsilon = None, 10.0, 1e-8
+    norm = None
     if norm_path.exists():
         with open(norm_path, "rb") as f:
-            vecnorm = pickle.load(f)
-        if getattr(vecnorm, "norm_obs", False):
-            obs_rms, clip_obs, epsilon = vecnorm.obs_rms, vecnorm.clip_obs, vecnorm.epsilon
-    return agent_policy(model, config, obs_rms, clip_obs, epsilon), residual_wrapper(config, folder), config
+            norm = Normalization.of(pickle.load(f))
+    source = str(Path(folder) / CONFIG_FILE) if folder is not None else CONFIG_FILE
+    norm = _check_normalization(norm, config, norm_path, model.observation_space.shape, source)
+    return _policy_with(model, norm, config), residual_wrapper(config, folder, trust_pickles=True), config
+
+
+# ---------------------------------------------------------------------------------------------
+# Saving (train.py) and converting legacy folders
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _atomic_torch_save(obj: Any, path: Path) -> None:
+    import torch
+
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def save_policy(model: Any, path: Path) -> None:
+    """The model's policy state_dict (tensors only)."""
+    _atomic_torch_save(model.policy.state_dict(), path)
+
+
+def save_training_state(model: Any, path: Path, **extra: int) -> None:
+    """What train.py --resume needs beyond the policy: optimizer states, torch variables (SAC's
+    entropy coefficient), step counters and ``extra`` integers. Tensors and numbers only."""
+    _, variables = model._get_torch_save_params()
+    params = {n: s for n, s in model.get_parameters().items() if n != "policy"}
+    from stable_baselines3.common.save_util import recursive_getattr
+
+    state = {"num_timesteps": int(model.num_timesteps), "n_updates": int(getattr(model, "_n_updates", 0)),
+             "episode_num": int(getattr(model, "_episode_num", 0)), "params": params,
+             "variables": {n: recursive_getattr(model, n).detach().clone() for n in variables},
+             "extra": {k: int(v) for k, v in extra.items()}}
+    _atomic_torch_save(state, path)
+
+
+def read_training_state(path: Path) -> dict[str, Any]:
+    import torch
+
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:
+        raise AgentFormatError(f"{path}: not a training state file ({type(e).__name__})") from None
+    if not (isinstance(state, dict) and isinstance(state.get("num_timesteps"), int)):
+        raise AgentFormatError(f"{path}: not a training state file")
+    return state
+
+
+def restore_training_state(model: Any, policy_path: Path, state: dict[str, Any]) -> None:
+    """Set a freshly built SB3 model to a saved policy and training state (train.py --resume)."""
+    from stable_baselines3.common.save_util import recursive_setattr
+
+    model.set_parameters({"policy": read_weights(policy_path), **state["params"]}, exact_match=True, device="cpu")
+    for name, value in state["variables"].items():
+        recursive_setattr(model, f"{name}.data", value.data)
+    model.num_timesteps = state["num_timesteps"]
+    model._n_updates = state.get("n_updates", 0)
+    model._episode_num = state.get("episode_num", 0)
+
+
+def convert(folder: str | Path, delete_pickles: bool = False) -> Path:
+    """Rewrite a trusted legacy agent folder into the pickle-free format (``policy.pth``,
+    ``normalization.json``, ``config.json``), check that the result acts exactly as the
+    legacy one, and optionally delete the pickles. Loads the pickles: only for trusted folders."""
+    folder = Path(folder)
+    config_path = folder / CONFIG_FILE
+    if config_path.exists():
+        config = read_config(config_path)
+        model_path, norm_path = folder / LEGACY_MODEL_FILE, folder / LEGACY_NORMALIZATION_FILE
+    else:
+        zips = sorted(folder.glob("*.zip"))
+        if not zips:
+            raise AgentFormatError(f"{folder}: no legacy agent here (no {LEGACY_MODEL_FILE}, no rl-zoo3 model zip)")
+        config, model_path = _zoo_config(folder), zips[0]
+        norm_path = folder / model_path.stem / LEGACY_NORMALIZATION_FILE
+    if not model_path.exists():
+        raise AgentFormatError(f"{model_path}: missing (nothing to convert)")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        legacy_policy, _, _ = _load_legacy(model_path, norm_path, config, folder)
+    model = _algo_class(config["algo"]).load(model_path, device="cpu")
+    hp = dict(config.get("hyperparams") or {})
+    policy_kwargs = {k: v for k, v in model.policy_kwargs.items() if k != "use_sde"}
+    hp["policy_kwargs"] = policy_kwargs_to_json(policy_kwargs, str(model_path))
+    hp.setdefault("policy", "MlpPolicy" if type(model.policy).__module__.startswith("stable_baselines3")
+                  else f"{type(model.policy).__module__}.{type(model.policy).__name__}")
+    if model.use_sde:
+        hp["use_sde"] = True
+    norm = None
+    if norm_path.exists():
+        import pickle
+
+        with open(norm_path, "rb") as f:
+            norm = Normalization.of(pickle.load(f))
+    hp.setdefault("normalize", {"norm_obs": norm.norm_obs if norm else False,
+                                "norm_reward": norm.norm_reward if norm else False})
+    config = {**config, "hyperparams": hp, "converted_from": [model_path.name] + ([norm_path.name] if norm else [])}
+    save_policy(model, folder / POLICY_FILE)
+    if norm is not None:
+        norm.write(folder / NORMALIZATION_FILE)
+    _atomic_write_text(config_path, json.dumps(config, indent=1) + "\n")
+    converted, _, _ = load_agent(folder)
+    obs_space = getattr(converted, "plan_policy", converted).model.observation_space
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(256, *obs_space.shape)).astype(np.float32)
+    obs = np.clip(obs, obs_space.low, obs_space.high).astype(np.float32)
+    if not np.array_equal(legacy_policy.predict(obs)[0], converted.predict(obs)[0]):
+        raise AgentFormatError(f"{folder}: the converted agent acts differently from the legacy one; "
+                               "left the pickles in place")
+    if delete_pickles:
+        for path in (model_path, norm_path):
+            path.unlink(missing_ok=True)
+    return folder
+
+
+# ---------------------------------------------------------------------------------------------
+# Output folders (train.py --out, evaluate.py --out)
+
+
+def clear_folder(path: Path, flag: str, keep: tuple[Path, ...] = ()) -> None:
+    """Delete everything inside ``path`` (``flag`` --overwrite), refusing folders whose loss
+    would hurt beyond the output: the current directory or one above it, the home directory, a
+    git checkout, or one holding any of ``keep`` (an input of the same command)."""
+    root = path.resolve()
+    cwd, home = Path.cwd().resolve(), Path.home().resolve()
+    if root in (cwd, home, Path(root.anchor)) or root in cwd.parents or (root / ".git").exists():
+        raise ValueError(f"{flag} {path}: refusing to clear the current directory, one above it, the home "
+                         "directory or a git checkout; choose a dedicated output folder")
+    for k in keep:
+        k = Path(k).resolve()
+        if k == root or root in k.parents:
+            raise ValueError(f"{flag} {path}: refusing to clear it, it holds {k}, an input of this command")
+    for child in root.iterdir():
+        if child.is_dir() and not child.is_symlink():
+            shutil.rmtree(child)
+        else:
+            child.unlink()
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m agents.loading", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    commands = parser.add_subparsers(dest="command", required=True)
+    conv = commands.add_parser("convert", help="rewrite a trusted legacy agent folder into the pickle-free format")
+    conv.add_argument("folder", type=Path)
+    conv.add_argument("--delete-pickles", action="store_true",
+                      help="delete model.zip and vecnormalize.pkl once the converted agent is checked")
+    args = parser.parse_args(argv)
+    try:
+        convert(args.folder, args.delete_pickles)
+    except (ValueError, OSError) as e:
+        print(f"{parser.prog}: error: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
+    print(f"converted {args.folder}: {POLICY_FILE}, {NORMALIZATION_FILE} and {CONFIG_FILE}"
+          + ("; deleted the pickles" if args.delete_pickles else f"; {LEGACY_MODEL_FILE} is no longer read"))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,6 +1,10 @@
-"""train.py end to end at smoke scale: PPO and SAC through the SB3 adapter, save/load, resume."""
+"""train.py end to end at smoke scale: PPO and SAC through the SB3 adapter, save/load, resume,
+interruptions, and flags that are refused."""
 
 import json
+import os
+import shutil
+import signal
 
 import numpy as np
 import pytest
@@ -28,10 +32,14 @@ def ppo_run(tmp_path_factory):
 
 
 def test_ppo_smoke_run_writes_an_agent_folder(ppo_run):
-    for name in ("model.zip", "vecnormalize.pkl", "config.json", "progress.csv", "learning_curve.png"):
+    for name in ("policy.pth", "normalization.json", "training_state.pth", "model.zip", "config.json", "progress.csv",
+                 "learning_curve.png"):
         assert (ppo_run / name).exists(), name
+    assert not list(ppo_run.rglob("*.pkl"))  # no pickles beside SB3's own model.zip
     config = json.loads((ppo_run / "config.json").read_text())
     assert config["algo"] == "ppo" and config["residual"] is False
+    assert config["finished"] is True and config["status"] == "finished"
+    assert [s["status"] for s in config["sessions"]] == ["finished"]
     assert config["env_kwargs"]["shifts"] == ["1-2", "2-1"]
     assert config["timing"]["steps"] >= 2048 and 0 < config["timing"]["env_share"] < 1
     assert set(config["validation"]) >= {"success_rate", "peak_jerk_mean", "friction_work_mean", "below_front"}
@@ -42,26 +50,53 @@ def test_ppo_smoke_run_writes_an_agent_folder(ppo_run):
 def test_saved_agent_reloads_with_identical_deterministic_predictions(ppo_run):
     from stable_baselines3 import PPO
 
-    policy, wrap, _ = load_agent(ppo_run)
-    assert wrap is None
-    obs = np.random.default_rng(0).uniform(-1, 1, size=(16, 18)).astype(np.float32)
-    again = PPO.load(ppo_run / "model.zip", device="cpu")
+    from agents.loading import acting_env_kwargs
+
+    policy, wrap, config = load_agent(ppo_run)
+    assert wrap is None and config["env_kwargs"]["action_mode"] == "shift"  # the default agent, scratch
+    obs = np.random.default_rng(0).uniform(-1, 1, size=(16, 21)).astype(np.float32)
+    again = PPO.load(ppo_run / "model.zip", device="cpu")  # SB3's own format, written for its users
     a1, _ = policy.predict(obs, deterministic=True)
     a2, _ = again.predict(obs, deterministic=True)
     np.testing.assert_array_equal(a1, a2)
-    result = rollout(policy, suites.load("paper"))
+    result = rollout(policy, suites.load("paper"), acting_env_kwargs(config))
     assert result.metrics["peak_jerk"].shape == (2,) and np.isfinite(result.metrics["friction_work"]).all()
 
 
-def test_resume_continues_the_step_count(ppo_run, tmp_path):
-    checkpoint = ppo_run / "checkpoints" / "ppo_1024_steps.zip"
-    assert checkpoint.exists()
-    train.main(["--algo", "ppo", "--total-timesteps", "3072", "--n-envs", "8", "--eval-freq", "0",
-                "--checkpoint-freq", "0", "--resume", str(checkpoint), "--out", str(tmp_path), "--no-progress-bar",
-                "--shifts", "1-2,2-1", "--torch-threads", "1"])
-    timing = json.loads((tmp_path / "config.json").read_text())["timing"]
+def test_resume_continues_the_run_with_its_own_flags(ppo_run, tmp_path):
+    run = tmp_path / "run"
+    shutil.copytree(ppo_run, run)
+    before = (run / "progress.csv").read_text().splitlines()
+    train.main(["--resume", str(run), "--total-timesteps", "3072", "--no-progress-bar"])
+    config = json.loads((run / "config.json").read_text())
+    timing = config["timing"]
     assert timing["total_timesteps"] >= 3072
-    assert timing["steps"] == timing["total_timesteps"] - 1024
+    assert timing["steps"] == timing["total_timesteps"] - 2048  # from the saved model, the latest save
+    assert config["args"]["eval_freq"] == 1024 and config["env_kwargs"]["shifts"] == ["1-2", "2-1"]
+    assert config["finished"] and [s["start_steps"] for s in config["sessions"]] == [0, 2048]
+    after = (run / "progress.csv").read_text().splitlines()
+    assert len(after) > len(before) and after[0] == before[0]
+    assert after[1:len(before)] == before[1:]  # appended, not truncated
+    steps = [int(float(r.split(",")[after[0].split(",").index("time/total_timesteps")])) for r in after[1:]]
+    assert steps == sorted(steps) and steps[-1] >= 3072
+
+
+def test_resume_refuses_flags_that_contradict_the_run(ppo_run, capsys):
+    args = train.parse_args(["--resume", str(ppo_run), "--algo", "ppo", "--total-timesteps", "9999"])
+    assert args.shifts == "1-2,2-1" and args.n_envs == 8 and args.total_timesteps == 9999 and args.out == str(ppo_run)
+    for flags, name in ((["--algo", "sac"], "--algo"), (["--seed", "5"], "--seed"), (["--randomize"], "--randomize"),
+                        (["--out", "elsewhere"], "--out"), (["--overwrite"], "--overwrite")):
+        with pytest.raises(SystemExit) as exit_info:
+            train.parse_args(["--resume", str(ppo_run), *flags])
+        assert exit_info.value.code == 2
+        err = capsys.readouterr().err
+        assert name in err and err.count("\n") == 1, err
+
+
+def test_resume_refuses_a_run_with_nothing_to_continue(ppo_run, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        train.main(["--resume", str(ppo_run), "--total-timesteps", "1024", "--no-progress-bar"])
+    assert exit_info.value.code == 2 and "nothing to continue" in capsys.readouterr().err
 
 
 def test_sac_smoke_run(tmp_path):
@@ -78,16 +113,96 @@ def test_sac_smoke_run(tmp_path):
     assert action.shape == (3, 3) and np.all(np.abs(action) <= 1)
 
 
-def test_training_refuses_evaluation_seeds():
+def test_training_refuses_evaluation_seeds(tmp_path):
     with pytest.raises(SystemExit):
-        train.parse_args(["--seed", str(suites.EVAL_SEED_BASE)])
+        train.parse_args(["--seed", str(suites.EVAL_SEED_BASE), "--out", str(tmp_path)])
 
 
 def test_reward_weight_overrides():
     w = train.reward_weights("time=0.002, friction_work=1.0")
     assert w.time == 0.002 and w.friction_work == 1.0 and w.jerk == train.RewardWeights().jerk
-    with pytest.raises(SystemExit):
+    assert train.reward_weights("jerk=1", {"jerk": 0.5, "time": 0.01}).jerk == 1.0
+    with pytest.raises(ValueError, match="--reward: unknown weight 'speed'"):
         train.reward_weights("speed=3")
+
+
+@pytest.mark.parametrize("spec, message", [("jerk", "'jerk' is not name=value"), ("speed=3", "unknown weight 'speed'"),
+                                           ("jerk=abc", "jerk='abc' is not a number"), ("jerk=-1", "jerk must be"),
+                                           ("jerk=nan", "jerk must be")])
+def test_bad_reward_weights_are_one_line_errors_naming_the_flag(spec, message, capsys, tmp_path):
+    with pytest.raises(SystemExit) as exit_info:
+        train.parse_args(["--reward", spec, "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and "--reward" in err and message in err and err.count("\n") == 1, err
+
+
+@pytest.mark.parametrize("flags, name", [(["--checkpoint-freq", "-1"], "--checkpoint-freq"),
+                                         (["--total-timesteps", "0"], "--total-timesteps"),
+                                         (["--eval-freq", "-5"], "--eval-freq"),
+                                         (["--torch-threads", "0"], "--torch-threads"),
+                                         (["--n-envs", "-2"], "--n-envs"), (["--shifts", "1-3"], "--shifts"),
+                                         (["--pedal-min", "0.8", "--pedal-max", "0.2"], "--pedal-min"),
+                                         (["--action-mode", "relative"], "--action-mode"),
+                                         (["--residual", "--residual-tempo", "2,0.5"], "--residual-tempo"),
+                                         (["--hyperparams", "missing.yml"], "--hyperparams")])
+def test_invalid_flags_are_refused_naming_the_flag(flags, name, capsys, tmp_path):
+    with pytest.raises(SystemExit) as exit_info:
+        train.parse_args([*flags, "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and err.startswith("train.py: error: ") and name in err, err
+
+
+def test_a_non_empty_out_is_refused_unless_overwritten(tmp_path, capsys, monkeypatch):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    with pytest.raises(SystemExit) as exit_info:
+        smoke_train(out, "--algo", "ppo", "--agent", "plain", steps=64)
+    assert exit_info.value.code == 2 and "not empty" in capsys.readouterr().err
+    assert (out / "notes.txt").read_text() == "mine"
+    # --overwrite clears it; a failure inside learn() then still leaves a saved, unfinished run
+    monkeypatch.setattr(train.Validation, "__call__", _raise_boom)
+    with pytest.raises(SystemExit) as exit_info:
+        smoke_train(out, "--algo", "ppo", "--agent", "plain", "--overwrite", steps=256, eval_freq=64)
+    assert exit_info.value.code == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err and "RuntimeError: boom" in err, err
+    assert not (out / "notes.txt").exists() and "RuntimeError: boom" in (out / "traceback.txt").read_text()
+    config = json.loads((out / "config.json").read_text())
+    assert config["finished"] is False and config["status"] == "failed"
+    assert config["interruption"]["by"] == "error" and "boom" in config["interruption"]["error"]
+    policy, _, _ = load_agent(out)
+    assert policy.predict(np.zeros((1, 18), dtype=np.float32))[0].shape == (1, 3)
+
+
+def _raise_boom(self, model, vecnorm):
+    raise RuntimeError("boom")
+
+
+@pytest.mark.parametrize("signame, code", [("SIGTERM", 143), ("SIGINT", 130)])
+def test_a_signal_saves_the_run_and_resume_continues_it(signame, code, tmp_path, capsys, monkeypatch):
+    def send(self, model, vecnorm):
+        os.kill(os.getpid(), getattr(signal, signame))
+        return {}
+
+    monkeypatch.setattr(train.Validation, "__call__", send)
+    out = tmp_path / "run"
+    with pytest.raises(SystemExit) as exit_info:
+        smoke_train(out, "--algo", "ppo", "--agent", "plain", steps=2048, eval_freq=512, checkpoint_freq=256)
+    err = capsys.readouterr().err
+    assert exit_info.value.code == code
+    assert err.count("\n") == 1 and f"interrupted by {signame}" in err and f"--resume {out}" in err, err
+    assert signal.getsignal(signal.SIGTERM) is not train._interrupt  # handlers restored
+    config = json.loads((out / "config.json").read_text())
+    stopped_at = config["interruption"]["at_steps"]
+    assert config["finished"] is False and config["status"] == "interrupted" and 512 <= stopped_at < 2048
+    assert (out / "policy.pth").exists() and (out / "normalization.json").exists()
+    assert train.latest_save(out, "ppo")[0] == stopped_at
+    monkeypatch.undo()
+    train.main(["--resume", str(out), "--total-timesteps", "2048", "--no-progress-bar"])
+    config = json.loads((out / "config.json").read_text())
+    assert config["finished"] and config["timing"]["steps"] == config["timing"]["total_timesteps"] - stopped_at
+    assert [s["status"] for s in config["sessions"]] == ["interrupted", "finished"]
 
 
 def test_residual_tempo_smoke_run(tmp_path):
@@ -97,7 +212,7 @@ def test_residual_tempo_smoke_run(tmp_path):
     result = rollout(policy, suites.load("paper"), wrap=wrap)
     assert result.metrics["success"].all()
     with pytest.raises(SystemExit):
-        train.parse_args(["--residual-tempo", "0.5,2"])  # needs --residual
+        train.parse_args(["--residual-tempo", "0.5,2", "--out", str(tmp_path / "new")])  # needs --residual
 
 
 def test_plan_masked_policy_scores_plan_actions_only_where_the_plan_is_set(tmp_path):
@@ -141,7 +256,7 @@ def test_plan_only_smoke_run_learns_one_plan_per_shift(tmp_path):
     result = rollout(policy, suites.load("paper"), wrap=wrap)
     assert result.metrics["success"].all()
     with pytest.raises(SystemExit):
-        train.parse_args(["--residual", "--plan-only"])  # needs --residual-tempo
+        train.parse_args(["--residual", "--plan-only", "--out", str(tmp_path / "new")])  # needs --residual-tempo
 
 
 def test_learning_curves_against_steps_or_wall_clock_minutes(tmp_path):
@@ -168,7 +283,9 @@ def test_correction_on_a_learned_plan(tmp_path):
                 "--plan-only", steps=64, n_envs=16)
     agent = tmp_path / "agent"
     smoke_train(agent, "--algo", "ppo", "--residual", "--residual-planner", str(planner))
+    # the agent folder holds a copy of its planner (config.json's residual_planner names it, inside)
     policy, wrap, config = load_agent(agent)
+    assert config["residual_planner"] == "planner" and (agent / "planner" / "policy.pth").exists()
     assert config["residual_tempo"] == [0.3, 2.0] and config["residual_release"] == 0.15
     assert policy.model.action_space.shape == (3,)
     scenarios = suites.load("paper")
@@ -186,7 +303,10 @@ def test_correction_on_a_learned_plan(tmp_path):
     with pytest.raises(ValueError, match="residual actions"):
         env.step(np.zeros((4, 5), dtype=np.float32))
     with pytest.raises(SystemExit):
-        train.parse_args(["--residual", "--residual-planner", str(planner), "--residual-tempo", "0.3,2"])
+        train.parse_args(["--residual", "--residual-planner", str(planner), "--residual-tempo", "0.3,2",
+                          "--out", str(tmp_path / "new")])
+    shutil.rmtree(planner)  # the agent no longer needs the original
+    load_agent(agent)
 
 
 def test_front_curve_measures_every_checkpoint_against_the_front(tmp_path, monkeypatch, capsys):
@@ -198,7 +318,10 @@ def test_front_curve_measures_every_checkpoint_against_the_front(tmp_path, monke
     smoke_train(run, "--algo", "ppo", "--residual", "--residual-tempo", "0.3,2", "--plan-only", steps=128, n_envs=16,
                 checkpoint_freq=64)
     found = front_curve.checkpoints(run)
-    assert [steps for steps, *_ in found] == [64, 128] and all(m.exists() and n.exists() for _, m, n in found)
+    assert [steps for steps, *_ in found] == [64, 128]
+    for _, model, norm in found:  # SB3's zip for discovery; the pickle-free files beside it are what loads
+        assert model.exists() and model.with_suffix(".pth").exists()
+        assert norm.with_suffix(".json").exists() and not norm.exists()
     assert 0 <= front_curve.minutes_at(run, 64) <= front_curve.minutes_at(run, 128)
     out = tmp_path / "curve.png"
     argv = ["front_curve", str(run), "--suite", "paper", "--labels", "plan", "--out", str(out)]
