@@ -5,17 +5,25 @@
     python evaluate.py --policy paper --suite my_suite.json
 
 Policies: ``paper`` (the paper's controller, default knob), ``paper:time_scale=X``, ``ramp``
-(open-loop clutch-to-clutch ramp), a folder written by ``train.py`` (``model.zip``,
-``vecnormalize.pkl``, ``config.json``) or an rl-zoo3 run folder. Suites: ``paper``, ``standard``,
-``robust`` (``ddct_gym/suites/*.json``) or a JSON file of scenarios (reset options plus ``seed``);
-several with commas. Each policy runs each suite as one batch on the native vector env.
+(open-loop clutch-to-clutch ramp), or an agent folder written by ``train.py`` (``config.json``,
+``policy.pth``, ``normalization.json``; see ``agents/loading.py``). Legacy pickled folders
+(``model.zip`` and ``vecnormalize.pkl`` only, or an rl-zoo3 run folder) need ``--trust-pickles``,
+or better a one-time ``python -m agents.loading convert FOLDER``. A folder's label in the tables
+is its name, or as many of its last path parts as tell it apart from the other policies.
+Suites: ``paper``, ``standard``, ``robust`` (``ddct_gym/suites/*.json``) or a JSON file of
+scenarios (reset options plus ``seed``); several with commas. Each policy runs each suite as one
+batch on the native vector env.
 
 Writes into ``--out``: ``report.md`` (a table per suite), ``metrics.csv`` (one row per policy
 and suite), ``fig7_upshift_1-2.png`` / ``fig8_downshift_2-1.png`` (the paper's two shifts,
 all policies overlaid), ``bars_<suite>.png`` (peak jerk and friction work per shift type),
 ``front_<suite>.png`` (with ``--front``: the paper controller's time_scale sweep as its
 jerk-versus-friction-work front, every other policy as a point), and
-``traces/<policy>__<suite>.npz`` (every per-step trace, for users' own plots).
+``traces/<policy>__<suite>.npz`` (every per-step trace, for users' own plots). An existing,
+non-empty ``--out`` is refused unless ``--overwrite`` (which clears it first).
+
+User errors (an unknown policy or suite, a malformed suite file, an agent folder that cannot be
+loaded, ...) end with one line ``evaluate.py: error: ...`` and exit status 2.
 """
 
 from __future__ import annotations
@@ -23,8 +31,11 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 import re
+import sys
 import time
+from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -35,7 +46,7 @@ from tqdm import tqdm
 import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
 from baselines import FRONT_TIME_SCALES
 from ddct_gym import suites
-from ddct_gym.metrics import front_work
+from ddct_gym.metrics import COMFORT_JERK, front_work
 from ddct_gym.rendering import shift_figure
 from ddct_gym.rollout import RolloutResult, rollout, summarize
 
@@ -51,55 +62,162 @@ class Args:
     out: str = "out/eval"
     front: bool = False
     front_scales: str = ",".join(str(s) for s in FRONT_TIME_SCALES)
+    overwrite: bool = False
+    trust_pickles: bool = False
+    labels: dict[str, str] = field(default_factory=dict)
+    """each policy spec's label in the tables and file names (``policy_labels``)"""
 
 
-def parse_args(argv: list[str] | None = None) -> Args:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, argparse's exit status
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="evaluate.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--policy", action="append", help="policy spec (repeatable); default: paper and ramp")
     parser.add_argument("--suite", default=Args.suite, help="suite name(s) or JSON file(s), comma-separated")
     parser.add_argument("--out", default=Args.out)
+    parser.add_argument("--overwrite", action="store_true", help="clear a non-empty --out first")
     parser.add_argument("--front", action="store_true", help="also sweep the paper controller's time_scale")
     parser.add_argument("--front-scales", default=Args.front_scales)
-    ns = parser.parse_args(argv)
+    parser.add_argument("--trust-pickles", action="store_true",
+                        help="load legacy pickled agent folders (this runs any code they hold)")
+    return parser
+
+
+def parse_args(argv: list[str] | None = None) -> Args:
+    ns = _parser().parse_args(argv)
     return Args(policy=ns.policy or ["paper", "ramp"], suite=ns.suite, out=ns.out, front=ns.front,
-                front_scales=ns.front_scales)
+                front_scales=ns.front_scales, overwrite=ns.overwrite, trust_pickles=ns.trust_pickles)
 
 
-def make_policy(spec: str) -> tuple[Any, Any, dict[str, Any]]:
+def make_policy(spec: str, trust_pickles: bool = False) -> tuple[Any, Any, dict[str, Any]]:
     """(policy, env wrapper or None, the env arguments it acts under) for a policy spec."""
     from baselines import OpenLoopRamp, PaperController
 
     if spec == "paper":
         return PaperController(), None, {}
-    match = re.fullmatch(r"paper:time_scale=([0-9.eE+-]+)", spec)
+    match = re.fullmatch(r"paper:time_scale=(.*)", spec)
     if match:
-        return PaperController(time_scale=float(match.group(1))), None, {}
+        try:
+            scale = float(match.group(1))
+        except ValueError:
+            scale = math.nan
+        if not (math.isfinite(scale) and scale > 0):
+            raise ValueError(f"policy {spec!r}: time_scale must be a finite number > 0")
+        return PaperController(time_scale=scale), None, {}
     if spec == "ramp":
         return OpenLoopRamp(), None, {}
     if Path(spec).is_dir():
         from agents.loading import acting_env_kwargs, load_agent
 
-        policy, wrap, config = load_agent(spec)
+        policy, wrap, config = load_agent(spec, trust_pickles=trust_pickles)
         return policy, wrap, acting_env_kwargs(config)
-    raise ValueError(f"unknown policy {spec!r}: use paper, paper:time_scale=X, ramp, or an agent folder")
+    hint = f" (no folder {spec})" if ("/" in spec or Path(spec).exists()) else ""
+    raise ValueError(f"unknown policy {spec!r}{hint}: use paper, paper:time_scale=X, ramp, or an agent folder")
 
 
-def label_of(spec: str) -> str:
+def policy_labels(specs: list[str]) -> dict[str, str]:
+    """A unique label per policy spec: baselines by their spec, agent folders by their name, or
+    by as many of their last (resolved) path parts as tell them apart (``a/agent``, ``b/agent``).
+    The same policy given twice is an error."""
+    folders = {s: Path(s).resolve().parts for s in specs if Path(s).is_dir()}
+    seen: dict[Any, str] = {}
+    for s in specs:
+        key = folders.get(s, s)
+        if key in seen:
+            raise ValueError(f"policy {s!r} is given twice" + (f" (as {seen[key]!r})" if seen[key] != s else ""))
+        seen[key] = s
+    depth = dict.fromkeys(folders, 1)
+    while True:
+        labels = {s: "/".join(folders[s][-depth[s]:]) if s in folders else s for s in specs}
+        groups = defaultdict(list)
+        for s, label in labels.items():
+            groups[_safe(label)].append(s)
+        clashes = [g for g in groups.values() if len(g) > 1]
+        if not clashes:
+            return labels
+        grown = False
+        for group in clashes:
+            for s in group:
+                if s in folders and depth[s] < len(folders[s]) - 1:
+                    depth[s] += 1
+                    grown = True
+        if not grown:
+            raise ValueError(f"policies {', '.join(repr(s) for s in clashes[0])} cannot get distinct labels")
+
+
+def label_of(spec: str, args: Args | None = None) -> str:
+    if args is not None and spec in args.labels:
+        return args.labels[spec]
     return Path(spec).name if Path(spec).is_dir() else spec
 
 
-def run(spec: str, scenarios: list[dict[str, Any]]) -> RolloutResult:
-    policy, wrap, env_kwargs = make_policy(spec)
+def run(spec: str, scenarios: list[dict[str, Any]], trust_pickles: bool = False) -> RolloutResult:
+    policy, wrap, env_kwargs = make_policy(spec, trust_pickles)
     return rollout(policy, scenarios, env_kwargs, wrap=wrap)
+
+
+def _front_scales(text: str) -> list[float]:
+    try:
+        scales = [float(x) for x in text.split(",")]
+    except ValueError:
+        scales = []
+    if not scales or not all(math.isfinite(x) and x > 0 for x in scales):
+        raise ValueError(f"--front-scales {text!r}: give comma-separated time_scale values > 0")
+    return scales
+
+
+def prepare(args: Args) -> tuple[list[str], dict[str, list[dict[str, Any]]], list[float]]:
+    """Check every input before any work: (suite names, their scenarios, front scales). Sets
+    ``args.labels`` and clears ``--out`` (with ``--overwrite``). Raises ``ValueError``."""
+    from agents.loading import clear_folder
+
+    suite_names = [s.strip() for s in args.suite.split(",") if s.strip()]
+    if not suite_names:
+        raise ValueError(f"--suite {args.suite!r} names no suite: give paper, standard, robust or JSON files")
+    if len(set(suite_names)) != len(suite_names):
+        raise ValueError(f"--suite {args.suite!r} names a suite twice")
+    stems: dict[str, str] = {}
+    for name in suite_names:
+        stem = Path(name).stem
+        if stem in stems:
+            raise ValueError(f"suites {stems[stem]!r} and {name!r} would share the name {stem!r} in the report")
+        stems[stem] = name
+    loaded = {name: suites.load(name) for name in suite_names}
+    if "paper" not in loaded:
+        loaded["paper"] = suites.load("paper")  # the Fig. 7/8 traces
+    scales = _front_scales(args.front_scales) if args.front else []
+    front_specs = [f"paper:time_scale={x:g}" for x in scales]
+    args.labels = policy_labels(args.policy + [f for f in front_specs if f not in args.policy])
+    for spec in args.policy:
+        make_policy(spec, args.trust_pickles)  # fails here, before any work, if it cannot load
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} is a file, not a folder")
+    if out.is_dir() and any(out.iterdir()):
+        if not args.overwrite:
+            raise ValueError(f"--out {out} is not empty: pass --overwrite to clear it, or choose another folder")
+        inputs = [Path(p) for p in args.policy if Path(p).is_dir()]
+        inputs += [Path(n) for n in suite_names if n not in suites.SUITES]
+        clear_folder(out, "--out", keep=tuple(inputs))
+    return suite_names, loaded, scales
+
+
+def _fail(message: str) -> None:
+    print(f"evaluate.py: error: {message}", file=sys.stderr)
+    raise SystemExit(2)
 
 
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(argv)
+    try:
+        suite_names, loaded, scales = prepare(args)
+    except (ValueError, OSError) as e:
+        _fail(str(e))
     out = Path(args.out)
     (out / "traces").mkdir(parents=True, exist_ok=True)
-    suite_names = [s.strip() for s in args.suite.split(",") if s.strip()]
-    loaded = {name: suites.load(name) for name in suite_names}
-    scales = [float(s) for s in args.front_scales.split(",")] if args.front else []
     jobs = [(p, s) for s in suite_names for p in args.policy]
     jobs += [(f"paper:time_scale={x:g}", s) for s in suite_names for x in scales]
     jobs += [(p, "paper") for p in args.policy if "paper" not in suite_names]  # for the Fig. 7/8 traces
@@ -108,15 +226,15 @@ def main(argv: list[str] | None = None) -> None:
     for spec, suite in tqdm(jobs, desc="evaluating", unit="run"):
         if (spec, suite) not in results:
             start = time.perf_counter()
-            results[(spec, suite)] = run(spec, loaded.get(suite) or suites.load(suite))
+            results[(spec, suite)] = run(spec, loaded[suite], args.trust_pickles)
             seconds[(spec, suite)] = time.perf_counter() - start
 
     rows = []
     for (spec, suite), result in results.items():
         if suite not in suite_names:
             continue
-        rows.append({"policy": label_of(spec), "suite": Path(suite).stem, **summarize(result)})
-        np.savez_compressed(out / "traces" / f"{_safe(label_of(spec))}__{_safe(Path(suite).stem)}.npz",
+        rows.append({"policy": label_of(spec, args), "suite": Path(suite).stem, **summarize(result)})
+        np.savez_compressed(out / "traces" / f"{_safe(label_of(spec, args))}__{_safe(Path(suite).stem)}.npz",
                             scenarios=json.dumps(result.scenarios), failure=np.array(result.failure),
                             **{f"trace_{k}": v for k, v in result.traces.items()},
                             **{f"metric_{k}": v for k, v in result.metrics.items()})
@@ -125,7 +243,7 @@ def main(argv: list[str] | None = None) -> None:
         writer.writeheader()
         for r in rows:
             writer.writerow({k: int(r[k]) if k == "n" else r[k] for k in COLUMNS})
-    write_report(out, rows, results, args, suite_names, seconds)
+    write_report(out, rows, results, args, suite_names, seconds, {n: len(loaded[n]) for n in suite_names})
     print((out / "report.md").read_text())
 
 
@@ -134,17 +252,22 @@ def _safe(name: str) -> str:
 
 
 def write_report(out: Path, rows: list[dict[str, Any]], results: dict[tuple[str, str], RolloutResult], args: Args,
-                 suite_names: list[str], seconds: dict[tuple[str, str], float]) -> None:
-    figures = paper_figures(out, results, args.policy)
+                 suite_names: list[str], seconds: dict[tuple[str, str], float], sizes: dict[str, int]) -> None:
+    figures = paper_figures(out, results, args)
     command = " ".join(["python evaluate.py", *(f"--policy {p}" for p in args.policy), f"--suite {args.suite}",
                         *(["--front"] if args.front else [])])
     lines = ["# Evaluation report", "", f"Command: `{command}`", "",
-             "Metrics as DESIGN.md section 5: peak and RMS jerk (m/s^3) from the acceleration at 10 ms steps, comfort "
-             "share = shifts with peak |J| <= 10, friction work (J) and normalized friction work, shift duration (s; a "
-             "failed shift counts 2.0), torque hole (N m), vibration dose value of a - a_pre (m/s^1.75).", ""]
+             "Metrics, per shift and then averaged over the suite: success (the oncoming clutch locked, the "
+             "off-going one released and the throttle back at the pedal, held for 200 ms, within 2 s and without "
+             "stalling or over-revving the engine), peak and RMS jerk (m/s^3: the change of the vehicle's "
+             f"acceleration per 10 ms step, divided by 10 ms), comfort share = shifts with peak |jerk| <= "
+             f"{COMFORT_JERK:g} m/s^3, friction work (J: the energy both clutches dissipate while they slip) and "
+             "normalized friction work (over the kinetic energy the engine side must shed or gain), shift duration "
+             "(s; a failed shift counts 2.0), torque hole (N m: the deepest drop of the output torque below the lower "
+             "of its values before and after the shift), vibration dose value of a - a_pre (m/s^1.75).", ""]
     for suite in suite_names:
         name = Path(suite).stem
-        lines += [f"## Suite `{name}` ({len(suites.load(suite))} shifts)", "",
+        lines += [f"## Suite `{name}` ({sizes[suite]} shifts)", "",
                   "| policy | success | peak jerk mean | max | RMS jerk | comfort | friction work (J) | norm. work | "
                   "duration (s) | torque hole | VDV |", "|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in rows:
@@ -154,7 +277,7 @@ def write_report(out: Path, rows: list[dict[str, Any]], results: dict[tuple[str,
                              f"{r['friction_work_mean']:.0f} | {r['friction_work_norm_mean']:.2f} | "
                              f"{r['shift_duration_mean']:.2f} | {r['torque_hole_mean']:.1f} | {r['vdv_mean']:.3f} |")
         lines.append("")
-        bars = bar_figure(out, name, {label_of(p): results[(p, suite)] for p in args.policy})
+        bars = bar_figure(out, name, {label_of(p, args): results[(p, suite)] for p in args.policy})
         lines += [f"![{name} per shift type]({bars})", ""]
         if args.front:
             front = front_figure(out, name, results, args, suite)
@@ -162,21 +285,21 @@ def write_report(out: Path, rows: list[dict[str, Any]], results: dict[tuple[str,
     lines += ["## The paper's two shifts", ""] + [f"![{f}]({f})" for f in figures] + [""]
     lines += ["## Wall time per run (one batch on the native vector env)", "",
               "| policy | suite | s |", "|---|---|---|"]
-    lines += [f"| {label_of(p)} | {Path(su).stem} | {t:.2f} |" for (p, su), t in seconds.items()] + [""]
+    lines += [f"| {label_of(p, args)} | {Path(su).stem} | {t:.2f} |" for (p, su), t in seconds.items()] + [""]
     (out / "report.md").write_text("\n".join(lines))
 
 
-def paper_figures(out: Path, results: dict[tuple[str, str], RolloutResult], policies: list[str]) -> list[str]:
+def paper_figures(out: Path, results: dict[tuple[str, str], RolloutResult], args: Args) -> list[str]:
     import matplotlib.pyplot as plt
 
     names = []
     for index, (fname, title) in enumerate((("fig7_upshift_1-2.png", "1-2 upshift at 17.51 km/h, pedal 0.3"),
                                             ("fig8_downshift_2-1.png", "2-1 downshift at 7.069 km/h, pedal 0.3"))):
         traces = {}
-        for p in policies:
+        for p in args.policy:
             tr = results[(p, "paper")].traces
             valid = ~np.isnan(tr["time"][index])
-            traces[label_of(p)] = {k: v[index][valid] for k, v in tr.items()}
+            traces[label_of(p, args)] = {k: v[index][valid] for k, v in tr.items()}
         fig = shift_figure(traces, title=title)
         fig.savefig(out / fname, dpi=100)
         plt.close(fig)
@@ -215,27 +338,30 @@ def bar_figure(out: Path, suite: str, results: dict[str, RolloutResult]) -> str:
 def front_points(results: dict[tuple[str, str], RolloutResult], args: Args, suite_key: str
                  ) -> tuple[list[float], list[dict[str, float]]]:
     """The controller's time_scale settings and their summaries on one suite."""
-    scales = [float(s) for s in args.front_scales.split(",")]
+    scales = _front_scales(args.front_scales)
     return scales, [summarize(results[(f"paper:time_scale={x:g}", suite_key)]) for x in scales]
 
 
 def front_table(results: dict[tuple[str, str], RolloutResult], args: Args, suite_key: str) -> list[str]:
-    """Each policy against the controller's time_scale front at its own mean peak jerk,
-    with issue 6's target: every shift succeeds, >= 99 % within 10 m/s^3, >= 15 % less work."""
+    """Each policy against the controller's time_scale front at its own mean peak jerk, and
+    whether it meets the target (``ddct_gym.suites.meets_target``): every shift succeeds, at
+    least ``TARGET_COMFORT`` of them within the comfort bound, and a mean friction work at least
+    ``TARGET_BELOW_FRONT`` below the front's at the same mean peak jerk."""
     _, pts = front_points(results, args, suite_key)
     jerk = np.array([p["peak_jerk_mean"] for p in pts])
     work = np.array([p["friction_work_mean"] for p in pts])
     lines = [f"Against the paper controller's front (time_scale {args.front_scales}; linear between its points, "
-             "its nearest end beyond them). Target: success 100 %, comfort >= 99 %, friction work >= 15 % below.", "",
+             f"its nearest end beyond them). Target: {suites.target_text()}.", "",
              "| policy | peak jerk mean | friction work (J) | front at that jerk (J) | below the front | comfort | "
              "success | target |", "|---|---|---|---|---|---|---|---|"]
     for spec in args.policy:
         s = summarize(results[(spec, suite_key)])
         at = front_work(s["peak_jerk_mean"], jerk, work)
         below = 1.0 - s["friction_work_mean"] / at
-        met = s["success_rate"] == 1.0 and s["comfort_share"] >= 0.99 and below >= 0.15
-        lines.append(f"| {label_of(spec)} | {s['peak_jerk_mean']:.2f} | {s['friction_work_mean']:.0f} | {at:.0f} | "
-                     f"{below:+.1%} | {s['comfort_share']:.1%} | {s['success_rate']:.0%} | {'met' if met else 'no'} |")
+        met = suites.meets_target(s["success_rate"], s["comfort_share"], below)
+        lines.append(f"| {label_of(spec, args)} | {s['peak_jerk_mean']:.2f} | {s['friction_work_mean']:.0f} | "
+                     f"{at:.0f} | {below:+.1%} | {s['comfort_share']:.1%} | {s['success_rate']:.0%} | "
+                     f"{'met' if met else 'no'} |")
     return [*lines, ""]
 
 
@@ -252,7 +378,7 @@ def front_figure(out: Path, suite: str, results: dict[tuple[str, str], RolloutRe
                     textcoords="offset points")
     for spec in args.policy:
         s = summarize(results[(spec, suite_key)])
-        ax.plot(s["peak_jerk_mean"], s["friction_work_mean"], "*", ms=12, label=label_of(spec))
+        ax.plot(s["peak_jerk_mean"], s["friction_work_mean"], "*", ms=12, label=label_of(spec, args))
     ax.set_xlabel("mean peak jerk (m/s$^3$)")
     ax.set_ylabel("mean friction work (J)")
     ax.set_title(f"suite {suite}: jerk versus friction work")

@@ -1,4 +1,4 @@
-"""Fixed evaluation suites (DESIGN.md section 7): the same scenarios and seeds for every policy.
+"""Fixed evaluation suites: the same scenarios and seeds for every policy.
 
 A suite is a JSON list of scenarios; each is a dict of the env's reset options (``shift``,
 ``speed_kmh``, ``pedal``, ``grade``, ``params``) plus an integer ``seed``. Shipped suites live in
@@ -8,27 +8,61 @@ A suite is a JSON list of scenarios; each is a dict of the env's reset options (
 - ``standard``: all ten shift types at pedal 0, 0.3, 0.6, 0.9, schedule speeds.
 - ``robust``: the standard set under domain randomization (mass +-15 %, mu +-20 %, grade
   -0.05..+0.08 rad), three draws per scenario, the drawn values written out as ``params``.
+- ``robust_wide``: the same layout under the wide randomization (``Randomization.wide()``:
+  also the static friction ratio, both friction radii, an engine torque error, clutch
+  actuator lag and rate limit, sensor noise), with its own draws and seeds; the drawn values
+  are written out as ``grade``, ``params``, ``actuators`` and ``obs_noise``.
 
 Evaluation seeds are 10^9 + index, disjoint from training seeds (training uses seeds below
 10^9; ``train.py`` refuses larger ones).
+
+``load`` validates every scenario of a suite up front (keys, types, ranges, and that the env
+accepts it); an error names the file and the scenario's index.
+
+The target a learned policy is judged against on a suite (``evaluate.py --front``) is here too:
+``TARGET_SUCCESS``, ``TARGET_COMFORT`` and ``TARGET_BELOW_FRONT``.
 """
 
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ddct_gym.params import PARAM_NAMES
-from ddct_gym.scenarios import SCENARIO_KEYS, SHIFTS, Randomization, parse_shift, scenario_dicts
+from ddct_gym.params import PARAM_NAMES, DDCTParams
+from ddct_gym.scenarios import SCENARIO_KEYS, SHIFTS, Randomization, randomized_options, scenario_dicts
 
 SUITE_DIR = Path(__file__).with_name("suites")
-SUITES = ("paper", "standard", "robust")
+SUITES = ("paper", "standard", "robust", "robust_wide")
 EVAL_SEED_BASE = 1_000_000_000
 ROBUST_DRAWS = 3
 _ROBUST_GENERATOR_SEED = 31_415_926  # drawn after the controller was tuned: no tuning run saw it
+_ROBUST_WIDE_GENERATOR_SEED = 16_180_339
+ROBUST_WIDE_SEED_OFFSET = 200_000  # robust_wide's scenario seeds: disjoint from robust's and the held-out ones
+HOLDOUT_SEED_OFFSETS = {"robust": 100_000, "robust_wide": 300_000}
+
+# The target for a learned policy on a suite: every shift succeeds (TARGET_SUCCESS), at least
+# TARGET_COMFORT of the shifts keep their peak |jerk| within the comfort bound (10 m/s^3,
+# ddct_gym.metrics.COMFORT_JERK), and its mean friction work is at least TARGET_BELOW_FRONT
+# (a share) below the paper controller's time_scale front, read at the policy's own mean peak
+# jerk (ddct_gym.metrics.front_work): the work saved at equal comfort.
+TARGET_SUCCESS = 1.0
+TARGET_COMFORT = 0.99
+TARGET_BELOW_FRONT = 0.15
+
+
+def meets_target(success_rate: float, comfort_share: float, below_front: float) -> bool:
+    """Whether a policy's summary on a suite meets the target (see ``TARGET_BELOW_FRONT``)."""
+    return success_rate >= TARGET_SUCCESS and comfort_share >= TARGET_COMFORT and below_front >= TARGET_BELOW_FRONT
+
+
+def target_text() -> str:
+    """The target in words, for reports."""
+    return (f"success {TARGET_SUCCESS:.0%}, comfort >= {TARGET_COMFORT:.0%}, "
+            f"friction work >= {TARGET_BELOW_FRONT:.0%} below the front").replace("%", " %")
 
 
 def generate(name: str) -> list[dict[str, Any]]:
@@ -39,60 +73,114 @@ def generate(name: str) -> list[dict[str, Any]]:
         scen = scenario_dicts(SHIFTS, (0.0, 0.3, 0.6, 0.9))
     elif name == "robust":
         return randomized(_ROBUST_GENERATOR_SEED, ROBUST_DRAWS)
+    elif name == "robust_wide":
+        return randomized(_ROBUST_WIDE_GENERATOR_SEED, ROBUST_DRAWS, ROBUST_WIDE_SEED_OFFSET, Randomization.wide())
     else:
         raise ValueError(f"unknown suite {name!r}; shipped suites: {', '.join(SUITES)}")
     return [{**s, "seed": EVAL_SEED_BASE + i} for i, s in enumerate(scen)]
 
 
-def randomized(generator_seed: int, draws: int, seed_offset: int = 0) -> list[dict[str, Any]]:
-    """The standard set under domain randomization, ``draws`` draws per scenario from
-    ``generator_seed``; scenario seeds from ``EVAL_SEED_BASE + seed_offset``. With the shipped
-    generator seed and 3 draws this is ``robust``; other generator seeds give held-out suites
-    of the same distribution."""
-    rnd = Randomization()
+def randomized(generator_seed: int, draws: int, seed_offset: int = 0,
+               randomization: Randomization | None = None) -> list[dict[str, Any]]:
+    """The standard set under domain randomization (``Randomization()`` unless given), ``draws``
+    draws per scenario from ``generator_seed`` around the nominal ``DDCTParams()``; scenario
+    seeds from ``EVAL_SEED_BASE + seed_offset``. With the shipped generator seeds and 3 draws
+    this is ``robust`` (default randomization) or ``robust_wide`` (``Randomization.wide()``);
+    other generator seeds give held-out suites of the same distribution."""
+    rnd = Randomization() if randomization is None else randomization
+    nominal = DDCTParams()
     rng = np.random.default_rng(generator_seed)
     scen = []
     for base in scenario_dicts(SHIFTS, (0.0, 0.3, 0.6, 0.9)):
         for _ in range(draws):
-            mass, mu, grade = rng.random(3)
-            mass_factor = rnd.mass[0] + mass * (rnd.mass[1] - rnd.mass[0])
-            mu_factor = rnd.mu[0] + mu * (rnd.mu[1] - rnd.mu[0])
-            scen.append({**base, "grade": round(rnd.grade[0] + grade * (rnd.grade[1] - rnd.grade[0]), 6),
-                         "params": {"vehicle_mass": round(1660.0 * mass_factor, 3),
-                                    "mu_kinetic": round(0.3 * mu_factor, 6),
-                                    "mu_static": round(0.3 * mu_factor, 6)}})
+            scen.append({**base, **randomized_options(rnd, rng, nominal)})
     return [{**s, "seed": EVAL_SEED_BASE + seed_offset + i} for i, s in enumerate(scen)]
 
 
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
 def validate(scenarios: Any, source: str = "suite") -> list[dict[str, Any]]:
-    """Check a suite's structure; returns it as a list of dicts. Raises ``ValueError``."""
+    """Check every scenario of a suite; returns it as a list of dicts. Raises ``ValueError``
+    naming ``source`` and the scenario's index: unknown keys, missing or unknown shift, a seed
+    that is not a non-negative integer, values of the wrong type or out of range (pedal in
+    [0, 1], speed > 0, grade in (-0.5, 0.5) rad, known parameter names with valid values), and a
+    scenario the env itself refuses (e.g. an engine speed outside its range at the start)."""
     if not isinstance(scenarios, list) or not scenarios:
         raise ValueError(f"{source}: a suite must be a non-empty JSON list of scenario dicts")
+    from ddct_gym.params import DDCTParams
+    from ddct_gym.scenarios import ScenarioDistribution
+
+    nominal, distribution, rng = DDCTParams(), ScenarioDistribution(), np.random.default_rng(0)
+    allowed = (*SCENARIO_KEYS, "seed")
     out = []
     for i, s in enumerate(scenarios):
+        where = f"{source}: scenario {i}"
         if not isinstance(s, dict):
-            raise ValueError(f"{source}[{i}]: a scenario must be a dict, got {type(s).__name__}")
-        unknown = sorted(set(s) - {*SCENARIO_KEYS, "seed"})
+            raise ValueError(f"{where}: a scenario must be a dict, got {type(s).__name__}")
+        unknown = sorted(set(s) - set(allowed))
         if unknown:
-            raise ValueError(f"{source}[{i}]: unknown key(s) {unknown}; allowed: {', '.join((*SCENARIO_KEYS, 'seed'))}")
-        if "shift" not in s:
-            raise ValueError(f"{source}[{i}]: 'shift' is required")
-        parse_shift(s["shift"])
-        if not isinstance(s.get("seed"), int) or isinstance(s.get("seed"), bool):
-            raise ValueError(f"{source}[{i}]: 'seed' must be an integer")
-        bad = sorted(set(s.get("params") or {}) - set(PARAM_NAMES))
-        if bad:
-            raise ValueError(f"{source}[{i}]: unknown parameter name(s) {bad}")
+            raise ValueError(f"{where}: unknown key(s) {unknown}; allowed: {', '.join(allowed)}")
+        if not isinstance(s.get("shift"), str):
+            raise ValueError(f"{where}: 'shift' is required, a shift name ({', '.join(SHIFTS)})")
+        seed = s.get("seed")
+        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+            raise ValueError(f"{where}: 'seed' must be a non-negative integer, got {seed!r}")
+        for key in ("speed_kmh", "pedal", "grade"):
+            if key in s and not _is_number(s[key]):
+                raise ValueError(f"{where}: {key!r} must be a finite number, got {s[key]!r}")
+        params = s.get("params")
+        if params is not None:
+            if not isinstance(params, dict):
+                raise ValueError(f"{where}: 'params' must be a dict of parameter overrides, got {params!r}")
+            bad = sorted(set(params) - set(PARAM_NAMES))
+            if bad:
+                raise ValueError(f"{where}: unknown parameter name(s) {bad}")
+            for name, value in params.items():
+                if isinstance(value, bool) or not (_is_number(value) or isinstance(value, list)):
+                    raise ValueError(f"{where}: params[{name!r}] must be a finite number, got {value!r}")
+        try:
+            distribution.draw(rng, nominal, {k: v for k, v in s.items() if k != "seed"})
+        except (ValueError, TypeError) as e:
+            raise ValueError(f"{where}: {e}") from None
         out.append(dict(s))
+    _check_with_env(out, source)
     return out
 
 
+def _check_with_env(scenarios: list[dict[str, Any]], source: str) -> None:
+    """Reset the env on every scenario (one batch; one by one to find a refused one)."""
+    from ddct_gym.env import DDCTShiftVectorEnv
+
+    def reset(env: DDCTShiftVectorEnv, batch: list[dict[str, Any]]) -> None:
+        env.reset(seed=[s["seed"] for s in batch],
+                  options={"scenarios": [{k: v for k, v in s.items() if k != "seed"} for s in batch]})
+
+    try:
+        reset(DDCTShiftVectorEnv(num_envs=len(scenarios)), scenarios)
+    except ValueError:
+        one = DDCTShiftVectorEnv(num_envs=1)
+        for i, s in enumerate(scenarios):
+            try:
+                reset(one, [s])
+            except ValueError as e:
+                raise ValueError(f"{source}: scenario {i}: {e}") from None
+        raise
+
+
 def load(name_or_path: str | Path) -> list[dict[str, Any]]:
-    """A shipped suite by name, or a user's suite file (JSON list of scenarios)."""
+    """A shipped suite by name, or a user's suite file (JSON list of scenarios), validated."""
     path = SUITE_DIR / f"{name_or_path}.json" if str(name_or_path) in SUITES else Path(name_or_path)
-    if not path.exists():
-        raise ValueError(f"no suite {name_or_path!r}: neither a shipped suite ({', '.join(SUITES)}) nor a file")
-    return validate(json.loads(path.read_text()), str(path))
+    if not path.is_file():
+        raise ValueError(f"no suite {str(name_or_path)!r}: neither a shipped suite ({', '.join(SUITES)}) nor a file")
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError) as e:
+        raise ValueError(f"{path}: cannot read the suite file ({e})") from None
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path}: not valid JSON ({e})") from None
+    return validate(data, str(path))
 
 
 def save(scenarios: list[dict[str, Any]], path: str | Path) -> None:
@@ -101,18 +189,22 @@ def save(scenarios: list[dict[str, Any]], path: str | Path) -> None:
 
 def main() -> None:
     """``python -m ddct_gym.suites`` rewrites the shipped suites; ``--holdout FILE
-    [--generator-seed S] [--draws D]`` writes a held-out randomized suite instead."""
+    [--distribution robust|robust_wide] [--generator-seed S] [--draws D]`` writes a held-out
+    randomized suite of robust's (default) or robust_wide's distribution instead."""
     import argparse
 
     parser = argparse.ArgumentParser(description=main.__doc__)
     parser.add_argument("--holdout", type=Path, help="write a held-out randomized suite to this file")
     parser.add_argument("--generator-seed", type=int, default=271_828)
     parser.add_argument("--draws", type=int, default=10)
+    parser.add_argument("--distribution", choices=tuple(HOLDOUT_SEED_OFFSETS), default="robust",
+                        help="randomization of the held-out suite: robust's (default) or robust_wide's (wide)")
     args = parser.parse_args()
     if args.holdout:
-        if args.generator_seed == _ROBUST_GENERATOR_SEED:
-            parser.error("that generator seed draws the shipped robust suite")
-        save(randomized(args.generator_seed, args.draws, seed_offset=100_000), args.holdout)
+        if args.generator_seed in (_ROBUST_GENERATOR_SEED, _ROBUST_WIDE_GENERATOR_SEED):
+            parser.error("that generator seed draws a shipped randomized suite")
+        rnd = Randomization.wide() if args.distribution == "robust_wide" else Randomization()
+        save(randomized(args.generator_seed, args.draws, HOLDOUT_SEED_OFFSETS[args.distribution], rnd), args.holdout)
         print(f"wrote {args.holdout}")
         return
     SUITE_DIR.mkdir(exist_ok=True)

@@ -1,10 +1,13 @@
-"""evaluate.py end to end on a small custom suite: every column filled, deterministic, figures."""
+"""evaluate.py end to end on a small custom suite: every column filled, deterministic, figures;
+and inputs that are refused with one line instead of a wrong or partial report."""
 
 import csv
 import json
+import re
 
 import numpy as np
 import pytest
+from test_hardening_tools import make_agent
 
 import evaluate
 from ddct_gym import suites
@@ -56,11 +59,118 @@ def test_two_runs_give_identical_tables(small_suite, tmp_path):
     assert first == second
 
 
-def test_unknown_policy_and_suite_are_clear_errors(tmp_path):
+def _error(capsys, argv):
+    """evaluate.main's one-line error for ``argv`` (exit status 2)."""
+    capsys.readouterr()  # what earlier calls printed
+    with pytest.raises(SystemExit) as exit_info:
+        evaluate.main(argv)
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and err.startswith("evaluate.py: error: ") and err.count("\n") == 1, err
+    return err
+
+
+def test_unknown_policy_and_suite_are_clear_errors(tmp_path, capsys):
     with pytest.raises(ValueError, match="unknown policy"):
         evaluate.make_policy("pid-of-my-dreams")
-    with pytest.raises(ValueError, match="no suite"):
-        evaluate.main(["--policy", "ramp", "--suite", "nonexistent", "--out", str(tmp_path)])
+    assert "no suite 'nonexistent'" in _error(capsys, ["--policy", "ramp", "--suite", "nonexistent", "--out",
+                                                       str(tmp_path)])
+    assert "unknown policy 'runs/missing' (no folder runs/missing)" in _error(
+        capsys, ["--policy", "runs/missing", "--suite", "paper", "--out", str(tmp_path / "o")])
+    assert "time_scale must be a finite number > 0" in _error(
+        capsys, ["--policy", "paper:time_scale=-1", "--suite", "paper", "--out", str(tmp_path / "o")])
+    assert "names no suite" in _error(capsys, ["--policy", "ramp", "--suite", ",", "--out", str(tmp_path / "o")])
+    assert "--front-scales" in _error(capsys, ["--policy", "ramp", "--suite", "paper", "--front", "--front-scales",
+                                               "0.5,x", "--out", str(tmp_path / "o")])
+    assert not (tmp_path / "o").exists()  # nothing written before the inputs are checked
+
+
+def test_malformed_suites_name_the_file_and_the_scenario(tmp_path, capsys):
+    broken = tmp_path / "broken.json"
+    broken.write_text('[{"shift": "1-2", "seed": 1},')
+    assert f"{broken}: not valid JSON" in _error(capsys, ["--suite", str(broken), "--out", str(tmp_path / "o")])
+    for scenario, message in (({"shift": "1-2", "pedal": 1.5, "seed": 2}, "pedal must be in [0, 1], got 1.5"),
+                              ({"shift": "1-7", "seed": 2}, "unknown shift '1-7'"),
+                              ({"shift": "1-2", "seed": 2, "speed": 20}, "unknown key(s) ['speed']"),
+                              ({"shift": "1-2", "seed": -2}, "'seed' must be a non-negative integer"),
+                              ({"shift": "1-2", "pedal": "0.3", "seed": 2}, "'pedal' must be a finite number"),
+                              ({"shift": "1-2", "seed": 2, "speed_kmh": 200.0}, "starts the engine at"),
+                              ({"shift": "1-2", "seed": 2, "params": {"vehicle_mass": -1}}, "vehicle_mass")):
+        path = tmp_path / "suite.json"
+        path.write_text(json.dumps([{"shift": "2-1", "pedal": 0.3, "seed": 1}, scenario]))
+        err = _error(capsys, ["--suite", str(path), "--out", str(tmp_path / "o")])
+        assert f"{path}: scenario 1: " in err and message in err, err
+        with pytest.raises(ValueError, match=re.escape(f"{path}: scenario 1: ")):
+            suites.load(path)
+
+
+def test_a_non_empty_out_is_refused_unless_overwritten(small_suite, tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "stale.npz").write_text("from an earlier run")
+    assert "not empty" in _error(capsys, ["--policy", "ramp", "--suite", str(small_suite), "--out", str(out)])
+    assert (out / "stale.npz").exists()
+    evaluate.main(["--policy", "ramp", "--suite", str(small_suite), "--out", str(out), "--overwrite"])
+    assert not (out / "stale.npz").exists() and (out / "report.md").exists()
+    agent = out / "agent"
+    make_agent(agent)  # an input inside --out is never cleared away
+    assert "an input of this command" in _error(capsys, ["--policy", str(agent), "--suite", str(small_suite),
+                                                         "--out", str(out), "--overwrite"])
+    assert (agent / "policy.pth").exists()
+
+
+def test_agent_labels_are_unique(tmp_path, capsys):
+    a, b = tmp_path / "a" / "agent", tmp_path / "b" / "agent"
+    make_agent(a, seed=1)
+    make_agent(b, seed=2)
+    labels = evaluate.policy_labels([str(a), str(b), "paper"])
+    assert labels[str(a)] == "a/agent" and labels[str(b)] == "b/agent" and labels["paper"] == "paper"
+    assert evaluate.policy_labels([str(a)])[str(a)] == "agent"
+    paper_folder = tmp_path / "paper"
+    make_agent(paper_folder)
+    assert evaluate.policy_labels(["paper", str(paper_folder)])[str(paper_folder)] == f"{tmp_path.name}/paper"
+    with pytest.raises(ValueError, match="given twice"):
+        evaluate.policy_labels([str(a), str(tmp_path / "b" / ".." / "a" / "agent")])
+    out = tmp_path / "out"
+    evaluate.main(["--policy", str(a), "--policy", str(b), "--suite", "paper", "--out", str(out)])
+    with open(out / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["policy"] for r in rows] == ["a/agent", "b/agent"] and rows[0] != rows[1]
+    assert sorted(p.name for p in (out / "traces").iterdir()) == ["a_agent__paper.npz", "b_agent__paper.npz"]
+    assert "given twice" in _error(capsys, ["--policy", "paper", "--policy", "paper", "--out", str(tmp_path / "o")])
+
+
+def test_agent_folders_that_cannot_load_are_one_line_errors(tmp_path, capsys):
+    agent = tmp_path / "agent"
+    make_agent(agent, norm_obs=True)
+    (agent / "normalization.json").unlink()
+    err = _error(capsys, ["--policy", str(agent), "--suite", "paper", "--out", str(tmp_path / "o")])
+    assert "trained with observation normalization" in err
+    make_agent(agent)
+    (agent / "policy.pth").unlink()
+    assert f"{agent}: policy.pth is missing" in _error(capsys, ["--policy", str(agent), "--suite", "paper",
+                                                               "--out", str(tmp_path / "o")])
+    make_agent(agent)
+    config = json.loads((agent / "config.json").read_text())
+    (agent / "config.json").write_text(json.dumps({**config, "algo": "sac"}))
+    assert "says algo 'sac'" in _error(capsys, ["--policy", str(agent), "--suite", "paper", "--out",
+                                               str(tmp_path / "o")])
+    (agent / "policy.pth").unlink()
+    (agent / "model.zip").write_bytes(b"PK")  # legacy format only
+    err = _error(capsys, ["--policy", str(agent), "--suite", "paper", "--out", str(tmp_path / "o")])
+    assert "python -m agents.loading convert" in err and "--trust-pickles" in err
+
+
+def test_report_defines_its_terms_and_uses_the_target_constants(small_suite, tmp_path, monkeypatch):
+    _run(tmp_path / "a", small_suite, "--front", "--front-scales", "0.8,1.0,1.4")
+    report = (tmp_path / "a" / "report.md").read_text()
+    assert not re.search("DESIGN" + r"\.md|issue [0-9]", report, re.IGNORECASE)
+    assert "friction work (J: the energy both clutches dissipate while they slip)" in report
+    assert f"comfort >= {suites.TARGET_COMFORT:.0%}".replace("%", " %") in report
+    assert re.search(r"\| paper \| .* \| no \|", report)  # on its own front: 0 % below, not 15 %
+    monkeypatch.setattr(suites, "TARGET_BELOW_FRONT", -1.0)
+    _run(tmp_path / "b", small_suite, "--front", "--front-scales", "0.8,1.0,1.4")
+    report = (tmp_path / "b" / "report.md").read_text()
+    assert "friction work >= -100 % below the front" in report and re.search(r"\| paper \| .* \| met \|", report)
 
 
 def test_front_is_interpolated_by_jerk_and_held_beyond_its_ends():
