@@ -86,7 +86,7 @@ import numpy as np
 
 from ddct_gym.engine import EngineMap
 from ddct_gym.linalg import balance, expm
-from ddct_gym.params import DDCTParams, check_gear
+from ddct_gym.params import DDCTParams, check_gear, real_number
 
 # State z (8) and the full vector w = [z, inputs] (15) that the matrices act on. The
 # engine and road torques come last: within a control step they are linear in omega_e and
@@ -131,7 +131,9 @@ class ActuatorConfig:
     ``clutch_time_constant`` (s) and ``clutch_rate_limit`` (N/s) act on both clutch forces
     (electromechanical actuator: first-order lag, then rate limit); ``engine_time_constant``
     (s) is a first-order lag on engine torque. Zero or None disables a part. The lagged
-    quantities are updated once per physics substep and held within it.
+    quantities are updated once per physics substep and held within it. Time constants must
+    be finite and >= 0, the rate limit finite and > 0 (or None), else ``ValueError`` naming
+    the field; NumPy scalars are accepted.
     """
 
     clutch_time_constant: float = 0.0
@@ -139,10 +141,16 @@ class ActuatorConfig:
     engine_time_constant: float = 0.0
 
     def __post_init__(self) -> None:
-        if self.clutch_time_constant < 0 or self.engine_time_constant < 0:
-            raise ValueError("ActuatorConfig time constants must be >= 0")
-        if self.clutch_rate_limit is not None and not self.clutch_rate_limit > 0:
-            raise ValueError("ActuatorConfig.clutch_rate_limit must be > 0 (or None)")
+        for name in ("clutch_time_constant", "engine_time_constant"):
+            value = real_number(getattr(self, name), f"ActuatorConfig.{name}")
+            if value < 0:
+                raise ValueError(f"ActuatorConfig.{name}: time constants must be >= 0, got {value!r}")
+            object.__setattr__(self, name, value)
+        if self.clutch_rate_limit is not None:
+            rate = real_number(self.clutch_rate_limit, "ActuatorConfig.clutch_rate_limit")
+            if not rate > 0:
+                raise ValueError(f"ActuatorConfig.clutch_rate_limit must be > 0 (or None), got {rate!r}")
+            object.__setattr__(self, "clutch_rate_limit", rate)
 
     @property
     def active(self) -> bool:
@@ -384,6 +392,18 @@ def _locate(flow: _Flow, a: np.ndarray, f: np.ndarray, cgz: np.ndarray, cg0: np.
     return t, z, fired
 
 
+class StartError(ValueError):
+    """``Driveline.reset`` was asked for a start the model cannot hold: the locked clutch must
+    carry ``torque`` (N m) but holds at most ``capacity`` (N m, its static capacity at
+    ``clutch_force_max``). ``position`` is the vehicle's place in the reset's ``index``."""
+
+    def __init__(self, message: str, vehicle: int, position: int, clutch: int, torque: float,
+                 capacity: float) -> None:
+        super().__init__(message)
+        self.vehicle, self.position, self.clutch = vehicle, position, clutch
+        self.torque, self.capacity = torque, capacity
+
+
 class Driveline:
     """N DDCT drivelines stepped together; see the module docstring for the method.
 
@@ -392,7 +412,8 @@ class Driveline:
         params: nominal parameters; ``reset`` may give each vehicle its own.
         control_dt: control interval (s) over which ``step`` holds its inputs.
         substeps: physics substeps per control interval (``control_dt / substeps`` <= 1 ms).
-        actuators: optional actuator dynamics (off by default).
+        actuators: optional actuator dynamics (off by default); ``set_clutch_actuators``
+            gives vehicles their own clutch lag and rate limit.
         record: keep an event log (``events``: (time since the vehicle's reset, vehicle,
             kind), cumulative over resets) and the substep states of the last step
             (``last_substeps``), for tests and plots.
@@ -413,6 +434,13 @@ class Driveline:
         self.substeps = int(substeps)
         self.h = self.control_dt / self.substeps
         self.actuators = actuators if actuators is not None and actuators.active else None
+        cfg = self.actuators
+        self._engine_lag = cfg.engine_time_constant if cfg is not None else 0.0
+        self._clutch_tau = np.full(n, cfg.clutch_time_constant if cfg is not None else 0.0)
+        rate = None if cfg is None else cfg.clutch_rate_limit
+        self._clutch_rate = np.full(n, np.inf if rate is None else rate)
+        self._engine_factor = np.ones(n)  # true engine torque over the map's, per vehicle
+        self._clutch_dynamics()
         self.record = record
         self.events: list[tuple[float, int, str]] = []
         self.last_substeps: np.ndarray | None = None
@@ -475,7 +503,7 @@ class Driveline:
               speed: float | np.ndarray, throttle: float | np.ndarray,
               params: DDCTParams | Sequence[DDCTParams] | None = None,
               index: np.ndarray | Sequence[int] | None = None) -> dict[str, np.ndarray]:
-        """Put vehicles ``index`` (all by default) into the quasi-steady state of DESIGN.md 3.
+        """Put vehicles ``index`` (all by default) into the quasi-steady start of a shift.
 
         The clutch ``locked_clutch`` (1 or 2) carries gear ``odd_gear`` or ``even_gear``
         locked, the other clutch is open, the throttle is held, all shafts turn at the
@@ -484,6 +512,10 @@ class Driveline:
         parameter come from ``params`` (one for all, or one per vehicle). Returns the
         initial commands: ``force`` (n, 2) with the clamp of 1.3 x the locked clutch's
         torque at mu_kinetic (3 % to 100 % of clutch_force_max) and ``throttle`` (n,).
+
+        A start the locked clutch cannot hold (its static capacity at ``clutch_force_max``
+        below the torque it carries) raises ``StartError`` (a ``ValueError``); the vehicles
+        of ``index`` then need a new reset before ``step``.
         """
         idx = np.arange(self.num_vehicles) if index is None else np.asarray(index, dtype=int).reshape(-1)
         n = idx.size
@@ -504,6 +536,7 @@ class Driveline:
         if ((pedal < 0) | (pedal > 1)).any():
             raise ValueError(f"throttle must be in [0, 1], got {pedal}")
 
+        self._valid[idx] = False
         self._load_params(idx, plist, odd, even)
         r = self.ratios[idx]
         r_k = np.where(locked == 1, r[:, 0], r[:, 1])
@@ -515,7 +548,7 @@ class Driveline:
         mass, i_f, i_e, i_in = k[:, 0], k[:, 4], k[:, 5], k[:, 6]
         j_o = k[:, 13] + i_f**2 * (k[:, 11] + k[:, 12]) + k[:, 2] ** 2 * k[:, 9] + k[:, 3] ** 2 * k[:, 10]
         j_w = k[:, 16] + mass * radius**2
-        engine_torque = self.engine.torque(omega_e, pedal)
+        engine_torque = self.engine.torque(omega_e, pedal) * self._engine_factor[idx]
         road = self._road_torque(idx, omega_w)
         alpha_w = (r_k * engine_torque - road) / ((i_e + i_in) * r_k**2 + j_o + j_w)
         t_in = engine_torque - i_e * r_k * alpha_w
@@ -539,6 +572,14 @@ class Driveline:
         force_max = self._force_max[idx, 0]
         per_newton = self._kinetic_per_newton[idx, locked - 1] if n else np.zeros(0)
         clamp = np.clip(1.3 * np.abs(t_clutch) / per_newton, 0.03 * force_max, force_max)
+        capacity = clamp * self._static_per_newton[idx, locked - 1]
+        short = np.flatnonzero(np.abs(t_clutch) > capacity)
+        if short.size:
+            k = int(short[0])
+            raise StartError(f"vehicle {idx[k]}: the locked clutch CL{locked[k]} must carry {abs(t_clutch[k]):.1f} N m "
+                             f"at the start, but its static capacity at clutch_force_max ({force_max[k]:g} N) is "
+                             f"{capacity[k]:.1f} N m", int(idx[k]), k, int(locked[k]), float(abs(t_clutch[k])),
+                             float(capacity[k]))
         force = np.zeros((n, 2))
         force[np.arange(n), locked - 1] = clamp
         self.force[idx] = self.force_command[idx] = force
@@ -595,6 +636,7 @@ class Driveline:
                           p.rolling_resistance, p.road_grade, p.air_density * p.drag_coefficient * p.frontal_area)
                          for p in plist])
         n_mu_k, n_mu_s, rf1, rf2, fmax, radius, mass, grav, roll, grade, rho_cda = scal.T
+        self._engine_factor[idx] = [p.engine_torque_factor for p in plist]
         self._kinetic_per_newton[idx] = np.stack((n_mu_k * rf1, n_mu_k * rf2), axis=1)
         self._static_per_newton[idx] = np.stack((n_mu_s * rf1, n_mu_s * rf2), axis=1)
         self._force_max[idx, 0] = fmax
@@ -700,6 +742,34 @@ class Driveline:
         np.minimum(np.maximum(throttle, 0.0), 1.0, out=self.throttle)
         self._advance()
 
+    def set_clutch_actuators(self, index: np.ndarray | Sequence[int], time_constant: float | np.ndarray,
+                             rate_limit: float | np.ndarray | None) -> None:
+        """Clutch actuator dynamics of vehicles ``index`` from their next step on, as the clutch
+        part of ``ActuatorConfig`` but per vehicle: first-order lag ``time_constant`` (s, 0:
+        none) and rate limit ``rate_limit`` (N/s, None or inf: none). While any vehicle has
+        actuator dynamics, every vehicle runs the actuated substeps (events resolved in the
+        substep they occur in); a vehicle without dynamics there follows its commands at once."""
+        idx = np.asarray(index, dtype=int).reshape(-1)
+        tau = np.broadcast_to(np.asarray(time_constant, dtype=float), idx.shape)
+        rate = np.broadcast_to(np.asarray(np.inf if rate_limit is None else rate_limit, dtype=float), idx.shape)
+        if not (np.isfinite(tau).all() and (tau >= 0).all()):
+            raise ValueError(f"clutch time_constant must be finite and >= 0 s, got {time_constant!r}")
+        if np.isnan(rate).any() or (rate <= 0).any():
+            raise ValueError(f"clutch rate_limit must be > 0 N/s (or None / inf), got {rate_limit!r}")
+        self._clutch_tau[idx], self._clutch_rate[idx] = tau, rate
+        self._clutch_dynamics()
+
+    def _clutch_dynamics(self) -> None:
+        """Gains of the per-vehicle clutch lag and rate limit, and whether any dynamics run."""
+        tau = self._clutch_tau
+        self._has_lag = (tau > 0)[:, None]
+        with np.errstate(divide="ignore"):
+            self._lag_gain = np.where(self._has_lag, -np.expm1(-self.h / tau[:, None]), 1.0)
+        self._any_lag, self._all_lag = bool(self._has_lag.any()), bool(self._has_lag.all())
+        self._rate_step = (self._clutch_rate * self.h)[:, None]
+        self._any_rate = bool(np.isfinite(self._clutch_rate).any())
+        self._actuated = self._engine_lag > 0 or self._any_lag or self._any_rate
+
     def step_in_range(self, force: np.ndarray, throttle: np.ndarray) -> None:
         """``step`` for callers that guarantee finite inputs of the right shapes, forces in
         [0, clutch_force_max] and throttle in [0, 1] (the environment): no checks."""
@@ -710,7 +780,7 @@ class Driveline:
     def _advance(self) -> None:
         n = self.num_vehicles
         w = self._w
-        if self.actuators is None:
+        if not self._actuated:
             self.force[:] = self.force_command
             self._set_inputs(slice(None))
         self._linearize_loads(slice(None))
@@ -719,7 +789,7 @@ class Driveline:
         log = np.empty((n, self.substeps + 1, len(_LOG_COLUMNS))) if self.record else None
         if log is not None:
             log[:, 0] = w[:, _LOG_COLUMNS]
-        if self.actuators is None:
+        if not self._actuated:
             self._unlock_at_step_start()
             self._substeps_deferred(log)
         else:
@@ -847,10 +917,12 @@ class Driveline:
     def _linearize_loads(self, idx: np.ndarray | slice) -> None:
         """Engine torque a + b omega_e of its map cell, road torque linearized in omega_w."""
         omega_w = self._w[idx, W_W]
-        if self.actuators is not None and self.actuators.engine_time_constant > 0:
+        if self._engine_lag > 0:
             self._offset[idx, 0], self._slope[idx, 0] = self.engine_torque_state[idx], 0.0
         else:
-            self._offset[idx, 0], self._slope[idx, 0] = self.engine.linearize(self._w[idx, W_E], self.throttle[idx])
+            offset, slope = self.engine.linearize(self._w[idx, W_E], self.throttle[idx])
+            factor = self._engine_factor[idx]
+            self._offset[idx, 0], self._slope[idx, 0] = offset * factor, slope * factor
         drag = self._drag[idx]
         drag_slope = 2.0 * drag * np.abs(omega_w)
         self._slope[idx, 1] = drag_slope
@@ -859,21 +931,21 @@ class Driveline:
 
     def _actuate(self) -> None:
         """One substep of the optional actuator dynamics (held within the substep)."""
-        cfg, h = self.actuators, self.h
-        if cfg.clutch_time_constant > 0 or cfg.clutch_rate_limit is not None:
+        h = self.h
+        if self._any_lag or self._any_rate:
             target = self.force_command
-            if cfg.clutch_time_constant > 0:
-                target = self.force + (target - self.force) * -np.expm1(-h / cfg.clutch_time_constant)
-            if cfg.clutch_rate_limit is not None:
-                step = cfg.clutch_rate_limit * h
-                target = np.clip(target, self.force - step, self.force + step)
+            if self._any_lag:
+                lagged = self.force + (target - self.force) * self._lag_gain
+                target = lagged if self._all_lag else np.where(self._has_lag, lagged, target)
+            if self._any_rate:
+                target = np.clip(target, self.force - self._rate_step, self.force + self._rate_step)
             self.force[:] = target
         else:
             self.force[:] = self.force_command
         self._set_inputs(slice(None))
-        if cfg.engine_time_constant > 0:
-            demand = self.engine.torque(self._w[:, W_E], self.throttle)
-            self.engine_torque_state += (demand - self.engine_torque_state) * -np.expm1(-h / cfg.engine_time_constant)
+        if self._engine_lag > 0:
+            demand = self.engine.torque(self._w[:, W_E], self.throttle) * self._engine_factor
+            self.engine_torque_state += (demand - self.engine_torque_state) * -np.expm1(-h / self._engine_lag)
             self._offset[:, 0] = self.engine_torque_state
 
     def _unlock_at_step_start(self, t0: float = 0.0) -> None:

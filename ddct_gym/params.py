@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+import numbers
 from dataclasses import dataclass
 from typing import Any
 
@@ -45,9 +46,18 @@ _POSITIVE = (
     "inertia_even_gear", "inertia_output", "stiffness_output", "damping_output",
     "inertia_wheel", "mu_kinetic", "mu_static", "n_surfaces", "friction_radius_cl1",
     "friction_radius_cl2", "gravity", "clutch_force_max", "engine_fuel_cut_rpm",
-    "engine_stall_rpm", "engine_overrev_rpm",
+    "engine_stall_rpm", "engine_overrev_rpm", "engine_torque_factor",
 )
 _NON_NEGATIVE = ("rolling_resistance", "drag_coefficient", "frontal_area", "air_density")
+_TABLES = ("gear_ratios", "engine_speed_nodes_rpm", "engine_throttle_nodes")
+
+
+def real_number(value: Any, name: str) -> float:
+    """``value`` as a finite Python float (Python and NumPy ints and floats; not bool), else a
+    ``ValueError`` naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(float(value)):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    return float(value)
 
 
 @dataclass(frozen=True)
@@ -61,10 +71,18 @@ class DDCTParams:
     and friction radii (m).
 
     *Assumed* (not in the paper): ``mu_static`` equal to ``mu_kinetic`` (the paper gives one
-    constant coefficient; a ratio of 1.0-1.15 is a documented option), rolling resistance,
+    constant coefficient; the model takes any ``mu_static >= mu_kinetic``, and the wide
+    randomization of ``ddct_gym.scenarios`` draws the ratio in 1.0-1.3), rolling resistance,
     drag coefficient, frontal area, air density, road grade (rad), ``clutch_force_max`` (N),
     and the engine map (torque table over speed in rpm and throttle 0..1, with fuel cut,
-    stall and over-rev speeds in rpm).
+    stall and over-rev speeds in rpm). ``engine_torque_factor`` is the true engine torque
+    over the map's (1.0: the engine delivers its map; the control unit's estimate is always
+    the map's value).
+
+    Every number is checked: finite, in its range (strictly positive physical quantities,
+    ``n_surfaces`` a positive integer, ``gear_ratios`` six strictly decreasing values, the
+    engine nodes strictly increasing), else ``ValueError`` naming the field. NumPy scalars
+    are accepted and stored as Python numbers.
     """
 
     vehicle_mass: float = 1660.0
@@ -101,26 +119,41 @@ class DDCTParams:
     engine_fuel_cut_rpm: float = 6500.0
     engine_stall_rpm: float = 250.0
     engine_overrev_rpm: float = 7000.0
+    engine_torque_factor: float = 1.0
 
     def __post_init__(self) -> None:
+        def store(name: str, value: Any) -> None:
+            object.__setattr__(self, name, value)
+
+        for name in (*_POSITIVE, *_NON_NEGATIVE, "road_grade"):
+            store(name, real_number(getattr(self, name), f"DDCTParams.{name}"))
         for name in _POSITIVE:
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"DDCTParams.{name} must be a finite number > 0, got {value!r}")
+            if not getattr(self, name) > 0:
+                raise ValueError(f"DDCTParams.{name} must be a finite number > 0, got {getattr(self, name)!r}")
         for name in _NON_NEGATIVE:
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise ValueError(f"DDCTParams.{name} must be a finite number >= 0, got {value!r}")
-        if not (isinstance(self.road_grade, (int, float)) and abs(self.road_grade) < 0.5):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"DDCTParams.{name} must be a finite number >= 0, got {getattr(self, name)!r}")
+        if not self.n_surfaces.is_integer():
+            raise ValueError(f"DDCTParams.n_surfaces must be a positive integer, got {self.n_surfaces!r}")
+        store("n_surfaces", int(self.n_surfaces))
+        if not abs(self.road_grade) < 0.5:
             raise ValueError(f"DDCTParams.road_grade must be in (-0.5, 0.5) rad, got {self.road_grade!r}")
         if self.mu_static < self.mu_kinetic:
             raise ValueError(
                 f"DDCTParams.mu_static ({self.mu_static}) must be >= mu_kinetic ({self.mu_kinetic}): "
                 "the other way round a clutch chatters between lock and slip without end"
             )
-        ratios = tuple(self.gear_ratios)
-        if len(ratios) != 6 or not all(isinstance(r, (int, float)) and r > 0 for r in ratios):
+        for name in _TABLES:
+            store(name, _numbers(getattr(self, name), f"DDCTParams.{name}"))
+        table = self.engine_torque_table
+        if isinstance(table, (str, bytes)) or not hasattr(table, "__iter__"):
+            raise ValueError(f"DDCTParams.engine_torque_table must be a table (rows of numbers), got {table!r}")
+        store("engine_torque_table", tuple(_numbers(row, "DDCTParams.engine_torque_table") for row in table))
+        ratios = self.gear_ratios
+        if len(ratios) != 6 or not all(r > 0 for r in ratios):
             raise ValueError(f"DDCTParams.gear_ratios must be 6 positive numbers, got {ratios!r}")
+        if any(b >= a for a, b in itertools.pairwise(ratios)):
+            raise ValueError(f"DDCTParams.gear_ratios must decrease strictly from gear 1 to gear 6, got {ratios!r}")
         _check_engine_table(self)
         if not self.engine_stall_rpm < self.engine_fuel_cut_rpm <= self.engine_overrev_rpm:
             raise ValueError("DDCTParams: engine_stall_rpm < engine_fuel_cut_rpm <= engine_overrev_rpm is required")
@@ -132,6 +165,16 @@ class DDCTParams:
     def replace(self, **overrides: Any) -> DDCTParams:
         """A copy with fields overridden by name; unknown names raise ``ValueError``."""
         return with_overrides(self, overrides)
+
+
+def _numbers(values: Any, name: str) -> tuple[float, ...]:
+    """A sequence of finite numbers as a tuple of floats, else ``ValueError`` naming ``name``."""
+    if not isinstance(values, (str, bytes)) and hasattr(values, "__iter__"):
+        try:
+            return tuple(real_number(v, name) for v in values)
+        except ValueError:
+            pass
+    raise ValueError(f"{name} must be a sequence of finite numbers, got {values!r}")
 
 
 def _check_engine_table(p: DDCTParams) -> None:
