@@ -2,19 +2,21 @@
 
 A scenario is the shift (``"1-2"`` ... ``"5-6"`` up, ``"2-1"`` ... ``"6-5"`` down), the vehicle
 speed at the shift command (km/h), the driver's pedal (0..1; 0 is a power-off shift), the
-road grade (rad) and optional parameter overrides (docs/environment.md, Scenarios).
+road grade (rad), optional parameter overrides, and optionally the episode's clutch actuator
+lag and rate limit and its sensor noise (docs/environment.md, Scenarios). ``Randomization``
+holds the domain randomization ranges (its docstring gives each factor's range and reason).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from ddct_gym.params import DDCTParams, with_overrides
+from ddct_gym.driveline import ActuatorConfig
+from ddct_gym.params import DDCTParams, real_number, with_overrides
 
 UPSHIFTS = ("1-2", "2-3", "3-4", "4-5", "5-6")
 DOWNSHIFTS = ("2-1", "3-2", "4-3", "5-4", "6-5")
@@ -24,7 +26,7 @@ SHIFTS = UPSHIFTS + DOWNSHIFTS
 _UPSHIFT_LINES = ((11.5, 20.0), (20.0, 35.0), (30.0, 45.0), (40.0, 55.0), (50.0, 60.0))
 _DOWNSHIFT_LINES = ((5.0, 7.0), (14.0, 25.0), (22.0, 35.0), (30.0, 45.0), (40.0, 50.0))
 
-SCENARIO_KEYS = ("shift", "speed_kmh", "pedal", "grade", "params")
+SCENARIO_KEYS = ("shift", "speed_kmh", "pedal", "grade", "params", "actuators", "obs_noise")
 
 
 @dataclass(frozen=True)
@@ -73,35 +75,167 @@ def schedule_speed_kmh(shift: str, pedal: float) -> float:
     return offset + slope * float(pedal)
 
 
+Range = tuple[float, float]
+
+# The factors of ``Randomization``: the first three are drawn from the scenario's own five
+# uniform numbers (shift, pedal, mass, mu, grade); the others from seven more, drawn only
+# when one of them is on, always all seven, in this order.
+BASE_FACTORS = ("mass", "mu_kinetic", "grade")
+EXTRA_FACTORS = ("mu_static_ratio", "friction_radius", "friction_radius", "engine_torque", "clutch_time_constant",
+                 "clutch_rate_limit", "obs_noise")
+_N_BASE_DRAWS = 5
+_N_EXTRA_DRAWS = len(EXTRA_FACTORS)
+# lowest allowed value (inclusive or not) of each range
+_RANGE_FLOOR = {"mass": (0.0, False), "mu_kinetic": (0.0, False), "grade": (-0.5, False),
+                "mu_static_ratio": (1.0, True), "friction_radius": (0.0, False), "engine_torque": (0.0, False),
+                "clutch_time_constant": (0.0, True), "clutch_rate_limit": (0.0, False), "obs_noise": (0.0, True)}
+
+
 @dataclass(frozen=True)
 class Randomization:
-    """Domain randomization ranges: mass and friction factors, grade (rad).
+    """Domain randomization: a range (low, high) per factor, drawn uniformly per episode, or
+    None for off. The default is the mass, friction and grade randomization of the shipped
+    ``robust`` suite; ``Randomization.wide()`` (``WIDE``) turns every factor on.
 
-    One factor scales both ``mu_kinetic`` and ``mu_static``.
+    Each factor: default range / ``wide()`` range, what it sets, and why it varies.
+
+    - ``mass``: 0.85..1.15 / the same, a factor on ``vehicle_mass``: load and passengers.
+    - ``mu_kinetic``: 0.8..1.2 / the same, a factor on ``mu_kinetic`` (and on ``mu_static``
+      too while ``mu_static_ratio`` is off): facing temperature, wear and bedding-in.
+    - ``grade``: -0.05..0.08 / the same, the road grade in rad (set, not scaled): the road.
+    - ``mu_static_ratio``: off / 1.0..1.3, ``mu_static = ratio x mu_kinetic``: dry facings
+      stick above their sliding friction (the model needs ``mu_static >= mu_kinetic``).
+    - ``friction_radius``: off / 0.95..1.05, a factor on ``friction_radius_cl1`` and one on
+      ``friction_radius_cl2``, drawn independently: wear moves each facing's contact band.
+    - ``engine_torque``: off / 0.9..1.1, ``engine_torque_factor`` (true engine torque over the
+      map's): fuel quality, intake air temperature, engine ageing. The control unit's estimate
+      ``T_e_est`` in the observation stays the map's value: it does not see the error.
+    - ``clutch_time_constant``: off / 0.005..0.03 s, first-order lag of both clutch forces:
+      the position loop of an electromechanical clutch actuator.
+    - ``clutch_rate_limit``: off / 3e4..1.2e5 N/s, slope limit of both clutch forces: the
+      actuator motor's top speed (a full 6000 N clamp takes 50..200 ms).
+    - ``obs_noise``: off / 0..0.002, std of the Gaussian sensor noise on the measured entries
+      (observation units; 0.002 is 1.5 rad/s or 14 rpm on the speeds, 0.6 rad/s on the slips,
+      0.08 m/s on the vehicle speed, 0.01 m/s^2 on the acceleration): the resolution and
+      electrical noise of the speed sensors.
+
+    The drawn values replace the env's own actuator lag and rate limit and its ``obs_noise``
+    for that episode (the engine lag stays the env's); values a reset's options give are
+    never drawn over. Ranges are checked: low <= high, finite, and factors and the rate limit
+    > 0, the ratio >= 1, time constant and noise >= 0, grade within (-0.5, 0.5) rad.
     """
 
-    mass: tuple[float, float] = (0.85, 1.15)
-    mu: tuple[float, float] = (0.8, 1.2)
-    grade: tuple[float, float] = (-0.05, 0.08)
+    mass: Range | None = (0.85, 1.15)
+    mu_kinetic: Range | None = (0.8, 1.2)
+    grade: Range | None = (-0.05, 0.08)
+    mu_static_ratio: Range | None = None
+    friction_radius: Range | None = None
+    engine_torque: Range | None = None
+    clutch_time_constant: Range | None = None
+    clutch_rate_limit: Range | None = None
+    obs_noise: Range | None = None
 
     def __post_init__(self) -> None:
-        for name in ("mass", "mu", "grade"):
-            lo, hi = getattr(self, name)
+        for name, (floor, inclusive) in _RANGE_FLOOR.items():
+            value = getattr(self, name)
+            if value is None:
+                continue
+            if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
+                raise ValueError(f"Randomization.{name} must be a (low, high) pair or None, got {value!r}")
+            lo, hi = (real_number(v, f"Randomization.{name}") for v in value)
             if not lo <= hi:
-                raise ValueError(f"Randomization.{name} must be (low, high) with low <= high")
-        if self.mass[0] <= 0 or self.mu[0] <= 0:
-            raise ValueError("Randomization factors must be > 0")
+                raise ValueError(f"Randomization.{name} must be (low, high) with low <= high, got {value!r}")
+            if lo < floor or (lo == floor and not inclusive):
+                raise ValueError(f"Randomization.{name} must be {'>=' if inclusive else '>'} {floor:g}, got {value!r}")
+            if name == "grade" and not hi < 0.5:
+                raise ValueError(f"Randomization.grade must lie in (-0.5, 0.5) rad, got {value!r}")
+            object.__setattr__(self, name, (lo, hi))
+
+    @classmethod
+    def wide(cls) -> Randomization:
+        """Every factor on (see the class docstring for the ranges and their reasons)."""
+        return cls(mu_static_ratio=(1.0, 1.3), friction_radius=(0.95, 1.05), engine_torque=(0.9, 1.1),
+                   clutch_time_constant=(0.005, 0.03), clutch_rate_limit=(3.0e4, 1.2e5), obs_noise=(0.0, 0.002))
+
+    @property
+    def extended(self) -> bool:
+        """True when a factor beyond mass, friction and grade is on (seven more draws per episode)."""
+        return any(getattr(self, name) is not None for name in EXTRA_FACTORS)
+
+    def factors(self, base: Sequence[float], extra: Sequence[float] | None) -> dict[str, float]:
+        """The drawn values of the factors that are on, from uniform numbers in [0, 1): ``base``
+        for mass, mu_kinetic, grade; ``extra`` (seven, or None when not ``extended``) for the
+        rest, the friction radius once per clutch (keys ``friction_radius_cl1``, ``_cl2``)."""
+        out: dict[str, float] = {}
+        for name, u in zip(BASE_FACTORS, base, strict=True):
+            if getattr(self, name) is not None:
+                out[name] = _between(getattr(self, name), u)
+        if extra is not None:
+            keys = ("mu_static_ratio", "friction_radius_cl1", "friction_radius_cl2", "engine_torque",
+                    "clutch_time_constant", "clutch_rate_limit", "obs_noise")
+            for name, key, u in zip(EXTRA_FACTORS, keys, extra, strict=True):
+                if getattr(self, name) is not None:
+                    out[key] = _between(getattr(self, name), u)
+        return out
+
+
+WIDE = Randomization.wide()
+
+
+def randomized_options(rnd: Randomization, rng: np.random.Generator, nominal: DDCTParams) -> dict[str, Any]:
+    """One draw of ``rnd`` from ``rng``, written out as reset options (``grade``, ``params``,
+    ``actuators``, ``obs_noise``) for fixed suites: three uniform numbers (mass, mu_kinetic,
+    grade), then seven more when ``rnd.extended``. Values are rounded (mass to 1 g, friction
+    and radii to 1e-6, grade to 1e-6 rad, rate limit to 1 N/s, time constant and noise to
+    1e-6); ``mu_static`` is rounded from the rounded ``mu_kinetic`` times the ratio, so it
+    stays >= ``mu_kinetic``."""
+    base = rng.random(3)
+    f = rnd.factors(base, rng.random(_N_EXTRA_DRAWS) if rnd.extended else None)
+    out: dict[str, Any] = {}
+    if "grade" in f:
+        out["grade"] = round(f["grade"], 6)
+    params: dict[str, float] = {}
+    if "mass" in f:
+        params["vehicle_mass"] = round(nominal.vehicle_mass * f["mass"], 3)
+    if "mu_kinetic" in f:
+        params["mu_kinetic"] = round(nominal.mu_kinetic * f["mu_kinetic"], 6)
+        if "mu_static_ratio" not in f:
+            params["mu_static"] = round(nominal.mu_static * f["mu_kinetic"], 6)
+    if "mu_static_ratio" in f:
+        params["mu_static"] = round(params.get("mu_kinetic", nominal.mu_kinetic) * f["mu_static_ratio"], 6)
+    for k in (1, 2):
+        if f"friction_radius_cl{k}" in f:
+            params[f"friction_radius_cl{k}"] = round(getattr(nominal, f"friction_radius_cl{k}")
+                                                     * f[f"friction_radius_cl{k}"], 6)
+    if "engine_torque" in f:
+        params["engine_torque_factor"] = round(nominal.engine_torque_factor * f["engine_torque"], 6)
+    if params:
+        out["params"] = params
+    actuators: dict[str, float] = {}
+    if "clutch_time_constant" in f:
+        actuators["clutch_time_constant"] = round(f["clutch_time_constant"], 6)
+    if "clutch_rate_limit" in f:
+        actuators["clutch_rate_limit"] = round(f["clutch_rate_limit"], 0)
+    if actuators:
+        out["actuators"] = actuators
+    if "obs_noise" in f:
+        out["obs_noise"] = round(f["obs_noise"], 6)
+    return out
 
 
 @dataclass(frozen=True)
 class Scenario:
-    """One fully specified shift episode."""
+    """One fully specified shift episode. ``actuators`` holds the clutch actuator settings of
+    this episode (``clutch_time_constant``, ``clutch_rate_limit``) where they differ from the
+    env's, ``obs_noise`` the sensor noise std where it differs (None: the env's)."""
 
     shift: str
     speed_kmh: float
     pedal: float
     grade: float
     params: DDCTParams = field(repr=False)
+    actuators: Mapping[str, float | None] = field(default_factory=dict)
+    obs_noise: float | None = None
 
     @property
     def speed(self) -> float:
@@ -122,61 +256,132 @@ class ScenarioDistribution:
     randomization: Randomization | None = None
 
     def __post_init__(self) -> None:
+        if isinstance(self.shifts, str) or not hasattr(self.shifts, "__iter__"):
+            raise ValueError(f"shifts must be a sequence of shift names, got {self.shifts!r}")
+        object.__setattr__(self, "shifts", tuple(self.shifts))
         if not self.shifts:
             raise ValueError("ScenarioDistribution.shifts must not be empty")
         for s in self.shifts:
+            if not isinstance(s, str):
+                raise ValueError(f"shifts must hold shift names (str), got {s!r}")
             parse_shift(s)
-        lo, hi = self.pedal_range
+        pr = self.pedal_range
+        if isinstance(pr, (str, bytes)) or not hasattr(pr, "__len__") or len(pr) != 2:
+            raise ValueError(f"pedal_range must be a (low, high) pair, got {pr!r}")
+        lo, hi = (real_number(v, "pedal_range") for v in pr)
         if not 0.0 <= lo <= hi <= 1.0:
             raise ValueError(f"pedal_range must satisfy 0 <= low <= high <= 1, got {self.pedal_range}")
+        object.__setattr__(self, "pedal_range", (lo, hi))
+        if self.randomization is not None and not isinstance(self.randomization, Randomization):
+            raise ValueError(f"randomization must be a Randomization or None, got {self.randomization!r}")
 
     def draw(self, rng: np.random.Generator, nominal: DDCTParams, options: Mapping[str, Any] | None = None) -> Scenario:
         """A scenario: the parts in ``options`` as given, the rest drawn from ``rng``.
 
         The generator always draws the same five numbers in the same order (shift, pedal,
-        mass, mu, grade), whatever the options say, so that streams stay aligned.
+        mass, mu, grade), whatever the options say, so that streams stay aligned; a
+        randomization with a factor beyond those three (``Randomization.extended``) draws
+        seven more right after them, always all seven.
         """
+        if options is not None and not isinstance(options, Mapping):
+            raise ValueError(f"reset options must be a dict, got {type(options).__name__}")
         options = dict(options or {})
-        unknown = sorted(set(options) - set(SCENARIO_KEYS))
+        unknown = sorted(set(options) - set(SCENARIO_KEYS), key=repr)
         if unknown:
             raise ValueError(f"unknown reset option(s) {unknown}; known: {', '.join(SCENARIO_KEYS)}")
-        u = rng.random(5)
+        rnd = self.randomization
+        u = rng.random(_N_BASE_DRAWS)
+        extra = rng.random(_N_EXTRA_DRAWS) if rnd is not None and rnd.extended else None
         shift = options.get("shift", self.shifts[min(int(u[0] * len(self.shifts)), len(self.shifts) - 1)])
+        if not isinstance(shift, str):
+            raise ValueError(f"unknown shift {shift!r}: reset option 'shift' must be one of {', '.join(SHIFTS)}")
         parse_shift(shift)
-        pedal = float(options.get("pedal", self.pedal_range[0] + u[1] * (self.pedal_range[1] - self.pedal_range[0])))
-        if not (math.isfinite(pedal) and 0.0 <= pedal <= 1.0):
+        pedal = _option(options, "pedal", self.pedal_range[0] + u[1] * (self.pedal_range[1] - self.pedal_range[0]))
+        if not 0.0 <= pedal <= 1.0:
             raise ValueError(f"pedal must be in [0, 1], got {options.get('pedal')!r}")
-        speed_kmh = float(options.get("speed_kmh", schedule_speed_kmh(shift, pedal)))
-        if not (math.isfinite(speed_kmh) and speed_kmh > 0):
+        speed_kmh = _option(options, "speed_kmh", None)
+        speed_kmh = schedule_speed_kmh(shift, pedal) if speed_kmh is None else speed_kmh
+        if not speed_kmh > 0:
             raise ValueError(f"speed_kmh must be > 0, got {options.get('speed_kmh')!r}")
         overrides = options.get("params") or {}
         if not isinstance(overrides, Mapping):
             raise ValueError(f"reset option 'params' must be a dict of DDCTParams field overrides, got {overrides!r}")
         overrides = dict(overrides)
-        params = with_overrides(nominal, overrides)
-        rnd = self.randomization
+        try:
+            params = with_overrides(nominal, overrides)
+        except ValueError as e:
+            raise ValueError(f"reset option 'params': {e}") from e
+        actuators = _actuator_option(options.get("actuators"))
+        obs_noise = _option(options, "obs_noise", None)
+        if obs_noise is not None and obs_noise < 0:
+            raise ValueError(f"reset option 'obs_noise' must be >= 0, got {options['obs_noise']!r}")
         changes: dict[str, float] = {}
         if rnd is not None:
-            if "vehicle_mass" not in overrides:
-                changes["vehicle_mass"] = params.vehicle_mass * _between(rnd.mass, u[2])
+            f = rnd.factors(u[2:5], extra)
+            if "mass" in f and "vehicle_mass" not in overrides:
+                changes["vehicle_mass"] = params.vehicle_mass * f["mass"]
             if "mu_kinetic" not in overrides and "mu_static" not in overrides:
-                factor = _between(rnd.mu, u[3])
-                changes["mu_kinetic"] = params.mu_kinetic * factor
-                changes["mu_static"] = params.mu_static * factor
-            if "road_grade" not in overrides:
-                changes["road_grade"] = _between(rnd.grade, u[4])
+                mu_kinetic = params.mu_kinetic * f["mu_kinetic"] if "mu_kinetic" in f else params.mu_kinetic
+                if "mu_kinetic" in f:
+                    changes["mu_kinetic"] = mu_kinetic
+                if "mu_static_ratio" in f:
+                    changes["mu_static"] = mu_kinetic * f["mu_static_ratio"]
+                elif "mu_kinetic" in f:
+                    changes["mu_static"] = params.mu_static * f["mu_kinetic"]
+            for k in (1, 2):
+                name = f"friction_radius_cl{k}"
+                if name in f and name not in overrides:
+                    changes[name] = getattr(params, name) * f[name]
+            if "engine_torque" in f and "engine_torque_factor" not in overrides:
+                changes["engine_torque_factor"] = params.engine_torque_factor * f["engine_torque"]
+            if "grade" in f and "road_grade" not in overrides:
+                changes["road_grade"] = f["grade"]
+            for name in ("clutch_time_constant", "clutch_rate_limit"):
+                if name in f and name not in actuators:
+                    actuators[name] = f[name]
+            if "obs_noise" in f and obs_noise is None:
+                obs_noise = f["obs_noise"]
         if "grade" in options:
-            grade = float(options["grade"])
-            if not (math.isfinite(grade) and abs(grade) < 0.5):
+            grade = _option(options, "grade", None)
+            if not abs(grade) < 0.5:
                 raise ValueError(f"grade must be a finite angle in (-0.5, 0.5) rad, got {options['grade']!r}")
             changes["road_grade"] = grade
         if changes:
             params = with_overrides(params, changes)
-        return Scenario(shift=shift, speed_kmh=speed_kmh, pedal=pedal, grade=params.road_grade, params=params)
+        return Scenario(shift=shift, speed_kmh=speed_kmh, pedal=pedal, grade=params.road_grade, params=params,
+                        actuators=actuators, obs_noise=obs_noise)
+
+
+_ACTUATOR_OPTIONS = ("clutch_time_constant", "clutch_rate_limit")
+
+
+def _option(options: Mapping[str, Any], key: str, default: float | None) -> float | None:
+    """A numeric reset option as a finite float (``default`` when absent), else ``ValueError`` naming it."""
+    if key not in options:
+        return None if default is None else float(default)
+    return real_number(options[key], f"reset option {key!r}")
+
+
+def _actuator_option(value: Any) -> dict[str, float | None]:
+    """The reset option ``actuators``: a dict of the clutch fields of ``ActuatorConfig``, checked."""
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise ValueError(f"reset option 'actuators' must be a dict with keys {', '.join(_ACTUATOR_OPTIONS)}, "
+                         f"got {value!r}")
+    unknown = sorted(set(value) - set(_ACTUATOR_OPTIONS), key=repr)
+    if unknown:
+        raise ValueError(f"reset option 'actuators': unknown key(s) {unknown}; known: {', '.join(_ACTUATOR_OPTIONS)} "
+                         "(the engine lag is the env's constructor argument)")
+    try:
+        checked = ActuatorConfig(**value)  # validates the values
+    except ValueError as e:
+        raise ValueError(f"reset option 'actuators': {e}") from e
+    return {k: getattr(checked, k) for k in value}
 
 
 def _between(bounds: tuple[float, float], u: float) -> float:
-    return bounds[0] + u * (bounds[1] - bounds[0])
+    return float(bounds[0] + u * (bounds[1] - bounds[0]))
 
 
 def scenario_dicts(shifts: Sequence[str] = SHIFTS, pedals: Sequence[float] = (0.0, 0.3, 0.6, 0.9)) -> list[dict]:

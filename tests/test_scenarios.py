@@ -90,7 +90,7 @@ def test_randomization_ranges_and_one_friction_factor():
     mu_s = np.array([s.params.mu_static for s in scen]) / nominal.mu_static
     grade = np.array([s.grade for s in scen])
     assert rnd.mass[0] <= mass.min() and mass.max() <= rnd.mass[1] and np.ptp(mass) > 0.2
-    assert rnd.mu[0] <= mu_k.min() and mu_k.max() <= rnd.mu[1] and np.ptp(mu_k) > 0.3
+    assert rnd.mu_kinetic[0] <= mu_k.min() and mu_k.max() <= rnd.mu_kinetic[1] and np.ptp(mu_k) > 0.3
     np.testing.assert_allclose(mu_s, mu_k, rtol=1e-12)  # one factor for both
     assert rnd.grade[0] <= grade.min() and grade.max() <= rnd.grade[1] and np.ptp(grade) > 0.1
     assert all(s.grade == s.params.road_grade for s in scen)
@@ -112,7 +112,7 @@ def test_distribution_and_randomization_validation():
     with pytest.raises(ValueError, match="mass"):
         Randomization(mass=(1.1, 0.9))
     with pytest.raises(ValueError, match="> 0"):
-        Randomization(mu=(0.0, 1.2))
+        Randomization(mu_kinetic=(0.0, 1.2))
 
 
 def test_scenario_dicts_cover_every_shift_and_pedal():
