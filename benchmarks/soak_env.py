@@ -1,15 +1,21 @@
 """Soak test of DDCTShift-v0: many random-action env-steps, checking every number the env hands out.
 
-The native vector env runs with full domain randomization over all ten shifts and a mix of
-random policies (uniform, bang-bang, held constant, and a random "shift-like" one that opens
-the off-going clutch and keeps the throttle at the pedal, so that shifts also succeed). Every
-step checks: observations float32, finite and inside the observation space; rewards and every
-numeric info value finite; reward components summing to the reward; the jerk term capped;
-``final_obs`` / ``final_info`` of ended sub-envs finite and in bounds; the new episode's first
-observation at time 0; and for every ended episode its ending (success, stall, over-rev, time
-limit) with the failure penalty above the cumulative step cost of each success.
+The native vector env runs with the wide domain randomization (``Randomization.wide()``:
+mass, kinetic friction, static-to-kinetic friction ratio, both friction radii, engine torque
+error, grade, clutch actuator lag and rate limit, sensor noise, every factor drawn per
+episode) over all ten shifts and a mix of random policies (uniform, bang-bang, held constant,
+and a random "shift-like" one that opens the off-going clutch and keeps the throttle at the
+pedal, so that shifts also succeed). Every step checks: observations float32, finite and
+inside the observation space; rewards and every numeric info value finite; reward components
+summing to the reward; the jerk term capped; ``final_obs`` / ``final_info`` of ended sub-envs
+finite and in bounds; the new episode's first observation at time 0; and for every ended
+episode its ending (success, stall, over-rev, time limit) with the failure penalty above the
+cumulative step cost of each success. Non-finite numbers and exceptions raised by the env are
+counted (an exception resets the env and the run goes on); the run fails if either count is
+not zero.
 
     python benchmarks/soak_env.py [--num-envs 1024] [--steps 1000] [--seed 0] [--delta] [--noise 0.01]
+                                  [--randomize wide|default]
 
 (the default is 1024 x 1000 ~ 1e6 env-steps; ``tests/test_env.py`` runs a 1e5-step version).
 """
@@ -26,6 +32,7 @@ import numpy as np
 import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
 from ddct_gym import observation as ob
 from ddct_gym.env import CONTROL_DT, DELTA_THROTTLE, EPISODE_LIMIT, action_from_commands
+from ddct_gym.scenarios import WIDE, Randomization
 
 MODES = ("uniform", "bang-bang", "held", "shift-like")
 
@@ -75,30 +82,43 @@ class MixedPolicy:
         return a
 
 
-def _check_finite_info(info: dict[str, Any], rows: np.ndarray | slice, where: str) -> None:
+def _count_nonfinite_info(info: dict[str, Any], rows: np.ndarray | slice, where: str, log: list[str]) -> int:
+    """Non-finite numbers among the numeric info values of ``rows`` (each key logged once per call)."""
+    count = 0
     for key, value in info.items():
         if key.startswith("_") or key in ("shift", "final_obs", "final_info"):
             continue
         v = np.asarray(value)[rows]
-        if v.dtype.kind in "fiub" and not np.isfinite(v.astype(float)).all():
-            raise AssertionError(f"{where}: info[{key!r}] not finite: {v[~np.isfinite(v.astype(float))][:5]}")
+        if v.dtype.kind in "fiub":
+            bad = ~np.isfinite(v.astype(float))
+            if bad.any():
+                count += int(bad.sum())
+                log.append(f"{where}: info[{key!r}] not finite: {v[bad][:5]}")
+    return count
 
 
-def _check_obs(obs: np.ndarray, where: str) -> None:
+def _check_obs(obs: np.ndarray, where: str, log: list[str]) -> int:
+    """Checks dtype and bounds (of the finite entries); returns the number of non-finite entries."""
     if obs.dtype != np.float32:
         raise AssertionError(f"{where}: observation dtype {obs.dtype}, expected float32")
-    if not np.isfinite(obs).all():
-        raise AssertionError(f"{where}: non-finite observation")
-    low_ok, high_ok = obs >= ob.LOW, obs <= ob.HIGH
+    finite = np.isfinite(obs)
+    if not finite.all():
+        log.append(f"{where}: {int((~finite).sum())} non-finite observation entries")
+    low_ok, high_ok = (obs >= ob.LOW) | ~finite, (obs <= ob.HIGH) | ~finite
     if not (low_ok.all() and high_ok.all()):
         bad = np.argwhere(~(low_ok & high_ok))[0]
         raise AssertionError(f"{where}: observation {ob.NAMES[bad[-1]]} = {obs[tuple(bad)]} outside the bounds")
+    return int((~finite).sum())
 
 
 def soak(num_envs: int = 256, steps: int = 400, seed: int = 0, action_mode: str = "absolute",
-         obs_noise: float = 0.0, verbose: bool = False) -> dict[str, Any]:
-    """Run and check; raises ``AssertionError`` at the first violation. Returns counts and extremes."""
-    env = gym.make_vec("DDCTShift-v0", num_envs=num_envs, randomize=True, action_mode=action_mode,
+         obs_noise: float = 0.0, verbose: bool = False, randomize: Randomization | bool | str = WIDE,
+         strict: bool = True) -> dict[str, Any]:
+    """Run and check with the randomization ``randomize`` (the wide one by default). Raises
+    ``AssertionError`` at the first violated check, and (``strict``) at the end if any number
+    was not finite or the env raised. Returns counts and extremes, among them ``nonfinite``
+    (non-finite numbers seen) and ``exceptions`` (exceptions the env raised)."""
+    env = gym.make_vec("DDCTShift-v0", num_envs=num_envs, randomize=randomize, action_mode=action_mode,
                        obs_noise=obs_noise)
     core = env.unwrapped.core
     w = core.reward_weights
@@ -107,8 +127,11 @@ def soak(num_envs: int = 256, steps: int = 400, seed: int = 0, action_mode: str 
     rng = np.random.default_rng(seed + 12345)
     policy = MixedPolicy(num_envs, rng, core.force_max, delta=action_mode == "delta")
     obs, info = env.reset(seed=seed)
-    _check_obs(obs, "reset")
-    _check_finite_info(info, slice(None), "reset")
+    log: list[str] = []  # the non-finite numbers and exceptions seen
+    nonfinite = _check_obs(obs, "reset", log) + _count_nonfinite_info(info, slice(None), "reset", log)
+    exceptions = 0
+    factors = FactorRanges()
+    factors.add(core, np.arange(num_envs))
     cum_step_cost = np.zeros(num_envs)
     ends = dict.fromkeys(("success", "stall", "overrev", "time_limit"), 0)
     by_mode = np.zeros((len(MODES), 2), dtype=np.int64)  # (episodes, successes) per mode
@@ -119,13 +142,32 @@ def soak(num_envs: int = 256, steps: int = 400, seed: int = 0, action_mode: str 
     for k in range(steps):
         where = f"step {k}"
         action = policy(obs, info)
-        obs, reward, terminated, truncated, info = env.step(action)
-        _check_obs(obs, where)
-        if reward.shape != (num_envs,) or not np.isfinite(reward).all():
-            raise AssertionError(f"{where}: reward shape {reward.shape} or non-finite values")
+        try:
+            obs, reward, terminated, truncated, info = env.step(action)
+        except Exception as e:  # counted; the run goes on from a fresh reset
+            exceptions += 1
+            log.append(f"{where}: {type(e).__name__}: {e}")
+            obs, info = env.reset(seed=seed + 1_000_003 * exceptions)
+            policy.restart(np.arange(num_envs))
+            cum_step_cost[:] = 0.0
+            continue
+        if reward.shape != (num_envs,):
+            raise AssertionError(f"{where}: reward shape {reward.shape}")
         if terminated.dtype != bool or truncated.dtype != bool or truncated.any():
             raise AssertionError(f"{where}: terminated/truncated must be bool arrays; no truncation without a limit")
         ended = terminated | truncated
+        bad = _check_obs(obs, where, log) + _count_nonfinite_info(info, slice(None), where, log)
+        bad += int((~np.isfinite(reward)).sum())
+        if ended.any():
+            idx = np.flatnonzero(ended)
+            bad += _check_obs(np.stack([info["final_obs"][i] for i in idx]), f"{where} final_obs", log)
+            bad += _count_nonfinite_info(info["final_info"], idx, f"{where} final_info", log)
+        if bad:  # counted; the step's other checks need finite numbers
+            nonfinite += bad
+            log.append(f"{where}: {bad} non-finite numbers (reward, observation or info)")
+            policy.restart(np.flatnonzero(ended))
+            cum_step_cost[ended] = 0.0
+            continue
         # the step's figures: final_info for ended sub-envs, top-level info for the others
         step_info = info
         if ended.any():
@@ -133,15 +175,11 @@ def soak(num_envs: int = 256, steps: int = 400, seed: int = 0, action_mode: str 
             if not (np.array_equal(info["_final_obs"], ended) and np.array_equal(info["_final_info"], ended)):
                 raise AssertionError(f"{where}: _final_obs/_final_info masks differ from the ended envs")
             idx = np.flatnonzero(ended)
-            final_obs = np.stack([info["final_obs"][i] for i in idx])
-            _check_obs(final_obs, f"{where} final_obs")
-            _check_finite_info(fin, idx, f"{where} final_info")
             if not np.all(obs[idx, ob.INDEX["time"]] == 0.0):
                 raise AssertionError(f"{where}: an autoreset observation is not at time 0")
             step_info = {key: np.where(ended, fin[key], info[key])
                          for key in ("jerk", "reward_jerk", "reward_work", "reward_time", "reward_comfort",
                                      "reward_terminal")}
-        _check_finite_info(info, slice(None), where)
         parts = np.stack([step_info[key] for key in ("reward_jerk", "reward_work", "reward_time", "reward_comfort",
                                                      "reward_terminal")])
         if not np.allclose(parts.sum(axis=0), reward, rtol=1e-12, atol=1e-12):
@@ -184,12 +222,41 @@ def soak(num_envs: int = 256, steps: int = 400, seed: int = 0, action_mode: str 
             idx = np.flatnonzero(ended)
             cum_step_cost[idx] = 0.0
             policy.restart(idx)
+            factors.add(core, idx)
         if verbose and (k + 1) % max(1, steps // 10) == 0:
             print(f"  {k + 1}/{steps} steps, {time.perf_counter() - start:.1f} s, ends {ends}")
     elapsed = time.perf_counter() - start
     env.close()
-    return {"env_steps": num_envs * steps, "seconds": elapsed, "ends": ends,
+    if strict and (nonfinite or exceptions):
+        raise AssertionError(f"{nonfinite} non-finite numbers, {exceptions} exceptions; first: {log[:5]}")
+    return {"env_steps": num_envs * steps, "seconds": elapsed, "ends": ends, "nonfinite": nonfinite,
+            "exceptions": exceptions, "log": log, "factor_ranges": factors.ranges(),
             "episodes_by_mode": {m: (int(e), int(s)) for m, (e, s) in zip(MODES, by_mode, strict=True)}, **extremes}
+
+
+class FactorRanges:
+    """The lowest and highest value of each randomized quantity over the episodes started."""
+
+    NAMES = ("vehicle_mass", "mu_kinetic", "mu_static_ratio", "friction_radius_cl1", "friction_radius_cl2",
+             "engine_torque_factor", "grade", "clutch_time_constant", "clutch_rate_limit", "obs_noise")
+
+    def __init__(self) -> None:
+        self.low = dict.fromkeys(self.NAMES, np.inf)
+        self.high = dict.fromkeys(self.NAMES, -np.inf)
+
+    def add(self, core: Any, rows: np.ndarray) -> None:
+        for i in rows.tolist():
+            s = core.scenarios[i]
+            p = s.params
+            values = (p.vehicle_mass, p.mu_kinetic, p.mu_static / p.mu_kinetic, p.friction_radius_cl1,
+                      p.friction_radius_cl2, p.engine_torque_factor, s.grade,
+                      s.actuators.get("clutch_time_constant", 0.0), s.actuators.get("clutch_rate_limit", np.inf),
+                      core.obs_noise if s.obs_noise is None else s.obs_noise)
+            for name, v in zip(self.NAMES, values, strict=True):
+                self.low[name], self.high[name] = min(self.low[name], v), max(self.high[name], v)
+
+    def ranges(self) -> dict[str, tuple[float, float]]:
+        return {name: (float(self.low[name]), float(self.high[name])) for name in self.NAMES}
 
 
 def main() -> None:
@@ -198,12 +265,20 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--delta", action="store_true", help="action_mode='delta'")
-    parser.add_argument("--noise", type=float, default=0.0, help="obs_noise")
+    parser.add_argument("--noise", type=float, default=0.0, help="obs_noise (the wide randomization draws its own)")
+    parser.add_argument("--randomize", choices=("wide", "default"), default="wide",
+                        help="Randomization.wide() (every factor, the default) or Randomization()")
     args = parser.parse_args()
     mode = "delta" if args.delta else "absolute"
     print(f"DDCTShift-v0 soak: {args.num_envs} envs x {args.steps} steps = {args.num_envs * args.steps:,} env-steps, "
-          f"randomize=True, all ten shifts, action_mode={mode}, obs_noise={args.noise}, seed={args.seed}")
-    r = soak(args.num_envs, args.steps, args.seed, mode, args.noise, verbose=True)
+          f"randomize={args.randomize!r}, all ten shifts, action_mode={mode}, obs_noise={args.noise}, seed={args.seed}")
+    r = soak(args.num_envs, args.steps, args.seed, mode, args.noise, verbose=True, randomize=args.randomize,
+             strict=False)
+    print(f"non-finite numbers: {r['nonfinite']}, exceptions: {r['exceptions']}")
+    for line in r["log"][:20]:
+        print(f"  {line}")
+    if r["nonfinite"] or r["exceptions"]:
+        raise SystemExit("FAILED")
     print(f"OK in {r['seconds']:.1f} s ({r['env_steps'] / r['seconds']:,.0f} env-steps/s). Checked every step:")
     print("  observations float32, finite, inside the observation space (also final_obs); new episodes at time 0")
     print("  rewards and all numeric info values finite (also final_info); components sum to the reward;")
@@ -213,6 +288,9 @@ def main() -> None:
     print(f"episode ends: {r['ends']}")
     print(f"episodes (ended, successes) by policy mode: {r['episodes_by_mode']}")
     print(f"shifts seen at episode ends: {sorted(r['shifts_seen'])}")
+    print("randomized quantities over the episodes started (min .. max):")
+    for name, (lo, hi) in r["factor_ranges"].items():
+        print(f"  {name}: {lo:.6g} .. {hi:.6g}")
     print(f"max |jerk| {r['max_abs_jerk']:.1f} m/s^3, jerk-cap hits {r['jerk_cap_hits']}, "
           f"max friction work {r['max_friction_work'] / 1e3:.1f} kJ, "
           f"max step cost of a success {r['max_success_step_cost']:.2f}")

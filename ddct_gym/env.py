@@ -49,7 +49,7 @@ order one and clipped into finite bounds (``ddct_gym.observation`` holds the lay
 | 3, 4 | slip1, slip2 | flywheel minus disc speed | 314 rad/s |
 | 5 | v | vehicle speed | 40 m/s |
 | 6 | accel | measured acceleration | 5 m/s^2 |
-| 7 | T_e_est | engine torque estimate (engine map at speed and throttle) | 200 N m |
+| 7 | T_e_est | engine torque estimate (engine map at speed and throttle; not the true torque) | 200 N m |
 | 8, 9 | F1, F2 | applied clutch forces | 6000 N |
 | 10, 11 | throttle, pedal | applied throttle, driver's pedal | 1 |
 | 12, 13 | ratio_old, ratio_new | overall ratios of old and new gear | 15 |
@@ -64,7 +64,8 @@ T_on_est``), and three more that a control unit derives: ``locked_off`` and ``lo
 19: 1 while that clutch is locked) and ``jerk`` (20: the change of the measured acceleration
 over the step, 50 m/s^3).
 
-Never observed: the true mass, friction coefficient or grade. Optional Gaussian sensor
+Never observed: the true mass, friction coefficients, friction radii, grade, engine torque
+error (``engine_torque_factor``) or actuator settings. Optional Gaussian sensor
 noise (``obs_noise``, in observation units, on the measured entries 0-6) and a one-step
 measurement delay (``obs_delay``), both off by default.
 
@@ -97,6 +98,17 @@ failure on engine stall (< 250 rpm), over-rev (> 7000 rpm), or at 2.0 s without 
 time is observed, so the limit is a termination, not a truncation. A ``max_episode_steps``
 given to the vector env truncates as usual.
 
+The env refuses what it cannot simulate honestly. ``step`` before the first ``reset`` raises
+``ResetNeededError`` (a ``gymnasium.error.ResetNeeded`` and a ``RuntimeError``), in the single
+and the vector env; so does ``step`` on the single env after its episode has terminated (the
+vector env resets ended sub-envs itself). A start the old clutch cannot hold is refused:
+``reset`` raises ``ValueError`` naming the torque the old gear's clutch must carry and its
+capacity at ``clutch_force_max`` (static friction), e.g. ``{"shift": "3-4", "pedal": 1.0,
+"params": {"mu_kinetic": 0.05, "mu_static": 0.05}}`` (191 N m against 58 N m); the start is
+never silently begun slipping. The sub-envs of that reset then need a new ``reset``. The
+default and the wide randomization and the shipped suites never hit it
+(``tests/test_env_hardening.py`` resets every suite scenario and the ranges' extreme corners).
+
 ## Info
 
 The truth in SI units (arrays with ``_key`` masks in the vector env, Python scalars in the
@@ -112,26 +124,43 @@ single env): ``omega_e, omega_in, omega_cl1, omega_cl2, omega_out, omega_w`` (ra
 
 ``gymnasium.make("DDCTShift-v0", ...)`` / ``gymnasium.make_vec("DDCTShift-v0", num_envs=N, ...)``:
 
-- ``params``: nominal ``DDCTParams`` (default: the paper's Table 1 plus the assumed values).
+- ``params``: nominal ``DDCTParams`` or a dict of its fields (default: the paper's Table 1
+  plus the assumed values).
 - ``shifts``, ``pedal_range``: the scenario distribution of ``reset`` (default: all ten
-  shifts, pedal uniform in [0, 1]); ``randomize``: True or a ``Randomization`` for domain
-  randomization of mass (+-15 %), friction (+-20 %) and grade (-0.05..0.08 rad); off.
+  shifts, pedal uniform in [0, 1]); ``randomize``: domain randomization, off by default;
+  True or ``"default"`` is ``Randomization()`` (mass +-15 %, friction +-20 %, grade
+  -0.05..0.08 rad), ``"wide"`` is ``Randomization.wide()`` (also the static-to-kinetic
+  friction ratio, each clutch's friction radius, an engine torque error the observation's
+  ``T_e_est`` does not see, clutch actuator lag and rate limit, sensor noise), or a
+  ``Randomization`` or a dict of its ranges (``ddct_gym.scenarios.Randomization`` documents
+  each factor's range and physical reason).
 - ``action_mode``: ``"absolute"``, ``"delta"`` or ``"shift"``.
-- ``reward_weights``: a ``RewardWeights``.
+- ``reward_weights``: a ``RewardWeights`` or a dict of its fields.
 - ``obs_noise``, ``obs_delay``: sensor noise std (observation units) and one-step delay.
-- ``actuators``: optional ``ActuatorConfig`` (clutch lag and rate limit, engine lag).
+- ``actuators``: optional ``ActuatorConfig`` or a dict of its fields (clutch lag and rate
+  limit, engine lag).
 - ``render_mode``: ``"rgb_array"`` draws the shift so far (speeds, forces, jerk).
 
+Every argument is checked at construction: a wrong type, a dict with unknown keys, NaN or
+an out-of-range value raises ``ValueError`` naming the argument (or the field). NumPy
+scalars are accepted wherever numbers are.
+
 ``reset(seed=..., options={...})`` takes a scenario: ``shift``, ``speed_kmh``, ``pedal``,
-``grade`` (rad), ``params`` (a dict of ``DDCTParams`` overrides); unspecified parts are
-drawn. The vector env also takes ``options={"scenarios": [one dict per sub-env]}`` and a
-list of seeds; sub-env i is seeded with ``seed + i`` and equals a single env seeded so.
-The vector env's ``set_distribution`` and ``set_reward_weights`` change the scenario
-distribution of later resets and the reward weights of later steps (for curricula).
+``grade`` (rad), ``params`` (a dict of ``DDCTParams`` overrides), ``actuators`` (a dict with
+``clutch_time_constant`` and/or ``clutch_rate_limit`` for this episode) and ``obs_noise``
+(this episode's sensor noise std); unspecified parts are drawn, or are the env's own. The
+vector env also takes ``options={"scenarios": [one dict per sub-env]}`` and a list of seeds;
+sub-env i is seeded with ``seed + i`` and equals a single env seeded so (to rounding where
+only some sub-envs' scenarios set ``actuators``: with actuator dynamics on any sub-env, all
+run the actuated physics substeps). The vector env's ``set_distribution`` and
+``set_reward_weights`` change the scenario distribution of later resets and the reward
+weights of later steps (for curricula).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -143,9 +172,9 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ddct_gym import observation as ob
-from ddct_gym.driveline import SIGNALS, ActuatorConfig, Driveline
-from ddct_gym.params import RPM_TO_RAD_S, DDCTParams
-from ddct_gym.scenarios import SHIFTS, Randomization, ScenarioDistribution, parse_shift
+from ddct_gym.driveline import SIGNALS, ActuatorConfig, Driveline, StartError
+from ddct_gym.params import RPM_TO_RAD_S, DDCTParams, real_number, with_overrides
+from ddct_gym.scenarios import SHIFTS, WIDE, Randomization, ScenarioDistribution, parse_shift
 
 CONTROL_DT = 0.01  # s
 EPISODE_LIMIT = 2.0  # s
@@ -181,10 +210,97 @@ class RewardWeights:
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
-            if not (np.isfinite(value) and value >= 0):
+            try:
+                number = real_number(value, f"RewardWeights.{name}")
+            except ValueError:
+                number = float("nan")
+            if not number >= 0:
                 raise ValueError(f"RewardWeights.{name} must be finite and >= 0, got {value!r}")
+            object.__setattr__(self, name, number)
         if not 0.0 < self.progress_discount <= 1.0:
             raise ValueError(f"RewardWeights.progress_discount must be in (0, 1], got {self.progress_discount!r}")
+
+
+class ResetNeededError(gym.error.ResetNeeded, RuntimeError):
+    """``step`` without a state to simulate: before the first ``reset``, after a ``reset`` that
+    failed on an impossible start, or (single env) after the episode ended."""
+
+
+def _fields_of(cls: type, value: Mapping[str, Any], argument: str) -> Any:
+    """``cls(**value)`` for a dict argument; unknown keys raise ``ValueError`` naming them."""
+    known = [f.name for f in dataclasses.fields(cls)]
+    unknown = sorted(set(value) - set(known), key=repr)
+    if unknown:
+        raise ValueError(f"{argument}: unknown key(s) {unknown}; known: {', '.join(known)}")
+    try:
+        return cls(**value)
+    except ValueError as e:
+        raise ValueError(f"{argument}: {e}") from e
+
+
+def params_argument(value: Any) -> DDCTParams:
+    """The ``params`` argument: None (the defaults), a ``DDCTParams`` or a dict of its fields."""
+    if value is None:
+        return DDCTParams()
+    if isinstance(value, DDCTParams):
+        return value
+    if isinstance(value, Mapping):
+        try:
+            return with_overrides(DDCTParams(), dict(value))
+        except ValueError as e:
+            raise ValueError(f"params: {e}") from e
+    raise ValueError(f"params must be a DDCTParams or a dict of its fields, got {type(value).__name__}")
+
+
+def reward_weights_argument(value: Any) -> RewardWeights:
+    """The ``reward_weights`` argument: None (the defaults), a ``RewardWeights`` or a dict of its fields."""
+    if value is None:
+        return RewardWeights()
+    if isinstance(value, RewardWeights):
+        return value
+    if isinstance(value, Mapping):
+        return _fields_of(RewardWeights, value, "reward_weights")
+    raise ValueError(f"reward_weights must be a RewardWeights or a dict of its fields, got {type(value).__name__}")
+
+
+def randomize_argument(value: Any) -> Randomization | None:
+    """The ``randomize`` argument: False or None (off), True or ``"default"`` (``Randomization()``),
+    ``"wide"`` (``Randomization.wide()``), a ``Randomization`` or a dict of its ranges."""
+    if value is None or (isinstance(value, (bool, np.bool_)) and not value):
+        return None
+    if isinstance(value, (bool, np.bool_)) or (isinstance(value, str) and value == "default"):
+        return Randomization()
+    if isinstance(value, str) and value == "wide":
+        return WIDE
+    if isinstance(value, Randomization):
+        return value
+    if isinstance(value, Mapping):
+        return _fields_of(Randomization, value, "randomize")
+    raise ValueError("randomize must be True, False, None, 'default', 'wide', a Randomization or a dict of its "
+                     f"ranges, got {value!r}")
+
+
+def actuators_argument(value: Any) -> ActuatorConfig | None:
+    """The ``actuators`` argument: None, an ``ActuatorConfig`` or a dict of its fields."""
+    if value is None or isinstance(value, ActuatorConfig):
+        return value
+    if isinstance(value, Mapping):
+        return _fields_of(ActuatorConfig, value, "actuators")
+    raise ValueError(f"actuators must be an ActuatorConfig or a dict of its fields, got {value!r}")
+
+
+def _action_array(action: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """``action`` as a float array, else ``ValueError`` (ragged or non-numeric input)."""
+    try:
+        return np.asarray(action, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"action must be a numeric array of shape {shape}, got {action!r}") from None
+
+
+def _integer(value: Any, name: str, minimum: int) -> int:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
 
 
 # Float info block: the truth signals, the episode figures, the reward components and the
@@ -267,26 +383,36 @@ class ShiftCore:
     vector env adds autoreset. Holds no random generator: callers pass theirs.
     """
 
-    def __init__(self, num_envs: int, params: DDCTParams | None = None, shifts: Sequence[str] = SHIFTS,
-                 pedal_range: tuple[float, float] = (0.0, 1.0), randomize: bool | Randomization = False,
-                 action_mode: str = "absolute", reward_weights: RewardWeights | None = None,
-                 obs_noise: float = 0.0, obs_delay: bool = False, actuators: ActuatorConfig | None = None,
-                 substeps: int = 10) -> None:
-        if action_mode not in ACTION_MODES:
+    def __init__(self, num_envs: int, params: DDCTParams | Mapping[str, Any] | None = None,
+                 shifts: Sequence[str] = SHIFTS, pedal_range: tuple[float, float] = (0.0, 1.0),
+                 randomize: bool | str | Randomization | Mapping[str, Any] | None = False,
+                 action_mode: str = "absolute", reward_weights: RewardWeights | Mapping[str, Any] | None = None,
+                 obs_noise: float = 0.0, obs_delay: bool = False,
+                 actuators: ActuatorConfig | Mapping[str, Any] | None = None, substeps: int = 10) -> None:
+        if not isinstance(action_mode, str) or action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
-        if not (np.isfinite(obs_noise) and obs_noise >= 0):
-            raise ValueError(f"obs_noise must be >= 0, got {obs_noise!r}")
+        try:
+            noise = real_number(obs_noise, "obs_noise")
+        except ValueError:
+            noise = float("nan")
+        if not noise >= 0:
+            raise ValueError(f"obs_noise must be a finite number >= 0, got {obs_noise!r}")
+        obs_noise = noise
+        if not isinstance(obs_delay, (bool, np.bool_)):
+            raise ValueError(f"obs_delay must be True or False, got {obs_delay!r}")
+        substeps = _integer(substeps, "substeps", 1)
         if isinstance(shifts, str):
             shifts = (shifts,)
-        rnd = Randomization() if randomize is True else (randomize or None)
+        rnd = randomize_argument(randomize)
         self.num_envs = n = int(num_envs)
-        self.params = params if params is not None else DDCTParams()
-        self.distribution = ScenarioDistribution(tuple(shifts), tuple(pedal_range), rnd)
+        self.params = params_argument(params)
+        self.distribution = ScenarioDistribution(shifts, pedal_range, rnd)
         self.action_mode = action_mode
-        self.reward_weights = reward_weights or RewardWeights()
+        self.reward_weights = reward_weights_argument(reward_weights)
         self.obs_noise = float(obs_noise)
         self.obs_delay = bool(obs_delay)
-        self.driveline = Driveline(n, self.params, CONTROL_DT, substeps, actuators)
+        self.actuators = actuators_argument(actuators)
+        self.driveline = Driveline(n, self.params, CONTROL_DT, substeps, self.actuators)
         self.force_max = self.params.clutch_force_max
         kinetic = self.params.n_surfaces * self.params.mu_kinetic
         self._nominal_torque_per_newton = kinetic * np.array(
@@ -328,20 +454,28 @@ class ShiftCore:
         self._shift_names = np.full(n, SHIFTS[0], dtype=object)
         self._stall = np.full(n, self.driveline.engine.stall_speed)
         self._overrev = np.full(n, self.driveline.engine.overrev_speed)
+        self._noise = np.full(n, self.obs_noise)  # sensor noise std of each episode
+        self._engine_factor = np.ones(n)  # true engine torque over the map's, per episode
+        self._engine_scaled = False
+        self._started = np.zeros(n, dtype=bool)  # reset done (and not failed) per sub-env
+        self._all_started = False
 
     def set_distribution(self, shifts: Sequence[str] | None = None, pedal_range: tuple[float, float] | None = None,
-                         randomize: bool | Randomization | None = None) -> None:
+                         randomize: bool | str | Randomization | Mapping[str, Any] | None = None) -> None:
         """Change the scenario distribution that later resets draw from (None keeps a part)."""
         d = self.distribution
-        rnd = d.randomization if randomize is None else (Randomization() if randomize is True else (randomize or None))
-        self.distribution = ScenarioDistribution(d.shifts if shifts is None else tuple(shifts),
-                                                 d.pedal_range if pedal_range is None else tuple(pedal_range), rnd)
+        rnd = d.randomization if randomize is None else randomize_argument(randomize)
+        if isinstance(shifts, str):
+            shifts = (shifts,)
+        self.distribution = ScenarioDistribution(d.shifts if shifts is None else shifts,
+                                                 d.pedal_range if pedal_range is None else pedal_range, rnd)
 
     def set_reward_weights(self, weights: RewardWeights) -> None:
-        """Use ``weights`` from the next step on (the progress potential restarts from now)."""
-        if not isinstance(weights, RewardWeights):
-            raise ValueError(f"reward weights must be a RewardWeights, got {type(weights).__name__}")
-        self.reward_weights = weights
+        """Use ``weights`` (a ``RewardWeights`` or a dict of its fields) from the next step on
+        (the progress potential restarts from now)."""
+        if weights is None:
+            raise ValueError("reward weights must be a RewardWeights or a dict of its fields, got None")
+        self.reward_weights = reward_weights_argument(weights)
         self._potential[:] = self._progress_potential(slice(None))
 
     # ------------------------------------------------------------------ reset
@@ -353,13 +487,36 @@ class ShiftCore:
         for s, sh in zip(scen, shifts, strict=True):
             rpm = s.speed / s.params.wheel_radius * s.params.ratio(sh.old_gear) / RPM_TO_RAD_S
             if not s.params.engine_stall_rpm <= rpm <= s.params.engine_overrev_rpm:
-                raise ValueError(f"scenario {s.shift} at {s.speed_kmh:g} km/h starts the engine at {rpm:.0f} rpm, "
+                raise ValueError(f"scenario {s.shift} at speed_kmh={s.speed_kmh:g} starts the engine at {rpm:.0f} rpm, "
                                  f"outside {s.params.engine_stall_rpm:g}..{s.params.engine_overrev_rpm:g} rpm")
         dl = self.driveline
-        init = dl.reset(odd_gear=np.array([s.odd_gear for s in shifts]),
-                        even_gear=np.array([s.even_gear for s in shifts]),
-                        locked_clutch=np.array([s.old_clutch for s in shifts]), speed=np.array([s.speed for s in scen]),
-                        throttle=np.array([s.pedal for s in scen]), params=[s.params for s in scen], index=idx)
+        try:
+            init = dl.reset(odd_gear=np.array([s.odd_gear for s in shifts]),
+                            even_gear=np.array([s.even_gear for s in shifts]),
+                            locked_clutch=np.array([s.old_clutch for s in shifts]),
+                            speed=np.array([s.speed for s in scen]), throttle=np.array([s.pedal for s in scen]),
+                            params=[s.params for s in scen], index=idx)
+        except StartError as e:
+            self._started[idx] = self._all_started = False
+            s = scen[e.position]
+            p = s.params
+            radius = p.friction_radius_cl1 if e.clutch == 1 else p.friction_radius_cl2
+            raise ValueError(
+                f"impossible start: scenario {s.shift} at pedal {s.pedal:g} and speed_kmh={s.speed_kmh:g}: the old "
+                f"gear's clutch CL{e.clutch} must carry a torque of {e.torque:.1f} N m, but its capacity at "
+                f"clutch_force_max ({p.clutch_force_max:g} N, mu_static {p.mu_static:g}, {p.n_surfaces} surfaces, "
+                f"friction radius {radius:g} m) is {e.capacity:.1f} N m; lower the pedal or raise mu_static, "
+                "the friction radius or clutch_force_max (this sub-env needs a new reset)") from e
+        base = self.actuators
+        dl.set_clutch_actuators(
+            idx, [s.actuators.get("clutch_time_constant", 0.0 if base is None else base.clutch_time_constant)
+                  for s in scen],
+            [np.inf if r is None else r
+             for r in (s.actuators.get("clutch_rate_limit", None if base is None else base.clutch_rate_limit)
+                       for s in scen)])
+        self._noise[idx] = [self.obs_noise if s.obs_noise is None else s.obs_noise for s in scen]
+        self._engine_factor[idx] = [s.params.engine_torque_factor for s in scen]
+        self._engine_scaled = bool((self._engine_factor != 1.0).any())
         for k, i in enumerate(idx.tolist()):
             self.scenarios[i] = scen[k]
         self.pedal[idx] = [s.pedal for s in scen]
@@ -394,6 +551,8 @@ class ShiftCore:
         self._potential[idx] = self._progress_potential(idx)
         self._observe(idx, rngs)
         self._prev_obs[idx] = self._obs[idx]
+        self._started[idx] = True
+        self._all_started = bool(self._started.all())
 
     def initial_action(self, idx: np.ndarray | slice = slice(None)) -> np.ndarray:
         """The action that holds the reset state (absolute mode; zeros in delta mode).
@@ -407,7 +566,7 @@ class ShiftCore:
     # ------------------------------------------------------------------- step
     def commands(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Validate the actions (N, 3) and map them to forces (N, 2) and throttle (N,)."""
-        a = np.asarray(action, dtype=float)
+        a = _action_array(action, (3,) if self.num_envs == 1 else (self.num_envs, 3))
         if a.shape != (self.num_envs, 3):
             raise ValueError(f"action must have shape {(3,) if self.num_envs == 1 else (self.num_envs, 3)}, "
                              f"got {np.shape(action)}")
@@ -447,6 +606,10 @@ class ShiftCore:
 
         ``failed`` marks terminations by stall, over-rev or time limit.
         """
+        if not self._all_started:
+            missing = np.flatnonzero(~self._started).tolist()
+            raise ResetNeededError(f"sub-env(s) {missing} have no episode to step (never reset, or the last reset "
+                              "failed): call reset() before step()")
         force, throttle = self.commands(action)
         dl = self.driveline
         dl.step_in_range(force, throttle)
@@ -521,10 +684,19 @@ class ShiftCore:
             scaled[:, ob.SHIFT_INDEX["locked_on"]] = lock == self.new_clutch[rows]
         else:
             scaled = self._info[idx] @ self._obs_map
-        if self.obs_noise > 0 and rngs is not None:
-            rows = np.arange(self.num_envs)[idx]
-            noise = np.stack([rngs[k].standard_normal(ob.MEASURED.size) for k in range(rows.size)])
-            scaled[:, ob.MEASURED] += self.obs_noise * noise
+        if self._engine_scaled:
+            # the control unit's engine torque estimate is the map's value, not the true torque
+            scaled[:, ob.INDEX["T_e_est"]] /= self._engine_factor[self._rows[idx]]
+        if rngs is not None:
+            std = self._noise[self._rows[idx]]
+            noisy = std > 0
+            if noisy.all():
+                noise = np.stack([rngs[k].standard_normal(ob.MEASURED.size) for k in range(std.size)])
+                scaled[:, ob.MEASURED] += std[:, None] * noise
+            elif noisy.any():
+                on = np.flatnonzero(noisy)
+                noise = np.stack([rngs[k].standard_normal(ob.MEASURED.size) for k in on.tolist()])
+                scaled[np.ix_(on, ob.MEASURED)] += std[on, None] * noise
         if self.obs_delay:
             self._prev_obs[idx] = self._obs[idx]
         self._obs[idx] = np.minimum(np.maximum(scaled, self._obs_low), self._obs_high)
@@ -591,21 +763,26 @@ class DDCTShiftEnv(gym.Env):
         self.action_space = ACTION_SPACE
         self._index = np.zeros(1, dtype=np.int64)
         self._trace: list[dict[str, Any]] = []
+        self._ended = False  # the episode terminated: step needs a reset first
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         self.core.reset(self._index, [self.np_random], [options])
+        self._ended = False
         info = self.core.info_row(0, False)
         self._trace = [info] if self.render_mode else []
         return self.core.observation()[0], info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        a = np.asarray(action, dtype=float)
+        if self._ended:
+            raise ResetNeededError("the episode has terminated: call reset() before step() (stepping on would simulate "
+                              "past the shift's end and pay its terminal reward again)")
+        a = _action_array(action, (3,))
         if a.shape != (3,):
             raise ValueError(f"action must have shape (3,), got {a.shape}")
         obs, reward, terminated, _ = self.core.step(a[None], [self.np_random])
-        done = bool(terminated[0])
+        done = self._ended = bool(terminated[0])
         info = self.core.info_row(0, done)
         if self.render_mode:
             self._trace.append(info)
@@ -635,10 +812,11 @@ class DDCTShiftVectorEnv(VectorEnv):
 
     def __init__(self, num_envs: int = 1, render_mode: str | None = None, max_episode_steps: int | None = None,
                  **kwargs: Any) -> None:
-        if int(num_envs) < 1:
-            raise ValueError(f"num_envs must be >= 1, got {num_envs!r}")
-        if max_episode_steps is not None and int(max_episode_steps) < 1:
-            raise ValueError("max_episode_steps must be >= 1 or None")
+        num_envs = _integer(num_envs, "num_envs", 1)
+        if max_episode_steps is not None:
+            max_episode_steps = _integer(max_episode_steps, "max_episode_steps (or None)", 1)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
         self.num_envs = int(num_envs)
         self.core = ShiftCore(self.num_envs, **kwargs)
         self.params = self.core.params
@@ -687,7 +865,7 @@ class DDCTShiftVectorEnv(VectorEnv):
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         core = self.core
-        obs, reward, terminated, _ = core.step(actions, self.rngs if core.obs_noise > 0 else None)
+        obs, reward, terminated, _ = core.step(actions, self.rngs)
         self._steps += 1
         truncated = (self._steps >= self.max_episode_steps) & ~terminated if self.max_episode_steps else \
             np.zeros(self.num_envs, dtype=bool)
@@ -727,7 +905,7 @@ class DDCTShiftVectorEnv(VectorEnv):
         return self.core.initial_action()
 
     def set_distribution(self, shifts: Sequence[str] | None = None, pedal_range: tuple[float, float] | None = None,
-                         randomize: bool | Randomization | None = None) -> None:
+                         randomize: bool | str | Randomization | Mapping[str, Any] | None = None) -> None:
         """Change the scenario distribution of later (auto)resets; for curricula."""
         self.core.set_distribution(shifts, pedal_range, randomize)
 

@@ -703,11 +703,14 @@ def test_quasi_steady_start_is_tight():
 
 # ------------------------------------------------------------------------------------------------ soak
 def test_soak_no_nan_over_1e5_random_steps():
-    """SOAK (~1e5 env-steps, ~5 s): N=256 x 400 steps, full randomization, all ten shifts, mixed random
-    policies; benchmarks/soak_env.py checks every step (finite, in bounds, reward sums, endings) and
-    runs the 1e6-step version."""
+    """SOAK (~1e5 env-steps, ~5 s): N=256 x 400 steps, the wide randomization (every factor), all ten
+    shifts, mixed random policies; benchmarks/soak_env.py checks every step (finite, in bounds, reward
+    sums, endings) and runs the 1e6-step version."""
     report = soak(num_envs=256, steps=400, seed=0)
     assert report["env_steps"] >= 100_000
+    assert report["nonfinite"] == 0 and report["exceptions"] == 0
+    for name, (lo, hi) in report["factor_ranges"].items():  # every randomized quantity varied
+        assert lo < hi, name
     ends = report["ends"]
     assert ends["success"] > 0 and ends["stall"] > 0 and ends["time_limit"] > 0, ends
     assert report["shifts_seen"] == set(SHIFTS)
