@@ -22,7 +22,7 @@ install: $(STAMP)
 
 # The main job: every shipped policy on the paper, standard and robust suites -> out/eval/report.md
 run: $(STAMP)
-	$(PY) evaluate.py $(RUN_POLICIES) --suite paper,standard,robust --front --out out/eval
+	$(PY) evaluate.py $(RUN_POLICIES) --suite paper,standard,robust --front --out out/eval --overwrite
 
 demo: $(STAMP)
 	$(PY) -m ddct_gym.demo --out out/demo
