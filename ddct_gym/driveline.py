@@ -1,7 +1,9 @@
 """Batched hybrid driveline of a dry dual-clutch transmission (the model of docs/physics.md).
 
 A ``Driveline`` advances N vehicles at once; every parameter may differ per vehicle.
-No Gymnasium here: the environment is a thin shell around this module.
+No Gymnasium here: the environment is a thin shell around this module. ``reset`` puts
+vehicles into the quasi-steady start of a shift and raises ``StartError`` for a start the
+locked clutch cannot hold.
 
 State. The vector ``w`` (15 columns) holds the state ``z`` (8): omega_e, omega_w, theta_in,
 omega_in, omega_out, theta_out (rad/s, rad) and the integrals q1, q2 of the two slips over
@@ -22,7 +24,8 @@ no stability limit and no discretization error.
 
 Loads. At the start of each control step the engine torque is taken as ``a + b omega_e`` of
 the map cell that holds the engine speed (exact inside the cell: the map is linear in speed
-at fixed throttle; above the fuel-cut speed the closed-throttle line), and the road torque
+at fixed throttle; above the fuel-cut speed the closed-throttle line), times the vehicle's
+``engine_torque_factor``, and the road torque
 as rolling resistance and grade plus the tangent of the aerodynamic drag at the current
 wheel speed. Both are folded into the rows omega_e, omega_w and 1 of the step matrix, which
 then acts on the first 13 columns of ``w``: a substep is one batched 13 x 12 product per
@@ -67,11 +70,12 @@ is finished in the mode reached, unchecked.
 Friction work ``W_k = integral |T_clk s_k| dt``: within a segment the slip keeps its sign,
 so each segment adds |T_clk| |q_k| and q restarts at zero after an event.
 
-Actuator dynamics (``ActuatorConfig``) change the forces or the engine torque every
-substep (an engine lag replaces the map's torque by the lag's state, held over the
-substep): the loads are folded anew and the locked clutches checked each substep, events
-are resolved in the substep they occur in, and the friction work of a stretch without
-events uses the clutch torque of its last substep.
+Actuator dynamics (``ActuatorConfig``; per-vehicle clutch lag and rate limit through
+``set_clutch_actuators``) change the forces or the engine torque every substep (an engine
+lag replaces the map's torque by the lag's state, held over the substep). While any vehicle
+has them, every vehicle runs the actuated substeps: the loads are folded anew and the locked
+clutches checked each substep, events are resolved in the substep they occur in, and the
+friction work of a stretch without events uses the clutch torque of its last substep.
 
 Truth signals are rows linear in ``w`` per mode; the engine and road torque in them come
 from the control step's linearization (exact in the engine map cell the step started in).
