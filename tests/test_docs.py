@@ -18,10 +18,10 @@ README_LIMIT = 12 * 1024  # bytes
 DOCUMENTS = sorted({ROOT / "README.md", ROOT / "baselines" / "README.md",
                     *ROOT.glob("agents/pretrained/*/README.md"), *(ROOT / "docs").glob("*.md")})
 
-# Files whose text must not refer to the internal design notes or to tracker numbers. Only the
-# files the documentation work owns; ddct_gym/env.py, ddct_gym/driveline.py (a method docstring),
-# ddct_gym/suites.py, agents/loading.py, train.py and evaluate.py are still to be cleaned by
-# their owners and join this list then.
+# Files whose text must not refer to the internal design notes or to tracker numbers: the
+# documents and the modules whose docstrings the documentation owns. The rest of the tree
+# (ddct_gym/env.py, driveline.py, suites.py, agents/loading.py, train.py, evaluate.py, ...) is
+# owned elsewhere and not checked here.
 CLEAN = sorted({
     *DOCUMENTS, ROOT / "mkdocs.yml", ROOT / "Makefile",
     *(ROOT / "docs").rglob("*.md"),
