@@ -1,0 +1,42 @@
+"""The paper controller's tables stay exactly as they are.
+
+``PAPER_CONTROLLER_SUMMARY`` holds ``ddct_gym.rollout.summarize(rollout(PaperController(),
+suites.load(name)))`` for the ``paper`` and ``standard`` suites, recorded with the code of this
+commit. Regenerate them (only when a change of the physics, the controller or the metrics is
+meant to move them) with
+
+    .venv/bin/python -c "from baselines import PaperController; from ddct_gym import suites; \\
+    from ddct_gym.rollout import rollout, summarize; \\
+    [print(n, summarize(rollout(PaperController(), suites.load(n)))) for n in ('paper', 'standard')]"
+"""
+
+import pytest
+
+from baselines import PaperController
+from ddct_gym import suites
+from ddct_gym.rollout import rollout, summarize
+
+# summarize() of PaperController() on each suite (command in the module docstring).
+PAPER_CONTROLLER_SUMMARY = {
+    "paper": {
+        "n": 2.0, "success_rate": 1.0, "peak_jerk_mean": 1.7939897714987443, "peak_jerk_max": 2.681958987955663,
+        "rms_jerk_mean": 0.7752655667057404, "comfort_share": 1.0, "friction_work_mean": 878.0316889341665,
+        "friction_work_norm_mean": 0.9214606687381437, "shift_duration_mean": 0.765,
+        "torque_hole_mean": 17.32700303531105, "vdv_mean": 0.23168417385687584,
+    },
+    "standard": {
+        "n": 40.0, "success_rate": 1.0, "peak_jerk_mean": 1.6355877703681396, "peak_jerk_max": 4.2964508824734455,
+        "rms_jerk_mean": 0.6824449911584962, "comfort_share": 1.0, "friction_work_mean": 1621.9620473692978,
+        "friction_work_norm_mean": 2.485999972600572, "shift_duration_mean": 0.74325,
+        "torque_hole_mean": 36.149818352284115, "vdv_mean": 0.22614883507692224,
+    },
+}
+
+
+@pytest.mark.parametrize("suite", sorted(PAPER_CONTROLLER_SUMMARY))
+def test_paper_controller_tables_are_pinned(suite):
+    summary = summarize(rollout(PaperController(), suites.load(suite)))
+    expected = PAPER_CONTROLLER_SUMMARY[suite]
+    assert set(summary) == set(expected)
+    for key, value in expected.items():
+        assert summary[key] == pytest.approx(value, rel=1e-9, abs=0.0), key
