@@ -234,7 +234,7 @@ class Scenario:
     pedal: float
     grade: float
     params: DDCTParams = field(repr=False)
-    actuators: Mapping[str, float | None] = field(default_factory=dict)
+    actuators: Mapping[str, float | None] = field(default_factory=dict, hash=False)
     obs_noise: float | None = None
 
     @property
