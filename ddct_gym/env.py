@@ -23,11 +23,10 @@ raise ``ValueError``. Three modes (``action_mode``):
 - ``"delta"``: (CL1, CL2, throttle); each step adds ``a * 300 N`` to each force and ``a * 0.05``
   to the throttle (clipped to their ranges): the zero action holds the current commands.
 - ``"shift"``: the shift's own frame, (off-going force rate, oncoming force rate, throttle
-  intervention), made for learning from scratch. Each force action is a rate: it moves its
-  applied force by ``a |a| * 300 N`` per step (clipped to [0, ``clutch_force_max``]). The zero
-  action holds, a held negative action opens the clutch fully, and the signed square gives
-  fine, gentle steps near zero (where exploration noise then moves a force by little) and the
-  full rate at ``|a| = 1``. The throttle action is an engine intervention with a wide "none" band: for
+  intervention), made for learning from scratch. Each force action moves its applied force by
+  ``a * 300 N`` per step (clipped to [0, ``clutch_force_max``]): the zero action holds, a held
+  negative action opens the clutch fully, and how gently a clutch engages is how small the
+  action is. The throttle action is an engine intervention with a wide "none" band: for
   ``|a| <= 0.5`` the throttle returns to exactly the pedal at 0.02 per step (the torque
   hand-back to the driver); above it the target rises linearly to 1 at ``a = 1``, below it
   falls to 0 at ``a = -1``, and the throttle moves toward that target at up to 0.1 per step.
@@ -366,8 +365,8 @@ def shift_action_from_commands(force: np.ndarray, force_now: np.ndarray, throttl
     (off-going, oncoming), N, toward ``force`` as fast as the rate allows, and sets the throttle
     target ``throttle`` for the driver's ``pedal`` (throttle = pedal maps to 0, the middle of
     the no-intervention band, so that a command held there tolerates action noise)."""
-    step = np.clip((np.asarray(force, dtype=float) - np.asarray(force_now, dtype=float)) / SHIFT_FORCE_RATE, -1.0, 1.0)
-    u_force = np.sign(step) * np.sqrt(np.abs(step))
+    u_force = np.clip((np.asarray(force, dtype=float) - np.asarray(force_now, dtype=float)) / SHIFT_FORCE_RATE,
+                      -1.0, 1.0)
     u_force = np.where(np.asarray(force) <= 0.0, -1.0, u_force)  # open: always the full release rate
     thr, ped = np.asarray(throttle, dtype=float), np.asarray(pedal, dtype=float)
     rest = 1.0 - SHIFT_NO_INTERVENTION
@@ -589,8 +588,7 @@ class ShiftCore:
     def _shift_commands(self, a: np.ndarray) -> None:
         """``action_mode="shift"``: (off-going force rate, oncoming force rate, throttle
         intervention); see the module docstring, Action Space."""
-        u = np.minimum(np.maximum(a[:, :2], -1.0), 1.0)
-        rate = u * np.abs(u) * SHIFT_FORCE_RATE  # signed square: fine steps near 0, the full rate at |a| = 1
+        rate = np.minimum(np.maximum(a[:, :2], -1.0), 1.0) * SHIFT_FORCE_RATE
         # (off, on) -> (CL1, CL2): reversed where the off-going clutch is CL2
         rate = np.where(self._off_col[:, None] == 0, rate, rate[:, ::-1])
         np.clip(self._cmd_force + rate, 0.0, self.force_max, out=self._cmd_force)

@@ -88,15 +88,15 @@ def test_shift_mode_force_rates():
     clamp = info["F2"][0]
     _, _, _, _, info = env.step(env.initial_action())  # the zero action holds
     assert (info["F2"][0], info["F1"][0], info["throttle"][0]) == (clamp, 0.0, 0.6)
-    _, _, _, _, info = env.step(np.array([[-0.25, 0.5, 0.0]], np.float32))  # rates: the signed square
-    assert info["F2"][0] == pytest.approx(clamp - 0.25**2 * SHIFT_FORCE_RATE)
-    assert info["F1"][0] == pytest.approx(0.5**2 * SHIFT_FORCE_RATE)
+    _, _, _, _, info = env.step(np.array([[-0.25, 0.5, 0.0]], np.float32))
+    assert info["F2"][0] == pytest.approx(clamp - 0.25 * SHIFT_FORCE_RATE)
+    assert info["F1"][0] == pytest.approx(0.5 * SHIFT_FORCE_RATE)
     # a held negative action opens the clutch fully, and the force stays exactly 0
-    for _ in range(int(clamp / (0.4**2 * SHIFT_FORCE_RATE)) + 2):
+    for _ in range(int(clamp / (0.4 * SHIFT_FORCE_RATE)) + 2):
         _, _, terminated, _, info = env.step(np.array([[-0.4, 0.0, 0.3]], np.float32))
     assert info["F2"][0] == 0.0 and not terminated[0]
     _, _, _, _, info = env.step(np.array([[-1.0, 0.0, 0.0]], np.float32))
-    assert info["F2"][0] == 0.0 and info["F1"][0] == pytest.approx(0.5**2 * SHIFT_FORCE_RATE)
+    assert info["F2"][0] == 0.0 and info["F1"][0] == pytest.approx(0.5 * SHIFT_FORCE_RATE)
 
 
 def test_shift_mode_throttle_intervention_and_hand_back():
