@@ -14,6 +14,7 @@ rate (over the last ``--window`` ended shifts) first reaches 90 % and then 99 %,
 level's step budget ran out first.
 
     python benchmarks/learnability.py [--levels 1 2 3] [--max-steps 8000000] [--seed 0]
+    python benchmarks/learnability.py --levels 1 --action-mode absolute --progress 0   # an ablation
 """
 
 from __future__ import annotations
@@ -41,8 +42,10 @@ LEVELS: dict[int, dict[str, Any]] = {
 MARKS = (0.9, 0.99)
 
 
-def learn_level(level: int, max_steps: int, seed: int, window: int) -> dict[float, tuple[int, float]]:
-    """Train on one level; the (steps, seconds) at which each success mark was first reached."""
+def learn_level(level: int, max_steps: int, seed: int, window: int, action_mode: str | None = None,
+                progress: float | None = None) -> dict[float, tuple[int, float]]:
+    """Train on one level; the (steps, seconds) at which each success mark was first reached.
+    ``action_mode`` and ``progress`` (the potential's weight) replace the preset's, for ablations."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
@@ -54,9 +57,12 @@ def learn_level(level: int, max_steps: int, seed: int, window: int) -> dict[floa
     n_envs = int(hp.pop("n_envs"))
     normalize = hp.pop("normalize")
     policy = hp.pop("policy")
-    weights = train.reward_weights(",".join(f"{k}={v}" for k, v in preset["reward_weights"].items()))
-    venv = gym.make_vec("DDCTShift-v0", num_envs=n_envs, action_mode=preset["action_mode"], reward_weights=weights,
-                        **LEVELS[level])
+    learning = dict(preset["reward_weights"])
+    if progress is not None:
+        learning["progress"] = progress
+    weights = train.reward_weights(",".join(f"{k}={v}" for k, v in learning.items()))
+    venv = gym.make_vec("DDCTShift-v0", num_envs=n_envs, action_mode=action_mode or preset["action_mode"],
+                        reward_weights=weights, **LEVELS[level])
     adapter = SB3VecEnv(venv, final_info_keys=("success",))
     adapter.seed(seed)
     env = VecNormalize(VecMonitor(adapter), gamma=hp["gamma"], **normalize)
@@ -89,14 +95,19 @@ def main() -> None:
     parser.add_argument("--max-steps", type=int, default=8_000_000, help="step budget per level")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--window", type=int, default=500, help="ended shifts the success rate is taken over")
+    parser.add_argument("--action-mode", choices=("absolute", "delta", "shift"), default=None,
+                        help="ablation: another action mode than the preset's shift mode")
+    parser.add_argument("--progress", type=float, default=None,
+                        help="ablation: another weight of the progress potential (0: off)")
+    parser.add_argument("--torch-threads", type=int, default=2)
     args = parser.parse_args()
     import torch
 
-    torch.set_num_threads(2)
+    torch.set_num_threads(args.torch_threads)
     print("| level | 90 % success: steps | s | 99 % success: steps | s |")
     print("|---|---|---|---|---|")
     for level in args.levels:
-        reached = learn_level(level, args.max_steps, args.seed, args.window)
+        reached = learn_level(level, args.max_steps, args.seed, args.window, args.action_mode, args.progress)
         cells = [f"{reached[m][0]:,} | {reached[m][1]:.0f}" if m in reached else "- | -" for m in MARKS]
         print(f"| {level} | {' | '.join(cells)} |", flush=True)
 
