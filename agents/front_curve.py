@@ -6,9 +6,11 @@ For every run folder (``config.json`` and ``checkpoints/`` as train.py writes th
 stopped early needs its ``config.json`` written by hand), evaluates each checkpoint on the
 suite and measures it as ``evaluate.py --front`` does: the friction work saved against the
 paper controller's ``time_scale`` front at the checkpoint's own mean peak jerk, and the share
-of shifts within 10 m/s^3. Draws both against the wall-clock training time of the checkpoint
-(from ``progress.csv``), with the target (15 % below the front, 99 % of the shifts within
-10 m/s^3), and prints the table.
+of shifts within the comfort bound (``ddct_gym.metrics.COMFORT_JERK``). Each checkpoint acts in
+the action mode its run trained in (``agents.loading.acting_env_kwargs``). Draws both against
+the wall-clock training time of the checkpoint (from ``progress.csv``), with the target of
+``ddct_gym.suites`` (``TARGET_BELOW_FRONT`` below the front, ``TARGET_COMFORT`` of the shifts
+within the bound), and prints the table.
 """
 
 from __future__ import annotations
@@ -21,13 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.loading import load_model
-from baselines.rollout import controller_front
+from agents.loading import acting_env_kwargs, load_model
+from baselines import controller_front
 from ddct_gym import suites
 from ddct_gym.metrics import COMFORT_JERK, front_work
 from ddct_gym.rollout import rollout
-
-TARGET_BELOW, TARGET_COMFORT = 0.15, 0.99
+from ddct_gym.suites import TARGET_BELOW_FRONT, TARGET_COMFORT
 
 
 def checkpoints(run: Path) -> list[tuple[int, Path, Path]]:
@@ -65,11 +66,11 @@ def main() -> None:
     for run, label in zip(args.runs, labels, strict=True):
         config = json.loads((run / "config.json").read_text())
         for steps, model, norm in checkpoints(run):
-            policy, wrap, _ = load_model(model, norm, config, run)
-            m = rollout(policy, scenarios, wrap=wrap).metrics
+            policy, wrap, config = load_model(model, norm, config, run)
+            m = rollout(policy, scenarios, acting_env_kwargs(config), wrap=wrap).metrics
             jerk, work = m["peak_jerk"].mean(), m["friction_work"].mean()
             below = 1.0 - work / front_work(jerk, front_jerk, front_mean)
-            comfort = float(np.mean(m["peak_jerk"] <= COMFORT_JERK))
+            comfort = float(np.mean(m["comfort"]))
             minutes = minutes_at(run, steps)
             curves.setdefault(label, []).append((minutes, below, comfort))
             print(f"{label:>28} {steps:>10} {minutes:>6.1f} {jerk:>6.2f} {work:>7.0f} {below:>7.1%} {comfort:>8.1%}")
@@ -88,7 +89,7 @@ def plot(curves: dict[str, list[tuple[float, float, float]]], suite: str, out: P
         t, below, comfort = (np.array(v) for v in zip(*points, strict=True))
         ax_below.plot(t, 100 * below, marker="o", ms=4, label=name)
         ax_comfort.plot(t, 100 * comfort, marker="o", ms=4, label=name)
-    ax_below.axhline(100 * TARGET_BELOW, color="k", ls="--", lw=1, label="target")
+    ax_below.axhline(100 * TARGET_BELOW_FRONT, color="k", ls="--", lw=1, label="target")
     ax_comfort.axhline(100 * TARGET_COMFORT, color="k", ls="--", lw=1, label="target")
     ax_below.set_ylabel("friction work below the controller's front (%)")
     ax_comfort.set_ylabel(f"shifts with peak |jerk| <= {COMFORT_JERK:g} m/s$^3$ (%)")

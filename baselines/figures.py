@@ -24,8 +24,8 @@ import matplotlib.pyplot as plt
 
 from baselines.open_loop import OpenLoopRamp
 from baselines.paper_controller import PaperController
-from baselines.rollout import rollout
 from ddct_gym.rendering import shift_figure
+from ddct_gym.rollout import rollout
 from ddct_gym.scenarios import scenario_dicts
 
 PAPER = [dict(shift="1-2", pedal=0.3, speed_kmh=17.51), dict(shift="2-1", pedal=0.3, speed_kmh=7.069)]
@@ -38,14 +38,14 @@ def paper_figures(out: Path, compare: bool = False) -> list[Path]:
     policies = {"paper controller": PaperController()}
     if compare:
         policies["open-loop ramp"] = OpenLoopRamp()
-    runs = {label: rollout(pol, PAPER, traces=2) for label, pol in policies.items()}
+    runs = {label: rollout(pol, PAPER) for label, pol in policies.items()}
     paths = []
     names = ("fig7_upshift_1-2.png", "fig8_downshift_2-1.png")
     titles = ("1-2 upshift at 17.51 km/h, pedal 0.3 (cf. paper Fig. 7)",
               "2-1 downshift at 7.069 km/h, pedal 0.3 (cf. paper Fig. 8)")
     for k in range(2):
-        traces = {label: run["traces"][k] for label, run in runs.items()}
-        r = runs["paper controller"]
+        traces = {label: run.trace(k) for label, run in runs.items()}
+        r = runs["paper controller"].metrics
         title = (f"{titles[k]}\npaper controller: peak jerk {r['peak_jerk'][k]:.2f} m/s$^3$, friction work "
                  f"{r['friction_work'][k]:.0f} J ({r['friction_work_norm'][k]:.2f} x), "
                  f"shift {r['shift_duration'][k]:.2f} s")
@@ -62,13 +62,13 @@ def front(out: Path, scales: tuple[float, ...] = SCALES) -> list[Path]:
     scen = scenario_dicts()
     rows = []
     for ts in scales:
-        r = rollout(PaperController(time_scale=ts), scen)
+        r = rollout(PaperController(time_scale=ts), scen).metrics
         rows.append(dict(policy="paper", time_scale=ts, success_rate=float(r["success"].mean()),
                          peak_jerk_mean=float(r["peak_jerk"].mean()), peak_jerk_max=float(r["peak_jerk"].max()),
                          friction_work_mean=float(r["friction_work"].mean()),
                          friction_work_norm_mean=float(r["friction_work_norm"].mean()),
                          shift_duration_mean=float(r["shift_duration"].mean())))
-    r = rollout(OpenLoopRamp(), scen)
+    r = rollout(OpenLoopRamp(), scen).metrics
     ramp = dict(policy="open-loop ramp", time_scale=float("nan"), success_rate=float(r["success"].mean()),
                 peak_jerk_mean=float(r["peak_jerk"].mean()), peak_jerk_max=float(r["peak_jerk"].max()),
                 friction_work_mean=float(r["friction_work"].mean()),

@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-CONTROL_DT = 0.01
+from ddct_gym.env import CONTROL_DT
 
 
 def as_batch(observation: Any) -> tuple[np.ndarray, bool]:

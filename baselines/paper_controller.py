@@ -56,6 +56,7 @@ so that they end inside the 2.0 s episode. Gains: ``PaperGains``, defaults froze
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -64,11 +65,10 @@ import numpy as np
 from baselines.observations import CONTROL_DT, as_batch, new_episodes
 from ddct_gym.engine import EngineMap
 from ddct_gym.env import action_from_commands
-from ddct_gym.observation import INDEX, decode
+from ddct_gym.observation import INDEX, SIZE, decode
 from ddct_gym.params import DDCTParams
 
-TP, IPN, IPO, TPL, HB, DONE = 1, 2, 3, 4, 5, 6
-PHASE_NAMES = {0: "-", TP: "TP", IPN: "IP(new)", IPO: "IP(old)", TPL: "TP(lock)", HB: "hand-back", DONE: "done"}
+TP, IPN, IPO, TPL, HB, DONE = 1, 2, 3, 4, 5, 6  # the phases (0: no plan yet)
 
 # The time_scale settings that trace the controller's jerk-versus-friction-work front (every
 # one completes every shift of the suites); evaluate.py --front sweeps them.
@@ -105,6 +105,15 @@ class PaperGains:
     ramp_out: float = 0.2       # ... and fall over the last share (soft landing)
     t_land: float = 0.18        # s: the fall (soft landing) lasts at least this long
     t_release: float = 0.0      # s: flow D, old clutch from its clamp to the plan over this (0: at once)
+    t_ipo_step: float = 0.08    # flow D inertia phase: candidate durations t_ipo x (1 + step k), k < count,
+    t_ipo_count: int = 40       # ... the first whose old-clutch dip stays within the jerk budget
+    # phase changes
+    ipn_lock_share: float = 0.3  # IP(new) -> hand-back: the new clutch locked after this share of the phase
+    ipo_lock_share: float = 0.5  # IP(old) -> TP(lock): the new clutch locked after this share of the phase
+    # the deadline: late phases shortened so that the hand-back ends by it
+    deadline_hb_room: float = 0.2  # s left for the hand-back when TP(lock) is planned against the deadline
+    deadline_tpl_min: float = 0.15  # s: the shortest TP(lock) the deadline leaves
+    deadline_hb_min: float = 0.1    # s: the shortest hand-back the deadline leaves
     land_rate: float = 2.0      # rad/s^2: slip rate past synchronism (the clutch locks at it)
     dip_share: float = 0.5      # flow D: the old-clutch dip reaches its depth over this share of IP
     prefill: float = 4.0        # N m: new-clutch capacity at the end of the flow-D inertia phase
@@ -122,6 +131,9 @@ class PaperGains:
     lock_tol: float = 0.02      # rad/s: |slip| below this is taken as locked
     mu_gain: float = 0.25       # filter gain of the clutch friction estimate (0: off)
     mu_min_torque: float = 8.0  # N m: estimate only from a slipping clutch carrying at least this
+    mu_min_slip: float = 2.0    # rad/s: ... slipping at least this fast over the whole step, one way
+    mu_ratio_min: float = 0.6   # each sample of the friction ratio is clipped into [min, max]
+    mu_ratio_max: float = 1.6
     shape: str = "quintic"      # smoothstep of the torque ramps: "cubic" or "quintic"
 
     def replace(self, **kw: Any) -> PaperGains:
@@ -131,6 +143,69 @@ class PaperGains:
             raise ValueError(f"unknown gain(s) {sorted(unknown)}")
         vals.update(kw)
         return PaperGains(**vals)
+
+
+@dataclass
+class ShiftState:
+    """What ``PaperController`` keeps per sub-env: arrays whose first axis is the sub-env.
+
+    Torques are clutch-side (N m), forces N, speeds rad/s, times s since the shift command."""
+
+    phase: np.ndarray       # int: TP, IPN, IPO, TPL, HB, DONE (0: no plan yet)
+    t0: np.ndarray          # s: when the current phase started
+    dur: np.ndarray         # s: the current phase's planned duration
+    last_time: np.ndarray   # s: the time the last predict saw (inf before the first)
+    time_scale: np.ndarray  # the plan's time_scale (replan() may set each sub-env's own)
+    t_release: np.ndarray   # s: the plan's t_release (likewise)
+    # the shift, from the observation at its command
+    c_old: np.ndarray       # int: the old clutch, 0: CL1, 1: CL2
+    up: np.ndarray          # bool: an upshift
+    r_old: np.ndarray       # overall ratio of the old gear
+    r_new: np.ndarray       # ... of the new gear
+    pedal: np.ndarray       # the driver's pedal (0..1)
+    T0: np.ndarray          # N m: the torque the old clutch carries at the command
+    T_road: np.ndarray      # N m: the road load at the wheel, estimated at the command
+    J_v: np.ndarray         # kg m^2: the vehicle side's inertia at the wheel
+    F_init: np.ndarray      # N: the old clutch's force at the command
+    sgn_new: np.ndarray     # sign of the new clutch's torque
+    # the plan
+    Tn1: np.ndarray         # N m: new-clutch torque at the end of TP (flow U)
+    Tn2: np.ndarray         # N m: new-clutch torque at the end of IP(new), or post-shift (flow D)
+    To1: np.ndarray         # N m: old-clutch torque at the end of IP(old) (flow D)
+    sig0: np.ndarray        # rad/s: engine speed minus new disc speed at the inertia phase's start
+    dsig: np.ndarray        # rad/s: its planned change over the inertia phase
+    b_grid: np.ndarray      # (n, _G): the inertia phase's planned rate shape over tau
+    B_grid: np.ndarray      # (n, _G): its integral (0 to 1)
+    c_grid: np.ndarray      # (n, _G), N m: the planned torque of the slipping clutch over tau
+    T_lock: np.ndarray      # N m: engine torque at the lock (the hand-back starts from it)
+    F_lock: np.ndarray      # N: the new clutch's force at the lock
+    F_clamp: np.ndarray     # N: the new clutch's clamp force after the hand-back
+    # feedback
+    integ: np.ndarray       # N m: the PID integrator
+    last_te: np.ndarray     # N m: the last engine torque command of a PID phase
+    k_mu: np.ndarray        # (n, 2): estimated over nominal friction, per clutch
+    prev_raw: np.ndarray    # (n, SIZE): the raw observation of the last predict
+    prev_phase: np.ndarray  # int: the phases at the last predict
+
+    @classmethod
+    def allocate(cls, n: int, time_scale: float, t_release: float) -> ShiftState:
+        """The state of ``n`` sub-envs before their first shift."""
+        shapes = {"b_grid": (n, _G), "B_grid": (n, _G), "c_grid": (n, _G), "k_mu": (n, 2), "prev_raw": (n, SIZE)}
+        kinds = {"phase": int, "c_old": int, "prev_phase": int, "up": bool}
+        state = cls(**{f.name: np.zeros(shapes.get(f.name, n), dtype=kinds.get(f.name, float)) for f in fields(cls)})
+        state.last_time[:] = np.inf
+        state.time_scale[:] = time_scale
+        state.t_release[:] = t_release
+        state.k_mu[:] = 1.0
+        return state
+
+    def copy(self) -> ShiftState:
+        return ShiftState(**{f.name: getattr(self, f.name).copy() for f in fields(self)})
+
+    def restore(self, saved: ShiftState, rows: np.ndarray) -> None:
+        """Set the sub-envs ``rows`` (a boolean mask) back to ``saved``."""
+        for f in fields(self):
+            getattr(self, f.name)[rows] = getattr(saved, f.name)[rows]
 
 
 def _smooth(x: np.ndarray, shape: str) -> np.ndarray:
@@ -159,7 +234,8 @@ class PaperController:
 
     ``time_scale`` (> 0) multiplies every phase duration: < 1 more aggressive (more jerk, less
     friction work), > 1 gentler. ``params``: the nominal parameters of the model-based parts.
-    ``gains``: a ``PaperGains``; keyword arguments override single gains.
+    ``gains``: a ``PaperGains``; keyword arguments override single gains. ``shift`` holds the
+    per-sub-env state (``ShiftState``), allocated at the first ``predict``.
     """
 
     def __init__(self, time_scale: float = 1.0, params: DDCTParams | None = None,
@@ -182,93 +258,72 @@ class PaperController:
         fall = 1.0 - _smooth((_TAU - (1.0 - g.ramp_out)) / max(g.ramp_out, 1e-6), "cubic")
         self._window = rise * fall
         self._sm_grid = _smooth(_TAU, g.shape)
-        self._n = 0
-
-    # ------------------------------------------------------------------ state
-    def _alloc(self, n: int) -> None:
-        self._n = n
-        names = ("t0", "dur", "r_old", "r_new", "pedal", "T0", "T_road", "J_v", "Tn1", "Tn2", "To1",
-                 "sig0", "dsig", "sgn_new", "T_lock", "F_lock", "F_clamp", "integ", "last_te", "F_init")
-        for k in names:
-            setattr(self, k, np.zeros(n))
-        self.phase = np.zeros(n, dtype=int)
-        self.c_old = np.zeros(n, dtype=int)  # 0: CL1, 1: CL2
-        self.up = np.zeros(n, dtype=bool)
-        self.last_time = np.full(n, np.inf)
-        self.ts = np.full(n, self.time_scale)  # per sub-env: replan() may set its own
-        self.release = np.full(n, self.gains.t_release)  # likewise
-        self.k_mu = np.ones((n, 2))        # estimated friction / nominal friction, per clutch
-        self.prev_raw = np.zeros((n, len(INDEX)))
-        self.prev_phase = np.zeros(n, dtype=int)
-        self.b_grid = np.zeros((n, _G))
-        self.B_grid = np.zeros((n, _G))
-        self.c_grid = np.zeros((n, _G))  # planned torque of the slipping clutch over tau
-        self._state_names = [k for k, v in vars(self).items() if isinstance(v, np.ndarray) and v.shape[:1] == (n,)
-                             and not k.startswith("_")]
+        self.shift = ShiftState.allocate(0, self.time_scale, g.t_release)
 
     def reset(self, mask: np.ndarray | None = None) -> None:
         """Forget the plans of the sub-envs in ``mask`` (all if None): they start over."""
-        if self._n:
+        if self.shift.phase.size:
             m = slice(None) if mask is None else np.asarray(mask, dtype=bool)
-            self.phase[m] = 0
+            self.shift.phase[m] = 0
 
     # -------------------------------------------------------------- helpers
     def _mass(self, idx: np.ndarray, r: np.ndarray, locked: bool) -> np.ndarray:
         """Output torque per m/s^2 of vehicle acceleration, (J_v [+ I_eng r^2]) / R, N m s^2/m:
         a change dT of clutch torque in ratio r changes the acceleration by r dT / mass."""
-        j = self.J_v[idx] + (self.inertia * r * r if locked else 0.0)
+        j = self.shift.J_v[idx] + (self.inertia * r * r if locked else 0.0)
         return j / self._R
 
     def _post_clutch(self, idx: np.ndarray, te: np.ndarray, r: np.ndarray) -> np.ndarray:
         """Clutch torque in gear ratio ``r`` (locked) with engine torque ``te`` and the road load."""
-        jv, troad, inert = self.J_v[idx], self.T_road[idx], self.inertia
+        jv, troad, inert = self.shift.J_v[idx], self.shift.T_road[idx], self.inertia
         return (te + inert * r * troad / jv) / (1.0 + inert * r * r / jv)
 
     def _cap(self, torque: np.ndarray, clutch: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """Force (N) for clutch torque capacity ``|torque|`` on clutch ``clutch`` (0/1) of sub-envs
         ``rows``: the nominal friction model times the running friction estimate."""
-        per_newton = self.torque_per_newton[clutch] * self.k_mu[rows, clutch]
+        per_newton = self.torque_per_newton[clutch] * self.shift.k_mu[rows, clutch]
         return np.minimum(np.abs(torque) / per_newton, self.force_max)
 
     def _speeds(self, x: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(engine speed, old disc speed, new disc speed) of observation rows ``x`` of ``idx``."""
-        c_old = self.c_old[idx]
+        c_old = self.shift.c_old[idx]
         w_cl = x[:, [INDEX["omega_cl1"], INDEX["omega_cl2"]]]
         rows = np.arange(x.shape[0])
         return x[:, INDEX["omega_e"]], w_cl[rows, c_old], w_cl[rows, 1 - c_old]
 
     def _enter(self, idx: np.ndarray, x: np.ndarray, phase: int, dur: np.ndarray) -> None:
-        self.phase[idx] = phase
-        self.t0[idx] = x[:, INDEX["time"]]
-        self.dur[idx] = dur
+        s = self.shift
+        s.phase[idx] = phase
+        s.t0[idx] = x[:, INDEX["time"]]
+        s.dur[idx] = dur
 
     # ------------------------------------------------------------------ plans
     def _start(self, idx: np.ndarray, raw: np.ndarray) -> None:
         """Plan the shift of sub-envs ``idx`` at the command (t = 0)."""
-        p = self.params
+        p, s = self.params, self.shift
         x = raw[idx]
         r_old, r_new = x[:, INDEX["ratio_old"]], x[:, INDEX["ratio_new"]]
         gear = np.abs(r_old[:, None] - self._ratios[None, :]).argmin(axis=1) + 1
-        self.c_old[idx] = np.where(gear % 2 == 1, 0, 1)
-        self.r_old[idx], self.r_new[idx] = r_old, r_new
-        self.up[idx] = r_new < r_old
-        self.pedal[idx] = x[:, INDEX["pedal"]]
+        s.c_old[idx] = np.where(gear % 2 == 1, 0, 1)
+        s.r_old[idx], s.r_new[idx] = r_old, r_new
+        s.up[idx] = r_new < r_old
+        s.pedal[idx] = x[:, INDEX["pedal"]]
         j_o = (p.inertia_output + p.final_drive**2 * (p.inertia_odd_gear + p.inertia_even_gear)
                + p.inertia_cl1 * np.where(gear % 2 == 1, r_old, r_new) ** 2
                + p.inertia_cl2 * np.where(gear % 2 == 1, r_new, r_old) ** 2)
-        self.J_v[idx] = p.vehicle_mass * self._R**2 + p.inertia_wheel + j_o
+        s.J_v[idx] = p.vehicle_mass * self._R**2 + p.inertia_wheel + j_o
         a0 = x[:, INDEX["accel"]]
         T0 = x[:, INDEX["T_e_est"]] - self.inertia * r_old * a0 / self._R
-        self.T0[idx] = T0
-        self.T_road[idx] = r_old * T0 - self.J_v[idx] * a0 / self._R
-        self.integ[idx] = 0.0
-        self.last_te[idx] = 0.0  # as at allocation: nothing of the previous shift carries over
-        self.k_mu[idx] = 1.0
-        self.F_init[idx] = np.where(self.c_old[idx] == 0, x[:, INDEX["F1"]], x[:, INDEX["F2"]])
-        flow_d = (~self.up[idx]) & (T0 > 0.0)
+        s.T0[idx] = T0
+        s.T_road[idx] = r_old * T0 - s.J_v[idx] * a0 / self._R
+        s.integ[idx] = 0.0
+        s.last_te[idx] = 0.0  # as at allocation: nothing of the previous shift carries over
+        s.k_mu[idx] = 1.0
+        s.F_init[idx] = np.where(s.c_old[idx] == 0, x[:, INDEX["F1"]], x[:, INDEX["F2"]])
+        flow_d = (~s.up[idx]) & (T0 > 0.0)
         iu, idd = idx[~flow_d], idx[flow_d]
-        self.sgn_new[iu] = np.where(self.up[iu], 1.0, -1.0)
-        self.sgn_new[idd] = -1.0
+        s.sgn_new[iu] = np.where(s.up[iu], 1.0, -1.0)
+        s.sgn_new[idd] = -1.0
         if iu.size:
             self._plan_tp(iu, raw)
         if idd.size:
@@ -276,11 +331,11 @@ class PaperController:
 
     def _plan_tp(self, idx: np.ndarray, raw: np.ndarray) -> None:
         """Flow U torque phase: eq. 20 blend from T0 to T_n1."""
-        g = self.gains
-        ts = self.ts[idx]
+        g, s = self.gains, self.shift
+        ts = s.time_scale[idx]
         x = raw[idx]
         we, _, w_new = self._speeds(x, idx)
-        T0, r_o, r_n, up = self.T0[idx], self.r_old[idx], self.r_new[idx], self.up[idx]
+        T0, r_o, r_n, up = s.T0[idx], s.r_old[idx], s.r_new[idx], s.up[idx]
         drag_new, full_new = self.engine.torque_range(w_new)
         _, full_now = self.engine.torque_range(we)
         t_max = np.minimum(full_now, full_new) - g.margin_hi
@@ -291,7 +346,7 @@ class PaperController:
         sigma0 = np.abs(we - w_new)
         t_lo = (1.0 + g.ip_slack) * self.inertia * sigma0 / (t_ip * w_mean) + drag_new + g.margin_lo
         tn1 = np.where(up, np.clip(np.maximum(eq20, t_lo), 0.0, np.maximum(t_max, 0.0)), np.minimum(eq20, 0.0))
-        self.Tn1[idx] = tn1
+        s.Tn1[idx] = tn1
         d_out = np.abs(r_o * T0 - r_n * tn1)
         t_j = _peak(g.shape) * d_out / (self._mass(idx, r_n, False) * g.jerk_budget)
         self._enter(idx, x, TP, ts * np.maximum(g.t_tp, t_j))
@@ -305,9 +360,9 @@ class PaperController:
         starts and ends softly; the duration is the shortest the headroom allows (plus slack),
         or ``t_des`` if longer.
         """
-        g = self.gains
+        g, s = self.gains, self.shift
         head = np.maximum(np.where(direction[:, None] > 0, bound[:, None] - c_grid, c_grid - bound[:, None]), 1.0)
-        t_des = np.maximum(t_des, self.ts[idx] * g.t_ip_min)
+        t_des = np.maximum(t_des, s.time_scale[idx] * g.t_ip_min)
         dur = np.full(idx.size, 0.5)
         for _ in range(3):  # the window depends on the duration (a landing of at least t_land)
             share = np.clip(np.maximum(g.ramp_out, g.t_land / dur), 0.0, 0.6)[:, None]
@@ -322,37 +377,37 @@ class PaperController:
         B = np.concatenate((np.zeros((b.shape[0], 1)),
                             np.cumsum(0.5 * (b[:, 1:] + b[:, :-1]) * np.diff(_TAU)[None, :], axis=1)), axis=1)
         B /= B[:, -1:]
-        self.b_grid[idx], self.B_grid[idx], self.c_grid[idx] = b, B, c_grid
+        s.b_grid[idx], s.B_grid[idx], s.c_grid[idx] = b, B, c_grid
         return dur
 
     def _plan_ipn(self, idx: np.ndarray, raw: np.ndarray) -> None:
         """Flow U inertia phase on the new clutch (old open), T_n1 -> T_n2."""
-        g = self.gains
-        ts = self.ts[idx]
+        g, s = self.gains, self.shift
+        ts = s.time_scale[idx]
         x = raw[idx]
         we, _, w_new = self._speeds(x, idx)
-        up, Tn1, r_n = self.up[idx], self.Tn1[idx], self.r_new[idx]
+        up, Tn1, r_n = s.up[idx], s.Tn1[idx], s.r_new[idx]
         drag_new, full_new = self.engine.torque_range(w_new)
         _, full_now = self.engine.torque_range(we)
-        t_post = self._post_clutch(idx, self.engine.torque(w_new, self.pedal[idx]), r_n)
-        Tn2 = t_post + np.where(self.T0[idx] > 0, g.hold, g.hold_off) * (Tn1 - t_post)
+        t_post = self._post_clutch(idx, self.engine.torque(w_new, s.pedal[idx]), r_n)
+        Tn2 = t_post + np.where(s.T0[idx] > 0, g.hold, g.hold_off) * (Tn1 - t_post)
         Tn2 = np.where(up, np.maximum(Tn2, 1.0), np.minimum(Tn2, -1.0))
-        self.Tn2[idx] = Tn2
+        s.Tn2[idx] = Tn2
         c_grid = Tn1[:, None] + (Tn2 - Tn1)[:, None] * self._sm_grid[None, :]
         sig0 = we - w_new
         direction = np.where(up, -1.0, 1.0)
         bound = np.where(direction > 0, np.minimum(full_now, full_new) - g.margin_hi, drag_new + g.margin_lo)
         t_des = np.where(up, 0.0, ts * g.t_ipn_down)  # upshifts: as fast as the plan allows (least work)
-        self.sig0[idx], self.dsig[idx] = sig0, -sig0
+        s.sig0[idx], s.dsig[idx] = sig0, -sig0
         self._enter(idx, x, IPN, self._ip_plan(idx, c_grid, bound, direction, -sig0, t_des))
 
     def _plan_ipo(self, idx: np.ndarray, raw: np.ndarray) -> None:
         """Flow D inertia phase on the old clutch: the engine up to the new disc speed."""
-        g = self.gains
-        ts = self.ts[idx]
+        g, s = self.gains, self.shift
+        ts = s.time_scale[idx]
         x = raw[idx]
         we, _, w_new = self._speeds(x, idx)
-        T0, r_o = self.T0[idx], self.r_old[idx]
+        T0, r_o = s.T0[idx], s.r_old[idx]
         _, full_now = self.engine.torque_range(we)
         _, full_new = self.engine.torque_range(w_new)
         t_hi = np.minimum(full_now, full_new) - g.margin_hi
@@ -362,8 +417,8 @@ class PaperController:
         s_phi = _smooth(_TAU / phi, g.shape)
         w_mean = np.trapezoid(self._window, _TAU)
         ws_mean = np.trapezoid(self._window * s_phi, _TAU)
-        k = np.arange(40)
-        t_c = ts[:, None] * g.t_ipo * (1.0 + 0.08 * k)[None, :]  # candidate durations
+        k = np.arange(g.t_ipo_count)
+        t_c = ts[:, None] * g.t_ipo * (1.0 + g.t_ipo_step * k)[None, :]  # candidate durations
         head0 = (t_hi - T0)[:, None]
         dip_need = np.maximum(0.0, (need[:, None] / t_c - w_mean * head0) / ws_mean)
         j_eff = (g.jerk_budget / ts)[:, None]
@@ -374,44 +429,44 @@ class PaperController:
         rows = np.arange(idx.size)
         dip = np.minimum(dip_need[rows, first], dip_max[rows, first])
         c_grid = T0[:, None] - dip[:, None] * s_phi[None, :]
-        self.To1[idx] = T0 - dip
-        self.sig0[idx], self.dsig[idx] = we - w_new, dsig
+        s.To1[idx] = T0 - dip
+        s.sig0[idx], s.dsig[idx] = we - w_new, dsig
         self._enter(idx, x, IPO, self._ip_plan(idx, c_grid, t_hi, np.ones(idx.size), dsig, t_c[rows, first],
-                                                   self.release[idx]))
+                                                   s.t_release[idx]))
 
     def _plan_tpl(self, idx: np.ndarray, raw: np.ndarray) -> None:
         """Flow D torque phase, new clutch locked: T_old T_o1 -> 0, output to its post-shift value."""
-        g = self.gains
-        ts = self.ts[idx]
+        g, s = self.gains, self.shift
+        ts = s.time_scale[idx]
         x = raw[idx]
         _, _, w_new = self._speeds(x, idx)
-        r_o, r_n = self.r_old[idx], self.r_new[idx]
-        self.Tn2[idx] = t_post = self._post_clutch(idx, self.engine.torque(w_new, self.pedal[idx]), r_n)
-        d_out = np.abs(r_n * t_post - r_o * self.To1[idx])
+        r_o, r_n = s.r_old[idx], s.r_new[idx]
+        s.Tn2[idx] = t_post = self._post_clutch(idx, self.engine.torque(w_new, s.pedal[idx]), r_n)
+        d_out = np.abs(r_n * t_post - r_o * s.To1[idx])
         t_j = _peak(g.shape) * d_out / (self._mass(idx, r_n, True) * g.jerk_budget)
-        late = g.deadline - x[:, INDEX["time"]] - 0.2  # leave room for a short hand-back
-        self._enter(idx, x, TPL, np.minimum(ts * np.maximum(g.t_tpl, t_j), np.maximum(late, 0.15)))
+        late = g.deadline - x[:, INDEX["time"]] - g.deadline_hb_room  # leave room for a short hand-back
+        self._enter(idx, x, TPL, np.minimum(ts * np.maximum(g.t_tpl, t_j), np.maximum(late, g.deadline_tpl_min)))
 
     def _plan_hb(self, idx: np.ndarray, raw: np.ndarray) -> None:
         """Hand-back after the lock: throttle to the pedal, new clutch to its clamp."""
-        g = self.gains
-        ts = self.ts[idx]
+        g, s = self.gains, self.shift
+        ts = s.time_scale[idx]
         x = raw[idx]
         we = x[:, INDEX["omega_e"]]
-        r_n = self.r_new[idx]
-        t_lock = self.last_te[idx]
-        pedal = self.pedal[idx]
+        r_n = s.r_new[idx]
+        t_lock = s.last_te[idx]
+        pedal = s.pedal[idx]
         t_ped = self.engine.torque(we, pedal)
         _, full = self.engine.torque_range(we)
         d_out = np.abs(r_n * (t_ped - t_lock))
         t_j = _peak(g.shape) * d_out / (self._mass(idx, r_n, True) * g.jerk_budget)
-        self.T_lock[idx] = t_lock
-        c_new = 1 - self.c_old[idx]
-        self.F_lock[idx] = np.where(c_new == 0, x[:, INDEX["F1"]], x[:, INDEX["F2"]])
+        s.T_lock[idx] = t_lock
+        c_new = 1 - s.c_old[idx]
+        s.F_lock[idx] = np.where(c_new == 0, x[:, INDEX["F1"]], x[:, INDEX["F2"]])
         clamp = g.clamp_margin * np.maximum(np.abs(t_lock), np.maximum(np.abs(t_ped), full * pedal)) + g.clamp_offset
-        self.F_clamp[idx] = np.maximum(self._cap(clamp, c_new, idx), self.F_lock[idx])
+        s.F_clamp[idx] = np.maximum(self._cap(clamp, c_new, idx), s.F_lock[idx])
         late = g.deadline - x[:, INDEX["time"]]
-        self._enter(idx, x, HB, np.minimum(ts * np.maximum(g.t_hb, t_j), np.maximum(late, 0.1)))
+        self._enter(idx, x, HB, np.minimum(ts * np.maximum(g.t_hb, t_j), np.maximum(late, g.deadline_hb_min)))
 
     # --------------------------------------------------------------- predict
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
@@ -423,19 +478,20 @@ class PaperController:
         """
         obs, single = as_batch(observation)
         n = obs.shape[0]
-        if n != self._n:
-            self._alloc(n)
+        if n != self.shift.phase.shape[0]:
+            self.shift = ShiftState.allocate(n, self.time_scale, self.gains.t_release)
+        s = self.shift
         raw = decode(obs)
         t = raw[:, INDEX["time"]]
-        new = new_episodes(t, self.last_time, self.phase == 0, episode_start)
-        self.last_time = t.copy()
+        new = new_episodes(t, s.last_time, s.phase == 0, episode_start)
+        s.last_time = t.copy()
         if new.any():
             self._start(np.flatnonzero(new), raw)
         if self.gains.mu_gain > 0:
             self._estimate(raw, ~new)
         force, throttle = self._step(raw, t)
-        self.prev_raw = raw
-        self.prev_phase = self.phase.copy()
+        s.prev_raw = raw
+        s.prev_phase = s.phase.copy()
         action = action_from_commands(force, throttle, self.force_max)
         return (action[0] if single else action), state
 
@@ -451,7 +507,8 @@ class PaperController:
         obs, _ = as_batch(observation)
         mask = np.asarray(mask, dtype=bool)
         time_scale = np.broadcast_to(np.asarray(time_scale, dtype=float), mask.shape)
-        if obs.shape[0] != self._n or mask.shape != (self._n,):
+        n = self.shift.phase.shape[0]
+        if obs.shape[0] != n or mask.shape != (n,) or not n:
             raise ValueError("replan needs the batch of the last predict and a mask of its size")
         if not (np.isfinite(time_scale[mask]).all() and (time_scale[mask] > 0).all()):
             raise ValueError("time_scale must be finite and > 0")
@@ -459,13 +516,12 @@ class PaperController:
             release = np.broadcast_to(np.asarray(release, dtype=float), mask.shape)
             if not (np.isfinite(release[mask]).all() and (release[mask] >= 0).all()):
                 raise ValueError("release must be finite and >= 0")
-        saved = {k: getattr(self, k).copy() for k in self._state_names}
-        self.ts[mask] = time_scale[mask]
+        saved = self.shift.copy()
+        self.shift.time_scale[mask] = time_scale[mask]
         if release is not None:
-            self.release[mask] = release[mask]
+            self.shift.t_release[mask] = release[mask]
         action, _ = self.predict(obs, episode_start=mask)
-        for k, v in saved.items():
-            getattr(self, k)[~mask] = v[~mask]
+        self.shift.restore(saved, ~mask)
         return np.where(mask[:, None], action, 0.0).astype(np.float32)
 
     # ------------------------------------------------------------- estimate
@@ -476,8 +532,8 @@ class PaperController:
         flywheel speed is disc speed plus slip), compared with the nominal torque of the
         applied force. Only in the inertia phases, where one clutch carries the torque.
         """
-        g, p = self.gains, self.params
-        prev, ph = self.prev_raw, self.prev_phase
+        g, p, s = self.gains, self.params, self.shift
+        prev, ph = s.prev_raw, s.prev_phase
         ok = ok & ((ph == IPN) | (ph == IPO))
         if not ok.any():
             return
@@ -492,146 +548,217 @@ class PaperController:
         t_c = te - (p.inertia_engine * (we - we0) + p.inertia_input * (w_in - w_in0)) / CONTROL_DT
         slips, slips0 = raw[:, sl], prev[:, sl]
         nominal = raw[:, [INDEX["T_cl1_est"], INDEX["T_cl2_est"]]] * np.sign(slips)
-        c = np.where(ph == IPN, 1 - self.c_old, self.c_old)  # the clutch that carries the torque
+        c = np.where(ph == IPN, 1 - s.c_old, s.c_old)  # the clutch that carries the torque
         other = 1 - c
-        t_c = t_c - nominal[rows, other] * self.k_mu[rows, other]
+        t_c = t_c - nominal[rows, other] * s.k_mu[rows, other]
         nom = nominal[rows, c]
-        use = ok & (np.abs(nom) > g.mu_min_torque) & (np.abs(slips[rows, c]) > 2.0) & \
-            (np.abs(slips0[rows, c]) > 2.0) & (np.sign(slips[rows, c]) == np.sign(slips0[rows, c]))
+        use = ok & (np.abs(nom) > g.mu_min_torque) & (np.abs(slips[rows, c]) > g.mu_min_slip) & \
+            (np.abs(slips0[rows, c]) > g.mu_min_slip) & (np.sign(slips[rows, c]) == np.sign(slips0[rows, c]))
         if use.any():
-            sample = np.clip(t_c[use] / nom[use], 0.6, 1.6)
-            k = self.k_mu[rows[use], c[use]]
-            self.k_mu[rows[use], c[use]] = k + g.mu_gain * (sample - k)
+            sample = np.clip(t_c[use] / nom[use], g.mu_ratio_min, g.mu_ratio_max)
+            k = s.k_mu[rows[use], c[use]]
+            s.k_mu[rows[use], c[use]] = k + g.mu_gain * (sample - k)
 
     # ------------------------------------------------------------------ step
-    def _transitions(self, raw: np.ndarray, t: np.ndarray, locked_new: np.ndarray) -> None:
-        g = self.gains
+    def _transitions(self, t: np.ndarray, raw: np.ndarray, locked_new: np.ndarray) -> None:
+        """Phase changes at this step: ends of planned phases, and locks of the new clutch."""
+        g, s = self.gains, self.shift
 
         def tau() -> np.ndarray:
-            return (t - self.t0) / np.maximum(self.dur, 1e-6)
+            return (t - s.t0) / np.maximum(s.dur, 1e-6)
 
-        m = (self.phase == TP) & (tau() >= 1.0)
+        m = (s.phase == TP) & (tau() >= 1.0)
         if m.any():
             self._plan_ipn(np.flatnonzero(m), raw)
-        m = (self.phase == IPO) & (tau() > 0.5) & locked_new
+        m = (s.phase == IPO) & (tau() > g.ipo_lock_share) & locked_new
         if m.any():
             self._plan_tpl(np.flatnonzero(m), raw)
-        m = (((self.phase == IPN) & (tau() > 0.3)) | ((self.phase == TPL) & (tau() >= 1.0))) & locked_new
+        m = (((s.phase == IPN) & (tau() > g.ipn_lock_share)) | ((s.phase == TPL) & (tau() >= 1.0))) & locked_new
         if m.any():
             self._plan_hb(np.flatnonzero(m), raw)
-        m = (self.phase == HB) & (tau() >= 1.0) & ((t - self.t0) >= g.t_clamp)
-        self.phase[m] = DONE
+        m = (s.phase == HB) & (tau() >= 1.0) & ((t - s.t0) >= g.t_clamp)
+        s.phase[m] = DONE
 
     def _step(self, raw: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        g = self.gains
-        n = raw.shape[0]
-        rows = np.arange(n)
-        w_cl = raw[:, [INDEX["omega_cl1"], INDEX["omega_cl2"]]]
-        slips = raw[:, [INDEX["slip1"], INDEX["slip2"]]]
-        c_old = self.c_old
-        c_new = 1 - c_old
-        we = raw[:, INDEX["omega_e"]]
-        w_new = w_cl[rows, c_new]
-        s_old, s_new = slips[rows, c_old], slips[rows, c_new]
-        locked_new = np.abs(s_new) < g.lock_tol
-        accel = raw[:, INDEX["accel"]]
-        R = self._R
-        self._transitions(raw, t, locked_new)
+        """Clutch forces (N, 2) and throttle of this step, phase by phase."""
+        x = _Measured.of(raw, t, self.shift.c_old)
+        self._transitions(t, raw, np.abs(x.s_new) < self.gains.lock_tol)
+        s = self.shift
+        x.tau = (t - s.t0) / np.maximum(s.dur, 1e-6)
+        x.S = _smooth(x.tau, self.gains.shape)
+        ref = _Reference.zeros(x.rows.size)
+        ph = s.phase
+        self._torque_phase(ph == TP, x, ref)
+        self._inertia_phases((ph == IPN) | (ph == IPO), x, ref)
+        self._lock_phase(ph == TPL, x, ref)
+        te_cmd, pid = self._engine_torque(ph, x, ref)
+        F_old, F_new = self._clutch_forces(ph, x, ref)
+        te, direct = self._hand_back(ph, x, te_cmd, F_old, F_new)
+        F = np.zeros((x.rows.size, 2))
+        F[x.rows, s.c_old] = F_old
+        F[x.rows, 1 - s.c_old] = F_new
+        throttle = np.where(direct, s.pedal, self.engine.throttle_for_torque(x.we, te))
+        s.last_te = np.where(pid, te_cmd, s.last_te)
+        return F, throttle
 
-        ph = self.phase
-        tau = (t - self.t0) / np.maximum(self.dur, 1e-6)
-        S = _smooth(tau, g.shape)
-        T_old = np.zeros(n)           # planned clutch torques (signed, N m)
-        T_new = np.zeros(n)
-        err = np.zeros(n)             # PID error on engine speed (rad/s)
-        ff_rate = np.zeros(n)         # planned engine acceleration (rad/s^2)
-        absorb = np.zeros(n, dtype=int)  # planned torque taking the engine's saturation excess: 1 old, 2 new
-
-        m = ph == TP
+    def _torque_phase(self, m: np.ndarray, x: _Measured, ref: _Reference) -> None:
+        """TP (flow U): eq. 20 blend T_old T0 -> 0, T_new 0 -> T_n1; PID on the old clutch's slip."""
         if m.any():
-            T_old[m] = self.T0[m] * (1.0 - S[m])
-            T_new[m] = self.Tn1[m] * S[m]
-            ff_rate[m] = self.r_old[m] * accel[m] / R
-            err[m] = -s_old[m]
+            s = self.shift
+            ref.T_old[m] = s.T0[m] * (1.0 - x.S[m])
+            ref.T_new[m] = s.Tn1[m] * x.S[m]
+            ref.ff_rate[m] = s.r_old[m] * x.accel[m] / self._R
+            ref.err[m] = -x.s_old[m]
 
-        m = (ph == IPN) | (ph == IPO)
+    def _inertia_phases(self, m: np.ndarray, x: _Measured, ref: _Reference) -> None:
+        """IP(new) and IP(old): the slipping clutch along its planned torque, the engine speed along
+        its planned reference, then the soft landing past the planned end."""
+        if not m.any():
+            return
+        g, s = self.gains, self.shift
+        idx = np.flatnonzero(m)
+        ta = x.tau[m]
+        inside = ta <= 1.0
+        c = np.where(inside, _interp_rows(ta, s.c_grid[idx]), s.c_grid[idx, -1])
+        ta_mid = ta + 0.5 * CONTROL_DT / s.dur[m]  # the command holds over the coming step
+        b = _interp_rows(ta_mid, s.b_grid[idx])
+        B = np.where(inside, _interp_rows(ta, s.B_grid[idx]), 1.0)
+        dsig, dur = s.dsig[m], s.dur[m]
+        land = np.sign(dsig)
+        past = np.maximum(x.t[m] - s.t0[m] - dur, 0.0)
+        sig_ref = s.sig0[m] + dsig * B + land * g.land_rate * past
+        rate = np.where(ta_mid <= 1.0, dsig * b / dur, land * g.land_rate)
+        ref.err[m] = sig_ref - (x.we[m] - x.w_new[m])
+        ref.ff_rate[m] = rate + s.r_new[m] * x.accel[m] / self._R
+        ipn = s.phase[m] == IPN
+        # flow D: pre-fill the new clutch near the end (its slip is negative: it pulls up)
+        pre = g.prefill * _smooth((ta - (1.0 - g.prefill_share)) / g.prefill_share, "cubic")
+        ref.T_new[m] = np.where(ipn, c, -pre)
+        ref.T_old[m] = np.where(ipn, 0.0, c)
+        ref.absorb[m] = np.where(ipn, 2, 1)
+
+    def _lock_phase(self, m: np.ndarray, x: _Measured, ref: _Reference) -> None:
+        """TP(lock) (flow D): eq. 20 exchange with the new clutch locked, T_old T_o1 -> 0."""
         if m.any():
-            idx = np.flatnonzero(m)
-            ta = tau[m]
-            inside = ta <= 1.0
-            c = np.where(inside, _interp_rows(ta, self.c_grid[idx]), self.c_grid[idx, -1])
-            ta_mid = ta + 0.5 * CONTROL_DT / self.dur[m]  # the command holds over the coming step
-            b = _interp_rows(ta_mid, self.b_grid[idx])
-            B = np.where(inside, _interp_rows(ta, self.B_grid[idx]), 1.0)
-            dsig, dur = self.dsig[m], self.dur[m]
-            land = np.sign(dsig)
-            past = np.maximum(t[m] - self.t0[m] - dur, 0.0)
-            sig_ref = self.sig0[m] + dsig * B + land * g.land_rate * past
-            rate = np.where(ta_mid <= 1.0, dsig * b / dur, land * g.land_rate)
-            err[m] = sig_ref - (we[m] - w_new[m])
-            ff_rate[m] = rate + self.r_new[m] * accel[m] / R
-            ipn = ph[m] == IPN
-            # flow D: pre-fill the new clutch near the end (its slip is negative: it pulls up)
-            pre = g.prefill * _smooth((ta - (1.0 - g.prefill_share)) / g.prefill_share, "cubic")
-            T_new[m] = np.where(ipn, c, -pre)
-            T_old[m] = np.where(ipn, 0.0, c)
-            absorb[m] = np.where(ipn, 2, 1)
+            s = self.shift
+            To = s.To1[m] * (1.0 - x.S[m])
+            req = s.r_old[m] * s.To1[m] + (s.r_new[m] * s.Tn2[m] - s.r_old[m] * s.To1[m]) * x.S[m]
+            ref.T_old[m] = To
+            ref.T_new[m] = (req - s.r_old[m] * To) / s.r_new[m]
+            ref.ff_rate[m] = s.r_new[m] * x.accel[m] / self._R
+            ref.err[m] = -x.s_new[m]
 
-        m = ph == TPL
-        if m.any():
-            To = self.To1[m] * (1.0 - S[m])
-            req = self.r_old[m] * self.To1[m] + (self.r_new[m] * self.Tn2[m] - self.r_old[m] * self.To1[m]) * S[m]
-            T_old[m] = To
-            T_new[m] = (req - self.r_old[m] * To) / self.r_new[m]
-            ff_rate[m] = self.r_new[m] * accel[m] / R
-            err[m] = -s_new[m]
-
-        # engine torque: eq. 21 feedforward + PID; saturation excess to the slipping clutch
+    def _engine_torque(self, ph: np.ndarray, x: _Measured, ref: _Reference) -> tuple[np.ndarray, np.ndarray]:
+        """(engine torque command, PID phases): eq. 21 feedforward plus PID, clipped to what the
+        engine can do; the saturation excess goes to the slipping clutch's planned torque."""
+        g, s = self.gains, self.shift
         pid = (ph >= TP) & (ph <= TPL)
-        self.integ = np.where(pid, np.clip(self.integ + g.ki * err * CONTROL_DT, -g.i_limit, g.i_limit), 0.0)
-        u = np.where(pid, g.kp * err + self.integ, 0.0)
-        te_need = T_old + T_new + self.inertia * ff_rate + u
-        t_min, t_max = self.engine.torque_range(we)
+        s.integ = np.where(pid, np.clip(s.integ + g.ki * ref.err * CONTROL_DT, -g.i_limit, g.i_limit), 0.0)
+        u = np.where(pid, g.kp * ref.err + s.integ, 0.0)
+        te_need = ref.T_old + ref.T_new + self.inertia * ref.ff_rate + u
+        t_min, t_max = self.engine.torque_range(x.we)
         te_cmd = np.clip(te_need, t_min, t_max)
         excess = te_cmd - te_need
-        sgn_old = np.where(self.T0 >= 0, 1.0, -1.0)
-        T_new = np.where(absorb == 2, self.sgn_new * np.maximum(self.sgn_new * (T_new + excess), 0.0), T_new)
-        T_old = np.where(absorb == 1, sgn_old * np.maximum(sgn_old * (T_old + excess), 0.0), T_old)
+        sgn_old = np.where(s.T0 >= 0, 1.0, -1.0)
+        sgn_new = s.sgn_new
+        ref.T_new = np.where(ref.absorb == 2, sgn_new * np.maximum(sgn_new * (ref.T_new + excess), 0.0), ref.T_new)
+        ref.T_old = np.where(ref.absorb == 1, sgn_old * np.maximum(sgn_old * (ref.T_old + excess), 0.0), ref.T_old)
+        return te_cmd, pid
 
-        F_old = self._cap(T_old, c_old, rows)
-        F_new = self._cap(T_new, c_new, rows)
+    def _clutch_forces(self, ph: np.ndarray, x: _Measured, ref: _Reference) -> tuple[np.ndarray, np.ndarray]:
+        """(old, new) clutch forces for the planned torques; locked clutches held with a margin,
+        the flow-D old clutch released from its clamp over ``t_release``."""
+        g, s = self.gains, self.shift
+        rows, c_old = x.rows, s.c_old
+        c_new = 1 - c_old
+        F_old = self._cap(ref.T_old, c_old, rows)
+        F_new = self._cap(ref.T_new, c_new, rows)
         m = ph == TP  # old clutch held locked with a margin that vanishes at the end of the phase
-        F_old[m] = self._cap(g.hold_margin * np.abs(T_old[m]) + g.hold_offset * (1.0 - S[m]), c_old[m], rows[m])
+        F_old[m] = self._cap(g.hold_margin * np.abs(ref.T_old[m]) + g.hold_offset * (1.0 - x.S[m]), c_old[m], rows[m])
         m = ph == IPO  # release the old clutch from its clamp to the plan, not in one step
-        m &= self.release > 0
+        m &= s.t_release > 0
         if m.any():
-            fade = 1.0 - _smooth((t[m] - self.t0[m]) / self.release[m], "cubic")
-            F_old[m] = F_old[m] + np.maximum(self.F_init[m] - F_old[m], 0.0) * fade
+            fade = 1.0 - _smooth((x.t[m] - s.t0[m]) / s.t_release[m], "cubic")
+            F_old[m] = F_old[m] + np.maximum(s.F_init[m] - F_old[m], 0.0) * fade
         m = ph == TPL  # new clutch held locked
-        hold_new = g.hold_margin * np.abs(T_new[m] + self.inertia * ff_rate[m]) + g.hold_offset
+        hold_new = g.hold_margin * np.abs(ref.T_new[m] + self.inertia * ref.ff_rate[m]) + g.hold_offset
         F_new[m] = self._cap(hold_new, c_new[m], rows[m])
+        return F_old, F_new
+
+    def _hand_back(self, ph: np.ndarray, x: _Measured, te_cmd: np.ndarray, F_old: np.ndarray,
+                   F_new: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """HB and DONE: the engine torque back to the pedal's, the new clutch to its clamp, the old
+        one open (``F_old``, ``F_new`` set in place). Returns (engine torque, where the throttle is
+        the pedal)."""
+        g, s = self.gains, self.shift
         te = te_cmd
-        direct = np.zeros(n, dtype=bool)
+        direct = np.zeros(x.rows.size, dtype=bool)
         m = ph == HB
         if m.any():
-            t_ped = self.engine.torque(we[m], self.pedal[m])
+            t_ped = self.engine.torque(x.we[m], s.pedal[m])
             te = te.copy()
-            te[m] = self.T_lock[m] + (t_ped - self.T_lock[m]) * S[m]
-            direct[m] = tau[m] >= 1.0
-            k = _smooth((t[m] - self.t0[m]) / g.t_clamp, "cubic")
-            F_new[m] = self.F_lock[m] + (self.F_clamp[m] - self.F_lock[m]) * k
+            te[m] = s.T_lock[m] + (t_ped - s.T_lock[m]) * x.S[m]
+            direct[m] = x.tau[m] >= 1.0
+            k = _smooth((x.t[m] - s.t0[m]) / g.t_clamp, "cubic")
+            F_new[m] = s.F_lock[m] + (s.F_clamp[m] - s.F_lock[m]) * k
             F_old[m] = 0.0
         m = ph == DONE
         direct |= m
-        F_new[m] = self.F_clamp[m]
+        F_new[m] = s.F_clamp[m]
         F_old[m] = 0.0
-        F = np.zeros((n, 2))
-        F[rows, c_old] = F_old
-        F[rows, c_new] = F_new
-        throttle = np.where(direct, self.pedal, self.engine.throttle_for_torque(we, te))
-        self.last_te = np.where(pid, te_cmd, self.last_te)
-        return F, throttle
+        return te, direct
 
-    def phase_names(self) -> list[str]:
-        """Current phase of every sub-env, by name (for traces and debugging)."""
-        return [PHASE_NAMES.get(int(k), "?") for k in self.phase]
+
+def controller_front(scenarios: Sequence[dict[str, Any]], env_kwargs: dict[str, Any] | None = None
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """The paper controller's front on ``scenarios``, run as ``ddct_gym.rollout.rollout`` runs
+    them: mean peak jerk (m/s^3) and mean friction work (J) at each setting of
+    ``FRONT_TIME_SCALES``, the curve learned agents are judged against (``evaluate.py --front``,
+    train.py's validation, ``agents.front_curve``; ``ddct_gym.metrics.front_work`` interpolates it)."""
+    from ddct_gym.rollout import rollout
+
+    # The controller acts in the env's absolute mode, whatever mode an agent trains in.
+    env_kwargs = {**(env_kwargs or {}), "action_mode": "absolute"}
+    runs = [rollout(PaperController(time_scale=x), scenarios, env_kwargs).metrics for x in FRONT_TIME_SCALES]
+    return np.array([m["peak_jerk"].mean() for m in runs]), np.array([m["friction_work"].mean() for m in runs])
+
+
+@dataclass
+class _Measured:
+    """What a step reads from the observation (rad/s, m/s^2, s), and its phase clock."""
+
+    rows: np.ndarray
+    t: np.ndarray
+    we: np.ndarray
+    w_new: np.ndarray
+    s_old: np.ndarray
+    s_new: np.ndarray
+    accel: np.ndarray
+    tau: np.ndarray | None = None  # share of the current phase's planned duration elapsed
+    S: np.ndarray | None = None    # its smoothstep
+
+    @classmethod
+    def of(cls, raw: np.ndarray, t: np.ndarray, c_old: np.ndarray) -> _Measured:
+        rows = np.arange(raw.shape[0])
+        w_cl = raw[:, [INDEX["omega_cl1"], INDEX["omega_cl2"]]]
+        slips = raw[:, [INDEX["slip1"], INDEX["slip2"]]]
+        c_new = 1 - c_old
+        return cls(rows, t, raw[:, INDEX["omega_e"]], w_cl[rows, c_new], slips[rows, c_old], slips[rows, c_new],
+                   raw[:, INDEX["accel"]])
+
+
+@dataclass
+class _Reference:
+    """A step's references: planned clutch torques (signed, N m), the PID error on engine speed
+    (rad/s), the planned engine acceleration (rad/s^2), and which planned torque takes the
+    engine's saturation excess (1 old, 2 new, 0 none)."""
+
+    T_old: np.ndarray
+    T_new: np.ndarray
+    err: np.ndarray
+    ff_rate: np.ndarray
+    absorb: np.ndarray
+
+    @classmethod
+    def zeros(cls, n: int) -> _Reference:
+        return cls(np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n, dtype=int))

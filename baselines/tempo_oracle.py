@@ -21,8 +21,7 @@ from collections import defaultdict
 
 import numpy as np
 
-from baselines import FRONT_TIME_SCALES, PaperController
-from baselines.rollout import controller_front
+from baselines import FRONT_TIME_SCALES, PaperController, controller_front
 from ddct_gym import suites
 from ddct_gym.metrics import front_work
 from ddct_gym.rollout import rollout

@@ -29,7 +29,7 @@ import time
 import numpy as np
 
 from baselines.paper_controller import PaperController, PaperGains
-from baselines.rollout import rollout
+from ddct_gym.rollout import rollout
 from ddct_gym.scenarios import scenario_dicts
 
 TUNING_SEED = 2024
@@ -45,8 +45,8 @@ SEARCH = {
 
 
 def evaluate(gains: PaperGains, robust: bool = True) -> dict[str, float]:
-    std = rollout(PaperController(gains=gains), scenario_dicts())
-    pap = rollout(PaperController(gains=gains), PAPER)
+    std = rollout(PaperController(gains=gains), scenario_dicts()).metrics
+    pap = rollout(PaperController(gains=gains), PAPER).metrics
     out = {
         "std_jerk": float(std["peak_jerk"].mean()), "std_max": float(std["peak_jerk"].max()),
         "std_work": float(std["friction_work_norm"].mean()), "std_fail": float((~std["success"]).sum()),
@@ -55,8 +55,8 @@ def evaluate(gains: PaperGains, robust: bool = True) -> dict[str, float]:
         "paper_w12": float(pap["friction_work_norm"][0]), "paper_fail": float((~pap["success"]).sum()),
     }
     if robust:
-        rob = rollout(PaperController(gains=gains), scenario_dicts() * 2, seed=TUNING_SEED,
-                      env_kwargs={"randomize": True})
+        seeded = [{**s, "seed": TUNING_SEED + i} for i, s in enumerate(scenario_dicts() * 2)]
+        rob = rollout(PaperController(gains=gains), seeded, env_kwargs={"randomize": True}).metrics
         out.update(rob_jerk=float(rob["peak_jerk"].mean()), rob_max=float(rob["peak_jerk"].max()),
                    rob_fail=float((~rob["success"]).sum()))
     return out

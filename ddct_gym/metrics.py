@@ -1,18 +1,24 @@
-"""Shift-quality metrics on arrays (docs/environment.md): one definition, used everywhere.
+"""Shift-quality metrics on arrays (docs/environment.md), as ``ddct_gym.rollout`` and so
+evaluate.py and train.py's validation measure them.
 
-All functions take per-step traces sampled at the control steps (10 ms) and return SI
-values; leading axes are batch axes, the last axis is time. NaN marks steps after a
-shift ended (batches of shifts of different lengths) and is ignored.
+All functions take per-step traces sampled at the control steps (``CONTROL_DT``, 10 ms) and
+return SI values; leading axes are batch axes, the last axis is time. NaN marks steps after a
+shift ended (batches of shifts of different lengths) and is ignored. The env computes the same
+jerk step by step for its reward and its ``peak_jerk`` info. ``COMFORT_JERK`` (m/s^3, the
+paper's recommended bound) and ``CONTROL_DT`` (s) are the env's (``ddct_gym.env``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-COMFORT_JERK = 10.0  # m/s^3, the paper's recommended bound
+from ddct_gym.env import COMFORT_JERK, CONTROL_DT
+
+__all__ = ["COMFORT_JERK", "CONTROL_DT", "comfort_share", "front_work", "jerk", "normalized_friction_work",
+           "peak_jerk", "rms_jerk", "shift_speed_change", "torque_hole", "vibration_dose_value"]
 
 
-def jerk(accel: np.ndarray, dt: float = 0.01) -> np.ndarray:
+def jerk(accel: np.ndarray, dt: float = CONTROL_DT) -> np.ndarray:
     """J_k = (a(t_k) - a(t_{k-1})) / dt; J_0 = 0 (the shift command)."""
     accel = np.asarray(accel, dtype=float)
     out = np.zeros_like(accel)
@@ -20,18 +26,18 @@ def jerk(accel: np.ndarray, dt: float = 0.01) -> np.ndarray:
     return out
 
 
-def peak_jerk(accel: np.ndarray, dt: float = 0.01) -> np.ndarray:
+def peak_jerk(accel: np.ndarray, dt: float = CONTROL_DT) -> np.ndarray:
     """max |J| over the trace (m/s^3)."""
     return np.nanmax(np.abs(jerk(accel, dt)), axis=-1)
 
 
-def rms_jerk(accel: np.ndarray, dt: float = 0.01) -> np.ndarray:
+def rms_jerk(accel: np.ndarray, dt: float = CONTROL_DT) -> np.ndarray:
     """sqrt(mean J^2) over the steps after the shift command (m/s^3)."""
     j = jerk(accel, dt)[..., 1:]
     return np.sqrt(np.nanmean(j * j, axis=-1)) if j.shape[-1] else np.zeros(j.shape[:-1])
 
 
-def vibration_dose_value(accel: np.ndarray, accel_pre: np.ndarray | float, dt: float = 0.01) -> np.ndarray:
+def vibration_dose_value(accel: np.ndarray, accel_pre: np.ndarray | float, dt: float = CONTROL_DT) -> np.ndarray:
     """VDV of the acceleration change a - a_pre: (integral (a - a_pre)^4 dt)^(1/4), m/s^1.75."""
     dev = np.asarray(accel, dtype=float) - np.asarray(accel_pre, dtype=float)[..., None]
     return (np.nansum(dev**4, axis=-1) * dt) ** 0.25
@@ -57,7 +63,7 @@ def normalized_friction_work(work: np.ndarray, inertia_engine: float, inertia_in
 
 
 def comfort_share(peak: np.ndarray) -> float:
-    """Share of shifts with peak |J| <= 10 m/s^3."""
+    """Share of shifts with peak |J| <= ``COMFORT_JERK``."""
     peak = np.asarray(peak, dtype=float)
     return float(np.mean(peak <= COMFORT_JERK)) if peak.size else float("nan")
 

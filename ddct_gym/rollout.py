@@ -15,7 +15,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from ddct_gym import metrics
-from ddct_gym.env import CONTROL_DT, DDCTShiftVectorEnv
+from ddct_gym.env import COMFORT_JERK, CONTROL_DT, DDCTShiftVectorEnv
 
 TRACE_KEYS = ("time", "omega_e", "omega_in", "omega_cl1", "omega_cl2", "omega_out", "omega_w", "v", "accel", "jerk",
               "T_e", "T_in", "T_cl1", "T_cl2", "T_out", "F1", "F2", "throttle", "lock", "friction_work")
@@ -37,8 +37,10 @@ class RolloutResult:
     traces: dict[str, np.ndarray]
     failure: list[str] = field(default_factory=list)
 
-    def row(self, i: int) -> dict[str, Any]:
-        return {k: v[i].item() for k, v in self.metrics.items()}
+    def trace(self, i: int) -> dict[str, np.ndarray]:
+        """Scenario ``i``'s per-step traces (``TRACE_KEYS``) up to the step its shift ended."""
+        valid = ~np.isnan(self.traces["time"][i])
+        return {k: v[i][valid] for k, v in self.traces.items()}
 
 
 def rollout(policy: Policy, scenarios: Sequence[dict[str, Any]], env_kwargs: dict[str, Any] | None = None,
@@ -126,7 +128,7 @@ def _measure(env: DDCTShiftVectorEnv, scenarios: list[dict[str, Any]], traces: d
         "success": success,
         "peak_jerk": peak,
         "rms_jerk": metrics.rms_jerk(accel, CONTROL_DT),
-        "comfort": peak <= metrics.COMFORT_JERK,
+        "comfort": peak <= COMFORT_JERK,
         "friction_work": work,
         "friction_work_norm": metrics.normalized_friction_work(work, p.inertia_engine, p.inertia_input, delta),
         "shift_duration": duration,

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-CONTROL_DT = 0.01
+from ddct_gym.env import CONTROL_DT
+
 STATE_KEYS = ("theta_in", "omega_e", "omega_in", "omega_out", "theta_out", "omega_w")
 
 

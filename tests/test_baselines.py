@@ -8,7 +8,7 @@ import pytest
 
 import ddct_gym  # noqa: F401
 from baselines import OpenLoopRamp, PaperController
-from baselines.rollout import rollout
+from ddct_gym.rollout import rollout
 from ddct_gym.scenarios import SHIFTS, scenario_dicts
 
 PAPER = [dict(shift="1-2", pedal=0.3, speed_kmh=17.51), dict(shift="2-1", pedal=0.3, speed_kmh=7.069)]
@@ -22,12 +22,13 @@ def standard():
 
 
 def test_paper_shifts_smooth_fast_and_cheap():
-    out = rollout(PaperController(), PAPER, traces=2)
-    assert out["success"].all(), out["failure"]
+    result = rollout(PaperController(), PAPER)
+    out = result.metrics
+    assert out["success"].all(), result.failure
     assert (out["peak_jerk"] < 5.0).all(), out["peak_jerk"]
     assert (out["shift_duration"] <= 1.0).all(), out["shift_duration"]
     assert out["friction_work_norm"][0] <= 1.5, out["friction_work_norm"]
-    for tr in out["traces"]:
+    for tr in (result.trace(0), result.trace(1)):
         for key in ("time", "omega_e", "omega_cl1", "omega_cl2", "F1", "F2", "T_out", "jerk", "throttle", "v"):
             assert np.isfinite(tr[key]).all() and tr[key].shape == tr["time"].shape
         # the episode ends after the throttle is back at the driver's pedal
@@ -35,20 +36,22 @@ def test_paper_shifts_smooth_fast_and_cheap():
 
 
 def test_standard_set_all_succeed_within_the_comfort_bound(standard):
-    bad = [(s["shift"], s["pedal"], f) for s, ok, f in zip(STANDARD, standard["success"], standard["failure"],
-                                                           strict=True) if not ok]
+    m = standard.metrics
+    bad = [(s["shift"], s["pedal"], f) for s, ok, f in zip(STANDARD, m["success"], standard.failure, strict=True)
+           if not ok]
     assert not bad
-    assert (standard["peak_jerk"] <= 10.0).all(), standard["peak_jerk"].max()
-    assert all(f == "" for f in standard["failure"])  # no stall, over-rev or timeout
+    assert (m["peak_jerk"] <= 10.0).all(), m["peak_jerk"].max()
+    assert all(f == "" for f in standard.failure)  # no stall, over-rev or timeout
 
 
 def test_beats_the_open_loop_ramp(standard):
-    ramp = rollout(OpenLoopRamp(), STANDARD)
-    assert standard["peak_jerk"].mean() < 0.5 * ramp["peak_jerk"].mean()
+    ramp = rollout(OpenLoopRamp(), STANDARD).metrics
+    assert standard.metrics["peak_jerk"].mean() < 0.5 * ramp["peak_jerk"].mean()
 
 
 def test_completes_every_shift_under_domain_randomization():
-    out = rollout(PaperController(), STANDARD, seed=12345, env_kwargs={"randomize": True})
+    seeded = [{**s, "seed": 12345 + i} for i, s in enumerate(STANDARD)]
+    out = rollout(PaperController(), seeded, env_kwargs={"randomize": True}).metrics
     assert out["success"].all(), [(s["shift"], s["pedal"]) for s, ok in zip(STANDARD, out["success"], strict=True)
                                   if not ok]
 
@@ -56,8 +59,9 @@ def test_completes_every_shift_under_domain_randomization():
 def test_time_scale_traces_a_front():
     jerk, work = [], []
     for ts in SCALES:
-        out = rollout(PaperController(time_scale=ts), STANDARD)
-        assert out["success"].all(), (ts, out["failure"])
+        result = rollout(PaperController(time_scale=ts), STANDARD)
+        out = result.metrics
+        assert out["success"].all(), (ts, result.failure)
         jerk.append(out["peak_jerk"].mean())
         work.append(out["friction_work"].mean())
     # more aggressive (smaller time_scale): more jerk, less friction work
@@ -90,7 +94,7 @@ def test_single_env_episode_matches_the_batched_run():
     while not done:
         obs, _, term, trunc, info = env.step(policy.predict(obs)[0])
         done = term or trunc
-    batched = rollout(PaperController(), [PAPER[1], PAPER[0], PAPER[1]])
+    batched = rollout(PaperController(), [PAPER[1], PAPER[0], PAPER[1]]).metrics
     assert info["success"]
     assert info["peak_jerk"] == pytest.approx(batched["peak_jerk"][1], rel=1e-9)
     assert info["friction_work"] == pytest.approx(batched["friction_work"][1], rel=1e-9)
@@ -125,3 +129,37 @@ def test_tempo_oracle_allocations_rank_as_they_must():
     assert cost[oracle, cols].sum() <= cost[by_group, cols].sum() <= single
     for idx in groups:
         assert len(set(by_group[idx])) == 1
+
+
+def test_gains_hold_the_phase_thresholds_grid_deadline_margins_and_estimator_bounds():
+    """The behaviour-shaping numbers are gains: changing one changes the shifts it shapes."""
+    from baselines import PaperGains
+
+    g = PaperGains()
+    assert (g.ipn_lock_share, g.ipo_lock_share, g.t_ipo_step, g.t_ipo_count) == (0.3, 0.5, 0.08, 40)
+    assert (g.deadline_hb_room, g.deadline_tpl_min, g.deadline_hb_min) == (0.2, 0.15, 0.1)
+    assert (g.mu_min_slip, g.mu_ratio_min, g.mu_ratio_max) == (2.0, 0.6, 1.6)
+    base = rollout(PaperController(), STANDARD).metrics["friction_work"]
+    for name, value in (("ipn_lock_share", 1.2), ("ipo_lock_share", 0.9), ("t_ipo_step", 0.2),
+                        ("deadline_hb_room", 0.6), ("mu_ratio_max", 1.0), ("mu_min_slip", 20.0)):
+        changed = rollout(PaperController(**{name: value}), STANDARD).metrics["friction_work"]
+        assert not np.array_equal(changed, base), name
+
+
+def test_replan_leaves_the_other_sub_envs_exactly_as_they_were():
+    env = gymnasium.make_vec("DDCTShift-v0", num_envs=3)
+    obs, _ = env.reset(seed=0, options={"scenarios": [PAPER[0], PAPER[1], PAPER[0]]})
+    policy, alone = PaperController(), PaperController()
+    policy.predict(obs)
+    unchanged = alone.predict(obs)[0]
+    before = policy.shift.copy()
+    first = policy.replan(obs, np.array([True, False, False]), 0.5)
+    assert (first[1:] == 0).all() and policy.shift.time_scale.tolist() == [0.5, 1.0, 1.0]
+    for name in ("t0", "dur", "Tn1", "integ", "k_mu", "c_grid"):
+        np.testing.assert_array_equal(getattr(policy.shift, name)[1:], getattr(before, name)[1:])
+    np.testing.assert_array_equal(first[0], PaperController(time_scale=0.5).predict(obs)[0][0])
+    obs, *_ = env.step(np.concatenate((first[:1], unchanged[1:])))
+    for _ in range(30):  # the sub-envs outside the mask act as if no replan had happened
+        action, unchanged = policy.predict(obs)[0], alone.predict(obs)[0]
+        np.testing.assert_array_equal(action[1:], unchanged[1:])
+        obs, *_ = env.step(action)

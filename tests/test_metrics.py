@@ -89,3 +89,18 @@ def test_held_out_randomized_suites_share_the_robust_layout_but_not_its_draws_or
     assert min(s["seed"] for s in held_out) >= 1_000_000_000
     mass = np.array([s["params"]["vehicle_mass"] for s in held_out])
     assert ((mass >= 1660 * 0.85) & (mass <= 1660 * 1.15)).all()
+
+
+def test_the_env_measures_jerk_as_the_metrics_define_it():
+    """The env computes each step's jerk inline (its reward, its peak_jerk info); over a whole
+    shift it agrees with ddct_gym.metrics on the recorded acceleration trace."""
+    from baselines import PaperController
+    from ddct_gym import suites
+    from ddct_gym.rollout import rollout
+
+    result = rollout(PaperController(time_scale=0.5), suites.load("standard")[::4])
+    for i in range(len(result.scenarios)):
+        trace = result.trace(i)
+        np.testing.assert_allclose(metrics.jerk(trace["accel"])[1:], trace["jerk"][1:], rtol=1e-9, atol=1e-9)
+        assert metrics.peak_jerk(trace["accel"]) == pytest.approx(result.metrics["peak_jerk"][i], rel=1e-9)
+    assert metrics.comfort_share(result.metrics["peak_jerk"]) == np.mean(result.metrics["comfort"])
