@@ -1,19 +1,26 @@
 """Train a PPO or SAC shift policy on DDCTShift-v0 (native vector env, no subprocesses).
 
-    python train.py --algo ppo --total-timesteps 2000000 --randomize --out runs/ppo
-    python train.py --algo sac --residual --out runs/sac_residual
+    python train.py --algo ppo --total-timesteps 2000000 --out runs/ppo
+    python train.py --agent plan --total-timesteps 300000 --out runs/plan
+    python train.py --algo sac --agent residual --out runs/sac_residual
     python train.py --resume runs/ppo --total-timesteps 4000000
 
+``--agent`` is the agent kind (``agents/kinds.py``): ``scratch`` (the default), ``plain``,
+``residual``, ``plan`` or ``plan+residual``. Each kind has its preset,
+``agents/hyperparams/<algo>_<kind>.yml`` (``plain``: ``<algo>.yml``; ``plan+residual``:
+``<algo>_plan_residual.yml``): SB3's hyperparameters, the env arguments with the reward
+weights, and the kind's settings (``correction``: the correction's bounds; ``plan``: the tempo
+range and release time; ``shaping``: the training-only peak-jerk shaping). Flags override them.
+
 Writes into ``--out`` (refused when it is not empty, unless ``--overwrite`` clears it first):
-``config.json`` (algorithm, residual, env kwargs, hyperparameters, seed, every flag; written at
+``config.json`` (algorithm, agent kind and its settings, env kwargs, hyperparameters, seed, every flag; written at
 the start with ``"finished": false``, completed at the end with timing and validation), the
 agent in the pickle-free format of ``agents/loading.py`` (``policy.pth``, ``normalization.json``,
 and ``training_state.pth`` for ``--resume``), SB3's own ``model.zip`` (for users of
 ``PPO.load``; this project never reads it), ``progress.csv`` and TensorBoard logs,
 ``checkpoints/`` (``<algo>_<n>_steps.pth``, ``.state.pth``, ``<algo>_vecnormalize_<n>_steps.json``
 and SB3's ``<algo>_<n>_steps.zip``), and ``learning_curve.png`` (validation metrics over
-training). A residual agent on a learned plan (``--residual-planner``) keeps a copy of its
-planner in ``planner/``. The folder is an agent that ``evaluate.py --policy FOLDER`` evaluates.
+training). The folder is an agent that ``evaluate.py --policy FOLDER`` evaluates.
 
 On Ctrl-C (SIGINT), SIGTERM or an error inside training, the model and its statistics so far
 are saved, ``config.json`` marks the run unfinished, and train.py exits with one line.
@@ -28,11 +35,11 @@ import argparse
 import ast
 import dataclasses
 import datetime
+import functools
 import json
 import math
 import os
 import re
-import shutil
 import signal
 import sys
 import threading
@@ -45,8 +52,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import yaml
+from stable_baselines3.common.vec_env import VecEnvWrapper
 
 import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
+from agents.kinds import KINDS, AgentSpec
 from agents.loading import (
     ACTIVATIONS,
     ALGOS,
@@ -56,19 +65,21 @@ from agents.loading import (
     TRAINING_STATE_FILE,
     AgentFormatError,
     Normalization,
-    _algo_class,
-    _atomic_write_text,
-    agent_policy,
+    SB3Policy,
+    agent_spec,
+    algo_class,
+    atomic_write_text,
     clear_folder,
+    normalized_config,
     policy_kwargs_for_sb3,
     read_config,
     read_training_state,
-    residual_wrapper,
     restore_training_state,
     save_policy,
     save_training_state,
 )
-from agents.plan_bandit import PlanBanditVectorEnv
+from agents.plan import PlanSpace
+from agents.residual import THROTTLE_SHARE, Correction
 from agents.shaping import PeakJerkShaping
 from ddct_gym.env import ACTION_MODES, RewardWeights
 from ddct_gym.metrics import front_work
@@ -78,11 +89,11 @@ from ddct_gym.scenarios import SHIFTS, parse_shift, scenario_dicts
 
 EPISODE_KEYS = ("friction_work", "peak_jerk", "success")
 VALIDATION_SEED_BASE = 500_000_000  # disjoint from training seeds (< 5e8) and evaluation seeds (>= 1e9)
-PLANNER_DIR = "planner"  # where a residual agent keeps its plan agent
-PLANNER_FILES = (CONFIG_FILE, POLICY_FILE, NORMALIZATION_FILE)
-
-
-AGENTS = ("scratch", "plain")
+# Flags train.py does not take, and what does their job.
+NOT_FLAGS = {"--residual": "--agent residual or --agent plan+residual",
+             "--residual-tempo": "--agent plan+residual (or plan) with --tempo-range LO,HI",
+             "--residual-release": "--release-max S", "--plan-only": "--agent plan",
+             "--plan-mask": "--agent plan", "--residual-planner": "--agent plan+residual"}
 
 
 @dataclass
@@ -90,32 +101,28 @@ class Args:
     algo: str = "ppo"
     """ppo or sac"""
     agent: str = "scratch"
-    """scratch: the env's own actions in the shift frame, learned from random weights with the progress
-    potential and a curriculum (agents/hyperparams/<algo>_scratch.yml); plain: the env's defaults as they
-    are (absolute actions, no shaping); --residual and --plan-only select the controller-in-the-loop kinds"""
-    residual: bool = False
-    """the policy adds a bounded correction to the paper controller's action"""
-    residual_scale: float = 0.3
-    """bound of the residual correction of the forces (action units)"""
-    residual_throttle_share: float = 1.0 / 3.0
-    """the throttle correction's bound as a share of the forces'"""
-    residual_tempo: str = ""
-    """'lo,hi': a fourth action sets the controller's time_scale per shift in [lo, hi] (agents/residual.py)"""
-    residual_release: float = 0.0
-    """> 0 (s, with --residual-tempo): a fifth action sets the controller's t_release per shift in [0, this]"""
-    residual_planner: str = ""
-    """a plan agent's folder (train.py --plan-only): it sets each shift's plan, the policy learns
-    the correction on top; the plan ranges come from its config; a copy goes into --out/planner"""
-    plan_only: bool = False
-    """(with --residual-tempo) learn the plan alone, one step per shift, the controller driving it
-    (agents/plan_bandit.py); --total-timesteps then counts shifts"""
-    plan_mask: bool = False
-    """(PPO, with --residual-tempo) the plan actions' log-probability counts only at the step that sets
-    the plan (agents/plan_policy.py); the observation gets a 'plan pending' flag"""
-    peak_jerk_weight: float = 0.0
-    """training-only shaping: reward per m/s^3 of each shift's peak |jerk| (agents/shaping.py)"""
-    over_jerk_weight: float = 0.0
-    """training-only shaping: reward per m/s^3 of each shift's peak |jerk| above 10 m/s^3"""
+    """the agent kind (agents/kinds.py): scratch (the env's own actions in the shift frame, from random
+    weights, with the progress potential and a curriculum), plain (the env's defaults), residual (a
+    correction of the paper controller's action), plan (the controller's plan per shift, one step per
+    shift), plan+residual (the plan and a correction, 10 ms steps); its preset is
+    agents/hyperparams/<algo>_<kind>.yml"""
+    residual_scale: float | None = None
+    """(kinds with a correction) bound of the correction of the forces, action units (default: the preset's)"""
+    residual_throttle_share: float | None = None
+    """(kinds with a correction) the throttle correction's bound as a share of the forces' (default: the
+    preset's, else 1/3)"""
+    tempo_range: str = ""
+    """(kinds with a plan) 'lo,hi': the plan's tempo action sets the controller's time_scale per shift,
+    log-uniformly in [lo, hi] (default: the preset's)"""
+    release_max: float | None = None
+    """(kinds with a plan) s: the plan's release action sets the controller's t_release per shift in
+    [0, this]; 0: no release action (default: the preset's)"""
+    peak_jerk_weight: float | None = None
+    """training-only shaping: reward per m/s^3 of each shift's peak |jerk| (agents/shaping.py; default:
+    the preset's, else 0)"""
+    over_jerk_weight: float | None = None
+    """training-only shaping: reward per m/s^3 of each shift's peak |jerk| above 10 m/s^3 (default: the
+    preset's, else 0)"""
     total_timesteps: int = 200_000
     """environment steps to train for (in total, counting a resumed run's steps)"""
     n_envs: int = 0
@@ -133,7 +140,7 @@ class Args:
     reward: str = ""
     """reward weight overrides, e.g. 'time=0.002,friction_work=1.0' (fields of RewardWeights)"""
     hyperparams: str = ""
-    """rl-zoo3-style YAML (default agents/hyperparams/<algo>.yml)"""
+    """rl-zoo3-style YAML (default: the kind's preset, agents/hyperparams/<algo>_<kind>.yml)"""
     out: str = "runs/agent"
     """the run folder; must be empty or new (see --overwrite, --resume)"""
     overwrite: bool = False
@@ -162,21 +169,29 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
+_FLAG_TYPES = {"int": int, "float": float, "str": str, "float | None": float}
+
+
 def _parser(suppress: bool = False) -> argparse.ArgumentParser:
     """The command line; with ``suppress`` only the flags actually given end up in the namespace."""
-    parser = _Parser(prog="train.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = _Parser(prog="train.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+                     allow_abbrev=False)
     for f in dataclasses.fields(Args):
         default = argparse.SUPPRESS if suppress else f.default
         if f.type in ("bool", bool):
             parser.add_argument(_flag(f.name), action=argparse.BooleanOptionalAction, default=default)
         else:
-            kind = {"int": int, "float": float, "str": str}[f.type if isinstance(f.type, str) else f.type.__name__]
-            parser.add_argument(_flag(f.name), type=kind, default=default)
+            parser.add_argument(_flag(f.name), type=_FLAG_TYPES[str(f.type)], default=default)
     return parser
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
     parser = _parser()
+    for given in sys.argv[1:] if argv is None else argv:
+        name = given.partition("=")[0]
+        if name in NOT_FLAGS:
+            parser.error(f"{name} is not a flag of train.py: the agent kinds are chosen with --agent; use "
+                         f"{NOT_FLAGS[name]}")
     args = Args(**vars(parser.parse_args(argv)))
     if args.resume:
         args = _restored(parser, args, vars(_parser(suppress=True).parse_args(argv)))
@@ -201,6 +216,13 @@ def _restored(parser: argparse.ArgumentParser, args: Args, given: dict[str, Any]
     names = {f.name for f in dataclasses.fields(Args)}
     restored = {f.name: f.default for f in dataclasses.fields(Args)}
     restored.update({k: v for k, v in saved.items() if k in names and k not in PER_INVOCATION})
+    try:
+        spec = agent_spec(config, run / CONFIG_FILE)
+    except AgentFormatError as e:
+        parser.error(f"--resume: {e}")
+    restored["agent"] = spec.kind
+    if "tempo_range" not in saved:  # a run recorded with the flag-style kind keys: its settings as flags
+        restored.update(_kind_flags(spec))
     for name, value in given.items():
         if name in PER_INVOCATION:
             continue
@@ -216,12 +238,35 @@ def _restored(parser: argparse.ArgumentParser, args: Args, given: dict[str, Any]
     return Args(**restored)
 
 
+def _kind_flags(spec: AgentSpec) -> dict[str, Any]:
+    """The flags that give an agent spec its settings."""
+    flags: dict[str, Any] = {}
+    if spec.correction is not None:
+        flags.update(residual_scale=spec.correction.scale, residual_throttle_share=spec.correction.throttle_share)
+    if spec.plan is not None:
+        flags.update(tempo_range=",".join(repr(x) for x in spec.plan.tempo_range),
+                     release_max=spec.plan.release_max or 0.0)
+    return flags
+
+
+def tempo_range(spec: str) -> tuple[float, float]:
+    """'lo,hi' as (lo, hi) with 0 < lo < hi; ``ValueError`` otherwise."""
+    try:
+        lo, hi = (float(x) for x in spec.split(","))
+    except ValueError:
+        lo = hi = math.nan
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
+        raise ValueError(f"--tempo-range takes 'lo,hi' with 0 < lo < hi, got {spec!r}")
+    return lo, hi
+
+
 def _check(parser: argparse.ArgumentParser, args: Args) -> None:
     """Every flag checked up front; an error names the flag."""
     if args.algo not in ALGOS:
         parser.error(f"--algo must be one of {ALGOS}")
-    if args.agent not in AGENTS:
-        parser.error(f"--agent must be one of {AGENTS}")
+    if args.agent not in KINDS:
+        parser.error(f"--agent must be one of {', '.join(KINDS)}, got {args.agent!r}")
+    kind = KINDS[args.agent]
     if args.total_timesteps <= 0:
         parser.error(f"--total-timesteps must be > 0, got {args.total_timesteps}")
     for name in ("n_envs", "eval_freq", "checkpoint_freq"):
@@ -229,42 +274,31 @@ def _check(parser: argparse.ArgumentParser, args: Args) -> None:
             parser.error(f"{_flag(name)} must be >= 0, got {getattr(args, name)}")
     if args.torch_threads < 1:
         parser.error(f"--torch-threads must be >= 1, got {args.torch_threads}")
-    if args.residual:
-        args.agent = "plain"  # the residual and plan kinds have presets of their own
-    if not (math.isfinite(args.residual_scale) and 0 < args.residual_scale <= 2):
+    with_correction = ", ".join(k for k, v in KINDS.items() if v.correction)
+    with_plan = ", ".join(k for k, v in KINDS.items() if v.plan)
+    for name, needs, kinds in (("residual_scale", kind.correction, with_correction),
+                               ("residual_throttle_share", kind.correction, with_correction),
+                               ("tempo_range", kind.plan, with_plan), ("release_max", kind.plan, with_plan)):
+        if getattr(args, name) not in (None, "") and not needs:
+            parser.error(f"{_flag(name)} applies to the agent kinds {kinds}, not to --agent {args.agent}")
+    if args.residual_scale is not None and not (math.isfinite(args.residual_scale) and 0 < args.residual_scale <= 2):
         parser.error(f"--residual-scale must be in (0, 2], got {args.residual_scale}")
-    if not (math.isfinite(args.residual_throttle_share) and args.residual_throttle_share > 0):
+    if args.residual_throttle_share is not None and not (math.isfinite(args.residual_throttle_share)
+                                                         and args.residual_throttle_share > 0):
         parser.error(f"--residual-throttle-share must be > 0, got {args.residual_throttle_share}")
-    if args.residual_tempo:
+    if args.tempo_range:
         try:
-            lo, hi = (float(x) for x in args.residual_tempo.split(","))
-        except ValueError:
-            lo = hi = math.nan
-        if not args.residual or not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
-            parser.error("--residual-tempo takes 'lo,hi' with 0 < lo < hi, and needs --residual")
-    if not (math.isfinite(args.residual_release) and args.residual_release >= 0):
-        parser.error(f"--residual-release must be >= 0 s, got {args.residual_release}")
-    if args.residual_release and not args.residual_tempo:
-        parser.error("--residual-release needs --residual-tempo")
-    if args.residual_planner and (not args.residual or args.residual_tempo or args.plan_only or args.plan_mask):
-        parser.error("--residual-planner needs --residual and takes the plan ranges from the planner's config "
-                     "(no --residual-tempo, --plan-only or --plan-mask)")
-    if args.residual_planner and not args.resume:
-        try:
-            planner = read_config(Path(args.residual_planner) / CONFIG_FILE)
-        except AgentFormatError as e:
-            parser.error(f"--residual-planner: {e}")
-        if not planner.get("plan_only"):
-            parser.error(f"--residual-planner: {args.residual_planner} is not a plan agent (train.py --plan-only)")
-    if args.plan_only and (not args.residual_tempo or args.plan_mask):
-        parser.error("--plan-only needs --residual-tempo, and excludes --plan-mask")
-    if args.plan_mask and (args.algo != "ppo" or not args.residual_tempo):
-        parser.error("--plan-mask needs --algo ppo and --residual-tempo")
+            tempo_range(args.tempo_range)
+        except ValueError as e:
+            parser.error(str(e))
+    if args.release_max is not None and not (math.isfinite(args.release_max) and args.release_max >= 0):
+        parser.error(f"--release-max must be >= 0 s, got {args.release_max}")
     if not 0 <= args.seed < VALIDATION_SEED_BASE:
         parser.error(f"--seed must be in [0, {VALIDATION_SEED_BASE}) so that training never sees evaluation seeds")
     for name in ("peak_jerk_weight", "over_jerk_weight"):
-        if not (math.isfinite(getattr(args, name)) and getattr(args, name) >= 0):
-            parser.error(f"{_flag(name)} must be finite and >= 0, got {getattr(args, name)}")
+        value = getattr(args, name)
+        if value is not None and not (math.isfinite(value) and value >= 0):
+            parser.error(f"{_flag(name)} must be finite and >= 0, got {value}")
     try:
         shift_list(args.shifts)
     except ValueError as e:
@@ -331,6 +365,9 @@ def reward_weights(spec: str, base: dict[str, float] | None = None) -> RewardWei
 _ACTIVATION_PREFIXES = ("nn", "th.nn", "torch.nn")
 _NORMALIZE_KEYS = ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "epsilon")
 _PRESET_ENV_KEYS = ("action_mode", "randomize", "reward_weights")
+# The kind's settings a preset may hold, beside SB3's hyperparameters: section -> its keys.
+_PRESET_SECTIONS = {"correction": ("scale", "throttle_share"), "plan": ("tempo_range", "release_max"),
+                    "shaping": ("peak_jerk_weight", "over_jerk_weight")}
 
 
 class _Activation(str):
@@ -403,15 +440,16 @@ def _plain(data: Any, source: str, what: str) -> Any:
     raise ValueError(f"{source}: {what} holds {data!r}, not plain data")
 
 
+HYPERPARAMS_DIR = Path(__file__).parent / "agents" / "hyperparams"
+
+
+def preset_path(algo: str, agent: str) -> Path:
+    """The preset of an agent kind: agents/hyperparams/<algo><kind's preset>.yml."""
+    return HYPERPARAMS_DIR / f"{algo}{KINDS[agent].preset}.yml"
+
+
 def hyperparams_path(args: Args) -> Path:
-    folder = Path(__file__).parent / "agents" / "hyperparams"
-    residual_file = folder / f"{args.algo}_residual.yml"
-    default = residual_file if args.residual and residual_file.exists() else folder / f"{args.algo}.yml"
-    if args.agent == "scratch":
-        default = folder / f"{args.algo}_scratch.yml"
-    if args.plan_only:
-        default = folder / f"{args.algo}_plan.yml"
-    return Path(args.hyperparams or default)
+    return Path(args.hyperparams) if args.hyperparams else preset_path(args.algo, args.agent)
 
 
 def load_hyperparams(args: Args) -> dict[str, Any]:
@@ -466,7 +504,60 @@ def load_hyperparams(args: Args) -> dict[str, Any]:
             raise ValueError(f"{path}: unknown curriculum {hp['curriculum']!r}; known: {', '.join(CURRICULA)}")
     if "n_envs" in hp and not (type(hp["n_envs"]) is int and hp["n_envs"] >= 1):
         raise ValueError(f"{path}: n_envs must be an integer >= 1, got {hp['n_envs']!r}")
+    for section, keys in _PRESET_SECTIONS.items():
+        if section in hp:
+            settings = _plain(hp[section], str(path), section)
+            if not isinstance(settings, dict) or set(settings) - set(keys):
+                raise ValueError(f"{path}: {section} must be a mapping with keys among {', '.join(keys)}")
+            hp[section] = settings
+    try:
+        if "correction" in hp:
+            Correction(**hp["correction"])
+        if "plan" in hp:  # a preset may leave the tempo range to --tempo-range: its release_max checked alone
+            PlanSpace(**{"tempo_range": (1.0, 2.0), **hp["plan"]})
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{path}: {e}") from None
+    for key, value in hp.get("shaping", {}).items():
+        if not (type(value) in (int, float) and math.isfinite(value) and value >= 0):
+            raise ValueError(f"{path}: shaping.{key} must be a number >= 0, got {value!r}")
     return hp
+
+
+def agent_settings(args: Args, hp: dict[str, Any], source: Path) -> tuple[AgentSpec, dict[str, float]]:
+    """The agent spec and the shaping weights of a run: the preset's sections (popped from ``hp``),
+    overridden by the flags given; ``ValueError`` naming ``source`` for settings that make no agent."""
+    kind = KINDS[args.agent]
+    correction, plan, shaping = (hp.pop(section, None) for section in _PRESET_SECTIONS)
+    for section, settings, wanted in (("correction", correction, kind.correction), ("plan", plan, kind.plan)):
+        if settings is not None and not wanted:
+            raise ValueError(f"{source}: its {section} settings do not apply to --agent {args.agent} (choose the "
+                             f"kind's preset, {preset_path(args.algo, args.agent).name}, or another kind)")
+    bounds = plan_space = None
+    if kind.correction:
+        settings = {"scale": 0.3, "throttle_share": THROTTLE_SHARE, **(correction or {})}
+        if args.residual_scale is not None:
+            settings["scale"] = args.residual_scale
+        if args.residual_throttle_share is not None:
+            settings["throttle_share"] = args.residual_throttle_share
+        bounds = Correction(**settings)
+    if kind.plan:
+        settings = {"release_max": None, **(plan or {})}
+        if args.tempo_range:
+            settings["tempo_range"] = tempo_range(args.tempo_range)
+        if args.release_max is not None:
+            settings["release_max"] = args.release_max or None
+        if "tempo_range" not in settings:
+            raise ValueError(f"--agent {args.agent} needs the plan's tempo range: --tempo-range LO,HI, or "
+                             f"plan.tempo_range in {source}")
+        try:
+            plan_space = PlanSpace(**settings)
+        except ValueError as e:
+            raise ValueError(f"{source}: plan: {e}") from None
+    weights = {"peak_jerk_weight": 0.0, "over_jerk_weight": 0.0, **(shaping or {})}
+    for name in weights:
+        if getattr(args, name) is not None:
+            weights[name] = getattr(args, name)
+    return AgentSpec(args.agent, bounds, plan_space), {k: float(v) for k, v in weights.items()}
 
 
 def _checked_weights(weights: Any, path: Path, what: str) -> dict[str, float]:
@@ -489,25 +580,24 @@ class Validation:
     ``time_scale`` front on the same set, read at the policy's own mean peak jerk (as
     ``evaluate.py --front`` measures it against ``ddct_gym.suites.TARGET_BELOW_FRONT``)."""
 
-    def __init__(self, env_kwargs: dict[str, Any], wrap: Any, config: dict[str, Any]) -> None:
+    def __init__(self, env_kwargs: dict[str, Any], wrap: Any) -> None:
         self.scenarios = [{**s, "seed": VALIDATION_SEED_BASE + i}
                           for i, s in enumerate(scenario_dicts(env_kwargs["shifts"], (0.0, 0.3, 0.6, 0.9)))]
         self.env_kwargs = {k: v for k, v in env_kwargs.items() if k not in ("shifts", "pedal_range")}
         self.wrap = wrap
-        self.config = config
         self._front: tuple[np.ndarray, np.ndarray] | None = None
 
     def front(self) -> tuple[np.ndarray, np.ndarray]:
         """(mean peak jerk, mean friction work) of the controller's time_scale settings here."""
         if self._front is None:
-            from baselines.rollout import controller_front
+            from baselines import controller_front
 
             self._front = controller_front(self.scenarios, self.env_kwargs)
         return self._front
 
     def __call__(self, model: Any, vecnorm: Any) -> dict[str, float]:
         obs_rms = vecnorm.obs_rms if vecnorm.norm_obs else None
-        policy = agent_policy(model, self.config, obs_rms, vecnorm.clip_obs, vecnorm.epsilon)
+        policy = SB3Policy(model, obs_rms, vecnorm.clip_obs, vecnorm.epsilon)
         metrics = summarize(rollout(policy, self.scenarios, self.env_kwargs, wrap=self.wrap))
         at = front_work(metrics["peak_jerk_mean"], *self.front())
         return {**metrics, "below_front": 1.0 - metrics["friction_work_mean"] / at}
@@ -605,13 +695,30 @@ def _json_data(value: Any) -> Any:
 
 
 def write_config(out: Path, config: dict[str, Any]) -> None:
-    _atomic_write_text(out / CONFIG_FILE, json.dumps(config, indent=1, default=str) + "\n")
+    atomic_write_text(out / CONFIG_FILE, json.dumps(config, indent=1, default=str) + "\n")
 
 
 # Keys of config.json that a resumed run must reproduce from its flags (else the files changed).
-_REPRODUCED = ("algo", "residual", "residual_scale", "residual_throttle_share", "residual_tempo", "residual_release",
-               "residual_plan_flag", "plan_only", "env_kwargs", "hyperparams", "shaping", "agent", "curriculum",
+_REPRODUCED = ("algo", "agent", "correction", "plan", "env_kwargs", "hyperparams", "shaping", "curriculum",
                "comfort_reward_weights", "seed")
+
+
+class EnvTimer(VecEnvWrapper):
+    """Passes everything through; ``seconds`` adds up the wall-clock time spent in the wrapped
+    env's ``step_wait`` (the env's share of training)."""
+
+    def __init__(self, venv: Any) -> None:
+        super().__init__(venv)
+        self.seconds = 0.0
+
+    def reset(self) -> Any:
+        return self.venv.reset()
+
+    def step_wait(self) -> Any:
+        t0 = time.perf_counter()
+        result = self.venv.step_wait()
+        self.seconds += time.perf_counter() - t0
+        return result
 
 
 # ---------------------------------------------------------------------------------------------
@@ -632,16 +739,14 @@ def main(argv: list[str] | None = None) -> None:
     except ValueError as e:
         _fail(str(e))
     hp_path = hyperparams_path(args)
+    try:
+        spec, shaping = agent_settings(args, hp, hp_path)
+    except ValueError as e:
+        _fail(str(e))
     n_envs = args.n_envs or int(hp.pop("n_envs", 16))
     hp.pop("n_envs", None)
     normalize = hp.pop("normalize")
     policy_name = hp.pop("policy", "MlpPolicy")
-    policy: Any = policy_name
-    if args.plan_mask:
-        from agents.plan_policy import PlanMaskedPolicy
-
-        policy, policy_name = PlanMaskedPolicy, "agents.plan_policy.PlanMaskedPolicy"
-        hp["policy_kwargs"] = {**hp.get("policy_kwargs", {}), "n_plan": 1 + bool(args.residual_release)}
     if args.algo == "ppo" and "n_steps" in hp:  # a minibatch no larger than one rollout
         hp["batch_size"] = min(int(hp.get("batch_size", 64)), int(hp["n_steps"]) * n_envs)
     preset = dict(hp.pop("env_kwargs"))
@@ -655,7 +760,8 @@ def main(argv: list[str] | None = None) -> None:
     except ValueError as e:
         _fail(str(e))
 
-    # Environment: native vector env -> (residual) -> SB3 adapter -> monitor -> normalization.
+    # Environment: native vector env -> the kind's wrapper and the shaping (for the plan kind: the
+    # shaping, then the bandit) -> SB3 adapter -> timer -> monitor -> normalization.
     venv = gym.make_vec("DDCTShift-v0", num_envs=n_envs, **env_kwargs)
     curriculum = None
     if curriculum_name:
@@ -663,64 +769,34 @@ def main(argv: list[str] | None = None) -> None:
 
         comfort = dataclasses.replace(env_kwargs["reward_weights"], **(comfort_weights or {}))
         curriculum = make_callback(CURRICULA[curriculum_name], env_kwargs["reward_weights"], comfort)
-    config = {"algo": args.algo, "residual": args.residual, "residual_scale": args.residual_scale,
-              "residual_throttle_share": args.residual_throttle_share,
-              "residual_tempo": [float(x) for x in args.residual_tempo.split(",")] if args.residual_tempo else None,
-              "residual_release": args.residual_release or None,
-              "residual_plan_flag": args.plan_mask, "plan_only": args.plan_only,
+    config = {"algo": args.algo, **spec.to_config(),
               "env_kwargs": {**env_kwargs, "shifts": list(env_kwargs["shifts"]),
                              "pedal_range": list(env_kwargs["pedal_range"]),
                              "reward_weights": dataclasses.asdict(env_kwargs.get("reward_weights", RewardWeights()))},
               "hyperparams": {**hp, "policy": policy_name, "normalize": normalize, "n_envs": n_envs},
-              "hyperparams_file": str(hp_path),
-              "shaping": {"peak_jerk_weight": args.peak_jerk_weight, "over_jerk_weight": args.over_jerk_weight},
-              "agent": args.agent, "curriculum": curriculum_name, "comfort_reward_weights": comfort_weights,
-              "seed": args.seed, "args": dataclasses.asdict(args), "command": command}
-    wrap_config, wrap_folder = config, out
-    if args.residual_planner:
-        source = out / PLANNER_DIR if args.resume else Path(args.residual_planner)
-        try:
-            planner_config = read_config(source / CONFIG_FILE)
-        except AgentFormatError as e:
-            _fail(f"--residual-planner: {e}")
-        config.update(residual_planner=PLANNER_DIR, residual_planner_source=str(args.residual_planner),
-                      residual_tempo=planner_config["residual_tempo"],
-                      residual_release=planner_config["residual_release"])
-        # The planner acts from where it is now; the agent folder gets its copy below.
-        wrap_config, wrap_folder = {**config, "residual_planner": source.resolve().name}, source.resolve().parent
-    try:
-        wrap = residual_wrapper(wrap_config, wrap_folder)
-    except AgentFormatError as e:
-        _fail(f"--residual-planner: {e}")
-    if wrap is not None:
-        venv = wrap(venv)
-    if args.peak_jerk_weight or args.over_jerk_weight:
-        venv = PeakJerkShaping(venv, args.peak_jerk_weight, args.over_jerk_weight)
-    if args.plan_only:
-        venv = PlanBanditVectorEnv(venv)
-    adapter = SB3VecEnv(venv, final_info_keys=(*EPISODE_KEYS, "shift_duration"))
-    env_seconds = 0.0
-    step_wait = adapter.step_wait
-
-    def timed_step_wait() -> Any:
-        nonlocal env_seconds
-        t0 = time.perf_counter()
-        result = step_wait()
-        env_seconds += time.perf_counter() - t0
-        return result
-
-    adapter.step_wait = timed_step_wait
+              "hyperparams_file": str(hp_path), "shaping": shaping, "curriculum": curriculum_name,
+              "comfort_reward_weights": comfort_weights, "seed": args.seed, "args": dataclasses.asdict(args),
+              "command": command}
+    shaped = None
+    if shaping["peak_jerk_weight"] or shaping["over_jerk_weight"]:
+        shaped = functools.partial(PeakJerkShaping, peak_weight=shaping["peak_jerk_weight"],
+                                   over_weight=shaping["over_jerk_weight"])
+    adapter = SB3VecEnv(spec.training_env(venv, shaped), final_info_keys=(*EPISODE_KEYS, "shift_duration"))
     adapter.seed(args.seed)
-    monitored = VecMonitor(adapter, info_keywords=EPISODE_KEYS)
+    timer = EnvTimer(adapter)
+    monitored = VecMonitor(timer, info_keywords=EPISODE_KEYS)
     vecnorm = VecNormalize(monitored, gamma=hp.get("gamma", 0.99), **normalize)
     sb3_hp = {**hp, **({"policy_kwargs": policy_kwargs_for_sb3(hp["policy_kwargs"])} if "policy_kwargs" in hp else {})}
     try:
-        model = _algo_class(args.algo)(policy, vecnorm, seed=args.seed, device="cpu", verbose=0, **sb3_hp)
+        model = algo_class(args.algo)(policy_name, vecnorm, seed=args.seed, device="cpu", verbose=0, **sb3_hp)
     except (TypeError, ValueError) as e:
         _fail(f"{hp_path}: {args.algo.upper()} does not take these hyperparameters ({e})")
 
     if args.resume:
-        stored = read_config(out / CONFIG_FILE)
+        try:
+            stored = normalized_config(read_config(out / CONFIG_FILE), out / CONFIG_FILE)
+        except AgentFormatError as e:
+            _fail(f"--resume {out}: {e}")
         differ = [k for k in _REPRODUCED if k in stored and _json_data(stored[k]) != _json_data(config[k])]
         if differ:
             _fail(f"--resume {out}: the run's settings no longer follow from its flags ({', '.join(differ)} differ "
@@ -745,24 +821,18 @@ def main(argv: list[str] | None = None) -> None:
         print(f"resumed {out} from {paths['policy'].relative_to(out)} at {start_steps} steps")
     else:
         if args.overwrite and out.is_dir() and any(out.iterdir()):
-            keep = (hp_path, *([Path(args.residual_planner)] if args.residual_planner else []))
             try:
-                clear_folder(out, "--out", keep=keep)
+                clear_folder(out, "--out", keep=(hp_path,))
             except ValueError as e:
                 _fail(str(e))
         out.mkdir(parents=True, exist_ok=True)
-        if args.residual_planner:
-            (out / PLANNER_DIR).mkdir()
-            for name in PLANNER_FILES:
-                if (Path(args.residual_planner) / name).exists():
-                    shutil.copy2(Path(args.residual_planner) / name, out / PLANNER_DIR / name)
         start_steps = 0
     session = {"command": command, "started": _now(), "start_steps": start_steps, "status": "running"}
     config.update(finished=False, status="running", sessions=[*config.get("sessions", []), session])
     write_config(out, config)
     model.set_logger(make_logger(out))
 
-    validation = Validation(env_kwargs, wrap, config)
+    validation = Validation(env_kwargs, spec.wrapper())
 
     class ValidationCallback(BaseCallback):
         def __init__(self) -> None:
@@ -819,7 +889,7 @@ def main(argv: list[str] | None = None) -> None:
         save_agent(model, vecnorm, run_paths(out), **extra())
         final = validation(model, vecnorm) if args.eval_freq and stopped is None else {}
         config["timing"] = {"steps": int(steps), "wall_s": wall, "steps_per_s": steps / max(wall, 1e-9),
-                            "env_s": env_seconds, "env_share": env_seconds / max(wall, 1e-9),
+                            "env_s": timer.seconds, "env_share": timer.seconds / max(wall, 1e-9),
                             "total_timesteps": int(model.num_timesteps)}
         status = "finished" if stopped is None else ("failed" if stopped[0] == "error" else "interrupted")
         session.update(status=status, ended=_now(), steps=int(steps), wall_s=wall)
@@ -845,7 +915,7 @@ def main(argv: list[str] | None = None) -> None:
               f"python train.py --resume {out}", file=sys.stderr)
         raise SystemExit(stopped[1])
     print(f"trained {steps} steps in {wall:.0f} s ({steps / max(wall, 1e-9):.0f} steps/s, "
-          f"env {100 * env_seconds / max(wall, 1e-9):.0f} % of the time); wrote {out}")
+          f"env {100 * timer.seconds / max(wall, 1e-9):.0f} % of the time); wrote {out}")
     if final:
         print("validation:", json.dumps({k: round(v, 3) for k, v in final.items()}))
 

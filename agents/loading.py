@@ -2,8 +2,11 @@
 
 An agent folder, as ``train.py`` writes it:
 
-- ``config.json``: what the agent is (algorithm, residual and plan settings, env arguments,
-  hyperparameters including the policy class name and ``policy_kwargs``).
+- ``config.json``: what the agent is (algorithm; its kind and the kind's settings, ``agent``,
+  ``correction`` and ``plan`` as ``agents.kinds.AgentSpec`` writes them; env arguments;
+  hyperparameters including the policy class name and ``policy_kwargs``). A config that records
+  the kind in flag-style keys (``residual``, ``residual_tempo``, ``plan_only``, ...; the shipped
+  ``agents/pretrained/ppo_plan`` does) is read too, by ``normalized_config`` alone.
 - ``policy.pth``: the SB3 policy's ``state_dict``, read with ``torch.load(weights_only=True)``
   (tensors only) into a policy built afresh from ``config.json`` and the observation and action
   spaces the agent acts in.
@@ -12,9 +15,9 @@ An agent folder, as ``train.py`` writes it:
 - ``model.zip`` (optional): SB3's own format, for ``PPO.load`` / ``SAC.load``. This module never
   opens it: SB3 unpickles parts of it, and unpickling can run arbitrary code.
 
-``load_agent`` returns a policy with SB3's ``predict`` for raw DDCTShift-v0 observations and,
-for residual agents, the env wrapper the policy expects
-(``ddct_gym.rollout.rollout(policy, scenarios, wrap=wrap)``).
+``load_agent`` returns a policy with SB3's ``predict`` and, for the kinds with the paper
+controller in the loop, the env wrapper the policy acts through
+(``ddct_gym.rollout.rollout(policy, scenarios, acting_env_kwargs(config), wrap=wrap)``).
 
 Legacy folders (``model.zip`` plus ``vecnormalize.pkl`` only, as train.py wrote them before, or
 an rl-zoo3 run folder) load only with ``trust_pickles=True``, with a warning. Convert a trusted
@@ -47,7 +50,12 @@ TRAINING_STATE_FILE = "training_state.pth"  # optimizer state and counters, for 
 LEGACY_MODEL_FILE = "model.zip"
 LEGACY_NORMALIZATION_FILE = "vecnormalize.pkl"
 # Policy classes a config may name, per algorithm ("MlpPolicy" is SB3's for each).
-POLICY_CLASSES = {"ppo": ("MlpPolicy", "agents.plan_policy.PlanMaskedPolicy"), "sac": ("MlpPolicy",)}
+POLICY_CLASSES = {"ppo": ("MlpPolicy",), "sac": ("MlpPolicy",)}
+# The flag-style kind keys a config.json may hold (residual: a correction; residual_tempo and
+# residual_release: the plan's ranges; plan_only: the plan kind); normalized_config reads them
+# into agent, correction and plan, and refuses the kinds it cannot build.
+FLAG_STYLE_KIND_KEYS = ("residual", "residual_scale", "residual_throttle_share", "residual_tempo", "residual_release",
+                        "residual_plan_flag", "plan_only", "residual_planner", "residual_planner_source")
 # Activation functions a policy_kwargs ``activation_fn`` may name (torch.nn classes).
 ACTIVATIONS = ("ReLU", "Tanh", "ELU", "LeakyReLU", "GELU", "SiLU", "Sigmoid")
 
@@ -92,17 +100,6 @@ class LoadedModel:
         return self.policy.predict(observation, state=state, episode_start=episode_start, deterministic=deterministic)
 
 
-def agent_policy(model: Any, config: dict[str, Any], obs_rms: Any | None = None, clip_obs: float = 10.0,
-                 epsilon: float = 1e-8) -> Any:
-    """The policy of a trained model for the step-level env (a plan agent acts through its plans)."""
-    policy = SB3Policy(model, obs_rms, clip_obs, epsilon)
-    if config.get("plan_only"):
-        from agents.residual import PlanPolicy
-
-        return PlanPolicy(policy)
-    return policy
-
-
 def acting_env_kwargs(config: dict[str, Any]) -> dict[str, Any]:
     """The env arguments an agent must be evaluated under: the action mode it acts in (the
     scenarios, and so the cars, come from the suite)."""
@@ -110,7 +107,8 @@ def acting_env_kwargs(config: dict[str, Any]) -> dict[str, Any]:
     return {"action_mode": mode} if mode != "absolute" else {}
 
 
-def _algo_class(name: str) -> Any:
+def algo_class(name: str) -> Any:
+    """SB3's class of an algorithm of ``ALGOS``."""
     from stable_baselines3 import PPO, SAC
 
     if name not in ALGOS:
@@ -166,10 +164,6 @@ def _policy_class(algo: str, name: str, source: str) -> Any:
     if name not in POLICY_CLASSES.get(algo, ()):
         raise AgentFormatError(f"{source}: policy class {name!r} is not one a {algo} agent may use "
                                f"({', '.join(POLICY_CLASSES.get(algo, ()))})")
-    if name == "agents.plan_policy.PlanMaskedPolicy":
-        from agents.plan_policy import PlanMaskedPolicy
-
-        return PlanMaskedPolicy
     if algo == "ppo":
         from stable_baselines3.ppo import MlpPolicy
     else:
@@ -177,19 +171,16 @@ def _policy_class(algo: str, name: str, source: str) -> Any:
     return MlpPolicy
 
 
-def agent_spaces(config: dict[str, Any], wrap: Callable[[Any], Any] | None) -> tuple[Any, Any]:
-    """(observation space, action space) of one sub-env as the agent saw it in training: the
-    env in the agent's action mode (``ddct_gym.env.observation_space(mode)``, ``ACTION_SPACE``),
-    through its residual wrapper, and for a plan agent through ``PlanBanditVectorEnv``."""
+def agent_spaces(config: dict[str, Any]) -> tuple[Any, Any]:
+    """(observation space, action space) of one sub-env as the agent acts in it: the env in the
+    agent's action mode (``ddct_gym.env.observation_space(mode)``, ``ACTION_SPACE``), through its
+    kind's wrapper. A plan agent's are those it trained with in ``PlanBanditVectorEnv``."""
     from ddct_gym.env import DDCTShiftVectorEnv
 
     venv = DDCTShiftVectorEnv(num_envs=1, **acting_env_kwargs(config))
+    wrap = agent_spec(config).wrapper()
     if wrap is not None:
         venv = wrap(venv)
-    if config.get("plan_only"):
-        from agents.plan_bandit import PlanBanditVectorEnv
-
-        venv = PlanBanditVectorEnv(venv)
     return venv.single_observation_space, venv.single_action_space
 
 
@@ -257,7 +248,7 @@ def load_weights(policy: Any, path: Path, config: dict[str, Any], source: str = 
             raise AgentFormatError(
                 f"{path} does not fit the policy {source} describes: {name} has shape {tuple(state[name].shape)} "
                 f"in the weights, {tuple(tensor.shape)} from the config (net_arch, or the observation or action size "
-                "of the agent's action mode and residual/plan settings)")
+                "of the agent's action mode, kind and plan settings)")
     policy.load_state_dict(state, strict=True)
 
 
@@ -336,7 +327,7 @@ class Normalization:
         return cls(obs, ret, **flags, **numbers)
 
     def write(self, path: Path) -> None:
-        _atomic_write_text(path, json.dumps(self.to_json()) + "\n")
+        atomic_write_text(path, json.dumps(self.to_json()) + "\n")
 
     def apply_to(self, vecnorm: Any) -> None:
         """Set a ``VecNormalize``'s statistics and settings to these (train.py --resume)."""
@@ -379,55 +370,68 @@ def _check_normalization(norm: Normalization | None, config: dict[str, Any], nor
     return norm
 
 
-def _policy_with(model: Any, norm: Normalization | None, config: dict[str, Any]) -> Any:
+def _policy_with(model: Any, norm: Normalization | None) -> SB3Policy:
     if norm is not None and norm.norm_obs:
-        return agent_policy(model, config, norm.obs_rms, norm.clip_obs, norm.epsilon)
-    return agent_policy(model, config)
+        return SB3Policy(model, norm.obs_rms, norm.clip_obs, norm.epsilon)
+    return SB3Policy(model)
 
 
 # ---------------------------------------------------------------------------------------------
 # Loading
 
 
-def _inside(folder: Path | None, relative: Any, what: str) -> Path:
-    """``folder / relative``, refused unless it lies strictly inside ``folder`` (symlinks resolved)."""
-    if folder is None:
-        raise AgentFormatError(f"{what} needs the agent folder it is relative to")
-    if not isinstance(relative, str) or not relative or Path(relative).is_absolute():
-        raise AgentFormatError(f"{Path(folder) / CONFIG_FILE}: {what} must be a relative path inside the agent "
-                               f"folder, got {relative!r}")
-    root = Path(folder).resolve()
-    target = (root / relative).resolve()
-    if root not in target.parents:
-        raise AgentFormatError(f"{Path(folder) / CONFIG_FILE}: {what} {relative!r} points outside the agent folder "
-                               f"{folder} (it must name a folder inside it)")
-    return target
+def normalized_config(config: dict[str, Any], source: str | Path = CONFIG_FILE) -> dict[str, Any]:
+    """``config`` with its kind as ``agent``, ``correction`` and ``plan`` (``AgentSpec.to_config``),
+    the flag-style kind keys (``FLAG_STYLE_KIND_KEYS``) read into them and dropped. A config
+    without any kind keys is a plain agent (an rl-zoo3 run, a hand-written config).
+    ``AgentFormatError`` names ``source`` for settings that make no agent."""
+    from agents.kinds import KINDS, AgentSpec
+    from agents.residual import THROTTLE_SHARE
+
+    flag_style = {k: config[k] for k in FLAG_STYLE_KIND_KEYS if k in config}
+    out = {k: v for k, v in config.items() if k not in FLAG_STYLE_KIND_KEYS}
+    if "correction" in config or "plan" in config:
+        if any(flag_style.values()):
+            raise AgentFormatError(f"{source}: holds both correction/plan and the flag-style keys "
+                                   f"{', '.join(k for k, v in flag_style.items() if v)}: keep one of them")
+    elif flag_style:
+        if flag_style.get("residual_plan_flag"):
+            raise AgentFormatError(f"{source}: residual_plan_flag: agents with a plan-pending flag "
+                                   "(PlanMaskedPolicy) are not supported; train --agent plan+residual or --agent plan")
+        if flag_style.get("residual_planner"):
+            raise AgentFormatError(f"{source}: residual_planner: a correction on a planner folder is not supported; "
+                                   "train --agent plan+residual, or use the plan agent alone")
+        tempo = flag_style.get("residual_tempo")
+        if not flag_style.get("residual"):
+            kind = out.get("agent", "plain")
+        elif flag_style.get("plan_only"):
+            kind = "plan"
+        else:
+            kind = "plan+residual" if tempo else "residual"
+        out["agent"] = kind
+        if kind in KINDS and KINDS[kind].correction:
+            out["correction"] = {"scale": flag_style.get("residual_scale", 0.3),
+                                 "throttle_share": flag_style.get("residual_throttle_share", THROTTLE_SHARE)}
+        if kind in KINDS and KINDS[kind].plan:
+            out["plan"] = {"tempo_range": tempo, "release_max": flag_style.get("residual_release") or None}
+    out.setdefault("agent", "plain")
+    try:
+        spec = AgentSpec.from_config(out)
+    except ValueError as e:
+        raise AgentFormatError(f"{source}: {e}") from None
+    return {**out, **spec.to_config()}
 
 
-def residual_wrapper(config: dict[str, Any], folder: str | Path | None = None,
-                     trust_pickles: bool = False) -> Callable[[Any], Any] | None:
-    """The env wrapper a residual agent acts through. A ``residual_planner`` is a plan agent's
-    folder inside ``folder`` (the agent folder ships its planner inside it); paths outside it
-    are refused."""
-    if not config.get("residual"):
-        return None
-    from agents.residual import THROTTLE_SHARE, PlannedResidual, ResidualVectorEnv
-    from baselines import PaperController
+def agent_spec(config: dict[str, Any], source: str | Path = CONFIG_FILE) -> Any:
+    """The ``agents.kinds.AgentSpec`` of a config (either layout, ``normalized_config``)."""
+    from agents.kinds import AgentSpec
 
-    scale = float(config.get("residual_scale", 0.3))
-    share = float(config.get("residual_throttle_share", THROTTLE_SHARE))
-    tempo, release = config.get("residual_tempo"), config.get("residual_release")
-    flag = bool(config.get("residual_plan_flag", False))
-    planner_path = config.get("residual_planner")
-    if planner_path:
-        inside = _inside(Path(folder) if folder is not None else None, planner_path, "residual_planner")
-        planner_policy, _, planner_config = load_agent(inside, trust_pickles=trust_pickles)
-        if not planner_config.get("plan_only"):
-            raise AgentFormatError(f"{inside}: the residual_planner must be a plan agent (train.py --plan-only)")
-        planner = planner_policy.plan_policy
-        return lambda venv: PlannedResidual(ResidualVectorEnv(venv, PaperController(), scale, share, tempo, release),
-                                            planner)
-    return lambda venv: ResidualVectorEnv(venv, PaperController(), scale, share, tempo, release, flag)
+    return AgentSpec.from_config(normalized_config(config, source))
+
+
+def agent_wrapper(config: dict[str, Any], source: str | Path = CONFIG_FILE) -> Callable[[Any], Any] | None:
+    """The env wrapper the agent acts through (None for the kinds that act on the env itself)."""
+    return agent_spec(config, source).wrapper()
 
 
 def read_config(path: Path) -> dict[str, Any]:
@@ -487,7 +491,7 @@ def _zoo_config(folder: Path) -> dict[str, Any]:
     if algo not in ALGOS:
         raise AgentFormatError(f"{folder}: an rl-zoo3 run folder must sit in a folder named after its algorithm "
                                f"({', '.join(ALGOS)}), got {folder.parent.name!r}")
-    return {"algo": algo, "residual": False, "env_kwargs": {}}
+    return {"algo": algo, "agent": "plain", "env_kwargs": {}}
 
 
 def load_model(model_path: Path, norm_path: Path, config: dict[str, Any], folder: Path | None = None,
@@ -506,13 +510,13 @@ def load_model(model_path: Path, norm_path: Path, config: dict[str, Any], folder
                                    + _convert_hint(model_path))
         return _load_legacy(model_path, norm_path, config, folder)
     source = str(Path(folder) / CONFIG_FILE) if folder is not None else CONFIG_FILE
-    wrap = residual_wrapper(config, folder, trust_pickles)
-    observation_space, action_space = agent_spaces(config, wrap)
+    config = normalized_config(config, source)
+    observation_space, action_space = agent_spaces(config)
     policy = build_policy(config, observation_space, action_space, source)
     load_weights(policy, weights, config, source)
     norm = Normalization.read(norm_json) if norm_json.exists() else None
     norm = _check_normalization(norm, config, norm_json, observation_space.shape, source)
-    return _policy_with(LoadedModel(policy), norm, config), wrap, config
+    return _policy_with(LoadedModel(policy), norm), agent_wrapper(config), config
 
 
 def _load_legacy(model_path: Path, norm_path: Path, config: dict[str, Any], folder: Path | None
@@ -520,23 +524,25 @@ def _load_legacy(model_path: Path, norm_path: Path, config: dict[str, Any], fold
     """The pickled format: SB3's ``load`` and ``pickle.load``. Only for trusted files."""
     import pickle
 
+    source = str(Path(folder) / CONFIG_FILE) if folder is not None else CONFIG_FILE
+    config = normalized_config(config, source)
     warnings.warn(f"loading the pickled agent files {model_path} and {norm_path.name} (trust_pickles=True): "
                   "this runs any code they hold", UserWarning, stacklevel=3)
-    model = _algo_class(config["algo"]).load(model_path, device="cpu")
+    model = algo_class(config["algo"]).load(model_path, device="cpu")
     norm = None
     if norm_path.exists():
         with open(norm_path, "rb") as f:
             norm = Normalization.of(pickle.load(f))
-    source = str(Path(folder) / CONFIG_FILE) if folder is not None else CONFIG_FILE
     norm = _check_normalization(norm, config, norm_path, model.observation_space.shape, source)
-    return _policy_with(model, norm, config), residual_wrapper(config, folder, trust_pickles=True), config
+    return _policy_with(model, norm), agent_wrapper(config), config
 
 
 # ---------------------------------------------------------------------------------------------
 # Saving (train.py) and converting legacy folders
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write ``path`` through a temporary file beside it, so that it is never half written."""
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(text)
     os.replace(tmp, path)
@@ -610,10 +616,11 @@ def convert(folder: str | Path, delete_pickles: bool = False) -> Path:
         norm_path = folder / model_path.stem / LEGACY_NORMALIZATION_FILE
     if not model_path.exists():
         raise AgentFormatError(f"{model_path}: missing (nothing to convert)")
+    config = normalized_config(config, config_path)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         legacy_policy, _, _ = _load_legacy(model_path, norm_path, config, folder)
-    model = _algo_class(config["algo"]).load(model_path, device="cpu")
+    model = algo_class(config["algo"]).load(model_path, device="cpu")
     hp = dict(config.get("hyperparams") or {})
     policy_kwargs = {k: v for k, v in model.policy_kwargs.items() if k != "use_sde"}
     hp["policy_kwargs"] = policy_kwargs_to_json(policy_kwargs, str(model_path))
@@ -633,9 +640,9 @@ def convert(folder: str | Path, delete_pickles: bool = False) -> Path:
     save_policy(model, folder / POLICY_FILE)
     if norm is not None:
         norm.write(folder / NORMALIZATION_FILE)
-    _atomic_write_text(config_path, json.dumps(config, indent=1) + "\n")
+    atomic_write_text(config_path, json.dumps(config, indent=1) + "\n")
     converted, _, _ = load_agent(folder)
-    obs_space = getattr(converted, "plan_policy", converted).model.observation_space
+    obs_space = converted.model.observation_space
     rng = np.random.default_rng(0)
     obs = rng.normal(size=(256, *obs_space.shape)).astype(np.float32)
     obs = np.clip(obs, obs_space.low, obs_space.high).astype(np.float32)

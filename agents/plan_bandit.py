@@ -1,24 +1,24 @@
 """Plan agents: a policy that chooses the paper controller's plan for each shift, nothing else.
 
-A residual agent with plan actions (``agents/residual.py``) sets the plan at a shift's first
-step and corrects the controller's action at every step after it. PPO then learns the plan,
-one decision in a shift of ~60 steps, from an advantage that the other steps' exploration
+Learned inside a 10 ms-step env (the ``plan+residual`` kind), the plan is one decision in a
+shift of ~60 steps, and PPO learns it from an advantage that the other steps' exploration
 blurs; in our runs it settles on plans far from the best ones (``python -m
 agents.plan_effect``). The plan alone is a contextual bandit, and ``PlanBanditVectorEnv``
-poses it as one: one step of it is one whole shift.
+poses it as one on the plan layer (``agents.plan.PlanVectorEnv``): one step of it is one whole
+shift.
 
-- Observation: the residual env's observation at the shift's first step (the env's 18
-  entries, the controller's first action, zeros for the plan not yet chosen).
+- Observation: the plan layer's at the shift's first step (the env's 18 entries, the
+  controller's first action, zeros for the plan not yet chosen).
 - Action: the plan actions only (tempo, and release time when configured), in [-1, 1].
 - Reward: the shift's undiscounted return in the wrapped env (its reward plus any shaping),
-  with the controller driving and no correction.
+  with the controller driving.
 - Every step terminates; ``final_info`` carries the shift's friction work, peak jerk,
   success and duration, so ``VecMonitor`` logs them per shift.
 
 All sub-envs run their shifts as one batch until the last one ends; a sub-env whose shift has
-ended runs on (its next shift, at the slowest tempo, is discarded), then all reset together.
-``agents.residual.PlanPolicy`` turns a trained plan model into a policy for the step-level
-residual env, which is how evaluate.py runs it.
+ended runs on (its next shift, at the slowest plan, is discarded), then all reset together.
+A trained plan model acts in ``PlanVectorEnv`` itself, step by step, which is how evaluate.py
+runs it: its observation there at a shift's first step is the one it was trained on.
 """
 
 from __future__ import annotations
@@ -29,32 +29,25 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector.utils import batch_space
 
-from agents.residual import ResidualVectorEnv
+from agents.plan import PlanSpace, PlanVectorEnv
+from agents.residual import checked_actions
 
 FINAL_KEYS = ("friction_work", "peak_jerk", "success", "shift_duration")
-
-
-def _residual(env: gym.vector.VectorEnv) -> ResidualVectorEnv:
-    while not isinstance(env, ResidualVectorEnv):
-        if not hasattr(env, "env"):
-            raise ValueError("PlanBanditVectorEnv needs a ResidualVectorEnv with plan actions inside")
-        env = env.env
-    return env
 
 
 class PlanBanditVectorEnv(gym.vector.VectorEnv):
     """One step per shift: the action is the plan, the reward the shift's return."""
 
-    def __init__(self, env: gym.vector.VectorEnv, max_shift_steps: int = 400) -> None:
-        residual = _residual(env)
-        if not residual.n_plan:
-            raise ValueError("PlanBanditVectorEnv needs plan actions (ResidualVectorEnv tempo_range)")
+    def __init__(self, env: gym.vector.VectorEnv, space: PlanSpace, controller: Any = None,
+                 max_shift_steps: int = 400) -> None:
         self.env = env
-        self.n_plan = residual.n_plan
+        self.plan_env = PlanVectorEnv(env, space, controller=controller)
+        self.space = space
+        self.n_plan = space.n_actions
         self.max_shift_steps = int(max_shift_steps)
         self.num_envs = env.num_envs
-        self.single_observation_space = env.single_observation_space
-        self.observation_space = env.observation_space
+        self.single_observation_space = self.plan_env.single_observation_space
+        self.observation_space = self.plan_env.observation_space
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, (self.n_plan,), dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.metadata = {**env.metadata, "autoreset_mode": gym.vector.AutoresetMode.SAME_STEP}
@@ -63,32 +56,29 @@ class PlanBanditVectorEnv(gym.vector.VectorEnv):
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
-        self._obs, info = self.env.reset(seed=seed, options=options)
+        self._obs, info = self.plan_env.reset(seed=seed, options=options)
         return self._obs, info
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        plan = np.asarray(actions, dtype=np.float32)
         n = self.num_envs
-        if plan.shape != (n, self.n_plan) or not np.isfinite(plan).all():
-            raise ValueError(f"plan actions must be finite with shape ({n}, {self.n_plan}), got {plan.shape}")
+        plan = checked_actions(actions, n, self.n_plan, "plan actions")
         if self._obs is None:
             raise RuntimeError("call reset() before step()")
-        action = np.zeros((n, 3 + self.n_plan), dtype=np.float32)
-        action[:, 3:] = np.clip(plan, -1.0, 1.0)
+        action = np.clip(plan, -1.0, 1.0)
         total = np.zeros(n)
         done = np.zeros(n, dtype=bool)
         final = {k: np.zeros(n) for k in FINAL_KEYS}
         for _ in range(self.max_shift_steps):
-            _, reward, terminated, truncated, info = self.env.step(action)
+            _, reward, terminated, truncated, info = self.plan_env.step(action)
             total += np.where(done, 0.0, reward)
             ended = (terminated | truncated) & ~done
             if ended.any():
                 for k in FINAL_KEYS:
                     final[k][ended] = np.asarray(info["final_info"][k], dtype=float)[ended]
                 done |= ended
-                # The discarded next shift of an ended sub-env runs at the slowest tempo, so
+                # The discarded next shift of an ended sub-env runs at the slowest plan, so
                 # that it rarely ends (and autoresets, the costly part) before the batch does.
-                action[ended, 3:] = 1.0
+                action[ended] = 1.0
                 if done.all():
                     break
         else:
@@ -104,4 +94,4 @@ class PlanBanditVectorEnv(gym.vector.VectorEnv):
         return obs, total, every.copy(), np.zeros(n, dtype=bool), info
 
     def close(self, **kwargs: Any) -> None:
-        self.env.close(**kwargs)
+        self.plan_env.close(**kwargs)

@@ -2,10 +2,10 @@
 
     python -m agents.plan_effect agents/pretrained/ppo_plan [--suite robust]
 
-Runs the agent over the suite and records the plan (tempo, release) it chose for each shift,
-then runs the paper controller alone with exactly those plans and no correction. The
-difference between the two rows is what the learned correction adds; the second row against
-the front is what the learned plan choice adds.
+Runs the agent (``plan`` or ``plan+residual``) over the suite and records the plan (tempo,
+release) it chose for each shift, then runs the paper controller alone with exactly those plans
+and no correction. The difference between the two rows is what the learned correction adds; the
+second row against the front is what the learned plan choice adds.
 """
 
 from __future__ import annotations
@@ -15,9 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from agents.loading import load_agent
-from agents.residual import FixedPlans, ResidualVectorEnv
-from baselines import PaperController
+from agents.loading import agent_spec, load_agent
+from agents.plan import FixedPlans, PlanVectorEnv
 from ddct_gym import suites
 from ddct_gym.rollout import rollout, summarize
 
@@ -28,26 +27,24 @@ def main() -> None:
     parser.add_argument("--suite", default="robust")
     args = parser.parse_args()
     policy, wrap, config = load_agent(args.folder)
-    if not config.get("residual_tempo"):
-        raise SystemExit(f"{args.folder} has no plan actions (train.py --residual-tempo)")
+    space = agent_spec(config).plan
+    if space is None:
+        raise SystemExit(f"{args.folder} chooses no plan (a {config['agent']} agent; train.py --agent plan or "
+                         "plan+residual)")
     scenarios = suites.load(args.suite)
-    envs: list[ResidualVectorEnv] = []
     plans: list[np.ndarray] = []
     predict = policy.predict
 
     def recording(obs: np.ndarray, *a: Any, **k: Any) -> tuple[np.ndarray, Any]:
         action, state = predict(obs, *a, **k)
-        if not plans:  # the first call sees every shift's first step: its plan
-            plans.append(np.clip(action[:, 3:], -1.0, 1.0))
+        if not plans:  # the first call sees every shift's first step: its plan (the action's last entries)
+            plans.append(np.clip(action[:, -space.n_actions:], -1.0, 1.0))
         return action, state
 
     policy.predict = recording  # type: ignore[method-assign]
-    agent = rollout(policy, scenarios, wrap=lambda venv: envs.append(wrap(venv)) or envs[-1])
-    env = envs[0]
-    alone = rollout(FixedPlans(plans[0]), scenarios, wrap=lambda venv: ResidualVectorEnv(
-        venv, PaperController(), env.scale, tempo_range=env.tempo_range, release_max=env.release_max))
-    lo, hi = env.tempo_range
-    tempo = lo * (hi / lo) ** ((plans[0][:, 0].astype(float) + 1.0) / 2.0)
+    agent = rollout(policy, scenarios, wrap=wrap)
+    alone = rollout(FixedPlans(plans[0]), scenarios, wrap=lambda venv: PlanVectorEnv(venv, space))
+    tempo = space.time_scale(plans[0].astype(float))
     print(f"suite {args.suite}, {len(scenarios)} shifts; time_scale chosen: median {np.median(tempo):.2f}, "
           f"range {tempo.min():.2f}-{tempo.max():.2f}")
     for name, result in (("agent", agent), ("controller with the agent's plans", alone)):

@@ -1,32 +1,46 @@
-"""The residual wrapper: the zero correction is the base controller; bounds; augmented observations."""
+"""The controller-in-the-loop layers: the residual correction (the zero correction is the base
+controller; bounds; augmented observations), the plan layer (each shift at its own plan), the
+plan bandit (one step is one shift), the shaping, and the agent kinds."""
 
 import numpy as np
 import pytest
 
-from agents.residual import THROTTLE_SHARE, FixedPlans, ResidualVectorEnv
+from agents.kinds import KINDS, AgentSpec
+from agents.plan import FixedPlans, PlanSpace, PlanVectorEnv
+from agents.residual import THROTTLE_SHARE, Correction, ResidualVectorEnv
 from baselines import PaperController
 from ddct_gym import suites
 from ddct_gym.env import DDCTShiftVectorEnv
 from ddct_gym.rollout import rollout
 
+MEASURED = ("peak_jerk", "friction_work", "shift_duration")
+
 
 class _Zero:
+    def __init__(self, width: int = 3) -> None:
+        self.width = width
+
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
-        return np.zeros((len(obs), 3), dtype=np.float32), state
+        return np.zeros((len(obs), self.width), dtype=np.float32), state
+
+
+def _same_measurements(a, b):
+    for key in MEASURED:
+        np.testing.assert_array_equal(a.metrics[key], b.metrics[key])
 
 
 def test_zero_correction_reproduces_the_base_controller():
     scenarios = suites.load("paper")
     base = rollout(PaperController(), scenarios)
     residual = rollout(_Zero(), scenarios, wrap=lambda venv: ResidualVectorEnv(venv, PaperController(), 0.3))
-    for key in ("peak_jerk", "friction_work", "shift_duration"):
-        np.testing.assert_array_equal(base.metrics[key], residual.metrics[key])
+    _same_measurements(base, residual)
 
 
 def test_observation_carries_the_base_action_and_corrections_are_bounded():
     env = ResidualVectorEnv(DDCTShiftVectorEnv(num_envs=2), PaperController(), scale=0.3)
     obs, _ = env.reset(seed=0, options={"shift": "1-2", "pedal": 0.3})
     assert obs.shape == (2, 21) and env.observation_space.contains(obs)
+    assert env.single_action_space.shape == (3,)
     base_action = obs[:, 18:].copy()
     _, _, _, _, info = env.step(np.full((2, 3), 5.0, dtype=np.float32))  # clipped to +1
     applied = np.clip(base_action + 0.3 * np.array([1.0, 1.0, THROTTLE_SHARE]), -1, 1)
@@ -35,8 +49,12 @@ def test_observation_carries_the_base_action_and_corrections_are_bounded():
     np.testing.assert_allclose(info["throttle"], x[:, 2], rtol=1e-6)
     with pytest.raises(ValueError, match="residual actions"):
         env.step(np.full((2, 3), np.nan, dtype=np.float32))
+    with pytest.raises(ValueError, match=r"residual actions must be finite with shape \(2, 3\)"):
+        env.step(np.zeros((2, 4), dtype=np.float32))
     with pytest.raises(ValueError, match="residual scale"):
         ResidualVectorEnv(DDCTShiftVectorEnv(num_envs=1), PaperController(), scale=0.0)
+    with pytest.raises(ValueError, match="throttle_share"):
+        Correction(0.3, throttle_share=-1.0)
 
 
 def test_final_observations_of_ended_episodes_are_augmented_too():
@@ -52,52 +70,87 @@ def test_final_observations_of_ended_episodes_are_augmented_too():
     pytest.fail("no episode ended")
 
 
-def test_tempo_action_runs_each_shift_at_its_own_time_scale():
+def test_plan_space_maps_actions_to_time_scale_and_release():
+    space = PlanSpace((0.25, 1.0), release_max=0.1)
+    actions = np.array([[-1.0, -1.0], [0.0, 0.0], [1.0, 1.0]])
+    np.testing.assert_array_equal(space.time_scale(actions), [0.25, 0.5, 1.0])  # log-uniform, exact in binary
+    np.testing.assert_allclose(space.release(actions), [0.0, 0.05, 0.1], rtol=1e-15)
+    assert space.n_actions == 2 and PlanSpace((0.3, 2.0)).n_actions == 1
+    assert PlanSpace((0.3, 2.0)).release(actions) is None
+    for bad in ((2.0, 0.3), (0.0, 1.0), (0.3, float("inf")), (1.0,)):
+        with pytest.raises(ValueError, match="tempo_range"):
+            PlanSpace(bad)
+    with pytest.raises(ValueError, match="release_max"):
+        PlanSpace((0.3, 2.0), release_max=0.0)
+
+
+def test_plan_layer_runs_each_shift_at_its_own_time_scale():
     # tempo range (0.25, 1): action -1 -> 0.25, 0 -> 0.5, +1 -> 1.0, all exact in binary
     scenarios = suites.load("paper") * 3
     tempo = np.array([-1.0, -1.0, 0.0, 0.0, 1.0, 1.0])
-    wrap = lambda venv: ResidualVectorEnv(venv, PaperController(), 0.3, tempo_range=(0.25, 1.0))  # noqa: E731
-    mixed = rollout(FixedPlans(tempo), scenarios, wrap=wrap)
+    mixed = rollout(FixedPlans(tempo), scenarios, wrap=lambda venv: PlanVectorEnv(venv, PlanSpace((0.25, 1.0))))
     for k, scale in enumerate((0.25, 0.5, 1.0)):
         alone = rollout(PaperController(time_scale=scale), scenarios[2 * k: 2 * k + 2])
-        for key in ("peak_jerk", "friction_work", "shift_duration"):
+        for key in MEASURED:
             np.testing.assert_array_equal(mixed.metrics[key][2 * k: 2 * k + 2], alone.metrics[key])
     assert mixed.metrics["shift_duration"][0] < mixed.metrics["shift_duration"][4]
 
 
-def test_tempo_observation_and_bad_input():
-    env = ResidualVectorEnv(DDCTShiftVectorEnv(num_envs=2), PaperController(), 0.3, tempo_range=(0.3, 2.0))
-    assert env.single_action_space.shape == (4,)
-    obs, _ = env.reset(seed=0, options={"shift": "1-2", "pedal": 0.3})
-    assert obs.shape == (2, 22) and (obs[:, 21] == 0).all()
-    obs, *_ = env.step(np.array([[0, 0, 0, -0.5], [0, 0, 0, 0.5]], dtype=np.float32))
-    np.testing.assert_array_equal(obs[:, 21], [-0.5, 0.5])
-    np.testing.assert_allclose(env.tempo, 0.3 * (2.0 / 0.3) ** np.array([0.25, 0.75]), rtol=1e-6)
-    obs, *_ = env.step(np.array([[0, 0, 0, 1], [0, 0, 0, 1]], dtype=np.float32))  # ignored after the first step
-    np.testing.assert_array_equal(obs[:, 21], [-0.5, 0.5])
-    with pytest.raises(ValueError, match=r"shape \(2, 4\)"):
-        env.step(np.zeros((2, 3), dtype=np.float32))
-    with pytest.raises(ValueError, match="tempo_range"):
-        ResidualVectorEnv(DDCTShiftVectorEnv(num_envs=1), PaperController(), 0.3, tempo_range=(2.0, 0.3))
+def test_plan_layer_observation_action_layout_and_bad_input():
+    plan_only = PlanVectorEnv(DDCTShiftVectorEnv(num_envs=2), PlanSpace((0.3, 2.0)))
+    with_correction = PlanVectorEnv(DDCTShiftVectorEnv(num_envs=2), PlanSpace((0.3, 2.0)), Correction(0.3))
+    assert plan_only.single_action_space.shape == (1,) and with_correction.single_action_space.shape == (4,)
+    for env, width in ((plan_only, 1), (with_correction, 4)):
+        obs, _ = env.reset(seed=0, options={"shift": "1-2", "pedal": 0.3})
+        # the env's 18 entries, the controller's action for the coming step, the plan (0 before the choice)
+        assert obs.shape == (2, 22) and env.observation_space.contains(obs) and (obs[:, 21] == 0).all()
+        first = PaperController().predict(obs[:, :18])[0]
+        np.testing.assert_array_equal(obs[:, 18:21], first)
+        action = np.zeros((2, width), dtype=np.float32)
+        action[:, -1] = [-0.5, 0.5]
+        obs, *_ = env.step(action)
+        np.testing.assert_array_equal(obs[:, 21], [-0.5, 0.5])
+        np.testing.assert_allclose(env.tempo, 0.3 * (2.0 / 0.3) ** np.array([0.25, 0.75]), rtol=1e-6)
+        action[:, -1] = 1.0
+        obs, *_ = env.step(action)  # the plan is read at a shift's first step only
+        np.testing.assert_array_equal(obs[:, 21], [-0.5, 0.5])
+        np.testing.assert_array_equal(env.plan_actions[:, 0], [-0.5, 0.5])
+        with pytest.raises(ValueError, match=rf"actions must be finite with shape \(2, {width}\)"):
+            env.step(np.zeros((2, width + 1), dtype=np.float32))
     with pytest.raises(ValueError, match="time_scale"):
-        env.base_policy.replan(env._obs, np.ones(2, dtype=bool), 0.0)
+        plan_only.controller.replan(plan_only._obs, np.ones(2, dtype=bool), 0.0)
+    with pytest.raises(ValueError, match="replan"):
+        PlanVectorEnv(DDCTShiftVectorEnv(num_envs=1), PlanSpace((0.3, 2.0)), controller=_Zero())
 
 
 def test_release_action_sets_the_off_going_clutch_release_per_shift():
     # power-on downshifts at pedal 0.9 whose old clutch is weaker than nominal
     scenarios = [suites.load("robust")[i] for i in (113, 117, 119)]
-    wrap = lambda venv: ResidualVectorEnv(venv, PaperController(), 0.3, tempo_range=(0.25, 1.0),  # noqa: E731
-                                          release_max=0.1)
+    space = PlanSpace((0.25, 1.0), release_max=0.1)
     for release_action, release in ((-1.0, 0.0), (0.0, 0.05), (1.0, 0.1)):
         plan = FixedPlans(np.stack((np.ones(3), np.full(3, release_action)), axis=1))
-        mixed = rollout(plan, scenarios, wrap=wrap)
-        alone = rollout(PaperController(t_release=release), scenarios)
-        for key in ("peak_jerk", "friction_work", "shift_duration"):
-            np.testing.assert_array_equal(mixed.metrics[key], alone.metrics[key])
+        mixed = rollout(plan, scenarios, wrap=lambda venv: PlanVectorEnv(venv, space))
+        _same_measurements(mixed, rollout(PaperController(t_release=release), scenarios))
     # the gentler release is what keeps these shifts within the comfort bound
     assert rollout(PaperController(t_release=0.1), scenarios).metrics["peak_jerk"].max() < 10.0
-    with pytest.raises(ValueError, match="release_max needs tempo_range"):
-        ResidualVectorEnv(DDCTShiftVectorEnv(num_envs=1), PaperController(), 0.3, release_max=0.1)
+
+
+def test_plan_and_residual_compose_the_zero_correction_is_the_plan_alone():
+    scenarios = suites.load("paper") * 2
+    plan = np.array([[-1.0, 0.0], [0.5, 1.0], [0.0, -1.0], [1.0, 0.5]], dtype=np.float32)
+    space = PlanSpace((0.3, 2.0), release_max=0.15)
+
+    class ZeroCorrectionAndPlan:
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return np.concatenate((np.zeros((len(obs), 3), np.float32), plan), axis=1), state
+
+    alone = rollout(FixedPlans(plan), scenarios, wrap=lambda venv: PlanVectorEnv(venv, space))
+    both = rollout(ZeroCorrectionAndPlan(), scenarios, wrap=lambda venv: PlanVectorEnv(venv, space, Correction(0.3)))
+    _same_measurements(alone, both)
+    # a correction changes the shift: plan+residual is more than the plan
+    moved = rollout(FixedPlans(np.concatenate((np.full((4, 3), 0.5, np.float32), plan), axis=1)), scenarios,
+                    wrap=lambda venv: PlanVectorEnv(venv, space, Correction(0.3)))
+    assert not np.array_equal(moved.metrics["friction_work"], alone.metrics["friction_work"])
 
 
 def test_peak_jerk_shaping_sums_to_the_peak_cost_of_each_shift():
@@ -126,27 +179,6 @@ def test_peak_jerk_shaping_sums_to_the_peak_cost_of_each_shift():
         PeakJerkShaping(DDCTShiftVectorEnv(num_envs=1), -1.0)
 
 
-def test_plan_flag_marks_the_first_step_of_each_shift():
-    with pytest.raises(ValueError, match="plan_flag"):
-        ResidualVectorEnv(DDCTShiftVectorEnv(num_envs=1), PaperController(), plan_flag=True)
-    env = ResidualVectorEnv(DDCTShiftVectorEnv(num_envs=2), PaperController(), 0.3, tempo_range=(0.5, 2.0),
-                            plan_flag=True)
-    obs, _ = env.reset(seed=1, options={"shift": "2-1", "pedal": 0.3, "speed_kmh": 7.069})
-    assert obs.shape == (2, 23) and env.observation_space.contains(obs) and (obs[:, -1] == 1).all()
-    action = np.zeros((2, 4), dtype=np.float32)
-    action[:, 3] = 0.5
-    for _ in range(300):
-        obs, _, terminated, truncated, info = env.step(action)
-        ended = terminated | truncated
-        np.testing.assert_array_equal(obs[:, -1], ended.astype(np.float32))  # a new shift starts pending
-        np.testing.assert_array_equal(obs[~ended, -2], 0.5)
-        if ended.any():
-            i = int(np.flatnonzero(ended)[0])
-            assert info["final_obs"][i][-1] == 0.0 and info["final_obs"][i][-2] == 0.5
-            return
-    pytest.fail("no episode ended")
-
-
 def test_plan_bandit_step_is_one_whole_shift_of_the_controller_with_that_plan():
     from agents.plan_bandit import PlanBanditVectorEnv
     from agents.shaping import PeakJerkShaping
@@ -154,41 +186,82 @@ def test_plan_bandit_step_is_one_whole_shift_of_the_controller_with_that_plan():
     scenarios = suites.load("paper") * 2
     n = len(scenarios)
     plan = np.array([[-1.0, 0.0], [0.5, 1.0], [0.0, -1.0], [1.0, 0.5]], dtype=np.float32)
+    space = PlanSpace((0.3, 2.0), release_max=0.15)
     seeds = [int(s.get("seed", i)) for i, s in enumerate(scenarios)]
     options = {"scenarios": [{k: v for k, v in s.items() if k != "seed"} for s in scenarios]}
 
     def shaped() -> PeakJerkShaping:
-        inner = ResidualVectorEnv(DDCTShiftVectorEnv(num_envs=n), PaperController(), 0.3, tempo_range=(0.3, 2.0),
-                                  release_max=0.15)
-        return PeakJerkShaping(inner, 0.3, 2.0)
+        return PeakJerkShaping(DDCTShiftVectorEnv(num_envs=n), 0.3, 2.0)
 
-    bandit = PlanBanditVectorEnv(shaped())
+    bandit = PlanBanditVectorEnv(shaped(), space)
+    assert bandit.single_action_space.shape == (2,) and bandit.single_observation_space.shape == (23,)
     first, _ = bandit.reset(seed=seeds, options=options)
+    assert (first[:, 21:] == 0).all()  # the plan not yet chosen
     obs, reward, terminated, truncated, info = bandit.step(plan)
     assert terminated.all() and not truncated.any() and obs.shape == first.shape
     np.testing.assert_array_equal(info["final_obs"][0], first[0])
     assert not np.array_equal(obs, first)  # the next shifts are new draws
 
-    # The same shifts step by step: the summed reward and the measured shift agree exactly.
-    steps = shaped()
-    steps.reset(seed=seeds, options=options)
+    # The same shifts step by step in the plan layer: the summed reward and the measured shift agree exactly.
+    steps = PlanVectorEnv(shaped(), space)
+    np.testing.assert_array_equal(steps.reset(seed=seeds, options=options)[0], first)
     total, running = np.zeros(n), np.ones(n, dtype=bool)
-    action = np.concatenate((np.zeros((n, 3), np.float32), plan), axis=1)
     while running.any():
-        _, r, term, trunc, step_info = steps.step(action)
+        _, r, term, trunc, step_info = steps.step(plan)
         total += np.where(running, r, 0.0)
         for i in np.flatnonzero((term | trunc) & running):
             for key in ("friction_work", "peak_jerk", "success"):
                 assert info["final_info"][key][i] == step_info["final_info"][key][i]
         running &= ~(term | trunc)
     np.testing.assert_allclose(reward, total, rtol=1e-12)
-    measured = rollout(FixedPlans(plan), scenarios, wrap=lambda venv: ResidualVectorEnv(
-        venv, PaperController(), 0.3, tempo_range=(0.3, 2.0), release_max=0.15))
+    measured = rollout(FixedPlans(plan), scenarios, wrap=lambda venv: PlanVectorEnv(venv, space))
     np.testing.assert_array_equal(measured.metrics["friction_work"], info["final_info"]["friction_work"])
 
     with pytest.raises(ValueError, match="plan actions must be finite"):
         bandit.step(np.full((n, 2), np.nan, dtype=np.float32))
     with pytest.raises(ValueError, match="plan actions must be finite"):
         bandit.step(np.zeros((n, 3), dtype=np.float32))
-    with pytest.raises(ValueError, match="plan actions"):
-        PlanBanditVectorEnv(ResidualVectorEnv(DDCTShiftVectorEnv(num_envs=1), PaperController()))
+
+
+def test_agent_kinds_and_their_settings():
+    assert set(KINDS) == {"scratch", "plain", "residual", "plan", "plan+residual"}
+    plan, correction = PlanSpace((0.3, 2.0), 0.15), Correction(0.2)
+    spec = AgentSpec("plan+residual", correction, plan)
+    assert AgentSpec.from_config(spec.to_config()) == spec
+    assert spec.to_config() == {"agent": "plan+residual",
+                                "correction": {"scale": 0.2, "throttle_share": THROTTLE_SHARE},
+                                "plan": {"tempo_range": [0.3, 2.0], "release_max": 0.15}}
+    assert AgentSpec("scratch").wrapper() is None and AgentSpec("plain").wrapper() is None
+    for kind, width, obs_size in (("residual", 3, 21), ("plan", 2, 23), ("plan+residual", 5, 23)):
+        settings = {"correction": correction if KINDS[kind].correction else None,
+                    "plan": plan if KINDS[kind].plan else None}
+        env = AgentSpec(kind, **settings).wrapper()(DDCTShiftVectorEnv(num_envs=1))
+        assert env.single_action_space.shape == (width,) and env.single_observation_space.shape == (obs_size,)
+    for bad in (("residual", None, None), ("plan", correction, plan), ("plain", None, plan), ("mixed", None, None)):
+        with pytest.raises(ValueError):
+            AgentSpec(*bad)
+
+
+def test_flag_style_configs_are_read_into_the_kinds():
+    from agents.loading import AgentFormatError, normalized_config
+
+    base = {"algo": "ppo", "env_kwargs": {}}
+    cases = [({}, "plain", None, None), ({"residual": False, "agent": "scratch"}, "scratch", None, None),
+             ({"residual": True, "residual_scale": 0.2}, "residual", 0.2, None),
+             ({"residual": True, "residual_tempo": [0.3, 2.0]}, "plan+residual", 0.3, [0.3, 2.0]),
+             ({"residual": True, "residual_tempo": [0.3, 2.0], "residual_release": 0.15, "plan_only": True,
+               "residual_plan_flag": False}, "plan", None, [0.3, 2.0])]
+    for keys, kind, scale, tempo in cases:
+        config = normalized_config({**base, **keys})
+        assert config["agent"] == kind and not {"residual", "plan_only", "residual_tempo"} & set(config)
+        assert (config["correction"] or {}).get("scale") == scale
+        assert (config["plan"] or {}).get("tempo_range") == tempo
+        assert normalized_config(config) == config  # the kinds' layout reads as itself
+    for keys, message in (({"residual": True, "residual_tempo": [0.3, 2.0], "residual_plan_flag": True},
+                           "residual_plan_flag"),
+                          ({"residual": True, "residual_planner": "planner"}, "residual_planner"),
+                          ({"residual": True, "plan_only": True}, "tempo_range"),
+                          ({"agent": "plan", "plan": None}, "needs its plan"),
+                          ({"agent": "residual", "correction": {"scale": 0.3}, "residual": True}, "keep one")):
+        with pytest.raises(AgentFormatError, match=message):
+            normalized_config({**base, **keys}, "my/config.json")

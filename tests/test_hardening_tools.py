@@ -50,7 +50,7 @@ def make_agent(folder: Path, *, algo: str = "ppo", norm_obs: bool = False, seed:
                               "normalize": {"norm_obs": norm_obs, "norm_reward": False}}, **config_extra}
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "config.json").write_text(json.dumps(config))
-    obs_space, action_space = loading.agent_spaces(config, loading.residual_wrapper(config, folder))
+    obs_space, action_space = loading.agent_spaces(config)
     torch.manual_seed(seed)
     policy = loading.build_policy(config, obs_space, action_space)
     torch.save(policy.state_dict(), folder / "policy.pth")
@@ -129,31 +129,6 @@ def test_checkpoint_loading_reads_the_safe_siblings_only(tmp_path):
     policy, _, _ = loading.load_model(ckpt / "ppo_64_steps.zip", ckpt / "ppo_vecnormalize_64_steps.pkl", config, run)
     assert policy.predict(np.zeros((1, 18), dtype=np.float32))[0].shape == (1, 3)
     assert not (tmp_path / "from_zip").exists() and not (tmp_path / "from_pkl").exists()
-
-
-@pytest.mark.parametrize("planner", ["../outside", "/tmp", "sub/../../outside", "."])
-def test_residual_planner_must_lie_inside_the_agent_folder(tmp_path, planner):
-    make_agent(tmp_path / "outside", residual=True, residual_tempo=[0.3, 2.0], residual_release=0.15,
-               plan_only=True)
-    agent = tmp_path / "agent"
-    (agent / "sub").mkdir(parents=True)
-    (agent / "config.json").write_text(json.dumps({"algo": "ppo", "residual": True, "residual_planner": planner}))
-    (agent / "policy.pth").write_bytes(b"")  # never read: the planner is checked first
-    with pytest.raises(AgentFormatError, match="residual_planner"):
-        load_agent(agent)
-
-
-def test_residual_planner_symlink_out_of_the_folder_is_refused(tmp_path):
-    make_agent(tmp_path / "outside", residual=True, residual_tempo=[0.3, 2.0], plan_only=True)
-    agent = tmp_path / "agent"
-    agent.mkdir()
-    (agent / "planner").symlink_to(tmp_path / "outside")
-    config = {"algo": "ppo", "residual": True, "residual_planner": "planner"}
-    with pytest.raises(AgentFormatError, match="outside the agent folder"):
-        loading.residual_wrapper(config, agent)
-    (agent / "planner").unlink()
-    make_agent(agent / "planner", residual=True, residual_tempo=[0.3, 2.0], plan_only=True)
-    assert loading.residual_wrapper(config, agent) is not None  # a real copy inside is fine
 
 
 def test_missing_weights_and_disagreeing_algo_say_what_is_wrong(tmp_path):

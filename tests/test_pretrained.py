@@ -23,3 +23,24 @@ def test_shipped_agent_evaluates_on_the_paper_suite(folder):
 
 def test_an_agent_ships():
     assert PRETRAINED, "agents/pretrained/ holds no agent"
+
+
+def test_shipped_plan_agent_keeps_its_observation_layout_and_its_plans():
+    """ppo_plan decides from [the env's 18 entries, the controller's first action (3), zeros for
+    its 2 plan actions] at a shift's first step; its plans for the paper suite's two shifts are
+    pinned (float32 values of its deterministic action)."""
+    from baselines import PaperController
+    from ddct_gym.env import DDCTShiftVectorEnv
+
+    folder = Path(__file__).parents[1] / "agents" / "pretrained" / "ppo_plan"
+    policy, wrap, config = load_agent(folder)
+    assert config["agent"] == "plan" and config["plan"] == {"tempo_range": [0.3, 2.0], "release_max": 0.15}
+    scenarios = suites.load("paper")
+    env = wrap(DDCTShiftVectorEnv(num_envs=len(scenarios)))
+    options = {"scenarios": [{k: v for k, v in s.items() if k != "seed"} for s in scenarios]}
+    obs, _ = env.reset(seed=[s["seed"] for s in scenarios], options=options)
+    assert obs.shape == (2, 23) and (obs[:, 21:] == 0).all()
+    np.testing.assert_array_equal(obs[:, 18:21], PaperController().predict(obs[:, :18])[0])
+    plan, _ = policy.predict(obs)
+    np.testing.assert_array_equal(plan, np.array([[0.4223004877567291, -0.372414767742157],
+                                                  [0.990148663520813, -0.6564626693725586]], dtype=np.float32))

@@ -37,7 +37,8 @@ def test_ppo_smoke_run_writes_an_agent_folder(ppo_run):
         assert (ppo_run / name).exists(), name
     assert not list(ppo_run.rglob("*.pkl"))  # no pickles beside SB3's own model.zip
     config = json.loads((ppo_run / "config.json").read_text())
-    assert config["algo"] == "ppo" and config["residual"] is False
+    assert config["algo"] == "ppo" and config["agent"] == "scratch"
+    assert config["correction"] is None and config["plan"] is None
     assert config["finished"] is True and config["status"] == "finished"
     assert [s["status"] for s in config["sessions"]] == ["finished"]
     assert config["env_kwargs"]["shifts"] == ["1-2", "2-1"]
@@ -143,7 +144,11 @@ def test_bad_reward_weights_are_one_line_errors_naming_the_flag(spec, message, c
                                          (["--n-envs", "-2"], "--n-envs"), (["--shifts", "1-3"], "--shifts"),
                                          (["--pedal-min", "0.8", "--pedal-max", "0.2"], "--pedal-min"),
                                          (["--action-mode", "relative"], "--action-mode"),
-                                         (["--residual", "--residual-tempo", "2,0.5"], "--residual-tempo"),
+                                         (["--agent", "plan", "--tempo-range", "2,0.5"], "--tempo-range"),
+                                         (["--agent", "residual", "--residual-scale", "3"], "--residual-scale"),
+                                         (["--agent", "plan", "--release-max", "-1"], "--release-max"),
+                                         (["--peak-jerk-weight", "-1"], "--peak-jerk-weight"),
+                                         (["--agent", "residual+plan"], "--agent"),
                                          (["--hyperparams", "missing.yml"], "--hyperparams")])
 def test_invalid_flags_are_refused_naming_the_flag(flags, name, capsys, tmp_path):
     with pytest.raises(SystemExit) as exit_info:
@@ -205,58 +210,111 @@ def test_a_signal_saves_the_run_and_resume_continues_it(signame, code, tmp_path,
     assert [s["status"] for s in config["sessions"]] == ["interrupted", "finished"]
 
 
-def test_residual_tempo_smoke_run(tmp_path):
-    smoke_train(tmp_path, "--algo", "ppo", "--residual", "--residual-tempo", "0.5,2")
+def test_plan_residual_smoke_run(tmp_path):
+    smoke_train(tmp_path, "--algo", "ppo", "--agent", "plan+residual", "--tempo-range", "0.5,2")
     policy, wrap, config = load_agent(tmp_path)
-    assert config["residual_tempo"] == [0.5, 2.0]
-    result = rollout(policy, suites.load("paper"), wrap=wrap)
-    assert result.metrics["success"].all()
-    with pytest.raises(SystemExit):
-        train.parse_args(["--residual-tempo", "0.5,2", "--out", str(tmp_path / "new")])  # needs --residual
-
-
-def test_plan_masked_policy_scores_plan_actions_only_where_the_plan_is_set(tmp_path):
-    import torch as th
-
-    from agents.plan_policy import PlanMaskedPolicy
-
-    smoke_train(tmp_path, "--algo", "ppo", "--residual", "--residual-tempo", "0.5,2", "--residual-release", "0.1",
-                "--plan-mask", "--peak-jerk-weight", "0.3")
-    policy, wrap, config = load_agent(tmp_path)
-    model = policy.model
-    assert isinstance(model.policy, PlanMaskedPolicy) and model.policy.n_plan == 2
-    assert config["residual_plan_flag"] and config["shaping"]["peak_jerk_weight"] == 0.3
-    obs = th.zeros(4, model.observation_space.shape[0])
-    obs[:2, -1] = 1.0  # rows 0, 1: the plan is pending
-    actions = th.zeros(4, 5)
-    moved = actions.clone()
-    moved[:, 3:] = 0.7  # other plan entries
-    _, logp, entropy = model.policy.evaluate_actions(obs, actions)
-    _, logp_moved, _ = model.policy.evaluate_actions(obs, moved)
-    assert (logp_moved[:2] != logp[:2]).all()
-    assert th.equal(logp_moved[2:], logp[2:])
-    log_std = model.policy.log_std.detach()
-    per_entry = 0.5 + 0.5 * np.log(2 * np.pi) + log_std.numpy()
-    np.testing.assert_allclose(entropy.detach().numpy(), [per_entry.sum()] * 2 + [per_entry[:3].sum()] * 2, rtol=1e-5)
+    assert config["agent"] == "plan+residual" and config["plan"] == {"tempo_range": [0.5, 2.0], "release_max": None}
+    assert config["correction"]["scale"] == 0.2  # the preset's
+    assert policy.model.action_space.shape == (4,)  # the correction, then the tempo
     result = rollout(policy, suites.load("paper"), wrap=wrap)
     assert result.metrics["success"].all()
 
 
-def test_plan_only_smoke_run_learns_one_plan_per_shift(tmp_path):
-    from agents.residual import PlanPolicy
+def test_plan_smoke_run_learns_one_plan_per_shift(tmp_path):
+    from agents.loading import SB3Policy
 
-    smoke_train(tmp_path, "--algo", "ppo", "--residual", "--residual-tempo", "0.3,2", "--residual-release", "0.15",
-                "--plan-only", "--peak-jerk-weight", "0.3", steps=64, n_envs=16, eval_freq=32)
+    smoke_train(tmp_path, "--algo", "ppo", "--agent", "plan", "--peak-jerk-weight", "0.2", steps=64, n_envs=16,
+                eval_freq=32)
     policy, wrap, config = load_agent(tmp_path)
-    assert config["plan_only"] and isinstance(policy, PlanPolicy)
-    assert policy.plan_policy.model.action_space.shape == (2,)
+    assert config["agent"] == "plan" and isinstance(policy, SB3Policy)
+    assert config["plan"] == {"tempo_range": [0.3, 2.0], "release_max": 0.15}  # the preset's
+    assert config["shaping"] == {"peak_jerk_weight": 0.2, "over_jerk_weight": 5.0}  # a flag over the preset
+    assert config["env_kwargs"]["randomize"] and config["env_kwargs"]["reward_weights"]["comfort"] == 2.0
+    assert policy.model.action_space.shape == (2,) and policy.model.observation_space.shape == (23,)
     assert config["timing"]["total_timesteps"] == 64  # shifts, one step each
     rows = (tmp_path / "progress.csv").read_text()
     assert "rollout/ep_len_mean" in rows and "validation/friction_work_mean" in rows
     result = rollout(policy, suites.load("paper"), wrap=wrap)
     assert result.metrics["success"].all()
-    with pytest.raises(SystemExit):
-        train.parse_args(["--residual", "--plan-only", "--out", str(tmp_path / "new")])  # needs --residual-tempo
+
+
+def test_each_kind_trains_from_its_preset_alone():
+    from agents.kinds import KINDS
+
+    for algo in ("ppo", "sac"):
+        for kind in KINDS:
+            args = train.parse_args(["--algo", algo, "--agent", kind, "--out", "/nonexistent"])
+            path = train.hyperparams_path(args)
+            assert path == train.HYPERPARAMS_DIR / f"{algo}{KINDS[kind].preset}.yml" and path.is_file(), path
+            hp = train.load_hyperparams(args)
+            assert "reward_weights" in hp["env_kwargs"], path
+            spec, shaping = train.agent_settings(args, hp, path)
+            assert spec.kind == kind and (spec.correction is not None) == KINDS[kind].correction
+            assert (spec.plan is not None) == KINDS[kind].plan and set(shaping) == {"peak_jerk_weight",
+                                                                                    "over_jerk_weight"}
+            assert not {"correction", "plan", "shaping"} & set(hp)  # the kind's sections are not SB3's
+    args = train.parse_args(["--agent", "plan+residual", "--residual-scale", "0.5", "--tempo-range", "0.5,1.5",
+                             "--release-max", "0.1", "--out", "/nonexistent"])
+    spec, _ = train.agent_settings(args, train.load_hyperparams(args), train.hyperparams_path(args))
+    assert spec.correction.scale == 0.5 and spec.plan.tempo_range == (0.5, 1.5) and spec.plan.release_max == 0.1
+    args = train.parse_args(["--agent", "plan", "--release-max", "0", "--out", "/nonexistent"])
+    spec, _ = train.agent_settings(args, train.load_hyperparams(args), train.hyperparams_path(args))
+    assert spec.plan.release_max is None and spec.plan.n_actions == 1  # 0: no release action
+
+
+def test_a_preset_of_another_kind_or_without_a_tempo_range_is_refused(tmp_path):
+    args = train.parse_args(["--agent", "plain", "--hyperparams", str(train.preset_path("ppo", "plan")),
+                             "--out", "/nonexistent"])
+    with pytest.raises(ValueError, match=r"ppo_plan\.yml: its plan settings do not apply to --agent plain"):
+        train.agent_settings(args, train.load_hyperparams(args), train.hyperparams_path(args))
+    hp = tmp_path / "plan.yml"
+    hp.write_text("DDCTShift-v0:\n  policy: MlpPolicy\n  normalize: \"{'norm_obs': False}\"\n")
+    args = train.parse_args(["--agent", "plan", "--hyperparams", str(hp), "--out", "/nonexistent"])
+    with pytest.raises(ValueError, match="needs the plan's tempo range"):
+        train.agent_settings(args, train.load_hyperparams(args), hp)
+    hp.write_text("DDCTShift-v0:\n  policy: MlpPolicy\n  plan: {tempo_range: [2.0, 0.3]}\n")
+    with pytest.raises(ValueError, match="tempo_range"):
+        train.load_hyperparams(args)
+
+
+@pytest.mark.parametrize("flag, hint", [("--residual", "--agent residual"), ("--plan-only", "--agent plan"),
+                                        ("--plan-mask", "--agent"), ("--residual-planner=x", "--agent plan+residual"),
+                                        ("--residual-tempo", "--tempo-range")])
+def test_flags_of_no_kind_name_the_agent_kind_to_use(flag, hint, capsys, tmp_path):
+    with pytest.raises(SystemExit) as exit_info:
+        train.parse_args([flag, "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and hint in err and err.count("\n") == 1, err
+
+
+@pytest.mark.parametrize("flags, name", [(["--agent", "residual", "--tempo-range", "0.3,2"], "--tempo-range"),
+                                         (["--agent", "plan", "--residual-scale", "0.2"], "--residual-scale"),
+                                         (["--agent", "scratch", "--release-max", "0.1"], "--release-max")])
+def test_settings_of_another_kind_are_refused(flags, name, capsys, tmp_path):
+    with pytest.raises(SystemExit) as exit_info:
+        train.parse_args([*flags, "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and name in err and "applies to the agent kinds" in err, err
+
+
+def test_resume_reads_a_run_recorded_with_the_flag_style_kind_keys(tmp_path):
+    run = tmp_path / "run"
+    smoke_train(run, "--agent", "plan", steps=64, n_envs=16)
+    config = json.loads((run / "config.json").read_text())
+    args = {k: v for k, v in config["args"].items() if k not in ("tempo_range", "release_max", "residual_scale",
+                                                                  "residual_throttle_share")}
+    flag_style = {**{k: v for k, v in config.items() if k not in ("agent", "correction", "plan")},
+                  "residual": True, "residual_scale": 0.3, "residual_throttle_share": 1 / 3,
+                  "residual_tempo": [0.3, 2.0], "residual_release": 0.15, "residual_plan_flag": False,
+                  "plan_only": True, "args": {**args, "agent": "plain", "residual": True, "plan_only": True,
+                                              "residual_tempo": "0.3,2.0", "residual_release": 0.15}}
+    (run / "config.json").write_text(json.dumps(flag_style))
+    _, _, loaded = load_agent(run)
+    assert loaded["agent"] == "plan" and loaded["plan"] == config["plan"] and "plan_only" not in loaded
+    train.main(["--resume", str(run), "--total-timesteps", "128", "--no-progress-bar"])
+    resumed = json.loads((run / "config.json").read_text())
+    assert resumed["finished"] and resumed["timing"]["total_timesteps"] == 128
+    assert resumed["agent"] == "plan" and "residual" not in resumed  # the run folder now in the kinds' layout
 
 
 def test_learning_curves_against_steps_or_wall_clock_minutes(tmp_path):
@@ -275,47 +333,13 @@ def test_learning_curves_against_steps_or_wall_clock_minutes(tmp_path):
     assert not plot([tmp_path / "missing"], tmp_path / "none.png")
 
 
-def test_correction_on_a_learned_plan(tmp_path):
-    from agents.residual import PlannedResidual
-
-    planner = tmp_path / "planner"
-    smoke_train(planner, "--algo", "ppo", "--residual", "--residual-tempo", "0.3,2", "--residual-release", "0.15",
-                "--plan-only", steps=64, n_envs=16)
-    agent = tmp_path / "agent"
-    smoke_train(agent, "--algo", "ppo", "--residual", "--residual-planner", str(planner))
-    # the agent folder holds a copy of its planner (config.json's residual_planner names it, inside)
-    policy, wrap, config = load_agent(agent)
-    assert config["residual_planner"] == "planner" and (agent / "planner" / "policy.pth").exists()
-    assert config["residual_tempo"] == [0.3, 2.0] and config["residual_release"] == 0.15
-    assert policy.model.action_space.shape == (3,)
-    scenarios = suites.load("paper")
-    envs = []
-    result = rollout(policy, scenarios, wrap=lambda venv: envs.append(wrap(venv)) or envs[-1])
-    assert isinstance(envs[0], PlannedResidual) and result.metrics["success"].all()
-    # the plan a shift runs with is the planner's choice for its first observation
-    from ddct_gym.env import DDCTShiftVectorEnv
-
-    env = wrap(DDCTShiftVectorEnv(num_envs=4))
-    first, _ = env.reset(seed=0)
-    env.step(np.zeros((4, 3), dtype=np.float32))
-    plan_policy, _, _ = load_agent(planner)
-    np.testing.assert_array_equal(env.env._plan_action, plan_policy.predict(first)[0][:, 3:])
-    with pytest.raises(ValueError, match="residual actions"):
-        env.step(np.zeros((4, 5), dtype=np.float32))
-    with pytest.raises(SystemExit):
-        train.parse_args(["--residual", "--residual-planner", str(planner), "--residual-tempo", "0.3,2",
-                          "--out", str(tmp_path / "new")])
-    shutil.rmtree(planner)  # the agent no longer needs the original
-    load_agent(agent)
-
-
 def test_front_curve_measures_every_checkpoint_against_the_front(tmp_path, monkeypatch, capsys):
     import sys
 
     from agents import front_curve
 
     run = tmp_path / "run"
-    smoke_train(run, "--algo", "ppo", "--residual", "--residual-tempo", "0.3,2", "--plan-only", steps=128, n_envs=16,
+    smoke_train(run, "--algo", "ppo", "--agent", "plan", "--release-max", "0", steps=128, n_envs=16,
                 checkpoint_freq=64)
     found = front_curve.checkpoints(run)
     assert [steps for steps, *_ in found] == [64, 128]
@@ -342,7 +366,7 @@ def test_validation_measures_the_paper_controller_on_its_own_front():
     from baselines import PaperController
 
     env_kwargs = {"shifts": train.shift_list("all"), "pedal_range": (0.0, 1.0), "randomize": True}
-    validation = train.Validation(env_kwargs, None, {})
+    validation = train.Validation(env_kwargs, None)
     no_normalization = SimpleNamespace(norm_obs=False, clip_obs=10.0, epsilon=1e-8)
     default = validation(PaperController(), no_normalization)  # time_scale 1 is a point of the front
     assert default["n"] == 40 and default["below_front"] == pytest.approx(0.0, abs=1e-12)

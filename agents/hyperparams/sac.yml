@@ -1,4 +1,6 @@
-# sac on DDCTShift-v0, rl-zoo3 style. Used by train.py, and by
+# SAC plain (train.py --algo sac --agent plain): the env's own actions with the env's defaults
+# (absolute action mode, the reward weights of ddct_gym.env.RewardWeights, no shaping). rl-zoo3
+# reads it as it is (it passes env_kwargs to the env):
 # python -m rl_zoo3.train --algo sac --env DDCTShift-v0 --gym-packages ddct_gym -conf agents/hyperparams/sac.yml
 DDCTShift-v0:
   n_envs: 64
@@ -14,3 +16,6 @@ DDCTShift-v0:
   tau: 0.01
   normalize: "{'norm_obs': False, 'norm_reward': True}"
   policy_kwargs: "dict(net_arch=[256, 256])"
+  env_kwargs:
+    action_mode: absolute
+    reward_weights: {}  # the env's defaults

@@ -1,0 +1,116 @@
+"""The agent kinds train.py trains and agents/loading.py loads, and what each acts through.
+
+- ``scratch`` (``<algo>_scratch.yml``): the env's own action in its "shift" mode, from random
+  weights, with the progress potential and a curriculum; one step is 10 ms.
+- ``plain`` (``<algo>.yml``): the env's own action with the env's defaults; 10 ms.
+- ``residual`` (``<algo>_residual.yml``): a bounded correction of the paper controller's action
+  (``agents/residual.py``); 10 ms.
+- ``plan`` (``<algo>_plan.yml``): the controller's plan for the shift, chosen at its first step
+  (``agents/plan_bandit.py``); one step is one whole shift.
+- ``plan+residual`` (``<algo>_plan_residual.yml``): the plan at a shift's first step and a
+  correction at every step (``agents/plan.py``); 10 ms.
+
+An ``AgentSpec`` is a kind with its settings: the correction's bounds (``Correction``) for the
+kinds with a correction, the plan actions' ranges (``PlanSpace``) for the kinds with a plan. It
+is what ``config.json`` records under ``agent``, ``correction`` and ``plan``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from agents.plan import PlanSpace
+from agents.residual import Correction
+
+
+@dataclass(frozen=True)
+class AgentKind:
+    name: str
+    preset: str
+    """the hyperparameter file, agents/hyperparams/<algo><preset>.yml"""
+    correction: bool
+    """the policy corrects the paper controller's action at every step"""
+    plan: bool
+    """the policy chooses the paper controller's plan at each shift's first step"""
+    shift_steps: bool
+    """one training step is one whole shift (PlanBanditVectorEnv)"""
+
+
+KINDS: dict[str, AgentKind] = {k.name: k for k in (
+    AgentKind("scratch", "_scratch", correction=False, plan=False, shift_steps=False),
+    AgentKind("plain", "", correction=False, plan=False, shift_steps=False),
+    AgentKind("residual", "_residual", correction=True, plan=False, shift_steps=False),
+    AgentKind("plan", "_plan", correction=False, plan=True, shift_steps=True),
+    AgentKind("plan+residual", "_plan_residual", correction=True, plan=True, shift_steps=False),
+)}
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """A kind with its settings; ``correction`` and ``plan`` are set exactly for the kinds that have them."""
+
+    kind: str
+    correction: Correction | None = None
+    plan: PlanSpace | None = None
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"unknown agent kind {self.kind!r}; known: {', '.join(KINDS)}")
+        kind = KINDS[self.kind]
+        for what, wanted, value in (("correction", kind.correction, self.correction), ("plan", kind.plan, self.plan)):
+            if wanted and value is None:
+                raise ValueError(f"a {self.kind} agent needs its {what} settings")
+            if not wanted and value is not None:
+                raise ValueError(f"a {self.kind} agent has no {what}")
+
+    @property
+    def shift_steps(self) -> bool:
+        return KINDS[self.kind].shift_steps
+
+    def wrapper(self) -> Callable[[Any], Any] | None:
+        """The env wrapper the agent acts through step by step (in evaluation, and in training
+        for the kinds whose step is 10 ms), around a fresh ``PaperController`` per wrapped env;
+        None for the kinds that act on the env itself."""
+        if self.plan is not None:
+            from agents.plan import PlanVectorEnv
+
+            return lambda venv: PlanVectorEnv(venv, self.plan, self.correction)
+        if self.correction is not None:
+            from agents.residual import ResidualVectorEnv
+            from baselines import PaperController
+
+            c = self.correction
+            return lambda venv: ResidualVectorEnv(venv, PaperController(), c.scale, c.throttle_share)
+        return None
+
+    def training_env(self, venv: Any, shaping: Callable[[Any], Any] | None = None) -> Any:
+        """The vector env the agent trains on: ``venv`` through the agent's wrapper and the
+        training-only ``shaping``; for the ``plan`` kind, shaped and then posed as a bandit."""
+        if self.shift_steps:
+            from agents.plan_bandit import PlanBanditVectorEnv
+
+            return PlanBanditVectorEnv(shaping(venv) if shaping else venv, self.plan)
+        wrap = self.wrapper()
+        venv = wrap(venv) if wrap is not None else venv
+        return shaping(venv) if shaping else venv
+
+    def to_config(self) -> dict[str, Any]:
+        """The ``agent``, ``correction`` and ``plan`` entries of config.json."""
+        correction = None if self.correction is None else {"scale": self.correction.scale,
+                                                           "throttle_share": self.correction.throttle_share}
+        plan = None if self.plan is None else {"tempo_range": list(self.plan.tempo_range),
+                                               "release_max": self.plan.release_max}
+        return {"agent": self.kind, "correction": correction, "plan": plan}
+
+    @classmethod
+    def from_config(cls, config: dict[str, Any]) -> AgentSpec:
+        """The spec ``to_config`` wrote (``ValueError`` for entries it cannot have written)."""
+        correction, plan = config.get("correction"), config.get("plan")
+        try:
+            return cls(config.get("agent"),
+                       None if correction is None else Correction(**correction),
+                       None if plan is None else PlanSpace(**plan))
+        except TypeError as e:
+            raise ValueError(f"malformed correction or plan settings ({e})") from None
