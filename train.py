@@ -799,7 +799,7 @@ def main(argv: list[str] | None = None) -> None:
             _fail(f"--resume {out}: {e}")
         differ = [k for k in _REPRODUCED if k in stored and _json_data(stored[k]) != _json_data(config[k])]
         if differ:
-            _fail(f"--resume {out}: the run's settings no longer follow from its flags ({', '.join(differ)} differ "
+            _fail(f"--resume {out}: the run's settings do not follow from its flags ({', '.join(differ)} differ "
                   f"from {out / CONFIG_FILE}; did {stored.get('hyperparams_file', 'its hyperparameter file')} change?)")
         save = latest_save(out, args.algo)
         if save is None:

@@ -19,9 +19,9 @@ An agent folder, as ``train.py`` writes it:
 controller in the loop, the env wrapper the policy acts through
 (``ddct_gym.rollout.rollout(policy, scenarios, acting_env_kwargs(config), wrap=wrap)``).
 
-Legacy folders (``model.zip`` plus ``vecnormalize.pkl`` only, as train.py wrote them before, or
-an rl-zoo3 run folder) load only with ``trust_pickles=True``, with a warning. Convert a trusted
-one once into the format above with
+Legacy folders (``model.zip`` plus ``vecnormalize.pkl`` only, or an rl-zoo3 run folder) load
+only with ``trust_pickles=True``, with a warning. Convert a trusted one once into the format
+above with
 
     python -m agents.loading convert FOLDER [--delete-pickles]
 """
@@ -694,7 +694,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f"{parser.prog}: error: {e}", file=sys.stderr)
         raise SystemExit(2) from None
     print(f"converted {args.folder}: {POLICY_FILE}, {NORMALIZATION_FILE} and {CONFIG_FILE}"
-          + ("; deleted the pickles" if args.delete_pickles else f"; {LEGACY_MODEL_FILE} is no longer read"))
+          + ("; deleted the pickles" if args.delete_pickles else f"; {LEGACY_MODEL_FILE} stays in place, never read"))
 
 
 if __name__ == "__main__":
