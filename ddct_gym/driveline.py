@@ -11,41 +11,48 @@ the current segment (rad); then the inputs (7): the kinetic torques of CL1 and C
 their frozen slip directions, their static capacities, a constant 1, the engine torque and
 the road torque. There are three clutch modes: none locked, CL1 locked, CL2 locked.
 
-Step matrices. Per vehicle, gear pair and mode the dynamics are linear in ``w`` and are
-discretized exactly over one physics substep h: the matrix exponential (``linalg.expm``) of
-the system augmented by its inputs and by two unit ramps. It gives a 15 x 12 matrix from
-``w`` at the substep's start to ``y``: ``z`` at its end and four event functions, an event
-when one turns negative (the slips of CL1 and CL2 times their slip directions; the locked
-clutch's static capacity minus and plus its constraint torque; an inactive function reads a
-large constant), and the 12-column response to a ramp of the engine torque. The matrices
-are computed at reset, in one batch for the (parameters, gear pair) keys not yet cached.
-The stiff input shaft (eigenvalues near -1170 1/s) and the shuffle mode therefore carry
-no stability limit and no discretization error.
+Step matrices. Per (parameters, gear pair) and mode the dynamics are linear in ``w`` and
+are discretized exactly over one physics substep h: the matrix exponential
+(``linalg.expm``) of the system augmented by its inputs and by two unit ramps. It gives a
+15 x 12 matrix from ``w`` at the substep's start to ``y``: ``z`` at its end and four event
+functions, an event when one turns negative (the slips of CL1 and CL2 times their slip
+directions; the locked clutch's static capacity minus and plus its constraint torque; an
+inactive function reads a large constant), and the 12-column response to a ramp of the
+engine torque. The matrices are computed at reset, in one batch for the keys not yet in the
+table that the vehicles share (each vehicle holds its key's row number). The stiff input
+shaft (eigenvalues near -1170 1/s) and the shuffle mode therefore carry no stability limit
+and no discretization error.
 
 Loads. At the start of each control step the engine torque is taken as ``a + b omega_e`` of
 the map cell that holds the engine speed (exact inside the cell: the map is linear in speed
 at fixed throttle; above the fuel-cut speed the closed-throttle line), times the vehicle's
-``engine_torque_factor``, and the road torque
-as rolling resistance and grade plus the tangent of the aerodynamic drag at the current
-wheel speed. Both are folded into the rows omega_e, omega_w and 1 of the step matrix, which
-then acts on the first 13 columns of ``w``: a substep is one batched 13 x 12 product per
-vehicle. Within a substep the folded loads hold their values at the substep's start; the
-engine torque's rise over the substep, ``b`` times the change of omega_e that the product
-predicts, is added through the ramp response (a first-order hold, second order in the weak
-engine-speed coupling). A substep is that product plus a handful of element-wise calls (the
-hold, the event test, the state copy); ``benchmarks/bench_driveline.py`` counts the calls of
-an event-free control step.
+``engine_torque_factor``, and the road torque as rolling resistance and grade plus the
+tangent of the aerodynamic drag at the current wheel speed. Within a substep both loads hold
+their values at the substep's start (the inputs T_e and T_road of ``w``); the engine torque's
+rise over the substep, ``b`` times the change of omega_e, is added through the ramp response
+(a first-order hold, second order in the weak engine-speed coupling).
 
-Events, batched across substeps. A vehicle whose substep ends with a negative event
-function is frozen at that substep's start (its step matrix becomes an identity with the
-events off) while the others run on to the end of the control step. Without actuator
-dynamics the inputs are constant within a control step, so the events of all frozen
-vehicles, whatever substep they fall in, are resolved in one batched call; those vehicles
-then continue from their next substep in a pass of their own. A control step costs one
-resolution per pass (1 + the most events any vehicle meets in it), and each vehicle's
-arithmetic is the same as if it ran alone. Locked clutches are checked against the new
-forces at the start of every control step and unlock there if their capacity no longer
-holds.
+Grouped substeps. The vehicles of a control step are ordered by (table row, mode, slip
+directions); a group shares one 13 x 15 matrix (the step matrix with the slip signs folded
+in and a 13th output, the rise of omega_e), so its substep is one matrix-matrix product
+(BLAS) with the group's vectors ``w`` as columns. Groups shorter than 12 vehicles, when there
+are more than six of them (per-vehicle parameters), form one stacked product of their own
+matrices instead. A product always has at least two columns (a lone vehicle is paired with
+its neighbour or a spare zero column), whose values do not depend on the other columns: each
+vehicle's result is the same in any batch, alone or not. Around the product a substep is two
+element-wise calls for the loads and two for the hold; ``benchmarks/bench_driveline.py``
+counts the calls of an event-free control step.
+
+Events, batched across substeps. Without actuator dynamics the inputs are constant within a
+control step, so all its substeps run first without any check, every substep's event
+functions kept; one reduction then finds the vehicles whose functions turned negative. Each
+is taken back to the start of its first such substep, the events of all of them, whatever
+substep they fall in, are resolved in one batched call, and those vehicles continue from
+their next substep in a pass of their own (each vehicle running only its own remaining
+substeps). A control step costs one resolution per pass (1 + the most events any vehicle
+meets in it). Locked clutches are checked against the new forces at the start of every
+control step (a product of the capacity rows with the start states); a clutch that no
+longer holds unlocks there and its vehicle runs the step in a pass of its own.
 
 Event resolution. Each segment between events follows the linearized dynamics
 dz/dt = A z + f exactly. Its flow exp(aug t) [z0, 1], aug = [[A, f], [0, 0]], balanced by
@@ -73,9 +80,12 @@ so each segment adds |T_clk| |q_k| and q restarts at zero after an event.
 Actuator dynamics (``ActuatorConfig``; per-vehicle clutch lag and rate limit through
 ``set_clutch_actuators``) change the forces or the engine torque every substep (an engine
 lag replaces the map's torque by the lag's state, held over the substep). While any vehicle
-has them, every vehicle runs the actuated substeps: the loads are folded anew and the locked
-clutches checked each substep, events are resolved in the substep they occur in, and the
-friction work of a stretch without events uses the clutch torque of its last substep.
+has them, every vehicle runs the actuated substeps: one per-vehicle 13 x 12 product per
+substep with the loads folded into the matrix anew and the locked clutches checked each
+substep, events resolved in the substep they occur in; the friction work of a stretch
+without events uses the clutch torque of its last substep. ``Driveline(reference=True)``
+runs the same per-vehicle products without actuators, events batched across substeps as
+above: the reference arithmetic the grouped products are tested against.
 
 Truth signals are rows linear in ``w`` per mode; the engine and road torque in them come
 from the control step's linearization (exact in the engine map cell the step started in).
@@ -112,6 +122,13 @@ _MODES = (0, 1, 2)
 _MAX_EVENTS_PER_SUBSTEP = 8
 _LOG_COLUMNS = [TH_IN, W_E, W_IN, W_OUT, TH_OUT, W_W]  # the substep log of ``record``
 _MAX_NEWTON = 30
+# Rows of a slot of the grouped substeps (vehicles are columns): the outputs of a substep
+# (event functions, the rise of omega_e, z), then the inputs of the next (z, the clutch
+# inputs, the loads T_e and T_road); rows 5-19 are w in its own order.
+_S_EV, _S_RISE, _S_Z, _S_U, _S_LOAD = slice(0, 4), 4, slice(5, 13), slice(13, 18), slice(18, 20)
+_S_OUT, _S_IN, _S_OMEGA, _SLOT = slice(0, 13), slice(5, 20), slice(5, 7), 20
+_MIN_RUN = 12         # groups shorter than this share one stacked product ...
+_MAX_SHORT_RUNS = 6   # ... when there are more of them than this
 _SERIES_TERMS = 31   # Taylor terms of a segment's flow; with ||B h|| <= 4.5 the tail is < 1e-16
 _SERIES_BLOCK = 16
 _SERIES_NORM = 4.5
@@ -396,6 +413,46 @@ def _locate(flow: _Flow, a: np.ndarray, f: np.ndarray, cgz: np.ndarray, cg0: np.
     return t, z, fired
 
 
+class _Plan:
+    """The vehicles of one pass as columns, ordered by (table row, mode, slip directions).
+
+    ``runs``: (first column, end column, signature) of each group that gets its own product
+    (a lone vehicle's end column is one further: products have at least two columns);
+    ``stacked``: first column of the block of short groups that share one stacked product
+    (``n`` when there is none). ``g1`` (13, n + 1) is each column's hold response in the
+    slot's output rows, slip signs folded in; the spare column n stays zero.
+    """
+
+    __slots__ = (
+        "buffers",
+        "dirs",
+        "g1",
+        "identity",
+        "ids",
+        "keys",
+        "modes",
+        "n",
+        "order",
+        "runs",
+        "stacked",
+        "stacked_mats",
+        "views",
+    )
+
+    def __init__(self, ids: np.ndarray, identity: bool) -> None:
+        self.ids, self.n, self.identity = ids, ids.size, identity
+        self.buffers: dict[str, np.ndarray] = {}
+        self.views: dict[tuple, list] = {}
+        self.stacked_mats: dict[str, np.ndarray] = {}
+
+    def buffer(self, name: str, rows: int) -> np.ndarray:
+        """A (rows, n + 1) work array of this plan, zero when first made."""
+        buf = self.buffers.get(name)
+        if buf is None:
+            buf = self.buffers[name] = np.zeros((rows, self.n + 1))
+        return buf
+
+
 class StartError(ValueError):
     """``Driveline.reset`` was asked for a start the model cannot hold: the locked clutch must
     carry ``torque`` (N m) but holds at most ``capacity`` (N m, its static capacity at
@@ -421,10 +478,13 @@ class Driveline:
         record: keep an event log (``events``: (time since the vehicle's reset, vehicle,
             kind), cumulative over resets) and the substep states of the last step
             (``last_substeps``), for tests and plots.
+        reference: run every substep as one per-vehicle product with the loads folded into
+            the matrix (the arithmetic the grouped products are tested against; slower).
     """
 
     def __init__(self, num_vehicles: int, params: DDCTParams | None = None, control_dt: float = 0.01,
-                 substeps: int = 10, actuators: ActuatorConfig | None = None, record: bool = False) -> None:
+                 substeps: int = 10, actuators: ActuatorConfig | None = None, record: bool = False,
+                 reference: bool = False) -> None:
         if int(num_vehicles) < 1:
             raise ValueError(f"num_vehicles must be >= 1, got {num_vehicles!r}")
         if not control_dt > 0 or int(substeps) < 1:
@@ -437,6 +497,7 @@ class Driveline:
         self.control_dt = float(control_dt)
         self.substeps = int(substeps)
         self.h = self.control_dt / self.substeps
+        self.reference = bool(reference)
         self.actuators = actuators if actuators is not None and actuators.active else None
         cfg = self.actuators
         self._engine_lag = cfg.engine_time_constant if cfg is not None else 0.0
@@ -444,11 +505,9 @@ class Driveline:
         rate = None if cfg is None else cfg.clutch_rate_limit
         self._clutch_rate = np.full(n, np.inf if rate is None else rate)
         self._engine_factor = np.ones(n)  # true engine torque over the map's, per vehicle
-        self._clutch_dynamics()
         self.record = record
         self.events: list[tuple[float, int, str]] = []
         self.last_substeps: np.ndarray | None = None
-        self._cache: dict[tuple, tuple[np.ndarray, ...]] = {}
 
         self._w = np.zeros((n, N_W))
         self._w[:, U_ONE] = 1.0
@@ -475,32 +534,146 @@ class Driveline:
         self._offset = np.zeros((n, 2))
         self._slope = np.zeros((n, 2))
         self._kinetic = np.zeros((n, 2))
-        # Per vehicle: continuous matrices and step matrices of all three modes ...
-        self._a = np.zeros((n, 3, N_STATE, N_STATE))
-        self._b = np.zeros((n, 3, N_STATE, N_INPUT))
-        self._cg = np.zeros((n, 3, 4, N_W))
-        self._m = np.zeros((n, 3, N_W, N_Y))
-        self._g1 = np.zeros((n, 3, N_Y))
-        self._s = np.zeros((n, 3, len(SIGNALS), N_W))
-        self._scaling = np.ones((n, 3, N_STATE + 1))
-        # ... and those of the current mode, with the slip directions folded in; the step
-        # matrix also has this step's engine and road linearization folded in (``_fold``).
-        self._m_eff = np.zeros((n, N_V, N_Y))
-        # Step matrix of a vehicle waiting for its event resolution: state unchanged, events off.
-        self._hold_matrix = np.zeros((N_V, N_Y))
-        self._hold_matrix[:N_STATE, :N_STATE] = np.eye(N_STATE)
-        self._hold_matrix[U_ONE, G_SLIP1:] = _INACTIVE
-        # rows omega_e, omega_w and one of the step matrix before folding
-        self._m_engine_row, self._m_wheel_row, self._m_one_row = (np.zeros((n, N_Y)) for _ in range(3))
-        self._fold_tmp = np.zeros((n, N_Y))
-        self._m_te = np.zeros((n, N_Y))
-        self._m_troad = np.zeros((n, N_Y))
-        self._g1_cur = np.zeros((n, N_Y))
-        self._g1_slope = np.zeros((n, N_Y))
-        self._check_cur = np.zeros((n, N_W, 2))
-        self._s_cur = np.zeros((n, N_W, len(SIGNALS)))
         self._signals = np.zeros((n, 1, len(SIGNALS)))
         self._valid = np.zeros(n, dtype=bool)
+        self._all = np.arange(n)
+        # Matrix table, one row per distinct (parameters, gear pair): continuous matrices,
+        # event and signal rows, the grouped step matrix (13 x 15: event functions, rise of
+        # omega_e, z) and hold response (13) of each mode, the event path's scaling.
+        self._key = np.zeros(n, dtype=np.int64)  # each vehicle's table row
+        self._keys: dict[tuple, int] = {}
+        self._tab: dict[str, np.ndarray] = {}
+        self._sig_mats: dict[int, tuple[np.ndarray, np.ndarray | None, np.ndarray]] = {}
+        self._plan: _Plan | None = None  # all vehicles, grouped; None when a mode or key changed
+        self._slots_flat = np.zeros((self.substeps + 1) * _SLOT * (n + 1))
+        self._per_vehicle = False  # per-vehicle step matrices allocated (reference or actuated)
+        self._clutch_dynamics()
+
+    # ------------------------------------------------------------ matrix table
+    def _table_add(self, keys: list[tuple], in_use: np.ndarray) -> None:
+        """Compute the table rows of ``keys`` (one batch); drop rows no vehicle in ``in_use`` holds
+        when the table would outgrow twice the batch."""
+        count = len(self._keys)
+        if count + len(keys) > max(1024, 2 * self.num_vehicles):
+            keep = np.unique(self._key[in_use])
+            remap = np.zeros(max(count, 1), dtype=np.int64)
+            remap[keep] = np.arange(keep.size)
+            self._key[in_use] = remap[self._key[in_use]]
+            kept = set(keep.tolist())
+            self._keys = {t: int(remap[i]) for t, i in self._keys.items() if i in kept}
+            self._tab = {name: arr[keep] for name, arr in self._tab.items()}
+            self._sig_mats.clear()
+            self._plan = None
+            count = keep.size
+        a, b, cg, s = _continuous(np.array(keys))
+        m, g1 = _discretize(a, b, cg, self.h)
+        # Balancing of the event path's augmented matrices, for typical torque inputs.
+        typical = np.zeros(N_INPUT)
+        typical[[U_TCL1 - N_STATE, U_TCL2 - N_STATE, B_TE, B_TROAD]] = 100.0
+        aug = np.zeros((*a.shape[:2], N_STATE + 1, N_STATE + 1))
+        aug[..., :N_STATE, :N_STATE], aug[..., :N_STATE, N_STATE] = a, b @ typical
+        scaling = balance(aug * self.h)
+        step = np.zeros((*a.shape[:2], _S_OUT.stop, N_W))
+        step[..., _S_EV, :] = np.swapaxes(m[..., G_SLIP1:], -1, -2)
+        step[..., _S_RISE, :] = m[..., W_E]
+        step[..., _S_RISE, W_E] -= 1.0
+        step[..., _S_Z, :] = np.swapaxes(m[..., :N_STATE], -1, -2)
+        hold = np.zeros((*a.shape[:2], _S_OUT.stop))
+        hold[..., _S_EV] = g1[..., 0, G_SLIP1:]
+        hold[..., _S_Z] = g1[..., 0, :N_STATE]
+        rows = dict(a=a, b=b, cg=cg, s=s, step=step, hold=hold, scaling=scaling)
+        for name, arr in rows.items():
+            old = self._tab.get(name)
+            if old is None:
+                old = np.zeros((0, *arr.shape[1:]))
+            if old.shape[0] < count + len(keys):
+                grown = np.zeros((max(2 * old.shape[0], count + len(keys), 8), *arr.shape[1:]))
+                grown[:count] = old[:count]
+                old = grown
+            old[count:count + len(keys)] = arr
+            self._tab[name] = old
+        for i, t in enumerate(keys):
+            self._keys[t] = count + i
+
+    def _signature_mats(self, sig: int) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+        """Step matrix (slip signs folded in), capacity rows (None while no clutch is locked) and
+        signal rows of group signature ``sig`` = (table row * 3 + mode) * 4 + sign code."""
+        mats = self._sig_mats.get(sig)
+        if mats is None:
+            key, mode, code = sig // 12, (sig // 4) % 3, sig % 4
+            step = self._tab["step"][key, mode].copy()
+            if code & 2:
+                step[0] *= -1.0
+            if code & 1:
+                step[1] *= -1.0
+            check = self._tab["cg"][key, mode, 2:4].copy() if mode else None
+            mats = self._sig_mats[sig] = (step, check, self._tab["s"][key, mode].copy())
+        return mats
+
+    def _build_plan(self, ids: np.ndarray | None) -> _Plan:
+        """Order vehicles ``ids`` (None: all) into groups for the grouped products."""
+        vid = self._all if ids is None else ids
+        n = vid.size
+        keys, modes = self._key[vid], self.lock[vid].astype(np.int64)
+        dirs = self._event_dirs(vid)
+        sig = (keys * 3 + modes) * 4 + (dirs[:, 0] < 0.0) * 2 + (dirs[:, 1] < 0.0)
+        if n == 1:
+            order, starts, lengths = np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), np.ones(1, np.int64)
+        else:
+            order = np.argsort(sig, kind="stable")
+            s = sig[order]
+            starts = np.flatnonzero(np.concatenate(([True], s[1:] != s[:-1])))
+            lengths = np.diff(np.append(starts, n))
+        short = lengths < _MIN_RUN
+        stacked = n
+        if np.count_nonzero(short) > _MAX_SHORT_RUNS:
+            grouped = np.repeat(~short, lengths)
+            order = np.concatenate((order[grouped], order[~grouped]))
+            lengths = lengths[~short]
+            starts = np.cumsum(lengths) - lengths
+            stacked = int(lengths.sum())
+        plan = _Plan(vid[order], ids is None and bool((order == self._all).all()))
+        plan.order = order
+        sig_sorted = sig[order]
+        plan.runs = [(lo, lo + max(length, 2), int(sig_sorted[lo])) for lo, length in
+                     zip(starts.tolist(), lengths.tolist(), strict=True)]
+        plan.stacked = stacked
+        plan.keys, plan.modes, plan.dirs = keys[order], modes[order], dirs[order]
+        hold = self._tab["hold"][plan.keys, plan.modes]
+        hold[:, :2] *= plan.dirs
+        plan.g1 = np.zeros((_S_OUT.stop, n + 1))
+        plan.g1[:, :n] = hold.T
+        return plan
+
+    def _stacked(self, plan: _Plan, name: str) -> np.ndarray:
+        """The stacked block's own matrices: ``step`` (slip signs folded in), ``check`` or
+        ``signals``, one (rows, 15) matrix per vehicle."""
+        mats = plan.stacked_mats.get(name)
+        if mats is None:
+            keys, modes = plan.keys[plan.stacked:], plan.modes[plan.stacked:]
+            if name == "step":
+                mats = self._tab["step"][keys, modes]
+                mats[:, :2] *= plan.dirs[plan.stacked:, :, None]
+            elif name == "check":
+                mats = self._tab["cg"][keys, modes, 2:4]
+            else:
+                mats = self._tab["s"][keys, modes]
+            plan.stacked_mats[name] = mats
+        return mats
+
+    def _products(self, plan: _Plan, name: str, x: np.ndarray, out: np.ndarray) -> None:
+        """out[:, :n] = each column's matrix ``name`` (step, check or signals) times x[:, column]."""
+        which = ("step", "check", "signals").index(name)
+        for lo, hi, sig in plan.runs:
+            mat = self._signature_mats(sig)[which]
+            if mat is not None:
+                np.matmul(mat, x[:, lo:hi], out=out[:, lo:hi])
+        if plan.stacked < plan.n:
+            lo = plan.stacked
+            mats = self._stacked(plan, name)
+            pair = np.zeros((plan.n - lo, N_W, 2))
+            pair[:, :, 0] = x[:, lo:plan.n].T
+            out[:, lo:plan.n] = np.matmul(mats, pair)[:, :, 0].T
 
     # ------------------------------------------------------------------ reset
     def reset(self, odd_gear: int | np.ndarray, even_gear: int | np.ndarray, locked_clutch: int | np.ndarray,
@@ -647,45 +820,67 @@ class Driveline:
         self._road_rolling[idx] = radius * roll * mass * grav * np.cos(grade)
         self._road_grade[idx] = radius * mass * grav * np.sin(grade)
         self._drag[idx] = 0.5 * rho_cda * radius**3
-        # Step matrices: cached per distinct (parameters, gear pair), computed in one batch.
+        # Step matrices: one table row per distinct (parameters, gear pair), new rows in one batch.
         tkeys = [tuple(row) for row in keys.tolist()]
-        missing = sorted({t for t in tkeys if t not in self._cache})
+        missing = sorted({t for t in tkeys if t not in self._keys})
         if missing:
-            a, b, cg, s = _continuous(np.array(missing))
-            m, g1 = _discretize(a, b, cg, self.h)
-            if len(self._cache) > 512:
-                self._cache.clear()
-            # Balancing of the event path's augmented matrices, for typical torque inputs.
-            typical = np.zeros(N_INPUT)
-            typical[[U_TCL1 - N_STATE, U_TCL2 - N_STATE, B_TE, B_TROAD]] = 100.0
-            aug = np.zeros((*a.shape[:2], N_STATE + 1, N_STATE + 1))
-            aug[..., :N_STATE, :N_STATE], aug[..., :N_STATE, N_STATE] = a, b @ typical
-            scaling = balance(aug * self.h)
-            for i, t in enumerate(missing):
-                self._cache[t] = (a[i], b[i], cg[i], s[i], m[i], g1[i, :, 0], scaling[i])
-        for i, t in zip(idx.tolist(), tkeys, strict=True):
-            (self._a[i], self._b[i], self._cg[i], self._s[i], self._m[i], self._g1[i],
-             self._scaling[i]) = self._cache[t]
+            others = np.ones(self.num_vehicles, dtype=bool)
+            others[idx] = False
+            self._table_add(missing, np.flatnonzero(others & self._valid))
+        self._key[idx] = [self._keys[t] for t in tkeys]
 
     def _road_torque(self, idx: np.ndarray, omega_w: np.ndarray) -> np.ndarray:
         return (self._road_rolling[idx] * np.sign(omega_w) + self._road_grade[idx]
                 + self._drag[idx] * omega_w * np.abs(omega_w))
 
+    def _use_per_vehicle(self) -> None:
+        """Allocate (and fill for the vehicles already reset) the per-vehicle step matrices of
+        the reference and actuated substeps."""
+        if self._per_vehicle:
+            return
+        n = self.num_vehicles
+        self._per_vehicle = True
+        self._m_eff = np.zeros((n, N_V, N_Y))
+        # Step matrix of a vehicle waiting for its event resolution: state unchanged, events off.
+        self._hold_matrix = np.zeros((N_V, N_Y))
+        self._hold_matrix[:N_STATE, :N_STATE] = np.eye(N_STATE)
+        self._hold_matrix[U_ONE, G_SLIP1:] = _INACTIVE
+        # rows omega_e, omega_w and one of the step matrix before folding
+        self._m_engine_row, self._m_wheel_row, self._m_one_row = (np.zeros((n, N_Y)) for _ in range(3))
+        self._fold_tmp = np.zeros((n, N_Y))
+        self._m_te = np.zeros((n, N_Y))
+        self._m_troad = np.zeros((n, N_Y))
+        self._g1_cur = np.zeros((n, N_Y))
+        self._g1_slope = np.zeros((n, N_Y))
+        self._check_cur = np.zeros((n, N_W, 2))
+        self._s_cur = np.zeros((n, N_W, len(SIGNALS)))
+        ready = np.flatnonzero(self._valid)
+        if ready.size:
+            self._load_mode(ready)
+
     def _load_mode(self, idx: np.ndarray) -> None:
-        """Copy the current mode's matrices of vehicles ``idx``, slip directions folded in."""
-        mode = self.lock[idx]
+        """The current mode of vehicles ``idx`` changed: regroup, and copy their per-vehicle
+        matrices (slip directions folded in) where those are in use."""
+        self._plan = None
+        if not self._per_vehicle:
+            return
+        keys, mode = self._key[idx], self.lock[idx]
         dirs = self._event_dirs(idx)
-        m = self._m[idx, mode].copy()
+        step = self._tab["step"][keys, mode]
+        m = np.zeros((idx.size, N_W, N_Y))
+        m[:, :, :N_STATE] = np.swapaxes(step[:, _S_Z], -1, -2)
+        m[:, :, G_SLIP1:] = np.swapaxes(step[:, _S_EV], -1, -2)
         m[:, :, G_SLIP1:G_SLIP2 + 1] *= dirs[:, None, :]
         self._m_eff[idx] = m[:, :N_V]
         self._m_engine_row[idx], self._m_wheel_row[idx], self._m_one_row[idx] = m[:, W_E], m[:, W_W], m[:, U_ONE]
         self._m_te[idx] = m[:, U_TE]
         self._m_troad[idx] = m[:, U_TROAD]
-        g1 = self._g1[idx, mode].copy()
+        hold = self._tab["hold"][keys, mode]
+        g1 = np.concatenate((hold[:, _S_Z], hold[:, _S_EV]), axis=1)
         g1[:, G_SLIP1:G_SLIP2 + 1] *= dirs
         self._g1_cur[idx] = g1
-        self._check_cur[idx] = np.swapaxes(self._cg[idx, mode, 2:4], -1, -2)
-        self._s_cur[idx] = np.swapaxes(self._s[idx, mode], -1, -2)
+        self._check_cur[idx] = np.swapaxes(self._tab["cg"][keys, mode, 2:4], -1, -2)
+        self._s_cur[idx] = np.swapaxes(self._tab["s"][keys, mode], -1, -2)
         self._fold(idx)
 
     def _fold(self, idx: np.ndarray | slice) -> None:
@@ -773,6 +968,8 @@ class Driveline:
         self._rate_step = (self._clutch_rate * self.h)[:, None]
         self._any_rate = bool(np.isfinite(self._clutch_rate).any())
         self._actuated = self._engine_lag > 0 or self._any_lag or self._any_rate
+        if self._actuated or self.reference:
+            self._use_per_vehicle()
 
     def step_in_range(self, force: np.ndarray, throttle: np.ndarray) -> None:
         """``step`` for callers that guarantee finite inputs of the right shapes, forces in
@@ -788,23 +985,200 @@ class Driveline:
             self.force[:] = self.force_command
             self._set_inputs(slice(None))
         self._linearize_loads(slice(None))
-        self._fold(slice(None))
         w[:, Q1:Q2 + 1] = 0.0
         log = np.empty((n, self.substeps + 1, len(_LOG_COLUMNS))) if self.record else None
         if log is not None:
             log[:, 0] = w[:, _LOG_COLUMNS]
-        if not self._actuated:
+        if self._actuated:
+            self._fold(slice(None))
+            self._substeps_actuated(log)
+        elif self.reference:
+            self._fold(slice(None))
             self._unlock_at_step_start()
             self._substeps_deferred(log)
         else:
-            self._substeps_actuated(log)
+            self._substeps_grouped(log)
         # |T s| integrated: the slip keeps its sign within a segment, so |T| |q| is exact;
         # the absolute value only keeps rounding (a locked clutch's q ~ 1e-16) from subtracting.
         self.friction_work += np.abs(w[:, U_TCL1:U_TCL2 + 1] * w[:, Q1:Q2 + 1])
         self.steps += 1
         np.multiply(self.steps, self.control_dt, out=self.time)
         self.last_substeps = log
-        self._update_signals(slice(None))
+        if self._actuated or self.reference:
+            self._update_signals(slice(None))
+
+    # ------------------------------------------------------- grouped substeps
+    def _slots(self, substeps: int, n: int) -> np.ndarray:
+        """Work array (substeps + 1, rows, n + 1): slot j holds the inputs of substep j (rows
+        5-19: z, clutch inputs, loads) and the outputs of substep j - 1 (rows 0-12: event
+        functions, rise of omega_e, z)."""
+        return self._slots_flat[:(substeps + 1) * _SLOT * (n + 1)].reshape(substeps + 1, _SLOT, n + 1)
+
+    def _views(self, plan: _Plan, substeps: int) -> list:
+        """Per slot: the products of the substep that ends there (matrix, inputs, outputs), its
+        stacked block's inputs and outputs, its rise and output rows, omega_e and omega_w, loads."""
+        views = plan.views.get(substeps)
+        if views is None:
+            slots, n, st = self._slots(substeps, plan.n), plan.n, plan.stacked
+            views = []
+            for j in range(substeps + 1):
+                s, prev = slots[j], slots[j - 1]
+                products = [] if j == 0 else [(self._signature_mats(sig)[0], prev[_S_IN, lo:hi], s[_S_OUT, lo:hi])
+                                              for lo, hi, sig in plan.runs]
+                views.append((products, prev[_S_IN, st:n], s[_S_OUT, st:n], s[_S_RISE], s[_S_OUT], s[_S_OMEGA],
+                              s[_S_LOAD]))
+            if len(plan.views) > 2:
+                plan.views.clear()
+            plan.views[substeps] = views
+        return views
+
+    def _substeps_grouped(self, log: np.ndarray | None) -> None:
+        """The substeps of one control step as grouped products, events resolved in batches
+        across substeps (see the module docstring)."""
+        plan = self._plan
+        if plan is None:
+            plan = self._plan = self._build_plan(None)
+        slots, ids, start = self._pass(plan, None, log)
+        while ids.size:
+            sub = self._build_plan(ids)
+            slots, ids, start = self._pass(sub, start[sub.order], log)
+        if slots is not None and self._plan is plan:
+            x = slots[self.substeps, _S_IN]
+        else:
+            w = self._w
+            np.multiply(self._slope, w[:, W_E:W_W + 1], out=w[:, U_TE:U_TROAD + 1])
+            w[:, U_TE:U_TROAD + 1] += self._offset
+            plan = self._plan
+            if plan is None:
+                plan = self._plan = self._build_plan(None)
+            x = plan.buffer("w", N_W)
+            x[:, :plan.n] = (w if plan.identity else w[plan.ids]).T
+        self._grouped_signals(plan, x)
+
+    def _grouped_signals(self, plan: _Plan, x: np.ndarray) -> None:
+        """Signals of the vehicles of ``plan`` from their vectors w, the columns of ``x``."""
+        out = plan.buffer("signals", len(SIGNALS))
+        self._products(plan, "signals", x, out)
+        if plan.identity:
+            self._signals[:, 0, :] = out[:, :plan.n].T
+        else:
+            self._signals[plan.ids, 0, :] = out[:, :plan.n].T
+
+    def _pass(self, plan: _Plan, start: np.ndarray | None, log: np.ndarray | None
+              ) -> tuple[np.ndarray | None, np.ndarray, np.ndarray]:
+        """Run the vehicles of ``plan`` from substep ``start`` (per column; None: all from 0,
+        after the start-of-step capacity check) to the step's end and resolve the events met.
+
+        Returns the work array (None if a vehicle met an event or unlocked) and the vehicles
+        that go on in a pass of their own with their next substeps.
+        """
+        n, ids = plan.n, plan.ids
+        whole = start is None
+        count = self.substeps if whole else self.substeps - start
+        total = self.substeps if whole else int(count.max())
+        slots = self._slots(total, n)
+        w = self._w
+        first = slots[0]
+        inputs = slice(_S_Z.start, _S_U.stop)  # rows of z and the clutch inputs: w[:, :13]
+        first[inputs, :n] = (w[:, :N_V] if plan.identity else w[ids, :N_V]).T
+        first[_S_IN, n] = 0.0
+        slots[1:, _S_U] = first[_S_U]
+        slope, offset = plan.buffer("slope", 2), plan.buffer("offset", 2)
+        slope[:, :n] = (self._slope if plan.identity else self._slope[ids]).T
+        offset[:, :n] = (self._offset if plan.identity else self._offset[ids]).T
+        g1s = np.multiply(plan.g1, slope[0], out=plan.buffer("g1s", _S_OUT.stop))
+        hold = plan.buffer("hold", _S_OUT.stop)
+        views = self._views(plan, total)
+        omega, loads = views[0][5], views[0][6]
+        np.multiply(slope, omega, out=loads)
+        np.add(loads, offset, out=loads)
+        unlock = self._grouped_unlock_check(plan, first) if whole else None
+        stacked = plan.stacked < n
+        if stacked:
+            mats = self._stacked(plan, "step")
+            pair = np.zeros((n - plan.stacked, N_W, 2))
+            pair_in, pair_out = pair[:, :, 0], np.empty((n - plan.stacked, _S_OUT.stop, 2))
+        for products, x_stacked, y_stacked, rise, out, omega, loads in views[1:]:
+            for mat, x, y in products:
+                np.matmul(mat, x, out=y)
+            if stacked:
+                np.copyto(pair_in, x_stacked.T)
+                np.matmul(mats, pair, out=pair_out)
+                np.copyto(y_stacked, pair_out[:, :, 0].T)
+            np.multiply(rise, g1s, out=hold)
+            np.add(out, hold, out=out)
+            np.multiply(slope, omega, out=loads)
+            np.add(loads, offset, out=loads)
+        low = np.minimum.reduce(slots[1:, _S_EV, :n], axis=1)  # (substeps, n)
+        if not whole:
+            low[np.arange(total)[:, None] >= count[None, :]] = np.inf
+        if unlock is not None:
+            low[:, unlock[0]] = np.inf
+        met = bool(low.min() < 0.0)
+        # Each vehicle's w at the end of its last substep (replaced below for those that met
+        # an event or unlocked).
+        if not whole:
+            w[ids] = slots[count, _S_IN, np.arange(n)]
+        elif plan.identity:
+            w[:] = slots[total, _S_IN, :n].T
+        else:
+            w[ids] = slots[total, _S_IN, :n].T
+        hit = at = local = np.zeros(0, dtype=np.int64)
+        if met:
+            crossed = low < 0.0
+            hit = np.flatnonzero(crossed.any(axis=0))
+            local = crossed[:, hit].argmax(axis=0)
+            at = local if whole else start[hit] + local
+            w[ids[hit], :N_STATE] = slots[local, _S_Z, hit]
+            self._y[ids[hit], 0, :N_STATE] = slots[local + 1, _S_Z, hit]
+        if log is not None:
+            ran = np.full(n, total) if whole else count.copy()
+            ran[hit] = local
+            self._log_pass(log, slots, ids, np.zeros(n, dtype=np.int64) if whole else start, ran)
+        go_ids, go_start = [], []
+        if unlock is not None:
+            cols, fired = unlock
+            veh = ids[cols]
+            w[veh, :N_V] = first[inputs, cols].T
+            self._transition(veh, fired, w[veh, :N_STATE].copy(), np.zeros(veh.size))
+            go_ids.append(veh)
+            go_start.append(np.zeros(veh.size, dtype=np.int64))
+        if hit.size:
+            veh = ids[hit]
+            self._resolve_events(veh, at * self.h)
+            w[veh, :N_STATE] = self._y[veh, 0, :N_STATE]
+            if log is not None:
+                log[veh, at + 1] = w[veh][:, _LOG_COLUMNS]
+            more = at + 1 < self.substeps
+            go_ids.append(veh[more])
+            go_start.append(at[more] + 1)
+        if not go_ids:
+            return slots, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        return None, np.concatenate(go_ids), np.concatenate(go_start)
+
+    def _grouped_unlock_check(self, plan: _Plan, first: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """Columns whose locked clutch no longer holds at the step's start, and the capacity
+        function that fired; None if every clutch holds."""
+        if not (plan.modes != 0).any():
+            return None
+        check = plan.buffer("check", 2)
+        self._products(plan, "check", first[_S_IN], check)
+        g = check[:, :plan.n]
+        unlocked = plan.modes != 0
+        if not (g.min(axis=0)[unlocked] < 0.0).any():
+            return None
+        cols = np.flatnonzero((g.min(axis=0) < 0.0) & unlocked)
+        # Event function 2 is capacity minus the constraint torque: its breach unlocks in the
+        # positive direction, function 3's in the negative one.
+        return cols, np.where(g[0, cols] < 0.0, G_CAP_MINUS - G_SLIP1, G_CAP_PLUS - G_SLIP1)
+
+    def _log_pass(self, log: np.ndarray, slots: np.ndarray, ids: np.ndarray, start: np.ndarray,
+                  ran: np.ndarray) -> None:
+        """Substep log of a pass: each column's state after each of its first ``ran`` substeps."""
+        rows = [_S_Z.start + c for c in _LOG_COLUMNS]
+        for j in range(int(ran.max(initial=0))):
+            live = np.flatnonzero(j < ran)
+            log[ids[live], start[live] + j + 1] = slots[j + 1][rows][:, live].T
 
     def _substeps_deferred(self, log: np.ndarray | None) -> None:
         """The substeps of one control step, events resolved in batches across substeps.
@@ -969,14 +1343,14 @@ class Driveline:
         Engine torque a + b omega_e and road torque alpha + beta omega_w are folded into A.
         Returns A (n, 8, 8), f (n, 8), event rows over z (n, 4, 8) and their constants (n, 4).
         """
-        mode = self.lock[ids]
-        a = self._a[ids, mode].copy()
-        b = self._b[ids, mode]
+        mode, keys = self.lock[ids], self._key[ids]
+        a = self._tab["a"][keys, mode]
+        b = self._tab["b"][keys, mode]
         a[:, :, W_E] += b[:, :, B_TE] * self._slope[ids, 0:1]
         a[:, :, W_W] += b[:, :, B_TROAD] * self._slope[ids, 1:2]
         u = self._w[ids, N_STATE:].copy()
         u[:, B_TE:B_TROAD + 1] = self._offset[ids]
-        cg = self._cg[ids, mode].copy()
+        cg = self._tab["cg"][keys, mode]
         cg[:, 0:2] *= self._event_dirs(ids)[:, :, None]
         return (a, np.einsum("nij,nj->ni", b, u), cg[:, :, :N_STATE],
                 np.einsum("nij,nj->ni", cg[:, :, N_STATE:], self._w[ids, N_STATE:]))
@@ -998,7 +1372,7 @@ class Driveline:
             a, f, cgz, cg0 = self._segment(vid)
             aug = np.zeros((vid.size, N_STATE + 1, N_STATE + 1))
             aug[:, :N_STATE, :N_STATE], aug[:, :N_STATE, N_STATE] = a, f
-            scaling = self._scaling[vid, self.lock[vid]]
+            scaling = self._tab["scaling"][self._key[vid], self.lock[vid]]
             span = self.h - done[active]
             # The first segment's end is the substep's own result (it found the crossing);
             # after an event the rest of the substep is integrated exactly in the new mode.
@@ -1027,7 +1401,8 @@ class Driveline:
             a, f, _, _ = self._segment(vid)
             aug = np.zeros((vid.size, N_STATE + 1, N_STATE + 1))
             aug[:, :N_STATE, :N_STATE], aug[:, :N_STATE, N_STATE] = a, f
-            z[active] = _Flow(aug, self._scaling[vid, self.lock[vid]], z[active], self.h).at(self.h - done[active])
+            scaling = self._tab["scaling"][self._key[vid], self.lock[vid]]
+            z[active] = _Flow(aug, scaling, z[active], self.h).at(self.h - done[active])
         self._y[ids, 0, :N_STATE] = z
 
     def _transition(self, veh: np.ndarray, fired: np.ndarray, z: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -1044,7 +1419,7 @@ class Driveline:
         holds = np.zeros(veh.size, dtype=bool)
         if candidate.any():
             cv = veh[candidate]
-            g = np.einsum("nij,nj->ni", self._cg[cv, clutch[candidate] + 1, 2:4], self._w[cv])
+            g = np.einsum("nij,nj->ni", self._tab["cg"][self._key[cv], clutch[candidate] + 1, 2:4], self._w[cv])
             holds[candidate] = g.min(axis=1) >= 0.0
         reverse = ~unlock & ~holds
         rows = np.arange(veh.size)
@@ -1070,7 +1445,14 @@ class Driveline:
         """Truth signals; engine and road torque from the step's linearization (exact in
         the engine map cell the step started in)."""
         w = self._w
-        if isinstance(idx, slice):
+        if not (self._actuated or self.reference):
+            ids = self._all[idx]
+            w[ids, U_TE:U_TROAD + 1] = self._offset[ids] + self._slope[ids] * w[ids, W_E:W_W + 1]
+            plan = self._build_plan(ids)
+            x = plan.buffer("w", N_W)
+            x[:, :plan.n] = w[plan.ids].T
+            self._grouped_signals(plan, x)
+        elif isinstance(idx, slice):
             np.multiply(self._slope, w[:, W_E:W_W + 1], out=w[:, U_TE:U_TROAD + 1])
             w[:, U_TE:U_TROAD + 1] += self._offset
             np.matmul(w[:, None, :], self._s_cur, out=self._signals)

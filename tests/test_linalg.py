@@ -12,7 +12,8 @@ def test_expm_matches_scipy_on_driveline_modes():
     dl.reset(1, 2, 1, 17.51 / 3.6, 0.3)
     for mode in range(3):
         aug = np.zeros((15, 15))
-        aug[:8, :8], aug[:8, 8:] = dl._a[0, mode], dl._b[0, mode]
+        row = dl._key[0]
+        aug[:8, :8], aug[:8, 8:] = dl._tab["a"][row, mode], dl._tab["b"][row, mode]
         for h in (1e-4, 1e-3, 1e-2):
             ours, ref = expm((aug * h)[None])[0], scipy.linalg.expm(aug * h)
             assert np.abs(ours - ref).max() <= 1e-13 * np.abs(ref).max()

@@ -1,0 +1,145 @@
+"""The grouped products of ``Driveline`` against its per-vehicle reference arithmetic.
+
+``Driveline(reference=True)`` runs every substep as one per-vehicle 13 x 12 product with the
+loads folded into the matrix; the default runs groups of vehicles that share a matrix as one
+BLAS product, the loads as held inputs. Both resolve events with the same code, so the two
+agree to rounding: states and friction work within 1e-12 of each quantity's scale in the
+batch, signals within 1e-12 of the scale of the terms they sum, the same lock modes and
+events, event times within 2e-12 s (the Newton search stops within |g| <= 1e-8, so rounding
+can move an event by a few times its 1e-13 s bracket tolerance).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ddct_gym.driveline import Driveline
+from ddct_gym.params import DDCTParams
+
+BASE = DDCTParams()
+HEAVY = DDCTParams(vehicle_mass=1.3 * BASE.vehicle_mass)
+
+
+def _scenario(rng, n):
+    """Random shift starts: three gear pairs, either clutch locked, nominal parameters, one
+    shared heavier set (a second group) and per-vehicle masses (the stacked products)."""
+    odd = rng.choice([1, 3, 5], n)
+    locked = rng.integers(1, 3, n)
+    speed = np.where(locked == 1, 3.0 + 4.0 * odd, 2.0 + 4.0 * odd) * rng.uniform(0.8, 1.2, n)
+    kind = rng.random(n)
+    params = [BASE if k < 0.7 else HEAVY if k < 0.85 else DDCTParams(vehicle_mass=BASE.vehicle_mass * (0.85 + 0.3 * k))
+              for k in kind]
+    return dict(odd_gear=odd, even_gear=odd + 1, locked_clutch=locked, speed=speed,
+                throttle=rng.uniform(0.0, 0.8, n), params=params)
+
+
+def _run_side_by_side(n=512, steps=300, seed=0):
+    rng = np.random.default_rng(seed)
+    ref, fast = Driveline(n, record=True, reference=True), Driveline(n, record=True)
+    start = _scenario(rng, n)
+    for dl in (ref, fast):
+        dl.reset(**start)
+    fmax = ref._force_max[:, 0]
+    u = rng.uniform(-1.0, 1.0, (n, 3))
+    worst = dict(state=0.0, work=0.0, signals=0.0)
+    for k in range(steps):
+        # actions held with some persistence, mapped as the environment's absolute mode
+        u = np.where(rng.random((n, 1)) < 0.3, rng.uniform(-1.0, 1.0, (n, 3)), u)
+        x = np.clip((u + 0.9) / 1.9, 0.0, 1.0)
+        for dl in (ref, fast):
+            dl.step(x[:, :2] * fmax[:, None], x[:, 2])
+        np.testing.assert_array_equal(fast.lock, ref.lock, err_msg=f"step {k}: lock modes")
+        np.testing.assert_array_equal(fast.slip_dir, ref.slip_dir, err_msg=f"step {k}: slip directions")
+        for name, a, b in (("state", fast.state, ref.state), ("work", fast.friction_work, ref.friction_work)):
+            err = (np.abs(a - b) / np.maximum(np.abs(b).max(axis=0), 1e-300)).max()
+            worst[name] = max(worst[name], err)
+            assert err <= 1e-12, f"step {k}: {name} differs by {err:.2e} of its scale"
+        # a signal is a row times w: its rounding scale is the sum of the magnitudes it adds
+        terms = np.matmul(np.abs(ref._w)[:, None, :], np.abs(ref._s_cur))[:, 0].max(axis=0)
+        err = (np.abs(fast.signals - ref.signals) / np.maximum(terms, 1e-300)).max()
+        worst["signals"] = max(worst["signals"], err)
+        assert err <= 1e-12, f"step {k}: signals differ by {err:.2e} of their terms"
+        np.testing.assert_allclose(fast.last_substeps, ref.last_substeps, rtol=0, atol=1e-9)
+        if k % 7 == 3:  # some vehicles start new shifts: new groups, table rows and modes
+            idx = np.flatnonzero(rng.random(n) < 0.02)
+            if idx.size:
+                again = _scenario(rng, idx.size)
+                for dl in (ref, fast):
+                    dl.reset(**again, index=idx)
+    return ref, fast, worst
+
+
+def test_grouped_products_match_the_reference_over_randomized_steps():
+    ref, fast, worst = _run_side_by_side()
+    ev_ref = sorted((v, t, kind) for t, v, kind in ref.events)
+    ev_fast = sorted((v, t, kind) for t, v, kind in fast.events)
+    assert len(ev_ref) > 10_000  # every kind of event, many times
+    assert {kind for _, _, kind in ev_ref} == {"lock1", "lock2", "unlock1", "unlock2", "reverse1", "reverse2"}
+    assert [(v, kind) for v, _, kind in ev_fast] == [(v, kind) for v, _, kind in ev_ref]
+    dt = max(abs(a[1] - b[1]) for a, b in zip(ev_fast, ev_ref, strict=True))
+    assert dt <= 2e-12, f"event times differ by {dt:.2e} s"
+    print(f"\n{len(ev_ref)} events; worst: state {worst['state']:.1e}, work {worst['work']:.1e}, "
+          f"signals {worst['signals']:.1e}, event time {dt:.1e} s")
+
+
+def _crossover(params, steps=60):
+    """A 1-2 crossover with slip, lock and unlock events; returns the trajectory of vehicle 0."""
+    dl = Driveline(len(params))
+    init = dl.reset(1, 2, 1, 17.51 / 3.6, 0.3, params=params)
+    out = []
+    for k in range(steps):
+        a = min(k / 25.0, 1.0)
+        force = np.stack((init["force"][:, 0] * (1.0 - a), np.full(dl.num_vehicles, 3500.0 * a)), axis=1)
+        dl.step(force, init["throttle"])
+        out.append(np.concatenate((dl.state[0], dl.signals[0], dl.friction_work[0], [dl.lock[0]])))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("others", ["same", "masses", "mixed"])
+def test_a_vehicle_computes_the_same_in_any_batch(others):
+    """Vehicle 0 alone (a product padded to two columns), within a large group (one product
+    of many columns) or among per-vehicle parameter sets (the stacked products): bit for bit."""
+    alone = _crossover([BASE])
+    n = 40
+    if others == "same":
+        params = [BASE] * n
+    elif others == "masses":
+        params = [BASE] + [DDCTParams(vehicle_mass=1000.0 + 20.0 * i) for i in range(1, n)]
+    else:
+        params = [BASE] + [HEAVY if i % 2 else DDCTParams(vehicle_mass=1100.0 + i) for i in range(1, n)]
+    np.testing.assert_array_equal(_crossover(params), alone)
+
+
+def test_product_columns_do_not_depend_on_the_other_columns():
+    """What the grouped substeps rely on: with NumPy's BLAS a column of a matrix product of two
+    or more columns is the same whatever the other columns, and the same in a stacked product."""
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(13, 15)) * np.exp(3.0 * rng.normal(size=(13, 15)))
+    x = rng.normal(size=(15, 300)) * np.exp(3.0 * rng.normal(size=(15, 300)))
+    pairs = np.stack((x.T, rng.normal(size=(300, 15))), axis=-1)
+    first = np.matmul(np.broadcast_to(a, (300, 13, 15)).copy(), pairs)[:, :, 0].T
+    for lo, hi in ((0, 2), (0, 300), (5, 17), (100, 103), (7, 260)):
+        np.testing.assert_array_equal(a @ x[:, lo:hi], first[:, lo:hi])
+
+
+def test_matrix_table_drops_rows_no_vehicle_uses():
+    """Past twice the batch (at least 1024 rows) the table keeps only the rows in use; the
+    vehicles that kept theirs step as before."""
+    n = 600
+    dl = Driveline(n)
+    first = [DDCTParams(vehicle_mass=1000.0 + i) for i in range(n)]
+    dl.reset(1, 2, 1, 5.0, 0.3, params=first)
+    rest = np.arange(1, n)
+    for round_ in (1, 2):
+        dl.reset(3, 4, 2, 12.0, 0.5, params=[DDCTParams(vehicle_mass=1000.0 + round_ * n + i) for i in rest],
+                 index=rest)
+    assert len(dl._keys) <= max(1024, 2 * n)
+    fresh = Driveline(2)
+    fresh.reset(np.array([1, 3]), np.array([2, 4]), np.array([1, 2]), np.array([5.0, 12.0]), np.array([0.3, 0.5]),
+                params=[first[0], DDCTParams(vehicle_mass=1000.0 + 2 * n + 2)])
+    for _ in range(5):
+        dl.step(np.full((n, 2), 800.0), np.full(n, 0.4))
+        fresh.step(np.full((2, 2), 800.0), np.full(2, 0.4))
+    np.testing.assert_array_equal(dl.state[[0, 2]], fresh.state)
+    np.testing.assert_array_equal(dl.signals[[0, 2]], fresh.signals)
