@@ -52,18 +52,17 @@ _SHIFT_LAYOUT: tuple[tuple[str, float, float, float, str], ...] = (
     ("jerk", 50.0, -5.0, 5.0, "change of the measured acceleration over the last step (m/s^3)"),
 )
 
-NAMES: tuple[str, ...] = tuple(row[0] for row in _LAYOUT)
-INDEX: dict[str, int] = {name: i for i, name in enumerate(NAMES)}
-SCALE = np.array([row[1] for row in _LAYOUT])
-LOW = np.array([row[2] for row in _LAYOUT], dtype=np.float32)
-HIGH = np.array([row[3] for row in _LAYOUT], dtype=np.float32)
-SIZE = len(_LAYOUT)
-SHIFT_NAMES: tuple[str, ...] = tuple(row[0] for row in _SHIFT_LAYOUT)
-SHIFT_INDEX: dict[str, int] = {name: i for i, name in enumerate(SHIFT_NAMES)}
-SHIFT_SCALE = np.array([row[1] for row in _SHIFT_LAYOUT])
-SHIFT_LOW = np.array([row[2] for row in _SHIFT_LAYOUT], dtype=np.float32)
-SHIFT_HIGH = np.array([row[3] for row in _SHIFT_LAYOUT], dtype=np.float32)
-SHIFT_SIZE = len(_SHIFT_LAYOUT)
+def _columns(layout: tuple[tuple[str, float, float, float, str], ...]
+             ) -> tuple[tuple[str, ...], dict[str, int], np.ndarray, np.ndarray, np.ndarray, int]:
+    """Names, index by name, scales, lower and upper bounds, and size of a layout."""
+    names = tuple(row[0] for row in layout)
+    return (names, {name: i for i, name in enumerate(names)}, np.array([row[1] for row in layout]),
+            np.array([row[2] for row in layout], dtype=np.float32),
+            np.array([row[3] for row in layout], dtype=np.float32), len(layout))
+
+
+NAMES, INDEX, SCALE, LOW, HIGH, SIZE = _columns(_LAYOUT)
+SHIFT_NAMES, SHIFT_INDEX, SHIFT_SCALE, SHIFT_LOW, SHIFT_HIGH, SHIFT_SIZE = _columns(_SHIFT_LAYOUT)
 # Entries a sensor measures; optional sensor noise acts on these only.
 MEASURED = np.array([INDEX[n] for n in ("omega_e", "omega_cl1", "omega_cl2", "slip1", "slip2", "v", "accel")])
 
