@@ -72,7 +72,7 @@ measurement delay (``obs_delay``), both off by default.
 ## Rewards
 
 Per step: ``-(w_jerk * min((J / 10)^2, jerk_cap) + w_work * dW / 1 kJ + w_time
-+ w_comfort * [|J| > 10])``, plus ``success_bonus`` on success and ``-failure_penalty`` on
++ w_comfort * [|J| > comfort_jerk])``, plus ``success_bonus`` on success and ``-failure_penalty`` on
 failure, plus the progress term ``gamma * Phi(s') - Phi(s)`` (``RewardWeights.progress``,
 default 0, off; discount ``progress_discount``). The potential is
 ``Phi = -progress * (|s_on| / 314 rad/s + 0.1 [oncoming clutch not locked]
@@ -83,7 +83,8 @@ among successful shifts (``Phi(s_T) = 0``) it ranks returns exactly as the unsha
 and a failed shift pays extra for how far from synchronized it ended.
 ``J`` is the jerk (change of acceleration over the 10 ms step, m/s^3), ``dW`` the
 clutch friction work of the step (J). Defaults (``RewardWeights``): 0.02, 0.2, 0.01, 0.1,
-cap 25, bonus 5, penalty 150. The worst cumulative step cost of a slow (2 s) success is
+cap 25, bonus 5, penalty 150, comfort threshold ``comfort_jerk`` 10 m/s^3 (the comfort bound; a
+lower one trains with a margin below it). The worst cumulative step cost of a slow (2 s) success is
 200 x (0.02 x 25 + 0.01 + 0.1) + 0.2 x W/kJ = 122 + 0.2 W/kJ, below the failure penalty for
 any W up to 140 kJ (a shift dissipates a few kJ). Every component is in ``info``
 (``reward_jerk``, ``reward_work``, ``reward_time``, ``reward_comfort``, ``reward_progress``,
@@ -207,6 +208,7 @@ class RewardWeights:
     failure_penalty: float = 150.0
     progress: float = 0.0
     progress_discount: float = 0.99
+    comfort_jerk: float = COMFORT_JERK  # m/s^3: the comfort term counts steps above this
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
@@ -650,7 +652,7 @@ class ShiftCore:
                     out=info[:, _I["reward_jerk"]])
         np.multiply(work_step, -w.friction_work * 1e-3, out=info[:, _I["reward_work"]])
         info[:, _I["reward_time"]] = -w.time
-        np.multiply(abs_jerk > COMFORT_JERK, -w.comfort, out=info[:, _I["reward_comfort"]])
+        np.multiply(abs_jerk > w.comfort_jerk, -w.comfort, out=info[:, _I["reward_comfort"]])
         np.subtract(success * w.success_bonus, failed * w.failure_penalty, out=info[:, _I["reward_terminal"]])
         if w.progress:
             potential = self._progress_potential(slice(None))
@@ -675,15 +677,27 @@ class ShiftCore:
 
     # ----------------------------------------------------------- observation
     def _observe(self, idx: np.ndarray | slice, rngs: Sequence[np.random.Generator] | None) -> None:
+        def mapped(info: np.ndarray, p: np.ndarray) -> np.ndarray:
+            # Blocks of 256 rows keep BLAS on one thread (threads only slow this small product).
+            n = info.shape[0]
+            if n <= 257:
+                return info @ p
+            out = np.empty((n, p.shape[1]))
+            for lo in range(0, n - 1 if n % 256 == 1 else n, 256):
+                hi = n if n - lo <= 257 else lo + 256
+                np.matmul(info[lo:hi], p, out=out[lo:hi])
+            return out
+
         if self.framed:
             info = self._info[idx]
             rows = self._rows[idx]
-            scaled = np.where((self.old_clutch[rows] == 1)[:, None], info @ self._obs_maps[0], info @ self._obs_maps[1])
+            scaled = np.where((self.old_clutch[rows] == 1)[:, None], mapped(info, self._obs_maps[0]),
+                              mapped(info, self._obs_maps[1]))
             lock = info[:, _I["lock"]]
             scaled[:, ob.SHIFT_INDEX["locked_off"]] = lock == self.old_clutch[rows]
             scaled[:, ob.SHIFT_INDEX["locked_on"]] = lock == self.new_clutch[rows]
         else:
-            scaled = self._info[idx] @ self._obs_map
+            scaled = mapped(self._info[idx], self._obs_map)
         if self._engine_scaled:
             # the control unit's engine torque estimate is the map's value, not the true torque
             scaled[:, ob.INDEX["T_e_est"]] /= self._engine_factor[self._rows[idx]]
@@ -699,7 +713,8 @@ class ShiftCore:
                 scaled[np.ix_(on, ob.MEASURED)] += std[on, None] * noise
         if self.obs_delay:
             self._prev_obs[idx] = self._obs[idx]
-        self._obs[idx] = np.minimum(np.maximum(scaled, self._obs_low), self._obs_high)
+        np.maximum(scaled, self._obs_low, out=scaled)
+        self._obs[idx] = np.minimum(scaled, self._obs_high, out=scaled)
 
     def observation(self) -> np.ndarray:
         """The observations (N, 18) of the last step (or the delayed ones), a copy."""
