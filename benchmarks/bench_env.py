@@ -5,6 +5,12 @@ reward, termination, info, autoreset) on top of the bare physics step it wraps. 
 uniformly random by default; ``--policy paper`` drives every env with the paper controller
 instead (its own time is not counted), the clutch-event rate of real shifts.
 
+Each size also gets a limit measured in the same run: the arithmetic a step cannot avoid,
+one dense (13 x 12) @ (12) product per vehicle as one batched matmul and the check of its
+four event functions, and the step's time as a multiple of it. The memory per sub-env is
+the bytes of every array the env and its driveline hold (state, cached matrices and work
+arrays; shared ones counted once) over the number of sub-envs.
+
     python benchmarks/bench_env.py [--sizes 1 64 1024 4096] [--steps 200] [--policy paper]
 """
 
@@ -59,7 +65,7 @@ class PhysicsClock:
         driveline._advance = timed_advance
 
 
-def time_vector(n: int, steps: int, mode: str, policy: str) -> tuple[float, float]:
+def time_vector(n: int, steps: int, mode: str, policy: str) -> tuple[float, float, int]:
     env = DDCTShiftVectorEnv(num_envs=n, action_mode=mode)
     obs, _ = env.reset(seed=0)
     actions = Actions(n, steps, policy)
@@ -71,7 +77,8 @@ def time_vector(n: int, steps: int, mode: str, policy: str) -> tuple[float, floa
         start = time.perf_counter()
         obs = env.step(action)[0]
         total += time.perf_counter() - start
-    return total / (steps - 1), clock.seconds / (steps - 1)
+    memory = array_bytes(env.core) // n
+    return total / (steps - 1), clock.seconds / (steps - 1), memory
 
 
 def time_single(steps: int, mode: str, policy: str) -> tuple[float, float]:
@@ -104,6 +111,50 @@ def time_sync(n: int, steps: int, mode: str, policy: str) -> float:
     return total / steps
 
 
+def limit_time(n: int, repeats: int = 200) -> float:
+    """Seconds of one batched per-vehicle (13 x 12) @ (12) product and its event check."""
+    rng = np.random.default_rng(0)
+    v, m, y = rng.normal(size=(n, 1, 13)), rng.normal(size=(n, 13, 12)), np.empty((n, 1, 12))
+    best = np.inf
+    for _ in range(5):
+        start = time.perf_counter()
+        for _ in range(repeats):
+            np.matmul(v, m, out=y)
+            bool(np.minimum.reduce(y[:, 0, 8:], axis=None) < 0.0)
+        best = min(best, (time.perf_counter() - start) / repeats)
+    return best
+
+
+def array_bytes(*roots: object) -> int:
+    """Bytes of the distinct NumPy buffers reachable from ``roots`` through attributes,
+    dicts, lists and tuples."""
+    seen_objects, seen_buffers, total = set(), set(), 0
+    stack = list(roots)
+    while stack:
+        obj = stack.pop()
+        if id(obj) in seen_objects:
+            continue
+        seen_objects.add(id(obj))
+        if isinstance(obj, np.ndarray):
+            base = obj
+            while isinstance(base.base, np.ndarray):
+                base = base.base
+            if id(base) not in seen_buffers:
+                seen_buffers.add(id(base))
+                total += base.nbytes
+        elif isinstance(obj, dict):
+            stack.extend(obj.values())
+        elif isinstance(obj, (list, tuple)):
+            stack.extend(obj)
+        elif hasattr(obj, "__dict__") or hasattr(obj, "__slots__"):
+            attrs = getattr(obj, "__dict__", {})
+            stack.extend(attrs.values())
+            for name in getattr(type(obj), "__slots__", ()):
+                if hasattr(obj, name):
+                    stack.append(getattr(obj, name))
+    return total
+
+
 def clutch_events(mode: str, policy: str, n: int = 256, steps: int = 50) -> float:
     """Lock, unlock and reversal events per env-step."""
     env = DDCTShiftVectorEnv(num_envs=n, action_mode=mode)
@@ -130,13 +181,16 @@ def main() -> None:
     total, physics = time_single(args.steps * 5, args.action_mode, args.policy)
     print(f"single env (gymnasium.Env, unwrapped): {total * 1e6:.1f} us/step, physics {physics * 1e6:.1f} us, "
           f"env layer +{100 * (total / physics - 1):.0f} %")
-    print(f"{'N':>6} {'us/step':>10} {'env-steps/s':>13} {'physics us':>11} {'env layer':>10}")
+    print(f"{'N':>6} {'us/step':>10} {'env-steps/s':>13} {'physics us':>11} {'env layer':>10} {'limit us':>9} "
+          f"{'x limit':>8} {'bytes/env':>10}")
     native = {}
     for n in args.sizes:
-        total, physics = time_vector(n, args.steps, args.action_mode, args.policy)
+        total, physics, memory = time_vector(n, args.steps, args.action_mode, args.policy)
+        limit = limit_time(n)
         native[n] = n / total
         layer = 100 * (total / physics - 1)
-        print(f"{n:>6} {total * 1e6:>10.1f} {n / total:>13,.0f} {physics * 1e6:>11.1f} {layer:>9.0f}%")
+        print(f"{n:>6} {total * 1e6:>10.1f} {n / total:>13,.0f} {physics * 1e6:>11.1f} {layer:>9.0f}% "
+              f"{limit * 1e6:>9.1f} {total / limit:>8.1f} {memory:>10,}")
     for n in args.sync_sizes:
         per = time_sync(n, max(10, args.steps // 10), args.action_mode, args.policy)
         ratio = f" (native is {native[n] / (n / per):.0f}x)" if n in native else ""

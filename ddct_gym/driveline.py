@@ -35,7 +35,8 @@ rise over the substep, ``b`` times the change of omega_e, is added through the r
 Grouped substeps. The vehicles of a control step are ordered by (table row, mode, slip
 directions); a group shares one 13 x 15 matrix (the step matrix with the slip signs folded
 in and a 13th output, the rise of omega_e), so its substep is one matrix-matrix product
-(BLAS) with the group's vectors ``w`` as columns. Groups shorter than 12 vehicles, when there
+(BLAS) with the group's vectors ``w`` as columns (up to 4096 columns a product: BLAS keeps one
+thread and one kernel there). Groups shorter than 12 vehicles, when there
 are more than six of them (per-vehicle parameters), form one stacked product of their own
 matrices instead. A product always has at least two columns (a lone vehicle is paired with
 its neighbour or a spare zero column), whose values do not depend on the other columns: each
@@ -129,6 +130,7 @@ _S_EV, _S_RISE, _S_Z, _S_U, _S_LOAD = slice(0, 4), 4, slice(5, 13), slice(13, 18
 _S_OUT, _S_IN, _S_OMEGA, _SLOT = slice(0, 13), slice(5, 20), slice(5, 7), 20
 _MIN_RUN = 12         # groups shorter than this share one stacked product ...
 _MAX_SHORT_RUNS = 6   # ... when there are more of them than this
+_MAX_COLUMNS = 4096   # columns of one product: BLAS keeps one thread and one kernel up to here
 _SERIES_TERMS = 31   # Taylor terms of a segment's flow; with ||B h|| <= 4.5 the tail is < 1e-16
 _SERIES_BLOCK = 16
 _SERIES_NORM = 4.5
@@ -424,12 +426,14 @@ class _Plan:
     """
 
     __slots__ = (
+        "any_locked",
         "buffers",
         "dirs",
         "g1",
         "identity",
         "ids",
         "keys",
+        "locked",
         "modes",
         "n",
         "order",
@@ -620,7 +624,8 @@ class Driveline:
         if n == 1:
             order, starts, lengths = np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), np.ones(1, np.int64)
         else:
-            order = np.argsort(sig, kind="stable")
+            # small signatures sort by radix
+            order = np.argsort(sig.astype(np.int16) if len(self._keys) < 2730 else sig, kind="stable")
             s = sig[order]
             starts = np.flatnonzero(np.concatenate(([True], s[1:] != s[:-1])))
             lengths = np.diff(np.append(starts, n))
@@ -635,10 +640,18 @@ class Driveline:
         plan = _Plan(vid[order], ids is None and bool((order == self._all).all()))
         plan.order = order
         sig_sorted = sig[order]
-        plan.runs = [(lo, lo + max(length, 2), int(sig_sorted[lo])) for lo, length in
-                     zip(starts.tolist(), lengths.tolist(), strict=True)]
+        plan.runs = []
+        for lo, length in zip(starts.tolist(), lengths.tolist(), strict=True):
+            sig_run = int(sig_sorted[lo])
+            while length > _MAX_COLUMNS:  # pieces of _MAX_COLUMNS, the last at least two columns
+                piece = _MAX_COLUMNS if length - _MAX_COLUMNS >= 2 else _MAX_COLUMNS - 2
+                plan.runs.append((lo, lo + piece, sig_run))
+                lo, length = lo + piece, length - piece
+            plan.runs.append((lo, lo + max(length, 2), sig_run))
         plan.stacked = stacked
         plan.keys, plan.modes, plan.dirs = keys[order], modes[order], dirs[order]
+        plan.locked = [(lo, hi, sig) for lo, hi, sig in plan.runs if (sig // 4) % 3]
+        plan.any_locked = bool(plan.locked) or bool((plan.modes[stacked:] != 0).any())
         hold = self._tab["hold"][plan.keys, plan.modes]
         hold[:, :2] *= plan.dirs
         plan.g1 = np.zeros((_S_OUT.stop, n + 1))
@@ -661,10 +674,11 @@ class Driveline:
             plan.stacked_mats[name] = mats
         return mats
 
-    def _products(self, plan: _Plan, name: str, x: np.ndarray, out: np.ndarray) -> None:
-        """out[:, :n] = each column's matrix ``name`` (step, check or signals) times x[:, column]."""
+    def _products(self, plan: _Plan, name: str, x: np.ndarray, out: np.ndarray, runs: list | None = None) -> None:
+        """out[:, :n] = each column's matrix ``name`` (step, check or signals) times x[:, column],
+        for the groups ``runs`` (default: all) and the stacked block."""
         which = ("step", "check", "signals").index(name)
-        for lo, hi, sig in plan.runs:
+        for lo, hi, sig in plan.runs if runs is None else runs:
             mat = self._signature_mats(sig)[which]
             if mat is not None:
                 np.matmul(mat, x[:, lo:hi], out=out[:, lo:hi])
@@ -1159,15 +1173,17 @@ class Driveline:
     def _grouped_unlock_check(self, plan: _Plan, first: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """Columns whose locked clutch no longer holds at the step's start, and the capacity
         function that fired; None if every clutch holds."""
-        if not (plan.modes != 0).any():
+        if not plan.any_locked:
             return None
         check = plan.buffer("check", 2)
-        self._products(plan, "check", first[_S_IN], check)
-        g = check[:, :plan.n]
-        unlocked = plan.modes != 0
-        if not (g.min(axis=0)[unlocked] < 0.0).any():
+        self._products(plan, "check", first[_S_IN], check, plan.locked)
+        low = check[:, :plan.n].min(axis=0)
+        if not low.min() < 0.0:
             return None
-        cols = np.flatnonzero((g.min(axis=0) < 0.0) & unlocked)
+        cols = np.flatnonzero((low < 0.0) & (plan.modes != 0))  # only locked columns are computed
+        if not cols.size:
+            return None
+        g = check[:, :plan.n]
         # Event function 2 is capacity minus the constraint torque: its breach unlocks in the
         # positive direction, function 3's in the negative one.
         return cols, np.where(g[0, cols] < 0.0, G_CAP_MINUS - G_SLIP1, G_CAP_PLUS - G_SLIP1)
