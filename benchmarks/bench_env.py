@@ -11,7 +11,10 @@ four event functions, and the step's time as a multiple of it. The memory per su
 the bytes of every array the env and its driveline hold (state, cached matrices and work
 arrays; shared ones counted once) over the number of sub-envs.
 
-    python benchmarks/bench_env.py [--sizes 1 64 1024 4096] [--steps 200] [--policy paper]
+    python benchmarks/bench_env.py [--sizes 1 64 1024 4096] [--steps 200] [--policy paper] [--reference]
+
+``--reference`` runs the driveline's per-vehicle reference products instead of the grouped
+ones, for an A/B comparison under the same machine load.
 """
 
 from __future__ import annotations
@@ -173,11 +176,20 @@ def main() -> None:
     parser.add_argument("--sync-sizes", type=int, nargs="+", default=[64, 1024])
     parser.add_argument("--action-mode", default="absolute", choices=("absolute", "delta"))
     parser.add_argument("--policy", default="random", choices=("random", "paper"))
+    parser.add_argument("--reference", action="store_true", help="per-vehicle reference products in the driveline")
     args = parser.parse_args()
+    if args.reference:
+        import functools
+
+        import ddct_gym.env
+
+        ddct_gym.env.Driveline = functools.partial(ddct_gym.env.Driveline, reference=True)
     if args.policy == "paper" and args.action_mode != "absolute":
         parser.error("the paper controller acts in absolute mode")
     events = clutch_events(args.action_mode, args.policy)
-    print(f"{args.policy} actions, action_mode={args.action_mode}: {events:.3f} clutch events per env-step")
+    products = "per-vehicle reference" if args.reference else "grouped"
+    print(f"{args.policy} actions, action_mode={args.action_mode}, {products} products: {events:.3f} clutch events "
+          "per env-step")
     total, physics = time_single(args.steps * 5, args.action_mode, args.policy)
     print(f"single env (gymnasium.Env, unwrapped): {total * 1e6:.1f} us/step, physics {physics * 1e6:.1f} us, "
           f"env layer +{100 * (total / physics - 1):.0f} %")
