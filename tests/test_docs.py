@@ -18,18 +18,22 @@ README_LIMIT = 12 * 1024  # bytes
 DOCUMENTS = sorted({ROOT / "README.md", ROOT / "baselines" / "README.md",
                     *ROOT.glob("agents/pretrained/*/README.md"), *(ROOT / "docs").glob("*.md")})
 
-# Files whose text must not refer to the internal design notes or to tracker numbers: the
-# documents and the modules whose docstrings the documentation owns. The rest of the tree
-# (ddct_gym/env.py, driveline.py, suites.py, agents/loading.py, train.py, evaluate.py, ...) is
-# owned elsewhere and not checked here.
+# Files whose text must not refer to the internal design notes or to tracker numbers: everything
+# under the paths of `grep -rniE "DESIGN\.md|issue [0-9]" README.md docs ddct_gym baselines agents
+# train.py evaluate.py` (binary files too, as grep reads them; caches aside), plus the other
+# documents, mkdocs.yml, the Makefile, the benchmarks and the tests.
+CHECKED_PATHS = ("README.md", "docs", "ddct_gym", "baselines", "agents", "train.py", "evaluate.py")
+
+
+def _files(path: Path) -> list[Path]:
+    if path.is_file():
+        return [path]
+    return [p for p in path.rglob("*") if p.is_file() and "__pycache__" not in p.parts]
+
+
 CLEAN = sorted({
     *DOCUMENTS, ROOT / "mkdocs.yml", ROOT / "Makefile",
-    *(ROOT / "docs").rglob("*.md"),
-    *(ROOT / "ddct_gym" / f"{name}.py" for name in
-      ("scenarios", "params", "rollout", "metrics", "engine", "rendering", "demo", "sb3")),
-    *(ROOT / "baselines").glob("*.py"),
-    *(ROOT / "agents" / f"{name}.py" for name in
-      ("shaping", "residual", "plan_bandit", "curves", "front_curve", "plan_effect")),
+    *(f for name in CHECKED_PATHS for f in _files(ROOT / name)),
     *(ROOT / "benchmarks").glob("*.py"),
     *(ROOT / "tests").glob("*.py"),
 })
@@ -100,7 +104,8 @@ def test_no_references_to_internal_notes():
     for path in CLEAN:
         if not path.is_file():
             continue
-        for number, line in enumerate(path.read_text().splitlines(), 1):
+        text = path.read_bytes().decode("utf-8", errors="replace")  # binary files as grep reads them
+        for number, line in enumerate(text.splitlines(), 1):
             if FORBIDDEN.search(line):
-                hits.append(f"{_rel(path)}:{number}: {line.strip()}")
+                hits.append(f"{_rel(path)}:{number}: {line.strip()[:200]}")
     assert not hits, "\n".join(hits)
