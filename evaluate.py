@@ -44,7 +44,7 @@ import numpy as np
 from tqdm import tqdm
 
 import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
-from baselines import FRONT_TIME_SCALES
+from baselines import FRONT_TIME_SCALES, front
 from ddct_gym import suites
 from ddct_gym.metrics import COMFORT_JERK, front_work
 from ddct_gym.rendering import shift_figure
@@ -52,7 +52,8 @@ from ddct_gym.rollout import RolloutResult, rollout, summarize
 
 COLUMNS = ("policy", "suite", "n", "success_rate", "peak_jerk_mean", "peak_jerk_max", "rms_jerk_mean",
            "comfort_share", "friction_work_mean", "friction_work_norm_mean", "shift_duration_mean",
-           "torque_hole_mean", "vdv_mean")
+           "torque_hole_mean", "vdv_mean", "below_front", "per_shift_saving_mean", "per_shift_saving_median",
+           "at_or_below_own_front")
 
 
 @dataclass
@@ -109,13 +110,19 @@ def make_policy(spec: str, trust_pickles: bool = False) -> tuple[Any, Any, dict[
         return PaperController(time_scale=scale), None, {}
     if spec == "ramp":
         return OpenLoopRamp(), None, {}
+    if spec.startswith("rllib:"):  # an RLlib checkpoint (agents/rllib.py; needs the ray extra)
+        from agents.rllib import load_policy
+
+        policy, env_kwargs = load_policy(spec.removeprefix("rllib:"), trust_pickles=trust_pickles)
+        return policy, None, env_kwargs
     if Path(spec).is_dir():
         from agents.loading import acting_env_kwargs, load_agent
 
         policy, wrap, config = load_agent(spec, trust_pickles=trust_pickles)
         return policy, wrap, acting_env_kwargs(config)
     hint = f" (no folder {spec})" if ("/" in spec or Path(spec).exists()) else ""
-    raise ValueError(f"unknown policy {spec!r}{hint}: use paper, paper:time_scale=X, ramp, or an agent folder")
+    raise ValueError(f"unknown policy {spec!r}{hint}: use paper, paper:time_scale=X, ramp, an agent folder "
+                     "or rllib:CHECKPOINT_DIR")
 
 
 def policy_labels(specs: list[str]) -> dict[str, str]:
@@ -233,7 +240,8 @@ def main(argv: list[str] | None = None) -> None:
     for (spec, suite), result in results.items():
         if suite not in suite_names:
             continue
-        rows.append({"policy": label_of(spec, args), "suite": Path(suite).stem, **summarize(result)})
+        against = front_comparison(results, args, spec, suite) if args.front and not _is_sweep(spec, scales) else {}
+        rows.append({"policy": label_of(spec, args), "suite": Path(suite).stem, **summarize(result), **against})
         np.savez_compressed(out / "traces" / f"{_safe(label_of(spec, args))}__{_safe(Path(suite).stem)}.npz",
                             scenarios=json.dumps(result.scenarios), failure=np.array(result.failure),
                             **{f"trace_{k}": v for k, v in result.traces.items()},
@@ -242,7 +250,7 @@ def main(argv: list[str] | None = None) -> None:
         writer = csv.DictWriter(f, fieldnames=COLUMNS)
         writer.writeheader()
         for r in rows:
-            writer.writerow({k: int(r[k]) if k == "n" else r[k] for k in COLUMNS})
+            writer.writerow({k: int(r[k]) if k == "n" else r.get(k, "") for k in COLUMNS})
     write_report(out, rows, results, args, suite_names, seconds, {n: len(loaded[n]) for n in suite_names})
     print((out / "report.md").read_text())
 
@@ -280,8 +288,10 @@ def write_report(out: Path, rows: list[dict[str, Any]], results: dict[tuple[str,
         bars = bar_figure(out, name, {label_of(p, args): results[(p, suite)] for p in args.policy})
         lines += [f"![{name} per shift type]({bars})", ""]
         if args.front:
-            front = front_figure(out, name, results, args, suite)
-            lines += [*front_table(results, args, suite), f"![{name} front]({front})", ""]
+            front_png = front_figure(out, name, results, args, suite)
+            spread = per_shift_figure(out, name, results, args, suite)
+            lines += [*front_table(results, args, suite), f"![{name} front]({front_png})", "",
+                      f"![{name} per-shift savings]({spread})", ""]
     lines += ["## The paper's two shifts", ""] + [f"![{f}]({f})" for f in figures] + [""]
     lines += ["## Wall time per run (one batch on the native vector env)", "",
               "| policy | suite | s |", "|---|---|---|"]
@@ -342,6 +352,53 @@ def front_points(results: dict[tuple[str, str], RolloutResult], args: Args, suit
     return scales, [summarize(results[(f"paper:time_scale={x:g}", suite_key)]) for x in scales]
 
 
+def _is_sweep(spec: str, scales: list[float]) -> bool:
+    return spec in {f"paper:time_scale={x:g}" for x in scales}
+
+
+def front_comparison(results: dict[tuple[str, str], RolloutResult], args: Args, spec: str, suite_key: str
+                     ) -> dict[str, float]:
+    """A policy against the controller's front on one suite: ``below_front`` (mean friction work
+    against the front at the policy's mean peak jerk) and the per-shift savings against each
+    shift's own sweep (``baselines.front``)."""
+    _, pts = front_points(results, args, suite_key)
+    s = summarize(results[(spec, suite_key)])
+    at = front_work(s["peak_jerk_mean"], np.array([p["peak_jerk_mean"] for p in pts]),
+                    np.array([p["friction_work_mean"] for p in pts]))
+    own = front.summary(per_shift(results, args, spec, suite_key))
+    return {"below_front": 1.0 - s["friction_work_mean"] / at, **own}
+
+
+def per_shift(results: dict[tuple[str, str], RolloutResult], args: Args, spec: str, suite_key: str) -> np.ndarray:
+    """Each shift's saving against the controller's own sweep on that shift."""
+    sweep = [results[(f"paper:time_scale={x:g}", suite_key)].metrics for x in _front_scales(args.front_scales)]
+    m = results[(spec, suite_key)].metrics
+    return front.per_shift_savings(m["peak_jerk"], m["friction_work"], np.array([r["peak_jerk"] for r in sweep]),
+                                   np.array([r["friction_work"] for r in sweep]))
+
+
+def per_shift_figure(out: Path, suite: str, results: dict[tuple[str, str], RolloutResult], args: Args,
+                     suite_key: str) -> str:
+    """The distribution of per-shift savings of every policy (sorted, as a cumulative share)."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for spec in args.policy:
+        savings = np.sort(per_shift(results, args, spec, suite_key))
+        ax.plot(savings, np.arange(1, savings.size + 1) / savings.size, label=label_of(spec, args))
+    ax.axvline(0.0, color="k", lw=0.8)
+    ax.set_xlabel("friction work saved against the shift's own controller front (share)")
+    ax.set_ylabel("share of shifts with at most that saving")
+    ax.set_title(f"suite {suite}: per-shift savings")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    name = f"per_shift_{suite}.png"
+    fig.savefig(out / name, dpi=100)
+    plt.close(fig)
+    return name
+
+
 def front_table(results: dict[tuple[str, str], RolloutResult], args: Args, suite_key: str) -> list[str]:
     """Each policy against the controller's time_scale front at its own mean peak jerk, and
     whether it meets the target (``ddct_gym.suites.meets_target``): every shift succeeds, at
@@ -352,16 +409,21 @@ def front_table(results: dict[tuple[str, str], RolloutResult], args: Args, suite
     work = np.array([p["friction_work_mean"] for p in pts])
     lines = [f"Against the paper controller's front (time_scale {args.front_scales}; linear between its points, "
              f"its nearest end beyond them). Target: {suites.target_text()}.", "",
-             "| policy | peak jerk mean | friction work (J) | front at that jerk (J) | below the front | comfort | "
-             "success | target |", "|---|---|---|---|---|---|---|---|"]
+             "Per shift: the saving against that shift's own sweep at the policy's peak jerk on it (mean, median, "
+             "and the share of shifts at or below their own front).", "",
+             "| policy | peak jerk mean | friction work (J) | front at that jerk (J) | below the front | "
+             "per-shift saving mean / median | at or below own front | comfort | success | target |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for spec in args.policy:
         s = summarize(results[(spec, suite_key)])
         at = front_work(s["peak_jerk_mean"], jerk, work)
         below = 1.0 - s["friction_work_mean"] / at
         met = suites.meets_target(s["success_rate"], s["comfort_share"], below)
+        own = front.summary(per_shift(results, args, spec, suite_key))
         lines.append(f"| {label_of(spec, args)} | {s['peak_jerk_mean']:.2f} | {s['friction_work_mean']:.0f} | "
-                     f"{at:.0f} | {below:+.1%} | {s['comfort_share']:.1%} | {s['success_rate']:.0%} | "
-                     f"{'met' if met else 'no'} |")
+                     f"{at:.0f} | {below:+.1%} | {own['per_shift_saving_mean']:+.1%} / "
+                     f"{own['per_shift_saving_median']:+.1%} | {own['at_or_below_own_front']:.0%} | "
+                     f"{s['comfort_share']:.1%} | {s['success_rate']:.0%} | {'met' if met else 'no'} |")
     return [*lines, ""]
 
 

@@ -22,16 +22,16 @@ from ddct_gym.rollout import rollout, summarize
 # summarize() of PaperController() on each suite (command in the module docstring).
 PAPER_CONTROLLER_SUMMARY = {
     "paper": {
-        "n": 2.0, "success_rate": 1.0, "peak_jerk_mean": 1.7939897714987443, "peak_jerk_max": 2.681958987955663,
-        "rms_jerk_mean": 0.7752655667057404, "comfort_share": 1.0, "friction_work_mean": 878.0316889341665,
-        "friction_work_norm_mean": 0.9214606687381437, "shift_duration_mean": 0.765,
-        "torque_hole_mean": 17.32700303531105, "vdv_mean": 0.23168417385687584,
+        "n": 2.0, "success_rate": 1.0, "peak_jerk_mean": 1.7939897714981945, "peak_jerk_max": 2.681958987954436,
+        "rms_jerk_mean": 0.7752655667055514, "comfort_share": 1.0, "friction_work_mean": 878.0316889341605,
+        "friction_work_norm_mean": 0.9214606687381384, "shift_duration_mean": 0.765,
+        "torque_hole_mean": 17.32700303527303, "vdv_mean": 0.23168417385685974,
     },
     "standard": {
-        "n": 40.0, "success_rate": 1.0, "peak_jerk_mean": 1.6355877703681396, "peak_jerk_max": 4.2964508824734455,
-        "rms_jerk_mean": 0.6824449911584962, "comfort_share": 1.0, "friction_work_mean": 1621.9620473692978,
-        "friction_work_norm_mean": 2.485999972600572, "shift_duration_mean": 0.74325,
-        "torque_hole_mean": 36.149818352284115, "vdv_mean": 0.22614883507692224,
+        "n": 40.0, "success_rate": 1.0, "peak_jerk_mean": 1.6318102900868972, "peak_jerk_max": 4.156168104008085,
+        "rms_jerk_mean": 0.6813206131945985, "comfort_share": 1.0, "friction_work_mean": 1621.327435414527,
+        "friction_work_norm_mean": 2.4838431326426744, "shift_duration_mean": 0.74325,
+        "torque_hole_mean": 36.065612432425915, "vdv_mean": 0.22608387137632358,
     },
 }
 
