@@ -11,11 +11,12 @@ RUN_POLICIES := --policy paper --policy ramp $(foreach d,$(wildcard agents/pretr
 # torch first, pinned exactly: on the benchmark machine (2 cores, no GPU, Python 3.11) the pin
 # gets the CPU build of 2.13.0, and any other version would pull a multi-GB CUDA build.
 # Elsewhere the pin may be loosened (or a CPU wheel installed first).
+# The ray extra is for tests/test_ray.py (Tune sweeps, RLlib); it pins gymnasium to the version Ray supports.
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --upgrade pip >/dev/null
 	$(PY) -m pip install torch==2.13.0
-	$(PY) -m pip install -e '.[dev]'
+	$(PY) -m pip install -e '.[dev,ray]'
 	touch $(STAMP)
 
 install: $(STAMP)

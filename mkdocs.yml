@@ -19,6 +19,7 @@ nav:
   - Baselines: baselines.md
   - Agents: agents.md
   - Results: results.md
+  - Ray: ray.md
 
 markdown_extensions:
   - tables
