@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.loading import load_agent
+from agents.loading import acting_env_kwargs, load_agent
 from ddct_gym import suites
 from ddct_gym.rollout import rollout
 
@@ -16,9 +16,16 @@ PRETRAINED = sorted(p.parent for p in (Path(__file__).parents[1] / "agents" / "p
 def test_shipped_agent_evaluates_on_the_paper_suite(folder):
     policy, wrap, config = load_agent(folder)
     assert (folder / "README.md").exists() and "python train.py" in config["command"]
-    result = rollout(policy, suites.load("paper"), wrap=wrap)
+    result = rollout(policy, suites.load("paper"), acting_env_kwargs(config), wrap=wrap)
     assert result.metrics["success"].all()
     assert np.all(result.metrics["peak_jerk"] < 10.0)
+
+
+def test_a_from_scratch_agent_ships():
+    """At least one shipped agent learned from random weights on the env's own shift mode."""
+    kinds = {p.name: load_agent(p)[2] for p in PRETRAINED}
+    scratch = [name for name, config in kinds.items() if config.get("agent") == "scratch"]
+    assert scratch and all(kinds[n]["env_kwargs"]["action_mode"] == "shift" for n in scratch)
 
 
 def test_an_agent_ships():
