@@ -36,8 +36,12 @@ def test_evaluation_writes_a_full_report(small_suite, tmp_path):
     for r in rows:
         assert set(r) == set(evaluate.COLUMNS)
         assert r["suite"] == "small" and r["n"] == "3"
+        against = ("below_front", "per_shift_saving_mean", "per_shift_saving_median", "at_or_below_own_front")
         for k in evaluate.COLUMNS[2:]:
-            assert np.isfinite(float(r[k])), (r["policy"], k)
+            if k in against and r["policy"].startswith("paper:time_scale="):
+                assert r[k] == "", (r["policy"], k)  # the sweep is the yardstick, not a policy against it
+            else:
+                assert np.isfinite(float(r[k])), (r["policy"], k)
     report = (tmp_path / "report.md").read_text()
     assert "## Suite `small` (3 shifts)" in report and "| paper |" in report and "| ramp |" in report
     # The default knob is a point of the front: 0 % below it, target not met.
