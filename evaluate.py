@@ -387,16 +387,24 @@ def per_shift_figure(out: Path, suite: str, results: dict[tuple[str, str], Rollo
         savings = np.sort(per_shift(results, args, spec, suite_key))
         ax.plot(savings, np.arange(1, savings.size + 1) / savings.size, label=label_of(spec, args))
     ax.axvline(0.0, color="k", lw=0.8)
-    ax.set_xlabel("friction work saved against the shift's own controller front (share)")
-    ax.set_ylabel("share of shifts with at most that saving")
-    ax.set_title(f"suite {suite}: per-shift savings")
+    return _finish(fig, ax, out / f"per_shift_{suite}.png", f"suite {suite}: per-shift savings",
+                   "friction work saved against the shift's own controller front (share)",
+                   "share of shifts with at most that saving")
+
+
+def _finish(fig: Any, ax: Any, path: Path, title: str, xlabel: str, ylabel: str) -> str:
+    """Label, save and close a one-axes figure; its file name."""
+    import matplotlib.pyplot as plt
+
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    name = f"per_shift_{suite}.png"
-    fig.savefig(out / name, dpi=100)
+    fig.savefig(path, dpi=100)
     plt.close(fig)
-    return name
+    return path.name
 
 
 def front_table(results: dict[tuple[str, str], RolloutResult], args: Args, suite_key: str) -> list[str]:
@@ -441,16 +449,8 @@ def front_figure(out: Path, suite: str, results: dict[tuple[str, str], RolloutRe
     for spec in args.policy:
         s = summarize(results[(spec, suite_key)])
         ax.plot(s["peak_jerk_mean"], s["friction_work_mean"], "*", ms=12, label=label_of(spec, args))
-    ax.set_xlabel("mean peak jerk (m/s$^3$)")
-    ax.set_ylabel("mean friction work (J)")
-    ax.set_title(f"suite {suite}: jerk versus friction work")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    name = f"front_{suite}.png"
-    fig.savefig(out / name, dpi=100)
-    plt.close(fig)
-    return name
+    return _finish(fig, ax, out / f"front_{suite}.png", f"suite {suite}: jerk versus friction work",
+                   "mean peak jerk (m/s$^3$)", "mean friction work (J)")
 
 
 if __name__ == "__main__":
