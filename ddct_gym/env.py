@@ -77,10 +77,12 @@ failure, plus the progress term ``gamma * Phi(s') - Phi(s)`` (``RewardWeights.pr
 default 0, off; discount ``progress_discount``). The potential is
 ``Phi = -progress * (|s_on| / 314 rad/s + 0.1 [oncoming clutch not locked]
 + 0.05 [locked] (|throttle - pedal| + F_off / clutch_force_max))``, with ``s_on`` the oncoming
-slip: 0 exactly in the success state. Over an episode the term sums to
+slip: 0 with the oncoming clutch locked, the off-going force at 0 and the throttle at the pedal
+(the shift mode's bands reach both exactly; a success state allows 60 N and 0.02, so ``Phi`` is
+then within ``0.0015 * progress`` of 0). Over an episode the term sums to
 ``gamma^T Phi(s_T) - Phi(s_0)`` (potential-based shaping, Ng, Harada and Russell 1999), so
-among successful shifts (``Phi(s_T) = 0``) it ranks returns exactly as the unshaped reward does,
-and a failed shift pays extra for how far from synchronized it ended.
+among successful shifts it ranks returns as the unshaped reward does (to that bound), and a
+failed shift pays extra for how far from synchronized it ended.
 ``J`` is the jerk (change of acceleration over the 10 ms step, m/s^3), ``dW`` the
 clutch friction work of the step (J). Defaults (``RewardWeights``): 0.02, 0.2, 0.01, 0.1,
 cap 25, bonus 5, penalty 150, comfort threshold ``comfort_jerk`` 10 m/s^3 (the comfort bound; a
