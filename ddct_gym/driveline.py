@@ -144,7 +144,6 @@ SIGNALS: tuple[str, ...] = (
     "T_e", "T_in", "T_cl1", "T_cl2", "T_out",
 )
 SIGNAL_INDEX = {name: i for i, name in enumerate(SIGNALS)}
-EVENT_KINDS = ("lock1", "lock2", "unlock1", "unlock2", "reverse1", "reverse2")
 
 
 @dataclass(frozen=True)
@@ -187,17 +186,22 @@ def _matrix_key(p: DDCTParams, odd_gear: int, even_gear: int) -> tuple:
             p.stiffness_output, p.damping_output, p.inertia_wheel)
 
 
+def _reflected_inertias(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(J_o, J_w) of each row of ``keys``: the output side's inertia with both discs and gears
+    reflected to the output shaft, and the wheel's with the vehicle's mass (kg m^2)."""
+    (mass, radius, r1, r2, i_f, _, _, _, _, i_cl1, i_cl2, i_odd, i_even, i_out, _, _, i_w) = keys.T
+    return i_out + i_f**2 * (i_odd + i_even) + r1**2 * i_cl1 + r2**2 * i_cl2, i_w + mass * radius**2
+
+
 def _continuous(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Continuous-time matrices for each row of ``keys`` (see ``_matrix_key``) and mode.
 
     Returns A (n, 3, 8, 8) and B (n, 3, 8, 7) of dz/dt = A z + B u, the event functions
     Cg (n, 3, 4, 15) and the signals S (n, 3, K, 15), both linear in w.
     """
-    (mass, radius, r1, r2, i_f, i_e, i_in, k1, c1, i_cl1, i_cl2, i_odd, i_even, i_out, k2, c2,
-     i_w) = keys.T
+    (_, radius, r1, r2, _, i_e, i_in, k1, c1, _, _, _, _, _, k2, c2, _) = keys.T
     n = keys.shape[0]
-    j_o = i_out + i_f**2 * (i_odd + i_even) + r1**2 * i_cl1 + r2**2 * i_cl2
-    j_w = i_w + mass * radius**2
+    j_o, j_w = _reflected_inertias(keys)
     ratios = np.stack((r1, r2), axis=1)
 
     def row() -> np.ndarray:
@@ -736,9 +740,8 @@ class Driveline:
         omega_e = r_k * omega_w
         # Rigid driveline: (I_e + I_in) r_k^2 + J_o + J_w reflected to the wheel.
         k = self._matrix_keys(plist, odd, even)
-        mass, i_f, i_e, i_in = k[:, 0], k[:, 4], k[:, 5], k[:, 6]
-        j_o = k[:, 13] + i_f**2 * (k[:, 11] + k[:, 12]) + k[:, 2] ** 2 * k[:, 9] + k[:, 3] ** 2 * k[:, 10]
-        j_w = k[:, 16] + mass * radius**2
+        (_, _, _, _, _, i_e, i_in, stiffness_input, _, _, _, _, _, _, stiffness_output, _, _) = k.T
+        j_o, j_w = _reflected_inertias(k)
         engine_torque = self.engine.torque(omega_e, pedal) * self._engine_factor[idx]
         road = self._road_torque(idx, omega_w)
         alpha_w = (r_k * engine_torque - road) / ((i_e + i_in) * r_k**2 + j_o + j_w)
@@ -749,8 +752,8 @@ class Driveline:
         z = np.zeros((n, N_STATE))
         z[:, W_E] = z[:, W_IN] = omega_e
         z[:, W_OUT] = z[:, W_W] = omega_w
-        z[:, TH_IN] = t_in / k[:, 7]
-        z[:, TH_OUT] = t_out / k[:, 14]
+        z[:, TH_IN] = t_in / stiffness_input
+        z[:, TH_OUT] = t_out / stiffness_output
         self._w[idx, :N_STATE] = z
         self.lock[idx] = locked
         other_slip = np.where(locked == 1, z[:, W_IN] - r[:, 1] * omega_w, z[:, W_IN] - r[:, 0] * omega_w)
