@@ -242,29 +242,31 @@ def _fields_of(cls: type, value: Mapping[str, Any], argument: str) -> Any:
         raise ValueError(f"{argument}: {e}") from e
 
 
-def params_argument(value: Any) -> DDCTParams:
-    """The ``params`` argument: None (the defaults), a ``DDCTParams`` or a dict of its fields."""
+def _dataclass_argument(value: Any, cls: type, argument: str, from_dict: Any) -> Any:
+    """None (``cls()``), a ``cls`` instance, or a dict that ``from_dict`` converts; else a
+    ``ValueError`` naming ``argument``."""
     if value is None:
-        return DDCTParams()
-    if isinstance(value, DDCTParams):
+        return cls()
+    if isinstance(value, cls):
         return value
     if isinstance(value, Mapping):
         try:
-            return with_overrides(DDCTParams(), dict(value))
+            return from_dict(dict(value))
         except ValueError as e:
-            raise ValueError(f"params: {e}") from e
-    raise ValueError(f"params must be a DDCTParams or a dict of its fields, got {type(value).__name__}")
+            message = str(e)
+            raise ValueError(message if message.startswith(f"{argument}:") else f"{argument}: {message}") from e
+    raise ValueError(f"{argument} must be a {cls.__name__} or a dict of its fields, got {type(value).__name__}")
+
+
+def params_argument(value: Any) -> DDCTParams:
+    """The ``params`` argument: None (the defaults), a ``DDCTParams`` or a dict of its fields."""
+    return _dataclass_argument(value, DDCTParams, "params", lambda d: with_overrides(DDCTParams(), d))
 
 
 def reward_weights_argument(value: Any) -> RewardWeights:
     """The ``reward_weights`` argument: None (the defaults), a ``RewardWeights`` or a dict of its fields."""
-    if value is None:
-        return RewardWeights()
-    if isinstance(value, RewardWeights):
-        return value
-    if isinstance(value, Mapping):
-        return _fields_of(RewardWeights, value, "reward_weights")
-    raise ValueError(f"reward_weights must be a RewardWeights or a dict of its fields, got {type(value).__name__}")
+    return _dataclass_argument(value, RewardWeights, "reward_weights",
+                               lambda d: _fields_of(RewardWeights, d, "reward_weights"))
 
 
 def randomize_argument(value: Any) -> Randomization | None:
