@@ -7,11 +7,14 @@ instead (its own time is not counted), the clutch-event rate of real shifts.
 
 Each size also gets a limit measured in the same run: the arithmetic a step cannot avoid,
 one dense (13 x 12) @ (12) product per vehicle as one batched matmul and the check of its
-four event functions, and the step's time as a multiple of it. The memory per sub-env is
+four event functions, and the step's time as a multiple of it. Beside the physics time is
+the part of it spent on clutch events (locating them, changing modes, and the substeps a
+vehicle runs again after one), since that part grows with the event rate. The memory per sub-env is
 the bytes of every array the env and its driveline hold (state, cached matrices and work
 arrays; shared ones counted once) over the number of sub-envs.
 
     python benchmarks/bench_env.py [--sizes 1 64 1024 4096] [--steps 200] [--policy paper] [--reference]
+                                   [--sync-sizes 64 1024 | --sync-sizes]
 
 ``--reference`` runs the driveline's per-vehicle reference products instead of the grouped
 ones, for an A/B comparison under the same machine load.
@@ -68,20 +71,77 @@ class PhysicsClock:
         driveline._advance = timed_advance
 
 
-def time_vector(n: int, steps: int, mode: str, policy: str) -> tuple[float, float, int]:
+class EventClock:
+    """Accumulates the time the grouped physics step spends on clutch events: the event
+    resolution, the mode changes of clutches that unlock at a step's start, and the passes
+    that continue vehicles after an event (their plans and substeps). Counted only within
+    the physics step (a reset's plan is not an event's), calls nested in one another once."""
+
+    def __init__(self, driveline: object) -> None:
+        self.seconds = 0.0
+        self._depth = 0
+        self._stepping = False
+        for name in ("_resolve_events", "_transition", "_build_plan"):
+            self._wrap(driveline, name)
+        advance = driveline._advance
+
+        def flagged_advance() -> None:
+            self._stepping = True
+            try:
+                advance()
+            finally:
+                self._stepping = False
+
+        driveline._advance = flagged_advance
+        run_pass = driveline._pass
+
+        def timed_pass(plan: object, start: object, log: object) -> object:
+            # A pass with a start column per vehicle continues vehicles after an event.
+            if start is None:
+                return run_pass(plan, start, log)
+            return self._timed(run_pass, plan, start, log)
+
+        driveline._pass = timed_pass
+
+    def _wrap(self, driveline: object, name: str) -> None:
+        method = getattr(driveline, name)
+        if name == "_build_plan":
+            def timed(ids: object) -> object:  # the plan of all vehicles is the step's own
+                return method(ids) if ids is None else self._timed(method, ids)
+        else:
+            def timed(*args: object) -> object:
+                return self._timed(method, *args)
+        setattr(driveline, name, timed)
+
+    def _timed(self, method: object, *args: object) -> object:
+        if not self._stepping:
+            return method(*args)
+        self._depth += 1
+        t0 = time.perf_counter()
+        try:
+            return method(*args)
+        finally:
+            self._depth -= 1
+            if self._depth == 0:
+                self.seconds += time.perf_counter() - t0
+
+
+def time_vector(n: int, steps: int, mode: str, policy: str) -> tuple[float, float, float, int]:
+    """Seconds per vector step, of its physics and of the physics' event part; bytes per sub-env."""
     env = DDCTShiftVectorEnv(num_envs=n, action_mode=mode)
     obs, _ = env.reset(seed=0)
     actions = Actions(n, steps, policy)
     clock = PhysicsClock(env.core.driveline)
+    events = EventClock(env.core.driveline)
     obs = env.step(actions(0, obs))[0]
-    clock.seconds = total = 0.0
+    clock.seconds = events.seconds = total = 0.0
     for k in range(1, steps):
         action = actions(k, obs)
         start = time.perf_counter()
         obs = env.step(action)[0]
         total += time.perf_counter() - start
     memory = array_bytes(env.core) // n
-    return total / (steps - 1), clock.seconds / (steps - 1), memory
+    return total / (steps - 1), clock.seconds / (steps - 1), events.seconds / (steps - 1), memory
 
 
 def time_single(steps: int, mode: str, policy: str) -> tuple[float, float]:
@@ -158,22 +218,26 @@ def array_bytes(*roots: object) -> int:
     return total
 
 
-def clutch_events(mode: str, policy: str, n: int = 256, steps: int = 50) -> float:
-    """Lock, unlock and reversal events per env-step."""
+def clutch_events(mode: str, policy: str, n: int = 256, steps: int = 50) -> tuple[float, float]:
+    """Lock, unlock and reversal events per env-step, and the share of env-steps that meet one."""
     env = DDCTShiftVectorEnv(num_envs=n, action_mode=mode)
     obs, _ = env.reset(seed=0)
+    log = env.core.driveline.events
     env.core.driveline.record = True
     actions = Actions(n, steps, policy, seed=1)
+    with_event = 0
     for k in range(steps):
+        before = len(log)
         obs = env.step(actions(k, obs))[0]
-    return len(env.core.driveline.events) / (n * steps)
+        with_event += len({vehicle for _, vehicle, _ in log[before:]})
+    return len(log) / (n * steps), with_event / (n * steps)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 1024, 4096])
     parser.add_argument("--steps", type=int, default=200)
-    parser.add_argument("--sync-sizes", type=int, nargs="+", default=[64, 1024])
+    parser.add_argument("--sync-sizes", type=int, nargs="*", default=[64, 1024])
     parser.add_argument("--action-mode", default="absolute", choices=("absolute", "delta"))
     parser.add_argument("--policy", default="random", choices=("random", "paper"))
     parser.add_argument("--reference", action="store_true", help="per-vehicle reference products in the driveline")
@@ -186,22 +250,23 @@ def main() -> None:
         ddct_gym.env.Driveline = functools.partial(ddct_gym.env.Driveline, reference=True)
     if args.policy == "paper" and args.action_mode != "absolute":
         parser.error("the paper controller acts in absolute mode")
-    events = clutch_events(args.action_mode, args.policy)
+    events, share = clutch_events(args.action_mode, args.policy)
     products = "per-vehicle reference" if args.reference else "grouped"
     print(f"{args.policy} actions, action_mode={args.action_mode}, {products} products: {events:.3f} clutch events "
-          "per env-step")
+          f"per env-step, {100 * share:.1f} % of env-steps meet one")
     total, physics = time_single(args.steps * 5, args.action_mode, args.policy)
     print(f"single env (gymnasium.Env, unwrapped): {total * 1e6:.1f} us/step, physics {physics * 1e6:.1f} us, "
           f"env layer +{100 * (total / physics - 1):.0f} %")
-    print(f"{'N':>6} {'us/step':>10} {'env-steps/s':>13} {'physics us':>11} {'env layer':>10} {'limit us':>9} "
-          f"{'x limit':>8} {'bytes/env':>10}")
+    print(f"{'N':>6} {'us/step':>10} {'env-steps/s':>13} {'physics us':>11} {'events us':>10} {'env layer':>10} "
+          f"{'limit us':>9} {'x limit':>8} {'bytes/env':>10}")
     native = {}
     for n in args.sizes:
-        total, physics, memory = time_vector(n, args.steps, args.action_mode, args.policy)
+        total, physics, event_part, memory = time_vector(n, args.steps, args.action_mode, args.policy)
         limit = limit_time(n)
         native[n] = n / total
         layer = 100 * (total / physics - 1)
-        print(f"{n:>6} {total * 1e6:>10.1f} {n / total:>13,.0f} {physics * 1e6:>11.1f} {layer:>9.0f}% "
+        print(f"{n:>6} {total * 1e6:>10.1f} {n / total:>13,.0f} {physics * 1e6:>11.1f} {event_part * 1e6:>10.1f} "
+              f"{layer:>9.0f}% "
               f"{limit * 1e6:>9.1f} {total / limit:>8.1f} {memory:>10,}")
     for n in args.sync_sizes:
         per = time_sync(n, max(10, args.steps // 10), args.action_mode, args.policy)
