@@ -35,12 +35,15 @@ rise over the substep, ``b`` times the change of omega_e, is added through the r
 Grouped substeps. The vehicles of a control step are ordered by (table row, mode, slip
 directions); a group shares one 13 x 15 matrix (the step matrix with the slip signs folded
 in and a 13th output, the rise of omega_e), so its substep is one matrix-matrix product
-(BLAS) with the group's vectors ``w`` as columns (up to 4096 columns a product: BLAS keeps one
-thread and one kernel there). Groups shorter than 12 vehicles, when there
+(BLAS) with the group's vectors ``w`` as columns. Groups shorter than 12 vehicles, when there
 are more than six of them (per-vehicle parameters), form one stacked product of their own
-matrices instead. A product always has at least two columns (a lone vehicle is paired with
-its neighbour or a spare zero column), whose values do not depend on the other columns: each
-vehicle's result is the same in any batch, alone or not. Around the product a substep is two
+matrices instead. OpenBLAS rounds a column differently by where it falls: its small-matrix
+kernel (up to 13 x 15 x columns = 2^19, 2688 columns) takes the columns in blocks of four and
+the last one to three of a product another way, and larger products a third way. Every
+product therefore has a multiple of four columns, at most 2048 (a group is padded with its
+neighbours' or spare zero columns up to a multiple of four, a long one is cut into pieces, a
+stacked product carries three zero columns), and a column's values do not depend on the other
+columns: each vehicle's result is the same in any batch, alone or not. Around the product a substep is two
 element-wise calls for the loads and two for the hold; ``benchmarks/bench_driveline.py``
 counts the calls of an event-free control step.
 
@@ -130,7 +133,9 @@ _S_EV, _S_RISE, _S_Z, _S_U, _S_LOAD = slice(0, 4), 4, slice(5, 13), slice(13, 18
 _S_OUT, _S_IN, _S_OMEGA, _SLOT = slice(0, 13), slice(5, 20), slice(5, 7), 20
 _MIN_RUN = 12         # groups shorter than this share one stacked product ...
 _MAX_SHORT_RUNS = 6   # ... when there are more of them than this
-_MAX_COLUMNS = 4096   # columns of one product: BLAS keeps one thread and one kernel up to here
+_COLUMN_BLOCK = 4     # a product's columns are a multiple of this (OpenBLAS's block) ...
+_MAX_COLUMNS = 2048   # ... and at most this (13 x 15 x 2048 < 2^19, its small-matrix bound)
+_SPARE = _COLUMN_BLOCK - 1  # zero columns after a plan's vehicles, to pad the last group
 _SERIES_TERMS = 31   # Taylor terms of a segment's flow; with ||B h|| <= 4.5 the tail is < 1e-16
 _SERIES_BLOCK = 16
 _SERIES_NORM = 4.5
@@ -423,10 +428,10 @@ class _Plan:
     """The vehicles of one pass as columns, ordered by (table row, mode, slip directions).
 
     ``runs``: (first column, end column, signature) of each group that gets its own product
-    (a lone vehicle's end column is one further: products have at least two columns);
+    (a group's end column is padded to a multiple of ``_COLUMN_BLOCK`` columns);
     ``stacked``: first column of the block of short groups that share one stacked product
-    (``n`` when there is none). ``g1`` (13, n + 1) is each column's hold response in the
-    slot's output rows, slip signs folded in; the spare column n stays zero.
+    (``n`` when there is none). ``g1`` (13, n + _SPARE) is each column's hold response in the
+    slot's output rows, slip signs folded in; the spare columns from n on stay zero.
     """
 
     __slots__ = (
@@ -454,10 +459,10 @@ class _Plan:
         self.stacked_mats: dict[str, np.ndarray] = {}
 
     def buffer(self, name: str, rows: int) -> np.ndarray:
-        """A (rows, n + 1) work array of this plan, zero when first made."""
+        """A (rows, n + _SPARE) work array of this plan, zero when first made."""
         buf = self.buffers.get(name)
         if buf is None:
-            buf = self.buffers[name] = np.zeros((rows, self.n + 1))
+            buf = self.buffers[name] = np.zeros((rows, self.n + _SPARE))
         return buf
 
 
@@ -553,7 +558,7 @@ class Driveline:
         self._tab: dict[str, np.ndarray] = {}
         self._sig_mats: dict[int, tuple[np.ndarray, np.ndarray | None, np.ndarray]] = {}
         self._plan: _Plan | None = None  # all vehicles, grouped; None when a mode or key changed
-        self._slots_flat = np.zeros((self.substeps + 1) * _SLOT * (n + 1))
+        self._slots_flat = np.zeros((self.substeps + 1) * _SLOT * (n + _SPARE))
         self._per_vehicle = False  # per-vehicle step matrices allocated (reference or actuated)
         self._clutch_dynamics()
 
@@ -647,18 +652,19 @@ class Driveline:
         plan.runs = []
         for lo, length in zip(starts.tolist(), lengths.tolist(), strict=True):
             sig_run = int(sig_sorted[lo])
-            while length > _MAX_COLUMNS:  # pieces of _MAX_COLUMNS, the last at least two columns
-                piece = _MAX_COLUMNS if length - _MAX_COLUMNS >= 2 else _MAX_COLUMNS - 2
-                plan.runs.append((lo, lo + piece, sig_run))
-                lo, length = lo + piece, length - piece
-            plan.runs.append((lo, lo + max(length, 2), sig_run))
+            while length > _MAX_COLUMNS:
+                plan.runs.append((lo, lo + _MAX_COLUMNS, sig_run))
+                lo, length = lo + _MAX_COLUMNS, length - _MAX_COLUMNS
+            # Padded with the next columns (overwritten by their own products after this one)
+            # or spare zero columns.
+            plan.runs.append((lo, lo + -(-length // _COLUMN_BLOCK) * _COLUMN_BLOCK, sig_run))
         plan.stacked = stacked
         plan.keys, plan.modes, plan.dirs = keys[order], modes[order], dirs[order]
         plan.locked = [(lo, hi, sig) for lo, hi, sig in plan.runs if (sig // 4) % 3]
         plan.any_locked = bool(plan.locked) or bool((plan.modes[stacked:] != 0).any())
         hold = self._tab["hold"][plan.keys, plan.modes]
         hold[:, :2] *= plan.dirs
-        plan.g1 = np.zeros((_S_OUT.stop, n + 1))
+        plan.g1 = np.zeros((_S_OUT.stop, n + _SPARE))
         plan.g1[:, :n] = hold.T
         return plan
 
@@ -689,9 +695,9 @@ class Driveline:
         if plan.stacked < plan.n:
             lo = plan.stacked
             mats = self._stacked(plan, name)
-            pair = np.zeros((plan.n - lo, N_W, 2))
-            pair[:, :, 0] = x[:, lo:plan.n].T
-            out[:, lo:plan.n] = np.matmul(mats, pair)[:, :, 0].T
+            padded = np.zeros((plan.n - lo, N_W, _COLUMN_BLOCK))
+            padded[:, :, 0] = x[:, lo:plan.n].T
+            out[:, lo:plan.n] = np.matmul(mats, padded)[:, :, 0].T
 
     # ------------------------------------------------------------------ reset
     def reset(self, odd_gear: int | np.ndarray, even_gear: int | np.ndarray, locked_clutch: int | np.ndarray,
@@ -1026,10 +1032,11 @@ class Driveline:
 
     # ------------------------------------------------------- grouped substeps
     def _slots(self, substeps: int, n: int) -> np.ndarray:
-        """Work array (substeps + 1, rows, n + 1): slot j holds the inputs of substep j (rows
+        """Work array (substeps + 1, rows, n + _SPARE): slot j holds the inputs of substep j (rows
         5-19: z, clutch inputs, loads) and the outputs of substep j - 1 (rows 0-12: event
         functions, rise of omega_e, z)."""
-        return self._slots_flat[:(substeps + 1) * _SLOT * (n + 1)].reshape(substeps + 1, _SLOT, n + 1)
+        width = n + _SPARE
+        return self._slots_flat[:(substeps + 1) * _SLOT * width].reshape(substeps + 1, _SLOT, width)
 
     def _views(self, plan: _Plan, substeps: int) -> list:
         """Per slot: the products of the substep that ends there (matrix, inputs, outputs), its
@@ -1098,7 +1105,7 @@ class Driveline:
         first = slots[0]
         inputs = slice(_S_Z.start, _S_U.stop)  # rows of z and the clutch inputs: w[:, :13]
         first[inputs, :n] = (w[:, :N_V] if plan.identity else w[ids, :N_V]).T
-        first[_S_IN, n] = 0.0
+        first[_S_IN, n:] = 0.0
         slots[1:, _S_U] = first[_S_U]
         slope, offset = plan.buffer("slope", 2), plan.buffer("offset", 2)
         slope[:, :n] = (self._slope if plan.identity else self._slope[ids]).T
@@ -1113,15 +1120,15 @@ class Driveline:
         stacked = plan.stacked < n
         if stacked:
             mats = self._stacked(plan, "step")
-            pair = np.zeros((n - plan.stacked, N_W, 2))
-            pair_in, pair_out = pair[:, :, 0], np.empty((n - plan.stacked, _S_OUT.stop, 2))
+            padded = np.zeros((n - plan.stacked, N_W, _COLUMN_BLOCK))
+            padded_in, padded_out = padded[:, :, 0], np.empty((n - plan.stacked, _S_OUT.stop, _COLUMN_BLOCK))
         for products, x_stacked, y_stacked, rise, out, omega, loads in views[1:]:
             for mat, x, y in products:
                 np.matmul(mat, x, out=y)
             if stacked:
-                np.copyto(pair_in, x_stacked.T)
-                np.matmul(mats, pair, out=pair_out)
-                np.copyto(y_stacked, pair_out[:, :, 0].T)
+                np.copyto(padded_in, x_stacked.T)
+                np.matmul(mats, padded, out=padded_out)
+                np.copyto(y_stacked, padded_out[:, :, 0].T)
             np.multiply(rise, g1s, out=hold)
             np.add(out, hold, out=out)
             np.multiply(slope, omega, out=loads)

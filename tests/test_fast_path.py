@@ -112,21 +112,23 @@ def test_a_vehicle_computes_the_same_in_any_batch(others):
 
 
 def test_product_columns_do_not_depend_on_the_other_columns():
-    """What the grouped substeps rely on: with NumPy's BLAS a column of a matrix product of two
-    or more columns is the same whatever the other columns, and the same in a stacked product."""
+    """What the grouped substeps rely on: with NumPy's BLAS a column of a matrix product of a
+    multiple of four columns, at most 2048, is the same whatever the other columns and wherever
+    it is, and the same in a stacked product of four columns (three of them zero)."""
     rng = np.random.default_rng(3)
     n = 4200
     a = rng.normal(size=(13, 15)) * np.exp(3.0 * rng.normal(size=(13, 15)))
     x = rng.normal(size=(15, n)) * np.exp(3.0 * rng.normal(size=(15, n)))
-    pairs = np.stack((x.T, rng.normal(size=(n, 15))), axis=-1)
-    first = np.matmul(np.broadcast_to(a, (n, 13, 15)).copy(), pairs)[:, :, 0].T
-    spans = [(0, 2), (5, 17), (100, 103), (7, 260), (0, 4096), (104, 4200)]
-    spans += [(lo, lo + width) for width in range(2, 80) for lo in (0, 3)]
+    padded = np.zeros((n, 15, 4))
+    padded[:, :, 0] = x.T
+    first = np.matmul(np.broadcast_to(a, (n, 13, 15)).copy(), padded)[:, :, 0].T
+    spans = [(0, 4), (5, 17), (100, 104), (7, 259), (0, 2048), (2048, 4096), (104, 2152), (2152, 4200)]
+    spans += [(lo, lo + width) for width in range(4, 84, 4) for lo in (0, 3)]
     for lo, hi in spans:
         np.testing.assert_array_equal(a @ x[:, lo:hi], first[:, lo:hi], err_msg=f"columns {lo}:{hi}")
     check = rng.normal(size=(2, 15))
-    pieces = np.concatenate([check @ x[:, i:i + 2] for i in range(0, 4096, 2)], axis=1)
-    np.testing.assert_array_equal(check @ x[:, :4096], pieces)
+    pieces = np.concatenate([check @ x[:, i:i + 4] for i in range(0, 2048, 4)], axis=1)
+    np.testing.assert_array_equal(check @ x[:, :2048], pieces)
 
 
 def test_matrix_table_drops_rows_no_vehicle_uses():
