@@ -96,14 +96,17 @@ def _crossover(params, steps=60):
     return np.array(out)
 
 
-@pytest.mark.parametrize("others", ["same", "masses", "mixed"])
+@pytest.mark.parametrize("others", ["same", "many", "masses", "mixed"])
 def test_a_vehicle_computes_the_same_in_any_batch(others):
-    """Vehicle 0 alone (a product padded to two columns), within a large group (one product
-    of many columns) or among per-vehicle parameter sets (the stacked products): bit for bit."""
+    """Vehicle 0 alone (a product padded to four columns), within a group (one product of
+    many columns), within a group too long for one product (pieces of 2048 columns) or among
+    per-vehicle parameter sets (the stacked products): bit for bit."""
     alone = _crossover([BASE])
     n = 40
     if others == "same":
         params = [BASE] * n
+    elif others == "many":
+        params = [BASE] * 3001
     elif others == "masses":
         params = [BASE] + [DDCTParams(vehicle_mass=1000.0 + 20.0 * i) for i in range(1, n)]
     else:
