@@ -45,7 +45,11 @@ neighbours' or spare zero columns up to a multiple of four, a long one is cut in
 stacked product carries three zero columns), and a column's values do not depend on the other
 columns: each vehicle's result is the same in any batch, alone or not. Around the product a substep is two
 element-wise calls for the loads and two for the hold; ``benchmarks/bench_driveline.py``
-counts the calls of an event-free control step.
+counts the calls of an event-free control step. The substeps of a control step do not fold
+into one product per group: the slopes of the loads (b of the engine map cell, the tangent of
+the drag) differ per vehicle and feed back in every substep (loop gain b h / I_e near 3e-3),
+so the map over ten substeps is each vehicle's own, of degree 20 in the two slopes, and
+forming it costs more than the ten grouped products.
 
 Events, batched across substeps. Without actuator dynamics the inputs are constant within a
 control step, so all its substeps run first without any check, every substep's event
