@@ -72,9 +72,10 @@ measurement delay (``obs_delay``), both off by default.
 ## Rewards
 
 Per step: ``-(w_jerk * min((J / 10)^2, jerk_cap) + w_work * dW / 1 kJ + w_time
-+ w_comfort * [|J| > comfort_jerk])``, plus ``success_bonus`` on success and ``-failure_penalty`` on
-failure, plus the progress term ``gamma * Phi(s') - Phi(s)`` (``RewardWeights.progress``,
-default 0, off; discount ``progress_discount``). The potential is
++ w_comfort * [|J| > comfort_jerk] + w_peak * d(min(max(peak - comfort_jerk, 0), peak_cap)))``,
+plus ``success_bonus`` on success and ``-failure_penalty`` on failure, plus the progress term
+``gamma * Phi(s') - Phi(s)`` (``RewardWeights.progress``, default 0, off; discount ``progress_discount``).
+The potential is
 ``Phi = -progress * (|s_on| / 314 rad/s + 0.1 [oncoming clutch not locked]
 + 0.05 [locked] (|throttle - pedal| + F_off / clutch_force_max))``, with ``s_on`` the oncoming
 slip: 0 with the oncoming clutch locked, the off-going force at 0 and the throttle at the pedal
@@ -84,11 +85,15 @@ then within ``0.0015 * progress`` of 0). Over an episode the term sums to
 among successful shifts it ranks returns as the unshaped reward does (to that bound), and a
 failed shift pays extra for how far from synchronized it ended.
 ``J`` is the jerk (change of acceleration over the 10 ms step, m/s^3), ``dW`` the
-clutch friction work of the step (J). Defaults (``RewardWeights``): 0.02, 0.2, 0.01, 0.1,
+clutch friction work of the step (J), ``peak`` the shift's peak |jerk| so far: the peak term
+(``comfort_peak``, default 0, off) charges the rise of the peak above the comfort bound, so that
+over a shift it sums to ``w_peak`` times the (capped, ``comfort_peak_cap`` 10 m/s^3) excess of the
+judged peak, whichever step caused it. Defaults (``RewardWeights``): 0.02, 0.2, 0.01, 0.1,
 cap 25, bonus 5, penalty 150, comfort threshold ``comfort_jerk`` 10 m/s^3 (the comfort bound; a
 lower one trains with a margin below it). The worst cumulative step cost of a slow (2 s) success is
 200 x (0.02 x 25 + 0.01 + 0.1) + 0.2 x W/kJ = 122 + 0.2 W/kJ, below the failure penalty for
-any W up to 140 kJ (a shift dissipates a few kJ). Every component is in ``info``
+any W up to 140 kJ (a shift dissipates a few kJ); ``RewardWeights.worst_success_cost`` gives it for
+any weights, the peak term included. Every component is in ``info``
 (``reward_jerk``, ``reward_work``, ``reward_time``, ``reward_comfort``, ``reward_progress``,
 ``reward_terminal``).
 
@@ -211,6 +216,16 @@ class RewardWeights:
     progress: float = 0.0
     progress_discount: float = 0.99
     comfort_jerk: float = COMFORT_JERK  # m/s^3: the comfort term counts steps above this
+    comfort_peak: float = 0.0  # per m/s^3 of the shift's peak |jerk| above comfort_jerk, charged as it rises
+    comfort_peak_cap: float = 10.0  # m/s^3: the peak excess that comfort_peak charges at most
+
+    def worst_success_cost(self, friction_work: float = 100e3) -> float:
+        """The most a successful shift can pay in step costs: 2 s of the capped jerk, the comfort
+        and time costs, the capped peak excess, and ``friction_work`` J of friction work. A
+        failure penalty above it keeps failing the most expensive outcome."""
+        steps = round(EPISODE_LIMIT / CONTROL_DT)
+        return (steps * (self.jerk * self.jerk_cap + self.time + self.comfort)
+                + self.comfort_peak * self.comfort_peak_cap + self.friction_work * friction_work * 1e-3)
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
@@ -333,7 +348,9 @@ def _observation_map(torque_per_newton: np.ndarray, frame: tuple[int, int] | Non
 
     ``frame=None``: the CL1/CL2 layout (``ob.NAMES``). ``frame=(off, on)``: the shift's own
     layout (``ob.SHIFT_NAMES``) for off-going clutch ``off`` and oncoming clutch ``on``; its
-    lock flags are not linear in the info block and stay zero here.
+    lock flags are not linear in the info block and stay zero here. The slips stay zero too:
+    ``_slips`` computes them as one rounded difference, since a product's two-term sum rounds
+    differently with the batch size in some BLAS kernels (and a locked clutch's slip must be 0).
     """
     names, scale = (ob.NAMES, ob.SCALE) if frame is None else (ob.SHIFT_NAMES, ob.SHIFT_SCALE)
     clutches = (1, 2) if frame is None else frame
@@ -348,8 +365,6 @@ def _observation_map(torque_per_newton: np.ndarray, frame: tuple[int, int] | Non
         own = ("1", "2")[slot] if frame is None else ("_off", "_on")[slot]
         disc = names.index(f"omega_cl{own}" if frame is None else f"omega{own}")
         p[_I[f"omega_cl{k}"], disc] = 1.0
-        p[_I["omega_in"], names.index(f"slip{own}")] = 1.0
-        p[_I[f"omega_cl{k}"], names.index(f"slip{own}")] = -1.0
         p[_I[f"F{k}"], names.index(f"F{own}")] = 1.0
         p[_I[f"F{k}"], names.index(f"T_cl{own}_est" if frame is None else f"T{own}_est")] = torque_per_newton[k - 1]
     return p / scale
@@ -626,6 +641,8 @@ class ShiftCore:
         jerk *= 1.0 / CONTROL_DT
         self._prev_accel[:] = info[:, _I["accel"]]
         abs_jerk = np.abs(jerk)
+        if w.comfort_peak:
+            excess_before = np.minimum(np.maximum(self._peak - w.comfort_jerk, 0.0), w.comfort_peak_cap)
         np.maximum(self._peak, abs_jerk, out=self._peak)
         info[:, _I["F1"]:_I["F2"] + 1] = dl.force
         info[:, _I["throttle"]] = dl.throttle
@@ -657,6 +674,9 @@ class ShiftCore:
         np.multiply(work_step, -w.friction_work * 1e-3, out=info[:, _I["reward_work"]])
         info[:, _I["reward_time"]] = -w.time
         np.multiply(abs_jerk > w.comfort_jerk, -w.comfort, out=info[:, _I["reward_comfort"]])
+        if w.comfort_peak:
+            excess = np.minimum(np.maximum(self._peak - w.comfort_jerk, 0.0), w.comfort_peak_cap)
+            info[:, _I["reward_comfort"]] -= w.comfort_peak * (excess - excess_before)
         np.subtract(success * w.success_bonus, failed * w.failure_penalty, out=info[:, _I["reward_terminal"]])
         if w.progress:
             potential = self._progress_potential(slice(None))
@@ -692,16 +712,20 @@ class ShiftCore:
                 np.matmul(info[lo:hi], p, out=out[lo:hi])
             return out
 
+        info = self._info[idx]
+        slips = (info[:, [_I["omega_in"]]] - info[:, [_I["omega_cl1"], _I["omega_cl2"]]]) * (1.0 / SLIP_SCALE)
         if self.framed:
-            info = self._info[idx]
             rows = self._rows[idx]
-            scaled = np.where((self.old_clutch[rows] == 1)[:, None], mapped(info, self._obs_maps[0]),
-                              mapped(info, self._obs_maps[1]))
+            old_is_cl1 = (self.old_clutch[rows] == 1)[:, None]
+            scaled = np.where(old_is_cl1, mapped(info, self._obs_maps[0]), mapped(info, self._obs_maps[1]))
+            scaled[:, [ob.SHIFT_INDEX["slip_off"], ob.SHIFT_INDEX["slip_on"]]] = np.where(old_is_cl1, slips,
+                                                                                          slips[:, ::-1])
             lock = info[:, _I["lock"]]
             scaled[:, ob.SHIFT_INDEX["locked_off"]] = lock == self.old_clutch[rows]
             scaled[:, ob.SHIFT_INDEX["locked_on"]] = lock == self.new_clutch[rows]
         else:
-            scaled = mapped(self._info[idx], self._obs_map)
+            scaled = mapped(info, self._obs_map)
+            scaled[:, [ob.INDEX["slip1"], ob.INDEX["slip2"]]] = slips
         if self._engine_scaled:
             # the control unit's engine torque estimate is the map's value, not the true torque
             scaled[:, ob.INDEX["T_e_est"]] /= self._engine_factor[self._rows[idx]]

@@ -75,6 +75,29 @@ def test_progress_term_telescopes(seed, discount, bias):
     np.testing.assert_allclose(total, gamma_t * phi_end - np.array(phi0), rtol=1e-9, atol=1e-9)
 
 
+@settings(max_examples=8, deadline=None)
+@given(seed=st.integers(0, 10_000), threshold=st.sampled_from([4.0, 8.0, 10.0]),
+       cap=st.sampled_from([2.0, 10.0, 1e6]))
+def test_peak_term_sums_to_the_capped_excess_of_the_shifts_peak(seed, threshold, cap):
+    """Over a shift the peak term charges w * min(max(peak - comfort_jerk, 0), cap), once."""
+    w = RewardWeights(comfort=0.0, comfort_jerk=threshold, comfort_peak=50.0, comfort_peak_cap=cap)
+    env = DDCTShiftVectorEnv(3, action_mode="shift", randomize=True, reward_weights=w)
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    total, done, peak = np.zeros(3), np.zeros(3, dtype=bool), np.zeros(3)
+    for _ in range(round(EPISODE_LIMIT / 0.01)):
+        _, _, terminated, _, info = env.step(rng.uniform(-1, 1, (3, 3)).astype(np.float32))
+        final = info.get("final_info", info)
+        comfort = np.where(terminated, final["reward_comfort"], info["reward_comfort"])
+        total += np.where(done, 0.0, comfort)
+        peak = np.where(done, peak, np.where(terminated, final["peak_jerk"], info["peak_jerk"]))
+        done |= terminated
+        if done.all():
+            break
+    assert done.all() and (peak > threshold).any()  # random actions exceed the bound
+    np.testing.assert_allclose(total, -50.0 * np.minimum(np.maximum(peak - threshold, 0.0), cap), rtol=1e-12)
+
+
 def test_progress_is_off_by_default_and_zero_when_synchronized():
     env = DDCTShiftVectorEnv(1)
     env.reset(seed=0, options={"shift": "1-2", "pedal": 0.3})
@@ -212,6 +235,9 @@ def _preset_weights() -> list[tuple[str, RewardWeights]]:
 @pytest.mark.parametrize(("name", "w"), _preset_weights(), ids=[n for n, _ in _preset_weights()])
 def test_every_preset_keeps_failure_the_most_expensive_outcome(name, w):
     """The worst step cost of a 2 s success (200 steps of the capped jerk, the comfort and time
-    costs, 100 kJ of friction work) stays below the failure penalty."""
-    worst = round(EPISODE_LIMIT / 0.01) * (w.jerk * w.jerk_cap + w.time + w.comfort) + w.friction_work * 100.0
+    costs, the capped peak excess, 100 kJ of friction work) stays below the failure penalty."""
+    steps = round(EPISODE_LIMIT / 0.01)
+    worst = (steps * (w.jerk * w.jerk_cap + w.time + w.comfort) + w.comfort_peak * w.comfort_peak_cap
+             + w.friction_work * 100.0)
+    assert w.worst_success_cost() == pytest.approx(worst)
     assert worst < w.failure_penalty, (name, worst)

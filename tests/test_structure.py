@@ -28,10 +28,10 @@ PAPER_CONTROLLER_SUMMARY = {
         "torque_hole_mean": 17.32700303527303, "vdv_mean": 0.23168417385685974,
     },
     "standard": {
-        "n": 40.0, "success_rate": 1.0, "peak_jerk_mean": 1.6318102900868972, "peak_jerk_max": 4.156168104008085,
-        "rms_jerk_mean": 0.6813206131945985, "comfort_share": 1.0, "friction_work_mean": 1621.327435414527,
-        "friction_work_norm_mean": 2.4838431326426744, "shift_duration_mean": 0.74325,
-        "torque_hole_mean": 36.065612432425915, "vdv_mean": 0.22608387137632358,
+        "n": 40.0, "success_rate": 1.0, "peak_jerk_mean": 1.6331009453630756, "peak_jerk_max": 4.156168104008085,
+        "rms_jerk_mean": 0.6817782672752469, "comfort_share": 1.0, "friction_work_mean": 1621.4013256499063,
+        "friction_work_norm_mean": 2.4841753040581347, "shift_duration_mean": 0.74325,
+        "torque_hole_mean": 36.097992848543505, "vdv_mean": 0.22610697490001225,
     },
 }
 
