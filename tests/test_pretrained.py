@@ -35,7 +35,7 @@ def test_an_agent_ships():
 def test_shipped_plan_agent_keeps_its_observation_layout_and_its_plans():
     """ppo_plan decides from [the env's 18 entries, the controller's first action (3), zeros for
     its 2 plan actions] at a shift's first step; its plans for the paper suite's two shifts are
-    pinned (float32 values of its deterministic action)."""
+    pinned (its deterministic action, to float32 round-off)."""
     from baselines import PaperController
     from ddct_gym.env import DDCTShiftVectorEnv
 
@@ -49,5 +49,6 @@ def test_shipped_plan_agent_keeps_its_observation_layout_and_its_plans():
     assert obs.shape == (2, 23) and (obs[:, 21:] == 0).all()
     np.testing.assert_array_equal(obs[:, 18:21], PaperController().predict(obs[:, :18])[0])
     plan, _ = policy.predict(obs)
-    np.testing.assert_array_equal(plan, np.array([[0.4223004877567291, -0.372414767742157],
-                                                  [0.990148663520813, -0.6564626693725586]], dtype=np.float32))
+    # to float32 round-off: BLAS kernels differ between machines in the last bits of a product
+    np.testing.assert_allclose(plan, np.array([[0.4223004877567291, -0.372414767742157],
+                                               [0.990148663520813, -0.6564626693725586]]), rtol=0, atol=1e-6)

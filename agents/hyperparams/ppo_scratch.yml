@@ -21,5 +21,5 @@ DDCTShift-v0:
     randomize: true
     reward_weights: {progress: 300.0, progress_discount: 0.995}
   comfort_reward_weights: {progress: 300.0, progress_discount: 0.995, jerk: 0.05, jerk_cap: 100.0,
-                           comfort: 1.0, failure_penalty: 1500.0}
+                           comfort_jerk: 8.5, comfort: 1.0, comfort_peak: 30.0, failure_penalty: 2500.0}
   curriculum: scratch
