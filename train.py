@@ -891,6 +891,8 @@ def main(argv: list[str] | None = None) -> None:
         config["timing"] = {"steps": int(steps), "wall_s": wall, "steps_per_s": steps / max(wall, 1e-9),
                             "env_s": timer.seconds, "env_share": timer.seconds / max(wall, 1e-9),
                             "total_timesteps": int(model.num_timesteps)}
+        if spec.shift_steps:  # one step is one whole shift: its rate is the shifts' rate
+            config["timing"]["shifts_per_s"] = config["timing"]["steps_per_s"]
         status = "finished" if stopped is None else ("failed" if stopped[0] == "error" else "interrupted")
         session.update(status=status, ended=_now(), steps=int(steps), wall_s=wall)
         config.update(finished=stopped is None, status=status)
@@ -914,7 +916,8 @@ def main(argv: list[str] | None = None) -> None:
         print(f"train.py: {what} at {model.num_timesteps} steps; saved the model to {out}, unfinished; continue with "
               f"python train.py --resume {out}", file=sys.stderr)
         raise SystemExit(stopped[1])
-    print(f"trained {steps} steps in {wall:.0f} s ({steps / max(wall, 1e-9):.0f} steps/s, "
+    unit = "shifts" if spec.shift_steps else "steps"
+    print(f"trained {steps} {unit} in {wall:.0f} s ({steps / max(wall, 1e-9):.0f} {unit}/s, "
           f"env {100 * timer.seconds / max(wall, 1e-9):.0f} % of the time); wrote {out}")
     if final:
         print("validation:", json.dumps({k: round(v, 3) for k, v in final.items()}))

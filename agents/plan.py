@@ -113,6 +113,8 @@ class PlanVectorEnv(VectorWrapper):
         self._obs = np.zeros((n, env.single_observation_space.shape[0]), dtype=np.float32)
         self._action = np.zeros((n, N_CORRECTION), dtype=np.float32)  # the controller's, for the coming step
         self._state: Any = None
+        self._held: np.ndarray | None = None  # sub-envs that apply _hold_action instead (hold())
+        self._hold_action = np.zeros((n, N_CORRECTION), dtype=np.float32)
 
     @property
     def plan_actions(self) -> np.ndarray:
@@ -132,7 +134,15 @@ class PlanVectorEnv(VectorWrapper):
     def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
         obs, info = self.env.reset(**kwargs)
         self._state = None
+        self._held = None
         return self._augment(obs, np.ones(self.num_envs, dtype=bool)), info
+
+    def hold(self, mask: np.ndarray, action: np.ndarray) -> None:
+        """From the next step until ``reset()``, the sub-envs in ``mask`` apply their rows of
+        ``action`` (N, 3) instead of the controller's: for sub-envs whose episodes nobody reads,
+        an action that keeps them from ending spares the env their autoresets."""
+        self._held = np.asarray(mask, dtype=bool).copy()
+        self._hold_action[self._held] = np.asarray(action, dtype=np.float32)[self._held]
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         width = self.n_correction + self.n_plan
@@ -142,6 +152,8 @@ class PlanVectorEnv(VectorWrapper):
         applied = self._action
         if self.correction is not None:
             applied = self.correction.apply(self._action, actions[:, :N_CORRECTION])
+        if self._held is not None:
+            applied = np.where(self._held[:, None], self._hold_action, applied)
         obs, reward, terminated, truncated, info = self.env.step(applied)
         ended = terminated | truncated
         if ended.any() and "final_obs" in info:

@@ -223,6 +223,65 @@ def test_plan_bandit_step_is_one_whole_shift_of_the_controller_with_that_plan():
         bandit.step(np.zeros((n, 3), dtype=np.float32))
 
 
+def _plan_shift_alone(env_kwargs: dict, space: PlanSpace, seed: int, plan: np.ndarray,
+                      scenario: dict | None = None) -> tuple[float, dict]:
+    """The return and final info of one shift run alone in the plan layer, from its seed."""
+    from agents.shaping import PeakJerkShaping
+
+    env = PlanVectorEnv(PeakJerkShaping(DDCTShiftVectorEnv(num_envs=1, **env_kwargs), 0.3, 2.0), space)
+    env.reset(seed=[seed], options=None if scenario is None else {"scenarios": [scenario]})
+    total = 0.0
+    for _ in range(400):
+        _, reward, terminated, truncated, info = env.step(plan[None])
+        total += float(reward[0])
+        if terminated[0] or truncated[0]:
+            return total, {k: info["final_info"][k][0] for k in ("friction_work", "peak_jerk", "success",
+                                                                 "shift_duration")}
+    raise AssertionError("the shift did not end")
+
+
+def test_plan_bandit_shifts_equal_their_runs_alone_over_steps_with_stragglers():
+    # Randomized scenarios and plans from the fastest to the slowest tempo: in each bandit step
+    # most sub-envs end long before the last one and hold a discarded shift until it does. Every
+    # shift of the next steps, started after that, still equals its run alone from its seed.
+    from agents.plan_bandit import PlanBanditVectorEnv
+    from agents.shaping import PeakJerkShaping
+
+    n, env_kwargs = 6, {"randomize": True}
+    space = PlanSpace((0.3, 2.0), release_max=0.15)
+    plans = np.random.default_rng(3).uniform(-1, 1, (3, n, 2)).astype(np.float32)
+    plans[:, 0, 0], plans[:, 1, 0] = -1.0, 1.0
+
+    def bandit() -> PlanBanditVectorEnv:
+        return PlanBanditVectorEnv(PeakJerkShaping(DDCTShiftVectorEnv(num_envs=n, **env_kwargs), 0.3, 2.0), space)
+
+    env = bandit()
+    obs, _ = env.reset(seed=11)
+    np.testing.assert_array_equal(env.shift_seeds, 11 + np.arange(n))
+    history = []
+    for plan in plans:
+        seeds = env.shift_seeds.copy()
+        next_obs, reward, _, _, info = env.step(plan)
+        history.append((obs, reward))
+        durations = np.asarray(info["final_info"]["shift_duration"])
+        assert durations.max() - durations.min() > 0.3  # stragglers: sub-envs held for > 30 steps
+        for i in range(n):
+            alone, final = _plan_shift_alone(env_kwargs, space, int(seeds[i]), plan[i])
+            assert reward[i] == alone
+            for key, value in final.items():
+                assert info["final_info"][key][i] == value, (key, i)
+        assert not (env.shift_seeds == seeds).any()  # each step's shifts are new draws
+        obs = next_obs
+
+    # Same seed, same scenarios and results.
+    again = bandit()
+    obs, _ = again.reset(seed=11)
+    for plan, (first_obs, first_reward) in zip(plans, history, strict=True):
+        np.testing.assert_array_equal(obs, first_obs)
+        obs, reward, *_ = again.step(plan)
+        np.testing.assert_array_equal(reward, first_reward)
+
+
 def test_agent_kinds_and_their_settings():
     assert set(KINDS) == {"scratch", "plain", "residual", "plan", "plan+residual"}
     plan, correction = PlanSpace((0.3, 2.0), 0.15), Correction(0.2)
