@@ -139,8 +139,9 @@ class PlanVectorEnv(VectorWrapper):
 
     def hold(self, mask: np.ndarray, action: np.ndarray) -> None:
         """From the next step until ``reset()``, the sub-envs in ``mask`` apply their rows of
-        ``action`` (N, 3) instead of the controller's: for sub-envs whose episodes nobody reads,
-        an action that keeps them from ending spares the env their autoresets."""
+        ``action`` (N, 3) instead of the controller's, and their new shifts are not replanned:
+        for sub-envs whose episodes nobody reads, an action that keeps them from ending spares
+        the env their autoresets."""
         self._held = np.asarray(mask, dtype=bool).copy()
         self._hold_action[self._held] = np.asarray(action, dtype=np.float32)[self._held]
 
@@ -165,9 +166,11 @@ class PlanVectorEnv(VectorWrapper):
         return self._augment(obs, ended), reward, terminated, truncated, info
 
     def _set_plans(self, plan: np.ndarray) -> None:
-        """Replan the shifts at their first step with the plan their actions ask for."""
-        fresh = self._fresh
+        """Replan the shifts at their first step with the plan their actions ask for (not the
+        held ones: a replan costs a whole controller step, and their actions are not used)."""
+        fresh = self._fresh if self._held is None else self._fresh & ~self._held
         if not fresh.any():
+            self._fresh = np.zeros_like(fresh)
             return
         scale = self.space.time_scale(plan)
         self.tempo[fresh] = scale[fresh]
