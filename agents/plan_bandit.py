@@ -19,9 +19,10 @@ One bandit step runs its N shifts as one batch from their first 10 ms step until
 ends: every plan arrives at the step's start and every result is due at its return, so no shift
 can start within a step, and a step costs its slowest shift's steps whatever the batch does. A
 sub-env whose shift has ended cannot leave the native batch, so it holds its next (discarded)
-shift at the env's ``initial_action``, which keeps that shift from ending (no success without
-the new clutch, no 2 s limit within one bandit step): each shift costs the autoreset at its end
-(which starts the discarded one) and the reset of its sub-env at the step's end, and no more.
+shift at the env's ``initial_action``, unplanned, which keeps that shift from ending (no success
+without the new clutch, no 2 s limit within one bandit step; one that stalls is held anew): each
+shift costs the autoreset at its end (which starts the discarded one) and the reset of its
+sub-env at the step's end, and no more.
 
 Each shift is drawn from a seed of its own (``shift_seeds``): the first ones from ``reset``'s
 seed (an int: ``seed + i``, as the native env; or a list), the later ones from a generator seeded
