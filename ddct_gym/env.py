@@ -219,6 +219,11 @@ class RewardWeights:
     comfort_peak: float = 0.0  # per m/s^3 of the shift's peak |jerk| above comfort_jerk, charged as it rises
     comfort_peak_cap: float = 10.0  # m/s^3: the peak excess that comfort_peak charges at most
 
+    def peak_excess(self, peak: np.ndarray) -> np.ndarray:
+        """The part of a peak |jerk| (m/s^3) that the peak term charges: above ``comfort_jerk``,
+        at most ``comfort_peak_cap``."""
+        return np.minimum(np.maximum(peak - self.comfort_jerk, 0.0), self.comfort_peak_cap)
+
     def worst_success_cost(self, friction_work: float = 100e3) -> float:
         """The most a successful shift can pay in step costs: 2 s of the capped jerk, the comfort
         and time costs, the capped peak excess, and ``friction_work`` J of friction work. A
@@ -349,8 +354,8 @@ def _observation_map(torque_per_newton: np.ndarray, frame: tuple[int, int] | Non
     ``frame=None``: the CL1/CL2 layout (``ob.NAMES``). ``frame=(off, on)``: the shift's own
     layout (``ob.SHIFT_NAMES``) for off-going clutch ``off`` and oncoming clutch ``on``; its
     lock flags are not linear in the info block and stay zero here. The slips stay zero too:
-    ``_slips`` computes them as one rounded difference, since a product's two-term sum rounds
-    differently with the batch size in some BLAS kernels (and a locked clutch's slip must be 0).
+    ``ShiftCore._observe`` sets them as one rounded difference, since a product's two-term sum
+    rounds differently with the batch size in some BLAS kernels (and a locked clutch's slip must be 0).
     """
     names, scale = (ob.NAMES, ob.SCALE) if frame is None else (ob.SHIFT_NAMES, ob.SHIFT_SCALE)
     clutches = (1, 2) if frame is None else frame
@@ -642,7 +647,7 @@ class ShiftCore:
         self._prev_accel[:] = info[:, _I["accel"]]
         abs_jerk = np.abs(jerk)
         if w.comfort_peak:
-            excess_before = np.minimum(np.maximum(self._peak - w.comfort_jerk, 0.0), w.comfort_peak_cap)
+            excess_before = w.peak_excess(self._peak)
         np.maximum(self._peak, abs_jerk, out=self._peak)
         info[:, _I["F1"]:_I["F2"] + 1] = dl.force
         info[:, _I["throttle"]] = dl.throttle
@@ -675,8 +680,7 @@ class ShiftCore:
         info[:, _I["reward_time"]] = -w.time
         np.multiply(abs_jerk > w.comfort_jerk, -w.comfort, out=info[:, _I["reward_comfort"]])
         if w.comfort_peak:
-            excess = np.minimum(np.maximum(self._peak - w.comfort_jerk, 0.0), w.comfort_peak_cap)
-            info[:, _I["reward_comfort"]] -= w.comfort_peak * (excess - excess_before)
+            info[:, _I["reward_comfort"]] -= w.comfort_peak * (w.peak_excess(self._peak) - excess_before)
         np.subtract(success * w.success_bonus, failed * w.failure_penalty, out=info[:, _I["reward_terminal"]])
         if w.progress:
             potential = self._progress_potential(slice(None))
