@@ -346,6 +346,19 @@ _MASK_KEYS = tuple(f"_{k}" for k in (*INFO_KEYS, "gear_odd", "gear_even", "shift
 _SHIFT_NAMES = np.array(SHIFTS, dtype=object)
 # phase by [old clutch, lock]: 0 old gear locked, 1 neither, 2 new gear locked
 _PHASE = np.array([[0, 0, 0], [1, 0, 2], [1, 2, 0]], dtype=float)
+_PHASE_FLAT = _PHASE.ravel()  # at 3 * old clutch + lock: one take instead of a 2-D fancy index
+_STEP_LIMIT = round(EPISODE_LIMIT / CONTROL_DT)
+# Columns the env derives beside the info block (ShiftCore._block): the scaled slips and the
+# lock flags of CL1 and CL2, so that the whole observation is one gather from the block.
+_SLIPS = slice(len(INFO_KEYS), len(INFO_KEYS) + 2)
+_LOCKED = slice(len(INFO_KEYS) + 2, len(INFO_KEYS) + 4)
+_BLOCK_WIDTH = len(INFO_KEYS) + 4
+_CLUTCHES = np.array([1.0, 2.0])
+# The signals, jerk, applied forces, throttle, lock and clutch works are consecutive in the
+# block, so that one concatenate fills them.
+assert [_I[k] for k in ("jerk", "F1", "F2", "throttle", "lock", "friction_work1", "friction_work2")] == \
+    list(range(_N_SIG, _N_SIG + 7))
+assert _I["omega_cl1"] + 1 == _I["omega_cl2"] and _I["peak_jerk"] == _I["friction_work"] + 1
 
 
 def _observation_map(torque_per_newton: np.ndarray, frame: tuple[int, int] | None = None) -> np.ndarray:
@@ -373,6 +386,29 @@ def _observation_map(torque_per_newton: np.ndarray, frame: tuple[int, int] | Non
         p[_I[f"F{k}"], names.index(f"F{own}")] = 1.0
         p[_I[f"F{k}"], names.index(f"T_cl{own}_est" if frame is None else f"T{own}_est")] = torque_per_newton[k - 1]
     return p / scale
+
+
+def _observation_gather(p: np.ndarray, frame: tuple[int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Source column in the block and factor of each observation entry of map ``p``.
+
+    Each column of ``p`` has one nonzero entry, so that ``info @ p`` is ``info[:, src] * factor``
+    to the bit (the other terms add zeros): a gather and a product, far cheaper than the
+    matrix product for a batch of one and still cheaper at thousands. The columns ``p`` leaves
+    zero take the derived block columns (slips, lock flags) with factor 1.
+    """
+    names = ob.NAMES if frame is None else ob.SHIFT_NAMES
+    clutches = (1, 2) if frame is None else frame
+    derived = {"slip1": _SLIPS.start, "slip2": _SLIPS.start + 1} if frame is None else {
+        "slip_off": _SLIPS.start + clutches[0] - 1, "slip_on": _SLIPS.start + clutches[1] - 1,
+        "locked_off": _LOCKED.start + clutches[0] - 1, "locked_on": _LOCKED.start + clutches[1] - 1}
+    src, factor = np.zeros(len(names), dtype=np.int64), np.ones(len(names))
+    for j, name in enumerate(names):
+        rows = np.flatnonzero(p[:, j])
+        if rows.size:
+            (src[j],), factor[j] = rows, p[rows[0], j]
+        else:
+            src[j] = derived[name]
+    return src, factor
 
 
 def action_from_commands(force: np.ndarray, throttle: np.ndarray, force_max: float) -> np.ndarray:
@@ -444,32 +480,52 @@ class ShiftCore:
         self._nominal_torque_per_newton = kinetic * np.array(
             [self.params.friction_radius_cl1, self.params.friction_radius_cl2])
         self.framed = action_mode == "shift"
-        if self.framed:
-            self._obs_maps = (_observation_map(self._nominal_torque_per_newton, (1, 2)),
-                              _observation_map(self._nominal_torque_per_newton, (2, 1)))
-            self._obs_low, self._obs_high = ob.SHIFT_LOW, ob.SHIFT_HIGH
-        else:
-            self._obs_map = _observation_map(self._nominal_torque_per_newton)
-            self._obs_low, self._obs_high = ob.LOW, ob.HIGH
+        # gather tables of the observation by old clutch (CL1, CL2); one frame without the shift frame
+        frames = ((1, 2), (2, 1)) if self.framed else (None, None)
+        gathers = [_observation_gather(_observation_map(self._nominal_torque_per_newton, f), f) for f in frames]
+        self._gather_src = np.stack([g[0] for g in gathers])
+        self._gather_factor = np.stack([g[1] for g in gathers])
+        self._obs_low, self._obs_high = (ob.SHIFT_LOW, ob.SHIFT_HIGH) if self.framed else (ob.LOW, ob.HIGH)
         size = self._obs_low.size
         self._rows = np.arange(n)
         self._obs = np.zeros((n, size), dtype=np.float32)
         self._prev_obs = np.zeros((n, size), dtype=np.float32)
         self._potential = np.zeros(n)
-        self._info = np.zeros((n, len(INFO_KEYS)))
+        # The info block and the derived columns in one buffer: flat indices into it (set per
+        # episode) pick each sub-env's observation entries, oncoming slip and off-going force.
+        self._block = np.zeros((n, _BLOCK_WIDTH))
+        self._block_flat = self._block.reshape(-1)
+        self._info = info = self._block[:, :len(INFO_KEYS)]
+        self._obs_src = np.zeros((n, size), dtype=np.int64)
+        self._obs_factor = np.ones((n, size))
+        self._on_disc_src = np.zeros(n, dtype=np.int64)
+        self._off_force_src = np.zeros(n, dtype=np.int64)
+        self._phase_base = np.zeros(n, dtype=np.int64)  # 3 * old clutch, the row of _PHASE
+        self._col = {k: info[:, i] for k, i in _I.items()}
+        dl = self.driveline
+        self._accel_before = info[:, _I["accel"]:_I["accel"] + 1]
+        self._accel_after = dl.signals[:, _I["accel"]:_I["accel"] + 1]
+        self._filled = info[:, :_I["friction_work2"] + 1]
+        self._filled_from = (dl.signals, None, dl.force, dl.throttle[:, None], dl.lock[:, None], dl.friction_work)
+        self._omega_in = info[:, _I["omega_in"]:_I["omega_in"] + 1]
+        self._discs = info[:, _I["omega_cl1"]:_I["omega_cl2"] + 1]
+        self._lock_col = info[:, _I["lock"]:_I["lock"] + 1]
+        self._rewards = info[:, _REWARD_SLICE]
         self.pedal = np.zeros(n)
         self.new_clutch = np.ones(n, dtype=np.int8)
         self.old_clutch = np.ones(n, dtype=np.int8)
         self._off_col = np.zeros(n, dtype=np.int64)  # force column of the off-going clutch
+        self._off_src = np.zeros(n, dtype=np.int64)  # ... flat in the (N, 3) commands
         self.shift_index = np.zeros(n, dtype=np.int64)
         self.scenarios: list[Any] = [None] * n
-        self._prev_accel = np.zeros(n)
         self._prev_work = np.zeros(n)
-        self._peak = np.zeros(n)
+        self._peak = self._col["peak_jerk"]
         self._hold = np.zeros(n, dtype=np.int64)
         self.duration = np.full(n, EPISODE_LIMIT)
-        self._cmd_force = np.zeros((n, 2))
-        self._cmd_throttle = np.zeros(n)
+        self._cmd = np.zeros((n, 3))  # forces and throttle, in one array for one product per step
+        self._cmd_flat = self._cmd.reshape(-1)
+        self._cmd_force, self._cmd_throttle = self._cmd[:, :2], self._cmd[:, 2]
+        self._cmd_scale = np.array([self.force_max, self.force_max, 1.0])
         self._init_force = np.zeros((n, 2))  # the reset commands, for initial_action
         self._init_throttle = np.zeros(n)
         # stall and over-rev limits per sub-env: a scenario's params may override them
@@ -481,6 +537,7 @@ class ShiftCore:
         self._stall = np.full(n, self.driveline.engine.stall_speed)
         self._overrev = np.full(n, self.driveline.engine.overrev_speed)
         self._noise = np.full(n, self.obs_noise)  # sensor noise std of each episode
+        self._any_noise = self.obs_noise > 0
         self._engine_factor = np.ones(n)  # true engine torque over the map's, per episode
         self._engine_scaled = False
         self._started = np.zeros(n, dtype=bool)  # reset done (and not failed) per sub-env
@@ -541,6 +598,7 @@ class ShiftCore:
              for r in (s.actuators.get("clutch_rate_limit", None if base is None else base.clutch_rate_limit)
                        for s in scen)])
         self._noise[idx] = [self.obs_noise if s.obs_noise is None else s.obs_noise for s in scen]
+        self._any_noise = bool((self._noise > 0).any())
         self._engine_factor[idx] = [s.params.engine_torque_factor for s in scen]
         self._engine_scaled = bool((self._engine_factor != 1.0).any())
         for k, i in enumerate(idx.tolist()):
@@ -551,6 +609,13 @@ class ShiftCore:
         self.old_clutch[idx] = [s.old_clutch for s in shifts]
         self._off_col[idx] = self.old_clutch[idx] - 1
         self.new_clutch[idx] = [s.new_clutch for s in shifts]
+        self._off_src[idx] = 3 * idx + self._off_col[idx]
+        self._phase_base[idx] = 3 * self.old_clutch[idx]
+        row = _BLOCK_WIDTH * idx
+        self._obs_src[idx] = row[:, None] + self._gather_src[self._off_col[idx]]
+        self._obs_factor[idx] = self._gather_factor[self._off_col[idx]]
+        self._on_disc_src[idx] = row + np.where(self.new_clutch[idx] == 1, _I["omega_cl1"], _I["omega_cl2"])
+        self._off_force_src[idx] = row + np.where(self.old_clutch[idx] == 1, _I["F1"], _I["F2"])
         self.shift_index[idx] = [SHIFTS.index(s.name) for s in shifts]
         self._gears[:, idx] = np.array([[s.odd_gear for s in shifts], [s.even_gear for s in shifts]])
         self._shift_names[idx] = [s.name for s in shifts]
@@ -564,7 +629,6 @@ class ShiftCore:
         info[idx, _I["direction"]] = np.where(new < old, 1.0, -1.0)
         self._cmd_force[idx] = self._init_force[idx] = init["force"]
         self._cmd_throttle[idx] = self._init_throttle[idx] = init["throttle"]
-        self._prev_accel[idx] = dl.signal("accel")[idx]
         self._prev_work[idx] = 0.0
         self._peak[idx] = 0.0
         self._hold[idx] = 0
@@ -596,13 +660,15 @@ class ShiftCore:
         if a.shape != (self.num_envs, 3):
             raise ValueError(f"action must have shape {(3,) if self.num_envs == 1 else (self.num_envs, 3)}, "
                              f"got {np.shape(action)}")
-        if not np.isfinite(a).all():
+        if np.count_nonzero(np.isfinite(a)) < a.size:
             raise ValueError(f"action must be finite, got {action!r}")
         if self.action_mode == "absolute":
-            # Clipping x to [0, 1] also clips the action to [-1, 1].
-            x = np.minimum(np.maximum((a + 0.9) / 1.9, 0.0), 1.0)
-            np.multiply(x[:, :2], self.force_max, out=self._cmd_force)
-            self._cmd_throttle[:] = x[:, 2]
+            # Clipping x to [0, 1] also clips the action to [-1, 1]; the throttle's scale is 1.
+            x = a + 0.9
+            x /= 1.9
+            np.maximum(x, 0.0, out=x)
+            np.minimum(x, 1.0, out=x)
+            np.multiply(x, self._cmd_scale, out=self._cmd)
         elif self.action_mode == "delta":
             a = np.minimum(np.maximum(a, -1.0), 1.0)
             np.clip(self._cmd_force + a[:, :2] * DELTA_FORCE, 0.0, self.force_max, out=self._cmd_force)
@@ -639,101 +705,89 @@ class ShiftCore:
         force, throttle = self.commands(action)
         dl = self.driveline
         dl.step_in_range(force, throttle)
-        info, w = self._info, self.reward_weights
-        info[:, :_N_SIG] = dl.signals
-        jerk = info[:, _I["jerk"]]
-        np.subtract(info[:, _I["accel"]], self._prev_accel, out=jerk)
-        jerk *= 1.0 / CONTROL_DT
-        self._prev_accel[:] = info[:, _I["accel"]]
+        w, col = self.reward_weights, self._col
+        # The block's acceleration is still the last step's: the jerk needs no copy of it.
+        fill = self._filled_from
+        jerk2 = np.subtract(self._accel_after, self._accel_before)
+        jerk2 *= 1.0 / CONTROL_DT
+        np.concatenate((fill[0], jerk2, *fill[2:]), axis=1, out=self._filled)
+        jerk = col["jerk"]
         abs_jerk = np.abs(jerk)
         if w.comfort_peak:
             excess_before = w.peak_excess(self._peak)
         np.maximum(self._peak, abs_jerk, out=self._peak)
-        info[:, _I["F1"]:_I["F2"] + 1] = dl.force
-        info[:, _I["throttle"]] = dl.throttle
-        info[:, _I["lock"]] = dl.lock
-        work = info[:, _I["friction_work"]]
-        info[:, _I["friction_work1"]:_I["friction_work2"] + 1] = dl.friction_work
-        np.add(info[:, _I["friction_work1"]], info[:, _I["friction_work2"]], out=work)
+        work = col["friction_work"]
+        np.add(col["friction_work1"], col["friction_work2"], out=work)
         work_step = work - self._prev_work
         self._prev_work[:] = work
-        info[:, _I["peak_jerk"]] = self._peak
         steps = dl.steps
-        info[:, _I["time"]] = dl.time
-        info[:, _I["phase"]] = _PHASE[self.old_clutch, dl.lock]
+        col["time"][:] = dl.time
+        _PHASE_FLAT.take(self._phase_base + dl.lock, out=col["phase"], mode="clip")
 
-        ok = (dl.lock == self.new_clutch) & (np.abs(throttle - self.pedal) <= 0.02)
-        ok &= force[self._rows, self._off_col] < 0.01 * self.force_max
+        ok = dl.lock == self.new_clutch
+        off_throttle = throttle - self.pedal
+        np.abs(off_throttle, out=off_throttle)
+        ok &= off_throttle <= 0.02
+        ok &= self._cmd_flat.take(self._off_src) < 0.01 * self.force_max
         self._hold += 1
         self._hold *= ok
         success = self._hold >= SUCCESS_HOLD_STEPS
-        omega_e = info[:, 0]
-        failed = (omega_e < self._stall) | (omega_e > self._overrev) | (steps >= round(EPISODE_LIMIT / CONTROL_DT))
-        failed &= ~success
-        if success.any():
+        omega_e = col["omega_e"]
+        failed = omega_e < self._stall
+        failed |= omega_e > self._overrev
+        failed |= steps >= _STEP_LIMIT
+        np.greater(failed, success, out=failed)  # failed and not a success
+        if np.count_nonzero(success):
             self.duration[success] = (steps[success] - SUCCESS_HOLD_STEPS + 1) * CONTROL_DT
-        info[:, _I["success"]] = success
+        col["success"][:] = success
 
-        np.multiply(np.minimum(np.square(jerk * (1.0 / COMFORT_JERK)), w.jerk_cap), -w.jerk,
-                    out=info[:, _I["reward_jerk"]])
-        np.multiply(work_step, -w.friction_work * 1e-3, out=info[:, _I["reward_work"]])
-        info[:, _I["reward_time"]] = -w.time
-        np.multiply(abs_jerk > w.comfort_jerk, -w.comfort, out=info[:, _I["reward_comfort"]])
+        reward_jerk = col["reward_jerk"]
+        np.multiply(jerk, 1.0 / COMFORT_JERK, out=reward_jerk)
+        np.square(reward_jerk, out=reward_jerk)
+        np.minimum(reward_jerk, w.jerk_cap, out=reward_jerk)
+        reward_jerk *= -w.jerk
+        np.multiply(work_step, -w.friction_work * 1e-3, out=col["reward_work"])
+        col["reward_time"][:] = -w.time
+        np.multiply(abs_jerk > w.comfort_jerk, -w.comfort, out=col["reward_comfort"])
         if w.comfort_peak:
-            info[:, _I["reward_comfort"]] -= w.comfort_peak * (w.peak_excess(self._peak) - excess_before)
-        np.subtract(success * w.success_bonus, failed * w.failure_penalty, out=info[:, _I["reward_terminal"]])
+            col["reward_comfort"][:] -= w.comfort_peak * (w.peak_excess(self._peak) - excess_before)
+        np.subtract(success * w.success_bonus, failed * w.failure_penalty, out=col["reward_terminal"])
         if w.progress:
             potential = self._progress_potential(slice(None))
-            np.subtract(w.progress_discount * potential, self._potential, out=info[:, _I["reward_progress"]])
+            np.subtract(w.progress_discount * potential, self._potential, out=col["reward_progress"])
             self._potential[:] = potential
-        reward = info[:, _REWARD_SLICE].sum(axis=1)
+        reward = np.add.reduce(self._rewards, axis=1)
         self._observe(slice(None), rngs)
         return self.observation(), reward, success | failed, failed
 
     def _progress_potential(self, idx: np.ndarray | slice) -> np.ndarray:
         """The progress potential Phi (see the module docstring, Rewards): 0 exactly in the
         success state, lower the further the shift is from it."""
-        info, rows = self._info, self._rows[idx]
-        new_is_cl1 = self.new_clutch[rows] == 1
-        disc = np.where(new_is_cl1, info[rows, _I["omega_cl1"]], info[rows, _I["omega_cl2"]])
-        slip = info[rows, _I["omega_in"]] - disc
-        locked = info[rows, _I["lock"]] == self.new_clutch[rows]
-        off_force = np.where(new_is_cl1, info[rows, _I["F2"]], info[rows, _I["F1"]]) / self.force_max
-        hand_back = np.abs(info[rows, _I["throttle"]] - self.pedal[rows]) + off_force
-        distance = np.abs(slip) / SLIP_SCALE + np.where(locked, PROGRESS_HAND_BACK * hand_back, PROGRESS_LOCK)
+        info, flat = self._info[idx], self._block_flat
+        slip = info[:, _I["omega_in"]] - flat.take(self._on_disc_src[idx])
+        off_force = flat.take(self._off_force_src[idx]) / self.force_max
+        hand_back = np.abs(info[:, _I["throttle"]] - self.pedal[idx]) + off_force
+        hand_back *= PROGRESS_HAND_BACK
+        np.copyto(hand_back, PROGRESS_LOCK, where=info[:, _I["lock"]] != self.new_clutch[idx])
+        distance = np.abs(slip) / SLIP_SCALE + hand_back
         return distance * -self.reward_weights.progress
 
     # ----------------------------------------------------------- observation
     def _observe(self, idx: np.ndarray | slice, rngs: Sequence[np.random.Generator] | None) -> None:
-        def mapped(info: np.ndarray, p: np.ndarray) -> np.ndarray:
-            # Blocks of 256 rows keep BLAS on one thread (threads only slow this small product).
-            n = info.shape[0]
-            if n <= 257:
-                return info @ p
-            out = np.empty((n, p.shape[1]))
-            for lo in range(0, n - 1 if n % 256 == 1 else n, 256):
-                hi = n if n - lo <= 257 else lo + 256
-                np.matmul(info[lo:hi], p, out=out[lo:hi])
-            return out
-
-        info = self._info[idx]
-        slips = (info[:, [_I["omega_in"]]] - info[:, [_I["omega_cl1"], _I["omega_cl2"]]]) * (1.0 / SLIP_SCALE)
+        # The derived columns of every sub-env (as cheap as those of a few), then one gather.
+        # The slips are one rounded difference each (a product's two-term sum would round with
+        # the batch size in some BLAS kernels, and a locked clutch's slip must be 0).
+        slips = self._block[:, _SLIPS]
+        np.subtract(self._omega_in, self._discs, out=slips)
+        slips *= 1.0 / SLIP_SCALE
         if self.framed:
-            rows = self._rows[idx]
-            old_is_cl1 = (self.old_clutch[rows] == 1)[:, None]
-            scaled = np.where(old_is_cl1, mapped(info, self._obs_maps[0]), mapped(info, self._obs_maps[1]))
-            scaled[:, [ob.SHIFT_INDEX["slip_off"], ob.SHIFT_INDEX["slip_on"]]] = np.where(old_is_cl1, slips,
-                                                                                          slips[:, ::-1])
-            lock = info[:, _I["lock"]]
-            scaled[:, ob.SHIFT_INDEX["locked_off"]] = lock == self.old_clutch[rows]
-            scaled[:, ob.SHIFT_INDEX["locked_on"]] = lock == self.new_clutch[rows]
-        else:
-            scaled = mapped(info, self._obs_map)
-            scaled[:, [ob.INDEX["slip1"], ob.INDEX["slip2"]]] = slips
+            np.equal(self._lock_col, _CLUTCHES, out=self._block[:, _LOCKED])
+        scaled = self._block_flat.take(self._obs_src[idx])
+        scaled *= self._obs_factor[idx]
         if self._engine_scaled:
             # the control unit's engine torque estimate is the map's value, not the true torque
             scaled[:, ob.INDEX["T_e_est"]] /= self._engine_factor[self._rows[idx]]
-        if rngs is not None:
+        if rngs is not None and self._any_noise:
             std = self._noise[self._rows[idx]]
             noisy = std > 0
             if noisy.all():
@@ -746,7 +800,10 @@ class ShiftCore:
         if self.obs_delay:
             self._prev_obs[idx] = self._obs[idx]
         np.maximum(scaled, self._obs_low, out=scaled)
-        self._obs[idx] = np.minimum(scaled, self._obs_high, out=scaled)
+        if isinstance(idx, slice):
+            np.minimum(scaled, self._obs_high, out=self._obs[idx])
+        else:
+            self._obs[idx] = np.minimum(scaled, self._obs_high, out=scaled)
 
     def observation(self) -> np.ndarray:
         """The observations (N, 18) of the last step (or the delayed ones), a copy."""
