@@ -70,6 +70,7 @@ from agents.loading import (
     algo_class,
     atomic_write_text,
     clear_folder,
+    load_weights,
     normalized_config,
     policy_kwargs_for_sb3,
     read_config,
@@ -131,6 +132,9 @@ class Args:
     """training seed (sub-env i gets seed + i); must be below 5e8"""
     randomize: bool = False
     """domain randomization of mass, friction and grade"""
+    randomization: str = ""
+    """ranges of the randomized scenarios: default (robust's) or wide (robust_wide's: every factor of
+    Randomization.wide()); implies --randomize (default: the preset's)"""
     shifts: str = "all"
     """comma-separated shift names, or 'all', 'up', 'down'"""
     pedal_min: float = 0.0
@@ -149,6 +153,11 @@ class Args:
     """environment steps between validation runs (0: never)"""
     checkpoint_freq: int = 100_000
     """environment steps between checkpoints (0: never)"""
+    init_from: str = ""
+    """an agent folder (train.py's format, same algo, kind and network) whose policy weights and
+    normalization statistics start this run: fine-tuning, with a fresh optimizer and step count"""
+    start_stage: str = ""
+    """the curriculum stage to start in, by name (default: the first)"""
     resume: str = ""
     """a run folder (an earlier --out) to continue, with its own flags, from its latest checkpoint or saved model"""
     progress_bar: bool = True
@@ -156,7 +165,7 @@ class Args:
 
 
 # Flags of one invocation, never restored by --resume; and the ones a resumed run may change.
-PER_INVOCATION = ("resume", "out", "overwrite")
+PER_INVOCATION = ("resume", "out", "overwrite", "init_from", "start_stage")
 RUNTIME_FLAGS = ("total_timesteps", "progress_bar", "torch_threads")
 
 
@@ -193,6 +202,8 @@ def parse_args(argv: list[str] | None = None) -> Args:
             parser.error(f"{name} is not a flag of train.py: the agent kinds are chosen with --agent; use "
                          f"{NOT_FLAGS[name]}")
     args = Args(**vars(parser.parse_args(argv)))
+    if args.resume and (args.init_from or args.start_stage):
+        parser.error("--resume continues a run where it stopped: --init-from and --start-stage start new runs only")
     if args.resume:
         args = _restored(parser, args, vars(_parser(suppress=True).parse_args(argv)))
     _check(parser, args)
@@ -306,6 +317,10 @@ def _check(parser: argparse.ArgumentParser, args: Args) -> None:
     if not 0.0 <= args.pedal_min <= args.pedal_max <= 1.0:
         parser.error(f"--pedal-min and --pedal-max must satisfy 0 <= min <= max <= 1, got {args.pedal_min}, "
                      f"{args.pedal_max}")
+    if args.randomization not in ("", "default", "wide"):
+        parser.error(f"--randomization must be default or wide, got {args.randomization!r}")
+    if args.init_from and not (Path(args.init_from) / CONFIG_FILE).is_file():
+        parser.error(f"--init-from {args.init_from}: not an agent folder (no {CONFIG_FILE})")
     if args.action_mode and args.action_mode not in ACTION_MODES:
         parser.error(f"--action-mode must be one of {ACTION_MODES}, got {args.action_mode!r}")
     try:
@@ -669,6 +684,21 @@ def make_logger(out: Path) -> Any:
     return Logger(folder=str(out), output_formats=formats)
 
 
+def init_weights(model: Any, vecnorm: Any, folder: Path, algo: str) -> None:
+    """Start ``model`` from an agent folder's policy weights and normalization statistics; exits
+    with one line when the folder does not fit."""
+    try:
+        config = read_config(folder / CONFIG_FILE)
+        if config.get("algo") != algo:
+            raise AgentFormatError(f"{folder / CONFIG_FILE} holds a {config.get('algo')!r} agent, "
+                                   f"this run trains {algo}")
+        load_weights(model.policy, folder / POLICY_FILE, config, str(folder / CONFIG_FILE))
+        if (folder / NORMALIZATION_FILE).exists():
+            Normalization.read(folder / NORMALIZATION_FILE).apply_to(vecnorm)
+    except (AgentFormatError, ValueError, KeyError, RuntimeError) as e:
+        _fail(f"--init-from {folder}: {e}")
+
+
 class Interrupted(BaseException):
     """SIGINT or SIGTERM during training (a BaseException: no library's ``except Exception`` eats it)."""
 
@@ -752,8 +782,9 @@ def main(argv: list[str] | None = None) -> None:
     preset = dict(hp.pop("env_kwargs"))
     comfort_weights = hp.pop("comfort_reward_weights", None)
     curriculum_name = hp.pop("curriculum", None)
+    randomize = args.randomization or preset.get("randomize", False)
     env_kwargs = {"shifts": shift_list(args.shifts), "pedal_range": (args.pedal_min, args.pedal_max),
-                  "randomize": args.randomize or bool(preset.get("randomize", False)),
+                  "randomize": True if randomize == "default" else (randomize or args.randomize),
                   "action_mode": args.action_mode or preset.get("action_mode", "absolute")}
     try:
         env_kwargs["reward_weights"] = reward_weights(args.reward, preset.get("reward_weights"))
@@ -768,7 +799,16 @@ def main(argv: list[str] | None = None) -> None:
         from agents.curriculum import CURRICULA, make_callback
 
         comfort = dataclasses.replace(env_kwargs["reward_weights"], **(comfort_weights or {}))
-        curriculum = make_callback(CURRICULA[curriculum_name], env_kwargs["reward_weights"], comfort)
+        curriculum = make_callback(CURRICULA[curriculum_name], env_kwargs["reward_weights"], comfort,
+                                   randomization=env_kwargs["randomize"] or True)
+        names = [stage.name for stage in CURRICULA[curriculum_name]]
+        if args.start_stage:
+            if args.start_stage not in names:
+                _fail(f"--start-stage {args.start_stage!r} is not a stage of the curriculum {curriculum_name} "
+                      f"({', '.join(names)})")
+            curriculum.schedule.index = names.index(args.start_stage)
+    elif args.start_stage:
+        _fail(f"--start-stage: {hp_path} has no curriculum")
     config = {"algo": args.algo, **spec.to_config(),
               "env_kwargs": {**env_kwargs, "shifts": list(env_kwargs["shifts"]),
                              "pedal_range": list(env_kwargs["pedal_range"]),
@@ -820,6 +860,8 @@ def main(argv: list[str] | None = None) -> None:
         config = {**stored, "args": {**stored.get("args", {}), **{k: getattr(args, k) for k in RUNTIME_FLAGS}}}
         print(f"resumed {out} from {paths['policy'].relative_to(out)} at {start_steps} steps")
     else:
+        if args.init_from:
+            init_weights(model, vecnorm, Path(args.init_from), args.algo)
         if args.overwrite and out.is_dir() and any(out.iterdir()):
             try:
                 clear_folder(out, "--out", keep=(hp_path,))

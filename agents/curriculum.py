@@ -9,7 +9,7 @@ comfort terms of the reward up:
 |---|---|---|
 | ``light`` | nominal car, pedal 0-0.3 | the preset's learning weights |
 | ``nominal`` | nominal car, pedal 0-1 | the same |
-| ``randomized`` | mass, friction and grade randomized (``Randomization()``), pedal 0-1 | the same |
+| ``randomized`` | the run's randomization (``Randomization()``; ``.wide()`` with ``--randomization wide``) | the same |
 | ``comfort`` | as ``randomized`` | the preset's comfort weights |
 
 A stage ends once the success rate over the last ``window`` shifts that started in it reaches
@@ -80,16 +80,20 @@ class Schedule:
         return True
 
 
-def apply(env: Any, stage: Stage, learning: RewardWeights, comfort: RewardWeights) -> None:
-    """Set a vector env (or SB3 VecEnv around one, through ``env_method``) to ``stage``."""
+def apply(env: Any, stage: Stage, learning: RewardWeights, comfort: RewardWeights,
+          randomization: Any = True) -> None:
+    """Set a vector env (or SB3 VecEnv around one, through ``env_method``) to ``stage``; a
+    randomized stage draws from ``randomization`` (any ``randomize`` argument of the env: True for
+    ``Randomization()``, ``"wide"`` for ``Randomization.wide()``)."""
     call = env.env_method if hasattr(env, "env_method") else (lambda name, *a: getattr(env, name)(*a))
-    call("set_distribution", None, stage.pedal_range, stage.randomize)
+    call("set_distribution", None, stage.pedal_range, randomization if stage.randomize else False)
     call("set_reward_weights", comfort if stage.comfort else learning)
 
 
 def make_callback(stages: tuple[Stage, ...], learning: RewardWeights, comfort: RewardWeights,
-                  window: int = 1000) -> Any:
-    """An SB3 callback that runs the curriculum and logs ``curriculum/stage`` and its success rate."""
+                  window: int = 1000, randomization: Any = True) -> Any:
+    """An SB3 callback that runs the curriculum and logs ``curriculum/stage`` and its success rate;
+    its randomized stages draw from ``randomization`` (see ``apply``)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     class CurriculumCallback(BaseCallback):
@@ -98,13 +102,13 @@ def make_callback(stages: tuple[Stage, ...], learning: RewardWeights, comfort: R
             self.schedule = Schedule(stages, window)
 
         def _on_training_start(self) -> None:
-            apply(self.training_env, self.schedule.stage, learning, comfort)
+            apply(self.training_env, self.schedule.stage, learning, comfort, randomization)
 
         def _on_step(self) -> bool:
             ended = [info["success"] for info, done in zip(self.locals["infos"], self.locals["dones"], strict=True)
                      if done and "success" in info]
             if ended and self.schedule.record(np.array(ended)):
-                apply(self.training_env, self.schedule.stage, learning, comfort)
+                apply(self.training_env, self.schedule.stage, learning, comfort, randomization)
                 if self.verbose:
                     print(f"curriculum: stage {self.schedule.stage.name} at {self.num_timesteps} steps")
             self.logger.record("curriculum/stage", self.schedule.index)

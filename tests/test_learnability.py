@@ -221,6 +221,16 @@ def test_curriculum_reaches_the_full_distribution():
     assert not schedule.record(np.ones(500, dtype=bool))  # the last stage never ends
 
 
+def test_a_wide_curriculum_draws_its_randomized_stages_from_the_wide_ranges():
+    env = DDCTShiftVectorEnv(4, action_mode="shift")
+    learning, comfort = RewardWeights(progress=300.0), RewardWeights(progress=300.0, comfort=1.0)
+    apply(env, SCRATCH[1], learning, comfort, randomization="wide")
+    assert env.core.distribution.randomization is None  # the nominal stage stays nominal
+    apply(env, SCRATCH[-1], learning, comfort, randomization="wide")
+    assert env.core.distribution.randomization == Randomization.wide() != Randomization()
+    assert env.core.reward_weights == comfort
+
+
 def _preset_weights() -> list[tuple[str, RewardWeights]]:
     out = []
     for path in sorted(HYPERPARAMS.glob("*.yml")):

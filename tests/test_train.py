@@ -100,6 +100,44 @@ def test_resume_refuses_a_run_with_nothing_to_continue(ppo_run, capsys):
     assert exit_info.value.code == 2 and "nothing to continue" in capsys.readouterr().err
 
 
+def test_init_from_starts_a_new_run_from_an_agent_folders_weights(ppo_run, tmp_path):
+    """Fine-tuning: the weights come from the folder (a zero learning rate keeps them), the run
+    starts in the named curriculum stage and draws from the wide randomization."""
+    preset = (train.HYPERPARAMS_DIR / "ppo_scratch.yml").read_text()
+    frozen = tmp_path / "frozen.yml"
+    frozen.write_text(preset.replace("learning_rate: !!float 3e-4", "learning_rate: 0.0"))
+    assert frozen.read_text() != preset
+    out = tmp_path / "tuned"
+    smoke_train(out, "--init-from", str(ppo_run), "--start-stage", "comfort", "--randomization", "wide",
+                "--hyperparams", str(frozen), steps=512)
+    obs = np.random.default_rng(1).uniform(-1, 1, size=(32, 21)).astype(np.float32)
+    (source, _, _), (tuned, _, config) = load_agent(ppo_run), load_agent(out)
+    np.testing.assert_array_equal(source.predict(obs, deterministic=True)[0], tuned.predict(obs, deterministic=True)[0])
+    assert config["env_kwargs"]["randomize"] == "wide" and config["timing"]["total_timesteps"] == 512
+    assert train.read_training_state(out / "training_state.pth")["extra"]["curriculum_stage"] == 3
+    assert config["args"]["init_from"] == str(ppo_run)
+
+
+@pytest.mark.parametrize("flags, message", [(["--init-from", "nowhere"], "--init-from nowhere: not an agent folder"),
+                                            (["--randomization", "narrow"], "--randomization must be"),
+                                            (["--start-stage", "nope"], "--start-stage 'nope' is not a stage")])
+def test_fine_tuning_flags_refuse_bad_values_in_one_line(flags, message, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        smoke_train(tmp_path / "run", *flags, steps=64)
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and message in err and err.count("\n") == 1, err
+    assert not (tmp_path / "run").exists()
+
+
+def test_init_from_refuses_an_agent_of_another_algo_and_resume(ppo_run, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        smoke_train(tmp_path / "run", "--algo", "sac", "--init-from", str(ppo_run), steps=64)
+    assert exit_info.value.code == 2 and "holds a 'ppo' agent, this run trains sac" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        train.parse_args(["--resume", str(ppo_run), "--init-from", str(ppo_run)])
+    assert "--init-from and --start-stage start new runs only" in capsys.readouterr().err
+
+
 def test_sac_smoke_run(tmp_path):
     hp = tmp_path / "sac.yml"
     hp.write_text("DDCTShift-v0:\n  policy: MlpPolicy\n  learning_starts: 256\n  batch_size: 64\n  buffer_size: 5000\n"
