@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from baselines.front import per_shift_front, per_shift_savings, summary
+from ddct_gym import suites
 
 
 def test_per_shift_saving_equals_a_hand_computation():
@@ -26,3 +27,17 @@ def test_sweep_points_in_any_order_and_shape_errors():
     np.testing.assert_allclose(per_shift_front(np.array([3.0]), sweep_jerk, sweep_work), [900.0])
     with pytest.raises(ValueError, match="sweep"):
         per_shift_front(np.array([3.0, 4.0]), sweep_jerk, sweep_work)
+
+
+def test_hard_shifts_names_the_breakaway_shift_and_not_the_easy_one():
+    """A power-on 4-3 downshift at pedal 0.9 with mu_static 26 % above mu_kinetic stays above
+    10 m/s^3 at every time_scale; with mu_static = mu_kinetic the controller brings it below."""
+    from agents import hard_shifts
+
+    scenarios = [suites.load("standard")[0], suites.load("robust_wide")[111]]
+    hard, lowest = hard_shifts.hard_shifts(scenarios, [])
+    assert hard.tolist() == [1] and lowest[0] > 10.0
+    flat = hard_shifts.static_as_kinetic([scenarios[1]])
+    assert flat[0]["params"]["mu_static"] == flat[0]["params"]["mu_kinetic"] < scenarios[1]["params"]["mu_static"]
+    best = min(p[0] for p in hard_shifts.peaks(hard_shifts.sweep_specs(), flat).values())
+    assert best < 10.0
