@@ -782,9 +782,10 @@ def main(argv: list[str] | None = None) -> None:
     preset = dict(hp.pop("env_kwargs"))
     comfort_weights = hp.pop("comfort_reward_weights", None)
     curriculum_name = hp.pop("curriculum", None)
-    randomize = args.randomization or preset.get("randomize", False)
+    randomize = {"default": True, "wide": "wide"}.get(args.randomization,
+                                                       args.randomize or preset.get("randomize", False))
     env_kwargs = {"shifts": shift_list(args.shifts), "pedal_range": (args.pedal_min, args.pedal_max),
-                  "randomize": True if randomize == "default" else (randomize or args.randomize),
+                  "randomize": randomize,
                   "action_mode": args.action_mode or preset.get("action_mode", "absolute")}
     try:
         env_kwargs["reward_weights"] = reward_weights(args.reward, preset.get("reward_weights"))

@@ -22,6 +22,7 @@ import numpy as np
 from baselines import FRONT_TIME_SCALES
 from ddct_gym import suites
 from ddct_gym.metrics import COMFORT_JERK
+from ddct_gym.params import DDCTParams
 from ddct_gym.rollout import rollout
 
 
@@ -36,21 +37,24 @@ def peaks(specs: Sequence[str], scenarios: list[dict[str, Any]]) -> dict[str, np
     return out
 
 
+def lowest_peaks(specs: Sequence[str], scenarios: list[dict[str, Any]]) -> np.ndarray:
+    """Each shift's lowest peak |jerk| (m/s^3) over the policy specs."""
+    return np.min(np.array(list(peaks(specs, scenarios).values())), axis=0)
+
+
 def sweep_specs() -> list[str]:
     return [f"paper:time_scale={x:g}" for x in FRONT_TIME_SCALES]
 
 
 def hard_shifts(scenarios: list[dict[str, Any]], policies: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
     """(indices of the shifts above the bound for the whole sweep and every policy, their lowest peak)."""
-    lowest = np.min(np.array(list(peaks([*sweep_specs(), *policies], scenarios).values())), axis=0)
+    lowest = lowest_peaks([*sweep_specs(), *policies], scenarios)
     hard = np.flatnonzero(lowest > COMFORT_JERK)
     return hard, lowest[hard]
 
 
 def static_as_kinetic(scenarios: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """The scenarios with ``mu_static`` set to ``mu_kinetic`` (of their own draw, else the defaults)."""
-    from ddct_gym.params import DDCTParams
-
     out = copy.deepcopy(scenarios)
     for s in out:
         params = s.setdefault("params", {})
@@ -81,7 +85,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f"  #{i}: {describe(scenarios[i])}; lowest peak {low:.2f} m/s^3")
     if args.static_as_kinetic and hard.size:
         flat = static_as_kinetic([scenarios[i] for i in hard])
-        best = np.min(np.array(list(peaks(sweep_specs(), flat).values())), axis=0)
+        best = lowest_peaks(sweep_specs(), flat)
         print("with mu_static = mu_kinetic, the controller's lowest peak: "
               + ", ".join(f"#{i} {b:.2f}" for i, b in zip(hard.tolist(), best.tolist(), strict=True)) + " m/s^3")
 

@@ -39,5 +39,4 @@ def test_hard_shifts_names_the_breakaway_shift_and_not_the_easy_one():
     assert hard.tolist() == [1] and lowest[0] > 10.0
     flat = hard_shifts.static_as_kinetic([scenarios[1]])
     assert flat[0]["params"]["mu_static"] == flat[0]["params"]["mu_kinetic"] < scenarios[1]["params"]["mu_static"]
-    best = min(p[0] for p in hard_shifts.peaks(hard_shifts.sweep_specs(), flat).values())
-    assert best < 10.0
+    assert hard_shifts.lowest_peaks(hard_shifts.sweep_specs(), flat)[0] < 10.0
