@@ -564,6 +564,9 @@ class Driveline:
         self._plan: _Plan | None = None  # all vehicles, grouped; None when a mode or key changed
         self._slots_flat = np.zeros((self.substeps + 1) * _SLOT * (n + _SPARE))
         self._per_vehicle = False  # per-vehicle step matrices allocated (reference or actuated)
+        self._has_lag = np.zeros((n, 1), dtype=bool)
+        self._lag_gain = np.ones((n, 1))
+        self._rate_step = np.zeros((n, 1))
         self._clutch_dynamics()
 
     # ------------------------------------------------------------ matrix table
@@ -742,15 +745,14 @@ class Driveline:
             raise ValueError(f"throttle must be in [0, 1], got {pedal}")
 
         self._valid[idx] = False
-        self._load_params(idx, plist, odd, even)
+        k = self._matrix_keys(plist, odd, even)
+        self._load_params(idx, plist, odd, even, k)
         r = self.ratios[idx]
         r_k = np.where(locked == 1, r[:, 0], r[:, 1])
-        radius = np.array([p.wheel_radius for p in plist])
+        (_, radius, _, _, _, i_e, i_in, stiffness_input, _, _, _, _, _, _, stiffness_output, _, _) = k.T
         omega_w = speed / radius
         omega_e = r_k * omega_w
         # Rigid driveline: (I_e + I_in) r_k^2 + J_o + J_w reflected to the wheel.
-        k = self._matrix_keys(plist, odd, even)
-        (_, _, _, _, _, i_e, i_in, stiffness_input, _, _, _, _, _, _, stiffness_output, _, _) = k.T
         j_o, j_w = _reflected_inertias(k)
         engine_torque = self.engine.torque(omega_e, pedal) * self._engine_factor[idx]
         road = self._road_torque(idx, omega_w)
@@ -813,7 +815,10 @@ class Driveline:
     @staticmethod
     def _gears(gear: int | np.ndarray, n: int, name: str, parity: int) -> np.ndarray:
         gears = np.broadcast_to(np.asarray(gear), (n,))
-        out = np.array([check_gear(g) for g in gears.tolist()], dtype=int)
+        if gears.dtype.kind in "iu" and n and gears.min() >= 1 and gears.max() <= 6:
+            out = gears.astype(int)
+        else:
+            out = np.array([check_gear(g) for g in gears.tolist()], dtype=int)
         if (out % 2 != parity).any():
             raise ValueError(f"{name} must be {'odd' if parity else 'even'}, got {gear!r}")
         return out
@@ -829,11 +834,12 @@ class Driveline:
     def _matrix_keys(plist: list[DDCTParams], odd: np.ndarray, even: np.ndarray) -> np.ndarray:
         return np.array([_matrix_key(p, o, e) for p, o, e in zip(plist, odd.tolist(), even.tolist(), strict=False)])
 
-    def _load_params(self, idx: np.ndarray, plist: list[DDCTParams], odd: np.ndarray, even: np.ndarray) -> None:
+    def _load_params(self, idx: np.ndarray, plist: list[DDCTParams], odd: np.ndarray, even: np.ndarray,
+                     keys: np.ndarray) -> None:
+        """Per-vehicle parameters of vehicles ``idx``; ``keys`` are their ``_matrix_keys``."""
         for i, p in zip(idx.tolist(), plist, strict=False):
             self.params_list[i] = p
         self.odd_gear[idx], self.even_gear[idx] = odd, even
-        keys = self._matrix_keys(plist, odd, even)
         self.ratios[idx] = keys[:, 2:4]
         scal = np.array([(p.n_surfaces * p.mu_kinetic, p.n_surfaces * p.mu_static, p.friction_radius_cl1,
                           p.friction_radius_cl2, p.clutch_force_max, p.wheel_radius, p.vehicle_mass, p.gravity,
@@ -983,16 +989,17 @@ class Driveline:
         if np.isnan(rate).any() or (rate <= 0).any():
             raise ValueError(f"clutch rate_limit must be > 0 N/s (or None / inf), got {rate_limit!r}")
         self._clutch_tau[idx], self._clutch_rate[idx] = tau, rate
-        self._clutch_dynamics()
+        self._clutch_dynamics(idx)
 
-    def _clutch_dynamics(self) -> None:
-        """Gains of the per-vehicle clutch lag and rate limit, and whether any dynamics run."""
-        tau = self._clutch_tau
-        self._has_lag = (tau > 0)[:, None]
+    def _clutch_dynamics(self, idx: np.ndarray | slice = slice(None)) -> None:
+        """Gains of the clutch lag and rate limit of vehicles ``idx`` (the others keep theirs),
+        and whether any dynamics run."""
+        tau = self._clutch_tau[idx]
+        has_lag = self._has_lag[idx] = (tau > 0)[:, None]
         with np.errstate(divide="ignore"):
-            self._lag_gain = np.where(self._has_lag, -np.expm1(-self.h / tau[:, None]), 1.0)
+            self._lag_gain[idx] = np.where(has_lag, -np.expm1(-self.h / tau[:, None]), 1.0)
         self._any_lag, self._all_lag = bool(self._has_lag.any()), bool(self._has_lag.all())
-        self._rate_step = (self._clutch_rate * self.h)[:, None]
+        self._rate_step[idx] = (self._clutch_rate[idx] * self.h)[:, None]
         self._any_rate = bool(np.isfinite(self._clutch_rate).any())
         self._actuated = self._engine_lag > 0 or self._any_lag or self._any_rate
         if self._actuated or self.reference:

@@ -567,18 +567,29 @@ class ShiftCore:
         """Draw and start the scenarios of sub-environments ``idx`` (one rng and options each)."""
         scen = [self.distribution.draw(rngs[k], self.params, options[k]) for k in range(len(idx))]
         shifts = [parse_shift(s.shift) for s in scen]
+        base = self.actuators
+        base_tau = 0.0 if base is None else base.clutch_time_constant
+        base_rate = None if base is None else base.clutch_rate_limit
+        # Every per-scenario number in one pass, then one array per column.
+        rows = []
         for s, sh in zip(scen, shifts, strict=True):
-            rpm = s.speed / s.params.wheel_radius * s.params.ratio(sh.old_gear) / RPM_TO_RAD_S
-            if not s.params.engine_stall_rpm <= rpm <= s.params.engine_overrev_rpm:
+            p = s.params
+            rpm = s.speed / p.wheel_radius * p.ratio(sh.old_gear) / RPM_TO_RAD_S
+            if not p.engine_stall_rpm <= rpm <= p.engine_overrev_rpm:
                 raise ValueError(f"scenario {s.shift} at speed_kmh={s.speed_kmh:g} starts the engine at {rpm:.0f} rpm, "
-                                 f"outside {s.params.engine_stall_rpm:g}..{s.params.engine_overrev_rpm:g} rpm")
+                                 f"outside {p.engine_stall_rpm:g}..{p.engine_overrev_rpm:g} rpm")
+            rate = s.actuators.get("clutch_rate_limit", base_rate)
+            rows.append((s.speed, s.pedal, p.engine_stall_rpm, p.engine_overrev_rpm, p.engine_torque_factor,
+                         self.obs_noise if s.obs_noise is None else s.obs_noise,
+                         s.actuators.get("clutch_time_constant", base_tau), np.inf if rate is None else rate,
+                         sh.odd_gear, sh.even_gear, sh.old_clutch, sh.new_clutch, SHIFTS.index(sh.name)))
+        (speed, pedal, stall_rpm, overrev_rpm, engine_factor, noise, clutch_tau, clutch_rate,
+         odd, even, old_clutch, new_clutch, shift_index) = np.array(rows, dtype=float).reshape(-1, 13).T
+        old_clutch = old_clutch.astype(np.int64)
         dl = self.driveline
         try:
-            init = dl.reset(odd_gear=np.array([s.odd_gear for s in shifts]),
-                            even_gear=np.array([s.even_gear for s in shifts]),
-                            locked_clutch=np.array([s.old_clutch for s in shifts]),
-                            speed=np.array([s.speed for s in scen]), throttle=np.array([s.pedal for s in scen]),
-                            params=[s.params for s in scen], index=idx)
+            init = dl.reset(odd_gear=odd.astype(np.int64), even_gear=even.astype(np.int64), locked_clutch=old_clutch,
+                            speed=speed, throttle=pedal, params=[s.params for s in scen], index=idx)
         except StartError as e:
             self._started[idx] = self._all_started = False
             s = scen[e.position]
@@ -590,25 +601,19 @@ class ShiftCore:
                 f"clutch_force_max ({p.clutch_force_max:g} N, mu_static {p.mu_static:g}, {p.n_surfaces} surfaces, "
                 f"friction radius {radius:g} m) is {e.capacity:.1f} N m; lower the pedal or raise mu_static, "
                 "the friction radius or clutch_force_max (this sub-env needs a new reset)") from e
-        base = self.actuators
-        dl.set_clutch_actuators(
-            idx, [s.actuators.get("clutch_time_constant", 0.0 if base is None else base.clutch_time_constant)
-                  for s in scen],
-            [np.inf if r is None else r
-             for r in (s.actuators.get("clutch_rate_limit", None if base is None else base.clutch_rate_limit)
-                       for s in scen)])
-        self._noise[idx] = [self.obs_noise if s.obs_noise is None else s.obs_noise for s in scen]
+        dl.set_clutch_actuators(idx, clutch_tau, clutch_rate)
+        self._noise[idx] = noise
         self._any_noise = bool((self._noise > 0).any())
-        self._engine_factor[idx] = [s.params.engine_torque_factor for s in scen]
+        self._engine_factor[idx] = engine_factor
         self._engine_scaled = bool((self._engine_factor != 1.0).any())
         for k, i in enumerate(idx.tolist()):
             self.scenarios[i] = scen[k]
-        self.pedal[idx] = [s.pedal for s in scen]
-        self._stall[idx] = [s.params.engine_stall_rpm * RPM_TO_RAD_S for s in scen]
-        self._overrev[idx] = [s.params.engine_overrev_rpm * RPM_TO_RAD_S for s in scen]
-        self.old_clutch[idx] = [s.old_clutch for s in shifts]
+        self.pedal[idx] = pedal
+        self._stall[idx] = stall_rpm * RPM_TO_RAD_S
+        self._overrev[idx] = overrev_rpm * RPM_TO_RAD_S
+        self.old_clutch[idx] = old_clutch
         self._off_col[idx] = self.old_clutch[idx] - 1
-        self.new_clutch[idx] = [s.new_clutch for s in shifts]
+        self.new_clutch[idx] = new_clutch
         self._off_src[idx] = 3 * idx + self._off_col[idx]
         self._phase_base[idx] = 3 * self.old_clutch[idx]
         row = _BLOCK_WIDTH * idx
@@ -616,8 +621,8 @@ class ShiftCore:
         self._obs_factor[idx] = self._gather_factor[self._off_col[idx]]
         self._on_disc_src[idx] = row + np.where(self.new_clutch[idx] == 1, _I["omega_cl1"], _I["omega_cl2"])
         self._off_force_src[idx] = row + np.where(self.old_clutch[idx] == 1, _I["F1"], _I["F2"])
-        self.shift_index[idx] = [SHIFTS.index(s.name) for s in shifts]
-        self._gears[:, idx] = np.array([[s.odd_gear for s in shifts], [s.even_gear for s in shifts]])
+        self.shift_index[idx] = shift_index
+        self._gears[:, idx] = odd, even
         self._shift_names[idx] = [s.name for s in shifts]
         r = dl.ratios[idx]
         old = np.where(self.old_clutch[idx] == 1, r[:, 0], r[:, 1])
