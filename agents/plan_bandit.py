@@ -21,8 +21,8 @@ can start within a step, and a step costs its slowest shift's steps whatever the
 sub-env whose shift has ended cannot leave the native batch, so it holds its next (discarded)
 shift at the env's ``initial_action``, unplanned, which keeps that shift from ending (no success
 without the new clutch, no 2 s limit within one bandit step; one that stalls is held anew): each
-shift costs the autoreset at its end (which starts the discarded one) and the reset of its
-sub-env at the step's end, and no more.
+shift costs the autoreset at its end (which starts the discarded one, on the nominal car, whose
+matrices are cached) and the reset of its sub-env at the step's end, and no more.
 
 Each shift is drawn from a seed of its own (``shift_seeds``): the first ones from ``reset``'s
 seed (an int: ``seed + i``, as the native env; or a list), the later ones from a generator seeded
@@ -110,6 +110,17 @@ class PlanBanditVectorEnv(gym.vector.VectorEnv):
 
     def _run_shifts(self, plan: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Each sub-env's shift under its plan, to its end: the return and the ``FINAL_KEYS``."""
+        # Every autoreset within the step starts a discarded shift: the nominal car makes it
+        # cheap (its matrices are cached), and the wanted shifts are reset from their seeds.
+        native = self.env.unwrapped
+        randomization = native.core.distribution.randomization
+        native.set_distribution(randomize=False)
+        try:
+            return self._run_batch(plan)
+        finally:
+            native.set_distribution(randomize=randomization or False)
+
+    def _run_batch(self, plan: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         n = self.num_envs
         native = self.env.unwrapped
         total = np.zeros(n)

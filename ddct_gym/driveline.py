@@ -808,7 +808,7 @@ class Driveline:
             if len(plist) != n or not all(isinstance(p, DDCTParams) for p in plist):
                 raise ValueError(f"params must be one DDCTParams or a sequence of {n} DDCTParams")
         for p in plist:
-            if p is not self.params and not self.engine.same_map(EngineMap(p)):
+            if p is not self.params and not self.engine.is_map_of(p):
                 raise ValueError("every vehicle of one Driveline must use the same engine map")
         return plist
 

@@ -18,6 +18,12 @@ from ddct_gym.params import RPM_TO_RAD_S, DDCTParams
 _FAR = 1.0e9  # rad/s; sentinel nodes make the torque flat outside the table
 
 
+def map_key(params: DDCTParams) -> tuple:
+    """What the engine map of ``params`` is made of: two maps are the same when their keys are."""
+    return (params.engine_speed_nodes_rpm, params.engine_throttle_nodes, params.engine_torque_table,
+            params.engine_fuel_cut_rpm)
+
+
 class EngineMap:
     """Vectorized evaluation of the engine table of a ``DDCTParams``."""
 
@@ -38,11 +44,14 @@ class EngineMap:
         self._inv_dthrottle = 1.0 / np.diff(self.throttle_nodes)
         self._inner_speeds = self.speed_nodes[1:-1]
         self._inner_throttles = self.throttle_nodes[1:-1]
-        self._key = (params.engine_speed_nodes_rpm, params.engine_throttle_nodes, params.engine_torque_table,
-                     params.engine_fuel_cut_rpm)
+        self._key = map_key(params)
 
     def same_map(self, other: EngineMap) -> bool:
         return self._key == other._key
+
+    def is_map_of(self, params: DDCTParams) -> bool:
+        """True when ``params`` holds this map (without building its ``EngineMap``)."""
+        return self._key == map_key(params)
 
     def linearize(self, omega_e: np.ndarray, throttle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Torque ``a + b * omega`` of the map cell that holds ``omega_e``, at ``throttle``.

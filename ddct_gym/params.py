@@ -50,6 +50,8 @@ _POSITIVE = (
 )
 _NON_NEGATIVE = ("rolling_resistance", "drag_coefficient", "frontal_area", "air_density")
 _TABLES = ("gear_ratios", "engine_speed_nodes_rpm", "engine_throttle_nodes")
+_SCALAR_ORDER = (*_POSITIVE, *_NON_NEGATIVE, "road_grade")
+_SCALARS = frozenset(_SCALAR_ORDER)
 
 
 def real_number(value: Any, name: str) -> float:
@@ -122,20 +124,36 @@ class DDCTParams:
     engine_torque_factor: float = 1.0
 
     def __post_init__(self) -> None:
-        def store(name: str, value: Any) -> None:
-            object.__setattr__(self, name, value)
+        self._check_scalars(_SCALARS)
+        for name in _TABLES:
+            object.__setattr__(self, name, _numbers(getattr(self, name), f"DDCTParams.{name}"))
+        table = self.engine_torque_table
+        if isinstance(table, (str, bytes)) or not hasattr(table, "__iter__"):
+            raise ValueError(f"DDCTParams.engine_torque_table must be a table (rows of numbers), got {table!r}")
+        rows = tuple(_numbers(row, "DDCTParams.engine_torque_table") for row in table)
+        object.__setattr__(self, "engine_torque_table", rows)
+        ratios = self.gear_ratios
+        if len(ratios) != 6 or not all(r > 0 for r in ratios):
+            raise ValueError(f"DDCTParams.gear_ratios must be 6 positive numbers, got {ratios!r}")
+        if any(b >= a for a, b in itertools.pairwise(ratios)):
+            raise ValueError(f"DDCTParams.gear_ratios must decrease strictly from gear 1 to gear 6, got {ratios!r}")
+        _check_engine_table(self)
 
-        for name in (*_POSITIVE, *_NON_NEGATIVE, "road_grade"):
-            store(name, real_number(getattr(self, name), f"DDCTParams.{name}"))
+    def _check_scalars(self, names: frozenset[str] | tuple[str, ...]) -> None:
+        """Store the scalar fields ``names`` as Python numbers and check them, then the checks
+        between scalar fields (in field order, so the first bad field is the one named)."""
+        for name in _SCALAR_ORDER:
+            if name in names:
+                object.__setattr__(self, name, real_number(getattr(self, name), f"DDCTParams.{name}"))
         for name in _POSITIVE:
-            if not getattr(self, name) > 0:
+            if name in names and not getattr(self, name) > 0:
                 raise ValueError(f"DDCTParams.{name} must be a finite number > 0, got {getattr(self, name)!r}")
         for name in _NON_NEGATIVE:
-            if not getattr(self, name) >= 0:
+            if name in names and not getattr(self, name) >= 0:
                 raise ValueError(f"DDCTParams.{name} must be a finite number >= 0, got {getattr(self, name)!r}")
-        if not self.n_surfaces.is_integer():
+        if not float(self.n_surfaces).is_integer():
             raise ValueError(f"DDCTParams.n_surfaces must be a positive integer, got {self.n_surfaces!r}")
-        store("n_surfaces", int(self.n_surfaces))
+        object.__setattr__(self, "n_surfaces", int(self.n_surfaces))
         if not abs(self.road_grade) < 0.5:
             raise ValueError(f"DDCTParams.road_grade must be in (-0.5, 0.5) rad, got {self.road_grade!r}")
         if self.mu_static < self.mu_kinetic:
@@ -143,18 +161,6 @@ class DDCTParams:
                 f"DDCTParams.mu_static ({self.mu_static}) must be >= mu_kinetic ({self.mu_kinetic}): "
                 "the other way round a clutch chatters between lock and slip without end"
             )
-        for name in _TABLES:
-            store(name, _numbers(getattr(self, name), f"DDCTParams.{name}"))
-        table = self.engine_torque_table
-        if isinstance(table, (str, bytes)) or not hasattr(table, "__iter__"):
-            raise ValueError(f"DDCTParams.engine_torque_table must be a table (rows of numbers), got {table!r}")
-        store("engine_torque_table", tuple(_numbers(row, "DDCTParams.engine_torque_table") for row in table))
-        ratios = self.gear_ratios
-        if len(ratios) != 6 or not all(r > 0 for r in ratios):
-            raise ValueError(f"DDCTParams.gear_ratios must be 6 positive numbers, got {ratios!r}")
-        if any(b >= a for a, b in itertools.pairwise(ratios)):
-            raise ValueError(f"DDCTParams.gear_ratios must decrease strictly from gear 1 to gear 6, got {ratios!r}")
-        _check_engine_table(self)
         if not self.engine_stall_rpm < self.engine_fuel_cut_rpm <= self.engine_overrev_rpm:
             raise ValueError("DDCTParams: engine_stall_rpm < engine_fuel_cut_rpm <= engine_overrev_rpm is required")
 
@@ -212,6 +218,14 @@ def with_overrides(params: DDCTParams, overrides: dict[str, Any] | None) -> DDCT
     if unknown:
         raise ValueError(f"unknown parameter name(s) {unknown}; known: {', '.join(PARAM_NAMES)}")
     clean = {k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()}
+    if clean.keys() <= _SCALARS:
+        # Scalars only (a randomized draw): the tables are the checked tuples of ``params``, so
+        # only the new numbers and the checks between scalars need to run.
+        new = object.__new__(DDCTParams)
+        new.__dict__.update(params.__dict__)
+        new.__dict__.update(clean)
+        new._check_scalars(clean.keys())
+        return new
     if "engine_torque_table" in clean:
         clean["engine_torque_table"] = tuple(tuple(row) for row in clean["engine_torque_table"])
     return dataclasses.replace(params, **clean)

@@ -6,6 +6,7 @@ in-bounds step).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 
@@ -19,7 +20,7 @@ import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
 from ddct_gym import suites
 from ddct_gym.driveline import ActuatorConfig, Driveline, StartError
 from ddct_gym.env import DDCTShiftEnv, DDCTShiftVectorEnv, ResetNeededError, RewardWeights, action_from_commands
-from ddct_gym.params import DDCTParams
+from ddct_gym.params import DDCTParams, with_overrides
 from ddct_gym.sb3 import SB3VecEnv
 from ddct_gym.scenarios import SHIFTS, WIDE, Randomization
 
@@ -265,6 +266,31 @@ def test_bad_parameter_values_name_the_field(field, value):
     env = DDCTShiftEnv()
     with pytest.raises(ValueError, match=field):
         env.reset(seed=0, options={"params": {field: value}})
+
+
+@pytest.mark.parametrize("overrides", [
+    {"vehicle_mass": 1700},
+    {"mu_kinetic": np.float32(0.31), "mu_static": 0.33},
+    {"n_surfaces": 3.0, "road_grade": np.float64(-0.1)},
+    {"engine_stall_rpm": 300, "engine_torque_factor": 1.1, "friction_radius_cl2": 0.09},
+])
+def test_scalar_overrides_equal_a_fully_checked_construction(overrides):
+    # with_overrides checks scalar-only overrides (every randomized draw) without the tables
+    fast, full = with_overrides(P, overrides), dataclasses.replace(P, **overrides)
+    assert fast == full and hash(fast) == hash(full)
+    assert {k: type(v) for k, v in vars(fast).items()} == {k: type(v) for k, v in vars(full).items()}
+
+
+@pytest.mark.parametrize(("overrides", "message"), [
+    ({"mu_static": 0.2}, "mu_static .* must be >= mu_kinetic"),
+    ({"engine_stall_rpm": 6600.0}, "engine_stall_rpm < engine_fuel_cut_rpm"),
+    ({"road_grade": 0.6}, "road_grade"),
+    ({"vehicle_mass": 1700.0, "damping_input": -1.0}, "damping_input"),
+])
+def test_scalar_overrides_keep_the_checks_between_fields(overrides, message):
+    for build in (lambda: with_overrides(P, overrides), lambda: dataclasses.replace(P, **overrides)):
+        with pytest.raises(ValueError, match=message):
+            build()
 
 
 @pytest.mark.parametrize(("kwargs", "field"), [
