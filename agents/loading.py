@@ -24,6 +24,11 @@ only with ``trust_pickles=True``, with a warning. Convert a trusted one once int
 above with
 
     python -m agents.loading convert FOLDER [--delete-pickles]
+
+A checkpoint of a run (``RUN/checkpoints/<algo>_<n>_steps.pth`` and its normalization file)
+becomes an agent folder of its own, which ``evaluate.py --policy`` takes, with
+
+    python -m agents.loading checkpoint RUN STEPS OUT
 """
 
 from __future__ import annotations
@@ -655,6 +660,34 @@ def convert(folder: str | Path, delete_pickles: bool = False) -> Path:
     return folder
 
 
+def export_checkpoint(run: Path, steps: int, out: Path) -> Path:
+    """Write the checkpoint of ``run`` at ``steps`` env steps as an agent folder ``out`` (new or
+    empty): the run's config.json, the checkpoint's weights and normalization statistics; checked
+    by loading it."""
+    run, out = Path(run), Path(out)
+    config_path = run / CONFIG_FILE
+    if not config_path.is_file():
+        raise AgentFormatError(f"{run}: not a train.py run folder (no {CONFIG_FILE})")
+    config = json.loads(config_path.read_text())
+    algo = str(config.get("algo", ""))
+    weights = run / "checkpoints" / f"{algo}_{steps}_steps.pth"
+    norm = run / "checkpoints" / f"{algo}_vecnormalize_{steps}_steps.json"
+    if not weights.is_file():
+        found = sorted(int(p.name.split("_")[1]) for p in (run / "checkpoints").glob(f"{algo}_*_steps.pth")
+                       if p.name.split("_")[1].isdigit())
+        raise AgentFormatError(f"{run}: no checkpoint at {steps} steps; checkpoints at {found or 'none'}")
+    if out.exists() and any(out.iterdir()):
+        raise ValueError(f"{out} is not empty; choose a new folder")
+    out.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(weights, out / POLICY_FILE)
+    if norm.is_file():
+        shutil.copyfile(norm, out / NORMALIZATION_FILE)
+    config["checkpoint"] = {"run": str(run), "steps": int(steps)}
+    atomic_write_text(out / CONFIG_FILE, json.dumps(config, indent=1) + "\n")
+    load_agent(out)
+    return out
+
+
 # ---------------------------------------------------------------------------------------------
 # Output folders (train.py --out, evaluate.py --out)
 
@@ -687,14 +720,24 @@ def main(argv: list[str] | None = None) -> None:
     conv.add_argument("folder", type=Path)
     conv.add_argument("--delete-pickles", action="store_true",
                       help="delete model.zip and vecnormalize.pkl once the converted agent is checked")
+    ckpt = commands.add_parser("checkpoint", help="write a run's checkpoint as an agent folder of its own")
+    ckpt.add_argument("run", type=Path, help="the train.py run folder")
+    ckpt.add_argument("steps", type=int, help="the checkpoint's env steps, as in its file names")
+    ckpt.add_argument("out", type=Path, help="the agent folder to write (new or empty)")
     args = parser.parse_args(argv)
     try:
-        convert(args.folder, args.delete_pickles)
+        if args.command == "checkpoint":
+            export_checkpoint(args.run, args.steps, args.out)
+        else:
+            convert(args.folder, args.delete_pickles)
     except (ValueError, OSError) as e:
         print(f"{parser.prog}: error: {e}", file=sys.stderr)
         raise SystemExit(2) from None
-    print(f"converted {args.folder}: {POLICY_FILE}, {NORMALIZATION_FILE} and {CONFIG_FILE}"
-          + ("; deleted the pickles" if args.delete_pickles else f"; {LEGACY_MODEL_FILE} stays in place, never read"))
+    if args.command == "checkpoint":
+        print(f"wrote {args.out}: the checkpoint of {args.run} at {args.steps} steps")
+    else:
+        kept = "; deleted the pickles" if args.delete_pickles else f"; {LEGACY_MODEL_FILE} stays in place, never read"
+        print(f"converted {args.folder}: {POLICY_FILE}, {NORMALIZATION_FILE} and {CONFIG_FILE}{kept}")
 
 
 if __name__ == "__main__":

@@ -411,3 +411,27 @@ def test_validation_measures_the_paper_controller_on_its_own_front():
     faster = validation(PaperController(time_scale=0.7), no_normalization)
     assert faster["below_front"] == pytest.approx(0.0, abs=1e-12)
     assert faster["peak_jerk_mean"] > default["peak_jerk_mean"]
+
+
+def test_a_checkpoint_becomes_an_agent_folder_that_acts_as_the_checkpoint(ppo_run, tmp_path, capsys):
+    from agents import loading
+
+    steps = sorted(int(p.name.split("_")[1]) for p in (ppo_run / "checkpoints").glob("ppo_*_steps.pth")
+                   if p.name.split("_")[1].isdigit())[0]
+    folder = tmp_path / "ck"
+    loading.main(["checkpoint", str(ppo_run), str(steps), str(folder)])
+    assert f"at {steps} steps" in capsys.readouterr().out
+    exported, _, config = load_agent(folder)
+    assert config["checkpoint"]["steps"] == steps
+    config_run = json.loads((ppo_run / "config.json").read_text())
+    direct, _, _ = loading.load_model(ppo_run / "checkpoints" / f"ppo_{steps}_steps.pth",
+                                      ppo_run / "checkpoints" / f"ppo_vecnormalize_{steps}_steps.json", config_run)
+    final, _, _ = load_agent(ppo_run)
+    obs = np.random.default_rng(2).uniform(-1, 1, size=(32, 21)).astype(np.float32)
+    np.testing.assert_array_equal(exported.predict(obs)[0], direct.predict(obs)[0])
+    assert not np.array_equal(exported.predict(obs)[0], final.predict(obs)[0])  # not the run's last weights
+    with pytest.raises(SystemExit):
+        loading.main(["checkpoint", str(ppo_run), str(steps), str(folder)])  # never over an agent
+    with pytest.raises(SystemExit):
+        loading.main(["checkpoint", str(ppo_run), "7", str(tmp_path / "none")])
+    assert "checkpoints at" in capsys.readouterr().err
