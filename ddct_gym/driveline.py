@@ -266,15 +266,12 @@ def _continuous(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
         a_all[:, mode] = rates[:, :, :N_STATE]
         b_all[:, mode] = rates[:, :, N_STATE:]
         cg_all[:, mode] = cg
-        def e(col: int) -> np.ndarray:
-            return np.broadcast_to(np.eye(N_W)[col], (n, N_W))
-
-        accel = radius[:, None] * rates[:, W_W]
-        signal_rows = (
-            e(W_E), e(W_IN), r1[:, None] * e(W_OUT), r2[:, None] * e(W_OUT), e(W_OUT), e(W_W),
-            radius[:, None] * e(W_W), accel, e(U_TE), t_in, clutch_torque[0], clutch_torque[1], t_out,
-        )
-        s_all[:, mode] = np.stack(signal_rows, axis=1)
+        # Signal rows in SIGNALS' order; the speeds and T_e pick one entry of w each.
+        s = s_all[:, mode]
+        s[:, 0, W_E] = s[:, 1, W_IN] = s[:, 4, W_OUT] = s[:, 5, W_W] = s[:, 8, U_TE] = 1.0
+        s[:, 2, W_OUT], s[:, 3, W_OUT], s[:, 6, W_W] = r1, r2, radius
+        s[:, 7] = radius[:, None] * rates[:, W_W]
+        s[:, 9], s[:, 10], s[:, 11], s[:, 12] = t_in, clutch_torque[0], clutch_torque[1], t_out
     return a_all, b_all, cg_all, s_all
 
 

@@ -22,13 +22,14 @@ def _balance(a: np.ndarray) -> np.ndarray:
     """
     d = np.ones(a.shape[:-1])
     off = np.abs(a) * (1.0 - np.eye(a.shape[-1]))
+    # Which rows and columns have off-diagonal entries does not change with positive scalings;
+    # the others keep d = 1 (their ratio is set to 1).
+    ok = (off.sum(axis=-2) > 0) & (off.sum(axis=-1) > 0)
     for _ in range(_BALANCE_SWEEPS):
         scaled = off * d[..., None, :] / d[..., :, None]
-        col = scaled.sum(axis=-2)
-        row = scaled.sum(axis=-1)
-        ok = (col > 0) & (row > 0)
-        factor = np.where(ok, np.exp2(np.round(0.5 * np.log2(np.where(ok, row / np.where(ok, col, 1), 1)))), 1.0)
-        d = d * factor
+        ratio = np.where(ok, scaled.sum(axis=-1), 1.0)
+        ratio /= np.where(ok, scaled.sum(axis=-2), 1.0)
+        d = d * np.exp2(np.round(0.5 * np.log2(ratio)))
     return d
 
 
