@@ -732,7 +732,7 @@ class Driveline:
         odd = self._gears(odd_gear, n, "odd_gear", 1)
         even = self._gears(even_gear, n, "even_gear", 0)
         locked = np.broadcast_to(np.asarray(locked_clutch), (n,)).astype(int)
-        if not np.isin(locked, (1, 2)).all():
+        if not ((locked == 1) | (locked == 2)).all():
             raise ValueError(f"locked_clutch must be 1 or 2, got {locked_clutch!r}")
         speed = self._finite(speed, n, "speed")
         pedal = self._finite(throttle, n, "throttle")

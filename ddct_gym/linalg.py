@@ -61,5 +61,7 @@ def expm(a: np.ndarray, scaling: np.ndarray | None = None) -> np.ndarray:
     result = blocks[..., 1, :, :] + a4 @ result
     result = blocks[..., 0, :, :] + a4 @ result
     for i in range(int(squarings.max(initial=0))):
-        result = np.where((squarings > i)[..., None, None], result @ result, result)
+        more = squarings > i
+        square = result @ result
+        result = square if more.all() else np.where(more[..., None, None], square, result)
     return result * d[..., :, None] / d[..., None, :]
