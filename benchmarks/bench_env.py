@@ -14,7 +14,11 @@ the bytes of every array the env and its driveline hold (state, cached matrices 
 arrays; shared ones counted once) over the number of sub-envs.
 
     python benchmarks/bench_env.py [--sizes 1 64 1024 4096] [--steps 200] [--policy paper] [--reference]
-                                   [--sync-sizes 64 1024 | --sync-sizes]
+                                   [--randomize default|wide] [--sync-sizes 64 1024 | --sync-sizes]
+
+``--randomize`` draws every episode's car as training does (``robust``'s ranges, or ``wide``);
+then every autoreset computes the step matrices of a new parameter set, and the ``resets us``
+column (the autoresets' part of the step) shows what that costs.
 
 ``--reference`` runs the driveline's per-vehicle reference products instead of the grouped
 ones, for an A/B comparison under the same machine load.
@@ -69,6 +73,21 @@ class PhysicsClock:
             self.seconds += time.perf_counter() - t0
 
         driveline._advance = timed_advance
+
+
+class ResetClock:
+    """Accumulates the time the vector env's autoresets spend in ``ShiftCore.reset``."""
+
+    def __init__(self, core: object) -> None:
+        self.seconds = 0.0
+        reset = core.reset
+
+        def timed_reset(*args: object) -> None:
+            t0 = time.perf_counter()
+            reset(*args)
+            self.seconds += time.perf_counter() - t0
+
+        core.reset = timed_reset
 
 
 class EventClock:
@@ -126,26 +145,30 @@ class EventClock:
                 self.seconds += time.perf_counter() - t0
 
 
-def time_vector(n: int, steps: int, mode: str, policy: str) -> tuple[float, float, float, int]:
-    """Seconds per vector step, of its physics and of the physics' event part; bytes per sub-env."""
-    env = DDCTShiftVectorEnv(num_envs=n, action_mode=mode)
+def time_vector(n: int, steps: int, mode: str, policy: str, randomize: bool | str = False
+                ) -> tuple[float, float, float, float, int]:
+    """Seconds per vector step, of its physics, of the physics' event part and of its
+    autoresets; bytes per sub-env."""
+    env = DDCTShiftVectorEnv(num_envs=n, action_mode=mode, randomize=randomize)
     obs, _ = env.reset(seed=0)
     actions = Actions(n, steps, policy)
     clock = PhysicsClock(env.core.driveline)
     events = EventClock(env.core.driveline)
+    resets = ResetClock(env.core)
     obs = env.step(actions(0, obs))[0]
-    clock.seconds = events.seconds = total = 0.0
+    clock.seconds = events.seconds = resets.seconds = total = 0.0
     for k in range(1, steps):
         action = actions(k, obs)
         start = time.perf_counter()
         obs = env.step(action)[0]
         total += time.perf_counter() - start
     memory = array_bytes(env.core) // n
-    return total / (steps - 1), clock.seconds / (steps - 1), events.seconds / (steps - 1), memory
+    per_step = steps - 1
+    return total / per_step, clock.seconds / per_step, events.seconds / per_step, resets.seconds / per_step, memory
 
 
-def time_single(steps: int, mode: str, policy: str) -> tuple[float, float]:
-    env = DDCTShiftEnv(action_mode=mode)
+def time_single(steps: int, mode: str, policy: str, randomize: bool | str = False) -> tuple[float, float]:
+    env = DDCTShiftEnv(action_mode=mode, randomize=randomize)
     obs, _ = env.reset(seed=0)
     actions = Actions(1, steps, policy)
     clock = PhysicsClock(env.core.driveline)
@@ -241,6 +264,8 @@ def main() -> None:
     parser.add_argument("--action-mode", default="absolute", choices=("absolute", "delta"))
     parser.add_argument("--policy", default="random", choices=("random", "paper"))
     parser.add_argument("--reference", action="store_true", help="per-vehicle reference products in the driveline")
+    parser.add_argument("--randomize", default="off", choices=("off", "default", "wide"),
+                        help="each episode's car drawn from robust's ranges (default) or the wide ones")
     args = parser.parse_args()
     if args.reference:
         import functools
@@ -250,23 +275,25 @@ def main() -> None:
         ddct_gym.env.Driveline = functools.partial(ddct_gym.env.Driveline, reference=True)
     if args.policy == "paper" and args.action_mode != "absolute":
         parser.error("the paper controller acts in absolute mode")
+    randomize = False if args.randomize == "off" else args.randomize
     events, share = clutch_events(args.action_mode, args.policy)
     products = "per-vehicle reference" if args.reference else "grouped"
-    print(f"{args.policy} actions, action_mode={args.action_mode}, {products} products: {events:.3f} clutch events "
-          f"per env-step, {100 * share:.1f} % of env-steps meet one")
-    total, physics = time_single(args.steps * 5, args.action_mode, args.policy)
+    print(f"{args.policy} actions, action_mode={args.action_mode}, {products} products, cars: {args.randomize}: "
+          f"{events:.3f} clutch events per env-step (nominal cars), {100 * share:.1f} % of env-steps meet one")
+    total, physics = time_single(args.steps * 5, args.action_mode, args.policy, randomize)
     print(f"single env (gymnasium.Env, unwrapped): {total * 1e6:.1f} us/step, physics {physics * 1e6:.1f} us, "
           f"env layer +{100 * (total / physics - 1):.0f} %")
     print(f"{'N':>6} {'us/step':>10} {'env-steps/s':>13} {'physics us':>11} {'events us':>10} {'env layer':>10} "
-          f"{'limit us':>9} {'x limit':>8} {'bytes/env':>10}")
+          f"{'resets us':>10} {'limit us':>9} {'x limit':>8} {'bytes/env':>10}")
     native = {}
     for n in args.sizes:
-        total, physics, event_part, memory = time_vector(n, args.steps, args.action_mode, args.policy)
+        total, physics, event_part, reset_part, memory = time_vector(n, args.steps, args.action_mode, args.policy,
+                                                                     randomize)
         limit = limit_time(n)
         native[n] = n / total
         layer = 100 * (total / physics - 1)
         print(f"{n:>6} {total * 1e6:>10.1f} {n / total:>13,.0f} {physics * 1e6:>11.1f} {event_part * 1e6:>10.1f} "
-              f"{layer:>9.0f}% "
+              f"{layer:>9.0f}% {reset_part * 1e6:>10.1f} "
               f"{limit * 1e6:>9.1f} {total / limit:>8.1f} {memory:>10,}")
     for n in args.sync_sizes:
         per = time_sync(n, max(10, args.steps // 10), args.action_mode, args.policy)
