@@ -46,9 +46,6 @@ class EngineMap:
         self._inner_throttles = self.throttle_nodes[1:-1]
         self._key = map_key(params)
 
-    def same_map(self, other: EngineMap) -> bool:
-        return self._key == other._key
-
     def is_map_of(self, params: DDCTParams) -> bool:
         """True when ``params`` holds this map (without building its ``EngineMap``)."""
         return self._key == map_key(params)

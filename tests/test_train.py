@@ -414,10 +414,9 @@ def test_validation_measures_the_paper_controller_on_its_own_front():
 
 
 def test_a_checkpoint_becomes_an_agent_folder_that_acts_as_the_checkpoint(ppo_run, tmp_path, capsys):
-    from agents import loading
+    from agents import front_curve, loading
 
-    steps = sorted(int(p.name.split("_")[1]) for p in (ppo_run / "checkpoints").glob("ppo_*_steps.pth")
-                   if p.name.split("_")[1].isdigit())[0]
+    steps = front_curve.checkpoints(ppo_run)[0][0]
     folder = tmp_path / "ck"
     loading.main(["checkpoint", str(ppo_run), str(steps), str(folder)])
     assert f"at {steps} steps" in capsys.readouterr().out
