@@ -139,6 +139,9 @@ class Args:
     """comma-separated shift names, or 'all', 'up', 'down'"""
     pedal_min: float = 0.0
     pedal_max: float = 1.0
+    """the pedal range of the training scenarios (a curriculum's stages stay within it)"""
+    power_off_share: float = 0.0
+    """the share of training scenarios with the pedal released (0 exactly), the rest within the range"""
     action_mode: str = ""
     """absolute, delta or shift (default: the preset's, else absolute)"""
     reward: str = ""
@@ -317,6 +320,8 @@ def _check(parser: argparse.ArgumentParser, args: Args) -> None:
     if not 0.0 <= args.pedal_min <= args.pedal_max <= 1.0:
         parser.error(f"--pedal-min and --pedal-max must satisfy 0 <= min <= max <= 1, got {args.pedal_min}, "
                      f"{args.pedal_max}")
+    if not (math.isfinite(args.power_off_share) and 0.0 <= args.power_off_share <= 1.0):
+        parser.error(f"--power-off-share must be in [0, 1], got {args.power_off_share}")
     if args.randomization not in ("", "default", "wide"):
         parser.error(f"--randomization must be default or wide, got {args.randomization!r}")
     if args.init_from and not (Path(args.init_from) / CONFIG_FILE).is_file():
@@ -716,6 +721,17 @@ def _fail(message: str) -> None:
     raise SystemExit(2)
 
 
+def check_stages(schedule: Any, pedal_range: tuple[float, float]) -> None:
+    """Fail unless every stage from the schedule's current one on has a pedal in ``pedal_range``."""
+    from agents.curriculum import stage_pedal_range
+
+    for stage in schedule.stages[schedule.index:]:
+        try:
+            stage_pedal_range(stage, pedal_range)
+        except ValueError as e:
+            _fail(f"--pedal-min/--pedal-max: {e}; start at a later stage (--start-stage)")
+
+
 def _now() -> str:
     return datetime.datetime.now().astimezone().isoformat(timespec="seconds")
 
@@ -785,7 +801,7 @@ def main(argv: list[str] | None = None) -> None:
     randomize = {"default": True, "wide": "wide"}.get(args.randomization,
                                                        args.randomize or preset.get("randomize", False))
     env_kwargs = {"shifts": shift_list(args.shifts), "pedal_range": (args.pedal_min, args.pedal_max),
-                  "randomize": randomize,
+                  "power_off_share": args.power_off_share, "randomize": randomize,
                   "action_mode": args.action_mode or preset.get("action_mode", "absolute")}
     try:
         env_kwargs["reward_weights"] = reward_weights(args.reward, preset.get("reward_weights"))
@@ -801,13 +817,15 @@ def main(argv: list[str] | None = None) -> None:
 
         comfort = dataclasses.replace(env_kwargs["reward_weights"], **(comfort_weights or {}))
         curriculum = make_callback(CURRICULA[curriculum_name], env_kwargs["reward_weights"], comfort,
-                                   randomization=env_kwargs["randomize"] or True)
+                                   randomization=env_kwargs["randomize"] or True, pedal_range=env_kwargs["pedal_range"])
         names = [stage.name for stage in CURRICULA[curriculum_name]]
         if args.start_stage:
             if args.start_stage not in names:
                 _fail(f"--start-stage {args.start_stage!r} is not a stage of the curriculum {curriculum_name} "
                       f"({', '.join(names)})")
             curriculum.schedule.index = names.index(args.start_stage)
+        if not args.resume:
+            check_stages(curriculum.schedule, env_kwargs["pedal_range"])
     elif args.start_stage:
         _fail(f"--start-stage: {hp_path} has no curriculum")
     config = {"algo": args.algo, **spec.to_config(),
@@ -858,6 +876,7 @@ def main(argv: list[str] | None = None) -> None:
         if curriculum is not None:
             stage = int(state.get("extra", {}).get("curriculum_stage", 0))
             curriculum.schedule.index = min(max(stage, 0), len(curriculum.schedule.stages) - 1)
+            check_stages(curriculum.schedule, env_kwargs["pedal_range"])
         config = {**stored, "args": {**stored.get("args", {}), **{k: getattr(args, k) for k in RUNTIME_FLAGS}}}
         print(f"resumed {out} from {paths['policy'].relative_to(out)} at {start_steps} steps")
     else:

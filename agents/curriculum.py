@@ -12,6 +12,10 @@ comfort terms of the reward up:
 | ``randomized`` | the run's randomization (``Randomization()``; ``.wide()`` with ``--randomization wide``) | the same |
 | ``comfort`` | as ``randomized`` | the preset's comfort weights |
 
+A stage's pedal range is limited to the run's (``train.py --pedal-min/--pedal-max``): the
+curriculum narrows the scenarios a run asks for and never widens them, and a run whose range
+leaves a stage no pedal is refused (``stage_pedal_range``).
+
 A stage ends once the success rate over the last ``window`` shifts that started in it reaches
 ``threshold``. The last stage never ends. ``CurriculumCallback`` drives it inside SB3's
 ``learn``; it reads each ended shift's ``success`` from the step infos and changes the vector
@@ -80,20 +84,33 @@ class Schedule:
         return True
 
 
+def stage_pedal_range(stage: Stage, run_range: tuple[float, float] = (0.0, 1.0)) -> tuple[float, float]:
+    """The pedals ``stage`` draws in a run limited to ``run_range``: the overlap of the two, or a
+    ``ValueError`` when they do not overlap."""
+    lo, hi = max(stage.pedal_range[0], run_range[0]), min(stage.pedal_range[1], run_range[1])
+    if lo > hi:
+        raise ValueError(f"the pedal range {run_range[0]:g}-{run_range[1]:g} leaves curriculum stage {stage.name!r} "
+                         f"(pedal {stage.pedal_range[0]:g}-{stage.pedal_range[1]:g}) no pedal")
+    return lo, hi
+
+
 def apply(env: Any, stage: Stage, learning: RewardWeights, comfort: RewardWeights,
-          randomization: Any = True) -> None:
-    """Set a vector env (or SB3 VecEnv around one, through ``env_method``) to ``stage``; a
-    randomized stage draws from ``randomization`` (any ``randomize`` argument of the env: True for
-    ``Randomization()``, ``"wide"`` for ``Randomization.wide()``)."""
+          randomization: Any = True, pedal_range: tuple[float, float] = (0.0, 1.0)) -> None:
+    """Set a vector env (or SB3 VecEnv around one, through ``env_method``) to ``stage`` within the
+    run's ``pedal_range``; a randomized stage draws from ``randomization`` (any ``randomize``
+    argument of the env: True for ``Randomization()``, ``"wide"`` for ``Randomization.wide()``)."""
     call = env.env_method if hasattr(env, "env_method") else (lambda name, *a: getattr(env, name)(*a))
-    call("set_distribution", None, stage.pedal_range, randomization if stage.randomize else False)
+    call("set_distribution", None, stage_pedal_range(stage, pedal_range),
+         randomization if stage.randomize else False)
     call("set_reward_weights", comfort if stage.comfort else learning)
 
 
 def make_callback(stages: tuple[Stage, ...], learning: RewardWeights, comfort: RewardWeights,
-                  window: int = 1000, randomization: Any = True) -> Any:
+                  window: int = 1000, randomization: Any = True,
+                  pedal_range: tuple[float, float] = (0.0, 1.0)) -> Any:
     """An SB3 callback that runs the curriculum and logs ``curriculum/stage`` and its success rate;
-    its randomized stages draw from ``randomization`` (see ``apply``)."""
+    its randomized stages draw from ``randomization``, every stage within ``pedal_range`` (see
+    ``apply``)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     class CurriculumCallback(BaseCallback):
@@ -102,13 +119,13 @@ def make_callback(stages: tuple[Stage, ...], learning: RewardWeights, comfort: R
             self.schedule = Schedule(stages, window)
 
         def _on_training_start(self) -> None:
-            apply(self.training_env, self.schedule.stage, learning, comfort, randomization)
+            apply(self.training_env, self.schedule.stage, learning, comfort, randomization, pedal_range)
 
         def _on_step(self) -> bool:
             ended = [info["success"] for info, done in zip(self.locals["infos"], self.locals["dones"], strict=True)
                      if done and "success" in info]
             if ended and self.schedule.record(np.array(ended)):
-                apply(self.training_env, self.schedule.stage, learning, comfort, randomization)
+                apply(self.training_env, self.schedule.stage, learning, comfort, randomization, pedal_range)
                 if self.verbose:
                     print(f"curriculum: stage {self.schedule.stage.name} at {self.num_timesteps} steps")
             self.logger.record("curriculum/stage", self.schedule.index)

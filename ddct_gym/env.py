@@ -142,6 +142,8 @@ single env): ``omega_e, omega_in, omega_cl1, omega_cl2, omega_out, omega_w`` (ra
   ``T_e_est`` does not see, clutch actuator lag and rate limit, sensor noise), or a
   ``Randomization`` or a dict of its ranges (``ddct_gym.scenarios.Randomization`` documents
   each factor's range and physical reason).
+- ``power_off_share``: the share of drawn scenarios with the pedal at 0 exactly (power-off
+  shifts), the rest uniform in ``pedal_range``; 0 by default.
 - ``action_mode``: ``"absolute"``, ``"delta"`` or ``"shift"``.
 - ``reward_weights``: a ``RewardWeights`` or a dict of its fields.
 - ``obs_noise``, ``obs_delay``: sensor noise std (observation units) and one-step delay.
@@ -448,7 +450,7 @@ class ShiftCore:
     def __init__(self, num_envs: int, params: DDCTParams | Mapping[str, Any] | None = None,
                  shifts: Sequence[str] = SHIFTS, pedal_range: tuple[float, float] = (0.0, 1.0),
                  randomize: bool | str | Randomization | Mapping[str, Any] | None = False,
-                 action_mode: str = "absolute", reward_weights: RewardWeights | Mapping[str, Any] | None = None,
+                 power_off_share: float = 0.0, action_mode: str = "absolute", reward_weights: RewardWeights | Mapping[str, Any] | None = None,
                  obs_noise: float = 0.0, obs_delay: bool = False,
                  actuators: ActuatorConfig | Mapping[str, Any] | None = None, substeps: int = 10) -> None:
         if not isinstance(action_mode, str) or action_mode not in ACTION_MODES:
@@ -468,7 +470,7 @@ class ShiftCore:
         rnd = randomize_argument(randomize)
         self.num_envs = n = int(num_envs)
         self.params = params_argument(params)
-        self.distribution = ScenarioDistribution(shifts, pedal_range, rnd)
+        self.distribution = ScenarioDistribution(shifts, pedal_range, rnd, power_off_share)
         self.action_mode = action_mode
         self.reward_weights = reward_weights_argument(reward_weights)
         self.obs_noise = float(obs_noise)
@@ -544,14 +546,16 @@ class ShiftCore:
         self._all_started = False
 
     def set_distribution(self, shifts: Sequence[str] | None = None, pedal_range: tuple[float, float] | None = None,
-                         randomize: bool | str | Randomization | Mapping[str, Any] | None = None) -> None:
+                         randomize: bool | str | Randomization | Mapping[str, Any] | None = None,
+                         power_off_share: float | None = None) -> None:
         """Change the scenario distribution that later resets draw from (None keeps a part)."""
         d = self.distribution
         rnd = d.randomization if randomize is None else randomize_argument(randomize)
         if isinstance(shifts, str):
             shifts = (shifts,)
         self.distribution = ScenarioDistribution(d.shifts if shifts is None else shifts,
-                                                 d.pedal_range if pedal_range is None else pedal_range, rnd)
+                                                 d.pedal_range if pedal_range is None else pedal_range, rnd,
+                                                 d.power_off_share if power_off_share is None else power_off_share)
 
     def set_reward_weights(self, weights: RewardWeights) -> None:
         """Use ``weights`` (a ``RewardWeights`` or a dict of its fields) from the next step on
@@ -1014,9 +1018,10 @@ class DDCTShiftVectorEnv(VectorEnv):
         return self.core.initial_action()
 
     def set_distribution(self, shifts: Sequence[str] | None = None, pedal_range: tuple[float, float] | None = None,
-                         randomize: bool | str | Randomization | Mapping[str, Any] | None = None) -> None:
+                         randomize: bool | str | Randomization | Mapping[str, Any] | None = None,
+                         power_off_share: float | None = None) -> None:
         """Change the scenario distribution of later (auto)resets; for curricula."""
-        self.core.set_distribution(shifts, pedal_range, randomize)
+        self.core.set_distribution(shifts, pedal_range, randomize, power_off_share)
 
     def set_reward_weights(self, weights: RewardWeights) -> None:
         """Change the reward weights from the next step on; for curricula."""

@@ -248,12 +248,17 @@ class ScenarioDistribution:
     """Which scenarios ``reset`` draws when its options leave parts unspecified.
 
     ``shifts``: the shift names to draw from (uniformly); ``pedal_range``: uniform pedal;
-    ``randomization``: domain randomization ranges, or None (off, the default).
+    ``randomization``: domain randomization ranges, or None (off, the default);
+    ``power_off_share``: the share of draws whose pedal is 0 exactly, a power-off shift (the
+    driver's foot off the pedal), the rest uniform in ``pedal_range``. A uniform pedal almost
+    never draws a released one, yet drivers lift off for most coasting downshifts, and at pedal
+    0 a low-speed downshift races the engine's stall.
     """
 
     shifts: tuple[str, ...] = SHIFTS
     pedal_range: tuple[float, float] = (0.0, 1.0)
     randomization: Randomization | None = None
+    power_off_share: float = 0.0
 
     def __post_init__(self) -> None:
         if isinstance(self.shifts, str) or not hasattr(self.shifts, "__iter__"):
@@ -272,8 +277,19 @@ class ScenarioDistribution:
         if not 0.0 <= lo <= hi <= 1.0:
             raise ValueError(f"pedal_range must satisfy 0 <= low <= high <= 1, got {self.pedal_range}")
         object.__setattr__(self, "pedal_range", (lo, hi))
+        share = real_number(self.power_off_share, "power_off_share")
+        if not 0.0 <= share <= 1.0:
+            raise ValueError(f"power_off_share must be in [0, 1], got {self.power_off_share!r}")
+        object.__setattr__(self, "power_off_share", share)
         if self.randomization is not None and not isinstance(self.randomization, Randomization):
             raise ValueError(f"randomization must be a Randomization or None, got {self.randomization!r}")
+
+    def _pedal(self, u: float) -> float:
+        """The pedal of a uniform number ``u`` in [0, 1): released below ``power_off_share``."""
+        share, (lo, hi) = self.power_off_share, self.pedal_range
+        if u < share:
+            return 0.0
+        return lo + (u - share) / (1.0 - share) * (hi - lo) if share > 0.0 else lo + u * (hi - lo)
 
     def draw(self, rng: np.random.Generator, nominal: DDCTParams, options: Mapping[str, Any] | None = None) -> Scenario:
         """A scenario: the parts in ``options`` as given, the rest drawn from ``rng``.
@@ -296,7 +312,7 @@ class ScenarioDistribution:
         if not isinstance(shift, str):
             raise ValueError(f"unknown shift {shift!r}: reset option 'shift' must be one of {', '.join(SHIFTS)}")
         parse_shift(shift)
-        pedal = _option(options, "pedal", self.pedal_range[0] + u[1] * (self.pedal_range[1] - self.pedal_range[0]))
+        pedal = _option(options, "pedal", self._pedal(u[1]))
         if not 0.0 <= pedal <= 1.0:
             raise ValueError(f"pedal must be in [0, 1], got {options.get('pedal')!r}")
         speed_kmh = _option(options, "speed_kmh", None)

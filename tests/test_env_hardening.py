@@ -329,6 +329,8 @@ ARGUMENTS = {
                                         {"mass": (0.9, 1.1)}, {"engine_torque": (0.9, 1.1), "grade": None}]),
                        st.sampled_from(["yes", 3, {"mas": (1, 2)}, {"mass": (1.2, 0.9)}, {"obs_noise": (-1, 0)},
                                         {"mu_static_ratio": (0.9, 1.0)}])),
+    "power_off_share": _case(st.one_of(st.floats(0, 1), st.floats(0, 1).map(np.float32)),
+                             st.sampled_from([-0.1, 1.5, NAN, "a", None])),
     "action_mode": _case(st.sampled_from(["absolute", "delta", "shift"]), st.sampled_from(["relative", 3, None])),
     "reward_weights": _case(st.one_of(st.none(), st.just(RewardWeights()),
                                       st.floats(0, 1).map(lambda x: {"jerk": x, "progress": 10 * x})),

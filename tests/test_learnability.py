@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
-from agents.curriculum import SCRATCH, Schedule, apply
+from agents.curriculum import SCRATCH, Schedule, apply, stage_pedal_range
 from baselines import PaperController
 from baselines.shift_frame import InShiftFrame
 from ddct_gym import observation as ob
@@ -219,6 +219,16 @@ def test_curriculum_reaches_the_full_distribution():
     assert env.core.distribution == ScenarioDistribution(SHIFTS, (0.0, 1.0), Randomization())
     assert env.core.reward_weights == comfort
     assert not schedule.record(np.ones(500, dtype=bool))  # the last stage never ends
+
+
+def test_the_curriculum_stays_within_the_runs_pedal_range():
+    env = DDCTShiftVectorEnv(4, action_mode="shift", pedal_range=(0.5, 1.0), power_off_share=0.2)
+    learning, comfort = RewardWeights(progress=300.0), RewardWeights(progress=300.0, comfort=1.0)
+    apply(env, SCRATCH[-1], learning, comfort, pedal_range=(0.5, 1.0))
+    assert env.core.distribution.pedal_range == (0.5, 1.0) and env.core.distribution.power_off_share == 0.2
+    assert stage_pedal_range(SCRATCH[0], (0.2, 0.8)) == (0.2, 0.3)
+    with pytest.raises(ValueError, match="light"):
+        stage_pedal_range(SCRATCH[0], (0.5, 1.0))
 
 
 def test_a_wide_curriculum_draws_its_randomized_stages_from_the_wide_ranges():

@@ -68,6 +68,26 @@ def test_draws_follow_the_distribution():
     assert min(counts.values()) > 20, counts  # uniform over all ten
 
 
+def test_power_off_share_releases_the_pedal_and_keeps_the_stream():
+    plain, released = ScenarioDistribution(pedal_range=(0.5, 1.0)), ScenarioDistribution(pedal_range=(0.5, 1.0),
+                                                                                          power_off_share=0.25)
+    a, b, c = (np.random.default_rng(5) for _ in range(3))
+    pedals = np.array([released.draw(a, P).pedal for _ in range(2000)])
+    zero = pedals == 0.0
+    assert 0.22 < zero.mean() < 0.28
+    assert pedals[~zero].min() >= 0.5 and pedals[~zero].max() <= 1.0
+    assert abs(np.mean(pedals[~zero]) - 0.75) < 0.02  # the rest stays uniform over the range
+    for _ in range(2000):  # one uniform number per pedal either way: the streams stay aligned
+        plain.draw(b, P)
+    assert a.random() == b.random()
+    # share 0 is the plain distribution, draw for draw
+    assert [ScenarioDistribution(power_off_share=0.0).draw(c, P).pedal for _ in range(50)] == \
+        [ScenarioDistribution().draw(d, P).pedal for d in [np.random.default_rng(5)] for _ in range(50)]
+    for bad in (-0.1, 1.5, float("nan"), "half"):
+        with pytest.raises(ValueError, match="power_off_share"):
+            ScenarioDistribution(power_off_share=bad)
+
+
 def test_options_override_the_draw_and_keep_the_stream_aligned():
     dist = ScenarioDistribution(randomization=Randomization())
     a, b = np.random.default_rng(3), np.random.default_rng(3)

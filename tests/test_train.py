@@ -120,7 +120,8 @@ def test_init_from_starts_a_new_run_from_an_agent_folders_weights(ppo_run, tmp_p
 
 @pytest.mark.parametrize("flags, message", [(["--init-from", "nowhere"], "--init-from nowhere: not an agent folder"),
                                             (["--randomization", "narrow"], "--randomization must be"),
-                                            (["--start-stage", "nope"], "--start-stage 'nope' is not a stage")])
+                                            (["--start-stage", "nope"], "--start-stage 'nope' is not a stage"),
+                                            (["--pedal-min", "0.5"], "leaves curriculum stage 'light'")])
 def test_fine_tuning_flags_refuse_bad_values_in_one_line(flags, message, tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_info:
         smoke_train(tmp_path / "run", *flags, steps=64)
@@ -187,7 +188,8 @@ def test_bad_reward_weights_are_one_line_errors_naming_the_flag(spec, message, c
                                          (["--agent", "plan", "--release-max", "-1"], "--release-max"),
                                          (["--peak-jerk-weight", "-1"], "--peak-jerk-weight"),
                                          (["--agent", "residual+plan"], "--agent"),
-                                         (["--hyperparams", "missing.yml"], "--hyperparams")])
+                                         (["--hyperparams", "missing.yml"], "--hyperparams"),
+                                         (["--power-off-share", "1.5"], "--power-off-share")])
 def test_invalid_flags_are_refused_naming_the_flag(flags, name, capsys, tmp_path):
     with pytest.raises(SystemExit) as exit_info:
         train.parse_args([*flags, "--out", str(tmp_path)])
