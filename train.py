@@ -90,6 +90,8 @@ from ddct_gym.scenarios import SHIFTS, parse_shift, scenario_dicts
 
 EPISODE_KEYS = ("friction_work", "peak_jerk", "success")
 VALIDATION_SEED_BASE = 500_000_000  # disjoint from training seeds (< 5e8) and evaluation seeds (>= 1e9)
+# env arguments that only shape which training scenarios are drawn: validation runs fixed scenarios without them
+DISTRIBUTION_KEYS = ("shifts", "pedal_range", "power_off_share", "replay_hard")
 # Flags train.py does not take, and what does their job.
 NOT_FLAGS = {"--residual": "--agent residual or --agent plan+residual",
              "--residual-tempo": "--agent plan+residual (or plan) with --tempo-range LO,HI",
@@ -142,6 +144,9 @@ class Args:
     """the pedal range of the training scenarios (a curriculum's stages stay within it)"""
     power_off_share: float = 0.0
     """the share of training scenarios with the pedal released (0 exactly), the rest within the range"""
+    replay_hard: float = 0.0
+    """the share of autoresets that start again a recent shift that failed or peaked above the reward's
+    comfort_jerk (hard-shift replay; 0: off)"""
     action_mode: str = ""
     """absolute, delta or shift (default: the preset's, else absolute)"""
     reward: str = ""
@@ -320,8 +325,10 @@ def _check(parser: argparse.ArgumentParser, args: Args) -> None:
     if not 0.0 <= args.pedal_min <= args.pedal_max <= 1.0:
         parser.error(f"--pedal-min and --pedal-max must satisfy 0 <= min <= max <= 1, got {args.pedal_min}, "
                      f"{args.pedal_max}")
-    if not (math.isfinite(args.power_off_share) and 0.0 <= args.power_off_share <= 1.0):
-        parser.error(f"--power-off-share must be in [0, 1], got {args.power_off_share}")
+    for name in ("power_off_share", "replay_hard"):
+        value = getattr(args, name)
+        if not (math.isfinite(value) and 0.0 <= value <= 1.0):
+            parser.error(f"{_flag(name)} must be in [0, 1], got {value}")
     if args.randomization not in ("", "default", "wide"):
         parser.error(f"--randomization must be default or wide, got {args.randomization!r}")
     if args.init_from and not (Path(args.init_from) / CONFIG_FILE).is_file():
@@ -603,7 +610,7 @@ class Validation:
     def __init__(self, env_kwargs: dict[str, Any], wrap: Any) -> None:
         self.scenarios = [{**s, "seed": VALIDATION_SEED_BASE + i}
                           for i, s in enumerate(scenario_dicts(env_kwargs["shifts"], (0.0, 0.3, 0.6, 0.9)))]
-        self.env_kwargs = {k: v for k, v in env_kwargs.items() if k not in ("shifts", "pedal_range")}
+        self.env_kwargs = {k: v for k, v in env_kwargs.items() if k not in DISTRIBUTION_KEYS}
         self.wrap = wrap
         self._front: tuple[np.ndarray, np.ndarray] | None = None
 
@@ -801,7 +808,7 @@ def main(argv: list[str] | None = None) -> None:
     randomize = {"default": True, "wide": "wide"}.get(args.randomization,
                                                        args.randomize or preset.get("randomize", False))
     env_kwargs = {"shifts": shift_list(args.shifts), "pedal_range": (args.pedal_min, args.pedal_max),
-                  "power_off_share": args.power_off_share, "randomize": randomize,
+                  "power_off_share": args.power_off_share, "replay_hard": args.replay_hard, "randomize": randomize,
                   "action_mode": args.action_mode or preset.get("action_mode", "absolute")}
     try:
         env_kwargs["reward_weights"] = reward_weights(args.reward, preset.get("reward_weights"))

@@ -47,6 +47,8 @@ from typing import Any
 
 import numpy as np
 
+from agents.gated import GATED, load_gated
+
 ALGOS = ("ppo", "sac")
 CONFIG_FILE = "config.json"
 POLICY_FILE = "policy.pth"
@@ -469,6 +471,8 @@ def load_agent(folder: str | Path, trust_pickles: bool = False
     config_path = folder / CONFIG_FILE
     if config_path.exists():
         config = read_config(config_path)
+        if config.get("agent") == GATED:
+            return load_gated(folder, config, trust_pickles)
         if (folder / POLICY_FILE).exists():
             return load_model(folder / POLICY_FILE, folder / NORMALIZATION_FILE, config, folder, trust_pickles)
         legacy = folder / LEGACY_MODEL_FILE

@@ -144,6 +144,11 @@ single env): ``omega_e, omega_in, omega_cl1, omega_cl2, omega_out, omega_w`` (ra
   each factor's range and physical reason).
 - ``power_off_share``: the share of drawn scenarios with the pedal at 0 exactly (power-off
   shifts), the rest uniform in ``pedal_range``; 0 by default.
+- ``replay_hard`` (vector env only): the share of autoresets that start again a shift that
+  recently failed or peaked above the reward's ``comfort_jerk`` (a pool of the last 256 such
+  shifts, ``ddct_gym.scenarios.HardShiftReplay``), for training on the distribution's rare hard
+  corners; 0 (off) by default. With it on, a sub-env's sequence of scenarios depends on the
+  others' outcomes, so the vector env no longer equals single envs.
 - ``action_mode``: ``"absolute"``, ``"delta"`` or ``"shift"``.
 - ``reward_weights``: a ``RewardWeights`` or a dict of its fields.
 - ``obs_noise``, ``obs_delay``: sensor noise std (observation units) and one-step delay.
@@ -184,7 +189,7 @@ from gymnasium.vector.utils import batch_space
 from ddct_gym import observation as ob
 from ddct_gym.driveline import SIGNALS, ActuatorConfig, Driveline, StartError
 from ddct_gym.params import RPM_TO_RAD_S, DDCTParams, real_number, with_overrides
-from ddct_gym.scenarios import SHIFTS, WIDE, Randomization, ScenarioDistribution, parse_shift
+from ddct_gym.scenarios import SHIFTS, WIDE, HardShiftReplay, Randomization, Scenario, ScenarioDistribution, parse_shift
 
 CONTROL_DT = 0.01  # s
 EPISODE_LIMIT = 2.0  # s
@@ -450,7 +455,8 @@ class ShiftCore:
     def __init__(self, num_envs: int, params: DDCTParams | Mapping[str, Any] | None = None,
                  shifts: Sequence[str] = SHIFTS, pedal_range: tuple[float, float] = (0.0, 1.0),
                  randomize: bool | str | Randomization | Mapping[str, Any] | None = False,
-                 power_off_share: float = 0.0, action_mode: str = "absolute", reward_weights: RewardWeights | Mapping[str, Any] | None = None,
+                 power_off_share: float = 0.0, action_mode: str = "absolute",
+                 reward_weights: RewardWeights | Mapping[str, Any] | None = None,
                  obs_noise: float = 0.0, obs_delay: bool = False,
                  actuators: ActuatorConfig | Mapping[str, Any] | None = None, substeps: int = 10) -> None:
         if not isinstance(action_mode, str) or action_mode not in ACTION_MODES:
@@ -567,9 +573,11 @@ class ShiftCore:
 
     # ------------------------------------------------------------------ reset
     def reset(self, idx: np.ndarray, rngs: Sequence[np.random.Generator],
-              options: Sequence[Mapping[str, Any] | None]) -> None:
-        """Draw and start the scenarios of sub-environments ``idx`` (one rng and options each)."""
-        scen = [self.distribution.draw(rngs[k], self.params, options[k]) for k in range(len(idx))]
+              options: Sequence[Mapping[str, Any] | None], given: Sequence[Scenario | None] | None = None) -> None:
+        """Draw and start the scenarios of sub-environments ``idx`` (one rng and options each);
+        where ``given`` holds a scenario, start that one instead of drawing."""
+        scen = [self.distribution.draw(rngs[k], self.params, options[k]) if given is None or given[k] is None
+                else given[k] for k in range(len(idx))]
         shifts = [parse_shift(s.shift) for s in scen]
         base = self.actuators
         base_tau = 0.0 if base is None else base.clutch_time_constant
@@ -924,8 +932,9 @@ class DDCTShiftVectorEnv(VectorEnv):
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.SAME_STEP}
 
     def __init__(self, num_envs: int = 1, render_mode: str | None = None, max_episode_steps: int | None = None,
-                 **kwargs: Any) -> None:
+                 replay_hard: float = 0.0, **kwargs: Any) -> None:
         num_envs = _integer(num_envs, "num_envs", 1)
+        self.replay = HardShiftReplay(replay_hard)
         if max_episode_steps is not None:
             max_episode_steps = _integer(max_episode_steps, "max_episode_steps (or None)", 1)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -959,6 +968,7 @@ class DDCTShiftVectorEnv(VectorEnv):
                 raise ValueError(f"seed must be an int or a list of {n} seeds, got {len(seeds)}")
             for i in idx.tolist():
                 self.rngs[i] = seeding.np_random(seeds[i])[0]
+            self.replay.reseed(seeds[0])
         scenarios = options.pop("scenarios", None)
         if scenarios is not None:
             if options:
@@ -995,8 +1005,15 @@ class DDCTShiftVectorEnv(VectorEnv):
             for k in list(final_info):
                 final_info[f"_{k}"] = ended
             # Autoreset: each ended sub-env starts its next scenario from its own generator,
-            # drawn like its first one (the options of the last reset apply again).
-            core.reset(idx, [self.rngs[i] for i in idx.tolist()], [self._options[i] for i in idx.tolist()])
+            # drawn like its first one (the options of the last reset apply again), or a hard
+            # shift from the replay pool.
+            given = None
+            if self.replay.share:
+                rough = final_info["peak_jerk"] > core.reward_weights.comfort_jerk
+                hard = terminated & (~final_info["success"] | rough)
+                self.replay.add([core.scenarios[i] for i in np.flatnonzero(hard).tolist()])
+                given = self.replay.take(len(idx))
+            core.reset(idx, [self.rngs[i] for i in idx.tolist()], [self._options[i] for i in idx.tolist()], given)
             self._steps[idx] = 0
             obs[idx] = core.observation_rows(idx)
             info = core.info_arrays()

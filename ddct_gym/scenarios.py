@@ -371,6 +371,49 @@ class ScenarioDistribution:
 _ACTUATOR_OPTIONS = ("clutch_time_constant", "clutch_rate_limit")
 
 
+class HardShiftReplay:
+    """A pool of hard shifts that later resets start again: training on the rare cases.
+
+    A uniform draw meets a hard corner of the distribution (a low-speed downshift up a steep
+    grade, a full-pedal breakaway on sticky facings) a few times in ten thousand shifts, too
+    seldom for a policy that does well elsewhere to keep it; replaying the shifts a policy has
+    just got wrong is prioritized level replay (Jiang, Grefenstette and Rocktaeschel 2021) with
+    the simplest score, hard or not. ``add`` pools whole scenarios (car, grade, shift, pedal;
+    the oldest go beyond ``size``), and ``take`` gives each reset a pooled scenario with
+    probability ``share``, taking it out of the pool: it comes back only if it is hard again.
+    Decisions come from the pool's own generator (``reseed``), so a seeded run replays the same.
+    """
+
+    def __init__(self, share: float, size: int = 256, seed: int | None = None) -> None:
+        share = real_number(share, "replay_hard")
+        if not 0.0 <= share <= 1.0:
+            raise ValueError(f"replay_hard must be in [0, 1], got {share!r}")
+        if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1:
+            raise ValueError(f"the replay pool size must be an integer >= 1, got {size!r}")
+        self.share, self.size = share, int(size)
+        self.pool: list[Scenario] = []
+        self.rng = np.random.default_rng(seed)
+
+    def reseed(self, seed: int | None) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def add(self, scenarios: Sequence[Scenario]) -> None:
+        self.pool.extend(scenarios)
+        del self.pool[:max(len(self.pool) - self.size, 0)]
+
+    def take(self, n: int) -> list[Scenario | None]:
+        """One entry per reset: a pooled scenario to start again, or None to draw a new one."""
+        out: list[Scenario | None] = []
+        for u in self.rng.random(n):
+            if self.pool and u < self.share:
+                k = int(self.rng.integers(len(self.pool)))
+                self.pool[k], self.pool[-1] = self.pool[-1], self.pool[k]
+                out.append(self.pool.pop())
+            else:
+                out.append(None)
+        return out
+
+
 def _option(options: Mapping[str, Any], key: str, default: float | None) -> float | None:
     """A numeric reset option as a finite float (``default`` when absent), else ``ValueError`` naming it."""
     if key not in options:

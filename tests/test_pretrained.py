@@ -21,6 +21,26 @@ def test_shipped_agent_evaluates_on_the_paper_suite(folder):
     assert np.all(result.metrics["peak_jerk"] < 10.0)
 
 
+@pytest.fixture(scope="module")
+def standard_front():
+    from baselines import controller_front
+
+    return controller_front(suites.load("standard"))
+
+
+@pytest.mark.parametrize("folder", PRETRAINED, ids=[p.name for p in PRETRAINED])
+def test_shipped_agent_does_less_friction_work_than_the_controllers_front_on_standard(folder, standard_front):
+    """On nominal cars every shipped agent completes each shift and is below the controller's
+    time_scale front at its own mean peak jerk (the controller's default setting is on the
+    front, not below it)."""
+    from ddct_gym.metrics import front_work
+
+    policy, wrap, config = load_agent(folder)
+    m = rollout(policy, suites.load("standard"), acting_env_kwargs(config), wrap=wrap).metrics
+    assert m["success"].all()
+    assert m["friction_work"].mean() < front_work(m["peak_jerk"].mean(), *standard_front)
+
+
 def test_a_from_scratch_agent_ships():
     """At least one shipped agent learned from random weights on the env's own shift mode."""
     kinds = {p.name: load_agent(p)[2] for p in PRETRAINED}

@@ -189,7 +189,8 @@ def test_bad_reward_weights_are_one_line_errors_naming_the_flag(spec, message, c
                                          (["--peak-jerk-weight", "-1"], "--peak-jerk-weight"),
                                          (["--agent", "residual+plan"], "--agent"),
                                          (["--hyperparams", "missing.yml"], "--hyperparams"),
-                                         (["--power-off-share", "1.5"], "--power-off-share")])
+                                         (["--power-off-share", "1.5"], "--power-off-share"),
+                                         (["--replay-hard", "-0.5"], "--replay-hard")])
 def test_invalid_flags_are_refused_naming_the_flag(flags, name, capsys, tmp_path):
     with pytest.raises(SystemExit) as exit_info:
         train.parse_args([*flags, "--out", str(tmp_path)])

@@ -1,0 +1,79 @@
+"""The pedal-gated agent: which expert acts, its folder, and what it refuses."""
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from agents.gated import PEDAL, GatedPolicy, write_gated
+from agents.loading import AgentFormatError, acting_env_kwargs, load_agent
+from ddct_gym import observation as ob
+from ddct_gym.env import DDCTShiftVectorEnv
+from evaluate import make_policy
+
+PRETRAINED = Path(__file__).parents[1] / "agents" / "pretrained"
+SCRATCH, PLAN = PRETRAINED / "ppo_scratch", PRETRAINED / "ppo_plan"
+
+
+class Constant:
+    def __init__(self, value: float) -> None:
+        self.value = value
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        return np.full((len(obs), 3), self.value, dtype=np.float32), state
+
+
+def test_the_power_off_expert_acts_below_the_threshold_and_the_power_on_one_from_it():
+    obs = np.zeros((4, ob.SHIFT_SIZE), dtype=np.float32)
+    obs[:, PEDAL] = [0.0, 0.05, 0.1, 0.9]
+    action, _ = GatedPolicy(Constant(-0.5), Constant(0.5), pedal_below=0.1).predict(obs)
+    np.testing.assert_array_equal(action[:, 0], [-0.5, -0.5, 0.5, 0.5])
+
+
+@pytest.fixture()
+def other_scratch(tmp_path):
+    """A copy of ppo_scratch whose action means are shifted, so that the two experts differ."""
+    folder = tmp_path / "other"
+    shutil.copytree(SCRATCH, folder)
+    state = torch.load(folder / "policy.pth", weights_only=True)
+    state["action_net.bias"] = state["action_net.bias"] + 0.3
+    torch.save(state, folder / "policy.pth")
+    return folder
+
+
+def test_a_gated_folder_loads_and_acts_as_its_experts(tmp_path, other_scratch):
+    gated = write_gated(tmp_path / "gated", SCRATCH, other_scratch, pedal_below=0.1)
+    policy, wrap, config = load_agent(gated)
+    assert wrap is None and config["agent"] == "gated" and acting_env_kwargs(config) == {"action_mode": "shift"}
+    assert make_policy(str(gated))[2] == {"action_mode": "shift"}
+    env = DDCTShiftVectorEnv(4, action_mode="shift")
+    obs, _ = env.reset(seed=[0, 1, 2, 3], options={"scenarios": [
+        {"shift": "2-1", "pedal": 0.0}, {"shift": "3-2", "pedal": 0.05}, {"shift": "4-3", "pedal": 0.6},
+        {"shift": "1-2", "pedal": 1.0}]})
+    off, on = load_agent(SCRATCH)[0].predict(obs)[0], load_agent(other_scratch)[0].predict(obs)[0]
+    assert not np.allclose(off, on)
+    np.testing.assert_array_equal(policy.predict(obs)[0], np.concatenate((off[:2], on[2:])))
+
+
+def test_gated_folders_refuse_what_they_cannot_hold(tmp_path, other_scratch):
+    with pytest.raises(AgentFormatError, match="plan"):  # an expert that acts through a wrapper
+        write_gated(tmp_path / "a", SCRATCH, PLAN)
+    assert not (tmp_path / "a").exists()
+    with pytest.raises(ValueError, match="pedal_below"):
+        write_gated(tmp_path / "b", SCRATCH, other_scratch, pedal_below=0.0)
+    taken = tmp_path / "taken"
+    taken.mkdir()
+    (taken / "keep.txt").write_text("mine")
+    with pytest.raises(ValueError, match="not an empty folder"):
+        write_gated(taken, SCRATCH, other_scratch)
+    assert [p.name for p in taken.iterdir()] == ["keep.txt"]
+    gated = write_gated(tmp_path / "gated", SCRATCH, other_scratch)
+    shutil.rmtree(gated / "power_on")
+    with pytest.raises(AgentFormatError, match="power_on"):
+        load_agent(gated)
+    (gated / "config.json").write_text(json.dumps({"agent": "gated", "pedal_below": 2}))
+    with pytest.raises(AgentFormatError, match="pedal_below"):
+        load_agent(gated)

@@ -1,0 +1,70 @@
+"""Hard-shift replay: the vector env starts shifts that failed or peaked too high again."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ddct_gym.env import DDCTShiftVectorEnv
+from ddct_gym.params import DDCTParams
+from ddct_gym.scenarios import HardShiftReplay, ScenarioDistribution
+
+P = DDCTParams()
+STALL = np.array([[1.0, 1.0, 0.0]], dtype=np.float32)  # shift mode: release the old clutch, never close the new one
+
+
+def _scenarios(n: int) -> list:
+    rng = np.random.default_rng(0)
+    return [ScenarioDistribution().draw(rng, P) for _ in range(n)]
+
+
+def test_the_pool_keeps_the_newest_and_gives_each_scenario_out_once():
+    replay = HardShiftReplay(1.0, size=3, seed=0)
+    first, *rest = _scenarios(5)
+    replay.add([first, *rest])
+    assert replay.pool == rest[1:]  # the oldest two dropped beyond the size
+    taken = replay.take(5)
+    assert sorted(map(id, taken[:3])) == sorted(map(id, rest[1:])) and taken[3:] == [None, None]
+    assert replay.pool == []
+    never = HardShiftReplay(0.0, seed=0)
+    never.add(rest)
+    assert never.take(4) == [None] * 4 and len(never.pool) == 4
+
+
+def test_failed_shifts_start_again_in_the_next_autoresets():
+    env = DDCTShiftVectorEnv(4, replay_hard=1.0, action_mode="shift", randomize=True)
+    env.reset(seed=3)
+    restarts = 0
+    for _ in range(300):
+        before = list(env.core.scenarios)
+        _, _, terminated, _, info = env.step(np.repeat(STALL, 4, axis=0))
+        idx = np.flatnonzero(terminated)
+        if not len(idx):
+            continue
+        assert not info["final_info"]["success"][idx].any()
+        # with share 1 every failed shift starts again at once, in some ended sub-env
+        assert sorted(id(env.core.scenarios[i]) for i in idx) == sorted(id(before[i]) for i in idx)
+        restarts += len(idx)
+    assert restarts >= 8
+
+
+def test_replay_off_changes_nothing_and_on_is_seeded():
+    def run(**kwargs):
+        env = DDCTShiftVectorEnv(6, action_mode="shift", randomize=True, **kwargs)
+        obs, _ = env.reset(seed=11)
+        rng, out = np.random.default_rng(0), [obs]
+        for _ in range(250):
+            actions = np.where(np.arange(6)[:, None] < 3, STALL, rng.uniform(-1, 1, (6, 3))).astype(np.float32)
+            out.append(env.step(actions)[0])
+        return np.array(out)
+
+    np.testing.assert_array_equal(run(), run(replay_hard=0.0))
+    on = run(replay_hard=0.5)
+    np.testing.assert_array_equal(on, run(replay_hard=0.5))
+    assert not np.array_equal(on, run())
+
+
+@pytest.mark.parametrize("bad", [-0.1, 1.5, float("nan"), "half", None])
+def test_replay_share_is_checked(bad):
+    with pytest.raises(ValueError, match="replay_hard"):
+        DDCTShiftVectorEnv(2, replay_hard=bad)
