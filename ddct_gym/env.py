@@ -145,9 +145,9 @@ single env): ``omega_e, omega_in, omega_cl1, omega_cl2, omega_out, omega_w`` (ra
 - ``power_off_share``: the share of drawn scenarios with the pedal at 0 exactly (power-off
   shifts), the rest uniform in ``pedal_range``; 0 by default.
 - ``replay_hard`` (vector env only): the share of autoresets that start again a shift that
-  recently failed or peaked above the reward's ``comfort_jerk`` (a pool of the last 256 such
-  shifts, ``ddct_gym.scenarios.HardShiftReplay``), for training on the distribution's rare hard
-  corners; 0 (off) by default. With it on, a sub-env's sequence of scenarios depends on the
+  recently failed or peaked above the reward's ``comfort_jerk``, each at most three times (a
+  pool of the last 256 such shifts, ``ddct_gym.scenarios.HardShiftReplay``), for training on
+  the distribution's rare hard corners; 0 (off) by default. With it on, a sub-env's sequence of scenarios depends on the
   others' outcomes, so the vector env no longer equals single envs.
 - ``action_mode``: ``"absolute"``, ``"delta"`` or ``"shift"``.
 - ``reward_weights``: a ``RewardWeights`` or a dict of its fields.
@@ -952,6 +952,7 @@ class DDCTShiftVectorEnv(VectorEnv):
         self._all = np.arange(self.num_envs)
         self._options: list[Mapping[str, Any] | None] = [None] * self.num_envs
         self._steps = np.zeros(self.num_envs, dtype=np.int64)
+        self._replays = np.zeros(self.num_envs, dtype=np.int64)  # times each sub-env's shift was replayed
         self._trace: list[dict[str, Any]] = []
 
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None
@@ -983,6 +984,7 @@ class DDCTShiftVectorEnv(VectorEnv):
         for i in idx.tolist():
             self._options[i] = per_env[i]
         self._steps[idx] = 0
+        self._replays[idx] = 0
         self._trace = [self.core.info_row(0, False)] if self.render_mode else []
         return self.core.observation(), self.core.info_arrays()
 
@@ -1010,9 +1012,11 @@ class DDCTShiftVectorEnv(VectorEnv):
             given = None
             if self.replay.share:
                 rough = final_info["peak_jerk"] > core.reward_weights.comfort_jerk
-                hard = terminated & (~final_info["success"] | rough)
-                self.replay.add([core.scenarios[i] for i in np.flatnonzero(hard).tolist()])
-                given = self.replay.take(len(idx))
+                hard = np.flatnonzero(terminated & (~final_info["success"] | rough)).tolist()
+                self.replay.add([core.scenarios[i] for i in hard], self._replays[hard].tolist())
+                taken = self.replay.take(len(idx))
+                given = [None if t is None else t[0] for t in taken]
+                self._replays[idx] = [0 if t is None else t[1] + 1 for t in taken]
             core.reset(idx, [self.rngs[i] for i in idx.tolist()], [self._options[i] for i in idx.tolist()], given)
             self._steps[idx] = 0
             obs[idx] = core.observation_rows(idx)

@@ -380,30 +380,35 @@ class HardShiftReplay:
     just got wrong is prioritized level replay (Jiang, Grefenstette and Rocktaeschel 2021) with
     the simplest score, hard or not. ``add`` pools whole scenarios (car, grade, shift, pedal;
     the oldest go beyond ``size``), and ``take`` gives each reset a pooled scenario with
-    probability ``share``, taking it out of the pool: it comes back only if it is hard again.
-    Decisions come from the pool's own generator (``reseed``), so a seeded run replays the same.
+    probability ``share``, taking it out of the pool: it comes back only if it is hard again,
+    and at most ``max_replays`` times, so that shifts no policy gets right (some are physically
+    out of reach) do not crowd the pool. Decisions come from the pool's own generator
+    (``reseed``), so a seeded run replays the same.
     """
 
-    def __init__(self, share: float, size: int = 256, seed: int | None = None) -> None:
+    def __init__(self, share: float, size: int = 256, max_replays: int = 3, seed: int | None = None) -> None:
         share = real_number(share, "replay_hard")
         if not 0.0 <= share <= 1.0:
             raise ValueError(f"replay_hard must be in [0, 1], got {share!r}")
-        if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1:
-            raise ValueError(f"the replay pool size must be an integer >= 1, got {size!r}")
-        self.share, self.size = share, int(size)
-        self.pool: list[Scenario] = []
+        for name, value in (("size", size), ("max_replays", max_replays)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"the replay pool's {name} must be an integer >= 1, got {value!r}")
+        self.share, self.size, self.max_replays = share, int(size), int(max_replays)
+        self.pool: list[tuple[Scenario, int]] = []
         self.rng = np.random.default_rng(seed)
 
     def reseed(self, seed: int | None) -> None:
         self.rng = np.random.default_rng(seed)
 
-    def add(self, scenarios: Sequence[Scenario]) -> None:
-        self.pool.extend(scenarios)
+    def add(self, scenarios: Sequence[Scenario], replays: Sequence[int]) -> None:
+        """Pool hard ``scenarios``, each with the number of times it has been replayed so far."""
+        self.pool.extend((s, int(r)) for s, r in zip(scenarios, replays, strict=True) if r < self.max_replays)
         del self.pool[:max(len(self.pool) - self.size, 0)]
 
-    def take(self, n: int) -> list[Scenario | None]:
-        """One entry per reset: a pooled scenario to start again, or None to draw a new one."""
-        out: list[Scenario | None] = []
+    def take(self, n: int) -> list[tuple[Scenario, int] | None]:
+        """One entry per reset: (a pooled scenario, its replays so far) to start again, or None
+        to draw a new one."""
+        out: list[tuple[Scenario, int] | None] = []
         for u in self.rng.random(n):
             if self.pool and u < self.share:
                 k = int(self.rng.integers(len(self.pool)))

@@ -19,33 +19,41 @@ def _scenarios(n: int) -> list:
 
 
 def test_the_pool_keeps_the_newest_and_gives_each_scenario_out_once():
-    replay = HardShiftReplay(1.0, size=3, seed=0)
+    replay = HardShiftReplay(1.0, size=3, max_replays=2, seed=0)
     first, *rest = _scenarios(5)
-    replay.add([first, *rest])
-    assert replay.pool == rest[1:]  # the oldest two dropped beyond the size
+    replay.add([first, *rest], [0, 0, 0, 1, 2])
+    # the last has been replayed twice already: dropped; of the others the newest three stay
+    expected = [(rest[0], 0), (rest[1], 0), (rest[2], 1)]
+    assert replay.pool == expected
     taken = replay.take(5)
-    assert sorted(map(id, taken[:3])) == sorted(map(id, rest[1:])) and taken[3:] == [None, None]
-    assert replay.pool == []
+    assert sorted((id(s), r) for s, r in taken[:3]) == sorted((id(s), r) for s, r in expected)
+    assert taken[3:] == [None, None] and replay.pool == []
     never = HardShiftReplay(0.0, seed=0)
-    never.add(rest)
-    assert never.take(4) == [None] * 4 and len(never.pool) == 4
+    never.add(rest, [0] * len(rest))
+    assert never.take(4) == [None] * 4 and len(never.pool) == len(rest)
 
 
 def test_failed_shifts_start_again_in_the_next_autoresets():
     env = DDCTShiftVectorEnv(4, replay_hard=1.0, action_mode="shift", randomize=True)
-    env.reset(seed=3)
-    restarts = 0
+    env.reset(seed=3, options={"shift": "2-1", "pedal": 0.0})  # open clutches stall it within 0.5 s
+    restarts, most = 0, 0
     for _ in range(300):
-        before = list(env.core.scenarios)
+        before, replays_before = list(env.core.scenarios), env._replays.copy()
         _, _, terminated, _, info = env.step(np.repeat(STALL, 4, axis=0))
+        most = max(most, int(env._replays.max()))
         idx = np.flatnonzero(terminated)
         if not len(idx):
             continue
         assert not info["final_info"]["success"][idx].any()
-        # with share 1 every failed shift starts again at once, in some ended sub-env
-        assert sorted(id(env.core.scenarios[i]) for i in idx) == sorted(id(before[i]) for i in idx)
+        # with share 1 every failed shift starts again at once, in some ended sub-env, until it
+        # has been replayed three times
+        again = [i for i in idx if env._replays[i] > 0]
+        assert sorted(id(env.core.scenarios[i]) for i in again) == \
+            sorted(id(before[i]) for i in idx if replays_before[i] < 3)
+        assert all(env._replays[i] == replays_before[j] + 1 for i in again for j in idx
+                   if env.core.scenarios[i] is before[j])
         restarts += len(idx)
-    assert restarts >= 8
+    assert restarts >= 8 and most == 3
 
 
 def test_replay_off_changes_nothing_and_on_is_seeded():
