@@ -67,13 +67,14 @@ def check_pedal_below(value: Any) -> float:
     return float(value)
 
 
-def load_experts(power_off: Path, power_on: Path, trust_pickles: bool = False) -> tuple[Any, Any, str]:
-    """(power-off policy, power-on policy, their action mode) of two agent folders, or an
-    ``AgentFormatError`` when they cannot be gated: a kind that acts through an env wrapper, or
+def load_experts(power_off: Path, power_on: Path, trust_pickles: bool = False
+                 ) -> tuple[Any, Any, str, dict[str, Any]]:
+    """(power-off policy, power-on policy, their action mode, their configs by name) of two agent
+    folders, or an ``AgentFormatError`` when they cannot be gated: a kind that acts through an env wrapper, or
     two experts that act under different env arguments."""
     from agents.loading import AgentFormatError, acting_env_kwargs, load_agent
 
-    experts, modes = [], []
+    experts, modes, configs = [], [], []
     for sub in (power_off, power_on):
         if not sub.is_dir():
             raise AgentFormatError(f"{sub}: no such agent folder (a gated agent needs {POWER_OFF}/ and {POWER_ON}/)")
@@ -83,22 +84,26 @@ def load_experts(power_off: Path, power_on: Path, trust_pickles: bool = False) -
                                    f"{config.get('agent')!r} kind)")
         experts.append(policy)
         modes.append(acting_env_kwargs(config))
+        configs.append(config)
     if modes[0] != modes[1]:
         raise AgentFormatError(f"{power_off} and {power_on} act under different env arguments ({modes[0]} and "
                                f"{modes[1]})")
-    return experts[0], experts[1], modes[1].get("action_mode", "absolute")
+    action_mode = modes[1].get("action_mode", "absolute")
+    return experts[0], experts[1], action_mode, {POWER_OFF: configs[0], POWER_ON: configs[1]}
 
 
 def load_gated(folder: Path, config: dict[str, Any], trust_pickles: bool = False) -> tuple[GatedPolicy, None, dict]:
-    """(policy, no wrapper, config) of a gated agent folder."""
+    """(policy, no wrapper, config) of a gated agent folder; the config holds the experts' own
+    under ``experts``."""
     from agents.loading import AgentFormatError
 
     try:
         pedal_below = check_pedal_below(config.get("pedal_below", PEDAL_BELOW))
     except ValueError as e:
         raise AgentFormatError(f"{folder}: {e}") from None
-    power_off, power_on, action_mode = load_experts(folder / POWER_OFF, folder / POWER_ON, trust_pickles)
-    full = {**config, "agent": GATED, "pedal_below": pedal_below, "env_kwargs": {"action_mode": action_mode}}
+    power_off, power_on, action_mode, configs = load_experts(folder / POWER_OFF, folder / POWER_ON, trust_pickles)
+    full = {**config, "agent": GATED, "pedal_below": pedal_below, "env_kwargs": {"action_mode": action_mode},
+            "experts": configs}
     return GatedPolicy(power_off, power_on, pedal_below), None, full
 
 
@@ -110,7 +115,7 @@ def write_gated(out: Path, power_off: Path, power_on: Path, pedal_below: float =
     pedal_below = check_pedal_below(pedal_below)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise ValueError(f"{out}: exists and is not an empty folder; choose a new one")
-    _, _, action_mode = load_experts(power_off, power_on)  # refuse before anything is written
+    _, _, action_mode, _ = load_experts(power_off, power_on)  # refuse before anything is written
     out.mkdir(parents=True, exist_ok=True)
     for name, src in ((POWER_OFF, power_off), (POWER_ON, power_on)):
         shutil.copytree(src, out / name)

@@ -567,12 +567,13 @@ class Driveline:
         self._clutch_dynamics()
 
     # ------------------------------------------------------------ matrix table
-    def _table_add(self, keys: list[tuple], in_use: np.ndarray) -> None:
-        """Compute the table rows of ``keys`` (one batch); drop rows no vehicle in ``in_use`` holds
-        when the table would outgrow twice the batch."""
+    def _table_add(self, keys: list[tuple], in_use: np.ndarray, also_keep: np.ndarray | None = None) -> None:
+        """Compute the table rows of ``keys`` (one batch); drop rows that no vehicle in ``in_use``
+        holds and ``also_keep`` does not name when the table would outgrow twice the batch."""
         count = len(self._keys)
         if count + len(keys) > max(1024, 2 * self.num_vehicles):
-            keep = np.unique(self._key[in_use])
+            keep = np.unique(np.concatenate((self._key[in_use], also_keep if also_keep is not None else [])
+                                            ).astype(np.int64))
             remap = np.zeros(max(count, 1), dtype=np.int64)
             remap[keep] = np.arange(keep.size)
             self._key[in_use] = remap[self._key[in_use]]
@@ -856,7 +857,9 @@ class Driveline:
         if missing:
             others = np.ones(self.num_vehicles, dtype=bool)
             others[idx] = False
-            self._table_add(missing, np.flatnonzero(others & self._valid))
+            # The batch's rows that are already in the table stay through a compaction too.
+            present = np.array([self._keys[t] for t in tkeys if t in self._keys], dtype=np.int64)
+            self._table_add(missing, np.flatnonzero(others & self._valid), present)
         self._key[idx] = [self._keys[t] for t in tkeys]
 
     def _road_torque(self, idx: np.ndarray, omega_w: np.ndarray) -> np.ndarray:

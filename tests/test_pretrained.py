@@ -15,7 +15,8 @@ PRETRAINED = sorted(p.parent for p in (Path(__file__).parents[1] / "agents" / "p
 @pytest.mark.parametrize("folder", PRETRAINED, ids=[p.name for p in PRETRAINED])
 def test_shipped_agent_evaluates_on_the_paper_suite(folder):
     policy, wrap, config = load_agent(folder)
-    assert (folder / "README.md").exists() and "python train.py" in config["command"]
+    trained = config["experts"].values() if config["agent"] == "gated" else [config]
+    assert (folder / "README.md").exists() and all("python train.py" in c["command"] for c in trained)
     result = rollout(policy, suites.load("paper"), acting_env_kwargs(config), wrap=wrap)
     assert result.metrics["success"].all()
     assert np.all(result.metrics["peak_jerk"] < 10.0)

@@ -76,3 +76,21 @@ def test_replay_off_changes_nothing_and_on_is_seeded():
 def test_replay_share_is_checked(bad):
     with pytest.raises(ValueError, match="replay_hard"):
         DDCTShiftVectorEnv(2, replay_hard=bad)
+
+
+def test_a_replayed_car_survives_the_table_compaction():
+    """A reset batch that starts again a car whose step matrices are in the table, while the
+    table is full enough to be compacted, keeps that car's matrices (a replayed shift does this)."""
+    env = DDCTShiftVectorEnv(2, action_mode="shift", randomize=True)
+    env.reset(seed=0)
+    core, rngs = env.core, env.rngs
+    while len(core.driveline._keys) < 1024:  # new cars on sub-env 1 fill the table
+        core.reset(np.array([1]), rngs[1:], [None])
+    again = core.scenarios[1]
+    core.reset(np.array([0, 1]), rngs, [None, None], [None, again])  # a new car: the table is compacted
+    assert core.scenarios[1] is again and len(core.driveline._keys) < 1024
+    fresh = DDCTShiftVectorEnv(1, action_mode="shift", randomize=True)
+    fresh.reset(seed=0)
+    fresh.core.reset(np.array([0]), fresh.rngs, [None], [again])
+    action = np.array([[0.3, -0.2, 0.0]], dtype=np.float32)
+    np.testing.assert_array_equal(env.step(np.repeat(action, 2, axis=0))[0][1], fresh.step(action)[0][0])
