@@ -14,8 +14,9 @@ take like any other, holds
 
 - ``config.json``: ``{"agent": "gated", "pedal_below": 0.1, "algo": ..., "env_kwargs":
   {"action_mode": ...}}``;
-- ``power_off/`` and ``power_on/``: two agent folders of ``train.py``'s format, of a kind that
-  acts on the env directly (no env wrapper) in the same action mode.
+- ``power_off/`` and ``power_on/``: two agent folders of ``train.py``'s format (their
+  ``config.json``, ``policy.pth`` and ``normalization.json``), of a kind that acts on the env
+  directly (no env wrapper) in the same action mode.
 
 Write one from two agent folders (they are copied in, so that the folder stands alone) with
 
@@ -110,7 +111,7 @@ def load_gated(folder: Path, config: dict[str, Any], trust_pickles: bool = False
 def write_gated(out: Path, power_off: Path, power_on: Path, pedal_below: float = PEDAL_BELOW) -> Path:
     """Write a gated agent folder at ``out`` (new or empty) from two agent folders, copied in, and
     check it by loading it."""
-    from agents.loading import CONFIG_FILE, atomic_write_text, load_agent, read_config
+    from agents.loading import CONFIG_FILE, NORMALIZATION_FILE, POLICY_FILE, atomic_write_text, load_agent, read_config
 
     pedal_below = check_pedal_below(pedal_below)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
@@ -118,7 +119,10 @@ def write_gated(out: Path, power_off: Path, power_on: Path, pedal_below: float =
     _, _, action_mode, _ = load_experts(power_off, power_on)  # refuse before anything is written
     out.mkdir(parents=True, exist_ok=True)
     for name, src in ((POWER_OFF, power_off), (POWER_ON, power_on)):
-        shutil.copytree(src, out / name)
+        (out / name).mkdir()
+        for file in (CONFIG_FILE, POLICY_FILE, NORMALIZATION_FILE):
+            if (src / file).is_file():
+                shutil.copyfile(src / file, out / name / file)
     config = {"agent": GATED, "pedal_below": pedal_below, "algo": read_config(power_on / CONFIG_FILE).get("algo"),
               "env_kwargs": {"action_mode": action_mode}}
     atomic_write_text(out / CONFIG_FILE, json.dumps(config, indent=1))

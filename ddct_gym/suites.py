@@ -27,16 +27,18 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ddct_gym.params import PARAM_NAMES, DDCTParams
-from ddct_gym.scenarios import SCENARIO_KEYS, SHIFTS, Randomization, randomized_options, scenario_dicts
+from ddct_gym.scenarios import SCENARIO_KEYS, SHIFTS, Randomization, parse_shift, randomized_options, scenario_dicts
 
 SUITE_DIR = Path(__file__).with_name("suites")
 SUITES = ("paper", "standard", "robust", "robust_wide")
+PEDALS = (0.0, 0.3, 0.6, 0.9)  # the pedals of the standard set and the randomized suites
 EVAL_SEED_BASE = 1_000_000_000
 ROBUST_DRAWS = 3
 _ROBUST_GENERATOR_SEED = 31_415_926  # drawn after the controller was tuned: no tuning run saw it
@@ -70,7 +72,7 @@ def generate(name: str) -> list[dict[str, Any]]:
     if name == "paper":
         scen = [{"shift": "1-2", "speed_kmh": 17.51, "pedal": 0.3}, {"shift": "2-1", "speed_kmh": 7.069, "pedal": 0.3}]
     elif name == "standard":
-        scen = scenario_dicts(SHIFTS, (0.0, 0.3, 0.6, 0.9))
+        scen = scenario_dicts(SHIFTS, PEDALS)
     elif name == "robust":
         return randomized(_ROBUST_GENERATOR_SEED, ROBUST_DRAWS)
     elif name == "robust_wide":
@@ -81,17 +83,19 @@ def generate(name: str) -> list[dict[str, Any]]:
 
 
 def randomized(generator_seed: int, draws: int, seed_offset: int = 0,
-               randomization: Randomization | None = None) -> list[dict[str, Any]]:
+               randomization: Randomization | None = None, shifts: Sequence[str] = SHIFTS,
+               pedals: Sequence[float] = PEDALS) -> list[dict[str, Any]]:
     """The standard set under domain randomization (``Randomization()`` unless given), ``draws``
     draws per scenario from ``generator_seed`` around the nominal ``DDCTParams()``; scenario
     seeds from ``EVAL_SEED_BASE + seed_offset``. With the shipped generator seeds and 3 draws
     this is ``robust`` (default randomization) or ``robust_wide`` (``Randomization.wide()``);
-    other generator seeds give held-out suites of the same distribution."""
+    other generator seeds give held-out suites of the same distribution, and ``shifts`` and
+    ``pedals`` narrow one to a corner of it."""
     rnd = Randomization() if randomization is None else randomization
     nominal = DDCTParams()
     rng = np.random.default_rng(generator_seed)
     scen = []
-    for base in scenario_dicts(SHIFTS, (0.0, 0.3, 0.6, 0.9)):
+    for base in scenario_dicts(shifts, pedals):
         for _ in range(draws):
             scen.append({**base, **randomized_options(rnd, rng, nominal)})
     return [{**s, "seed": EVAL_SEED_BASE + seed_offset + i} for i, s in enumerate(scen)]
@@ -199,12 +203,27 @@ def main() -> None:
     parser.add_argument("--draws", type=int, default=10)
     parser.add_argument("--distribution", choices=tuple(HOLDOUT_SEED_OFFSETS), default="robust",
                         help="randomization of the held-out suite: robust's (default) or robust_wide's (wide)")
+    parser.add_argument("--shifts", default=",".join(SHIFTS), help="comma-separated shifts (default: all ten)")
+    parser.add_argument("--pedals", default=",".join(f"{p:g}" for p in PEDALS),
+                        help="comma-separated pedals in [0, 1] (default: 0,0.3,0.6,0.9)")
     args = parser.parse_args()
     if args.holdout:
         if args.generator_seed in (_ROBUST_GENERATOR_SEED, _ROBUST_WIDE_GENERATOR_SEED):
             parser.error("that generator seed draws a shipped randomized suite")
+        if args.draws < 1:
+            parser.error(f"--draws must be >= 1, got {args.draws}")
+        shifts = tuple(x.strip() for x in args.shifts.split(","))
+        try:
+            pedals = tuple(float(x) for x in args.pedals.split(","))
+            for name in shifts:
+                parse_shift(name)
+        except ValueError as e:
+            parser.error(f"--shifts/--pedals: {e}")
+        if not all(0.0 <= p <= 1.0 for p in pedals):
+            parser.error(f"--pedals must lie in [0, 1], got {args.pedals}")
         rnd = Randomization.wide() if args.distribution == "robust_wide" else Randomization()
-        save(randomized(args.generator_seed, args.draws, HOLDOUT_SEED_OFFSETS[args.distribution], rnd), args.holdout)
+        save(randomized(args.generator_seed, args.draws, HOLDOUT_SEED_OFFSETS[args.distribution], rnd, shifts, pedals),
+             args.holdout)
         print(f"wrote {args.holdout}")
         return
     SUITE_DIR.mkdir(exist_ok=True)

@@ -275,6 +275,19 @@ def test_held_out_suites_of_either_distribution(tmp_path, monkeypatch):
     monkeypatch.setattr("sys.argv", ["suites", "--holdout", str(tmp_path / "x.json"), "--distribution", "wide"])
     with pytest.raises(SystemExit):
         suites.main()
+    # a corner of a distribution: one shift at one pedal, many draws, the same seeds' range
+    corner = tmp_path / "corner.json"
+    monkeypatch.setattr("sys.argv", ["suites", "--holdout", str(corner), "--distribution", "robust_wide", "--shifts",
+                                     "2-1", "--pedals", "0", "--draws", "7"])
+    suites.main()
+    scen = json.loads(corner.read_text())
+    assert len(scen) == 7 and {(s["shift"], s["pedal"]) for s in scen} == {("2-1", 0.0)}
+    assert len({s["params"]["vehicle_mass"] for s in scen}) == 7 and not {s["seed"] for s in scen} & shipped
+    for bad in (["--shifts", "2-4"], ["--pedals", "1.5"], ["--pedals", "x"], ["--draws", "0"]):
+        monkeypatch.setattr("sys.argv", ["suites", "--holdout", str(tmp_path / "y.json"), *bad])
+        with pytest.raises(SystemExit):
+            suites.main()
+        assert not (tmp_path / "y.json").exists()
 
 
 def test_robust_wide_rolls_out_with_the_paper_controller():
