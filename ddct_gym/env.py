@@ -877,6 +877,9 @@ class DDCTShiftEnv(gym.Env):
     def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
+        if "replay_hard" in kwargs:
+            raise ValueError("replay_hard is an option of the vector env, whose autoresets it steers; "
+                             "the single env starts only the scenarios its reset is given or draws")
         self.core = ShiftCore(1, **kwargs)
         self.params = self.core.params
         self.render_mode = render_mode

@@ -78,6 +78,13 @@ def test_replay_share_is_checked(bad):
         DDCTShiftVectorEnv(2, replay_hard=bad)
 
 
+def test_the_single_env_refuses_replay():
+    import gymnasium
+
+    with pytest.raises(ValueError, match="replay_hard is an option of the vector env"):
+        gymnasium.make("DDCTShift-v0", replay_hard=0.5)
+
+
 def test_a_replayed_car_survives_the_table_compaction():
     """A reset batch that starts again a car whose step matrices are in the table, while the
     table is full enough to be compacted, keeps that car's matrices (a replayed shift does this)."""
