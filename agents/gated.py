@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import shutil
 import sys
 from pathlib import Path
@@ -36,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from ddct_gym import observation as ob
+from ddct_gym.params import real_number
 
 GATED = "gated"
 POWER_OFF, POWER_ON = "power_off", "power_on"
@@ -54,7 +54,10 @@ class GatedPolicy:
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
         obs = np.asarray(observation, dtype=np.float32)
         off = obs[..., PEDAL] < self.pedal_below
-        # Both experts see the whole batch: two batched calls cost less than splitting it.
+        if off.all() or not off.any():  # one expert for the whole batch (always so for a single env)
+            expert = self.power_off if off.all() else self.power_on
+            return np.asarray(expert.predict(obs, deterministic=deterministic)[0], dtype=np.float32), state
+        # A mixed batch: both experts see all of it, two batched calls rather than two gathers and a scatter.
         action_off, _ = self.power_off.predict(obs, deterministic=deterministic)
         action_on, _ = self.power_on.predict(obs, deterministic=deterministic)
         return np.where(off[..., None], action_off, action_on).astype(np.float32), state
@@ -62,10 +65,10 @@ class GatedPolicy:
 
 def check_pedal_below(value: Any) -> float:
     """``value`` as a pedal threshold in (0, 1], else a ``ValueError``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
-            or not 0.0 < value <= 1.0:
+    pedal = real_number(value, "pedal_below")
+    if not 0.0 < pedal <= 1.0:
         raise ValueError(f"pedal_below must be a number in (0, 1], got {value!r}")
-    return float(value)
+    return pedal
 
 
 def load_experts(power_off: Path, power_on: Path, trust_pickles: bool = False

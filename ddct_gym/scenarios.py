@@ -287,9 +287,8 @@ class ScenarioDistribution:
     def _pedal(self, u: float) -> float:
         """The pedal of a uniform number ``u`` in [0, 1): released below ``power_off_share``."""
         share, (lo, hi) = self.power_off_share, self.pedal_range
-        if u < share:
-            return 0.0
-        return lo + (u - share) / (1.0 - share) * (hi - lo) if share > 0.0 else lo + u * (hi - lo)
+        # u < 1, so share 1 never divides; share 0 gives lo + u * (hi - lo) bit for bit
+        return 0.0 if u < share else lo + (u - share) / (1.0 - share) * (hi - lo)
 
     def draw(self, rng: np.random.Generator, nominal: DDCTParams, options: Mapping[str, Any] | None = None) -> Scenario:
         """A scenario: the parts in ``options`` as given, the rest drawn from ``rng``.

@@ -31,6 +31,9 @@ def test_the_power_off_expert_acts_below_the_threshold_and_the_power_on_one_from
     obs[:, PEDAL] = [0.0, 0.05, 0.1, 0.9]
     action, _ = GatedPolicy(Constant(-0.5), Constant(0.5), pedal_below=0.1).predict(obs)
     np.testing.assert_array_equal(action[:, 0], [-0.5, -0.5, 0.5, 0.5])
+    gate = GatedPolicy(Constant(-0.5), Constant(0.5), pedal_below=0.1)
+    np.testing.assert_array_equal(gate.predict(obs[:2])[0][:, 0], [-0.5, -0.5])  # one expert for the batch
+    np.testing.assert_array_equal(gate.predict(obs[2:])[0][:, 0], [0.5, 0.5])
 
 
 @pytest.fixture()
