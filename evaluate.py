@@ -15,7 +15,8 @@ scenarios (reset options plus ``seed``); several with commas. Each policy runs e
 batch on the native vector env.
 
 Writes into ``--out``: ``report.md`` (a table per suite), ``metrics.csv`` (one row per policy
-and suite), ``fig7_upshift_1-2.png`` / ``fig8_downshift_2-1.png`` (the paper's two shifts,
+and suite), ``groups.csv`` (one row per policy, suite and kind of shift: power-off, power-on
+upshift, power-on downshift), ``fig7_upshift_1-2.png`` / ``fig8_downshift_2-1.png`` (the paper's two shifts,
 all policies overlaid), ``bars_<suite>.png`` (peak jerk and friction work per shift type),
 ``front_<suite>.png`` (with ``--front``: the paper controller's time_scale sweep as its
 jerk-versus-friction-work front, every other policy as a point), and
@@ -48,12 +49,14 @@ from baselines import FRONT_TIME_SCALES, front
 from ddct_gym import suites
 from ddct_gym.metrics import COMFORT_JERK, front_work
 from ddct_gym.rendering import shift_figure
-from ddct_gym.rollout import RolloutResult, rollout, summarize
+from ddct_gym.rollout import POWER_OFF_PEDAL, RolloutResult, rollout, summarize, summarize_groups
 
 COLUMNS = ("policy", "suite", "n", "success_rate", "peak_jerk_mean", "peak_jerk_max", "rms_jerk_mean",
            "comfort_share", "friction_work_mean", "friction_work_norm_mean", "shift_duration_mean",
            "torque_hole_mean", "vdv_mean", "below_front", "per_shift_saving_mean", "per_shift_saving_median",
            "at_or_below_own_front")
+GROUP_COLUMNS = ("policy", "suite", "group", "n", "success_rate", "peak_jerk_mean", "peak_jerk_max", "comfort_share",
+                 "friction_work_mean", "shift_duration_mean")
 
 
 @dataclass
@@ -246,12 +249,16 @@ def main(argv: list[str] | None = None) -> None:
                             scenarios=json.dumps(result.scenarios), failure=np.array(result.failure),
                             **{f"trace_{k}": v for k, v in result.traces.items()},
                             **{f"metric_{k}": v for k, v in result.metrics.items()})
-    with open(out / "metrics.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=COLUMNS)
-        writer.writeheader()
-        for r in rows:
-            writer.writerow({k: int(r[k]) if k == "n" else r.get(k, "") for k in COLUMNS})
-    write_report(out, rows, results, args, suite_names, seconds, {n: len(loaded[n]) for n in suite_names})
+    group_rows = [{"policy": label_of(spec, args), "suite": Path(suite).stem, "group": group, **summary}
+                  for (spec, suite), result in results.items() if suite in suite_names
+                  for group, summary in summarize_groups(result).items()]
+    for name, columns, table in (("metrics.csv", COLUMNS, rows), ("groups.csv", GROUP_COLUMNS, group_rows)):
+        with open(out / name, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=columns)
+            writer.writeheader()
+            for r in table:
+                writer.writerow({k: int(r[k]) if k == "n" else r.get(k, "") for k in columns})
+    write_report(out, rows, group_rows, results, args, suite_names, seconds, {n: len(loaded[n]) for n in suite_names})
     print((out / "report.md").read_text())
 
 
@@ -259,8 +266,9 @@ def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.=-]+", "_", name)
 
 
-def write_report(out: Path, rows: list[dict[str, Any]], results: dict[tuple[str, str], RolloutResult], args: Args,
-                 suite_names: list[str], seconds: dict[tuple[str, str], float], sizes: dict[str, int]) -> None:
+def write_report(out: Path, rows: list[dict[str, Any]], group_rows: list[dict[str, Any]],
+                 results: dict[tuple[str, str], RolloutResult], args: Args, suite_names: list[str],
+                 seconds: dict[tuple[str, str], float], sizes: dict[str, int]) -> None:
     figures = paper_figures(out, results, args)
     command = " ".join(["python evaluate.py", *(f"--policy {p}" for p in args.policy), f"--suite {args.suite}",
                         *(["--front"] if args.front else [])])
@@ -285,6 +293,7 @@ def write_report(out: Path, rows: list[dict[str, Any]], results: dict[tuple[str,
                              f"{r['friction_work_mean']:.0f} | {r['friction_work_norm_mean']:.2f} | "
                              f"{r['shift_duration_mean']:.2f} | {r['torque_hole_mean']:.1f} | {r['vdv_mean']:.3f} |")
         lines.append("")
+        lines += group_table(group_rows, name, [label_of(p, args) for p in args.policy])
         bars = bar_figure(out, name, {label_of(p, args): results[(p, suite)] for p in args.policy})
         lines += [f"![{name} per shift type]({bars})", ""]
         if args.front:
@@ -297,6 +306,17 @@ def write_report(out: Path, rows: list[dict[str, Any]], results: dict[tuple[str,
               "| policy | suite | s |", "|---|---|---|"]
     lines += [f"| {label_of(p, args)} | {Path(su).stem} | {t:.2f} |" for (p, su), t in seconds.items()] + [""]
     (out / "report.md").write_text("\n".join(lines))
+
+
+def group_table(group_rows: list[dict[str, Any]], suite: str, labels: list[str]) -> list[str]:
+    """The report's table of ``suite`` by kind of shift (``groups.csv``), for the policies asked for."""
+    lines = [f"By kind of shift (power-off: pedal below {POWER_OFF_PEDAL:g}):", "",
+             "| policy | shifts | n | success | peak jerk mean | comfort | friction work (J) | duration (s) |",
+             "|---|---|---|---|---|---|---|---|"]
+    lines += [f"| {r['policy']} | {r['group']} | {int(r['n'])} | {r['success_rate']:.0%} | {r['peak_jerk_mean']:.2f} | "
+              f"{r['comfort_share']:.0%} | {r['friction_work_mean']:.0f} | {r['shift_duration_mean']:.2f} |"
+              for r in group_rows if r["suite"] == suite and r["policy"] in labels]
+    return [*lines, ""]
 
 
 def paper_figures(out: Path, results: dict[tuple[str, str], RolloutResult], args: Args) -> list[str]:

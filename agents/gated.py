@@ -1,26 +1,36 @@
-"""A pedal-gated agent: one policy for power-off shifts, another for power-on shifts.
+"""A pedal-gated agent: one policy for power-off shifts, another for power-on shifts, and
+optionally a third for power-off downshifts into first gear.
 
 A transmission is calibrated separately for power-off shifts (the driver's foot off, or nearly
-off, the pedal) and power-on shifts, because the two ask for different things: with the pedal
-released a low-speed downshift races the engine's stall, and the engine must be kept above its
-stall speed by locking the new gear early; with the pedal down the same shift must hand a large
-torque over without a jerk. A gated agent holds two trained agent folders and, at every step,
-acts with the power-off one where the observation's pedal is below ``pedal_below`` and with the
-power-on one elsewhere. The pedal is constant through a shift, so each shift is driven by one of
-the two from start to end.
+off, the pedal) and power-on shifts, and per gear pair, because they ask for different things.
+With the pedal down a shift must hand a large torque over without a jerk. With it released only
+the engine's speed must be brought to the new gear's, and the smooth way is to hold the engine
+with the throttle until the oncoming clutch locks at no slip acceleration. The downshift into
+first gear is the exception: it comes at walking speed, where the engine turns barely above its
+stall speed in first, so on a climb it races the stall and the new gear must lock early. A gated
+agent holds two or three trained agent folders and, at every step, acts with
+
+- ``power_off_first`` (if the folder has one) where the pedal is below ``pedal_below`` and the new
+  gear's overall ratio (observation ``ratio_new``) is within 1 % of ``first_gear_ratio``;
+- ``power_off`` on the other shifts with the pedal below ``pedal_below``;
+- ``power_on`` elsewhere.
+
+The pedal and the gear pair are constant through a shift, so each shift is driven by one expert
+from start to end.
 
 An agent folder of this kind, which ``evaluate.py --policy`` and ``agents.loading.load_agent``
 take like any other, holds
 
 - ``config.json``: ``{"agent": "gated", "pedal_below": 0.1, "algo": ..., "env_kwargs":
-  {"action_mode": ...}}``;
-- ``power_off/`` and ``power_on/``: two agent folders of ``train.py``'s format (their
-  ``config.json``, ``policy.pth`` and ``normalization.json``), of a kind that acts on the env
-  directly (no env wrapper) in the same action mode.
+  {"action_mode": ...}}``, with ``"first_gear_ratio"`` (gear x final drive) when it has a third
+  expert;
+- ``power_off/``, ``power_on/`` and optionally ``power_off_first/``: agent folders of
+  ``train.py``'s format (their ``config.json``, ``policy.pth`` and ``normalization.json``), of a
+  kind that acts on the env directly (no env wrapper) in the same action mode.
 
-Write one from two agent folders (they are copied in, so that the folder stands alone) with
+Write one from agent folders (they are copied in, so that the folder stands alone) with
 
-    python -m agents.gated OUT --power-off FOLDER --power-on FOLDER [--pedal-below 0.1]
+    python -m agents.gated OUT --power-off FOLDER --power-on FOLDER [--power-off-first FOLDER] [--pedal-below 0.1]
 """
 
 from __future__ import annotations
@@ -35,32 +45,46 @@ from typing import Any
 import numpy as np
 
 from ddct_gym import observation as ob
-from ddct_gym.params import real_number
+from ddct_gym.params import DDCTParams, real_number
 
 GATED = "gated"
-POWER_OFF, POWER_ON = "power_off", "power_on"
+POWER_OFF, POWER_ON, POWER_OFF_FIRST = "power_off", "power_on", "power_off_first"
 PEDAL_BELOW = 0.1  # pedal (0..1) below which a shift counts as power-off
-PEDAL = ob.SHIFT_INDEX["pedal"]
-assert ob.INDEX["pedal"] == PEDAL and ob.SCALE[PEDAL] == ob.SHIFT_SCALE[PEDAL] == 1.0  # one unscaled column, every mode
+FIRST_GEAR_RATIO = DDCTParams().ratio(1)  # the nominal car's overall first-gear ratio
+RATIO_TOLERANCE = 0.01  # relative: gear ratios of one gearbox lie much further apart
+PEDAL, RATIO_NEW = ob.SHIFT_INDEX["pedal"], ob.SHIFT_INDEX["ratio_new"]
+# One column each in every action mode, the pedal unscaled.
+assert ob.INDEX["pedal"] == PEDAL and ob.SCALE[PEDAL] == ob.SHIFT_SCALE[PEDAL] == 1.0
+assert ob.INDEX["ratio_new"] == RATIO_NEW and ob.SCALE[RATIO_NEW] == ob.SHIFT_SCALE[RATIO_NEW]
 
 
 class GatedPolicy:
-    """``predict`` of ``power_off`` where the observation's pedal is below ``pedal_below``, else of ``power_on``."""
+    """``predict`` of ``power_off`` where the observation's pedal is below ``pedal_below``, else of
+    ``power_on``; with a ``power_off_first`` expert, of that one on power-off shifts into the gear
+    whose overall ratio is ``first_gear_ratio``."""
 
-    def __init__(self, power_off: Any, power_on: Any, pedal_below: float = PEDAL_BELOW) -> None:
+    def __init__(self, power_off: Any, power_on: Any, pedal_below: float = PEDAL_BELOW,
+                 power_off_first: Any = None, first_gear_ratio: float = FIRST_GEAR_RATIO) -> None:
         self.power_off, self.power_on, self.pedal_below = power_off, power_on, float(pedal_below)
+        self.power_off_first, self.first_gear_ratio = power_off_first, float(first_gear_ratio)
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
         obs = np.asarray(observation, dtype=np.float32)
         off = obs[..., PEDAL] < self.pedal_below
-        if off.all() or not off.any():  # one expert for the whole batch (always so for a single env)
-            expert = self.power_off if off.all() else self.power_on
-            return np.asarray(expert.predict(obs, deterministic=deterministic)[0], dtype=np.float32), state
-        # A mixed batch: both experts see all of it, two batched calls rather than two gathers and a scatter.
-        action_off, _ = self.power_off.predict(obs, deterministic=deterministic)
-        action_on, _ = self.power_on.predict(obs, deterministic=deterministic)
-        return np.where(off[..., None], action_off, action_on).astype(np.float32), state
+        choice = np.where(off, 0, 1)  # index into the experts below
+        experts = [self.power_off, self.power_on]
+        if self.power_off_first is not None:
+            ratio = obs[..., RATIO_NEW].astype(float) * ob.SHIFT_SCALE[RATIO_NEW]
+            first = off & (np.abs(ratio - self.first_gear_ratio) <= RATIO_TOLERANCE * self.first_gear_ratio)
+            choice = np.where(first, 2, choice)
+            experts.append(self.power_off_first)
+        used = np.unique(choice)
+        if len(used) == 1:  # one expert for the whole batch (always so for a single env)
+            return np.asarray(experts[used[0]].predict(obs, deterministic=deterministic)[0], dtype=np.float32), state
+        # A mixed batch: each expert needed sees all of it, batched calls rather than gathers and a scatter.
+        actions = {int(i): experts[i].predict(obs, deterministic=deterministic)[0] for i in used}
+        return np.select([choice[..., None] == i for i in actions], list(actions.values())).astype(np.float32), state
 
 
 def check_pedal_below(value: Any) -> float:
@@ -71,29 +95,28 @@ def check_pedal_below(value: Any) -> float:
     return pedal
 
 
-def load_experts(power_off: Path, power_on: Path, trust_pickles: bool = False
-                 ) -> tuple[Any, Any, str, dict[str, Any]]:
-    """(power-off policy, power-on policy, their action mode, their configs by name) of two agent
-    folders, or an ``AgentFormatError`` when they cannot be gated: a kind that acts through an env wrapper, or
-    two experts that act under different env arguments."""
+def load_experts(folders: dict[str, Path], trust_pickles: bool = False
+                 ) -> tuple[dict[str, Any], str, dict[str, Any]]:
+    """(policies by name, their action mode, their configs by name) of the expert folders by name
+    (``power_off``, ``power_on``, optionally ``power_off_first``), or an ``AgentFormatError`` when
+    they cannot be gated: a kind that acts through an env wrapper, or experts that act under
+    different env arguments."""
     from agents.loading import AgentFormatError, acting_env_kwargs, load_agent
 
-    experts, modes, configs = [], [], []
-    for sub in (power_off, power_on):
+    policies, modes, configs = {}, {}, {}
+    for name, sub in folders.items():
         if not sub.is_dir():
             raise AgentFormatError(f"{sub}: no such agent folder (a gated agent needs {POWER_OFF}/ and {POWER_ON}/)")
         policy, wrap, config = load_agent(sub, trust_pickles)
         if wrap is not None or config.get("agent") == GATED:
             raise AgentFormatError(f"{sub}: a gated agent's experts must act on the env directly (got the "
                                    f"{config.get('agent')!r} kind)")
-        experts.append(policy)
-        modes.append(acting_env_kwargs(config))
-        configs.append(config)
-    if modes[0] != modes[1]:
-        raise AgentFormatError(f"{power_off} and {power_on} act under different env arguments ({modes[0]} and "
-                               f"{modes[1]})")
-    action_mode = modes[1].get("action_mode", "absolute")
-    return experts[0], experts[1], action_mode, {POWER_OFF: configs[0], POWER_ON: configs[1]}
+        policies[name], modes[name], configs[name] = policy, acting_env_kwargs(config), config
+    for name, mode in modes.items():
+        if mode != modes[POWER_ON]:
+            raise AgentFormatError(f"{folders[name]} and {folders[POWER_ON]} act under different env arguments "
+                                   f"({mode} and {modes[POWER_ON]})")
+    return policies, modes[POWER_ON].get("action_mode", "absolute"), configs
 
 
 def load_gated(folder: Path, config: dict[str, Any], trust_pickles: bool = False) -> tuple[GatedPolicy, None, dict]:
@@ -103,31 +126,49 @@ def load_gated(folder: Path, config: dict[str, Any], trust_pickles: bool = False
 
     try:
         pedal_below = check_pedal_below(config.get("pedal_below", PEDAL_BELOW))
+        first_gear_ratio = check_ratio(config.get("first_gear_ratio", FIRST_GEAR_RATIO))
     except ValueError as e:
         raise AgentFormatError(f"{folder}: {e}") from None
-    power_off, power_on, action_mode, configs = load_experts(folder / POWER_OFF, folder / POWER_ON, trust_pickles)
+    names = (POWER_OFF, POWER_ON, POWER_OFF_FIRST) if "first_gear_ratio" in config else (POWER_OFF, POWER_ON)
+    policies, action_mode, configs = load_experts({name: folder / name for name in names}, trust_pickles)
     full = {**config, "agent": GATED, "pedal_below": pedal_below, "env_kwargs": {"action_mode": action_mode},
             "experts": configs}
-    return GatedPolicy(power_off, power_on, pedal_below), None, full
+    policy = GatedPolicy(policies[POWER_OFF], policies[POWER_ON], pedal_below, policies.get(POWER_OFF_FIRST),
+                         first_gear_ratio)
+    return policy, None, full
 
 
-def write_gated(out: Path, power_off: Path, power_on: Path, pedal_below: float = PEDAL_BELOW) -> Path:
-    """Write a gated agent folder at ``out`` (new or empty) from two agent folders, copied in, and
+def check_ratio(value: Any) -> float:
+    """``value`` as an overall gear ratio (> 0), else a ``ValueError``."""
+    ratio = real_number(value, "first_gear_ratio")
+    if not ratio > 0.0:
+        raise ValueError(f"first_gear_ratio must be a number > 0, got {value!r}")
+    return ratio
+
+
+def write_gated(out: Path, power_off: Path, power_on: Path, pedal_below: float = PEDAL_BELOW,
+                power_off_first: Path | None = None, first_gear_ratio: float = FIRST_GEAR_RATIO) -> Path:
+    """Write a gated agent folder at ``out`` (new or empty) from the expert folders, copied in, and
     check it by loading it."""
     from agents.loading import CONFIG_FILE, NORMALIZATION_FILE, POLICY_FILE, atomic_write_text, load_agent, read_config
 
     pedal_below = check_pedal_below(pedal_below)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise ValueError(f"{out}: exists and is not an empty folder; choose a new one")
-    _, _, action_mode, _ = load_experts(power_off, power_on)  # refuse before anything is written
+    folders = {POWER_OFF: power_off, POWER_ON: power_on}
+    extra: dict[str, float] = {}
+    if power_off_first is not None:
+        folders[POWER_OFF_FIRST] = power_off_first
+        extra["first_gear_ratio"] = check_ratio(first_gear_ratio)
+    _, action_mode, _ = load_experts(folders)  # refuse before anything is written
     out.mkdir(parents=True, exist_ok=True)
-    for name, src in ((POWER_OFF, power_off), (POWER_ON, power_on)):
+    for name, src in folders.items():
         (out / name).mkdir()
         for file in (CONFIG_FILE, POLICY_FILE, NORMALIZATION_FILE):
             if (src / file).is_file():
                 shutil.copyfile(src / file, out / name / file)
-    config = {"agent": GATED, "pedal_below": pedal_below, "algo": read_config(power_on / CONFIG_FILE).get("algo"),
-              "env_kwargs": {"action_mode": action_mode}}
+    config = {"agent": GATED, "pedal_below": pedal_below, **extra,
+              "algo": read_config(power_on / CONFIG_FILE).get("algo"), "env_kwargs": {"action_mode": action_mode}}
     atomic_write_text(out / CONFIG_FILE, json.dumps(config, indent=1))
     load_agent(out)
     return out
@@ -139,15 +180,22 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("out", type=Path, help="the gated agent folder to write (new or empty)")
     parser.add_argument("--power-off", type=Path, required=True, help="the agent folder for power-off shifts")
     parser.add_argument("--power-on", type=Path, required=True, help="the agent folder for power-on shifts")
+    parser.add_argument("--power-off-first", type=Path, default=None,
+                        help="the agent folder for power-off downshifts into first gear (default: --power-off's)")
     parser.add_argument("--pedal-below", type=float, default=PEDAL_BELOW,
                         help=f"pedal below which a shift is power-off (default {PEDAL_BELOW})")
+    parser.add_argument("--first-gear-ratio", type=float, default=FIRST_GEAR_RATIO,
+                        help=f"overall first-gear ratio, gear x final drive (default {FIRST_GEAR_RATIO:g}, "
+                             "the nominal car's)")
     args = parser.parse_args(argv)
     try:
-        write_gated(args.out, args.power_off, args.power_on, args.pedal_below)
+        write_gated(args.out, args.power_off, args.power_on, args.pedal_below, args.power_off_first,
+                    args.first_gear_ratio)
     except (ValueError, OSError) as e:
         print(f"{parser.prog}: error: {e}", file=sys.stderr)
         raise SystemExit(2) from None
-    print(f"wrote {args.out}: {args.power_off} below pedal {args.pedal_below:g}, {args.power_on} above")
+    first = f", {args.power_off_first} on power-off downshifts into first gear" if args.power_off_first else ""
+    print(f"wrote {args.out}: {args.power_off} below pedal {args.pedal_below:g}, {args.power_on} above{first}")
 
 
 if __name__ == "__main__":

@@ -21,6 +21,11 @@ TRACE_KEYS = ("time", "omega_e", "omega_in", "omega_cl1", "omega_cl2", "omega_ou
               "T_e", "T_in", "T_cl1", "T_cl2", "T_out", "F1", "F2", "throttle", "lock", "friction_work")
 METRIC_KEYS = ("success", "peak_jerk", "rms_jerk", "comfort", "friction_work", "friction_work_norm",
                "shift_duration", "torque_hole", "vdv")
+# Shifts by what they ask of the controller: with the pedal (nearly) released the engine only has
+# to be brought to the new gear's speed; with it down, a torque must be handed over as well, in an
+# upshift before the engine is slowed and in a downshift after it is sped up.
+SHIFT_GROUPS = ("power-off", "power-on upshift", "power-on downshift")
+POWER_OFF_PEDAL = 0.1  # pedal (0..1) below which a shift counts as power-off
 
 
 class Policy(Protocol):
@@ -36,6 +41,7 @@ class RolloutResult:
     metrics: dict[str, np.ndarray]
     traces: dict[str, np.ndarray]
     failure: list[str] = field(default_factory=list)
+    groups: list[str] = field(default_factory=list)  # each shift's entry of SHIFT_GROUPS
 
     def trace(self, i: int) -> dict[str, np.ndarray]:
         """Scenario ``i``'s per-step traces (``TRACE_KEYS``) up to the step its shift ended."""
@@ -135,14 +141,17 @@ def _measure(env: DDCTShiftVectorEnv, scenarios: list[dict[str, Any]], traces: d
         "torque_hole": hole,
         "vdv": vdv,
     }
-    return RolloutResult(scenarios, m, {k: np.where(valid, v, np.nan) for k, v in traces.items()}, failure)
+    groups = [SHIFT_GROUPS[0] if pedal < POWER_OFF_PEDAL else SHIFT_GROUPS[1] if up else SHIFT_GROUPS[2]
+              for pedal, up in zip(core.pedal.tolist(), (ratio_new < ratio_old).tolist(), strict=True)]
+    return RolloutResult(scenarios, m, {k: np.where(valid, v, np.nan) for k, v in traces.items()}, failure, groups)
 
 
-def summarize(result: RolloutResult) -> dict[str, float]:
-    """Suite-level figures (means and maxima over the suite); a failed shift counts 2.0 s, never NaN."""
-    m = result.metrics
+def summarize(result: RolloutResult, select: np.ndarray | None = None) -> dict[str, float]:
+    """Suite-level figures (means and maxima over the suite, or over the shifts a boolean ``select``
+    picks); a failed shift counts 2.0 s, never NaN."""
+    m = result.metrics if select is None else {k: np.asarray(v)[select] for k, v in result.metrics.items()}
     return {
-        "n": float(len(result.scenarios)),
+        "n": float(len(m["success"])),
         "success_rate": float(np.mean(m["success"])),
         "peak_jerk_mean": float(np.mean(m["peak_jerk"])),
         "peak_jerk_max": float(np.max(m["peak_jerk"])),
@@ -154,3 +163,9 @@ def summarize(result: RolloutResult) -> dict[str, float]:
         "torque_hole_mean": float(np.mean(m["torque_hole"])),
         "vdv_mean": float(np.mean(m["vdv"])),
     }
+
+
+def summarize_groups(result: RolloutResult) -> dict[str, dict[str, float]]:
+    """``summarize`` over each entry of ``SHIFT_GROUPS`` that has shifts, in that order."""
+    groups = np.array(result.groups)
+    return {g: summarize(result, groups == g) for g in SHIFT_GROUPS if (groups == g).any()}

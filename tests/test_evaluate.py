@@ -57,6 +57,37 @@ def test_evaluation_writes_a_full_report(small_suite, tmp_path):
     assert float(rows[0]["peak_jerk_mean"]) == pytest.approx(peak, rel=1e-9)
 
 
+def test_groups_split_the_suite_by_kind_of_shift(small_suite, tmp_path):
+    _run(tmp_path, small_suite)
+    with open(tmp_path / "groups.csv") as f:
+        groups = [r for r in csv.DictReader(f) if r["policy"] == "paper"]
+    # small.json: a 1-2 at pedal 0.3, a 3-2 at 0.6 and a 4-5 at pedal 0.
+    assert [(r["group"], r["n"]) for r in groups] == [("power-off", "1"), ("power-on upshift", "1"),
+                                                      ("power-on downshift", "1")]
+    traces = np.load(tmp_path / "traces" / "paper__small.npz")
+    for r, shift in zip(groups, (2, 0, 1), strict=True):  # each group's one shift, by its index in the suite
+        assert float(r["peak_jerk_mean"]) == traces["metric_peak_jerk"][shift]
+        assert float(r["friction_work_mean"]) == traces["metric_friction_work"][shift]
+        assert float(r["success_rate"]) == float(traces["metric_success"][shift])
+    assert "| paper | power-on downshift | 1 |" in (tmp_path / "report.md").read_text()
+
+
+def test_group_summaries_are_means_over_their_shifts():
+    from ddct_gym.rollout import RolloutResult, summarize, summarize_groups
+    metrics = {k: np.array([1.0, 3.0, 8.0, 2.0]) for k in ("peak_jerk", "rms_jerk", "friction_work",
+                                                         "friction_work_norm", "shift_duration", "torque_hole", "vdv")}
+    metrics["success"] = np.array([True, False, True, True])
+    metrics["comfort"] = metrics["peak_jerk"] <= 5
+    result = RolloutResult([{}] * 4, metrics, {}, [""] * 4,
+                           ["power-off", "power-on downshift", "power-off", "power-on downshift"])
+    groups = summarize_groups(result)
+    assert list(groups) == ["power-off", "power-on downshift"]  # no upshift in it: no row
+    assert groups["power-off"]["peak_jerk_mean"] == 4.5 and groups["power-off"]["peak_jerk_max"] == 8.0
+    assert groups["power-off"]["comfort_share"] == 0.5 and groups["power-off"]["n"] == 2
+    assert groups["power-on downshift"]["success_rate"] == 0.5
+    assert summarize(result)["friction_work_mean"] == 3.5
+
+
 def test_two_runs_give_identical_tables(small_suite, tmp_path):
     first = _run(tmp_path / "a", small_suite)
     second = _run(tmp_path / "b", small_suite)

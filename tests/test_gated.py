@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 import torch
 
-from agents.gated import PEDAL, GatedPolicy, write_gated
+from agents.gated import FIRST_GEAR_RATIO, PEDAL, RATIO_NEW, GatedPolicy, write_gated
 from agents.loading import AgentFormatError, acting_env_kwargs, load_agent
 from ddct_gym import observation as ob
 from ddct_gym.env import DDCTShiftVectorEnv
+from ddct_gym.params import DDCTParams
 from evaluate import make_policy
 
 PRETRAINED = Path(__file__).parents[1] / "agents" / "pretrained"
@@ -34,6 +35,19 @@ def test_the_power_off_expert_acts_below_the_threshold_and_the_power_on_one_from
     gate = GatedPolicy(Constant(-0.5), Constant(0.5), pedal_below=0.1)
     np.testing.assert_array_equal(gate.predict(obs[:2])[0][:, 0], [-0.5, -0.5])  # one expert for the batch
     np.testing.assert_array_equal(gate.predict(obs[2:])[0][:, 0], [0.5, 0.5])
+
+
+def test_the_first_gear_expert_takes_power_off_downshifts_into_first_gear_only():
+    obs = np.zeros((5, ob.SHIFT_SIZE), dtype=np.float32)
+    obs[:, PEDAL] = [0.0, 0.0, 0.0, 0.6, 0.05]
+    ratios = [FIRST_GEAR_RATIO, DDCTParams().ratio(2), FIRST_GEAR_RATIO * 1.02, FIRST_GEAR_RATIO, FIRST_GEAR_RATIO]
+    obs[:, RATIO_NEW] = np.array(ratios) / ob.SHIFT_SCALE[RATIO_NEW]
+    gate = GatedPolicy(Constant(-0.5), Constant(0.5), 0.1, power_off_first=Constant(0.75))
+    # Into first at pedal 0 and 0.05; into second; 2 % off first gear's ratio; into first at pedal 0.6.
+    np.testing.assert_array_equal(gate.predict(obs)[0][:, 2], [0.75, -0.5, -0.5, 0.5, 0.75])
+    np.testing.assert_array_equal(gate.predict(obs[[0, 4]])[0][:, 0], [0.75, 0.75])  # one expert for the batch
+    two = GatedPolicy(Constant(-0.5), Constant(0.5), 0.1)  # without it, the power-off expert drives them
+    np.testing.assert_array_equal(two.predict(obs)[0][:, 1], [-0.5, -0.5, -0.5, 0.5, -0.5])
 
 
 @pytest.fixture()
@@ -79,4 +93,28 @@ def test_gated_folders_refuse_what_they_cannot_hold(tmp_path, other_scratch):
         load_agent(gated)
     (gated / "config.json").write_text(json.dumps({"agent": "gated", "pedal_below": 2}))
     with pytest.raises(AgentFormatError, match="pedal_below"):
+        load_agent(gated)
+
+
+def test_a_three_expert_folder_drives_each_shift_with_its_expert(tmp_path, other_scratch):
+    third = tmp_path / "third"
+    shutil.copytree(SCRATCH, third)
+    state = torch.load(third / "policy.pth", weights_only=True)
+    state["action_net.bias"] = state["action_net.bias"] - 0.3
+    torch.save(state, third / "policy.pth")
+    gated = write_gated(tmp_path / "gated", SCRATCH, other_scratch, power_off_first=third)
+    policy, _, config = load_agent(gated)
+    assert sorted(config["experts"]) == ["power_off", "power_off_first", "power_on"]
+    assert config["first_gear_ratio"] == FIRST_GEAR_RATIO
+    env = DDCTShiftVectorEnv(4, action_mode="shift")
+    obs, _ = env.reset(seed=[0, 1, 2, 3], options={"scenarios": [
+        {"shift": "2-1", "pedal": 0.0}, {"shift": "3-2", "pedal": 0.0}, {"shift": "2-1", "pedal": 0.6},
+        {"shift": "1-2", "pedal": 0.0}]})
+    acts = [load_agent(f)[0].predict(obs)[0] for f in (SCRATCH, other_scratch, third)]
+    np.testing.assert_array_equal(policy.predict(obs)[0], np.stack([acts[2][0], acts[0][1], acts[1][2], acts[0][3]]))
+    with pytest.raises(ValueError, match="first_gear_ratio"):
+        write_gated(tmp_path / "bad", SCRATCH, other_scratch, power_off_first=third, first_gear_ratio=-1.0)
+    assert not (tmp_path / "bad").exists()
+    shutil.rmtree(gated / "power_off_first")
+    with pytest.raises(AgentFormatError, match="power_off_first"):
         load_agent(gated)
