@@ -4,8 +4,8 @@ optionally a third for power-off downshifts into first gear.
 A transmission is calibrated separately for power-off shifts (the driver's foot off, or nearly
 off, the pedal) and power-on shifts, and per gear pair, because they ask for different things.
 With the pedal down a shift must hand a large torque over without a jerk. With it released only
-the engine's speed must be brought to the new gear's, and the smooth way is to hold the engine
-with the throttle until the oncoming clutch locks at no slip acceleration. The downshift into
+the engine's speed must be brought to the new gear's, and the smooth way is a lock without a
+step in the clutch's torque. The downshift into
 first gear is the exception: it comes at walking speed, where the engine turns barely above its
 stall speed in first, so on a climb it races the stall and the new gear must lock early. A gated
 agent holds two or three trained agent folders and, at every step, acts with
