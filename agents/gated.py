@@ -46,10 +46,11 @@ import numpy as np
 
 from ddct_gym import observation as ob
 from ddct_gym.params import DDCTParams, real_number
+from ddct_gym.rollout import POWER_OFF_PEDAL
 
 GATED = "gated"
 POWER_OFF, POWER_ON, POWER_OFF_FIRST = "power_off", "power_on", "power_off_first"
-PEDAL_BELOW = 0.1  # pedal (0..1) below which a shift counts as power-off
+PEDAL_BELOW = POWER_OFF_PEDAL  # the default gate: where evaluate.py's groups.csv splits power-off shifts off
 FIRST_GEAR_RATIO = DDCTParams().ratio(1)  # the nominal car's overall first-gear ratio
 RATIO_TOLERANCE = 0.01  # relative: gear ratios of one gearbox lie much further apart
 PEDAL, RATIO_NEW = ob.SHIFT_INDEX["pedal"], ob.SHIFT_INDEX["ratio_new"]
