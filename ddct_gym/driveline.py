@@ -315,15 +315,22 @@ def _event_values(cgz: np.ndarray, cg0: np.ndarray, z: np.ndarray, fresh: np.nda
 def _hermite_root(g0: np.ndarray, g1: np.ndarray, d0: np.ndarray, d1: np.ndarray) -> np.ndarray:
     """Root in [0, 1] of the cubic with values g0, g1 and slopes d0, d1 (per unit s) at the
     ends, where g0 > 0 > g1: Newton from the secant root, kept in [0, 1]."""
+    # The Hermite basis as written, h00 = 2 s^3 - 3 s^2 + 1 and so on; the shared terms are
+    # computed once (doubling is exact, so 2 * s3 rounds as 2 * s2 * s does).
     with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.clip(g0 / (g0 - g1), 0.0, 1.0)
+        drop = g0 - g1
+        s = np.clip(g0 / drop, 0.0, 1.0)
         for _ in range(3):
             s2 = s * s
-            h00, h10, h01, h11 = 2 * s2 * s - 3 * s2 + 1, s2 * s - 2 * s2 + s, -2 * s2 * s + 3 * s2, s2 * s - s2
+            s3 = s2 * s
+            three_s2 = 3 * s2
+            two_s3 = 2 * s3
+            h00, h10, h01, h11 = two_s3 - three_s2 + 1, s3 - 2 * s2 + s, three_s2 - two_s3, s3 - s2
             p = h00 * g0 + h10 * d0 + h01 * g1 + h11 * d1
-            dp = (6 * s2 - 6 * s) * (g0 - g1) + (3 * s2 - 4 * s + 1) * d0 + (3 * s2 - 2 * s) * d1
+            dp = (2 * three_s2 - 6 * s) * drop + (three_s2 - 4 * s + 1) * d0 + (three_s2 - 2 * s) * d1
             s = np.clip(np.where(dp != 0.0, s - p / dp, s), 0.0, 1.0)
-    return np.nan_to_num(s, nan=0.5)
+    s[np.isnan(s)] = 0.5
+    return s
 
 
 class _Flow:
@@ -396,30 +403,34 @@ def _locate(flow: _Flow, a: np.ndarray, f: np.ndarray, cgz: np.ndarray, cg0: np.
     guess = np.where(g_start < 0.0, 0.0, guess)
     fired = guess.argmin(axis=1)
     t = np.clip(guess[rows, fired], 0.0, span)
-    lo, hi = np.zeros(n), span.copy()
     immediate = g_start[rows, fired] < 0.0
-    hi[immediate] = 0.0
     z = z0.copy()
-    c = cgz[rows, fired]
-    c0 = cg0[rows, fired]
-    open_ = ~immediate
-    for _ in range(_MAX_NEWTON):
-        o = np.flatnonzero(open_)
-        if o.size == 0:
-            break
-        z_t = flow.at(t[o], o)
-        z[o] = z_t
-        g = np.einsum("ni,ni->n", c[o], z_t) + c0[o]
-        slope = np.einsum("ni,ni->n", c[o], np.einsum("nij,nj->ni", a[o], z_t) + f[o])
-        above = g > 0.0
-        lo[o] = np.where(above, t[o], lo[o])
-        hi[o] = np.where(above, hi[o], t[o])
-        converged = (np.abs(g) <= _EVENT_TOL) | (hi[o] - lo[o] <= _TIME_TOL)
-        open_[o[converged]] = False
-        with np.errstate(divide="ignore", invalid="ignore"):
-            step = t[o] - g / slope
-        inside = (step > lo[o]) & (step < hi[o])
-        t[o] = np.where(converged, t[o], np.where(inside, step, 0.5 * (lo[o] + hi[o])))
+    # The open searches' brackets and rows, compacted as searches converge.
+    o = np.flatnonzero(~immediate)
+    t_o, lo_o, hi_o = t[o], np.zeros(o.size), span[o]
+    c_o, c0_o, a_o, f_o = cgz[o, fired[o]], cg0[o, fired[o]], a[o], f[o]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for _ in range(_MAX_NEWTON):
+            if o.size == 0:
+                break
+            z_t = flow.at(t_o, o)
+            z[o] = z_t
+            g = np.einsum("ni,ni->n", c_o, z_t) + c0_o
+            slope = np.einsum("ni,ni->n", c_o, np.einsum("nij,nj->ni", a_o, z_t) + f_o)
+            above = g > 0.0
+            lo_o = np.where(above, t_o, lo_o)
+            hi_o = np.where(above, hi_o, t_o)
+            converged = (np.abs(g) <= _EVENT_TOL) | (hi_o - lo_o <= _TIME_TOL)
+            step = t_o - g / slope
+            inside = (step > lo_o) & (step < hi_o)
+            t_next = np.where(converged, t_o, np.where(inside, step, 0.5 * (lo_o + hi_o)))
+            t[o] = t_next
+            if converged.any():
+                keep = ~converged
+                o, t_o, lo_o, hi_o = o[keep], t_next[keep], lo_o[keep], hi_o[keep]
+                c_o, c0_o, a_o, f_o = c_o[keep], c0_o[keep], a_o[keep], f_o[keep]
+            else:
+                t_o = t_next
     # t and z are those of the last evaluation, where the function is zero to tolerance.
     t[immediate] = 0.0
     return t, z, fired
@@ -1413,18 +1424,25 @@ class Driveline:
             span = self.h - done[active]
             # The first segment's end is the substep's own result (it found the crossing);
             # after an event the rest of the substep is integrated exactly in the new mode.
-            flow = None if segment == 0 else _Flow(aug, scaling, z[active], self.h)
+            z_active, fresh_active = z[active], fresh[active]
+            flow = None if segment == 0 else _Flow(aug, scaling, z_active, self.h)
             z_end = self._y[vid, 0, :N_STATE].copy() if flow is None else flow.at(span)
-            g_start = _event_values(cgz, cg0, z[active], fresh[active])
-            g_end = _event_values(cgz, cg0, z_end, fresh[active])
+            g_start = _event_values(cgz, cg0, z_active, fresh_active)
+            g_end = _event_values(cgz, cg0, z_end, fresh_active)
             crossing = (g_end.min(axis=1) < 0.0) | (g_start.min(axis=1) < 0.0)
-            z[active[~crossing]] = z_end[~crossing]
-            if not crossing.any():
-                break
-            c = np.flatnonzero(crossing)
-            located = _Flow(aug[c], scaling[c], z[active[c]], self.h) if flow is None else flow.rows(c)
-            t_event, z_event, fired = _locate(located, a[c], f[c], cgz[c], cg0[c], z[active[c]],
-                                              z_end[c], g_start[c], g_end[c], span[c])
+            if crossing.all():  # the usual first segment: every row goes on, none to pick out
+                c = slice(None)
+                located = _Flow(aug, scaling, z_active, self.h) if flow is None else flow
+                t_event, z_event, fired = _locate(located, a, f, cgz.copy(), cg0, z_active, z_end, g_start, g_end,
+                                                  span)
+            else:
+                z[active[~crossing]] = z_end[~crossing]
+                if not crossing.any():
+                    break
+                c = np.flatnonzero(crossing)
+                located = _Flow(aug[c], scaling[c], z_active[c], self.h) if flow is None else flow.rows(c)
+                t_event, z_event, fired = _locate(located, a[c], f[c], cgz[c], cg0[c], z_active[c],
+                                                  z_end[c], g_start[c], g_end[c], span[c])
             hit, veh = active[c], vid[c]
             # Friction work of the segment, then the slip integrals restart at zero.
             self.friction_work[veh] += np.abs(self._w[veh, U_TCL1:U_TCL2 + 1] * z_event[:, Q1:Q2 + 1])
