@@ -15,6 +15,10 @@ arrays; shared ones counted once) over the number of sub-envs.
 
     python benchmarks/bench_env.py [--sizes 1 64 1024 4096] [--steps 200] [--policy paper] [--reference]
                                    [--randomize default|wide] [--sync-sizes 64 1024 | --sync-sizes]
+                                   [--repeats 1]
+
+``--repeats R`` measures every row R times and keeps the fastest (with the figures of that
+run): on a machine shared with other jobs, single runs can differ by a third.
 
 ``--randomize`` draws every episode's car as training does (``robust``'s ranges, or ``wide``);
 then every autoreset computes the step matrices of a new parameter set, and the ``resets us``
@@ -264,6 +268,7 @@ def main() -> None:
     parser.add_argument("--action-mode", default="absolute", choices=("absolute", "delta"))
     parser.add_argument("--policy", default="random", choices=("random", "paper"))
     parser.add_argument("--reference", action="store_true", help="per-vehicle reference products in the driveline")
+    parser.add_argument("--repeats", type=int, default=1, help="measure each row this many times, keep the fastest")
     parser.add_argument("--randomize", default="off", choices=("off", "default", "wide"),
                         help="each episode's car drawn from robust's ranges (default) or the wide ones")
     args = parser.parse_args()
@@ -280,15 +285,19 @@ def main() -> None:
     products = "per-vehicle reference" if args.reference else "grouped"
     print(f"{args.policy} actions, action_mode={args.action_mode}, {products} products, cars: {args.randomize}: "
           f"{events:.3f} clutch events per env-step (nominal cars), {100 * share:.1f} % of env-steps meet one")
-    total, physics = time_single(args.steps * 5, args.action_mode, args.policy, randomize)
+    if args.repeats < 1:
+        parser.error("--repeats must be >= 1")
+    total, physics = min((time_single(args.steps * 5, args.action_mode, args.policy, randomize)
+                          for _ in range(args.repeats)), key=lambda r: r[0])
     print(f"single env (gymnasium.Env, unwrapped): {total * 1e6:.1f} us/step, physics {physics * 1e6:.1f} us, "
           f"env layer +{100 * (total / physics - 1):.0f} %")
     print(f"{'N':>6} {'us/step':>10} {'env-steps/s':>13} {'physics us':>11} {'events us':>10} {'env layer':>10} "
           f"{'resets us':>10} {'limit us':>9} {'x limit':>8} {'bytes/env':>10}")
     native = {}
     for n in args.sizes:
-        total, physics, event_part, reset_part, memory = time_vector(n, args.steps, args.action_mode, args.policy,
-                                                                     randomize)
+        total, physics, event_part, reset_part, memory = min(
+            (time_vector(n, args.steps, args.action_mode, args.policy, randomize) for _ in range(args.repeats)),
+            key=lambda r: r[0])
         limit = limit_time(n)
         native[n] = n / total
         layer = 100 * (total / physics - 1)
