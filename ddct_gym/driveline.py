@@ -1430,19 +1430,13 @@ class Driveline:
             g_start = _event_values(cgz, cg0, z_active, fresh_active)
             g_end = _event_values(cgz, cg0, z_end, fresh_active)
             crossing = (g_end.min(axis=1) < 0.0) | (g_start.min(axis=1) < 0.0)
-            if crossing.all():  # the usual first segment: every row goes on, none to pick out
-                c = slice(None)
-                located = _Flow(aug, scaling, z_active, self.h) if flow is None else flow
-                t_event, z_event, fired = _locate(located, a, f, cgz.copy(), cg0, z_active, z_end, g_start, g_end,
-                                                  span)
-            else:
-                z[active[~crossing]] = z_end[~crossing]
-                if not crossing.any():
-                    break
-                c = np.flatnonzero(crossing)
-                located = _Flow(aug[c], scaling[c], z_active[c], self.h) if flow is None else flow.rows(c)
-                t_event, z_event, fired = _locate(located, a[c], f[c], cgz[c], cg0[c], z_active[c],
-                                                  z_end[c], g_start[c], g_end[c], span[c])
+            z[active[~crossing]] = z_end[~crossing]
+            if not crossing.any():
+                break
+            c = np.flatnonzero(crossing)
+            located = _Flow(aug[c], scaling[c], z_active[c], self.h) if flow is None else flow.rows(c)
+            t_event, z_event, fired = _locate(located, a[c], f[c], cgz[c], cg0[c], z_active[c],
+                                              z_end[c], g_start[c], g_end[c], span[c])
             hit, veh = active[c], vid[c]
             # Friction work of the segment, then the slip integrals restart at zero.
             self.friction_work[veh] += np.abs(self._w[veh, U_TCL1:U_TCL2 + 1] * z_event[:, Q1:Q2 + 1])
