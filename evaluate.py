@@ -276,8 +276,9 @@ def write_report(out: Path, rows: list[dict[str, Any]], group_rows: list[dict[st
              "Metrics, per shift and then averaged over the suite: success (the oncoming clutch locked, the "
              "off-going one released and the throttle back at the pedal, held for 200 ms, within 2 s and without "
              "stalling or over-revving the engine), peak and RMS jerk (m/s^3: the change of the vehicle's "
-             f"acceleration per 10 ms step, divided by 10 ms), comfort share = shifts with peak |jerk| <= "
-             f"{COMFORT_JERK:g} m/s^3, friction work (J: the energy both clutches dissipate while they slip) and "
+             f"acceleration per 10 ms step, divided by 10 ms), comfort share = shifts that succeed with peak |jerk| <= "
+             f"{COMFORT_JERK:g} m/s^3 (a failed shift never counts), friction work (J: the energy both clutches "
+             "dissipate while they slip) and "
              "normalized friction work (over the kinetic energy the engine side must shed or gain), shift duration "
              "(s; a failed shift counts 2.0), torque hole (N m: the deepest drop of the output torque below the lower "
              "of its values before and after the shift), vibration dose value of a - a_pre (m/s^1.75).", ""]

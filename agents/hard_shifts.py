@@ -5,9 +5,10 @@
 Runs the paper controller at every ``time_scale`` of its front and each given policy (an agent
 folder, or any ``evaluate.py`` policy spec) over the suite, and lists the shifts whose lowest
 peak |jerk| over all of them stays above ``COMFORT_JERK`` (10 m/s^3), with the factors drawn for
-each. ``--static-as-kinetic`` reruns the controller's sweep on those shifts with ``mu_static``
-set to ``mu_kinetic``: if their peaks then fall below the bound, the static-to-kinetic breakaway
-is what keeps them above it.
+each. Only runs that complete the shift count, as in the comfort share: a run that fails has no
+peak here (infinite). ``--static-as-kinetic`` reruns the controller's sweep on those shifts with
+``mu_static`` set to ``mu_kinetic``: if their peaks then fall below the bound, the
+static-to-kinetic breakaway is what keeps them above it.
 """
 
 from __future__ import annotations
@@ -27,18 +28,21 @@ from ddct_gym.rollout import rollout
 
 
 def peaks(specs: Sequence[str], scenarios: list[dict[str, Any]]) -> dict[str, np.ndarray]:
-    """Peak |jerk| (m/s^3) per shift of each policy spec (``evaluate.make_policy``'s)."""
+    """Peak |jerk| (m/s^3) per shift of each policy spec (``evaluate.make_policy``'s); infinite
+    where the policy fails the shift."""
     from evaluate import make_policy
 
     out = {}
     for spec in specs:
         policy, wrap, env_kwargs = make_policy(spec)
-        out[spec] = np.asarray(rollout(policy, scenarios, env_kwargs, wrap=wrap).metrics["peak_jerk"], float)
+        m = rollout(policy, scenarios, env_kwargs, wrap=wrap).metrics
+        out[spec] = np.where(m["success"], np.asarray(m["peak_jerk"], float), np.inf)
     return out
 
 
 def lowest_peaks(specs: Sequence[str], scenarios: list[dict[str, Any]]) -> np.ndarray:
-    """Each shift's lowest peak |jerk| (m/s^3) over the policy specs."""
+    """Each shift's lowest peak |jerk| (m/s^3) over the policy specs that complete it (infinite
+    where none does)."""
     return np.min(np.array(list(peaks(specs, scenarios).values())), axis=0)
 
 
@@ -70,6 +74,10 @@ def describe(scenario: dict[str, Any]) -> str:
             f"grade {scenario.get('grade', 0.0):+.3f}")
 
 
+def _lowest(peak: float) -> str:
+    return f"lowest peak {peak:.2f} m/s^3" if np.isfinite(peak) else "no run completes it"
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("suite", help="a suite name or JSON file (suites.load)")
@@ -82,12 +90,12 @@ def main(argv: list[str] | None = None) -> None:
     print(f"{args.suite}: {hard.size} of {len(scenarios)} shifts above {COMFORT_JERK:g} m/s^3 for the controller's "
           f"{len(FRONT_TIME_SCALES)} time_scale settings and {len(args.policy)} other policies")
     for i, low in zip(hard.tolist(), lowest.tolist(), strict=True):
-        print(f"  #{i}: {describe(scenarios[i])}; lowest peak {low:.2f} m/s^3")
+        print(f"  #{i}: {describe(scenarios[i])}; {_lowest(low)}")
     if args.static_as_kinetic and hard.size:
         flat = static_as_kinetic([scenarios[i] for i in hard])
         best = lowest_peaks(sweep_specs(), flat)
-        print("with mu_static = mu_kinetic, the controller's lowest peak: "
-              + ", ".join(f"#{i} {b:.2f}" for i, b in zip(hard.tolist(), best.tolist(), strict=True)) + " m/s^3")
+        print("with mu_static = mu_kinetic, the controller's sweep: "
+              + ", ".join(f"#{i} {_lowest(b)}" for i, b in zip(hard.tolist(), best.tolist(), strict=True)))
 
 
 if __name__ == "__main__":

@@ -62,10 +62,16 @@ def normalized_friction_work(work: np.ndarray, inertia_engine: float, inertia_in
     return np.asarray(work) / (0.5 * (inertia_engine + inertia_input) * np.asarray(delta_omega) ** 2)
 
 
-def comfort_share(peak: np.ndarray) -> float:
-    """Share of shifts with peak |J| <= ``COMFORT_JERK``."""
-    peak = np.asarray(peak, dtype=float)
-    return float(np.mean(peak <= COMFORT_JERK)) if peak.size else float("nan")
+def comfort_share(peak: np.ndarray, success: np.ndarray) -> float:
+    """Share of all shifts that complete with peak |J| <= ``COMFORT_JERK``.
+
+    A shift that fails (stalls, over-revs or times out) never counts as within the bound, whatever
+    its jerk: a clutch that never takes the torque over shifts without a jerk, but it does not shift.
+    """
+    peak, success = np.asarray(peak, dtype=float), np.asarray(success, dtype=bool)
+    if peak.shape != success.shape:
+        raise ValueError(f"peak and success differ in shape: {peak.shape} and {success.shape}")
+    return float(np.mean(success & (peak <= COMFORT_JERK))) if peak.size else float("nan")
 
 
 def front_work(jerk: float, front_jerk: np.ndarray, front_work_values: np.ndarray) -> float:

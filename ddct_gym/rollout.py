@@ -134,7 +134,7 @@ def _measure(env: DDCTShiftVectorEnv, scenarios: list[dict[str, Any]], traces: d
         "success": success,
         "peak_jerk": peak,
         "rms_jerk": metrics.rms_jerk(accel, CONTROL_DT),
-        "comfort": peak <= COMFORT_JERK,
+        "comfort": success & (peak <= COMFORT_JERK),  # a failed shift is never comfortable
         "friction_work": work,
         "friction_work_norm": metrics.normalized_friction_work(work, p.inertia_engine, p.inertia_input, delta),
         "shift_duration": duration,

@@ -54,8 +54,28 @@ def test_friction_work_equals_the_integral_of_slip_power():
     assert dl.friction_work[0, 0] == pytest.approx(0.0, abs=1e-9)
 
 
-def test_comfort_share():
-    assert metrics.comfort_share(np.array([3.0, 12.0, 9.9, 10.0])) == 0.75
+def test_comfort_share_counts_only_shifts_that_succeed():
+    peak = np.array([3.0, 12.0, 9.9, 10.0])
+    assert metrics.comfort_share(peak, np.ones(4, dtype=bool)) == 0.75
+    assert metrics.comfort_share(peak, np.array([True, True, False, True])) == 0.5
+    with pytest.raises(ValueError, match="shape"):
+        metrics.comfort_share(peak, np.ones(3, dtype=bool))
+
+
+def test_a_policy_that_never_shifts_is_never_comfortable():
+    """Holding the old gear (the zero action of the shift mode holds both forces) runs into the time
+    limit without a jerk; those shifts fail, and none counts as within the comfort bound."""
+    from ddct_gym import suites
+    from ddct_gym.rollout import rollout, summarize
+
+    class Hold:
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return np.zeros((len(obs), 3), dtype=np.float32), state
+
+    result = rollout(Hold(), suites.load("standard")[::8], {"action_mode": "shift"})
+    assert set(result.failure) == {"timeout"}
+    assert (result.metrics["peak_jerk"] <= metrics.COMFORT_JERK).all()  # smooth, but no shift
+    assert not result.metrics["comfort"].any() and summarize(result)["comfort_share"] == 0.0
 
 
 def test_suites_ship_as_generated_and_round_trip(tmp_path):
@@ -103,4 +123,5 @@ def test_the_env_measures_jerk_as_the_metrics_define_it():
         trace = result.trace(i)
         np.testing.assert_allclose(metrics.jerk(trace["accel"])[1:], trace["jerk"][1:], rtol=1e-9, atol=1e-9)
         assert metrics.peak_jerk(trace["accel"]) == pytest.approx(result.metrics["peak_jerk"][i], rel=1e-9)
-    assert metrics.comfort_share(result.metrics["peak_jerk"]) == np.mean(result.metrics["comfort"])
+    assert metrics.comfort_share(result.metrics["peak_jerk"], result.metrics["success"]) == np.mean(
+        result.metrics["comfort"])
