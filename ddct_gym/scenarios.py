@@ -61,10 +61,14 @@ class Shift:
 
 def parse_shift(name: str) -> Shift:
     """``"1-2"`` -> Shift; unknown names raise ``ValueError``."""
-    if name not in SHIFTS:
+    shift = _SHIFT_BY_NAME.get(name) if isinstance(name, str) else None
+    if shift is None:
         raise ValueError(f"unknown shift {name!r}; known shifts: {', '.join(SHIFTS)}")
-    old, new = (int(g) for g in name.split("-"))
-    return Shift(name, old, new)
+    return shift
+
+
+# Every autoreset parses its shift's name several times: one frozen Shift per name, made once.
+_SHIFT_BY_NAME = {name: Shift(name, *(int(g) for g in name.split("-"))) for name in SHIFTS}
 
 
 def schedule_speed_kmh(shift: str, pedal: float) -> float:
