@@ -19,7 +19,10 @@ and suite), ``groups.csv`` (one row per policy, suite and kind of shift: power-o
 upshift, power-on downshift), ``fig7_upshift_1-2.png`` / ``fig8_downshift_2-1.png`` (the paper's two shifts,
 all policies overlaid), ``bars_<suite>.png`` (peak jerk and friction work per shift type),
 ``front_<suite>.png`` (with ``--front``: the paper controller's time_scale sweep as its
-jerk-versus-friction-work front, every other policy as a point), and
+jerk-versus-friction-work front, every other policy as a point), ``per_shift_<suite>.png``
+(with ``--front``: the spread of the per-shift savings), ``comfort_<suite>.png`` (with
+``--front``: per policy and sweep setting, the shifts that complete within the comfort bound,
+those that complete above it, and those that fail), and
 ``traces/<policy>__<suite>.npz`` (every per-step trace, for users' own plots). An existing,
 non-empty ``--out`` is refused unless ``--overwrite`` (which clears it first).
 
@@ -300,8 +303,9 @@ def write_report(out: Path, rows: list[dict[str, Any]], group_rows: list[dict[st
         if args.front:
             front_png = front_figure(out, name, results, args, suite)
             spread = per_shift_figure(out, name, results, args, suite)
+            comfort = comfort_figure(out, name, results, args, suite)
             lines += [*front_table(results, args, suite), f"![{name} front]({front_png})", "",
-                      f"![{name} per-shift savings]({spread})", ""]
+                      f"![{name} per-shift savings]({spread})", "", f"![{name} comfort]({comfort})", ""]
     lines += ["## The paper's two shifts", ""] + [f"![{f}]({f})" for f in figures] + [""]
     lines += ["## Wall time per run (one batch on the native vector env)", "",
               "| policy | suite | s |", "|---|---|---|"]
@@ -413,15 +417,48 @@ def per_shift_figure(out: Path, suite: str, results: dict[tuple[str, str], Rollo
                    "share of shifts with at most that saving")
 
 
-def _finish(fig: Any, ax: Any, path: Path, title: str, xlabel: str, ylabel: str) -> str:
-    """Label, save and close a one-axes figure; its file name."""
+def comfort_figure(out: Path, suite: str, results: dict[tuple[str, str], RolloutResult], args: Args,
+                   suite_key: str) -> str:
+    """Per policy and sweep setting, one bar of the suite's shifts: completed within the comfort
+    bound, completed above it, failed (which never count as within it)."""
+    import matplotlib.pyplot as plt
+
+    sweep = [f"paper:time_scale={x:g}" for x in _front_scales(args.front_scales)]
+    specs = [*args.policy, *(s for s in sweep if s not in args.policy)]
+    labels, parts = [], []
+    for spec in specs:
+        m = results[(spec, suite_key)].metrics
+        ok = np.asarray(m["success"], dtype=bool)
+        within = ok & (np.asarray(m["peak_jerk"]) <= COMFORT_JERK)
+        labels.append(label_of(spec, args))
+        parts.append((within.sum(), (ok & ~within).sum(), (~ok).sum()))
+    counts = np.array(parts, dtype=float).T
+    fig, ax = plt.subplots(figsize=(7, 0.3 * len(specs) + 2.0))
+    rows = np.arange(len(specs))[::-1]
+    left = np.zeros(len(specs))
+    for values, name, color in zip(counts, (f"completed, peak <= {COMFORT_JERK:g} m/s$^3$",
+                                            f"completed, peak > {COMFORT_JERK:g} m/s$^3$", "failed"),
+                                   ("tab:green", "tab:orange", "tab:gray"), strict=True):
+        ax.barh(rows, values, left=left, color=color, label=name)
+        left += values
+    for row, within in zip(rows, counts[0], strict=True):
+        ax.annotate(f"{within:.0f}", (within, row), xytext=(-3, 0), textcoords="offset points", ha="right",
+                    va="center", fontsize=7, color="white")
+    ax.set_yticks(rows, labels, fontsize=8)
+    return _finish(fig, ax, out / f"comfort_{suite}.png", f"suite {suite}: shifts within the comfort bound",
+                   "shifts", "", legend={"loc": "upper center", "bbox_to_anchor": (0.5, -0.09), "ncol": 3})
+
+
+def _finish(fig: Any, ax: Any, path: Path, title: str, xlabel: str, ylabel: str,
+            legend: dict[str, Any] | None = None) -> str:
+    """Label, save and close a one-axes figure (``legend``: ``ax.legend``'s placement); its file name."""
     import matplotlib.pyplot as plt
 
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, **(legend or {}))
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)

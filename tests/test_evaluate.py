@@ -47,7 +47,8 @@ def test_evaluation_writes_a_full_report(small_suite, tmp_path):
     # The default knob is a point of the front: 0 % below it, target not met.
     work = float(rows[0]["friction_work_mean"])
     assert f"| paper | {float(rows[0]['peak_jerk_mean']):.2f} | {work:.0f} | {work:.0f} | +0.0% |" in report
-    for name in ("fig7_upshift_1-2.png", "fig8_downshift_2-1.png", "bars_small.png", "front_small.png"):
+    for name in ("fig7_upshift_1-2.png", "fig8_downshift_2-1.png", "bars_small.png", "front_small.png",
+                 "per_shift_small.png", "comfort_small.png"):
         assert (tmp_path / name).stat().st_size > 10_000, name
     traces = np.load(tmp_path / "traces" / "paper__small.npz")
     assert json.loads(str(traces["scenarios"]))[2]["params"] == {"vehicle_mass": 1800.0}
