@@ -73,3 +73,15 @@ def test_shipped_plan_agent_keeps_its_observation_layout_and_its_plans():
     # to float32 round-off: BLAS kernels differ between machines in the last bits of a product
     np.testing.assert_allclose(plan, np.array([[0.4223004877567291, -0.372414767742157],
                                                [0.990148663520813, -0.6564626693725586]]), rtol=0, atol=1e-6)
+
+
+def test_gated_agent_keeps_more_wide_shifts_within_the_bound_than_any_controller_setting():
+    """On ``robust_wide`` the shipped gated agent completes more shifts within 10 m/s^3 than the
+    paper controller at any ``time_scale`` of its sweep (failed shifts never count)."""
+    from baselines import FRONT_TIME_SCALES, PaperController
+
+    scenarios = suites.load("robust_wide")
+    policy, wrap, config = load_agent(Path(__file__).parents[1] / "agents" / "pretrained" / "ppo_gated")
+    gated = rollout(policy, scenarios, acting_env_kwargs(config), wrap=wrap).metrics["comfort"].sum()
+    sweep = {x: rollout(PaperController(time_scale=x), scenarios).metrics["comfort"].sum() for x in FRONT_TIME_SCALES}
+    assert gated > max(sweep.values()), (gated, sweep)
