@@ -428,8 +428,7 @@ def comfort_figure(out: Path, suite: str, results: dict[tuple[str, str], Rollout
     labels, parts = [], []
     for spec in specs:
         m = results[(spec, suite_key)].metrics
-        ok = np.asarray(m["success"], dtype=bool)
-        within = ok & (np.asarray(m["peak_jerk"]) <= COMFORT_JERK)
+        ok, within = np.asarray(m["success"], dtype=bool), np.asarray(m["comfort"], dtype=bool)
         labels.append(label_of(spec, args))
         parts.append((within.sum(), (ok & ~within).sum(), (~ok).sum()))
     counts = np.array(parts, dtype=float).T

@@ -14,8 +14,9 @@ import numpy as np
 
 from ddct_gym.env import COMFORT_JERK, CONTROL_DT
 
-__all__ = ["COMFORT_JERK", "CONTROL_DT", "comfort_share", "front_work", "jerk", "normalized_friction_work",
-           "peak_jerk", "rms_jerk", "shift_speed_change", "torque_hole", "vibration_dose_value"]
+__all__ = ["COMFORT_JERK", "CONTROL_DT", "comfort_share", "comfortable", "front_work", "jerk",
+           "normalized_friction_work", "peak_jerk", "rms_jerk", "shift_speed_change", "torque_hole",
+           "vibration_dose_value"]
 
 
 def jerk(accel: np.ndarray, dt: float = CONTROL_DT) -> np.ndarray:
@@ -62,16 +63,22 @@ def normalized_friction_work(work: np.ndarray, inertia_engine: float, inertia_in
     return np.asarray(work) / (0.5 * (inertia_engine + inertia_input) * np.asarray(delta_omega) ** 2)
 
 
-def comfort_share(peak: np.ndarray, success: np.ndarray) -> float:
-    """Share of all shifts that complete with peak |J| <= ``COMFORT_JERK``.
+def comfortable(peak: np.ndarray, success: np.ndarray) -> np.ndarray:
+    """Per shift: it completed with peak |J| <= ``COMFORT_JERK``.
 
-    A shift that fails (stalls, over-revs or times out) never counts as within the bound, whatever
-    its jerk: a clutch that never takes the torque over shifts without a jerk, but it does not shift.
+    A shift that fails (stalls, over-revs or times out) is never within the bound, whatever its
+    jerk: a clutch that never takes the torque over shifts without a jerk, but it does not shift.
     """
     peak, success = np.asarray(peak, dtype=float), np.asarray(success, dtype=bool)
     if peak.shape != success.shape:
         raise ValueError(f"peak and success differ in shape: {peak.shape} and {success.shape}")
-    return float(np.mean(success & (peak <= COMFORT_JERK))) if peak.size else float("nan")
+    return success & (peak <= COMFORT_JERK)
+
+
+def comfort_share(peak: np.ndarray, success: np.ndarray) -> float:
+    """Share of all shifts that are ``comfortable``."""
+    within = comfortable(peak, success)
+    return float(np.mean(within)) if within.size else float("nan")
 
 
 def front_work(jerk: float, front_jerk: np.ndarray, front_work_values: np.ndarray) -> float:

@@ -15,7 +15,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from ddct_gym import metrics
-from ddct_gym.env import COMFORT_JERK, CONTROL_DT, DDCTShiftVectorEnv
+from ddct_gym.env import CONTROL_DT, DDCTShiftVectorEnv
 
 TRACE_KEYS = ("time", "omega_e", "omega_in", "omega_cl1", "omega_cl2", "omega_out", "omega_w", "v", "accel", "jerk",
               "T_e", "T_in", "T_cl1", "T_cl2", "T_out", "F1", "F2", "throttle", "lock", "friction_work")
@@ -134,7 +134,7 @@ def _measure(env: DDCTShiftVectorEnv, scenarios: list[dict[str, Any]], traces: d
         "success": success,
         "peak_jerk": peak,
         "rms_jerk": metrics.rms_jerk(accel, CONTROL_DT),
-        "comfort": success & (peak <= COMFORT_JERK),  # a failed shift is never comfortable
+        "comfort": metrics.comfortable(peak, success),
         "friction_work": work,
         "friction_work_norm": metrics.normalized_friction_work(work, p.inertia_engine, p.inertia_input, delta),
         "shift_duration": duration,
