@@ -103,12 +103,23 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from ddct_gym.engine import EngineMap
 from ddct_gym.linalg import balance, expm
 from ddct_gym.params import DDCTParams, check_gear, real_number
+
+# np.einsum and np.clip are Python wrappers around these C functions. The event path calls
+# them hundreds of times per step, on a few rows each, where the wrapper costs more than the
+# arithmetic; the functions and so the results are the same.
+try:  # numpy >= 2
+    from numpy._core.multiarray import c_einsum as _einsum
+    from numpy._core.umath import clip as _clip
+except ImportError:  # numpy 1.x
+    from numpy.core.multiarray import c_einsum as _einsum
+    from numpy.core.umath import clip as _clip
 
 # State z (8) and the full vector w = [z, inputs] (15) that the matrices act on. The
 # engine and road torques come last: within a control step they are linear in omega_e and
@@ -143,6 +154,7 @@ _SPARE = _COLUMN_BLOCK - 1  # zero columns after a plan's vehicles, to pad the l
 _SERIES_TERMS = 31   # Taylor terms of a segment's flow; with ||B h|| <= 4.5 the tail is < 1e-16
 _SERIES_BLOCK = 16
 _SERIES_NORM = 4.5
+_SCALAR_ROOTS = 24  # up to this many Hermite roots are found in Python floats
 _SERIES_POWERS = np.arange(_SERIES_TERMS + 1)
 _SERIES_INV_FACTORIAL = 1.0 / np.cumprod(np.maximum(_SERIES_POWERS, 1)).astype(float)
 _EVENT_TOL = 1e-8  # rad/s for slips, N m for capacities
@@ -306,29 +318,53 @@ def _discretize(a: np.ndarray, b: np.ndarray, cg: np.ndarray, h: float) -> tuple
 def _event_values(cgz: np.ndarray, cg0: np.ndarray, z: np.ndarray, fresh: np.ndarray) -> np.ndarray:
     """Event functions g (n, 4) at states z; the one that just fired (``fresh`` >= 0) is
     masked, since it starts at zero."""
-    g = np.einsum("nij,nj->ni", cgz, z) + cg0
-    rows = np.flatnonzero(fresh >= 0)
+    g = _einsum("nij,nj->ni", cgz, z) + cg0
+    rows = (fresh >= 0).nonzero()[0]
     g[rows, fresh[rows]] = np.inf
     return g
 
 
-def _hermite_root(g0: np.ndarray, g1: np.ndarray, d0: np.ndarray, d1: np.ndarray) -> np.ndarray:
-    """Root in [0, 1] of the cubic with values g0, g1 and slopes d0, d1 (per unit s) at the
-    ends, where g0 > 0 > g1: Newton from the secant root, kept in [0, 1]."""
+def _hermite_newton(s: Any, drop: Any, g0: Any, g1: Any, d0: Any, d1: Any) -> tuple[Any, Any]:
+    """Value and slope (per unit s) at s of the cubic Hermite interpolant; arrays or floats."""
     # The Hermite basis as written, h00 = 2 s^3 - 3 s^2 + 1 and so on; the shared terms are
     # computed once (doubling is exact, so 2 * s3 rounds as 2 * s2 * s does).
+    s2 = s * s
+    s3 = s2 * s
+    three_s2 = 3 * s2
+    two_s3 = 2 * s3
+    h00, h10, h01, h11 = two_s3 - three_s2 + 1, s3 - 2 * s2 + s, three_s2 - two_s3, s3 - s2
+    p = h00 * g0 + h10 * d0 + h01 * g1 + h11 * d1
+    dp = (2 * three_s2 - 6 * s) * drop + (three_s2 - 4 * s + 1) * d0 + (three_s2 - 2 * s) * d1
+    return p, dp
+
+
+def _clip_unit(x: float) -> float:
+    """``np.clip(x, 0.0, 1.0)`` of one float, NaN kept."""
+    if x != x:
+        return x
+    return (x if x < 1.0 else 1.0) if x > 0.0 else 0.0
+
+
+def _hermite_root(g0: np.ndarray, g1: np.ndarray, d0: np.ndarray, d1: np.ndarray) -> np.ndarray:
+    """Roots in [0, 1] of the cubics with values g0, g1 and slopes d0, d1 (per unit s) at the
+    ends, where g0 > 0 > g1: Newton from the secant root, kept in [0, 1] (1-D arrays)."""
+    if g0.size <= _SCALAR_ROOTS:
+        # Python floats round every operation as numpy does, at a tenth of a call's cost.
+        roots = []
+        for a, b, c, d in zip(g0.tolist(), g1.tolist(), d0.tolist(), d1.tolist(), strict=True):
+            drop = a - b  # > 0
+            s = _clip_unit(a / drop)
+            for _ in range(3):
+                p, dp = _hermite_newton(s, drop, a, b, c, d)
+                s = _clip_unit(s - p / dp if dp != 0.0 else s)
+            roots.append(0.5 if s != s else s)
+        return np.array(roots)
     with np.errstate(divide="ignore", invalid="ignore"):
         drop = g0 - g1
-        s = np.clip(g0 / drop, 0.0, 1.0)
+        s = _clip(g0 / drop, 0.0, 1.0)
         for _ in range(3):
-            s2 = s * s
-            s3 = s2 * s
-            three_s2 = 3 * s2
-            two_s3 = 2 * s3
-            h00, h10, h01, h11 = two_s3 - three_s2 + 1, s3 - 2 * s2 + s, three_s2 - two_s3, s3 - s2
-            p = h00 * g0 + h10 * d0 + h01 * g1 + h11 * d1
-            dp = (2 * three_s2 - 6 * s) * drop + (three_s2 - 4 * s + 1) * d0 + (three_s2 - 2 * s) * d1
-            s = np.clip(np.where(dp != 0.0, s - p / dp, s), 0.0, 1.0)
+            p, dp = _hermite_newton(s, drop, g0, g1, d0, d1)
+            s = _clip(np.where(dp != 0.0, s - p / dp, s), 0.0, 1.0)
     s[np.isnan(s)] = 0.5
     return s
 
@@ -371,14 +407,14 @@ class _Flow:
     def at(self, t: np.ndarray, rows: np.ndarray | slice = slice(None)) -> np.ndarray:
         """States at times t (s) of the segments ``rows``."""
         weights = np.power((t / self.h)[:, None], _SERIES_POWERS) * _SERIES_INV_FACTORIAL
-        z = np.einsum("nk,nki->ni", weights, self.u[rows])[:, :N_STATE] * self.scaling[rows, :N_STATE]
+        z = _einsum("nk,nki->ni", weights, self.u[rows])[:, :N_STATE] * self.scaling[rows, :N_STATE]
         if self.exact.size:
             chosen = np.arange(self.u.shape[0])[rows]
             hit = np.flatnonzero(np.isin(chosen, self.exact))
             if hit.size:
                 c = chosen[hit]
                 e = expm(self.aug[c] * t[hit, None, None], self.scaling[c])
-                z[hit] = np.einsum("nij,nj->ni", e[:, :N_STATE, :N_STATE], self.z0[c]) + e[:, :N_STATE, N_STATE]
+                z[hit] = _einsum("nij,nj->ni", e[:, :N_STATE, :N_STATE], self.z0[c]) + e[:, :N_STATE, N_STATE]
         return z
 
 
@@ -394,19 +430,18 @@ def _locate(flow: _Flow, a: np.ndarray, f: np.ndarray, cgz: np.ndarray, cg0: np.
     """
     n = z0.shape[0]
     rows = np.arange(n)
-    rate0 = np.einsum("nij,nj->ni", cgz, np.einsum("nij,nj->ni", a, z0) + f) * span[:, None]
-    rate1 = np.einsum("nij,nj->ni", cgz, np.einsum("nij,nj->ni", a, z1) + f) * span[:, None]
-    cross = (g_end < 0.0) & (g_start >= 0.0) & np.isfinite(g_start)
-    guess = np.where(cross, span[:, None] * _hermite_root(np.where(cross, g_start, 1.0), np.where(cross, g_end, -1.0),
-                                                         np.where(cross, rate0, 0.0), np.where(cross, rate1, 0.0)),
-                     np.inf)
-    guess = np.where(g_start < 0.0, 0.0, guess)
+    rate0 = _einsum("nij,nj->ni", cgz, _einsum("nij,nj->ni", a, z0) + f) * span[:, None]
+    rate1 = _einsum("nij,nj->ni", cgz, _einsum("nij,nj->ni", a, z1) + f) * span[:, None]
+    cross = ((g_end < 0.0) & (g_start >= 0.0) & np.isfinite(g_start)).nonzero()
+    guess = np.full(g_start.shape, np.inf)
+    guess[cross] = span[cross[0]] * _hermite_root(g_start[cross], g_end[cross], rate0[cross], rate1[cross])
+    guess[g_start < 0.0] = 0.0
     fired = guess.argmin(axis=1)
-    t = np.clip(guess[rows, fired], 0.0, span)
+    t = _clip(guess[rows, fired], 0.0, span)
     immediate = g_start[rows, fired] < 0.0
     z = z0.copy()
     # The open searches' brackets and rows, compacted as searches converge.
-    o = np.flatnonzero(~immediate)
+    o = (~immediate).nonzero()[0]
     t_o, lo_o, hi_o = t[o], np.zeros(o.size), span[o]
     c_o, c0_o, a_o, f_o = cgz[o, fired[o]], cg0[o, fired[o]], a[o], f[o]
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -415,8 +450,8 @@ def _locate(flow: _Flow, a: np.ndarray, f: np.ndarray, cgz: np.ndarray, cg0: np.
                 break
             z_t = flow.at(t_o, o)
             z[o] = z_t
-            g = np.einsum("ni,ni->n", c_o, z_t) + c0_o
-            slope = np.einsum("ni,ni->n", c_o, np.einsum("nij,nj->ni", a_o, z_t) + f_o)
+            g = _einsum("ni,ni->n", c_o, z_t) + c0_o
+            slope = _einsum("ni,ni->n", c_o, _einsum("nij,nj->ni", a_o, z_t) + f_o)
             above = g > 0.0
             lo_o = np.where(above, t_o, lo_o)
             hi_o = np.where(above, hi_o, t_o)
@@ -953,7 +988,7 @@ class Driveline:
         """Slip directions that sign the slip event functions; +1 for a locked clutch,
         whose slip function is inactive."""
         dirs = self.slip_dir[idx].copy()
-        locked = np.flatnonzero(self.lock[idx])
+        locked = self.lock[idx].nonzero()[0]
         dirs[locked, self.lock[idx][locked] - 1] = 1.0
         return dirs
 
@@ -1172,7 +1207,7 @@ class Driveline:
         hit = at = local = np.zeros(0, dtype=np.int64)
         if met:
             crossed = low < 0.0
-            hit = np.flatnonzero(crossed.any(axis=0))
+            hit = crossed.any(axis=0).nonzero()[0]
             local = crossed[:, hit].argmax(axis=0)
             at = local if whole else start[hit] + local
             w[ids[hit], :N_STATE] = slots[local, _S_Z, hit]
@@ -1225,7 +1260,7 @@ class Driveline:
         """Substep log of a pass: each column's state after each of its first ``ran`` substeps."""
         rows = [_S_Z.start + c for c in _LOG_COLUMNS]
         for j in range(int(ran.max(initial=0))):
-            live = np.flatnonzero(j < ran)
+            live = (j < ran).nonzero()[0]
             log[ids[live], start[live] + j + 1] = slots[j + 1][rows][:, live].T
 
     def _substeps_deferred(self, log: np.ndarray | None) -> None:
@@ -1400,8 +1435,8 @@ class Driveline:
         u[:, B_TE:B_TROAD + 1] = self._offset[ids]
         cg = self._tab["cg"][keys, mode]
         cg[:, 0:2] *= self._event_dirs(ids)[:, :, None]
-        return (a, np.einsum("nij,nj->ni", b, u), cg[:, :, :N_STATE],
-                np.einsum("nij,nj->ni", cg[:, :, N_STATE:], self._w[ids, N_STATE:]))
+        return (a, _einsum("nij,nj->ni", b, u), cg[:, :, :N_STATE],
+                _einsum("nij,nj->ni", cg[:, :, N_STATE:], self._w[ids, N_STATE:]))
 
     def _resolve_events(self, ids: np.ndarray, t_substep: np.ndarray) -> None:
         """Integrate the substeps starting at ``t_substep`` (s, per vehicle) of vehicles
@@ -1433,7 +1468,7 @@ class Driveline:
             z[active[~crossing]] = z_end[~crossing]
             if not crossing.any():
                 break
-            c = np.flatnonzero(crossing)
+            c = crossing.nonzero()[0]
             located = _Flow(aug[c], scaling[c], z_active[c], self.h) if flow is None else flow.rows(c)
             t_event, z_event, fired = _locate(located, a[c], f[c], cgz[c], cg0[c], z_active[c],
                                               z_end[c], g_start[c], g_end[c], span[c])
@@ -1468,7 +1503,7 @@ class Driveline:
         holds = np.zeros(veh.size, dtype=bool)
         if candidate.any():
             cv = veh[candidate]
-            g = np.einsum("nij,nj->ni", self._tab["cg"][self._key[cv], clutch[candidate] + 1, 2:4], self._w[cv])
+            g = _einsum("nij,nj->ni", self._tab["cg"][self._key[cv], clutch[candidate] + 1, 2:4], self._w[cv])
             holds[candidate] = g.min(axis=1) >= 0.0
         reverse = ~unlock & ~holds
         rows = np.arange(veh.size)

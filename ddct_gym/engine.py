@@ -57,8 +57,9 @@ class EngineMap:
         applies when ``omega_e`` is above the cut speed. Returns (a in N m, b in N m s/rad).
         """
         throttle = np.where(omega_e > self.fuel_cut_speed, 0.0, throttle)
-        cell = np.searchsorted(self._inner_speeds, omega_e, side="right")
-        col = np.searchsorted(self._inner_throttles, throttle, side="right")
+        # the methods, not np.searchsorted's Python wrapper: this runs every control step
+        cell = self._inner_speeds.searchsorted(omega_e, side="right")
+        col = self._inner_throttles.searchsorted(throttle, side="right")
         frac = (throttle - self.throttle_nodes[col]) * self._inv_dthrottle[col]
         lo = cell * self._n_throttle + col
         hi = lo + self._n_throttle

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from ddct_gym import driveline
 from ddct_gym.driveline import Driveline
 from ddct_gym.params import DDCTParams
 
@@ -154,3 +155,20 @@ def test_matrix_table_drops_rows_no_vehicle_uses():
         fresh.step(np.full((2, 2), 800.0), np.full(2, 0.4))
     np.testing.assert_array_equal(dl.state[[0, 2]], fresh.state)
     np.testing.assert_array_equal(dl.signals[[0, 2]], fresh.signals)
+
+
+def test_hermite_roots_in_python_floats_equal_the_array_path(monkeypatch):
+    """Few roots are found in Python floats, many with arrays: the same numbers either way,
+    also where a slope vanishes or the inputs overflow."""
+    rng = np.random.default_rng(5)
+    n = 400
+    g0 = rng.uniform(0.0, 1.0, n) * 10.0 ** rng.integers(-12, 6, n)
+    g1 = -rng.uniform(0.0, 1.0, n) * 10.0 ** rng.integers(-12, 6, n)
+    d0, d1 = (rng.normal(0.0, 1.0, n) * 10.0 ** rng.integers(-12, 8, n) for _ in range(2))
+    g0[:20], d0[20:40], d1[20:40], g1[40:50], d0[50:60] = 0.0, 0.0, 0.0, -np.inf, 1e300
+    monkeypatch.setattr(driveline, "_SCALAR_ROOTS", 0)
+    array = driveline._hermite_root(g0, g1, d0, d1)
+    monkeypatch.setattr(driveline, "_SCALAR_ROOTS", n)
+    floats = driveline._hermite_root(g0, g1, d0, d1)
+    assert np.isnan(array).sum() == 0 and ((array >= 0.0) & (array <= 1.0)).all()
+    np.testing.assert_array_equal(floats, array)
