@@ -384,7 +384,7 @@ class _Flow:
         n = z0.shape[0]
         self.aug, self.scaling, self.z0, self.h = aug, scaling, z0, h
         b = aug * (h * scaling[:, None, :] / scaling[:, :, None])
-        self.exact = np.flatnonzero(np.abs(b).sum(axis=-2).max(axis=-1) > _SERIES_NORM)
+        self.exact = (np.maximum.reduce(np.add.reduce(np.abs(b), axis=-2), axis=-1) > _SERIES_NORM).nonzero()[0]
         # Columns (B h)^k x0, k < 32, by doubling: [B^m x0 ... B^(2m-1) x0] = B^m [x0 ... B^(m-1) x0].
         u = np.empty((n, N_STATE + 1, 2 * _SERIES_BLOCK))
         u[:, :N_STATE, 0] = z0 / scaling[:, :N_STATE]
@@ -687,8 +687,9 @@ class Driveline:
             # small signatures sort by radix
             order = np.argsort(sig.astype(np.int16) if len(self._keys) < 2730 else sig, kind="stable")
             s = sig[order]
-            starts = np.flatnonzero(np.concatenate(([True], s[1:] != s[:-1])))
-            lengths = np.diff(np.append(starts, n))
+            bounds = np.concatenate(([True], s[1:] != s[:-1], [True])).nonzero()[0]
+            starts = bounds[:-1]
+            lengths = bounds[1:] - starts
         short = lengths < _MIN_RUN
         stacked = n
         if np.count_nonzero(short) > _MAX_SHORT_RUNS:
@@ -987,9 +988,10 @@ class Driveline:
     def _event_dirs(self, idx: np.ndarray) -> np.ndarray:
         """Slip directions that sign the slip event functions; +1 for a locked clutch,
         whose slip function is inactive."""
-        dirs = self.slip_dir[idx].copy()
-        locked = self.lock[idx].nonzero()[0]
-        dirs[locked, self.lock[idx][locked] - 1] = 1.0
+        dirs = self.slip_dir[idx]  # a copy (fancy index)
+        lock = self.lock[idx]
+        locked = lock.nonzero()[0]
+        dirs[locked, lock[locked] - 1] = 1.0
         return dirs
 
     def _set_inputs(self, idx: np.ndarray | slice) -> None:
@@ -1429,8 +1431,9 @@ class Driveline:
         mode, keys = self.lock[ids], self._key[ids]
         a = self._tab["a"][keys, mode]
         b = self._tab["b"][keys, mode]
-        a[:, :, W_E] += b[:, :, B_TE] * self._slope[ids, 0:1]
-        a[:, :, W_W] += b[:, :, B_TROAD] * self._slope[ids, 1:2]
+        slope = self._slope[ids]
+        a[:, :, W_E] += b[:, :, B_TE] * slope[:, 0:1]
+        a[:, :, W_W] += b[:, :, B_TROAD] * slope[:, 1:2]
         u = self._w[ids, N_STATE:].copy()
         u[:, B_TE:B_TROAD + 1] = self._offset[ids]
         cg = self._tab["cg"][keys, mode]
