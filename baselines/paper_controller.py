@@ -202,10 +202,14 @@ class ShiftState:
     def copy(self) -> ShiftState:
         return ShiftState(**{f.name: getattr(self, f.name).copy() for f in fields(self)})
 
-    def restore(self, saved: ShiftState, rows: np.ndarray) -> None:
-        """Set the sub-envs ``rows`` (a boolean mask) back to ``saved``."""
+    def rows(self, idx: np.ndarray) -> ShiftState:
+        """The state of the sub-envs ``idx`` (indices), a copy."""
+        return ShiftState(**{f.name: getattr(self, f.name)[idx] for f in fields(self)})
+
+    def put(self, idx: np.ndarray, part: ShiftState) -> None:
+        """Write ``part``, the state of the sub-envs ``idx``, into their rows."""
         for f in fields(self):
-            getattr(self, f.name)[rows] = getattr(saved, f.name)[rows]
+            getattr(self, f.name)[idx] = getattr(part, f.name)
 
 
 def _smooth(x: np.ndarray, shape: str) -> np.ndarray:
@@ -516,13 +520,22 @@ class PaperController:
             release = np.broadcast_to(np.asarray(release, dtype=float), mask.shape)
             if not (np.isfinite(release[mask]).all() and (release[mask] >= 0).all()):
                 raise ValueError("release must be finite and >= 0")
-        saved = self.shift.copy()
-        self.shift.time_scale[mask] = time_scale[mask]
+        first = np.zeros((n, 3), dtype=np.float32)
+        idx = np.flatnonzero(mask)
+        if not idx.size:
+            return first
+        # A controller step of the replanned rows alone: every row's arithmetic is its own.
+        full, part = self.shift, self.shift.rows(idx)
+        part.time_scale[:] = time_scale[idx]
         if release is not None:
-            self.shift.t_release[mask] = release[mask]
-        action, _ = self.predict(obs, episode_start=mask)
-        self.shift.restore(saved, ~mask)
-        return np.where(mask[:, None], action, 0.0).astype(np.float32)
+            part.t_release[:] = release[idx]
+        self.shift = part
+        try:
+            first[idx], _ = self.predict(obs[idx], episode_start=np.ones(idx.size, dtype=bool))
+        finally:
+            self.shift = full
+        full.put(idx, part)
+        return first
 
     # ------------------------------------------------------------- estimate
     def _estimate(self, raw: np.ndarray, ok: np.ndarray) -> None:

@@ -149,9 +149,10 @@ def test_gains_hold_the_phase_thresholds_grid_deadline_margins_and_estimator_bou
 def test_replan_leaves_the_other_sub_envs_exactly_as_they_were():
     env = gymnasium.make_vec("DDCTShift-v0", num_envs=3)
     obs, _ = env.reset(seed=0, options={"scenarios": [PAPER[0], PAPER[1], PAPER[0]]})
-    policy, alone = PaperController(), PaperController()
+    policy, alone, slow = PaperController(), PaperController(), PaperController(time_scale=0.5)
     policy.predict(obs)
     unchanged = alone.predict(obs)[0]
+    slow.predict(obs)
     before = policy.shift.copy()
     first = policy.replan(obs, np.array([True, False, False]), 0.5)
     assert (first[1:] == 0).all() and policy.shift.time_scale.tolist() == [0.5, 1.0, 1.0]
@@ -159,7 +160,9 @@ def test_replan_leaves_the_other_sub_envs_exactly_as_they_were():
         np.testing.assert_array_equal(getattr(policy.shift, name)[1:], getattr(before, name)[1:])
     np.testing.assert_array_equal(first[0], PaperController(time_scale=0.5).predict(obs)[0][0])
     obs, *_ = env.step(np.concatenate((first[:1], unchanged[1:])))
-    for _ in range(30):  # the sub-envs outside the mask act as if no replan had happened
+    for _ in range(30):  # the sub-envs outside the mask act as if no replan had happened,
         action, unchanged = policy.predict(obs)[0], alone.predict(obs)[0]
         np.testing.assert_array_equal(action[1:], unchanged[1:])
+        # and the replanned one as if its plan had been the slower one from the start
+        np.testing.assert_array_equal(action[0], slow.predict(obs)[0][0])
         obs, *_ = env.step(action)
