@@ -167,7 +167,8 @@ class PlanVectorEnv(VectorWrapper):
 
     def _set_plans(self, plan: np.ndarray) -> None:
         """Replan the shifts at their first step with the plan their actions ask for (not the
-        held ones: a replan costs a whole controller step, and their actions are not used)."""
+        held ones: a replan costs a controller step of the replanned rows, and their actions
+        are not used)."""
         fresh = self._fresh if self._held is None else self._fresh & ~self._held
         if not fresh.any():
             self._fresh = np.zeros_like(fresh)

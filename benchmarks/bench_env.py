@@ -11,7 +11,10 @@ four event functions, and the step's time as a multiple of it. Beside the physic
 the part of it spent on clutch events (locating them, changing modes, and the substeps a
 vehicle runs again after one), since that part grows with the event rate. The memory per sub-env is
 the bytes of every array the env and its driveline hold (state, cached matrices and work
-arrays; shared ones counted once) over the number of sub-envs.
+arrays; shared ones counted once) over the number of sub-envs. The last two columns are the
+event resolutions per step (one per pass that met an event: the vehicles that met one are
+resolved together, whatever their substep) and the time of one: its fixed cost of a few hundred
+numpy calls shows at small N.
 
     python benchmarks/bench_env.py [--sizes 1 64 1024 4096] [--steps 200] [--policy paper] [--reference]
                                    [--randomize default|wide] [--sync-sizes 64 1024 | --sync-sizes]
@@ -102,6 +105,8 @@ class EventClock:
 
     def __init__(self, driveline: object) -> None:
         self.seconds = 0.0
+        self.resolutions = 0  # calls of the event resolution, and their seconds
+        self.resolution_seconds = 0.0
         self._depth = 0
         self._stepping = False
         for name in ("_resolve_events", "_transition", "_build_plan"):
@@ -131,6 +136,15 @@ class EventClock:
         if name == "_build_plan":
             def timed(ids: object) -> object:  # the plan of all vehicles is the step's own
                 return method(ids) if ids is None else self._timed(method, ids)
+        elif name == "_resolve_events":
+            def timed(*args: object) -> object:
+                t0 = time.perf_counter()
+                try:
+                    return self._timed(method, *args)
+                finally:
+                    if self._stepping:
+                        self.resolutions += 1
+                        self.resolution_seconds += time.perf_counter() - t0
         else:
             def timed(*args: object) -> object:
                 return self._timed(method, *args)
@@ -150,9 +164,9 @@ class EventClock:
 
 
 def time_vector(n: int, steps: int, mode: str, policy: str, randomize: bool | str = False
-                ) -> tuple[float, float, float, float, int]:
+                ) -> tuple[float, float, float, float, int, float, float]:
     """Seconds per vector step, of its physics, of the physics' event part and of its
-    autoresets; bytes per sub-env."""
+    autoresets; bytes per sub-env; event resolutions per step and seconds per resolution."""
     env = DDCTShiftVectorEnv(num_envs=n, action_mode=mode, randomize=randomize)
     obs, _ = env.reset(seed=0)
     actions = Actions(n, steps, policy)
@@ -160,7 +174,8 @@ def time_vector(n: int, steps: int, mode: str, policy: str, randomize: bool | st
     events = EventClock(env.core.driveline)
     resets = ResetClock(env.core)
     obs = env.step(actions(0, obs))[0]
-    clock.seconds = events.seconds = resets.seconds = total = 0.0
+    clock.seconds = events.seconds = resets.seconds = events.resolution_seconds = total = 0.0
+    events.resolutions = 0
     for k in range(1, steps):
         action = actions(k, obs)
         start = time.perf_counter()
@@ -168,7 +183,8 @@ def time_vector(n: int, steps: int, mode: str, policy: str, randomize: bool | st
         total += time.perf_counter() - start
     memory = array_bytes(env.core) // n
     per_step = steps - 1
-    return total / per_step, clock.seconds / per_step, events.seconds / per_step, resets.seconds / per_step, memory
+    return (total / per_step, clock.seconds / per_step, events.seconds / per_step, resets.seconds / per_step, memory,
+            events.resolutions / per_step, events.resolution_seconds / max(events.resolutions, 1))
 
 
 def time_single(steps: int, mode: str, policy: str, randomize: bool | str = False) -> tuple[float, float]:
@@ -292,10 +308,10 @@ def main() -> None:
     print(f"single env (gymnasium.Env, unwrapped): {total * 1e6:.1f} us/step, physics {physics * 1e6:.1f} us, "
           f"env layer +{100 * (total / physics - 1):.0f} %")
     print(f"{'N':>6} {'us/step':>10} {'env-steps/s':>13} {'physics us':>11} {'events us':>10} {'env layer':>10} "
-          f"{'resets us':>10} {'limit us':>9} {'x limit':>8} {'bytes/env':>10}")
+          f"{'resets us':>10} {'limit us':>9} {'x limit':>8} {'bytes/env':>10} {'res/step':>9} {'us/res':>7}")
     native = {}
     for n in args.sizes:
-        total, physics, event_part, reset_part, memory = min(
+        total, physics, event_part, reset_part, memory, resolutions, per_resolution = min(
             (time_vector(n, args.steps, args.action_mode, args.policy, randomize) for _ in range(args.repeats)),
             key=lambda r: r[0])
         limit = limit_time(n)
@@ -303,7 +319,8 @@ def main() -> None:
         layer = 100 * (total / physics - 1)
         print(f"{n:>6} {total * 1e6:>10.1f} {n / total:>13,.0f} {physics * 1e6:>11.1f} {event_part * 1e6:>10.1f} "
               f"{layer:>9.0f}% {reset_part * 1e6:>10.1f} "
-              f"{limit * 1e6:>9.1f} {total / limit:>8.1f} {memory:>10,}")
+              f"{limit * 1e6:>9.1f} {total / limit:>8.1f} {memory:>10,} {resolutions:>9.2f} "
+              f"{per_resolution * 1e6:>7.0f}")
     for n in args.sync_sizes:
         per = time_sync(n, max(10, args.steps // 10), args.action_mode, args.policy)
         ratio = f" (native is {native[n] / (n / per):.0f}x)" if n in native else ""

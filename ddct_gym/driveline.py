@@ -70,7 +70,9 @@ with B squared between them), and the state at any time t is then one weighted s
 whose balanced norm exceeds 4.5 use the matrix exponential instead. The first segment of a
 substep ends at the product's own result. The zero of each function that crossed is first
 guessed from the cubic Hermite interpolant of its values and rates at the segment's two
-ends; the earliest guess is refined by Newton steps on the exact flow (the slope from the
+ends (three Newton steps on the cubic; up to 24 such roots are computed in Python floats,
+which round each operation as numpy does, because at that size a numpy call costs more than
+a root's arithmetic); the earliest guess is refined by Newton steps on the exact flow (the slope from the
 dynamics), with bisection whenever a step leaves the bracket, until |g| <= 1e-8 (rad/s or
 N m) or the bracket is 1e-13 s wide (at most 30 steps). A function already negative at the
 segment's start fires at once. At the event the mode changes: a slip reaching zero with no
@@ -1472,17 +1474,19 @@ class Driveline:
             if not crossing.any():
                 break
             c = crossing.nonzero()[0]
-            located = _Flow(aug[c], scaling[c], z_active[c], self.h) if flow is None else flow.rows(c)
-            t_event, z_event, fired = _locate(located, a[c], f[c], cgz[c], cg0[c], z_active[c],
-                                              z_end[c], g_start[c], g_end[c], span[c])
-            hit, veh = active[c], vid[c]
+            if c.size < crossing.size:  # (every row crosses in the first segment: no gathers)
+                aug, scaling, z_active, a, f, cgz, cg0, z_end, g_start, g_end, span, active, vid = (
+                    aug[c], scaling[c], z_active[c], a[c], f[c], cgz[c], cg0[c], z_end[c], g_start[c], g_end[c],
+                    span[c], active[c], vid[c])
+                flow = None if flow is None else flow.rows(c)
+            located = _Flow(aug, scaling, z_active, self.h) if flow is None else flow
+            t_event, z_event, fired = _locate(located, a, f, cgz, cg0, z_active, z_end, g_start, g_end, span)
             # Friction work of the segment, then the slip integrals restart at zero.
-            self.friction_work[veh] += np.abs(self._w[veh, U_TCL1:U_TCL2 + 1] * z_event[:, Q1:Q2 + 1])
+            self.friction_work[vid] += np.abs(self._w[vid, U_TCL1:U_TCL2 + 1] * z_event[:, Q1:Q2 + 1])
             z_event[:, Q1:Q2 + 1] = 0.0
-            done[hit] += t_event
-            fresh[hit] = self._transition(veh, fired, z_event, t_substep[hit] + done[hit])
-            z[hit] = z_event
-            active = hit
+            done[active] += t_event
+            fresh[active] = self._transition(vid, fired, z_event, t_substep[active] + done[active])
+            z[active] = z_event
         else:  # pathological chatter: finish the substep in the mode reached, unchecked
             vid = ids[active]
             a, f, _, _ = self._segment(vid)
