@@ -317,12 +317,13 @@ def _discretize(a: np.ndarray, b: np.ndarray, cg: np.ndarray, h: float) -> tuple
     return m, g1
 
 
-def _event_values(cgz: np.ndarray, cg0: np.ndarray, z: np.ndarray, fresh: np.ndarray) -> np.ndarray:
-    """Event functions g (n, 4) at states z; the one that just fired (``fresh`` >= 0) is
-    masked, since it starts at zero."""
+def _event_values(cgz: np.ndarray, cg0: np.ndarray, z: np.ndarray, fresh: np.ndarray | None) -> np.ndarray:
+    """Event functions g (n, 4) at states z; the one that just fired (``fresh`` >= 0; None:
+    none did) is masked, since it starts at zero."""
     g = _einsum("nij,nj->ni", cgz, z) + cg0
-    rows = (fresh >= 0).nonzero()[0]
-    g[rows, fresh[rows]] = np.inf
+    if fresh is not None:
+        rows = (fresh >= 0).nonzero()[0]
+        g[rows, fresh[rows]] = np.inf
     return g
 
 
@@ -1464,7 +1465,8 @@ class Driveline:
             span = self.h - done[active]
             # The first segment's end is the substep's own result (it found the crossing);
             # after an event the rest of the substep is integrated exactly in the new mode.
-            z_active, fresh_active = z[active], fresh[active]
+            z_active = z[active]
+            fresh_active = None if segment == 0 else fresh[active]  # no event has fired yet
             flow = None if segment == 0 else _Flow(aug, scaling, z_active, self.h)
             z_end = self._y[vid, 0, :N_STATE].copy() if flow is None else flow.at(span)
             g_start = _event_values(cgz, cg0, z_active, fresh_active)
@@ -1515,8 +1517,9 @@ class Driveline:
         reverse = ~unlock & ~holds
         rows = np.arange(veh.size)
         dirs = self.slip_dir[veh]
-        dirs[rows[unlock], clutch[unlock]] = np.where(fired[unlock] == 2, 1.0, -1.0)
-        dirs[rows[reverse], clutch[reverse]] *= -1.0
+        # The clutch's slip direction: set by an unlock, flipped by a reversal, kept by a lock.
+        old = dirs[rows, clutch]
+        dirs[rows, clutch] = np.where(unlock, np.where(fired == 2, 1.0, -1.0), np.where(reverse, -old, old))
         self.slip_dir[veh] = dirs
         lock = np.where(unlock, 0, np.where(holds, clutch + 1, mode))
         self.lock[veh] = lock
