@@ -72,8 +72,8 @@ substep ends at the product's own result. The zero of each function that crossed
 guessed from the cubic Hermite interpolant of its values and rates at the segment's two
 ends (three Newton steps on the cubic; up to 24 such roots are computed in Python floats,
 which round each operation as numpy does, because at that size a numpy call costs more than
-a root's arithmetic); the earliest guess is refined by Newton steps on the exact flow (the slope from the
-dynamics), with bisection whenever a step leaves the bracket, until |g| <= 1e-8 (rad/s or
+a root's arithmetic); the earliest guess is refined by Newton steps on the exact flow (the
+slope from the dynamics), with bisection whenever a step leaves the bracket, until |g| <= 1e-8 (rad/s or
 N m) or the bracket is 1e-13 s wide (at most 30 steps). A function already negative at the
 segment's start fires at once. At the event the mode changes: a slip reaching zero with no
 clutch locked locks that clutch if its static capacity holds the constraint torque of the
@@ -352,7 +352,8 @@ def _hermite_root(g0: np.ndarray, g1: np.ndarray, d0: np.ndarray, d1: np.ndarray
     """Roots in [0, 1] of the cubics with values g0, g1 and slopes d0, d1 (per unit s) at the
     ends, where g0 > 0 > g1: Newton from the secant root, kept in [0, 1] (1-D arrays)."""
     if g0.size <= _SCALAR_ROOTS:
-        # Python floats round every operation as numpy does, at a tenth of a call's cost.
+        # Python floats round every operation as numpy does; a few roots cost less this way
+        # than the dozens of array calls of the path below.
         roots = []
         for a, b, c, d in zip(g0.tolist(), g1.tolist(), d0.tolist(), d1.tolist(), strict=True):
             drop = a - b  # > 0
