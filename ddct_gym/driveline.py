@@ -73,9 +73,9 @@ guessed from the cubic Hermite interpolant of its values and rates at the segmen
 ends (three Newton steps on the cubic; up to 24 such roots are computed in Python floats,
 which round each operation as numpy does, because at that size a numpy call costs more than
 a root's arithmetic); the earliest guess is refined by Newton steps on the exact flow (the
-slope from the dynamics), with bisection whenever a step leaves the bracket, until |g| <= 1e-8 (rad/s or
-N m) or the bracket is 1e-13 s wide (at most 30 steps). A function already negative at the
-segment's start fires at once. At the event the mode changes: a slip reaching zero with no
+slope from the dynamics), with bisection whenever a step leaves the bracket, until
+|g| <= 1e-8 (rad/s or N m) or the bracket is 1e-13 s wide (at most 30 steps). A function
+already negative at the segment's start fires at once. At the event the mode changes: a slip reaching zero with no
 clutch locked locks that clutch if its static capacity holds the constraint torque of the
 locked mode (omega_in is then set to r_k omega_out), and otherwise reverses; a slip
 reaching zero while the other clutch is locked reverses; a capacity function reaching zero
