@@ -10,21 +10,25 @@ Policies: ``paper`` (the paper's controller, default knob), ``paper:time_scale=X
 (``model.zip`` and ``vecnormalize.pkl`` only, or an rl-zoo3 run folder) need ``--trust-pickles``,
 or better a one-time ``python -m agents.loading convert FOLDER``. A folder's label in the tables
 is its name, or as many of its last path parts as tell it apart from the other policies.
-Suites: ``paper``, ``standard``, ``robust`` (``ddct_gym/suites/*.json``) or a JSON file of
-scenarios (reset options plus ``seed``); several with commas. Each policy runs each suite as one
-batch on the native vector env.
+Suites: ``paper``, ``standard``, ``robust``, ``robust_wide``, ``realistic``
+(``ddct_gym/suites/*.json``) or a JSON file of scenarios (reset options plus ``seed``); several
+with commas. Each policy runs each suite as one batch on the native vector env.
 
 Writes into ``--out``: ``report.md`` (a table per suite), ``metrics.csv`` (one row per policy
 and suite), ``groups.csv`` (one row per policy, suite and kind of shift: power-off, power-on
-upshift, power-on downshift), ``fig7_upshift_1-2.png`` / ``fig8_downshift_2-1.png`` (the paper's two shifts,
-all policies overlaid), ``bars_<suite>.png`` (peak jerk and friction work per shift type),
-``front_<suite>.png`` (with ``--front``: the paper controller's time_scale sweep as its
-jerk-versus-friction-work front, every other policy as a point), ``per_shift_<suite>.png``
-(with ``--front``: the spread of the per-shift savings), ``comfort_<suite>.png`` (with
-``--front``: per policy and sweep setting, the shifts that complete within the comfort bound,
-those that complete above it, and those that fail), and
-``traces/<policy>__<suite>.npz`` (every per-step trace, for users' own plots). An existing,
-non-empty ``--out`` is refused unless ``--overwrite`` (which clears it first).
+upshift, power-on downshift, and each power-on kind by pedal band, < 0.4, 0.4-0.7, > 0.7; each
+beside the controller's comfort at time_scale 1.0 on the same shifts, and whether the controller
+keeps more of them within the comfort bound), ``fig7_upshift_1-2.png`` /
+``fig8_downshift_2-1.png`` (the paper's two shifts, all policies overlaid), ``bars_<suite>.png``
+(peak jerk and friction work per shift type), ``front_<suite>.png`` (with ``--front``: the paper
+controller's time_scale sweep as its jerk-versus-friction-work front, every other policy as a
+point), ``comfort_front_<suite>.png`` (with ``--front``: the same sweep as a front of the share
+within the comfort bound against friction work), ``per_shift_<suite>.png`` (with ``--front``:
+the spread of the per-shift savings), ``comfort_<suite>.png`` (with ``--front``: per policy and
+sweep setting, the shifts that complete within the comfort bound, those that complete above it,
+and those that fail), and ``traces/<policy>__<suite>.npz`` (every per-step trace, for users' own
+plots). An existing, non-empty ``--out`` is refused unless ``--overwrite`` (which clears it
+first).
 
 User errors (an unknown policy or suite, a malformed suite file, an agent folder that cannot be
 loaded, ...) end with one line ``evaluate.py: error: ...`` and exit status 2.
@@ -50,16 +54,17 @@ from tqdm import tqdm
 import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
 from baselines import FRONT_TIME_SCALES, front
 from ddct_gym import suites
-from ddct_gym.metrics import COMFORT_JERK, front_work
+from ddct_gym.metrics import COMFORT_JERK, comfort_front_work, front_work
 from ddct_gym.rendering import shift_figure
 from ddct_gym.rollout import POWER_OFF_PEDAL, RolloutResult, rollout, summarize, summarize_groups
 
 COLUMNS = ("policy", "suite", "n", "success_rate", "peak_jerk_mean", "peak_jerk_max", "rms_jerk_mean",
            "comfort_share", "friction_work_mean", "friction_work_norm_mean", "shift_duration_mean",
            "torque_hole_mean", "vdv_mean", "below_front", "per_shift_saving_mean", "per_shift_saving_median",
-           "at_or_below_own_front")
+           "at_or_below_own_front", "controller_best_comfort", "comfort_front_work", "below_comfort_front")
 GROUP_COLUMNS = ("policy", "suite", "group", "n", "success_rate", "peak_jerk_mean", "peak_jerk_max", "comfort_share",
-                 "friction_work_mean", "shift_duration_mean")
+                 "friction_work_mean", "shift_duration_mean", "controller_comfort_share", "controller_more_comfortable")
+CONTROLLER = "paper"  # the controller at time_scale 1.0: every group of every policy is compared with it
 
 
 @dataclass
@@ -234,6 +239,7 @@ def main(argv: list[str] | None = None) -> None:
     jobs = [(p, s) for s in suite_names for p in args.policy]
     jobs += [(f"paper:time_scale={x:g}", s) for s in suite_names for x in scales]
     jobs += [(p, "paper") for p in args.policy if "paper" not in suite_names]  # for the Fig. 7/8 traces
+    jobs += [(CONTROLLER, s) for s in suite_names]  # for the comparison group by group
     results: dict[tuple[str, str], RolloutResult] = {}
     seconds: dict[tuple[str, str], float] = {}
     for spec, suite in tqdm(jobs, desc="evaluating", unit="run"):
@@ -244,7 +250,7 @@ def main(argv: list[str] | None = None) -> None:
 
     rows = []
     for (spec, suite), result in results.items():
-        if suite not in suite_names:
+        if suite not in suite_names or not (spec in args.policy or _is_sweep(spec, scales)):
             continue
         against = front_comparison(results, args, spec, suite) if args.front and not _is_sweep(spec, scales) else {}
         rows.append({"policy": label_of(spec, args), "suite": Path(suite).stem, **summarize(result), **against})
@@ -252,8 +258,11 @@ def main(argv: list[str] | None = None) -> None:
                             scenarios=json.dumps(result.scenarios), failure=np.array(result.failure),
                             **{f"trace_{k}": v for k, v in result.traces.items()},
                             **{f"metric_{k}": v for k, v in result.metrics.items()})
-    group_rows = [{"policy": label_of(spec, args), "suite": Path(suite).stem, "group": group, **summary}
+    group_rows = [{"policy": label_of(spec, args), "suite": Path(suite).stem, "group": group, **summary,
+                   **against_controller(summary, controller[group])}
                   for (spec, suite), result in results.items() if suite in suite_names
+                  and (spec in args.policy or _is_sweep(spec, scales))
+                  for controller in [summarize_groups(results[(CONTROLLER, suite)])]
                   for group, summary in summarize_groups(result).items()]
     for name, columns, table in (("metrics.csv", COLUMNS, rows), ("groups.csv", GROUP_COLUMNS, group_rows)):
         with open(out / name, "w", newline="") as f:
@@ -263,6 +272,13 @@ def main(argv: list[str] | None = None) -> None:
                 writer.writerow({k: int(r[k]) if k == "n" else r.get(k, "") for k in columns})
     write_report(out, rows, group_rows, results, args, suite_names, seconds, {n: len(loaded[n]) for n in suite_names})
     print((out / "report.md").read_text())
+
+
+def against_controller(group: dict[str, float], controller: dict[str, float]) -> dict[str, Any]:
+    """A group's comfort beside the controller's (time_scale 1.0) on the same shifts, and whether
+    the controller keeps more of them within the comfort bound."""
+    return {"controller_comfort_share": controller["comfort_share"],
+            "controller_more_comfortable": controller["comfort_share"] > group["comfort_share"]}
 
 
 def _safe(name: str) -> str:
@@ -304,7 +320,9 @@ def write_report(out: Path, rows: list[dict[str, Any]], group_rows: list[dict[st
             front_png = front_figure(out, name, results, args, suite)
             spread = per_shift_figure(out, name, results, args, suite)
             comfort = comfort_figure(out, name, results, args, suite)
+            comfort_front = comfort_front_figure(out, name, results, args, suite)
             lines += [*front_table(results, args, suite), f"![{name} front]({front_png})", "",
+                      *comfort_front_table(results, args, suite), f"![{name} comfort front]({comfort_front})", "",
                       f"![{name} per-shift savings]({spread})", "", f"![{name} comfort]({comfort})", ""]
     lines += ["## The paper's two shifts", ""] + [f"![{f}]({f})" for f in figures] + [""]
     lines += ["## Wall time per run (one batch on the native vector env)", "",
@@ -315,12 +333,20 @@ def write_report(out: Path, rows: list[dict[str, Any]], group_rows: list[dict[st
 
 def group_table(group_rows: list[dict[str, Any]], suite: str, labels: list[str]) -> list[str]:
     """The report's table of ``suite`` by kind of shift (``groups.csv``), for the policies asked for."""
-    lines = [f"By kind of shift (power-off: pedal below {POWER_OFF_PEDAL:g}):", "",
-             "| policy | shifts | n | success | peak jerk mean | comfort | friction work (J) | duration (s) |",
-             "|---|---|---|---|---|---|---|---|"]
+    rows = [r for r in group_rows if r["suite"] == suite and r["policy"] in labels]
+    worse = [r for r in rows if r["controller_more_comfortable"]]
+    lines = [f"By kind of shift (power-off: pedal below {POWER_OFF_PEDAL:g}; power-on shifts also by pedal band). "
+             f"Comfort beside the controller's at time_scale 1.0 on the same shifts; **controller** marks a group "
+             f"where the controller keeps more shifts within {COMFORT_JERK:g} m/s^3.", "",
+             "| policy | shifts | n | success | peak jerk mean | comfort | controller's comfort | friction work (J) | "
+             "duration (s) |", "|---|---|---|---|---|---|---|---|---|"]
     lines += [f"| {r['policy']} | {r['group']} | {int(r['n'])} | {r['success_rate']:.0%} | {r['peak_jerk_mean']:.2f} | "
-              f"{r['comfort_share']:.0%} | {r['friction_work_mean']:.0f} | {r['shift_duration_mean']:.2f} |"
-              for r in group_rows if r["suite"] == suite and r["policy"] in labels]
+              f"{r['comfort_share']:.0%} | {r['controller_comfort_share']:.0%}"
+              f"{' **controller**' if r['controller_more_comfortable'] else ''} | {r['friction_work_mean']:.0f} | "
+              f"{r['shift_duration_mean']:.2f} |" for r in rows]
+    lines += ["", "Groups where the controller is more comfortable: "
+              + ("; ".join(f"{r['policy']} in {r['group']} ({r['comfort_share']:.0%} against "
+                           f"{r['controller_comfort_share']:.0%})" for r in worse) if worse else "none.")]
     return [*lines, ""]
 
 
@@ -391,7 +417,18 @@ def front_comparison(results: dict[tuple[str, str], RolloutResult], args: Args, 
     at = front_work(s["peak_jerk_mean"], np.array([p["peak_jerk_mean"] for p in pts]),
                     np.array([p["friction_work_mean"] for p in pts]))
     own = front.summary(per_shift(results, args, spec, suite_key))
-    return {"below_front": 1.0 - s["friction_work_mean"] / at, **own}
+    return {"below_front": 1.0 - s["friction_work_mean"] / at, **own, **comfort_place(s, pts)}
+
+
+def comfort_place(policy: dict[str, float], sweep: list[dict[str, float]]) -> dict[str, float]:
+    """A policy's place against the controller's comfort front (share within the comfort bound
+    against mean friction work, over the time_scale sweep): the sweep's best share, the front's
+    work at the policy's share (NaN: no setting is that comfortable) and the share of it the
+    policy saves."""
+    at = comfort_front_work(policy["comfort_share"], np.array([p["comfort_share"] for p in sweep]),
+                            np.array([p["friction_work_mean"] for p in sweep]))
+    return {"controller_best_comfort": max(p["comfort_share"] for p in sweep), "comfort_front_work": at,
+            "below_comfort_front": 1.0 - policy["friction_work_mean"] / at}
 
 
 def per_shift(results: dict[tuple[str, str], RolloutResult], args: Args, spec: str, suite_key: str) -> np.ndarray:
@@ -490,6 +527,47 @@ def front_table(results: dict[tuple[str, str], RolloutResult], args: Args, suite
                      f"{own['per_shift_saving_median']:+.1%} | {own['at_or_below_own_front']:.0%} | "
                      f"{s['comfort_share']:.1%} | {s['success_rate']:.0%} | {'met' if met else 'no'} |")
     return [*lines, ""]
+
+
+def comfort_front_table(results: dict[tuple[str, str], RolloutResult], args: Args, suite_key: str) -> list[str]:
+    """Each policy against the controller's comfort front: its share within the comfort bound
+    beside the sweep's best, and its friction work against the least of the settings that are at
+    least as comfortable (``comfort_place``)."""
+    _, pts = front_points(results, args, suite_key)
+    lines = [f"Against the controller's comfort front (share of shifts completed within {COMFORT_JERK:g} m/s^3 "
+             "against mean friction work, over the same sweep). A policy dominates it when it is at least as "
+             "comfortable as the best setting and needs less friction work than every setting that is as "
+             "comfortable; beyond the front, no setting is.", "",
+             "| policy | comfort | controller's best | friction work (J) | front at that comfort (J) | "
+             "below the comfort front |", "|---|---|---|---|---|---|"]
+    for spec in args.policy:
+        s = summarize(results[(spec, suite_key)])
+        place = comfort_place(s, pts)
+        at = "beyond" if math.isnan(place["comfort_front_work"]) else f"{place['comfort_front_work']:.0f}"
+        below = "beyond" if math.isnan(place["below_comfort_front"]) else f"{place['below_comfort_front']:+.1%}"
+        lines.append(f"| {label_of(spec, args)} | {s['comfort_share']:.1%} | {place['controller_best_comfort']:.1%} | "
+                     f"{s['friction_work_mean']:.0f} | {at} | {below} |")
+    return [*lines, ""]
+
+
+def comfort_front_figure(out: Path, suite: str, results: dict[tuple[str, str], RolloutResult], args: Args,
+                         suite_key: str) -> str:
+    """The controller's sweep in (share within the comfort bound, mean friction work), every
+    other policy as a point."""
+    import matplotlib.pyplot as plt
+
+    scales, pts = front_points(results, args, suite_key)
+    fig, ax = plt.subplots(figsize=(7, 5))
+    ax.plot([100 * p["comfort_share"] for p in pts], [p["friction_work_mean"] for p in pts], "o-", color="k",
+            label="paper controller, time_scale sweep")
+    for x, p in zip(scales, pts, strict=True):
+        ax.annotate(f"{x:g}", (100 * p["comfort_share"], p["friction_work_mean"]), fontsize=7, xytext=(3, 3),
+                    textcoords="offset points")
+    for spec in args.policy:
+        s = summarize(results[(spec, suite_key)])
+        ax.plot(100 * s["comfort_share"], s["friction_work_mean"], "*", ms=12, label=label_of(spec, args))
+    return _finish(fig, ax, out / f"comfort_front_{suite}.png", f"suite {suite}: comfort versus friction work",
+                   f"shifts completed within {COMFORT_JERK:g} m/s$^3$ (%)", "mean friction work (J)")
 
 
 def front_figure(out: Path, suite: str, results: dict[tuple[str, str], RolloutResult], args: Args,

@@ -82,16 +82,17 @@ from agents.loading import (
 from agents.plan import PlanSpace
 from agents.residual import THROTTLE_SHARE, Correction
 from agents.shaping import PeakJerkShaping
+from ddct_gym import suites
 from ddct_gym.env import ACTION_MODES, RewardWeights
 from ddct_gym.metrics import front_work
-from ddct_gym.rollout import rollout, summarize
+from ddct_gym.rollout import rollout, summarize, summarize_groups
 from ddct_gym.sb3 import SB3VecEnv
-from ddct_gym.scenarios import SHIFTS, parse_shift, scenario_dicts
+from ddct_gym.scenarios import MAX_SPEED_SPREAD, REALISTIC, SHIFTS, parse_shift
 
 EPISODE_KEYS = ("friction_work", "peak_jerk", "success")
 VALIDATION_SEED_BASE = 500_000_000  # disjoint from training seeds (< 5e8) and evaluation seeds (>= 1e9)
 # env arguments that only shape which training scenarios are drawn: validation runs fixed scenarios without them
-DISTRIBUTION_KEYS = ("shifts", "pedal_range", "power_off_share", "replay_hard")
+DISTRIBUTION_KEYS = ("shifts", "pedal_range", "power_off_share", "speed_spread", "replay_hard", "randomize")
 # Flags train.py does not take, and what does their job.
 NOT_FLAGS = {"--residual": "--agent residual or --agent plan+residual",
              "--residual-tempo": "--agent plan+residual (or plan) with --tempo-range LO,HI",
@@ -144,6 +145,9 @@ class Args:
     """the pedal range of the training scenarios (a curriculum's stages stay within it)"""
     power_off_share: float = 0.0
     """the share of training scenarios with the pedal released (0 exactly), the rest within the range"""
+    speed_spread: float = 0.0
+    """the training scenarios' speed at the shift command: the schedule's times a factor uniform in
+    [1 - spread, 1 + spread] (0: the schedule's; shifts as cars meet them: 0.1)"""
     replay_hard: float = 0.0
     """the share of autoresets that start again a recent shift that failed or peaked above the reward's
     comfort_jerk (hard-shift replay; 0: off)"""
@@ -325,10 +329,10 @@ def _check(parser: argparse.ArgumentParser, args: Args) -> None:
     if not 0.0 <= args.pedal_min <= args.pedal_max <= 1.0:
         parser.error(f"--pedal-min and --pedal-max must satisfy 0 <= min <= max <= 1, got {args.pedal_min}, "
                      f"{args.pedal_max}")
-    for name in ("power_off_share", "replay_hard"):
+    for name, high in (("power_off_share", 1.0), ("replay_hard", 1.0), ("speed_spread", MAX_SPEED_SPREAD)):
         value = getattr(args, name)
-        if not (math.isfinite(value) and 0.0 <= value <= 1.0):
-            parser.error(f"{_flag(name)} must be in [0, 1], got {value}")
+        if not (math.isfinite(value) and 0.0 <= value <= high):
+            parser.error(f"{_flag(name)} must be in [0, {high:g}], got {value}")
     if args.randomization not in ("", "default", "wide"):
         parser.error(f"--randomization must be default or wide, got {args.randomization!r}")
     if args.init_from and not (Path(args.init_from) / CONFIG_FILE).is_file():
@@ -601,33 +605,58 @@ def _checked_weights(weights: Any, path: Path, what: str) -> dict[str, float]:
 # Validation
 
 
+def validation_scenarios(shifts: list[str], pedal_range: tuple[float, float]) -> list[dict[str, Any]]:
+    """The fixed validation set of a run on ``shifts`` within ``pedal_range``: shifts as cars meet
+    them (``ddct_gym.scenarios.REALISTIC``, narrowed to the run's shifts and pedals), from a
+    generator seed of their own and with train.py's validation seeds, so that no checkpoint is
+    ever chosen on a test suite."""
+    released = pedal_range[0] == 0.0
+    distribution = dataclasses.replace(REALISTIC, pedal_range=pedal_range,
+                                       power_off_share=REALISTIC.power_off_share if released else 0.0)
+    return suites.drawn(distribution, suites.VALIDATION_GENERATOR_SEED, suites.VALIDATION_PER_SHIFT,
+                        VALIDATION_SEED_BASE, shifts)
+
+
 class Validation:
-    """Runs the current policy on a fixed validation set and logs evaluate.py's metrics, and
-    ``below_front``: the share of friction work the policy saves against the paper controller's
-    ``time_scale`` front on the same set, read at the policy's own mean peak jerk (as
-    ``evaluate.py --front`` measures it against ``ddct_gym.suites.TARGET_BELOW_FRONT``)."""
+    """Runs the current policy on a fixed validation set (``validation_scenarios``) and logs
+    evaluate.py's metrics, and ``below_front``: the share of friction work the policy saves
+    against the paper controller's ``time_scale`` front on the same set, read at the policy's
+    own mean peak jerk (as ``evaluate.py --front`` measures it against
+    ``ddct_gym.suites.TARGET_BELOW_FRONT``). The set's scenarios are written out, car and all,
+    so the env runs them without the run's randomization."""
 
     def __init__(self, env_kwargs: dict[str, Any], wrap: Any) -> None:
-        self.scenarios = [{**s, "seed": VALIDATION_SEED_BASE + i}
-                          for i, s in enumerate(scenario_dicts(env_kwargs["shifts"], (0.0, 0.3, 0.6, 0.9)))]
+        self.scenarios = validation_scenarios(env_kwargs["shifts"], env_kwargs["pedal_range"])
         self.env_kwargs = {k: v for k, v in env_kwargs.items() if k not in DISTRIBUTION_KEYS}
         self.wrap = wrap
-        self._front: tuple[np.ndarray, np.ndarray] | None = None
+        self._sweep: dict[float, Any] | None = None
 
-    def front(self) -> tuple[np.ndarray, np.ndarray]:
-        """(mean peak jerk, mean friction work) of the controller's time_scale settings here."""
-        if self._front is None:
-            from baselines import controller_front
+    def sweep(self) -> dict[float, Any]:
+        """The controller's rollouts here, by time_scale (``baselines.controller_sweep``)."""
+        if self._sweep is None:
+            from baselines import controller_sweep
 
-            self._front = controller_front(self.scenarios, self.env_kwargs)
-        return self._front
+            self._sweep = controller_sweep(self.scenarios, self.env_kwargs)
+        return self._sweep
 
     def __call__(self, model: Any, vecnorm: Any) -> dict[str, float]:
+        """The policy's metrics; ``below_front`` (against the jerk front), ``comfort_margin`` (its
+        comfort share above the controller's best setting's) and ``groups_behind`` (the kinds of
+        shift, by pedal band too, where the controller at time_scale 1.0 keeps more shifts within
+        the comfort bound)."""
         obs_rms = vecnorm.obs_rms if vecnorm.norm_obs else None
         policy = SB3Policy(model, obs_rms, vecnorm.clip_obs, vecnorm.epsilon)
-        metrics = summarize(rollout(policy, self.scenarios, self.env_kwargs, wrap=self.wrap))
-        at = front_work(metrics["peak_jerk_mean"], *self.front())
-        return {**metrics, "below_front": 1.0 - metrics["friction_work_mean"] / at}
+        result = rollout(policy, self.scenarios, self.env_kwargs, wrap=self.wrap)
+        metrics = summarize(result)
+        sweep = {x: summarize(r) for x, r in self.sweep().items()}
+        at = front_work(metrics["peak_jerk_mean"], np.array([s["peak_jerk_mean"] for s in sweep.values()]),
+                        np.array([s["friction_work_mean"] for s in sweep.values()]))
+        controller = summarize_groups(self.sweep()[1.0])
+        behind = sum(controller[g]["comfort_share"] > own["comfort_share"]
+                     for g, own in summarize_groups(result).items())
+        return {**metrics, "below_front": 1.0 - metrics["friction_work_mean"] / at,
+                "comfort_margin": metrics["comfort_share"] - max(s["comfort_share"] for s in sweep.values()),
+                "groups_behind": float(behind)}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -808,7 +837,8 @@ def main(argv: list[str] | None = None) -> None:
     randomize = {"default": True, "wide": "wide"}.get(args.randomization,
                                                        args.randomize or preset.get("randomize", False))
     env_kwargs = {"shifts": shift_list(args.shifts), "pedal_range": (args.pedal_min, args.pedal_max),
-                  "power_off_share": args.power_off_share, "replay_hard": args.replay_hard, "randomize": randomize,
+                  "power_off_share": args.power_off_share, "speed_spread": args.speed_spread,
+                  "replay_hard": args.replay_hard, "randomize": randomize,
                   "action_mode": args.action_mode or preset.get("action_mode", "absolute")}
     try:
         env_kwargs["reward_weights"] = reward_weights(args.reward, preset.get("reward_weights"))

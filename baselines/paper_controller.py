@@ -728,12 +728,19 @@ def controller_front(scenarios: Sequence[dict[str, Any]], env_kwargs: dict[str, 
     them: mean peak jerk (m/s^3) and mean friction work (J) at each setting of
     ``FRONT_TIME_SCALES``, the curve learned agents are judged against (``evaluate.py --front``,
     train.py's validation, ``agents.front_curve``; ``ddct_gym.metrics.front_work`` interpolates it)."""
+    runs = [r.metrics for r in controller_sweep(scenarios, env_kwargs).values()]
+    return np.array([m["peak_jerk"].mean() for m in runs]), np.array([m["friction_work"].mean() for m in runs])
+
+
+def controller_sweep(scenarios: Sequence[dict[str, Any]], env_kwargs: dict[str, Any] | None = None
+                     ) -> dict[float, Any]:
+    """The paper controller's rollouts (``ddct_gym.rollout.RolloutResult``) on ``scenarios`` at
+    each setting of ``FRONT_TIME_SCALES``, by time_scale."""
     from ddct_gym.rollout import rollout
 
     # The controller acts in the env's absolute mode, whatever mode an agent trains in.
     env_kwargs = {**(env_kwargs or {}), "action_mode": "absolute"}
-    runs = [rollout(PaperController(time_scale=x), scenarios, env_kwargs).metrics for x in FRONT_TIME_SCALES]
-    return np.array([m["peak_jerk"].mean() for m in runs]), np.array([m["friction_work"].mean() for m in runs])
+    return {x: rollout(PaperController(time_scale=x), scenarios, env_kwargs) for x in FRONT_TIME_SCALES}
 
 
 @dataclass

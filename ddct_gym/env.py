@@ -136,14 +136,19 @@ single env): ``omega_e, omega_in, omega_cl1, omega_cl2, omega_out, omega_w`` (ra
   plus the assumed values).
 - ``shifts``, ``pedal_range``: the scenario distribution of ``reset`` (default: all ten
   shifts, pedal uniform in [0, 1]); ``randomize``: domain randomization, off by default;
-  True or ``"default"`` is ``Randomization()`` (mass +-15 %, friction +-20 %, grade
-  -0.05..0.08 rad), ``"wide"`` is ``Randomization.wide()`` (also the static-to-kinetic
-  friction ratio, each clutch's friction radius, an engine torque error the observation's
-  ``T_e_est`` does not see, clutch actuator lag and rate limit, sensor noise), or a
+  True or ``"default"`` is ``Randomization()`` (mass +-15 %, friction +-20 %, static
+  friction 0-25 % above kinetic, grade -0.05..0.08 rad), ``"wide"`` is ``Randomization.wide()``
+  (also the static-to-kinetic friction ratio up to 30 %, each clutch's friction radius, an
+  engine torque error the observation's ``T_e_est`` does not see, clutch actuator lag and
+  rate limit, sensor noise), or a
   ``Randomization`` or a dict of its ranges (``ddct_gym.scenarios.Randomization`` documents
   each factor's range and physical reason).
 - ``power_off_share``: the share of drawn scenarios with the pedal at 0 exactly (power-off
   shifts), the rest uniform in ``pedal_range``; 0 by default.
+- ``speed_spread``: the drawn speed at the shift command is the schedule's times a factor
+  uniform in [1 - spread, 1 + spread]; 0 (the schedule's speed) by default. Shifts as cars
+  meet them (``ddct_gym.scenarios.REALISTIC``, the ``realistic`` suites) are
+  ``randomize="wide", power_off_share=0.2, speed_spread=0.1``.
 - ``replay_hard`` (vector env only): the share of autoresets that start again a shift that
   recently failed or peaked above the reward's ``comfort_jerk``, each at most three times (a
   pool of the last 256 such shifts, ``ddct_gym.scenarios.HardShiftReplay``), for training on
@@ -455,7 +460,7 @@ class ShiftCore:
     def __init__(self, num_envs: int, params: DDCTParams | Mapping[str, Any] | None = None,
                  shifts: Sequence[str] = SHIFTS, pedal_range: tuple[float, float] = (0.0, 1.0),
                  randomize: bool | str | Randomization | Mapping[str, Any] | None = False,
-                 power_off_share: float = 0.0, action_mode: str = "absolute",
+                 power_off_share: float = 0.0, speed_spread: float = 0.0, action_mode: str = "absolute",
                  reward_weights: RewardWeights | Mapping[str, Any] | None = None,
                  obs_noise: float = 0.0, obs_delay: bool = False,
                  actuators: ActuatorConfig | Mapping[str, Any] | None = None, substeps: int = 10) -> None:
@@ -476,7 +481,7 @@ class ShiftCore:
         rnd = randomize_argument(randomize)
         self.num_envs = n = int(num_envs)
         self.params = params_argument(params)
-        self.distribution = ScenarioDistribution(shifts, pedal_range, rnd, power_off_share)
+        self.distribution = ScenarioDistribution(shifts, pedal_range, rnd, power_off_share, speed_spread)
         self.action_mode = action_mode
         self.reward_weights = reward_weights_argument(reward_weights)
         self.obs_noise = float(obs_noise)
@@ -553,7 +558,7 @@ class ShiftCore:
 
     def set_distribution(self, shifts: Sequence[str] | None = None, pedal_range: tuple[float, float] | None = None,
                          randomize: bool | str | Randomization | Mapping[str, Any] | None = None,
-                         power_off_share: float | None = None) -> None:
+                         power_off_share: float | None = None, speed_spread: float | None = None) -> None:
         """Change the scenario distribution that later resets draw from (None keeps a part)."""
         d = self.distribution
         rnd = d.randomization if randomize is None else randomize_argument(randomize)
@@ -561,7 +566,8 @@ class ShiftCore:
             shifts = (shifts,)
         self.distribution = ScenarioDistribution(d.shifts if shifts is None else shifts,
                                                  d.pedal_range if pedal_range is None else pedal_range, rnd,
-                                                 d.power_off_share if power_off_share is None else power_off_share)
+                                                 d.power_off_share if power_off_share is None else power_off_share,
+                                                 d.speed_spread if speed_spread is None else speed_spread)
 
     def set_reward_weights(self, weights: RewardWeights) -> None:
         """Use ``weights`` (a ``RewardWeights`` or a dict of its fields) from the next step on
@@ -1043,9 +1049,9 @@ class DDCTShiftVectorEnv(VectorEnv):
 
     def set_distribution(self, shifts: Sequence[str] | None = None, pedal_range: tuple[float, float] | None = None,
                          randomize: bool | str | Randomization | Mapping[str, Any] | None = None,
-                         power_off_share: float | None = None) -> None:
+                         power_off_share: float | None = None, speed_spread: float | None = None) -> None:
         """Change the scenario distribution of later (auto)resets; for curricula."""
-        self.core.set_distribution(shifts, pedal_range, randomize, power_off_share)
+        self.core.set_distribution(shifts, pedal_range, randomize, power_off_share, speed_spread)
 
     def set_reward_weights(self, weights: RewardWeights) -> None:
         """Change the reward weights from the next step on; for curricula."""

@@ -86,3 +86,15 @@ def front_work(jerk: float, front_jerk: np.ndarray, front_work_values: np.ndarra
     points (ordered by jerk), its nearest end beyond them."""
     order = np.argsort(front_jerk)
     return float(np.interp(jerk, np.asarray(front_jerk)[order], np.asarray(front_work_values)[order]))
+
+
+def comfort_front_work(comfort: float, front_comfort: np.ndarray, front_work_values: np.ndarray) -> float:
+    """A comfort-versus-friction-work front's work at comfort share ``comfort``: the least mean
+    friction work of the settings that keep at least that share of shifts ``comfortable``, NaN
+    when none does (a policy there is more comfortable than every setting). No interpolation:
+    a share is a count of shifts, and only a setting that reaches it shows the work it costs."""
+    front_comfort, front_work_values = np.asarray(front_comfort, float), np.asarray(front_work_values, float)
+    if front_comfort.shape != front_work_values.shape:
+        raise ValueError(f"comfort and work differ in shape: {front_comfort.shape} and {front_work_values.shape}")
+    reach = front_comfort >= comfort
+    return float(front_work_values[reach].min()) if reach.any() else float("nan")

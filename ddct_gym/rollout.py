@@ -26,6 +26,24 @@ METRIC_KEYS = ("success", "peak_jerk", "rms_jerk", "comfort", "friction_work", "
 # upshift before the engine is slowed and in a downshift after it is sped up.
 SHIFT_GROUPS = ("power-off", "power-on upshift", "power-on downshift")
 POWER_OFF_PEDAL = 0.1  # pedal (0..1) below which a shift counts as power-off
+# Power-on shifts split further by pedal: a deeper pedal hands over more torque and brings a
+# harder breakaway. (band name, lowest pedal of the band); a band runs to the next one's start.
+PEDAL_BANDS = (("pedal < 0.4", POWER_OFF_PEDAL), ("pedal 0.4-0.7", 0.4), ("pedal > 0.7", 0.7))
+BANDED_GROUPS = tuple(f"{kind}, {band}" for kind in SHIFT_GROUPS[1:] for band, _ in PEDAL_BANDS)
+
+
+def shift_group(pedal: float, upshift: bool) -> str:
+    """A shift's entry of ``SHIFT_GROUPS``: power-off below ``POWER_OFF_PEDAL``, else by direction."""
+    return SHIFT_GROUPS[0] if pedal < POWER_OFF_PEDAL else SHIFT_GROUPS[1] if upshift else SHIFT_GROUPS[2]
+
+
+def banded_group(pedal: float, upshift: bool) -> str:
+    """A power-on shift's entry of ``BANDED_GROUPS`` (its kind and pedal band); power-off as is."""
+    kind = shift_group(pedal, upshift)
+    if kind == SHIFT_GROUPS[0]:
+        return kind
+    band = [name for name, low in PEDAL_BANDS if pedal >= low][-1]
+    return f"{kind}, {band}"
 
 
 class Policy(Protocol):
@@ -42,6 +60,7 @@ class RolloutResult:
     traces: dict[str, np.ndarray]
     failure: list[str] = field(default_factory=list)
     groups: list[str] = field(default_factory=list)  # each shift's entry of SHIFT_GROUPS
+    bands: list[str] = field(default_factory=list)  # each shift's banded_group
 
     def trace(self, i: int) -> dict[str, np.ndarray]:
         """Scenario ``i``'s per-step traces (``TRACE_KEYS``) up to the step its shift ended."""
@@ -141,9 +160,9 @@ def _measure(env: DDCTShiftVectorEnv, scenarios: list[dict[str, Any]], traces: d
         "torque_hole": hole,
         "vdv": vdv,
     }
-    groups = [SHIFT_GROUPS[0] if pedal < POWER_OFF_PEDAL else SHIFT_GROUPS[1] if up else SHIFT_GROUPS[2]
-              for pedal, up in zip(core.pedal.tolist(), (ratio_new < ratio_old).tolist(), strict=True)]
-    return RolloutResult(scenarios, m, {k: np.where(valid, v, np.nan) for k, v in traces.items()}, failure, groups)
+    kinds = list(zip(core.pedal.tolist(), (ratio_new < ratio_old).tolist(), strict=True))
+    return RolloutResult(scenarios, m, {k: np.where(valid, v, np.nan) for k, v in traces.items()}, failure,
+                         [shift_group(*k) for k in kinds], [banded_group(*k) for k in kinds])
 
 
 def summarize(result: RolloutResult, select: np.ndarray | None = None) -> dict[str, float]:
@@ -166,6 +185,10 @@ def summarize(result: RolloutResult, select: np.ndarray | None = None) -> dict[s
 
 
 def summarize_groups(result: RolloutResult) -> dict[str, dict[str, float]]:
-    """``summarize`` over each entry of ``SHIFT_GROUPS`` that has shifts, in that order."""
-    groups = np.array(result.groups)
-    return {g: summarize(result, groups == g) for g in SHIFT_GROUPS if (groups == g).any()}
+    """``summarize`` over each entry of ``SHIFT_GROUPS`` that has shifts, in that order, then
+    over each entry of ``BANDED_GROUPS`` that has shifts."""
+    out = {}
+    for labels, names in ((result.groups, SHIFT_GROUPS), (result.bands, BANDED_GROUPS)):
+        groups = np.array(labels)
+        out.update({g: summarize(result, groups == g) for g in names if (groups == g).any()})
+    return out

@@ -80,6 +80,7 @@ def schedule_speed_kmh(shift: str, pedal: float) -> float:
 
 
 Range = tuple[float, float]
+MAX_SPEED_SPREAD = 0.5  # ScenarioDistribution.speed_spread: at most +-50 % around the schedule
 
 # The factors of ``Randomization``: the first three are drawn from the scenario's own five
 # uniform numbers (shift, pedal, mass, mu, grade); the others from seven more, drawn only
@@ -99,7 +100,8 @@ _RANGE_FLOOR = {"mass": (0.0, False), "mu_kinetic": (0.0, False), "grade": (-0.5
 class Randomization:
     """Domain randomization: a range (low, high) per factor, drawn uniformly per episode, or
     None for off. The default is the mass, friction and grade randomization of the shipped
-    ``robust`` suite; ``Randomization.wide()`` (``WIDE``) turns every factor on.
+    ``robust`` suite with static friction above kinetic; ``Randomization.wide()`` (``WIDE``)
+    turns every factor on.
 
     Each factor: default range / ``wide()`` range, what it sets, and why it varies.
 
@@ -107,8 +109,10 @@ class Randomization:
     - ``mu_kinetic``: 0.8..1.2 / the same, a factor on ``mu_kinetic`` (and on ``mu_static``
       too while ``mu_static_ratio`` is off): facing temperature, wear and bedding-in.
     - ``grade``: -0.05..0.08 / the same, the road grade in rad (set, not scaled): the road.
-    - ``mu_static_ratio``: off / 1.0..1.3, ``mu_static = ratio x mu_kinetic``: dry facings
-      stick above their sliding friction (the model needs ``mu_static >= mu_kinetic``).
+    - ``mu_static_ratio``: 1.0..1.25 / 1.0..1.3, ``mu_static = ratio x mu_kinetic``: dry
+      facings stick above their sliding friction (the model needs ``mu_static >= mu_kinetic``);
+      ``Randomization(mu_static_ratio=None)`` scales both together, as the shipped ``robust``
+      suite was drawn.
     - ``friction_radius``: off / 0.95..1.05, a factor on ``friction_radius_cl1`` and one on
       ``friction_radius_cl2``, drawn independently: wear moves each facing's contact band.
     - ``engine_torque``: off / 0.9..1.1, ``engine_torque_factor`` (true engine torque over the
@@ -132,7 +136,7 @@ class Randomization:
     mass: Range | None = (0.85, 1.15)
     mu_kinetic: Range | None = (0.8, 1.2)
     grade: Range | None = (-0.05, 0.08)
-    mu_static_ratio: Range | None = None
+    mu_static_ratio: Range | None = (1.0, 1.25)
     friction_radius: Range | None = None
     engine_torque: Range | None = None
     clutch_time_constant: Range | None = None
@@ -256,13 +260,18 @@ class ScenarioDistribution:
     ``power_off_share``: the share of draws whose pedal is 0 exactly, a power-off shift (the
     driver's foot off the pedal), the rest uniform in ``pedal_range``. A uniform pedal almost
     never draws a released one, yet drivers lift off for most coasting downshifts, and at pedal
-    0 a low-speed downshift races the engine's stall.
+    0 a low-speed downshift races the engine's stall. ``speed_spread``: the vehicle speed at
+    the shift command is the schedule's times a factor uniform in [1 - spread, 1 + spread]
+    (0, the default: the schedule's speed). A driver meets the schedule's line while
+    accelerating or braking, and a control unit's schedule moves with load and hysteresis, so
+    real shifts scatter around the line.
     """
 
     shifts: tuple[str, ...] = SHIFTS
     pedal_range: tuple[float, float] = (0.0, 1.0)
     randomization: Randomization | None = None
     power_off_share: float = 0.0
+    speed_spread: float = 0.0
 
     def __post_init__(self) -> None:
         if isinstance(self.shifts, str) or not hasattr(self.shifts, "__iter__"):
@@ -285,6 +294,10 @@ class ScenarioDistribution:
         if not 0.0 <= share <= 1.0:
             raise ValueError(f"power_off_share must be in [0, 1], got {self.power_off_share!r}")
         object.__setattr__(self, "power_off_share", share)
+        spread = real_number(self.speed_spread, "speed_spread")
+        if not 0.0 <= spread <= MAX_SPEED_SPREAD:
+            raise ValueError(f"speed_spread must be in [0, {MAX_SPEED_SPREAD:g}], got {self.speed_spread!r}")
+        object.__setattr__(self, "speed_spread", spread)
         if self.randomization is not None and not isinstance(self.randomization, Randomization):
             raise ValueError(f"randomization must be a Randomization or None, got {self.randomization!r}")
 
@@ -294,13 +307,20 @@ class ScenarioDistribution:
         # u < 1, so share 1 never divides; share 0 gives lo + u * (hi - lo) bit for bit
         return 0.0 if u < share else lo + (u - share) / (1.0 - share) * (hi - lo)
 
+    def speed_kmh(self, shift: str, pedal: float, u: float | None) -> float:
+        """The speed at the shift command: the schedule's, times ``1 + spread * (2 u - 1)`` for a
+        uniform number ``u`` when ``speed_spread`` is on (``u`` None: the schedule's)."""
+        schedule = schedule_speed_kmh(shift, pedal)
+        return schedule if u is None else schedule * (1.0 + self.speed_spread * (2.0 * u - 1.0))
+
     def draw(self, rng: np.random.Generator, nominal: DDCTParams, options: Mapping[str, Any] | None = None) -> Scenario:
         """A scenario: the parts in ``options`` as given, the rest drawn from ``rng``.
 
         The generator always draws the same five numbers in the same order (shift, pedal,
         mass, mu, grade), whatever the options say, so that streams stay aligned; a
         randomization with a factor beyond those three (``Randomization.extended``) draws
-        seven more right after them, always all seven.
+        seven more right after them, always all seven, and a ``speed_spread`` above 0 one more
+        after those, for the speed.
         """
         if options is not None and not isinstance(options, Mapping):
             raise ValueError(f"reset options must be a dict, got {type(options).__name__}")
@@ -311,6 +331,7 @@ class ScenarioDistribution:
         rnd = self.randomization
         u = rng.random(_N_BASE_DRAWS)
         extra = rng.random(_N_EXTRA_DRAWS) if rnd is not None and rnd.extended else None
+        u_speed = float(rng.random()) if self.speed_spread > 0.0 else None
         shift = options.get("shift", self.shifts[min(int(u[0] * len(self.shifts)), len(self.shifts) - 1)])
         if not isinstance(shift, str):
             raise ValueError(f"unknown shift {shift!r}: reset option 'shift' must be one of {', '.join(SHIFTS)}")
@@ -319,7 +340,7 @@ class ScenarioDistribution:
         if not 0.0 <= pedal <= 1.0:
             raise ValueError(f"pedal must be in [0, 1], got {options.get('pedal')!r}")
         speed_kmh = _option(options, "speed_kmh", None)
-        speed_kmh = schedule_speed_kmh(shift, pedal) if speed_kmh is None else speed_kmh
+        speed_kmh = self.speed_kmh(shift, pedal, u_speed) if speed_kmh is None else speed_kmh
         if not speed_kmh > 0:
             raise ValueError(f"speed_kmh must be > 0, got {options.get('speed_kmh')!r}")
         overrides = options.get("params") or {}
@@ -369,6 +390,26 @@ class ScenarioDistribution:
             params = with_overrides(params, changes)
         return Scenario(shift=shift, speed_kmh=speed_kmh, pedal=pedal, grade=params.road_grade, params=params,
                         actuators=actuators, obs_noise=obs_noise)
+
+
+# Shifts as cars meet them: pedals anywhere, a fifth of them released (coasting, braking),
+# speeds +-10 % around the schedule's line, and every factor of the wide randomization, static
+# friction above kinetic included. The ``realistic`` suites and the training validation draw
+# from it.
+REALISTIC = ScenarioDistribution(randomization=WIDE, power_off_share=0.2, speed_spread=0.1)
+
+
+def written_out(distribution: ScenarioDistribution, rng: np.random.Generator, nominal: DDCTParams,
+                shift: str) -> dict[str, Any]:
+    """One draw of ``distribution`` for ``shift``, written out as reset options for fixed suites:
+    the pedal, the speed (km/h, rounded to 1e-6) and the car (``randomized_options``)."""
+    pedal = round(distribution._pedal(float(rng.random())), 6)
+    u_speed = float(rng.random()) if distribution.speed_spread > 0.0 else None
+    out: dict[str, Any] = {"shift": shift, "speed_kmh": round(distribution.speed_kmh(shift, pedal, u_speed), 6),
+                           "pedal": pedal}
+    if distribution.randomization is not None:
+        out.update(randomized_options(distribution.randomization, rng, nominal))
+    return out
 
 
 _ACTUATOR_OPTIONS = ("clutch_time_constant", "clutch_rate_limit")

@@ -12,6 +12,14 @@ A suite is a JSON list of scenarios; each is a dict of the env's reset options (
   also the static friction ratio, both friction radii, an engine torque error, clutch
   actuator lag and rate limit, sensor noise), with its own draws and seeds; the drawn values
   are written out as ``grade``, ``params``, ``actuators`` and ``obs_noise``.
+- ``realistic``: shifts as cars meet them (``ddct_gym.scenarios.REALISTIC``): 20 of each of
+  the ten shift types, each with its own pedal (uniform in [0, 1], a fifth of them released),
+  speed (the schedule's +-10 %) and car (the wide randomization, static friction above
+  kinetic included), all written out.
+
+``robust`` and ``robust_wide`` keep every pedal on the 0 / 0.3 / 0.6 / 0.9 grid at schedule
+speeds, and ``robust`` has ``mu_static = mu_kinetic``; they stay for comparison, and
+``realistic`` is the suite to judge a policy on.
 
 Evaluation seeds are 10^9 + index, disjoint from training seeds (training uses seeds below
 10^9; ``train.py`` refuses larger ones).
@@ -34,17 +42,40 @@ from typing import Any
 import numpy as np
 
 from ddct_gym.params import PARAM_NAMES, DDCTParams
-from ddct_gym.scenarios import SCENARIO_KEYS, SHIFTS, Randomization, parse_shift, randomized_options, scenario_dicts
+from ddct_gym.scenarios import (
+    REALISTIC,
+    SCENARIO_KEYS,
+    SHIFTS,
+    Randomization,
+    ScenarioDistribution,
+    parse_shift,
+    randomized_options,
+    scenario_dicts,
+    written_out,
+)
 
 SUITE_DIR = Path(__file__).with_name("suites")
-SUITES = ("paper", "standard", "robust", "robust_wide")
+SUITES = ("paper", "standard", "robust", "robust_wide", "realistic")
 PEDALS = (0.0, 0.3, 0.6, 0.9)  # the pedals of the standard set and the randomized suites
+PEDALS_TEXT = ",".join(f"{p:g}" for p in PEDALS)
 EVAL_SEED_BASE = 1_000_000_000
 ROBUST_DRAWS = 3
 _ROBUST_GENERATOR_SEED = 31_415_926  # drawn after the controller was tuned: no tuning run saw it
 _ROBUST_WIDE_GENERATOR_SEED = 16_180_339
 ROBUST_WIDE_SEED_OFFSET = 200_000  # robust_wide's scenario seeds: disjoint from robust's and the held-out ones
-HOLDOUT_SEED_OFFSETS = {"robust": 100_000, "robust_wide": 300_000}
+_REALISTIC_GENERATOR_SEED = 14_142_135
+REALISTIC_PER_SHIFT = 20
+REALISTIC_SEED_OFFSET = 400_000
+HOLDOUT_SEED_OFFSETS = {"robust": 100_000, "robust_wide": 300_000, "realistic": 500_000}
+HOLDOUT_REALISTIC_PER_SHIFT = 40  # a 400-shift held-out realistic suite
+# robust was drawn with static and kinetic friction scaled together: kept so for comparison
+ROBUST_RANDOMIZATION = Randomization(mu_static_ratio=None)
+# Training validates on a realistic draw of its own generator seed (with train.py's validation
+# scenario seeds), never on a test suite.
+VALIDATION_GENERATOR_SEED = 57_721_566
+VALIDATION_PER_SHIFT = 20
+RESERVED_GENERATOR_SEEDS = (_ROBUST_GENERATOR_SEED, _ROBUST_WIDE_GENERATOR_SEED, _REALISTIC_GENERATOR_SEED,
+                            VALIDATION_GENERATOR_SEED)
 
 # The target for a learned policy on a suite: every shift succeeds (TARGET_SUCCESS), at least
 # TARGET_COMFORT of the shifts keep their peak |jerk| within the comfort bound (10 m/s^3,
@@ -74,9 +105,11 @@ def generate(name: str) -> list[dict[str, Any]]:
     elif name == "standard":
         scen = scenario_dicts(SHIFTS, PEDALS)
     elif name == "robust":
-        return randomized(_ROBUST_GENERATOR_SEED, ROBUST_DRAWS)
+        return randomized(_ROBUST_GENERATOR_SEED, ROBUST_DRAWS, randomization=ROBUST_RANDOMIZATION)
     elif name == "robust_wide":
         return randomized(_ROBUST_WIDE_GENERATOR_SEED, ROBUST_DRAWS, ROBUST_WIDE_SEED_OFFSET, Randomization.wide())
+    elif name == "realistic":
+        return drawn(REALISTIC, _REALISTIC_GENERATOR_SEED, REALISTIC_PER_SHIFT, EVAL_SEED_BASE + REALISTIC_SEED_OFFSET)
     else:
         raise ValueError(f"unknown suite {name!r}; shipped suites: {', '.join(SUITES)}")
     return [{**s, "seed": EVAL_SEED_BASE + i} for i, s in enumerate(scen)]
@@ -85,13 +118,13 @@ def generate(name: str) -> list[dict[str, Any]]:
 def randomized(generator_seed: int, draws: int, seed_offset: int = 0,
                randomization: Randomization | None = None, shifts: Sequence[str] = SHIFTS,
                pedals: Sequence[float] = PEDALS) -> list[dict[str, Any]]:
-    """The standard set under domain randomization (``Randomization()`` unless given), ``draws``
+    """The standard set under domain randomization (``ROBUST_RANDOMIZATION`` unless given), ``draws``
     draws per scenario from ``generator_seed`` around the nominal ``DDCTParams()``; scenario
     seeds from ``EVAL_SEED_BASE + seed_offset``. With the shipped generator seeds and 3 draws
     this is ``robust`` (default randomization) or ``robust_wide`` (``Randomization.wide()``);
     other generator seeds give held-out suites of the same distribution, and ``shifts`` and
     ``pedals`` narrow one to a corner of it."""
-    rnd = Randomization() if randomization is None else randomization
+    rnd = ROBUST_RANDOMIZATION if randomization is None else randomization
     nominal = DDCTParams()
     rng = np.random.default_rng(generator_seed)
     scen = []
@@ -99,6 +132,18 @@ def randomized(generator_seed: int, draws: int, seed_offset: int = 0,
         for _ in range(draws):
             scen.append({**base, **randomized_options(rnd, rng, nominal)})
     return [{**s, "seed": EVAL_SEED_BASE + seed_offset + i} for i, s in enumerate(scen)]
+
+
+def drawn(distribution: ScenarioDistribution, generator_seed: int, per_shift: int, seed_base: int,
+          shifts: Sequence[str] | None = None) -> list[dict[str, Any]]:
+    """``per_shift`` draws of ``distribution`` for each of ``shifts`` (default: the
+    distribution's), from ``generator_seed``, written out (``ddct_gym.scenarios.written_out``),
+    with scenario seeds from ``seed_base``: ``realistic`` with the shipped generator seed, a
+    held-out or a validation suite of the same kind with another."""
+    nominal, rng = DDCTParams(), np.random.default_rng(generator_seed)
+    scen = [written_out(distribution, rng, nominal, shift)
+            for shift in (distribution.shifts if shifts is None else shifts) for _ in range(per_shift)]
+    return [{**sc, "seed": seed_base + i} for i, sc in enumerate(scen)]
 
 
 def _is_number(value: Any) -> bool:
@@ -193,23 +238,31 @@ def save(scenarios: list[dict[str, Any]], path: str | Path) -> None:
 
 def main() -> None:
     """``python -m ddct_gym.suites`` rewrites the shipped suites; ``--holdout FILE
-    [--distribution robust|robust_wide] [--generator-seed S] [--draws D]`` writes a held-out
-    randomized suite of robust's (default) or robust_wide's distribution instead."""
+    [--distribution robust|robust_wide|realistic] [--generator-seed S] [--draws D]`` writes a
+    held-out suite of robust's (default), robust_wide's or realistic's distribution instead."""
     import argparse
 
     parser = argparse.ArgumentParser(description=main.__doc__)
     parser.add_argument("--holdout", type=Path, help="write a held-out randomized suite to this file")
     parser.add_argument("--generator-seed", type=int, default=271_828)
-    parser.add_argument("--draws", type=int, default=10)
+    parser.add_argument("--draws", type=int, default=None,
+                        help="draws per shift and pedal (robust, robust_wide; default 10), or per shift "
+                             f"(realistic; default {HOLDOUT_REALISTIC_PER_SHIFT}): 400 shifts")
     parser.add_argument("--distribution", choices=tuple(HOLDOUT_SEED_OFFSETS), default="robust",
-                        help="randomization of the held-out suite: robust's (default) or robust_wide's (wide)")
+                        help="the held-out suite's distribution: robust's (default), robust_wide's, or realistic's "
+                             "(pedals uniform, speeds around the schedule, the wide randomization)")
     parser.add_argument("--shifts", default=",".join(SHIFTS), help="comma-separated shifts (default: all ten)")
-    parser.add_argument("--pedals", default=",".join(f"{p:g}" for p in PEDALS),
+    parser.add_argument("--pedals", default=PEDALS_TEXT,
                         help="comma-separated pedals in [0, 1] (default: 0,0.3,0.6,0.9)")
     args = parser.parse_args()
     if args.holdout:
-        if args.generator_seed in (_ROBUST_GENERATOR_SEED, _ROBUST_WIDE_GENERATOR_SEED):
-            parser.error("that generator seed draws a shipped randomized suite")
+        if args.generator_seed in RESERVED_GENERATOR_SEEDS:
+            parser.error("that generator seed draws a shipped randomized suite or the training validation")
+        realistic = args.distribution == "realistic"
+        if args.draws is None:
+            args.draws = HOLDOUT_REALISTIC_PER_SHIFT if realistic else 10
+        if realistic and args.pedals != PEDALS_TEXT:
+            parser.error("--pedals applies to the grid suites (robust, robust_wide); realistic draws its pedals")
         if args.draws < 1:
             parser.error(f"--draws must be >= 1, got {args.draws}")
         shifts = tuple(x.strip() for x in args.shifts.split(","))
@@ -221,9 +274,13 @@ def main() -> None:
             parser.error(f"--shifts/--pedals: {e}")
         if not all(0.0 <= p <= 1.0 for p in pedals):
             parser.error(f"--pedals must lie in [0, 1], got {args.pedals}")
-        rnd = Randomization.wide() if args.distribution == "robust_wide" else Randomization()
-        save(randomized(args.generator_seed, args.draws, HOLDOUT_SEED_OFFSETS[args.distribution], rnd, shifts, pedals),
-             args.holdout)
+        offset = HOLDOUT_SEED_OFFSETS[args.distribution]
+        if realistic:
+            scenarios = drawn(REALISTIC, args.generator_seed, args.draws, EVAL_SEED_BASE + offset, shifts)
+        else:
+            rnd = Randomization.wide() if args.distribution == "robust_wide" else ROBUST_RANDOMIZATION
+            scenarios = randomized(args.generator_seed, args.draws, offset, rnd, shifts, pedals)
+        save(scenarios, args.holdout)
         print(f"wrote {args.holdout}")
         return
     SUITE_DIR.mkdir(exist_ok=True)

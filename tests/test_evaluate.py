@@ -36,7 +36,8 @@ def test_evaluation_writes_a_full_report(small_suite, tmp_path):
     for r in rows:
         assert set(r) == set(evaluate.COLUMNS)
         assert r["suite"] == "small" and r["n"] == "3"
-        against = ("below_front", "per_shift_saving_mean", "per_shift_saving_median", "at_or_below_own_front")
+        against = ("below_front", "per_shift_saving_mean", "per_shift_saving_median", "at_or_below_own_front",
+                   "controller_best_comfort", "comfort_front_work", "below_comfort_front")
         for k in evaluate.COLUMNS[2:]:
             if k in against and r["policy"].startswith("paper:time_scale="):
                 assert r[k] == "", (r["policy"], k)  # the sweep is the yardstick, not a policy against it
@@ -47,8 +48,12 @@ def test_evaluation_writes_a_full_report(small_suite, tmp_path):
     # The default knob is a point of the front: 0 % below it, target not met.
     work = float(rows[0]["friction_work_mean"])
     assert f"| paper | {float(rows[0]['peak_jerk_mean']):.2f} | {work:.0f} | {work:.0f} | +0.0% |" in report
+    # The comfort front: the default knob is one of its settings, so it sits on or above the front.
+    best = max(float(r["comfort_share"]) for r in rows[2:])
+    assert float(rows[0]["controller_best_comfort"]) == best == float(rows[1]["controller_best_comfort"])
+    assert float(rows[0]["below_comfort_front"]) <= 0.0 and "| policy | comfort | controller's best |" in report
     for name in ("fig7_upshift_1-2.png", "fig8_downshift_2-1.png", "bars_small.png", "front_small.png",
-                 "per_shift_small.png", "comfort_small.png"):
+                 "comfort_front_small.png", "per_shift_small.png", "comfort_small.png"):
         assert (tmp_path / name).stat().st_size > 10_000, name
     traces = np.load(tmp_path / "traces" / "paper__small.npz")
     assert json.loads(str(traces["scenarios"]))[2]["params"] == {"vehicle_mass": 1800.0}
@@ -63,14 +68,45 @@ def test_groups_split_the_suite_by_kind_of_shift(small_suite, tmp_path):
     with open(tmp_path / "groups.csv") as f:
         groups = [r for r in csv.DictReader(f) if r["policy"] == "paper"]
     # small.json: a 1-2 at pedal 0.3, a 3-2 at 0.6 and a 4-5 at pedal 0.
-    assert [(r["group"], r["n"]) for r in groups] == [("power-off", "1"), ("power-on upshift", "1"),
-                                                      ("power-on downshift", "1")]
+    assert [(r["group"], r["n"]) for r in groups] == [
+        ("power-off", "1"), ("power-on upshift", "1"), ("power-on downshift", "1"),
+        ("power-on upshift, pedal < 0.4", "1"), ("power-on downshift, pedal 0.4-0.7", "1")]
     traces = np.load(tmp_path / "traces" / "paper__small.npz")
-    for r, shift in zip(groups, (2, 0, 1), strict=True):  # each group's one shift, by its index in the suite
+    for r, shift in zip(groups, (2, 0, 1, 0, 1), strict=True):  # each group's one shift, by its index in the suite
         assert float(r["peak_jerk_mean"]) == traces["metric_peak_jerk"][shift]
         assert float(r["friction_work_mean"]) == traces["metric_friction_work"][shift]
         assert float(r["success_rate"]) == float(traces["metric_success"][shift])
-    assert "| paper | power-on downshift | 1 |" in (tmp_path / "report.md").read_text()
+        # paper is the controller at time_scale 1.0: never behind itself
+        assert r["controller_comfort_share"] == r["comfort_share"] and r["controller_more_comfortable"] == "False"
+    report = (tmp_path / "report.md").read_text()
+    assert "| paper | power-on downshift | 1 |" in report
+
+
+def test_groups_mark_where_the_controller_is_more_comfortable(small_suite, tmp_path):
+    _run(tmp_path, small_suite)
+    with open(tmp_path / "groups.csv") as f:
+        rows = {(r["policy"], r["group"]): r for r in csv.DictReader(f)}
+    report = (tmp_path / "report.md").read_text()
+    marked = []
+    for (policy, group), r in rows.items():
+        controller = rows[("paper", group)]
+        assert r["controller_comfort_share"] == controller["comfort_share"]
+        behind = float(controller["comfort_share"]) > float(r["comfort_share"])
+        assert r["controller_more_comfortable"] == str(behind)
+        if behind:
+            marked.append(policy)
+            assert f"{policy} in {group} (" in report
+    assert marked and set(marked) == {"ramp"}  # the open-loop ramp jerks; paper is never behind itself
+    assert "**controller**" in report
+
+
+def test_groups_compare_with_the_controller_even_when_it_is_not_asked_for(small_suite, tmp_path):
+    evaluate.main(["--policy", "ramp", "--suite", str(small_suite), "--out", str(tmp_path)])
+    with open(tmp_path / "metrics.csv") as f:
+        assert [r["policy"] for r in csv.DictReader(f)] == ["ramp"]
+    with open(tmp_path / "groups.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert {r["policy"] for r in rows} == {"ramp"} and all(r["controller_comfort_share"] != "" for r in rows)
 
 
 def test_group_summaries_are_means_over_their_shifts():
@@ -80,9 +116,13 @@ def test_group_summaries_are_means_over_their_shifts():
     metrics["success"] = np.array([True, False, True, True])
     metrics["comfort"] = metrics["peak_jerk"] <= 5
     result = RolloutResult([{}] * 4, metrics, {}, [""] * 4,
-                           ["power-off", "power-on downshift", "power-off", "power-on downshift"])
+                           ["power-off", "power-on downshift", "power-off", "power-on downshift"],
+                           ["power-off", "power-on downshift, pedal > 0.7", "power-off",
+                            "power-on downshift, pedal < 0.4"])
     groups = summarize_groups(result)
-    assert list(groups) == ["power-off", "power-on downshift"]  # no upshift in it: no row
+    assert list(groups) == ["power-off", "power-on downshift", "power-on downshift, pedal < 0.4",
+                            "power-on downshift, pedal > 0.7"]  # no upshift in it: no row
+    assert groups["power-on downshift, pedal > 0.7"]["peak_jerk_mean"] == 3.0
     assert groups["power-off"]["peak_jerk_mean"] == 4.5 and groups["power-off"]["peak_jerk_max"] == 8.0
     assert groups["power-off"]["comfort_share"] == 0.5 and groups["power-off"]["n"] == 2
     assert groups["power-on downshift"]["success_rate"] == 0.5

@@ -125,3 +125,26 @@ def test_the_env_measures_jerk_as_the_metrics_define_it():
         assert metrics.peak_jerk(trace["accel"]) == pytest.approx(result.metrics["peak_jerk"][i], rel=1e-9)
     assert metrics.comfort_share(result.metrics["peak_jerk"], result.metrics["success"]) == np.mean(
         result.metrics["comfort"])
+
+
+def test_the_comfort_front_is_the_least_work_of_the_settings_at_least_as_comfortable():
+    from ddct_gym.metrics import comfort_front_work
+
+    comfort, work = np.array([0.5, 0.8, 0.9, 0.7]), np.array([900.0, 1400.0, 2000.0, 1500.0])
+    assert comfort_front_work(0.8, comfort, work) == 1400.0  # 0.9 costs more; 0.7 is not enough
+    assert comfort_front_work(0.75, comfort, work) == 1400.0  # no interpolation: a setting must reach it
+    assert comfort_front_work(0.1, comfort, work) == 900.0
+    assert np.isnan(comfort_front_work(0.95, comfort, work))  # more comfortable than every setting
+    with pytest.raises(ValueError, match="shape"):
+        comfort_front_work(0.5, comfort, work[:2])
+
+
+def test_shift_groups_split_power_on_shifts_by_pedal_band():
+    from ddct_gym.rollout import BANDED_GROUPS, banded_group, shift_group
+
+    assert shift_group(0.05, True) == banded_group(0.05, False) == "power-off"
+    assert banded_group(0.1, True) == "power-on upshift, pedal < 0.4"
+    assert banded_group(0.4, False) == "power-on downshift, pedal 0.4-0.7"
+    assert banded_group(0.7, False) == banded_group(1.0, False) == "power-on downshift, pedal > 0.7"
+    assert len(BANDED_GROUPS) == 6 and all(banded_group(p, u) in BANDED_GROUPS for p in (0.2, 0.5, 0.9)
+                                           for u in (True, False))

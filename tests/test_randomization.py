@@ -23,8 +23,8 @@ CASE_12 = {"shift": "1-2", "pedal": 0.3}
 
 
 def _old_default_draw(seed: int) -> tuple:
-    """The default randomization's draw written out: five uniform numbers (shift, pedal, mass,
-    mu, grade), one friction factor for both coefficients."""
+    """The draw of the randomization of mass, friction and grade with one friction factor for
+    both coefficients, written out: five uniform numbers (shift, pedal, mass, mu, grade)."""
     rng = seeding.np_random(seed)[0]
     u = rng.random(5)
     shift = SHIFTS[min(int(u[0] * 10), 9)]
@@ -34,10 +34,13 @@ def _old_default_draw(seed: int) -> tuple:
             P.mu_kinetic * mu, P.mu_static * mu, -0.05 + u[4] * (0.08 - -0.05), rng.random())
 
 
-def test_default_randomization_is_mass_friction_and_grade_drawn_as_written_out():
-    assert Randomization() == Randomization(mass=(0.85, 1.15), mu_kinetic=(0.8, 1.2), grade=(-0.05, 0.08))
-    assert not Randomization().extended and all(getattr(Randomization(), f) is None for f in EXTRA_FACTORS)
-    env = DDCTShiftEnv(randomize=True)
+def test_randomization_of_mass_friction_and_grade_is_drawn_as_written_out():
+    default = Randomization(mass=(0.85, 1.15), mu_kinetic=(0.8, 1.2), grade=(-0.05, 0.08), mu_static_ratio=(1.0, 1.25))
+    assert Randomization() == default and Randomization().extended
+    assert all(getattr(Randomization(), f) is None for f in EXTRA_FACTORS if f != "mu_static_ratio")
+    one_factor = Randomization(mu_static_ratio=None)
+    assert not one_factor.extended and all(getattr(one_factor, f) is None for f in EXTRA_FACTORS)
+    env = DDCTShiftEnv(randomize=one_factor)
     for seed in range(30):
         env.reset(seed=seed)
         s = env.core.scenarios[0]
@@ -221,7 +224,7 @@ def test_randomization_validation_names_the_factor():
                          ({"grade": (-0.1, 0.6)}, "grade")):
         with pytest.raises(ValueError, match=name):
             Randomization(**kwargs)
-    off = Randomization(mass=None, mu_kinetic=None, grade=None)
+    off = Randomization(mass=None, mu_kinetic=None, grade=None, mu_static_ratio=None)
     env = DDCTShiftEnv(randomize=off)
     env.reset(seed=0)
     assert env.core.scenarios[0].params == P  # every factor off: the nominal car

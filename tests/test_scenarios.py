@@ -99,8 +99,43 @@ def test_options_override_the_draw_and_keep_the_stream_aligned():
     assert a.random() == b.random()
 
 
-def test_randomization_ranges_and_one_friction_factor():
+def test_default_randomization_draws_static_friction_above_kinetic():
     rnd = Randomization()
+    assert rnd.mu_static_ratio == (1.0, 1.25) and rnd.extended
+    rng = np.random.default_rng(2)
+    scen = [ScenarioDistribution(randomization=rnd).draw(rng, P) for _ in range(300)]
+    ratio = np.array([s.params.mu_static / s.params.mu_kinetic for s in scen])
+    assert 1.0 <= ratio.min() and ratio.max() <= 1.25 and np.ptp(ratio) > 0.2
+
+
+def test_speed_spread_scatters_the_speed_around_the_schedule_and_draws_one_number_more():
+    dist = ScenarioDistribution(randomization=Randomization(), speed_spread=0.1)
+    rng = np.random.default_rng(4)
+    scen = [dist.draw(rng, P) for _ in range(400)]
+    factor = np.array([s.speed_kmh / schedule_speed_kmh(s.shift, s.pedal) for s in scen])
+    assert 0.9 <= factor.min() and factor.max() <= 1.1 and np.ptp(factor) > 0.18
+    assert abs(np.mean(factor) - 1.0) < 0.01
+    # the spread's number comes after the randomization's twelve, so the car stays what it was
+    a, b = np.random.default_rng(9), np.random.default_rng(9)
+    spread, plain = dist.draw(a, P), ScenarioDistribution(randomization=Randomization()).draw(b, P)
+    assert spread.params == plain.params and spread.pedal == plain.pedal and spread.shift == plain.shift
+    b.random()
+    assert a.random() == b.random()
+    # off, the speed is the schedule's and nothing more is drawn
+    c, d = np.random.default_rng(9), np.random.default_rng(9)
+    off = ScenarioDistribution().draw(c, P)
+    assert off.speed_kmh == schedule_speed_kmh(off.shift, off.pedal)
+    d.random(5)
+    assert c.random() == d.random()
+    # a given speed is never drawn over
+    assert dist.draw(rng, P, {"shift": "2-3", "speed_kmh": 40.0}).speed_kmh == 40.0
+    for bad in (-0.1, 0.6, float("nan"), "x"):
+        with pytest.raises(ValueError, match="speed_spread"):
+            ScenarioDistribution(speed_spread=bad)
+
+
+def test_randomization_ranges_and_one_friction_factor():
+    rnd = Randomization(mu_static_ratio=None)
     nominal = P.replace(mu_static=0.36)  # mu_static / mu_kinetic = 1.2
     dist = ScenarioDistribution(randomization=rnd)
     rng = np.random.default_rng(1)

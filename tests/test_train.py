@@ -410,10 +410,30 @@ def test_validation_measures_the_paper_controller_on_its_own_front():
     validation = train.Validation(env_kwargs, None)
     no_normalization = SimpleNamespace(norm_obs=False, clip_obs=10.0, epsilon=1e-8)
     default = validation(PaperController(), no_normalization)  # time_scale 1 is a point of the front
-    assert default["n"] == 40 and default["below_front"] == pytest.approx(0.0, abs=1e-12)
+    assert default["n"] == 200 and default["below_front"] == pytest.approx(0.0, abs=1e-12)
+    assert default["groups_behind"] == 0.0 and default["comfort_margin"] <= 0.0  # never behind itself
     faster = validation(PaperController(time_scale=0.7), no_normalization)
     assert faster["below_front"] == pytest.approx(0.0, abs=1e-12)
     assert faster["peak_jerk_mean"] > default["peak_jerk_mean"]
+
+
+def test_validation_draws_shifts_as_cars_meet_them_and_never_a_test_suite():
+    from ddct_gym.scenarios import schedule_speed_kmh
+
+    scen = train.validation_scenarios(list(train.SHIFTS), (0.0, 1.0))
+    assert len(scen) == 200 and all(train.VALIDATION_SEED_BASE <= s["seed"] < suites.EVAL_SEED_BASE for s in scen)
+    pedals = np.array([s["pedal"] for s in scen])
+    assert 0.1 < np.mean(pedals == 0.0) < 0.3 and len(set(pedals.tolist())) > 150  # off the grid
+    factor = np.array([s["speed_kmh"] / schedule_speed_kmh(s["shift"], s["pedal"]) for s in scen])
+    assert factor.min() >= 0.9 and factor.max() <= 1.1 and np.ptp(factor) > 0.15
+    ratio = np.array([s["params"]["mu_static"] / s["params"]["mu_kinetic"] for s in scen])
+    assert ratio.min() >= 1.0 and ratio.max() > 1.2  # static friction above kinetic
+    shipped = {json.dumps({k: v for k, v in s.items() if k != "seed"}, sort_keys=True)
+               for name in suites.SUITES for s in suites.load(name)}
+    assert not shipped & {json.dumps({k: v for k, v in s.items() if k != "seed"}, sort_keys=True) for s in scen}
+    # narrowed to a run's shifts and pedals: a power-on run validates on power-on shifts alone
+    power_on = train.validation_scenarios(["3-2", "4-3"], (0.1, 1.0))
+    assert {s["shift"] for s in power_on} == {"3-2", "4-3"} and min(s["pedal"] for s in power_on) >= 0.1
 
 
 def test_a_checkpoint_becomes_an_agent_folder_that_acts_as_the_checkpoint(ppo_run, tmp_path, capsys):
