@@ -185,7 +185,7 @@ def _front_scales(text: str) -> list[float]:
 def prepare(args: Args) -> tuple[list[str], dict[str, list[dict[str, Any]]], list[float]]:
     """Check every input before any work: (suite names, their scenarios, front scales). Sets
     ``args.labels`` and clears ``--out`` (with ``--overwrite``). Raises ``ValueError``."""
-    from agents.loading import clear_folder
+    from agents.loading import check_clearable, check_out_folder, clear_folder, lock_folder
 
     suite_names = [s.strip() for s in args.suite.split(",") if s.strip()]
     if not suite_names:
@@ -207,15 +207,23 @@ def prepare(args: Args) -> tuple[list[str], dict[str, list[dict[str, Any]]], lis
     for spec in args.policy:
         make_policy(spec, args.trust_pickles)  # fails here, before any work, if it cannot load
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out} is a file, not a folder")
+    check_out_folder(out, "--out")
+    inputs = [path for path in (policy_path(p) for p in args.policy) if path is not None]
+    inputs += [Path(n) for n in suite_names if n not in suites.SUITES]
     if out.is_dir() and any(out.iterdir()):
         if not args.overwrite:
             raise ValueError(f"--out {out} is not empty: pass --overwrite to clear it, or choose another folder")
-        inputs = [Path(p) for p in args.policy if Path(p).is_dir()]
-        inputs += [Path(n) for n in suite_names if n not in suites.SUITES]
+        check_clearable(out, "--out", keep=tuple(inputs))
+    lock_folder(out, "--out")  # held until main ends: a second run into the same --out is refused
+    if any(out.iterdir()):
         clear_folder(out, "--out", keep=tuple(inputs))
     return suite_names, loaded, scales
+
+
+def policy_path(spec: str) -> Path | None:
+    """The file or folder a policy spec reads (``rllib:DIR``'s DIR, an agent folder), else None."""
+    path = Path(spec.removeprefix("rllib:"))
+    return path if spec.startswith("rllib:") or path.exists() else None
 
 
 def _fail(message: str) -> None:
@@ -224,11 +232,22 @@ def _fail(message: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
+    from agents.loading import unlock_folder
+
     args = parse_args(argv)
     try:
         suite_names, loaded, scales = prepare(args)
     except (ValueError, OSError) as e:
         _fail(str(e))
+    try:
+        run_all(args, suite_names, loaded, scales)
+    finally:
+        unlock_folder(Path(args.out))
+
+
+def run_all(args: Args, suite_names: list[str], loaded: dict[str, list[dict[str, Any]]], scales: list[float]
+             ) -> None:
+    """Run every job ``prepare`` checked; write the tables, figures and traces into ``--out``."""
     out = Path(args.out)
     (out / "traces").mkdir(parents=True, exist_ok=True)
     jobs = [(p, s) for s in suite_names for p in args.policy]

@@ -69,6 +69,8 @@ from agents.loading import (
     agent_spec,
     algo_class,
     atomic_write_text,
+    check_clearable,
+    check_out_folder,
     clear_folder,
     load_weights,
     normalized_config,
@@ -342,11 +344,21 @@ def _check(parser: argparse.ArgumentParser, args: Args) -> None:
     if args.hyperparams and not Path(args.hyperparams).is_file():
         parser.error(f"--hyperparams {args.hyperparams}: no such file")
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        parser.error(f"--out {out} is a file, not a folder")
+    try:
+        check_out_folder(out, "--out")
+        if not args.resume and out.is_dir() and any(out.iterdir()) and args.overwrite:
+            check_clearable(out, "--out", keep=inputs_of(args))
+    except ValueError as e:
+        parser.error(str(e))
     if not args.resume and out.is_dir() and any(out.iterdir()) and not args.overwrite:
         parser.error(f"--out {out} is not empty: pass --resume {out} to continue that run, or --overwrite to "
                      "clear it")
+
+
+def inputs_of(args: Args) -> tuple[Path, ...]:
+    """The files and folders a run reads, which clearing its --out must never delete."""
+    named = (args.hyperparams, args.init_from, args.resume)
+    return (hyperparams_path(args), *(Path(p) for p in named if p))
 
 
 def shift_list(spec: str) -> tuple[str, ...]:
@@ -891,7 +903,7 @@ def main(argv: list[str] | None = None) -> None:
             init_weights(model, vecnorm, Path(args.init_from), args.algo)
         if args.overwrite and out.is_dir() and any(out.iterdir()):
             try:
-                clear_folder(out, "--out", keep=(hp_path,))
+                clear_folder(out, "--out", keep=inputs_of(args))
             except ValueError as e:
                 _fail(str(e))
         out.mkdir(parents=True, exist_ok=True)

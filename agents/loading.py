@@ -696,24 +696,72 @@ def export_checkpoint(run: Path, steps: int, out: Path) -> Path:
 # Output folders (train.py --out, evaluate.py --out)
 
 
-def clear_folder(path: Path, flag: str, keep: tuple[Path, ...] = ()) -> None:
-    """Delete everything inside ``path`` (``flag`` --overwrite), refusing folders whose loss
-    would hurt beyond the output: the current directory or one above it, the home directory, a
-    git checkout, or one holding any of ``keep`` (an input of the same command)."""
-    root = path.resolve()
+def check_out_folder(path: Path, flag: str) -> None:
+    """Refuse an output folder that cannot be one: a file, or a path below a file."""
+    path = Path(path)
+    for part in (path, *path.parents):
+        if part.exists():
+            if not part.is_dir():
+                what = "is a file" if part == path else f"lies below the file {part}"
+                raise ValueError(f"{flag} {path} {what}, not a folder: choose another {flag}")
+            return
+
+
+def check_clearable(path: Path, flag: str, keep: tuple[Path, ...] = ()) -> None:
+    """Refuse to clear ``path`` (``flag`` --overwrite) where its loss would hurt beyond the
+    output: the current directory or one above it, the home directory, a git checkout, or a
+    folder holding any of ``keep`` (the inputs of the same command)."""
+    root = Path(path).resolve()
     cwd, home = Path.cwd().resolve(), Path.home().resolve()
     if root in (cwd, home, Path(root.anchor)) or root in cwd.parents or (root / ".git").exists():
         raise ValueError(f"{flag} {path}: refusing to clear the current directory, one above it, the home "
                          "directory or a git checkout; choose a dedicated output folder")
     for k in keep:
-        k = Path(k).resolve()
-        if k == root or root in k.parents:
-            raise ValueError(f"{flag} {path}: refusing to clear it, it holds {k}, an input of this command")
-    for child in root.iterdir():
+        held = Path(k).resolve()
+        if held == root or root in held.parents:
+            raise ValueError(f"{flag} {path}: refusing to clear it, it holds {k}, an input of this command; "
+                             f"choose another {flag} or move the input out of it")
+
+
+def clear_folder(path: Path, flag: str, keep: tuple[Path, ...] = ()) -> None:
+    """Delete everything inside ``path`` after ``check_clearable``."""
+    check_clearable(path, flag, keep)
+    for child in Path(path).resolve().iterdir():
         if child.is_dir() and not child.is_symlink():
             shutil.rmtree(child)
         else:
             child.unlink()
+
+
+# Output folders this process holds locked: resolved path -> the open folder's descriptor.
+_LOCKS: dict[Path, int] = {}
+
+
+def lock_folder(path: Path, flag: str) -> None:
+    """Create ``path`` and take an exclusive lock on it for this process (``flock`` on the
+    folder itself, so that clearing its contents keeps it): a second command writing into
+    the same output folder is refused instead of mixing its files with this one's."""
+    import fcntl
+
+    root = Path(path).resolve()
+    if root in _LOCKS:
+        return
+    root.mkdir(parents=True, exist_ok=True)
+    fd = os.open(root, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        raise ValueError(f"{flag} {path}: another run is writing into this folder; wait for it to end or choose "
+                         f"another {flag}") from None
+    _LOCKS[root] = fd
+
+
+def unlock_folder(path: Path) -> None:
+    """Release ``lock_folder``'s lock (closing the descriptor releases it)."""
+    fd = _LOCKS.pop(Path(path).resolve(), None)
+    if fd is not None:
+        os.close(fd)
 
 
 def main(argv: list[str] | None = None) -> None:
