@@ -83,7 +83,10 @@ class _Parser(argparse.ArgumentParser):
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="evaluate.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--policy", action="append", help="policy spec (repeatable); default: paper and ramp")
-    parser.add_argument("--suite", default=Args.suite, help="suite name(s) or JSON file(s), comma-separated")
+    parser.add_argument("--suite", default=Args.suite,
+                        help="suite name(s) or JSON file(s), comma-separated; a bare shipped name is the shipped "
+                             "suite (refused while a file of that name is in the working directory: give the "
+                             "file as ./NAME)")
     parser.add_argument("--out", default=Args.out)
     parser.add_argument("--overwrite", action="store_true", help="clear a non-empty --out first")
     parser.add_argument("--front", action="store_true", help="also sweep the paper controller's time_scale")

@@ -708,17 +708,44 @@ def make_logger(out: Path) -> Any:
     return Logger(folder=str(out), output_formats=formats)
 
 
-def init_weights(model: Any, vecnorm: Any, folder: Path, algo: str) -> None:
-    """Start ``model`` from an agent folder's policy weights and normalization statistics; exits
-    with one line when the folder does not fit."""
+def init_source(folder: Path, algo: str, spec: AgentSpec, action_mode: str
+                ) -> tuple[dict[str, Any], Normalization | None]:
+    """(config, normalization statistics) of the agent folder ``--init-from`` names, checked
+    against this run before anything is built: the same algorithm, agent kind, action mode and
+    observation layout, and valid statistics. Exits with one line naming the folder."""
+    from agents.loading import acting_env_kwargs, agent_spaces
+
+    source = folder / CONFIG_FILE
     try:
-        config = read_config(folder / CONFIG_FILE)
+        config = normalized_config(read_config(source), source)
         if config.get("algo") != algo:
-            raise AgentFormatError(f"{folder / CONFIG_FILE} holds a {config.get('algo')!r} agent, "
-                                   f"this run trains {algo}")
+            raise AgentFormatError(f"{source} holds a {config.get('algo')!r} agent, this run trains {algo}")
+        mode = acting_env_kwargs(config).get("action_mode", "absolute")
+        pairs = (("agent kind", config["agent"], spec.kind), ("action_mode", mode, action_mode))
+        differ = [f"{what} {theirs!r} (this run: {mine!r})" for what, theirs, mine in pairs if theirs != mine]
+        if not differ:
+            run = {"algo": algo, **spec.to_config(), "env_kwargs": {"action_mode": action_mode}}
+            theirs_space, mine_space = agent_spaces(config)[0], agent_spaces(run)[0]
+            if theirs_space != mine_space:
+                differ.append(f"observations {theirs_space} (this run: {mine_space})")
+        if differ:
+            raise AgentFormatError(f"{source} holds an agent with {', '.join(differ)}: its observations or actions "
+                                   "would mean other things here; start from an agent of the same algo, --agent and "
+                                   "--action-mode")
+        norm_path = folder / NORMALIZATION_FILE
+        return config, Normalization.read(norm_path) if norm_path.exists() else None
+    except (AgentFormatError, ValueError) as e:
+        _fail(f"--init-from {folder}: {e}")
+    raise AssertionError("unreachable")  # _fail exits
+
+
+def init_weights(model: Any, vecnorm: Any, folder: Path, config: dict[str, Any], norm: Normalization | None) -> None:
+    """Start ``model`` from the policy weights and normalization statistics of the agent folder
+    ``init_source`` checked; exits with one line when the weights do not fit."""
+    try:
         load_weights(model.policy, folder / POLICY_FILE, config, str(folder / CONFIG_FILE))
-        if (folder / NORMALIZATION_FILE).exists():
-            Normalization.read(folder / NORMALIZATION_FILE).apply_to(vecnorm)
+        if norm is not None:
+            norm.apply_to(vecnorm)
     except (AgentFormatError, ValueError, KeyError, RuntimeError) as e:
         _fail(f"--init-from {folder}: {e}")
 
@@ -826,6 +853,7 @@ def main(argv: list[str] | None = None) -> None:
         env_kwargs["reward_weights"] = reward_weights(args.reward, preset.get("reward_weights"))
     except ValueError as e:
         _fail(str(e))
+    init = init_source(Path(args.init_from), args.algo, spec, env_kwargs["action_mode"]) if args.init_from else None
 
     # Environment: native vector env -> the kind's wrapper and the shaping (for the plan kind: the
     # shaping, then the bandit) -> SB3 adapter -> timer -> monitor -> normalization.
@@ -899,8 +927,8 @@ def main(argv: list[str] | None = None) -> None:
         config = {**stored, "args": {**stored.get("args", {}), **{k: getattr(args, k) for k in RUNTIME_FLAGS}}}
         print(f"resumed {out} from {paths['policy'].relative_to(out)} at {start_steps} steps")
     else:
-        if args.init_from:
-            init_weights(model, vecnorm, Path(args.init_from), args.algo)
+        if init is not None:
+            init_weights(model, vecnorm, Path(args.init_from), *init)
         if args.overwrite and out.is_dir() and any(out.iterdir()):
             try:
                 clear_folder(out, "--out", keep=inputs_of(args))

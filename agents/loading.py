@@ -315,12 +315,14 @@ class Normalization:
             return RunningStats(np.asarray(data["mean"], dtype=np.float64), np.asarray(data["var"], dtype=np.float64),
                                 float(data["count"]))
 
+        data = read_json(path)
         try:
-            data = json.loads(path.read_text())
             flags = {k: data[k] for k in ("norm_obs", "norm_reward")}
-            numbers = {k: float(data[k]) for k in ("clip_obs", "clip_reward", "gamma", "epsilon")}
+            numbers = {k: _setting(data[k], k, path) for k in NORMALIZATION_SETTINGS}
             obs, ret = stats(data["obs_rms"]), stats(data["ret_rms"])
-        except (OSError, ValueError, KeyError, TypeError) as e:
+        except (ValueError, KeyError, TypeError) as e:
+            if isinstance(e, AgentFormatError):
+                raise
             raise AgentFormatError(f"{path}: not a normalization file ({type(e).__name__}: {e})") from None
         if not all(isinstance(v, bool) for v in flags.values()):
             raise AgentFormatError(f"{path}: norm_obs and norm_reward must be true or false")
@@ -329,8 +331,9 @@ class Normalization:
         for name, rms in (("obs_rms", obs), ("ret_rms", ret)):
             if rms is not None and (rms.mean.shape != rms.var.shape or not (
                     np.isfinite(rms.mean).all() and np.isfinite(rms.var).all() and (rms.var >= 0).all()
-                    and math.isfinite(rms.count))):
-                raise AgentFormatError(f"{path}: {name} must hold finite mean and var (var >= 0) of one shape")
+                    and math.isfinite(rms.count) and rms.count >= 0)):
+                raise AgentFormatError(f"{path}: {name} must hold finite mean and var (var >= 0) of one shape and a "
+                                       "count >= 0")
         return cls(obs, ret, **flags, **numbers)
 
     def write(self, path: Path) -> None:
@@ -350,6 +353,22 @@ class Normalization:
             if np.shape(rms.mean) != mine.mean.shape:
                 raise AgentFormatError(f"{name} has shape {mine.mean.shape}, the env's {np.shape(rms.mean)}")
             rms.mean, rms.var, rms.count = mine.mean.copy(), mine.var.copy(), mine.count
+
+
+# The numeric settings of a normalization file: name -> (lowest, highest, whether lowest is allowed).
+NORMALIZATION_SETTINGS = {"clip_obs": (0.0, math.inf, False), "clip_reward": (0.0, math.inf, False),
+                          "gamma": (0.0, 1.0, True), "epsilon": (0.0, math.inf, False)}
+
+
+def _setting(value: Any, name: str, path: Path) -> float:
+    """A normalization setting as a float within ``NORMALIZATION_SETTINGS``' range, else an error."""
+    lo, hi, inclusive = NORMALIZATION_SETTINGS[name]
+    number = float(value) if type(value) in (int, float) else math.nan
+    if not (math.isfinite(number) and (lo <= number if inclusive else lo < number) and number <= hi):
+        bounds = f"{'>=' if inclusive else '>'} {lo:g}" + (f" and <= {hi:g}" if math.isfinite(hi) else "")
+        raise AgentFormatError(f"{path}: {name} must be a finite number {bounds}, got {value!r}; fix the file or "
+                               "write it again from the run")
+    return number
 
 
 def trained_with_obs_norm(config: dict[str, Any]) -> bool | None:
@@ -442,13 +461,29 @@ def agent_wrapper(config: dict[str, Any], source: str | Path = CONFIG_FILE) -> C
 
 
 def read_config(path: Path) -> dict[str, Any]:
-    try:
-        config = json.loads(path.read_text())
-    except (OSError, ValueError) as e:
-        raise AgentFormatError(f"{path}: not a readable JSON file ({type(e).__name__}: {e})") from None
+    config = read_json(path)
     if not isinstance(config, dict):
         raise AgentFormatError(f"{path}: must hold a JSON object")
     return config
+
+
+def read_json(path: Path) -> Any:
+    """A JSON file's data; ``AgentFormatError`` naming the file for one that cannot be read, is
+    not JSON, nests too deep to parse or holds a key twice (which JSON leaves undefined)."""
+    def unique(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+        keys = [k for k, _ in pairs]
+        twice = sorted({k for k in keys if keys.count(k) > 1})
+        if twice:
+            raise ValueError(f"key(s) {twice} given twice")
+        return dict(pairs)
+
+    try:
+        return json.loads(Path(path).read_text(), object_pairs_hook=unique)
+    except RecursionError:
+        raise AgentFormatError(f"{path}: nests too deep to read; fix or rewrite the file") from None
+    except (OSError, ValueError) as e:
+        raise AgentFormatError(f"{path}: not a readable JSON file ({type(e).__name__}: {e}); fix or rewrite "
+                               "it") from None
 
 
 def _convert_hint(folder: Path) -> str:
@@ -672,7 +707,7 @@ def export_checkpoint(run: Path, steps: int, out: Path) -> Path:
     config_path = run / CONFIG_FILE
     if not config_path.is_file():
         raise AgentFormatError(f"{run}: not a train.py run folder (no {CONFIG_FILE})")
-    config = json.loads(config_path.read_text())
+    config = read_config(config_path)
     algo = str(config.get("algo", ""))
     weights = run / "checkpoints" / f"{algo}_{steps}_steps.pth"
     norm = run / "checkpoints" / f"{algo}_vecnormalize_{steps}_steps.json"

@@ -328,30 +328,86 @@ def _action_mode(env_config: dict[str, Any]) -> dict[str, Any]:
     return {"action_mode": mode} if mode != "absolute" else {}
 
 
+def read_meta(path: Path) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(env_config, the RLModule's full model config) of a ``ddct_rllib.json``, checked; a
+    ``ValueError`` names the file and the key."""
+    from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
+
+    from agents.loading import read_config
+    from ddct_gym.env import ACTION_MODES
+
+    meta = read_config(path)
+    env_config, model_config = meta.get("env_config"), meta.get("model_config")
+    for key, value in (("env_config", env_config), ("model_config", model_config)):
+        if not isinstance(value, dict):
+            raise ValueError(f"{path}: {key} must be a JSON object, got {value!r}; rewrite the file with "
+                             "python -m agents.rllib or fix the key")
+    if env_config.get("action_mode", "absolute") not in ACTION_MODES:
+        raise ValueError(f"{path}: env_config.action_mode must be one of {', '.join(ACTION_MODES)}, "
+                         f"got {env_config['action_mode']!r}")
+    known = [f.name for f in dataclasses.fields(DefaultModelConfig)]
+    unknown = sorted(set(model_config) - set(known))
+    if unknown:
+        raise ValueError(f"{path}: model_config has unknown key(s) {unknown}; RLlib's DefaultModelConfig takes "
+                         f"{', '.join(known[:3])}, ...")
+    try:
+        return env_config, dataclasses.asdict(DefaultModelConfig(**model_config))
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{path}: model_config is not an RLlib DefaultModelConfig ({e})") from None
+
+
+def _check_hiddens(model_config: dict[str, Any], weights: dict[str, Any], folder: Path) -> None:
+    """The actor encoder's layer widths in the weights must be model_config's fcnet_hiddens."""
+    layers = sorted((int(k.split(".")[4]), tuple(v.shape)) for k, v in weights.items()
+                    if k.startswith("encoder.actor_encoder.net.mlp.") and k.endswith(".weight") and v.ndim == 2
+                    and k.split(".")[4].isdigit())
+    widths = [shape[0] for _, shape in layers]
+    if widths and widths != list(model_config["fcnet_hiddens"]):
+        raise ValueError(f"{folder / META_FILE}: model_config.fcnet_hiddens {model_config['fcnet_hiddens']} does not "
+                         f"fit {folder / POLICY_WEIGHTS}, whose layers are {widths} wide")
+
+
+def _check_fit(expected: dict[str, Any], weights: dict[str, Any], folder: Path) -> None:
+    """Every parameter of the module in the weights, with its shape, and nothing else."""
+    missing, unexpected = sorted(set(expected) - set(weights)), sorted(set(weights) - set(expected))
+    if missing or unexpected:
+        raise ValueError(f"{folder / POLICY_WEIGHTS} does not fit the RLModule {folder / META_FILE} describes: "
+                         f"missing {missing[:3]}, unexpected {unexpected[:3]}; write it with python -m agents.rllib")
+    for name, tensor in expected.items():
+        if tuple(weights[name].shape) != tuple(tensor.shape):
+            raise ValueError(f"{folder / POLICY_WEIGHTS} does not fit the RLModule {folder / META_FILE} describes: "
+                             f"{name} has shape {tuple(weights[name].shape)}, the module {tuple(tensor.shape)} "
+                             "(model_config, or env_config's action_mode)")
+
+
 def load_policy(folder: str | Path, trust_pickles: bool = False) -> tuple[RLlibPolicy, dict[str, Any]]:
     """(policy, the env arguments it acts under) of an RLlib checkpoint folder: from
     ``ddct_rllib.json`` and ``ddct_policy.pth`` when it has them (no pickle), else, with
     ``trust_pickles``, through ``RLModule.from_checkpoint`` (which unpickles)."""
-    import torch
-
     from ddct_gym.env import ACTION_SPACE, observation_space
 
     try:
         from ray.rllib.algorithms.ppo.torch.default_ppo_torch_rl_module import DefaultPPOTorchRLModule
-        from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
     except ImportError as e:
         raise ValueError(f"reading an RLlib checkpoint needs RLlib ({e}): pip install -e '.[ray]'") from None
     folder = Path(folder)
     if not folder.is_dir():
         raise ValueError(f"no RLlib checkpoint folder {folder}")
     if (folder / META_FILE).exists() and (folder / POLICY_WEIGHTS).exists():
-        meta = json.loads((folder / META_FILE).read_text())
-        acting = _action_mode(meta["env_config"])
-        module = DefaultPPOTorchRLModule(
-            observation_space=observation_space(meta["env_config"].get("action_mode", "absolute")),
-            action_space=ACTION_SPACE, inference_only=False,
-            model_config=dataclasses.asdict(DefaultModelConfig(**meta["model_config"])))
-        module.set_state(torch.load(folder / POLICY_WEIGHTS, weights_only=True))
+        from agents.loading import read_weights
+
+        env_config, model_config = read_meta(folder / META_FILE)
+        weights = read_weights(folder / POLICY_WEIGHTS)  # tensors only: a pickle in it is refused
+        _check_hiddens(model_config, weights, folder)  # before building: a large net_arch takes long to build
+        mode = env_config.get("action_mode", "absolute")
+        try:
+            module = DefaultPPOTorchRLModule(observation_space=observation_space(mode), action_space=ACTION_SPACE,
+                                             inference_only=False, model_config=model_config)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"{folder / META_FILE}: cannot build the RLModule from its model_config ({e})") from None
+        _check_fit(module.state_dict(), weights, folder)
+        module.load_state_dict(weights, strict=True)
+        acting = _action_mode(env_config)
         return RLlibPolicy(module, acting), acting
     module_dir = folder / "learner_group" / "learner" / "rl_module" / MODULE_ID
     if not module_dir.is_dir():

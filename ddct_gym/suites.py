@@ -174,8 +174,14 @@ def _check_with_env(scenarios: list[dict[str, Any]], source: str) -> None:
 
 
 def load(name_or_path: str | Path) -> list[dict[str, Any]]:
-    """A shipped suite by name, or a user's suite file (JSON list of scenarios), validated."""
-    path = SUITE_DIR / f"{name_or_path}.json" if str(name_or_path) in SUITES else Path(name_or_path)
+    """A shipped suite by name, or a user's suite file (JSON list of scenarios), validated. A bare
+    shipped name given as a string (``"paper"``) is the shipped suite, and refused as ambiguous
+    when a file of that name exists in the working directory (give the file as ``./paper``)."""
+    shipped = isinstance(name_or_path, str) and name_or_path in SUITES
+    if shipped and Path(name_or_path).exists():
+        raise ValueError(f"--suite {name_or_path} is ambiguous: a shipped suite and a file here; write "
+                         f"./{name_or_path} for the file, or rename it")
+    path = SUITE_DIR / f"{name_or_path}.json" if shipped else Path(name_or_path)
     if not path.is_file():
         raise ValueError(f"no suite {str(name_or_path)!r}: neither a shipped suite ({', '.join(SUITES)}) nor a file")
     try:
@@ -184,6 +190,8 @@ def load(name_or_path: str | Path) -> list[dict[str, Any]]:
         raise ValueError(f"{path}: cannot read the suite file ({e})") from None
     except json.JSONDecodeError as e:
         raise ValueError(f"{path}: not valid JSON ({e})") from None
+    except RecursionError:
+        raise ValueError(f"{path}: nests too deep to read; a suite is a flat list of scenario dicts") from None
     return validate(data, str(path))
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+import re
 from pathlib import Path
 
 import pytest
@@ -95,3 +96,176 @@ def test_an_out_below_a_file_is_a_one_line_error(tmp_path, capsys, tool):
         err = _error(capsys, train.parse_args, ["--out", out])
     assert f"--out {out} lies below the file {afile}" in err
     assert Path(afile).read_text() == "x"
+
+
+# ------------------------------------------------------------------------------- RLlib checkpoints
+def make_rllib_checkpoint(folder: Path, hiddens: tuple[int, ...] = (8, 8)) -> dict:
+    """A checkpoint folder as python -m agents.rllib writes it (random weights, no training)."""
+    import dataclasses
+
+    import torch
+
+    pytest.importorskip("ray.rllib")
+    from ray.rllib.algorithms.ppo.torch.default_ppo_torch_rl_module import DefaultPPOTorchRLModule
+    from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
+
+    from agents.rllib import META_FILE, POLICY_WEIGHTS
+    from ddct_gym.env import ACTION_SPACE, observation_space
+
+    model_config = {"fcnet_hiddens": list(hiddens), "fcnet_activation": "tanh", "vf_share_layers": False}
+    module = DefaultPPOTorchRLModule(observation_space=observation_space("shift"), action_space=ACTION_SPACE,
+                                     inference_only=False,
+                                     model_config=dataclasses.asdict(DefaultModelConfig(**model_config)))
+    folder.mkdir(parents=True, exist_ok=True)
+    torch.save(module.state_dict(), folder / POLICY_WEIGHTS)
+    meta = {"format": "ddct-rllib-ppo", "env_config": {"action_mode": "shift"}, "model_config": model_config}
+    (folder / META_FILE).write_text(json.dumps(meta))
+    return meta
+
+
+def test_an_intact_rllib_checkpoint_loads_and_acts(tmp_path):
+    import numpy as np
+
+    from agents.rllib import load_policy
+
+    make_rllib_checkpoint(tmp_path / "ckpt")
+    policy, acting = load_policy(tmp_path / "ckpt")
+    assert acting == {"action_mode": "shift"}
+    assert policy.predict(np.zeros((2, 21), dtype=np.float32))[0].shape == (2, 3)
+
+
+def _broken_weights(kind: str, path: Path, sentinel: Path) -> None:
+    import torch
+    from test_hardening_tools import payload  # live: test_hardening_tools.py::test_payload_is_live
+
+    state = torch.load(path, weights_only=True)
+    if kind == "empty":
+        torch.save({}, path)
+    elif kind == "missing":
+        state.pop("pi.net.mlp.0.bias")
+        torch.save(state, path)
+    elif kind == "renamed":
+        state["pi.net.mlp.0.bias_renamed"] = state.pop("pi.net.mlp.0.bias")
+        torch.save(state, path)
+    elif kind == "shape":
+        state["pi.net.mlp.0.bias"] = torch.zeros(7)
+        torch.save(state, path)
+    else:
+        assert kind == "pickle"
+        path.write_bytes(payload(sentinel))
+
+
+@pytest.mark.parametrize("kind", ["empty", "missing", "renamed", "shape", "pickle"])
+def test_broken_rllib_weights_are_an_error_naming_the_file(tmp_path, kind):
+    from agents.rllib import POLICY_WEIGHTS, load_policy
+
+    make_rllib_checkpoint(tmp_path / "ckpt")
+    weights = tmp_path / "ckpt" / POLICY_WEIGHTS
+    _broken_weights(kind, weights, tmp_path / "sentinel")
+    with pytest.raises(ValueError, match=str(weights)) as e:
+        load_policy(tmp_path / "ckpt")
+    assert "\n" not in str(e.value)
+    assert not (tmp_path / "sentinel").exists()
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda m: m.pop("env_config"), "env_config must be a JSON object"),
+    (lambda m: m["model_config"].update(fcnet_width=3), "unknown key(s) ['fcnet_width']"),
+    (lambda m: m["model_config"].update(fcnet_hiddens=[3000, 3000, 3000, 3000]), "fcnet_hiddens"),
+    (lambda m: m["env_config"].update(action_mode="sideways"), "env_config.action_mode"),
+])
+def test_broken_rllib_metadata_is_an_error_naming_the_file_and_key(tmp_path, change, message):
+    import time
+
+    from agents.rllib import META_FILE, load_policy
+
+    meta = make_rllib_checkpoint(tmp_path / "ckpt")
+    change(meta)
+    (tmp_path / "ckpt" / META_FILE).write_text(json.dumps(meta))
+    t0 = time.perf_counter()
+    with pytest.raises(ValueError, match=re.escape(message)) as e:
+        load_policy(tmp_path / "ckpt")
+    assert str(tmp_path / "ckpt") in str(e.value) and time.perf_counter() - t0 < 5
+
+
+def test_rllib_metadata_that_is_not_json_names_the_file(tmp_path, capsys):
+    from agents.rllib import META_FILE
+
+    make_rllib_checkpoint(tmp_path / "ckpt")
+    (tmp_path / "ckpt" / META_FILE).write_text("{not json")
+    err = _error(capsys, evaluate.main, ["--policy", f"rllib:{tmp_path / 'ckpt'}", "--out", str(tmp_path / "o")])
+    assert str(tmp_path / "ckpt" / META_FILE) in err and "not a readable JSON file" in err
+
+
+# ------------------------------------------------------------------------------- normalization.json
+@pytest.mark.parametrize("key, value", [("clip_obs", -5), ("clip_obs", 0), ("clip_obs", float("nan")),
+                                        ("epsilon", -1), ("epsilon", float("nan")), ("gamma", float("nan")),
+                                        ("gamma", 1.5), ("clip_reward", float("inf")), ("clip_obs", "5"),
+                                        ("clip_obs", True)])
+def test_normalization_settings_are_validated_at_load(tmp_path, key, value):
+    from agents.loading import AgentFormatError, load_agent
+
+    agent = tmp_path / "agent"
+    make_agent(agent, norm_obs=True)
+    path = agent / "normalization.json"
+    data = json.loads(path.read_text())
+    path.write_text(json.dumps({**data, key: value}))
+    with pytest.raises(AgentFormatError, match=f"{re.escape(str(path))}: {key} must be a finite number"):
+        load_agent(agent)
+
+
+def test_init_from_validates_the_normalization_file_too(tmp_path, capsys):
+    start = tmp_path / "start"
+    make_agent(start, norm_obs=True)
+    path = start / "normalization.json"
+    path.write_text(json.dumps({**json.loads(path.read_text()), "gamma": float("nan")}))
+    spec = train.AgentSpec("plain")
+    err = _error(capsys, train.init_source, start, "ppo", spec, "absolute")
+    assert f"--init-from {start}: {path}: gamma must be a finite number" in err
+
+
+@pytest.mark.parametrize("flags, differs", [(["--agent", "residual"], "agent kind 'scratch' (this run: 'residual')"),
+                                            (["--agent", "plain"], "agent kind 'scratch' (this run: 'plain')"),
+                                            (["--agent", "scratch", "--action-mode", "absolute"],
+                                             "action_mode 'shift' (this run: 'absolute')")])
+def test_init_from_refuses_an_agent_whose_observations_mean_other_things(tmp_path, capsys, flags, differs):
+    shipped = Path(train.__file__).parent / "agents" / "pretrained" / "ppo_scratch"
+    err = _error(capsys, train.main, [*flags, "--init-from", str(shipped), "--out", str(tmp_path / "o"),
+                                      "--total-timesteps", "64", "--no-progress-bar"])
+    assert f"--init-from {shipped}" in err and differs in err
+    assert not (tmp_path / "o").exists()
+
+
+# ------------------------------------------------------------------------------- JSON files
+def test_json_nested_too_deep_is_an_error_naming_the_file(tmp_path, capsys):
+    deep = "[" * 100_000 + "]" * 100_000
+    agent = tmp_path / "agent"
+    make_agent(agent)
+    (agent / "config.json").write_text(deep)
+    err = _error(capsys, evaluate.main, ["--policy", str(agent), "--out", str(tmp_path / "o")])
+    assert f"{agent / 'config.json'}: nests too deep" in err
+    suite = tmp_path / "deep.json"
+    suite.write_text(deep)
+    err = _error(capsys, evaluate.main, ["--policy", "ramp", "--suite", str(suite), "--out", str(tmp_path / "o")])
+    assert f"{suite}: nests too deep" in err
+
+
+def test_a_local_file_named_like_a_shipped_suite_is_ambiguous(tmp_path, capsys, monkeypatch):
+    from ddct_gym import suites
+
+    monkeypatch.chdir(tmp_path)
+    Path("paper").write_text(json.dumps([{"shift": "3-4", "pedal": 0.5, "seed": 3}]))
+    err = _error(capsys, evaluate.main, ["--policy", "ramp", "--suite", "paper", "--out", "o"])
+    assert "--suite paper is ambiguous" in err and "./paper" in err
+    assert suites.load("./paper") == [{"shift": "3-4", "pedal": 0.5, "seed": 3}]
+    Path("paper").unlink()
+    assert suites.load("paper")[0]["shift"] == "1-2"  # the shipped one
+
+
+def test_duplicate_json_keys_are_refused(tmp_path):
+    from agents.loading import AgentFormatError, read_config
+
+    path = tmp_path / "config.json"
+    path.write_text('{"agent": "gated", "pedal_below": 0.1, "pedal_below": 0.9}')
+    with pytest.raises(AgentFormatError, match=re.escape(f"{path}: not a readable JSON file") + ".*'pedal_below'"):
+        read_config(path)
