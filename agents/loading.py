@@ -238,25 +238,73 @@ def read_weights(path: Path) -> dict[str, Any]:
     return state
 
 
-def load_weights(policy: Any, path: Path, config: dict[str, Any], source: str = CONFIG_FILE) -> None:
-    """Load ``path``'s weights into ``policy``; a disagreement with the config says what disagrees."""
-    state = read_weights(path)
+def load_weights(policy: Any, path: Path, config: dict[str, Any], source: str = CONFIG_FILE,
+                 state: dict[str, Any] | None = None) -> None:
+    """Load ``path``'s weights (``state``, when already read) into ``policy``; a disagreement
+    with the config says what disagrees."""
+    state = read_weights(path) if state is None else state
+    _check_algo(state, path, config, source)
+    mismatch = state_mismatch(policy.state_dict(), state)
+    if mismatch:
+        raise AgentFormatError(f"{path} does not fit the policy {source} describes: {mismatch} (the policy class or "
+                               "policy_kwargs, or the observation or action size of the agent's action mode, kind and "
+                               "plan settings)")
+    policy.load_state_dict(state, strict=True)
+
+
+def _check_algo(state: dict[str, Any], path: Path, config: dict[str, Any], source: str) -> None:
     algo, held = config.get("algo"), _weights_algo(state)
     if held is not None and held != algo:
         raise AgentFormatError(f"{source} says algo {algo!r}, but {path} holds {held.upper()} weights "
                                f"(parameters {', '.join(sorted(state)[:3])}, ...)")
-    expected = policy.state_dict()
+
+
+def state_mismatch(expected: dict[str, Any], state: dict[str, Any]) -> str | None:
+    """How a state_dict ``state`` fails to fit a module whose own is ``expected`` (its parameter
+    names and shapes, exactly), or None when it fits."""
     missing, unexpected = sorted(set(expected) - set(state)), sorted(set(state) - set(expected))
     if missing or unexpected:
-        raise AgentFormatError(f"{path} does not fit the policy {source} describes: missing {missing[:4]}, "
-                               f"unexpected {unexpected[:4]} (the policy class or policy_kwargs disagree)")
+        return f"missing {missing[:4]}, unexpected {unexpected[:4]}"
     for name, tensor in expected.items():
         if tuple(state[name].shape) != tuple(tensor.shape):
-            raise AgentFormatError(
-                f"{path} does not fit the policy {source} describes: {name} has shape {tuple(state[name].shape)} "
-                f"in the weights, {tuple(tensor.shape)} from the config (net_arch, or the observation or action size "
-                "of the agent's action mode, kind and plan settings)")
-    policy.load_state_dict(state, strict=True)
+            return f"{name} has shape {tuple(state[name].shape)} in the weights, {tuple(tensor.shape)} from the config"
+    return None
+
+
+# Where each algorithm's policy keeps its hidden layers: net_arch part -> (state_dict prefix,
+# whether the last layer under it is the output rather than a hidden layer).
+_HIDDEN_LAYERS = {"ppo": {"pi": ("mlp_extractor.policy_net.", False), "vf": ("mlp_extractor.value_net.", False)},
+                  "sac": {"pi": ("actor.latent_pi.", False), "qf": ("critic.qf0.", True)}}
+_DEFAULT_NET_ARCH = {"ppo": [64, 64], "sac": [256, 256]}
+
+
+def check_net_arch(config: dict[str, Any], state: dict[str, Any], path: Path, source: str) -> None:
+    """``policy_kwargs.net_arch`` against the hidden layers' widths in the weights, before the
+    policy is built: a few bytes of config can ask for a network that takes minutes to build."""
+    algo = config.get("algo")
+    if algo not in _HIDDEN_LAYERS:
+        return
+    _check_algo(state, path, config, source)
+    arch = ((config.get("hyperparams") or {}).get("policy_kwargs") or {}).get("net_arch", _DEFAULT_NET_ARCH[algo])
+    wanted = {part: arch for part in _HIDDEN_LAYERS[algo]} if isinstance(arch, list) else arch
+    if not isinstance(wanted, dict):
+        return  # building the policy names the malformed net_arch
+    for part, (prefix, has_output) in _HIDDEN_LAYERS[algo].items():
+        widths = layer_widths(state, prefix)
+        widths = widths[:-1] if has_output else widths
+        if part in wanted and wanted[part] != widths:
+            raise AgentFormatError(f"{source}: policy_kwargs.net_arch asks for {part} layers {wanted[part]}, but "
+                                   f"{path} holds {widths}; fix net_arch or use the weights the run wrote")
+
+
+def layer_widths(state: dict[str, Any], prefix: str) -> list[int]:
+    """The output widths of the linear layers ``prefix``<index>.weight, in index order."""
+    layers = []
+    for name, tensor in state.items():
+        index = name.removeprefix(prefix).removesuffix(".weight")
+        if name.startswith(prefix) and name.endswith(".weight") and index.isdigit() and tensor.ndim == 2:
+            layers.append((int(index), int(tensor.shape[0])))
+    return [width for _, width in sorted(layers)]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -555,9 +603,11 @@ def load_model(model_path: Path, norm_path: Path, config: dict[str, Any], folder
         return _load_legacy(model_path, norm_path, config, folder)
     source = str(Path(folder) / CONFIG_FILE) if folder is not None else CONFIG_FILE
     config = normalized_config(config, source)
+    state = read_weights(weights)
+    check_net_arch(config, state, weights, source)
     observation_space, action_space = agent_spaces(config)
     policy = build_policy(config, observation_space, action_space, source)
-    load_weights(policy, weights, config, source)
+    load_weights(policy, weights, config, source, state)
     norm = Normalization.read(norm_json) if norm_json.exists() else None
     norm = _check_normalization(norm, config, norm_json, observation_space.shape, source)
     return _policy_with(LoadedModel(policy), norm), agent_wrapper(config), config

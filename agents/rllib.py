@@ -358,10 +358,9 @@ def read_meta(path: Path) -> tuple[dict[str, Any], dict[str, Any]]:
 
 def _check_hiddens(model_config: dict[str, Any], weights: dict[str, Any], folder: Path) -> None:
     """The actor encoder's layer widths in the weights must be model_config's fcnet_hiddens."""
-    layers = sorted((int(k.split(".")[4]), tuple(v.shape)) for k, v in weights.items()
-                    if k.startswith("encoder.actor_encoder.net.mlp.") and k.endswith(".weight") and v.ndim == 2
-                    and k.split(".")[4].isdigit())
-    widths = [shape[0] for _, shape in layers]
+    from agents.loading import layer_widths
+
+    widths = layer_widths(weights, "encoder.actor_encoder.net.mlp.")
     if widths and widths != list(model_config["fcnet_hiddens"]):
         raise ValueError(f"{folder / META_FILE}: model_config.fcnet_hiddens {model_config['fcnet_hiddens']} does not "
                          f"fit {folder / POLICY_WEIGHTS}, whose layers are {widths} wide")
@@ -369,15 +368,12 @@ def _check_hiddens(model_config: dict[str, Any], weights: dict[str, Any], folder
 
 def _check_fit(expected: dict[str, Any], weights: dict[str, Any], folder: Path) -> None:
     """Every parameter of the module in the weights, with its shape, and nothing else."""
-    missing, unexpected = sorted(set(expected) - set(weights)), sorted(set(weights) - set(expected))
-    if missing or unexpected:
+    from agents.loading import state_mismatch
+
+    mismatch = state_mismatch(expected, weights)
+    if mismatch:
         raise ValueError(f"{folder / POLICY_WEIGHTS} does not fit the RLModule {folder / META_FILE} describes: "
-                         f"missing {missing[:3]}, unexpected {unexpected[:3]}; write it with python -m agents.rllib")
-    for name, tensor in expected.items():
-        if tuple(weights[name].shape) != tuple(tensor.shape):
-            raise ValueError(f"{folder / POLICY_WEIGHTS} does not fit the RLModule {folder / META_FILE} describes: "
-                             f"{name} has shape {tuple(weights[name].shape)}, the module {tuple(tensor.shape)} "
-                             "(model_config, or env_config's action_mode)")
+                         f"{mismatch}; write both with python -m agents.rllib")
 
 
 def load_policy(folder: str | Path, trust_pickles: bool = False) -> tuple[RLlibPolicy, dict[str, Any]]:

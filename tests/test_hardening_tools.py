@@ -142,9 +142,13 @@ def test_missing_weights_and_disagreeing_algo_say_what_is_wrong(tmp_path):
     (agent / "config.json").write_text(json.dumps({**config, "algo": "sac"}))
     with pytest.raises(AgentFormatError, match=r"says algo 'sac', but .*policy\.pth holds PPO weights"):
         load_agent(agent)
+    (agent / "config.json").write_text(json.dumps({**config, "env_kwargs": {"action_mode": "shift"}}))
+    with pytest.raises(AgentFormatError, match=r"has shape \(16, 18\) in the weights, \(16, 21\) from the config"):
+        load_agent(agent)
     config["hyperparams"]["policy_kwargs"]["net_arch"] = [32, 32]
     (agent / "config.json").write_text(json.dumps(config))
-    with pytest.raises(AgentFormatError, match=r"has shape \(16, 18\) in the weights, \(32, 18\) from the config"):
+    with pytest.raises(AgentFormatError, match=r"net_arch asks for pi layers \[32, 32\], but .*policy\.pth holds "
+                                               r"\[16, 16\]"):
         load_agent(agent)
 
 

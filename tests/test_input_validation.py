@@ -269,3 +269,24 @@ def test_duplicate_json_keys_are_refused(tmp_path):
     path.write_text('{"agent": "gated", "pedal_below": 0.1, "pedal_below": 0.9}')
     with pytest.raises(AgentFormatError, match=re.escape(f"{path}: not a readable JSON file") + ".*'pedal_below'"):
         read_config(path)
+
+
+# ------------------------------------------------------------------------------- architecture before building
+@pytest.mark.parametrize("algo, net_arch", [("ppo", [3000, 3000, 3000, 3000]), ("ppo", {"pi": [16, 16], "vf": [4096]}),
+                                            ("sac", [4096] * 24)])
+def test_a_net_arch_that_does_not_fit_the_weights_is_refused_before_building(tmp_path, algo, net_arch, monkeypatch):
+    from agents import loading
+
+    agent = tmp_path / "agent"
+    make_agent(agent, algo=algo)
+    config = json.loads((agent / "config.json").read_text())
+    config["hyperparams"]["policy_kwargs"]["net_arch"] = net_arch
+    (agent / "config.json").write_text(json.dumps(config))
+
+    def never(*args, **kwargs):
+        raise AssertionError("the policy was built before its architecture was checked")
+
+    monkeypatch.setattr(loading, "build_policy", never)
+    with pytest.raises(loading.AgentFormatError, match=r"policy_kwargs\.net_arch asks for") as e:
+        loading.load_agent(agent)
+    assert str(agent / "policy.pth") in str(e.value) and "[16, 16]" in str(e.value)
