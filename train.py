@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import csv
 import dataclasses
 import datetime
 import functools
@@ -237,6 +238,10 @@ def _restored(parser: argparse.ArgumentParser, args: Args, given: dict[str, Any]
     names = {f.name for f in dataclasses.fields(Args)}
     restored = {f.name: f.default for f in dataclasses.fields(Args)}
     restored.update({k: v for k, v in saved.items() if k in names and k not in PER_INVOCATION})
+    for f in dataclasses.fields(Args):
+        if not _of_flag_type(restored[f.name], str(f.type)):
+            parser.error(f"--resume: {run / CONFIG_FILE}: args.{f.name} is {restored[f.name]!r}, not {f.type}: the "
+                         "file was edited; restore the value train.py wrote")
     try:
         spec = agent_spec(config, run / CONFIG_FILE)
     except AgentFormatError as e:
@@ -257,6 +262,13 @@ def _restored(parser: argparse.ArgumentParser, args: Args, given: dict[str, Any]
         parser.error(f"--out {given['out']} is not the run folder {run}: a resumed run stays in its folder")
     restored.update(resume=str(run), out=str(run), overwrite=False)
     return Args(**restored)
+
+
+def _of_flag_type(value: Any, kind: str) -> bool:
+    """Whether a value from config.json's args is of its flag's type (``Args``' annotation)."""
+    number = type(value) in (int, float) and math.isfinite(value)
+    return {"bool": type(value) is bool, "int": type(value) is int, "str": type(value) is str,
+            "float": number, "float | None": value is None or number}[kind]
 
 
 def _kind_flags(spec: AgentSpec) -> dict[str, Any]:
@@ -667,22 +679,80 @@ def save_agent(model: Any, vecnorm: Any, paths: dict[str, Path], **extra: int) -
     model.save(paths["sb3"])
 
 
-def latest_save(run: Path, algo: str) -> tuple[int, dict[str, Path], dict[str, Any]] | None:
-    """(steps, files, training state) of the run's latest pickle-free save: its checkpoints and
-    the model saved at its end (or interruption); None if there is none."""
-    found: list[tuple[int, int, dict[str, Path]]] = []
+def _saves(run: Path, algo: str) -> list[tuple[float, dict[str, Path]]]:
+    """The run's pickle-free saves, newest first, as (steps, files). The model saved at the end
+    keeps its steps in its training state; one that cannot be read counts as the newest."""
+    saves: list[tuple[float, int, dict[str, Path]]] = []
     for policy in (run / "checkpoints").glob(f"{algo}_*_steps.pth"):
         match = re.fullmatch(rf"{re.escape(algo)}_(\d+)_steps", policy.stem)
         if match:
-            found.append((int(match.group(1)), 0, checkpoint_paths(run / "checkpoints", algo, int(match.group(1)))))
+            saves.append((int(match.group(1)), 0, checkpoint_paths(run / "checkpoints", algo, int(match.group(1)))))
     final = run_paths(run)
     if final["policy"].exists() and final["state"].exists():
-        found.append((read_training_state(final["state"])["num_timesteps"], 1, final))
-    found = [f for f in found if f[2]["policy"].exists() and f[2]["state"].exists()]
-    if not found:
+        state = _readable_state(final["state"])
+        saves.append((math.inf if state is None else state["num_timesteps"], 1, final))
+    saves = [s for s in saves if s[2]["policy"].exists() and s[2]["state"].exists()]
+    return [(steps, paths) for steps, _, paths in sorted(saves, key=lambda s: s[:2], reverse=True)]
+
+
+def _readable_state(path: Path) -> dict[str, Any] | None:
+    try:
+        return read_training_state(path)
+    except AgentFormatError:
         return None
-    steps, _, paths = max(found, key=lambda f: (f[0], f[1]))
-    return steps, paths, read_training_state(paths["state"])
+
+
+def latest_save(run: Path, algo: str) -> tuple[int, dict[str, Path], dict[str, Any]] | None:
+    """(steps, files, training state) of the run's latest pickle-free save: its checkpoints and
+    the model saved at its end (or interruption); None if there is none. A latest save that
+    cannot be read is an ``AgentFormatError`` naming it and the newest intact save."""
+    saves = _saves(run, algo)
+    for position, (_, paths) in enumerate(saves):
+        state = _readable_state(paths["state"])
+        if state is None:
+            continue
+        if position == 0:
+            return state["num_timesteps"], paths, state
+        broken = saves[0][1]
+        raise AgentFormatError(f"{broken['state']} is truncated or not a training state file; the newest intact save "
+                               f"is {paths['policy'].relative_to(run)} at {state['num_timesteps']} steps: move "
+                               f"{broken['state'].name} and {broken['policy'].name} out of the way to resume from it")
+    if saves:
+        raise AgentFormatError(f"{saves[0][1]['state']} is truncated or not a training state file, and no earlier "
+                               "save of this run is intact: start the run again")
+    return None
+
+
+TRIMMED_PROGRESS = "progress.trimmed.csv"
+
+
+def trim_progress(path: Path, steps: int) -> int:
+    """Move the rows of ``progress.csv`` logged after ``steps`` env steps (a resume from an
+    earlier save logs those steps again) to ``progress.trimmed.csv`` beside it; their number."""
+    if not path.is_file():
+        return 0
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows or "time/total_timesteps" not in rows[0]:
+        return 0
+    column = rows[0].index("time/total_timesteps")
+
+    def later(row: list[str]) -> bool:
+        try:
+            return float(row[column]) > steps
+        except (IndexError, ValueError):
+            return False
+
+    kept, moved = [r for r in rows[1:] if not later(r)], [r for r in rows[1:] if later(r)]
+    if moved:
+        side = path.with_name(TRIMMED_PROGRESS)
+        with open(side, "a", newline="") as f:
+            csv.writer(f, lineterminator="\n").writerows(([] if side.stat().st_size else [rows[0]]) + moved)
+        tmp = path.with_name(path.name + ".tmp")
+        with open(tmp, "w", newline="") as f:
+            csv.writer(f, lineterminator="\n").writerows([rows[0], *kept])
+        os.replace(tmp, path)
+    return len(moved)
 
 
 def _csv_log(path: Path) -> Any:
@@ -903,11 +973,18 @@ def main(argv: list[str] | None = None) -> None:
             stored = normalized_config(read_config(out / CONFIG_FILE), out / CONFIG_FILE)
         except AgentFormatError as e:
             _fail(f"--resume {out}: {e}")
-        differ = [k for k in _REPRODUCED if k in stored and _json_data(stored[k]) != _json_data(config[k])]
+        missing = [k for k in _REPRODUCED if k not in stored]
+        if missing:
+            _fail(f"--resume {out}: {out / CONFIG_FILE} lacks {', '.join(missing)}, which train.py writes: the run's "
+                  "settings cannot be checked; restore the keys, or start a new run with --init-from")
+        differ = [k for k in _REPRODUCED if _json_data(stored[k]) != _json_data(config[k])]
         if differ:
             _fail(f"--resume {out}: the run's settings do not follow from its flags ({', '.join(differ)} differ "
                   f"from {out / CONFIG_FILE}; did {stored.get('hyperparams_file', 'its hyperparameter file')} change?)")
-        save = latest_save(out, args.algo)
+        try:
+            save = latest_save(out, args.algo)
+        except AgentFormatError as e:
+            _fail(f"--resume {out}: {e}")
         if save is None:
             _fail(f"--resume {out}: no saved model or checkpoint to continue from ({POLICY_FILE} with "
                   f"{TRAINING_STATE_FILE}, or checkpoints/{args.algo}_<n>_steps.pth with .state.pth)")
@@ -925,7 +1002,9 @@ def main(argv: list[str] | None = None) -> None:
             curriculum.schedule.index = min(max(stage, 0), len(curriculum.schedule.stages) - 1)
             check_stages(curriculum.schedule, env_kwargs["pedal_range"])
         config = {**stored, "args": {**stored.get("args", {}), **{k: getattr(args, k) for k in RUNTIME_FLAGS}}}
-        print(f"resumed {out} from {paths['policy'].relative_to(out)} at {start_steps} steps")
+        trimmed = trim_progress(out / "progress.csv", start_steps)
+        print(f"resumed {out} from {paths['policy'].relative_to(out)} at {start_steps} steps"
+              + (f" ({trimmed} later rows of progress.csv moved to {TRIMMED_PROGRESS})" if trimmed else ""))
     else:
         if init is not None:
             init_weights(model, vecnorm, Path(args.init_from), *init)

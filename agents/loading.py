@@ -462,6 +462,10 @@ def normalized_config(config: dict[str, Any], source: str | Path = CONFIG_FILE) 
     from agents.kinds import KINDS, AgentSpec
     from agents.residual import THROTTLE_SHARE
 
+    for key in ("env_kwargs", "hyperparams"):
+        if config.get(key) is not None and not isinstance(config[key], dict):
+            raise AgentFormatError(f"{source}: {key} must be a JSON object, got {type(config[key]).__name__} "
+                                   f"{config[key]!r:.40}; fix the file")
     flag_style = {k: config[k] for k in FLAG_STYLE_KIND_KEYS if k in config}
     out = {k: v for k, v in config.items() if k not in FLAG_STYLE_KIND_KEYS}
     if "correction" in config or "plan" in config:

@@ -290,3 +290,80 @@ def test_a_net_arch_that_does_not_fit_the_weights_is_refused_before_building(tmp
     with pytest.raises(loading.AgentFormatError, match=r"policy_kwargs\.net_arch asks for") as e:
         loading.load_agent(agent)
     assert str(agent / "policy.pth") in str(e.value) and "[16, 16]" in str(e.value)
+
+
+# ------------------------------------------------------------------------------- train.py --resume
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory) -> Path:
+    """1024 steps in rollouts of 512, a checkpoint every 256 steps (about 5 s)."""
+    from test_train import smoke_train
+
+    out = tmp_path_factory.mktemp("run") / "run"
+    smoke_train(out, steps=1024, checkpoint_freq=256)
+    return out
+
+
+@pytest.fixture
+def run_copy(small_run, tmp_path) -> Path:
+    import shutil
+
+    return Path(shutil.copytree(small_run, tmp_path / "run"))
+
+
+def _steps_column(path: Path) -> list[int]:
+    import csv
+
+    with open(path, newline="") as f:
+        return [int(r["time/total_timesteps"]) for r in csv.DictReader(f)]
+
+
+def test_resume_from_an_earlier_checkpoint_trims_the_progress_it_repeats(run_copy):
+    for name in ("policy.pth", "training_state.pth"):
+        (run_copy / name).unlink()
+    for path in (run_copy / "checkpoints").iterdir():
+        if "_768_" in path.name or "_1024_" in path.name:
+            path.unlink()
+    assert _steps_column(run_copy / "progress.csv") == [512, 1024]
+    train.main(["--resume", str(run_copy), "--total-timesteps", "1024", "--no-progress-bar"])
+    assert _steps_column(run_copy / "progress.csv") == [512, 1024]  # 1024 once: the resumed run's
+    assert _steps_column(run_copy / "progress.trimmed.csv") == [1024]  # the first run's, kept aside
+
+
+@pytest.mark.parametrize("key", ["hyperparams", "env_kwargs", "curriculum"])
+def test_resume_refuses_a_config_that_lacks_a_setting(run_copy, capsys, key):
+    path = run_copy / "config.json"
+    config = json.loads(path.read_text())
+    del config[key]
+    path.write_text(json.dumps(config))
+    err = _error(capsys, train.main, ["--resume", str(run_copy), "--total-timesteps", "2048", "--no-progress-bar"])
+    assert f"{path} lacks {key}" in err
+
+
+@pytest.mark.parametrize("key, value", [("n_envs", "8"), ("seed", None), ("total_timesteps", 1.5),
+                                        ("randomize", "yes"), ("pedal_min", float("nan"))])
+def test_resume_refuses_args_of_the_wrong_type(run_copy, capsys, key, value):
+    path = run_copy / "config.json"
+    config = json.loads(path.read_text())
+    config["args"][key] = value
+    path.write_text(json.dumps(config))
+    err = _error(capsys, train.parse_args, ["--resume", str(run_copy), "--total-timesteps", "2048"])
+    assert f"{path}: args.{key} is {value!r}" in err
+
+
+def test_resume_names_a_truncated_training_state_and_the_newest_intact_save(run_copy, capsys):
+    state = run_copy / "training_state.pth"
+    state.write_bytes(state.read_bytes()[:100])
+    err = _error(capsys, train.main, ["--resume", str(run_copy), "--total-timesteps", "2048", "--no-progress-bar"])
+    assert f"{state} is truncated" in err and "checkpoints/ppo_1024_steps.pth at 1024 steps" in err
+    state.unlink()  # as the message says: then the checkpoint is the latest save
+    assert train.latest_save(run_copy, "ppo")[0] == 1024
+
+
+@pytest.mark.parametrize("key, value", [("hyperparams", ["a"]), ("env_kwargs", "shift"), ("hyperparams", 3)])
+def test_config_sections_of_the_wrong_type_are_one_line_errors(tmp_path, capsys, key, value):
+    agent = tmp_path / "agent"
+    make_agent(agent)
+    config = json.loads((agent / "config.json").read_text())
+    (agent / "config.json").write_text(json.dumps({**config, key: value}))
+    err = _error(capsys, evaluate.main, ["--policy", str(agent), "--out", str(tmp_path / "o")])
+    assert f"{agent / 'config.json'}: {key} must be a JSON object" in err
