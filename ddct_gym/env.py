@@ -176,6 +176,7 @@ from __future__ import annotations
 
 import dataclasses
 import numbers
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -612,7 +613,7 @@ class ShiftCore:
                 f"gear's clutch CL{e.clutch} must carry a torque of {e.torque:.1f} N m, but its capacity at "
                 f"clutch_force_max ({p.clutch_force_max:g} N, mu_static {p.mu_static:g}, {p.n_surfaces} surfaces, "
                 f"friction radius {radius:g} m) is {e.capacity:.1f} N m; lower the pedal or raise mu_static, "
-                "the friction radius or clutch_force_max (this sub-env needs a new reset)") from e
+                f"the friction radius or clutch_force_max{NEEDS_RESET}") from e
         dl.set_clutch_actuators(idx, clutch_tau, clutch_rate)
         self._noise[idx] = noise
         self._any_noise = bool((self._noise > 0).any())
@@ -864,6 +865,47 @@ SHIFT_OBSERVATION_SPACE = gym.spaces.Box(ob.SHIFT_LOW, ob.SHIFT_HIGH, (ob.SHIFT_
 ACTION_SPACE = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
 
 
+NEEDS_RESET = " (this sub-env needs a new reset)"
+MAX_REDRAWS = 100  # draws of an autoreset before an impossible start is raised after all
+
+
+def _corner_randomizations(rnd: Randomization | None) -> list[Randomization | None]:
+    """Degenerate randomizations at the corners that load the old clutch most at the start:
+    the lowest friction and friction radius and the strongest engine, mass and grade at both
+    ends (``tests/test_env_hardening.py`` checks the shipped ranges the same way)."""
+    if rnd is None:
+        return [None]
+
+    def end(r: tuple[float, float] | None, which: int) -> tuple[float, float] | None:
+        return None if r is None else (r[which], r[which])
+
+    loading = {"mu_kinetic": end(rnd.mu_kinetic, 0), "mu_static_ratio": end(rnd.mu_static_ratio, 0),
+               "friction_radius": end(rnd.friction_radius, 0), "engine_torque": end(rnd.engine_torque, 1)}
+    return [dataclasses.replace(rnd, mass=mass, grade=grade, **loading)
+            for mass in dict.fromkeys((end(rnd.mass, 0), end(rnd.mass, 1)))
+            for grade in dict.fromkeys((end(rnd.grade, 0), end(rnd.grade, 1)))]
+
+
+def start_corners(distribution: ScenarioDistribution, params: DDCTParams,
+                  options: Sequence[Mapping[str, Any] | None]) -> list[Scenario]:
+    """The scenarios at the corners of ``distribution`` under each of the reset ``options``:
+    every shift and the pedal range's ends (and 0 with power-off draws) the options leave open,
+    at each of ``_corner_randomizations``."""
+    rng = np.random.default_rng(0)
+    lo, hi = distribution.pedal_range
+    open_pedals = tuple(dict.fromkeys((lo, hi, *((0.0,) if distribution.power_off_share else ()))))
+    scenarios = []
+    for opts in {repr(o): dict(o or {}) for o in options}.values():
+        shifts = (opts.pop("shift"),) if "shift" in opts else distribution.shifts
+        pedals = (opts.pop("pedal"),) if "pedal" in opts else open_pedals
+        for rnd in _corner_randomizations(distribution.randomization):
+            for shift in shifts:
+                for pedal in pedals:
+                    corner = ScenarioDistribution((shift,), (pedal, pedal), rnd)
+                    scenarios.append(corner.draw(rng, params, opts))
+    return scenarios
+
+
 def observation_space(action_mode: str) -> gym.spaces.Box:
     """The observation space that goes with an action mode (the shift frame for ``"shift"``)."""
     return SHIFT_OBSERVATION_SPACE if action_mode == "shift" else OBSERVATION_SPACE
@@ -956,6 +998,7 @@ class DDCTShiftVectorEnv(VectorEnv):
         self._options: list[Mapping[str, Any] | None] = [None] * self.num_envs
         self._steps = np.zeros(self.num_envs, dtype=np.int64)
         self._replays = np.zeros(self.num_envs, dtype=np.int64)  # times each sub-env's shift was replayed
+        self.impossible_redraws = 0  # autoresets drawn again because the clutches could not start them
         self._trace: list[dict[str, Any]] = []
 
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None
@@ -1020,7 +1063,7 @@ class DDCTShiftVectorEnv(VectorEnv):
                 taken = self.replay.take(len(idx))
                 given = [None if t is None else t[0] for t in taken]
                 self._replays[idx] = [0 if t is None else t[1] + 1 for t in taken]
-            core.reset(idx, [self.rngs[i] for i in idx.tolist()], [self._options[i] for i in idx.tolist()], given)
+            self._autoreset(idx, given)
             self._steps[idx] = 0
             obs[idx] = core.observation_rows(idx)
             info = core.info_arrays()
@@ -1028,6 +1071,21 @@ class DDCTShiftVectorEnv(VectorEnv):
             if self.render_mode and ended[0]:
                 self._trace = [core.info_row(0, False)]
         return obs, reward, terminated, truncated, info
+
+    def _autoreset(self, idx: np.ndarray, given: list[Scenario | None] | None) -> None:
+        """Start the next scenarios of sub-envs ``idx``; a draw the clutches cannot start is drawn
+        again (counted in ``impossible_redraws``, with a warning) rather than raised mid-run."""
+        for attempt in range(MAX_REDRAWS + 1):
+            try:
+                self.core.reset(idx, [self.rngs[i] for i in idx.tolist()], [self._options[i] for i in idx.tolist()],
+                                given)
+                return
+            except ValueError as e:
+                if not isinstance(e.__cause__, StartError) or attempt == MAX_REDRAWS:
+                    raise
+                self.impossible_redraws += 1
+                warnings.warn(f"autoreset drew an impossible start and draws again ({self.impossible_redraws} so "
+                              f"far): {str(e).removesuffix(NEEDS_RESET)}", RuntimeWarning, stacklevel=3)
 
     def render(self) -> np.ndarray | None:
         """The shift so far of sub-environment 0."""
@@ -1044,8 +1102,24 @@ class DDCTShiftVectorEnv(VectorEnv):
     def set_distribution(self, shifts: Sequence[str] | None = None, pedal_range: tuple[float, float] | None = None,
                          randomize: bool | str | Randomization | Mapping[str, Any] | None = None,
                          power_off_share: float | None = None) -> None:
-        """Change the scenario distribution of later (auto)resets; for curricula."""
+        """Change the scenario distribution of later (auto)resets; for curricula. A distribution
+        whose corners cannot start under the sub-envs' reset options is refused (``ValueError``)
+        and the old one kept: an autoreset would meet the impossible start mid-run."""
+        old = self.core.distribution
         self.core.set_distribution(shifts, pedal_range, randomize, power_off_share)
+        corners = start_corners(self.core.distribution, self.core.params, self._options)
+        if not corners:
+            return
+        scratch = ShiftCore(len(corners), params=self.core.params, actuators=self.core.actuators)
+        rng = np.random.default_rng(0)
+        try:
+            scratch.reset(np.arange(len(corners)), [rng] * len(corners), [None] * len(corners), given=corners)
+        except ValueError as e:
+            self.core.distribution = old
+            given = list({repr(o): o for o in self._options}.values())
+            raise ValueError(f"set_distribution: the new distribution reaches a start that is impossible under the "
+                             f"reset options {given}: {str(e).removesuffix(NEEDS_RESET)}; narrow the "
+                             "randomization or the pedal range, or reset with other options first") from None
 
     def set_reward_weights(self, weights: RewardWeights) -> None:
         """Change the reward weights from the next step on; for curricula."""

@@ -450,3 +450,42 @@ def test_vector_env_accepts_valid_inputs_and_names_invalid_ones(kwargs, options,
             DDCTShiftVectorEnv(**{k: v for k, (v, _) in kwargs.items()})
         return
     _run(DDCTShiftVectorEnv, kwargs, options, actions, single=False)
+
+
+# ------------------------------------------------------------------------------- distributions set mid-run
+def _run_steps(venv, steps: int) -> None:
+    for _ in range(steps):
+        venv.step(venv.initial_action())
+
+
+def test_a_distribution_that_cannot_start_under_the_options_is_refused_when_set():
+    venv = DDCTShiftVectorEnv(4)
+    venv.reset(seed=0, options={"shift": "3-4", "pedal": 1.0})
+    before = venv.core.distribution
+    with pytest.raises(ValueError, match=r"set_distribution: .*impossible.*'shift': '3-4'.*narrow the randomization"):
+        venv.set_distribution(randomize={"mu_kinetic": (0.15, 0.2)})
+    assert venv.core.distribution == before  # the old one kept
+    _run_steps(venv, 250)  # past the autoresets at step 199: nothing raises, no sub-env lost
+    assert venv.impossible_redraws == 0
+    venv.set_distribution(randomize={"mu_kinetic": (0.9, 1.1)})  # a possible one is taken
+    assert venv.core.distribution.randomization.mu_kinetic == (0.9, 1.1)
+
+
+def test_the_shipped_randomizations_are_accepted_mid_run():
+    venv = DDCTShiftVectorEnv(2)
+    venv.reset(seed=0)
+    for rnd in ("default", "wide"):
+        venv.set_distribution(randomize=rnd, power_off_share=0.3)
+
+
+def test_an_impossible_autoreset_is_drawn_again_with_a_counted_warning(monkeypatch):
+    import ddct_gym.env as env_module
+
+    venv = DDCTShiftVectorEnv(2)
+    venv.reset(seed=0, options={"shift": "3-4"})
+    monkeypatch.setattr(env_module, "start_corners", lambda *args: [])  # as if a corner slipped through
+    venv.set_distribution(randomize={"mu_kinetic": (0.15, 1.0)})
+    with pytest.warns(RuntimeWarning, match="autoreset drew an impossible start and draws again"):
+        _run_steps(venv, 600)
+    assert venv.impossible_redraws > 0
+    assert venv.core._started.all()
