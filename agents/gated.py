@@ -53,6 +53,7 @@ POWER_OFF, POWER_ON, POWER_OFF_FIRST = "power_off", "power_on", "power_off_first
 PEDAL_BELOW = POWER_OFF_PEDAL  # the default gate: where evaluate.py's groups.csv splits power-off shifts off
 FIRST_GEAR_RATIO = DDCTParams().ratio(1)  # the nominal car's overall first-gear ratio
 RATIO_TOLERANCE = 0.01  # relative: gear ratios of one gearbox lie much further apart
+MAX_RATIO = 100.0  # overall ratios of cars lie far below (the nominal first gear is about 14)
 PEDAL, RATIO_NEW = ob.SHIFT_INDEX["pedal"], ob.SHIFT_INDEX["ratio_new"]
 # One column each in every action mode, the pedal unscaled.
 assert ob.INDEX["pedal"] == PEDAL and ob.SCALE[PEDAL] == ob.SHIFT_SCALE[PEDAL] == 1.0
@@ -129,7 +130,7 @@ def load_gated(folder: Path, config: dict[str, Any], trust_pickles: bool = False
         pedal_below = check_pedal_below(config.get("pedal_below", PEDAL_BELOW))
         first_gear_ratio = check_ratio(config.get("first_gear_ratio", FIRST_GEAR_RATIO))
     except ValueError as e:
-        raise AgentFormatError(f"{folder}: {e}") from None
+        raise AgentFormatError(f"{folder / 'config.json'}: {e}; fix the file") from None
     names = (POWER_OFF, POWER_ON, POWER_OFF_FIRST) if "first_gear_ratio" in config else (POWER_OFF, POWER_ON)
     policies, action_mode, configs = load_experts({name: folder / name for name in names}, trust_pickles)
     full = {**config, "agent": GATED, "pedal_below": pedal_below, "env_kwargs": {"action_mode": action_mode},
@@ -142,8 +143,9 @@ def load_gated(folder: Path, config: dict[str, Any], trust_pickles: bool = False
 def check_ratio(value: Any) -> float:
     """``value`` as an overall gear ratio (> 0), else a ``ValueError``."""
     ratio = real_number(value, "first_gear_ratio")
-    if not ratio > 0.0:
-        raise ValueError(f"first_gear_ratio must be a number > 0, got {value!r}")
+    if not 0.0 < ratio <= MAX_RATIO:
+        raise ValueError(f"first_gear_ratio must be a number in (0, {MAX_RATIO:g}] (gear x final drive), "
+                         f"got {value!r}")
     return ratio
 
 

@@ -762,7 +762,9 @@ def export_checkpoint(run: Path, steps: int, out: Path) -> Path:
     if not config_path.is_file():
         raise AgentFormatError(f"{run}: not a train.py run folder (no {CONFIG_FILE})")
     config = read_config(config_path)
-    algo = str(config.get("algo", ""))
+    algo = config.get("algo")
+    if algo not in ALGOS:  # it names the checkpoint files: nothing else may reach outside the run
+        raise AgentFormatError(f"{config_path}: algo must be one of {', '.join(ALGOS)}, got {algo!r}")
     weights = run / "checkpoints" / f"{algo}_{steps}_steps.pth"
     norm = run / "checkpoints" / f"{algo}_vecnormalize_{steps}_steps.json"
     if not weights.is_file():
@@ -771,13 +773,22 @@ def export_checkpoint(run: Path, steps: int, out: Path) -> Path:
         raise AgentFormatError(f"{run}: no checkpoint at {steps} steps; checkpoints at {found or 'none'}")
     if out.exists() and any(out.iterdir()):
         raise ValueError(f"{out} is not empty; choose a new folder")
+    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(weights, out / POLICY_FILE)
-    if norm.is_file():
-        shutil.copyfile(norm, out / NORMALIZATION_FILE)
-    config["checkpoint"] = {"run": str(run), "steps": int(steps)}
-    atomic_write_text(out / CONFIG_FILE, json.dumps(config, indent=1) + "\n")
-    load_agent(out)
+    written = [out / POLICY_FILE, out / NORMALIZATION_FILE, out / CONFIG_FILE]
+    try:
+        shutil.copyfile(weights, out / POLICY_FILE)
+        if norm.is_file():
+            shutil.copyfile(norm, out / NORMALIZATION_FILE)
+        config["checkpoint"] = {"run": str(run), "steps": int(steps)}
+        atomic_write_text(out / CONFIG_FILE, json.dumps(config, indent=1) + "\n")
+        load_agent(out)
+    except BaseException:  # a refused export leaves nothing behind
+        for path in written:
+            path.unlink(missing_ok=True)
+        if created:
+            out.rmdir()
+        raise
     return out
 
 

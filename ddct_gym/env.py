@@ -175,6 +175,7 @@ weights of later steps (for curricula).
 from __future__ import annotations
 
 import dataclasses
+import math
 import numbers
 import warnings
 from collections.abc import Mapping, Sequence
@@ -251,6 +252,10 @@ class RewardWeights:
             object.__setattr__(self, name, number)
         if not 0.0 < self.progress_discount <= 1.0:
             raise ValueError(f"RewardWeights.progress_discount must be in (0, 1], got {self.progress_discount!r}")
+        worst = self.worst_success_cost() + self.failure_penalty + self.success_bonus + self.progress
+        if not math.isfinite(worst):
+            raise ValueError(f"RewardWeights {self}: weights this large overflow a shift's reward to -inf; scale "
+                             "them down")
 
 
 class ResetNeededError(gym.error.ResetNeeded, RuntimeError):
@@ -326,9 +331,28 @@ def actuators_argument(value: Any) -> ActuatorConfig | None:
 def _action_array(action: Any, shape: tuple[int, ...]) -> np.ndarray:
     """``action`` as a float array, else ``ValueError`` (ragged or non-numeric input)."""
     try:
-        return np.asarray(action, dtype=float)
+        raw = np.asarray(action)
+        if np.iscomplexobj(raw):  # float conversion would drop the imaginary part silently
+            raise TypeError
+        return np.asarray(raw, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"action must be a numeric array of shape {shape}, got {action!r}") from None
+        raise ValueError(f"action must be a real numeric array of shape {shape}, got {action!r}") from None
+
+
+def _seed_list(seed: Any, n: int) -> list[int | None]:
+    """A vector reset's ``seed``: an int (sub-env i gets seed + i) or a list of ``n`` ints or
+    None, else a ``ValueError``."""
+    def is_seed(value: Any) -> bool:
+        return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_)) and value >= 0
+
+    if is_seed(seed):
+        return [int(seed) + i for i in range(n)]
+    if isinstance(seed, (str, bytes)) or not isinstance(seed, Sequence | np.ndarray):
+        raise ValueError(f"seed must be an int >= 0, None or a list of {n} of them, got {seed!r}")
+    seeds = list(seed)
+    if len(seeds) != n or not all(s is None or is_seed(s) for s in seeds):
+        raise ValueError(f"seed must be an int >= 0 or a list of {n} ints >= 0 (or None), got {seed!r}")
+    return [None if s is None else int(s) for s in seeds]
 
 
 def _integer(value: Any, name: str, minimum: int) -> int:
@@ -1010,9 +1034,7 @@ class DDCTShiftVectorEnv(VectorEnv):
         if mask is not None and np.shape(mask) != (n,):
             raise ValueError(f"reset_mask must have shape ({n},)")
         if seed is not None:
-            seeds = [seed + i for i in range(n)] if isinstance(seed, (int, np.integer)) else list(seed)
-            if len(seeds) != n:
-                raise ValueError(f"seed must be an int or a list of {n} seeds, got {len(seeds)}")
+            seeds = _seed_list(seed, n)
             for i in idx.tolist():
                 self.rngs[i] = seeding.np_random(seeds[i])[0]
             self.replay.reseed(seeds[0])

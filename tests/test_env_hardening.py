@@ -489,3 +489,38 @@ def test_an_impossible_autoreset_is_drawn_again_with_a_counted_warning(monkeypat
         _run_steps(venv, 600)
     assert venv.impossible_redraws > 0
     assert venv.core._started.all()
+
+
+# ------------------------------------------------------------------------------- seeds, actions, weights
+@pytest.mark.parametrize("seed", [1.5, "3", [1, 2.5], [1], True, -1, [1, -2]])
+def test_a_vector_reset_refuses_seeds_that_are_not_ints(seed):
+    venv = DDCTShiftVectorEnv(2)
+    with pytest.raises(ValueError, match="seed must be an int >= 0"):
+        venv.reset(seed=seed)
+
+
+def test_a_vector_reset_takes_int_seeds_of_every_kind():
+    venv = DDCTShiftVectorEnv(2)
+    a, _ = venv.reset(seed=np.int64(3))
+    b, _ = venv.reset(seed=[3, np.uint32(4)])
+    c, _ = venv.reset(seed=[3, None])
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(a[0], c[0])
+
+
+@pytest.mark.parametrize("make", [lambda: DDCTShiftEnv(), lambda: DDCTShiftVectorEnv(1)], ids=["single", "vector"])
+def test_complex_actions_are_refused(make):
+    env = make()
+    env.reset(seed=0)
+    action = np.asarray(env.initial_action(), dtype=complex) + 0.5j
+    with pytest.raises(ValueError, match="action must be a real numeric array"):
+        env.step(action)
+
+
+@pytest.mark.parametrize("weights", [{"jerk": 1e308}, {"friction_work": 1e307}, {"failure_penalty": 1e308,
+                                                                                  "success_bonus": 1e308}])
+def test_reward_weights_that_overflow_the_reward_are_refused(weights):
+    with pytest.raises(ValueError, match="overflow a shift's reward to -inf"):
+        RewardWeights(**weights)
+    with pytest.raises(ValueError, match="reward_weights: RewardWeights"):
+        DDCTShiftVectorEnv(1, reward_weights=weights)

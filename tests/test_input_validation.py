@@ -367,3 +367,54 @@ def test_config_sections_of_the_wrong_type_are_one_line_errors(tmp_path, capsys,
     (agent / "config.json").write_text(json.dumps({**config, key: value}))
     err = _error(capsys, evaluate.main, ["--policy", str(agent), "--out", str(tmp_path / "o")])
     assert f"{agent / 'config.json'}: {key} must be a JSON object" in err
+
+
+# ------------------------------------------------------------------------------- gated configs, checkpoint export
+GATED = Path(train.__file__).parent / "agents" / "pretrained" / "ppo_gated"
+
+
+def _gated_copy(tmp_path: Path, text: str) -> Path:
+    import shutil
+
+    folder = Path(shutil.copytree(GATED, tmp_path / "gated"))
+    (folder / "config.json").write_text(text)
+    return folder
+
+
+@pytest.mark.parametrize("text, message", [
+    ('{"agent": "gated", "pedal_below": 0.1, "first_gear_ratio": 1e308, "algo": "ppo"}', "first_gear_ratio must be"),
+    ('{"agent": "gated", "pedal_below": 0.1, "pedal_below": 0.9, "algo": "ppo"}', "['pedal_below'] given twice"),
+])
+def test_gated_configs_refuse_duplicate_keys_and_absurd_ratios(tmp_path, text, message):
+    from agents.loading import AgentFormatError, load_agent
+
+    folder = _gated_copy(tmp_path, text)
+    with pytest.raises(AgentFormatError, match=re.escape(message)) as e:
+        load_agent(folder)
+    assert str(folder / "config.json") in str(e.value)
+
+
+def test_checkpoint_export_refuses_an_algo_that_leaves_the_run(run_copy, tmp_path, capsys):
+    from agents import loading
+
+    outside = tmp_path / "x_1024_steps.pth"
+    outside.write_bytes((run_copy / "checkpoints" / "ppo_1024_steps.pth").read_bytes())
+    config = json.loads((run_copy / "config.json").read_text())
+    (run_copy / "config.json").write_text(json.dumps({**config, "algo": "../../x"}))
+    out = tmp_path / "exported"
+    err = _error(capsys, loading.main, ["checkpoint", str(run_copy), "1024", str(out)])
+    assert f"{run_copy / 'config.json'}: algo must be one of ppo, sac" in err
+    assert not out.exists()
+
+
+def test_a_refused_checkpoint_export_leaves_nothing_behind(run_copy, tmp_path, capsys):
+    from agents import loading
+
+    norm = run_copy / "checkpoints" / "ppo_vecnormalize_1024_steps.json"
+    norm.write_text(json.dumps({**json.loads(norm.read_text()), "clip_obs": -5}))
+    out = tmp_path / "exported"
+    err = _error(capsys, loading.main, ["checkpoint", str(run_copy), "1024", str(out)])
+    assert "clip_obs must be a finite number" in err and not out.exists()
+    out.mkdir()  # an empty folder given: stays, empty
+    _error(capsys, loading.main, ["checkpoint", str(run_copy), "1024", str(out)])
+    assert out.is_dir() and not any(out.iterdir())
