@@ -56,9 +56,18 @@ class Args:
     """Tune's experiment name (a folder under the storage)"""
 
 
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, argparse's exit status
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+# Counts that must be at least this: flag -> lowest value.
+_AT_LEAST = {"num_samples": 1, "cpus_per_trial": 1, "max_concurrent": 0, "num_cpus": 0}
+
+
 def parse_args(argv: list[str] | None = None) -> Args:
-    parser = argparse.ArgumentParser(prog="sweep.py", description=__doc__, allow_abbrev=False,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = _Parser(prog="sweep.py", description=__doc__, allow_abbrev=False,
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
     for f in dataclasses.fields(Args):
         flag = "--" + f.name.replace("_", "-")
         if f.name == "space":
@@ -70,6 +79,12 @@ def parse_args(argv: list[str] | None = None) -> Args:
         parser.error(f"--mode must be max or min, got {args.mode!r}")
     if not args.space:
         parser.error("give the search space with --space NAME=VALUES (e.g. --space seed=1,2,3,4,5)")
+    for name, lowest in _AT_LEAST.items():
+        if getattr(args, name) < lowest:
+            parser.error(f"--{name.replace('_', '-')} must be >= {lowest}, got {getattr(args, name)}")
+    out = Path(args.out)
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        parser.error(f"--out {out} is not a new or empty folder (an earlier sweep's?): choose another --out")
     return args
 
 
@@ -83,9 +98,10 @@ def main(argv: list[str] | None = None) -> None:
     try:
         space = ray_tune.parse_space(args.space)
         train_flags = shlex.split(args.train)
-        ray_tune.check_hyperparams(train_flags, space)
+        ray_tune.check_sweep(train_flags, space, args.metric, args.cpus_per_trial)  # before Ray starts
     except ValueError as e:
-        sys.exit(f"sweep.py: error: {e}")
+        print(f"sweep.py: error: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
 
     # 1. Ray: a local instance, or the cluster of RAY_ADDRESS.
     if not ray.is_initialized():

@@ -36,6 +36,7 @@ from __future__ import annotations
 import csv
 import importlib
 import inspect
+import itertools
 import json
 import math
 import re
@@ -123,14 +124,90 @@ def parse_space(items: list[str]) -> dict[str, dict[str, Any]]:
     return space
 
 
+# Base flags a trial sets itself: given in --train they would be overridden silently.
+TRIAL_FLAGS = ("--out", "--overwrite", "--resume", "--progress-bar", "--no-progress-bar", "--torch-threads")
+TIMING_METRICS = ("timing/steps", "timing/wall_s", "timing/steps_per_s")
+MAX_DRY_RUNS = 1000  # combinations of searched values parsed before the sweep; beyond, each value alone
+
+
+def known_metrics() -> tuple[str, ...]:
+    """What a trial reports: train.py's validation figures (``ddct_gym.rollout.summarize``'s and
+    ``below_front``) and its timing."""
+    from collections import defaultdict
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from ddct_gym.rollout import summarize
+
+    figures = summarize(SimpleNamespace(metrics=defaultdict(lambda: np.zeros(1))))
+    return (*(f"validation/{k}" for k in (*figures, "below_front")), *TIMING_METRICS)
+
+
+def check_sweep(train_flags: list[str], space: dict[str, dict[str, Any]], metric: str, cpus_per_trial: int = 1
+                ) -> None:
+    """Everything a sweep can get wrong before its first trial trains (``ValueError``): base
+    flags a trial sets itself, a metric no trial reports, and every combination of the searched
+    train.py values (samplers at their ends) dry-run through train.py's parser."""
+    given = [f for f in train_flags if f.partition("=")[0] in TRIAL_FLAGS]
+    if given:
+        raise ValueError(f"--train: {', '.join(given)} is set by each trial itself; drop it")
+    known = known_metrics()
+    if metric not in known:
+        raise ValueError(f"--metric {metric!r} is not a figure a trial reports; choose one of {', '.join(known)}")
+    keys = list(space["train"])
+    values = [candidate_values(space["train"][k]) for k in keys]
+    if math.prod(len(v) for v in values) <= MAX_DRY_RUNS:
+        combos = [dict(zip(keys, combo, strict=True)) for combo in itertools.product(*values)]
+    else:
+        combos = [{k: v} for k, vs in zip(keys, values, strict=True) for v in vs]
+    for combo in combos or [{}]:
+        parse_trial_flags(trial_argv(train_flags, combo), cpus_per_trial, combo)
+    check_hyperparams(train_flags, space)
+
+
+def candidate_values(domain: Any) -> list[Any]:
+    """The values of a search-space entry a trial may get: a grid's or a choice's values, a
+    sampler's ends."""
+    from ray.tune.search.sample import Categorical, Float, Integer
+
+    if isinstance(domain, dict) and "grid_search" in domain:
+        return list(domain["grid_search"])
+    if isinstance(domain, Categorical):
+        return list(domain.categories)
+    if isinstance(domain, Integer):  # randint's upper end is exclusive
+        return [domain.lower, domain.upper - 1]
+    if isinstance(domain, Float):
+        return [domain.lower, domain.upper]
+    return []
+
+
+def parse_trial_flags(argv: list[str], cpus_per_trial: int = 1, values: dict[str, Any] | None = None) -> Any:
+    """train.py's ``Args`` of a trial's flags, parsed as the trial will (with an --out of its own),
+    or a ``ValueError`` carrying train.py's one-line error."""
+    import contextlib
+    import io
+    import tempfile
+
+    train = _train_module()
+    with tempfile.TemporaryDirectory() as scratch:
+        flags = [*argv, "--out", str(Path(scratch) / "agent"), "--no-progress-bar", "--torch-threads",
+                 str(max(cpus_per_trial, 1))]
+        err = io.StringIO()
+        try:
+            with contextlib.redirect_stderr(err):
+                return train.parse_args(flags)
+        except SystemExit:
+            why = err.getvalue().strip().removeprefix("train.py: error: ")
+            trial = f"the trial values {values}" if values else "the flags"
+            raise ValueError(f"train.py refuses {trial} with --train {' '.join(argv)!r}: {why}") from None
+
+
 def check_hyperparams(train_flags: list[str], space: dict[str, dict[str, Any]]) -> None:
     """Fails early (``ValueError``) when the base flags do not parse or an ``hp.`` key is neither
     in the preset nor an argument of the algorithm's SB3 class."""
     train = _train_module()
-    try:
-        args = train.parse_args(train_flags)
-    except SystemExit:
-        raise ValueError(f"train.py does not take the flags {' '.join(train_flags)!r} (its error is above)") from None
+    args = parse_trial_flags(train_flags)
     preset = yaml.safe_load(train.hyperparams_path(args).read_text())["DDCTShift-v0"]
     from agents.loading import algo_class
 
@@ -283,13 +360,14 @@ def write_table(results: Any, out: str | Path, space: dict[str, dict[str, Any]],
 
 
 def copy_best(results: Any, dest: str | Path, metric: str, mode: str = "max") -> Path:
-    """Copies the best trial's agent folder (its Tune checkpoint) to ``dest`` (replaced if it
-    exists); ``dest`` is then an agent folder for ``evaluate.py --policy``."""
+    """Copies the best trial's agent folder (its Tune checkpoint) to ``dest`` (new or empty; an
+    existing agent there is never replaced); ``dest`` is then an agent folder for
+    ``evaluate.py --policy``."""
+    dest = Path(dest)
+    if dest.exists() and (not dest.is_dir() or any(dest.iterdir())):
+        raise ValueError(f"{dest} exists and is not an empty folder: move it away, or copy the best trial elsewhere")
     best = results.get_best_result(metric=metric, mode=mode, scope="last")
     if best.checkpoint is None:
         raise ValueError(f"no trial reported {metric} with an agent")
-    dest = Path(dest)
-    if dest.exists():
-        shutil.rmtree(dest)
     best.checkpoint.to_directory(str(dest))
     return dest

@@ -418,3 +418,61 @@ def test_a_refused_checkpoint_export_leaves_nothing_behind(run_copy, tmp_path, c
     out.mkdir()  # an empty folder given: stays, empty
     _error(capsys, loading.main, ["checkpoint", str(run_copy), "1024", str(out)])
     assert out.is_dir() and not any(out.iterdir())
+
+
+# ------------------------------------------------------------------------------- sweep.py, before Ray starts
+@pytest.fixture
+def no_ray_start(monkeypatch):
+    """sweep.py's checks must all come before Ray starts: starting it fails the test."""
+    ray = pytest.importorskip("ray")
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("Ray started before the sweep's inputs were checked")
+
+    monkeypatch.setattr(ray, "init", refuse)
+    monkeypatch.setattr(ray, "is_initialized", lambda: False)
+
+
+def _sweep_error(capsys, tmp_path, *argv) -> str:
+    import sweep
+
+    return _error(capsys, sweep.main, ["--out", str(tmp_path / "sweep"), *argv])
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--space", "seed=1", "--metric", "validation/below_frnt"], "--metric 'validation/below_frnt' is not a figure"),
+    (["--space", "seed=1", "--cpus-per-trial", "0"], "--cpus-per-trial must be >= 1"),
+    (["--space", "seed=1", "--num-samples", "-1"], "--num-samples must be >= 1"),
+    (["--space", "seed=1", "--max-concurrent", "-2"], "--max-concurrent must be >= 0"),
+    (["--space", "seed=1", "--num-cpus", "-1"], "--num-cpus must be >= 0"),
+    (["--space", "seed=1,abc"], "invalid int value: 'abc'"),
+    (["--space", "seed=randint(1,600000001)"], "--seed must be in [0, 500000000)"),
+    (["--space", "total_timesteps=1000,-5"], "--total-timesteps must be > 0, got -5"),
+    (["--space", "agent=choice(scratch,bogus)"], "--agent must be one of"),
+    (["--space", "init_from=/nonexistent"], "--init-from /nonexistent: not an agent folder"),
+    (["--space", "seed=1", "--train", "--out elsewhere"], "--train: --out is set by each trial"),
+])
+def test_sweep_inputs_are_checked_before_ray_starts(tmp_path, capsys, no_ray_start, argv, message):
+    err = _sweep_error(capsys, tmp_path, *argv)
+    assert err.startswith("sweep.py: error: ") and message in err
+    assert not (tmp_path / "sweep").exists()
+
+
+def test_sweep_base_flags_are_not_checked_against_train_py_default_out(tmp_path, monkeypatch):
+    from agents import ray_tune
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "runs" / "agent").mkdir(parents=True)
+    (tmp_path / "runs" / "agent" / "config.json").write_text("{}")  # an earlier run at train.py's default --out
+    ray_tune.check_sweep(["--agent", "scratch"], ray_tune.parse_space(["seed=1,2"]), "validation/below_front")
+
+
+def test_a_reused_sweep_out_and_an_existing_best_are_refused(tmp_path, capsys, no_ray_start):
+    from agents import ray_tune
+
+    (tmp_path / "sweep" / "best").mkdir(parents=True)
+    (tmp_path / "sweep" / "best" / "policy.pth").write_text("an earlier sweep's best")
+    assert "is not a new or empty folder" in _sweep_error(capsys, tmp_path, "--space", "seed=1")
+    with pytest.raises(ValueError, match="is not an empty folder"):
+        ray_tune.copy_best(None, tmp_path / "sweep" / "best", "validation/below_front")
+    assert (tmp_path / "sweep" / "best" / "policy.pth").read_text() == "an earlier sweep's best"
