@@ -26,13 +26,15 @@ On Ctrl-C (SIGINT), SIGTERM or an error inside training, the model and its stati
 are saved, ``config.json`` marks the run unfinished, and train.py exits with one line.
 ``--resume RUN_DIR`` continues a run from its latest checkpoint or saved model with every flag
 of its ``config.json`` (a flag given that contradicts them is refused; ``--total-timesteps``,
-``--torch-threads`` and ``--[no-]progress-bar`` may change), appending to its ``progress.csv``.
+``--torch-threads`` and ``--[no-]progress-bar`` may change), appending to its ``progress.csv``
+(rows logged after the save it continues from move to ``progress.trimmed.csv``).
 """
 
 from __future__ import annotations
 
 import argparse
 import ast
+import csv
 import dataclasses
 import datetime
 import functools
@@ -69,6 +71,8 @@ from agents.loading import (
     agent_spec,
     algo_class,
     atomic_write_text,
+    check_clearable,
+    check_out_folder,
     clear_folder,
     load_weights,
     normalized_config,
@@ -239,6 +243,10 @@ def _restored(parser: argparse.ArgumentParser, args: Args, given: dict[str, Any]
     names = {f.name for f in dataclasses.fields(Args)}
     restored = {f.name: f.default for f in dataclasses.fields(Args)}
     restored.update({k: v for k, v in saved.items() if k in names and k not in PER_INVOCATION})
+    for f in dataclasses.fields(Args):
+        if not _of_flag_type(restored[f.name], str(f.type)):
+            parser.error(f"--resume: {run / CONFIG_FILE}: args.{f.name} is {restored[f.name]!r}, not {f.type}: the "
+                         "file was edited; restore the value train.py wrote")
     try:
         spec = agent_spec(config, run / CONFIG_FILE)
     except AgentFormatError as e:
@@ -259,6 +267,13 @@ def _restored(parser: argparse.ArgumentParser, args: Args, given: dict[str, Any]
         parser.error(f"--out {given['out']} is not the run folder {run}: a resumed run stays in its folder")
     restored.update(resume=str(run), out=str(run), overwrite=False)
     return Args(**restored)
+
+
+def _of_flag_type(value: Any, kind: str) -> bool:
+    """Whether a value from config.json's args is of its flag's type (``Args``' annotation)."""
+    number = type(value) in (int, float) and math.isfinite(value)
+    return {"bool": type(value) is bool, "int": type(value) is int, "str": type(value) is str,
+            "float": number, "float | None": value is None or number}[kind]
 
 
 def _kind_flags(spec: AgentSpec) -> dict[str, Any]:
@@ -346,11 +361,21 @@ def _check(parser: argparse.ArgumentParser, args: Args) -> None:
     if args.hyperparams and not Path(args.hyperparams).is_file():
         parser.error(f"--hyperparams {args.hyperparams}: no such file")
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        parser.error(f"--out {out} is a file, not a folder")
+    try:
+        check_out_folder(out, "--out")
+        if not args.resume and out.is_dir() and any(out.iterdir()) and args.overwrite:
+            check_clearable(out, "--out", keep=inputs_of(args))
+    except ValueError as e:
+        parser.error(str(e))
     if not args.resume and out.is_dir() and any(out.iterdir()) and not args.overwrite:
         parser.error(f"--out {out} is not empty: pass --resume {out} to continue that run, or --overwrite to "
                      "clear it")
+
+
+def inputs_of(args: Args) -> tuple[Path, ...]:
+    """The files and folders a run reads, which clearing its --out must never delete."""
+    named = (args.hyperparams, args.init_from, args.resume)
+    return (hyperparams_path(args), *(Path(p) for p in named if p))
 
 
 def shift_list(spec: str) -> tuple[str, ...]:
@@ -684,22 +709,80 @@ def save_agent(model: Any, vecnorm: Any, paths: dict[str, Path], **extra: int) -
     model.save(paths["sb3"])
 
 
-def latest_save(run: Path, algo: str) -> tuple[int, dict[str, Path], dict[str, Any]] | None:
-    """(steps, files, training state) of the run's latest pickle-free save: its checkpoints and
-    the model saved at its end (or interruption); None if there is none."""
-    found: list[tuple[int, int, dict[str, Path]]] = []
+def _saves(run: Path, algo: str) -> list[tuple[float, dict[str, Path]]]:
+    """The run's pickle-free saves, newest first, as (steps, files). The model saved at the end
+    keeps its steps in its training state; one that cannot be read counts as the newest."""
+    saves: list[tuple[float, int, dict[str, Path]]] = []
     for policy in (run / "checkpoints").glob(f"{algo}_*_steps.pth"):
         match = re.fullmatch(rf"{re.escape(algo)}_(\d+)_steps", policy.stem)
         if match:
-            found.append((int(match.group(1)), 0, checkpoint_paths(run / "checkpoints", algo, int(match.group(1)))))
+            saves.append((int(match.group(1)), 0, checkpoint_paths(run / "checkpoints", algo, int(match.group(1)))))
     final = run_paths(run)
     if final["policy"].exists() and final["state"].exists():
-        found.append((read_training_state(final["state"])["num_timesteps"], 1, final))
-    found = [f for f in found if f[2]["policy"].exists() and f[2]["state"].exists()]
-    if not found:
+        state = _readable_state(final["state"])
+        saves.append((math.inf if state is None else state["num_timesteps"], 1, final))
+    saves = [s for s in saves if s[2]["policy"].exists() and s[2]["state"].exists()]
+    return [(steps, paths) for steps, _, paths in sorted(saves, key=lambda s: s[:2], reverse=True)]
+
+
+def _readable_state(path: Path) -> dict[str, Any] | None:
+    try:
+        return read_training_state(path)
+    except AgentFormatError:
         return None
-    steps, _, paths = max(found, key=lambda f: (f[0], f[1]))
-    return steps, paths, read_training_state(paths["state"])
+
+
+def latest_save(run: Path, algo: str) -> tuple[int, dict[str, Path], dict[str, Any]] | None:
+    """(steps, files, training state) of the run's latest pickle-free save: its checkpoints and
+    the model saved at its end (or interruption); None if there is none. A latest save that
+    cannot be read is an ``AgentFormatError`` naming it and the newest intact save."""
+    saves = _saves(run, algo)
+    for position, (_, paths) in enumerate(saves):
+        state = _readable_state(paths["state"])
+        if state is None:
+            continue
+        if position == 0:
+            return state["num_timesteps"], paths, state
+        broken = saves[0][1]
+        raise AgentFormatError(f"{broken['state']} is truncated or not a training state file; the newest intact save "
+                               f"is {paths['policy'].relative_to(run)} at {state['num_timesteps']} steps: move "
+                               f"{broken['state'].name} and {broken['policy'].name} out of the way to resume from it")
+    if saves:
+        raise AgentFormatError(f"{saves[0][1]['state']} is truncated or not a training state file, and no earlier "
+                               "save of this run is intact: start the run again")
+    return None
+
+
+TRIMMED_PROGRESS = "progress.trimmed.csv"
+
+
+def trim_progress(path: Path, steps: int) -> int:
+    """Move the rows of ``progress.csv`` logged after ``steps`` env steps (a resume from an
+    earlier save logs those steps again) to ``progress.trimmed.csv`` beside it; their number."""
+    if not path.is_file():
+        return 0
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows or "time/total_timesteps" not in rows[0]:
+        return 0
+    column = rows[0].index("time/total_timesteps")
+
+    def later(row: list[str]) -> bool:
+        try:
+            return float(row[column]) > steps
+        except (IndexError, ValueError):
+            return False
+
+    kept, moved = [r for r in rows[1:] if not later(r)], [r for r in rows[1:] if later(r)]
+    if moved:
+        side = path.with_name(TRIMMED_PROGRESS)
+        with open(side, "a", newline="") as f:
+            csv.writer(f, lineterminator="\n").writerows(([] if side.stat().st_size else [rows[0]]) + moved)
+        tmp = path.with_name(path.name + ".tmp")
+        with open(tmp, "w", newline="") as f:
+            csv.writer(f, lineterminator="\n").writerows([rows[0], *kept])
+        os.replace(tmp, path)
+    return len(moved)
 
 
 def _csv_log(path: Path) -> Any:
@@ -725,17 +808,44 @@ def make_logger(out: Path) -> Any:
     return Logger(folder=str(out), output_formats=formats)
 
 
-def init_weights(model: Any, vecnorm: Any, folder: Path, algo: str) -> None:
-    """Start ``model`` from an agent folder's policy weights and normalization statistics; exits
-    with one line when the folder does not fit."""
+def init_source(folder: Path, algo: str, spec: AgentSpec, action_mode: str
+                ) -> tuple[dict[str, Any], Normalization | None]:
+    """(config, normalization statistics) of the agent folder ``--init-from`` names, checked
+    against this run before anything is built: the same algorithm, agent kind, action mode and
+    observation layout, and valid statistics. Exits with one line naming the folder."""
+    from agents.loading import acting_env_kwargs, agent_spaces
+
+    source = folder / CONFIG_FILE
     try:
-        config = read_config(folder / CONFIG_FILE)
+        config = normalized_config(read_config(source), source)
         if config.get("algo") != algo:
-            raise AgentFormatError(f"{folder / CONFIG_FILE} holds a {config.get('algo')!r} agent, "
-                                   f"this run trains {algo}")
+            raise AgentFormatError(f"{source} holds a {config.get('algo')!r} agent, this run trains {algo}")
+        mode = acting_env_kwargs(config).get("action_mode", "absolute")
+        pairs = (("agent kind", config["agent"], spec.kind), ("action_mode", mode, action_mode))
+        differ = [f"{what} {theirs!r} (this run: {mine!r})" for what, theirs, mine in pairs if theirs != mine]
+        if not differ:
+            run = {"algo": algo, **spec.to_config(), "env_kwargs": {"action_mode": action_mode}}
+            theirs_space, mine_space = agent_spaces(config)[0], agent_spaces(run)[0]
+            if theirs_space != mine_space:
+                differ.append(f"observations {theirs_space} (this run: {mine_space})")
+        if differ:
+            raise AgentFormatError(f"{source} holds an agent with {', '.join(differ)}: its observations or actions "
+                                   "would mean other things here; start from an agent of the same algo, --agent and "
+                                   "--action-mode")
+        norm_path = folder / NORMALIZATION_FILE
+        return config, Normalization.read(norm_path) if norm_path.exists() else None
+    except (AgentFormatError, ValueError) as e:
+        _fail(f"--init-from {folder}: {e}")
+    raise AssertionError("unreachable")  # _fail exits
+
+
+def init_weights(model: Any, vecnorm: Any, folder: Path, config: dict[str, Any], norm: Normalization | None) -> None:
+    """Start ``model`` from the policy weights and normalization statistics of the agent folder
+    ``init_source`` checked; exits with one line when the weights do not fit."""
+    try:
         load_weights(model.policy, folder / POLICY_FILE, config, str(folder / CONFIG_FILE))
-        if (folder / NORMALIZATION_FILE).exists():
-            Normalization.read(folder / NORMALIZATION_FILE).apply_to(vecnorm)
+        if norm is not None:
+            norm.apply_to(vecnorm)
     except (AgentFormatError, ValueError, KeyError, RuntimeError) as e:
         _fail(f"--init-from {folder}: {e}")
 
@@ -844,6 +954,7 @@ def main(argv: list[str] | None = None) -> None:
         env_kwargs["reward_weights"] = reward_weights(args.reward, preset.get("reward_weights"))
     except ValueError as e:
         _fail(str(e))
+    init = init_source(Path(args.init_from), args.algo, spec, env_kwargs["action_mode"]) if args.init_from else None
 
     # Environment: native vector env -> the kind's wrapper and the shaping (for the plan kind: the
     # shaping, then the bandit) -> SB3 adapter -> timer -> monitor -> normalization.
@@ -893,11 +1004,18 @@ def main(argv: list[str] | None = None) -> None:
             stored = normalized_config(read_config(out / CONFIG_FILE), out / CONFIG_FILE)
         except AgentFormatError as e:
             _fail(f"--resume {out}: {e}")
-        differ = [k for k in _REPRODUCED if k in stored and _json_data(stored[k]) != _json_data(config[k])]
+        missing = [k for k in _REPRODUCED if k not in stored]
+        if missing:
+            _fail(f"--resume {out}: {out / CONFIG_FILE} lacks {', '.join(missing)}, which train.py writes: the run's "
+                  "settings cannot be checked; restore the keys, or start a new run with --init-from")
+        differ = [k for k in _REPRODUCED if _json_data(stored[k]) != _json_data(config[k])]
         if differ:
             _fail(f"--resume {out}: the run's settings do not follow from its flags ({', '.join(differ)} differ "
                   f"from {out / CONFIG_FILE}; did {stored.get('hyperparams_file', 'its hyperparameter file')} change?)")
-        save = latest_save(out, args.algo)
+        try:
+            save = latest_save(out, args.algo)
+        except AgentFormatError as e:
+            _fail(f"--resume {out}: {e}")
         if save is None:
             _fail(f"--resume {out}: no saved model or checkpoint to continue from ({POLICY_FILE} with "
                   f"{TRAINING_STATE_FILE}, or checkpoints/{args.algo}_<n>_steps.pth with .state.pth)")
@@ -915,13 +1033,15 @@ def main(argv: list[str] | None = None) -> None:
             curriculum.schedule.index = min(max(stage, 0), len(curriculum.schedule.stages) - 1)
             check_stages(curriculum.schedule, env_kwargs["pedal_range"])
         config = {**stored, "args": {**stored.get("args", {}), **{k: getattr(args, k) for k in RUNTIME_FLAGS}}}
-        print(f"resumed {out} from {paths['policy'].relative_to(out)} at {start_steps} steps")
+        trimmed = trim_progress(out / "progress.csv", start_steps)
+        print(f"resumed {out} from {paths['policy'].relative_to(out)} at {start_steps} steps"
+              + (f" ({trimmed} later rows of progress.csv moved to {TRIMMED_PROGRESS})" if trimmed else ""))
     else:
-        if args.init_from:
-            init_weights(model, vecnorm, Path(args.init_from), args.algo)
+        if init is not None:
+            init_weights(model, vecnorm, Path(args.init_from), *init)
         if args.overwrite and out.is_dir() and any(out.iterdir()):
             try:
-                clear_folder(out, "--out", keep=(hp_path,))
+                clear_folder(out, "--out", keep=inputs_of(args))
             except ValueError as e:
                 _fail(str(e))
         out.mkdir(parents=True, exist_ok=True)

@@ -238,25 +238,73 @@ def read_weights(path: Path) -> dict[str, Any]:
     return state
 
 
-def load_weights(policy: Any, path: Path, config: dict[str, Any], source: str = CONFIG_FILE) -> None:
-    """Load ``path``'s weights into ``policy``; a disagreement with the config says what disagrees."""
-    state = read_weights(path)
+def load_weights(policy: Any, path: Path, config: dict[str, Any], source: str = CONFIG_FILE,
+                 state: dict[str, Any] | None = None) -> None:
+    """Load ``path``'s weights (``state``, when already read) into ``policy``; a disagreement
+    with the config says what disagrees."""
+    state = read_weights(path) if state is None else state
+    _check_algo(state, path, config, source)
+    mismatch = state_mismatch(policy.state_dict(), state)
+    if mismatch:
+        raise AgentFormatError(f"{path} does not fit the policy {source} describes: {mismatch} (the policy class or "
+                               "policy_kwargs, or the observation or action size of the agent's action mode, kind and "
+                               "plan settings)")
+    policy.load_state_dict(state, strict=True)
+
+
+def _check_algo(state: dict[str, Any], path: Path, config: dict[str, Any], source: str) -> None:
     algo, held = config.get("algo"), _weights_algo(state)
     if held is not None and held != algo:
         raise AgentFormatError(f"{source} says algo {algo!r}, but {path} holds {held.upper()} weights "
                                f"(parameters {', '.join(sorted(state)[:3])}, ...)")
-    expected = policy.state_dict()
+
+
+def state_mismatch(expected: dict[str, Any], state: dict[str, Any]) -> str | None:
+    """How a state_dict ``state`` fails to fit a module whose own is ``expected`` (its parameter
+    names and shapes, exactly), or None when it fits."""
     missing, unexpected = sorted(set(expected) - set(state)), sorted(set(state) - set(expected))
     if missing or unexpected:
-        raise AgentFormatError(f"{path} does not fit the policy {source} describes: missing {missing[:4]}, "
-                               f"unexpected {unexpected[:4]} (the policy class or policy_kwargs disagree)")
+        return f"missing {missing[:4]}, unexpected {unexpected[:4]}"
     for name, tensor in expected.items():
         if tuple(state[name].shape) != tuple(tensor.shape):
-            raise AgentFormatError(
-                f"{path} does not fit the policy {source} describes: {name} has shape {tuple(state[name].shape)} "
-                f"in the weights, {tuple(tensor.shape)} from the config (net_arch, or the observation or action size "
-                "of the agent's action mode, kind and plan settings)")
-    policy.load_state_dict(state, strict=True)
+            return f"{name} has shape {tuple(state[name].shape)} in the weights, {tuple(tensor.shape)} from the config"
+    return None
+
+
+# Where each algorithm's policy keeps its hidden layers: net_arch part -> (state_dict prefix,
+# whether the last layer under it is the output rather than a hidden layer).
+_HIDDEN_LAYERS = {"ppo": {"pi": ("mlp_extractor.policy_net.", False), "vf": ("mlp_extractor.value_net.", False)},
+                  "sac": {"pi": ("actor.latent_pi.", False), "qf": ("critic.qf0.", True)}}
+_DEFAULT_NET_ARCH = {"ppo": [64, 64], "sac": [256, 256]}
+
+
+def check_net_arch(config: dict[str, Any], state: dict[str, Any], path: Path, source: str) -> None:
+    """``policy_kwargs.net_arch`` against the hidden layers' widths in the weights, before the
+    policy is built: a few bytes of config can ask for a network that takes minutes to build."""
+    algo = config.get("algo")
+    if algo not in _HIDDEN_LAYERS:
+        return
+    _check_algo(state, path, config, source)
+    arch = ((config.get("hyperparams") or {}).get("policy_kwargs") or {}).get("net_arch", _DEFAULT_NET_ARCH[algo])
+    wanted = {part: arch for part in _HIDDEN_LAYERS[algo]} if isinstance(arch, list) else arch
+    if not isinstance(wanted, dict):
+        return  # building the policy names the malformed net_arch
+    for part, (prefix, has_output) in _HIDDEN_LAYERS[algo].items():
+        widths = layer_widths(state, prefix)
+        widths = widths[:-1] if has_output else widths
+        if part in wanted and wanted[part] != widths:
+            raise AgentFormatError(f"{source}: policy_kwargs.net_arch asks for {part} layers {wanted[part]}, but "
+                                   f"{path} holds {widths}; fix net_arch or use the weights the run wrote")
+
+
+def layer_widths(state: dict[str, Any], prefix: str) -> list[int]:
+    """The output widths of the linear layers ``prefix``<index>.weight, in index order."""
+    layers = []
+    for name, tensor in state.items():
+        index = name.removeprefix(prefix).removesuffix(".weight")
+        if name.startswith(prefix) and name.endswith(".weight") and index.isdigit() and tensor.ndim == 2:
+            layers.append((int(index), int(tensor.shape[0])))
+    return [width for _, width in sorted(layers)]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -315,12 +363,14 @@ class Normalization:
             return RunningStats(np.asarray(data["mean"], dtype=np.float64), np.asarray(data["var"], dtype=np.float64),
                                 float(data["count"]))
 
+        data = read_json(path)
         try:
-            data = json.loads(path.read_text())
             flags = {k: data[k] for k in ("norm_obs", "norm_reward")}
-            numbers = {k: float(data[k]) for k in ("clip_obs", "clip_reward", "gamma", "epsilon")}
+            numbers = {k: _setting(data[k], k, path) for k in NORMALIZATION_SETTINGS}
             obs, ret = stats(data["obs_rms"]), stats(data["ret_rms"])
-        except (OSError, ValueError, KeyError, TypeError) as e:
+        except (ValueError, KeyError, TypeError) as e:
+            if isinstance(e, AgentFormatError):
+                raise
             raise AgentFormatError(f"{path}: not a normalization file ({type(e).__name__}: {e})") from None
         if not all(isinstance(v, bool) for v in flags.values()):
             raise AgentFormatError(f"{path}: norm_obs and norm_reward must be true or false")
@@ -329,8 +379,9 @@ class Normalization:
         for name, rms in (("obs_rms", obs), ("ret_rms", ret)):
             if rms is not None and (rms.mean.shape != rms.var.shape or not (
                     np.isfinite(rms.mean).all() and np.isfinite(rms.var).all() and (rms.var >= 0).all()
-                    and math.isfinite(rms.count))):
-                raise AgentFormatError(f"{path}: {name} must hold finite mean and var (var >= 0) of one shape")
+                    and math.isfinite(rms.count) and rms.count >= 0)):
+                raise AgentFormatError(f"{path}: {name} must hold finite mean and var (var >= 0) of one shape and a "
+                                       "count >= 0")
         return cls(obs, ret, **flags, **numbers)
 
     def write(self, path: Path) -> None:
@@ -350,6 +401,22 @@ class Normalization:
             if np.shape(rms.mean) != mine.mean.shape:
                 raise AgentFormatError(f"{name} has shape {mine.mean.shape}, the env's {np.shape(rms.mean)}")
             rms.mean, rms.var, rms.count = mine.mean.copy(), mine.var.copy(), mine.count
+
+
+# The numeric settings of a normalization file: name -> (lowest, highest, whether lowest is allowed).
+NORMALIZATION_SETTINGS = {"clip_obs": (0.0, math.inf, False), "clip_reward": (0.0, math.inf, False),
+                          "gamma": (0.0, 1.0, True), "epsilon": (0.0, math.inf, False)}
+
+
+def _setting(value: Any, name: str, path: Path) -> float:
+    """A normalization setting as a float within ``NORMALIZATION_SETTINGS``' range, else an error."""
+    lo, hi, inclusive = NORMALIZATION_SETTINGS[name]
+    number = float(value) if type(value) in (int, float) else math.nan
+    if not (math.isfinite(number) and (lo <= number if inclusive else lo < number) and number <= hi):
+        bounds = f"{'>=' if inclusive else '>'} {lo:g}" + (f" and <= {hi:g}" if math.isfinite(hi) else "")
+        raise AgentFormatError(f"{path}: {name} must be a finite number {bounds}, got {value!r}; fix the file or "
+                               "write it again from the run")
+    return number
 
 
 def trained_with_obs_norm(config: dict[str, Any]) -> bool | None:
@@ -395,6 +462,10 @@ def normalized_config(config: dict[str, Any], source: str | Path = CONFIG_FILE) 
     from agents.kinds import KINDS, AgentSpec
     from agents.residual import THROTTLE_SHARE
 
+    for key in ("env_kwargs", "hyperparams"):
+        if config.get(key) is not None and not isinstance(config[key], dict):
+            raise AgentFormatError(f"{source}: {key} must be a JSON object, got {type(config[key]).__name__} "
+                                   f"{config[key]!r:.40}; fix the file")
     flag_style = {k: config[k] for k in FLAG_STYLE_KIND_KEYS if k in config}
     out = {k: v for k, v in config.items() if k not in FLAG_STYLE_KIND_KEYS}
     if "correction" in config or "plan" in config:
@@ -442,13 +513,29 @@ def agent_wrapper(config: dict[str, Any], source: str | Path = CONFIG_FILE) -> C
 
 
 def read_config(path: Path) -> dict[str, Any]:
-    try:
-        config = json.loads(path.read_text())
-    except (OSError, ValueError) as e:
-        raise AgentFormatError(f"{path}: not a readable JSON file ({type(e).__name__}: {e})") from None
+    config = read_json(path)
     if not isinstance(config, dict):
         raise AgentFormatError(f"{path}: must hold a JSON object")
     return config
+
+
+def read_json(path: Path) -> Any:
+    """A JSON file's data; ``AgentFormatError`` naming the file for one that cannot be read, is
+    not JSON, nests too deep to parse or holds a key twice (which JSON leaves undefined)."""
+    def unique(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+        keys = [k for k, _ in pairs]
+        twice = sorted({k for k in keys if keys.count(k) > 1})
+        if twice:
+            raise ValueError(f"key(s) {twice} given twice")
+        return dict(pairs)
+
+    try:
+        return json.loads(Path(path).read_text(), object_pairs_hook=unique)
+    except RecursionError:
+        raise AgentFormatError(f"{path}: nests too deep to read; fix or rewrite the file") from None
+    except (OSError, ValueError) as e:
+        raise AgentFormatError(f"{path}: not a readable JSON file ({type(e).__name__}: {e}); fix or rewrite "
+                               "it") from None
 
 
 def _convert_hint(folder: Path) -> str:
@@ -520,9 +607,11 @@ def load_model(model_path: Path, norm_path: Path, config: dict[str, Any], folder
         return _load_legacy(model_path, norm_path, config, folder)
     source = str(Path(folder) / CONFIG_FILE) if folder is not None else CONFIG_FILE
     config = normalized_config(config, source)
+    state = read_weights(weights)
+    check_net_arch(config, state, weights, source)
     observation_space, action_space = agent_spaces(config)
     policy = build_policy(config, observation_space, action_space, source)
-    load_weights(policy, weights, config, source)
+    load_weights(policy, weights, config, source, state)
     norm = Normalization.read(norm_json) if norm_json.exists() else None
     norm = _check_normalization(norm, config, norm_json, observation_space.shape, source)
     return _policy_with(LoadedModel(policy), norm), agent_wrapper(config), config
@@ -672,8 +761,10 @@ def export_checkpoint(run: Path, steps: int, out: Path) -> Path:
     config_path = run / CONFIG_FILE
     if not config_path.is_file():
         raise AgentFormatError(f"{run}: not a train.py run folder (no {CONFIG_FILE})")
-    config = json.loads(config_path.read_text())
-    algo = str(config.get("algo", ""))
+    config = read_config(config_path)
+    algo = config.get("algo")
+    if algo not in ALGOS:  # it names the checkpoint files: nothing else may reach outside the run
+        raise AgentFormatError(f"{config_path}: algo must be one of {', '.join(ALGOS)}, got {algo!r}")
     weights = run / "checkpoints" / f"{algo}_{steps}_steps.pth"
     norm = run / "checkpoints" / f"{algo}_vecnormalize_{steps}_steps.json"
     if not weights.is_file():
@@ -682,13 +773,22 @@ def export_checkpoint(run: Path, steps: int, out: Path) -> Path:
         raise AgentFormatError(f"{run}: no checkpoint at {steps} steps; checkpoints at {found or 'none'}")
     if out.exists() and any(out.iterdir()):
         raise ValueError(f"{out} is not empty; choose a new folder")
+    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(weights, out / POLICY_FILE)
-    if norm.is_file():
-        shutil.copyfile(norm, out / NORMALIZATION_FILE)
-    config["checkpoint"] = {"run": str(run), "steps": int(steps)}
-    atomic_write_text(out / CONFIG_FILE, json.dumps(config, indent=1) + "\n")
-    load_agent(out)
+    written = [out / POLICY_FILE, out / NORMALIZATION_FILE, out / CONFIG_FILE]
+    try:
+        shutil.copyfile(weights, out / POLICY_FILE)
+        if norm.is_file():
+            shutil.copyfile(norm, out / NORMALIZATION_FILE)
+        config["checkpoint"] = {"run": str(run), "steps": int(steps)}
+        atomic_write_text(out / CONFIG_FILE, json.dumps(config, indent=1) + "\n")
+        load_agent(out)
+    except BaseException:  # a refused export leaves nothing behind
+        for path in written:
+            path.unlink(missing_ok=True)
+        if created:
+            out.rmdir()
+        raise
     return out
 
 
@@ -696,24 +796,72 @@ def export_checkpoint(run: Path, steps: int, out: Path) -> Path:
 # Output folders (train.py --out, evaluate.py --out)
 
 
-def clear_folder(path: Path, flag: str, keep: tuple[Path, ...] = ()) -> None:
-    """Delete everything inside ``path`` (``flag`` --overwrite), refusing folders whose loss
-    would hurt beyond the output: the current directory or one above it, the home directory, a
-    git checkout, or one holding any of ``keep`` (an input of the same command)."""
-    root = path.resolve()
+def check_out_folder(path: Path, flag: str) -> None:
+    """Refuse an output folder that cannot be one: a file, or a path below a file."""
+    path = Path(path)
+    for part in (path, *path.parents):
+        if part.exists():
+            if not part.is_dir():
+                what = "is a file" if part == path else f"lies below the file {part}"
+                raise ValueError(f"{flag} {path} {what}, not a folder: choose another {flag}")
+            return
+
+
+def check_clearable(path: Path, flag: str, keep: tuple[Path, ...] = ()) -> None:
+    """Refuse to clear ``path`` (``flag`` --overwrite) where its loss would hurt beyond the
+    output: the current directory or one above it, the home directory, a git checkout, or a
+    folder holding any of ``keep`` (the inputs of the same command)."""
+    root = Path(path).resolve()
     cwd, home = Path.cwd().resolve(), Path.home().resolve()
     if root in (cwd, home, Path(root.anchor)) or root in cwd.parents or (root / ".git").exists():
         raise ValueError(f"{flag} {path}: refusing to clear the current directory, one above it, the home "
                          "directory or a git checkout; choose a dedicated output folder")
     for k in keep:
-        k = Path(k).resolve()
-        if k == root or root in k.parents:
-            raise ValueError(f"{flag} {path}: refusing to clear it, it holds {k}, an input of this command")
-    for child in root.iterdir():
+        held = Path(k).resolve()
+        if held == root or root in held.parents:
+            raise ValueError(f"{flag} {path}: refusing to clear it, it holds {k}, an input of this command; "
+                             f"choose another {flag} or move the input out of it")
+
+
+def clear_folder(path: Path, flag: str, keep: tuple[Path, ...] = ()) -> None:
+    """Delete everything inside ``path`` after ``check_clearable``."""
+    check_clearable(path, flag, keep)
+    for child in Path(path).resolve().iterdir():
         if child.is_dir() and not child.is_symlink():
             shutil.rmtree(child)
         else:
             child.unlink()
+
+
+# Output folders this process holds locked: resolved path -> the open folder's descriptor.
+_LOCKS: dict[Path, int] = {}
+
+
+def lock_folder(path: Path, flag: str) -> None:
+    """Create ``path`` and take an exclusive lock on it for this process (``flock`` on the
+    folder itself, so that clearing its contents keeps it): a second command writing into
+    the same output folder is refused instead of mixing its files with this one's."""
+    import fcntl
+
+    root = Path(path).resolve()
+    if root in _LOCKS:
+        return
+    root.mkdir(parents=True, exist_ok=True)
+    fd = os.open(root, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        raise ValueError(f"{flag} {path}: another run is writing into this folder; wait for it to end or choose "
+                         f"another {flag}") from None
+    _LOCKS[root] = fd
+
+
+def unlock_folder(path: Path) -> None:
+    """Release ``lock_folder``'s lock (closing the descriptor releases it)."""
+    fd = _LOCKS.pop(Path(path).resolve(), None)
+    if fd is not None:
+        os.close(fd)
 
 
 def main(argv: list[str] | None = None) -> None:

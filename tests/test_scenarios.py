@@ -105,7 +105,7 @@ def test_default_randomization_draws_static_friction_above_kinetic():
     rng = np.random.default_rng(2)
     scen = [ScenarioDistribution(randomization=rnd).draw(rng, P) for _ in range(300)]
     ratio = np.array([s.params.mu_static / s.params.mu_kinetic for s in scen])
-    assert 1.0 <= ratio.min() and ratio.max() <= 1.25 and np.ptp(ratio) > 0.2
+    assert ratio.min() >= 1.0 and ratio.max() <= 1.25 and np.ptp(ratio) > 0.2
 
 
 def test_speed_spread_scatters_the_speed_around_the_schedule_and_draws_one_number_more():
@@ -113,7 +113,7 @@ def test_speed_spread_scatters_the_speed_around_the_schedule_and_draws_one_numbe
     rng = np.random.default_rng(4)
     scen = [dist.draw(rng, P) for _ in range(400)]
     factor = np.array([s.speed_kmh / schedule_speed_kmh(s.shift, s.pedal) for s in scen])
-    assert 0.9 <= factor.min() and factor.max() <= 1.1 and np.ptp(factor) > 0.18
+    assert factor.min() >= 0.9 and factor.max() <= 1.1 and np.ptp(factor) > 0.18
     assert abs(np.mean(factor) - 1.0) < 0.01
     # the spread's number comes after the randomization's twelve, so the car stays what it was
     a, b = np.random.default_rng(9), np.random.default_rng(9)
