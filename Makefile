@@ -21,9 +21,9 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-# The main job: every shipped policy on the paper, standard and robust suites -> out/eval/report.md
+# The main job: every shipped policy on the realistic, paper, standard and robust suites -> out/eval/report.md
 run: $(STAMP)
-	$(PY) evaluate.py $(RUN_POLICIES) --suite paper,standard,robust --front --out out/eval --overwrite
+	$(PY) evaluate.py $(RUN_POLICIES) --suite realistic,paper,standard,robust --front --out out/eval --overwrite
 
 demo: $(STAMP)
 	$(PY) -m ddct_gym.demo --out out/demo
