@@ -1,5 +1,6 @@
 """A pedal-gated agent: one policy for power-off shifts, another for power-on shifts, and
-optionally a third for power-off downshifts into first gear.
+optionally one for power-off downshifts into first gear and one for power-on downshifts with the
+pedal deep down.
 
 A transmission is calibrated separately for power-off shifts (the driver's foot off, or nearly
 off, the pedal) and power-on shifts, and per gear pair, because they ask for different things.
@@ -13,6 +14,9 @@ agent holds two or three trained agent folders and, at every step, acts with
 - ``power_off_first`` (if the folder has one) where the pedal is below ``pedal_below`` and the new
   gear's overall ratio (observation ``ratio_new``) is within 1 % of ``first_gear_ratio``;
 - ``power_off`` on the other shifts with the pedal below ``pedal_below``;
+- ``power_on_down`` (if the folder has one) on downshifts (observation ``ratio_new`` above
+  ``ratio_old``) with the pedal at or above ``down_pedal_min``: the engine must flare while the
+  off-going clutch breaks away under a large torque, which a control unit calibrates apart;
 - ``power_on`` elsewhere.
 
 The pedal and the gear pair are constant through a shift, so each shift is driven by one expert
@@ -24,13 +28,15 @@ take like any other, holds
 - ``config.json``: ``{"agent": "gated", "pedal_below": 0.1, "algo": ..., "env_kwargs":
   {"action_mode": ...}}``, with ``"first_gear_ratio"`` (gear x final drive) when it has a third
   expert;
-- ``power_off/``, ``power_on/`` and optionally ``power_off_first/``: agent folders of
+- ``power_off/``, ``power_on/`` and optionally ``power_off_first/`` and ``power_on_down/``
+  (with ``"down_pedal_min"`` in the config): agent folders of
   ``train.py``'s format (their ``config.json``, ``policy.pth`` and ``normalization.json``), of a
   kind that acts on the env directly (no env wrapper) in the same action mode.
 
 Write one from agent folders (they are copied in, so that the folder stands alone) with
 
-    python -m agents.gated OUT --power-off FOLDER --power-on FOLDER [--power-off-first FOLDER] [--pedal-below 0.1]
+    python -m agents.gated OUT --power-off FOLDER --power-on FOLDER [--power-off-first FOLDER]
+        [--power-on-down FOLDER [--down-pedal-min 0.4]] [--pedal-below 0.1]
 """
 
 from __future__ import annotations
@@ -46,29 +52,34 @@ import numpy as np
 
 from ddct_gym import observation as ob
 from ddct_gym.params import DDCTParams, real_number
-from ddct_gym.rollout import POWER_OFF_PEDAL
+from ddct_gym.rollout import PEDAL_BANDS, POWER_OFF_PEDAL
 
 GATED = "gated"
-POWER_OFF, POWER_ON, POWER_OFF_FIRST = "power_off", "power_on", "power_off_first"
+POWER_OFF, POWER_ON, POWER_OFF_FIRST, POWER_ON_DOWN = "power_off", "power_on", "power_off_first", "power_on_down"
 PEDAL_BELOW = POWER_OFF_PEDAL  # the default gate: where evaluate.py's groups.csv splits power-off shifts off
+DOWN_PEDAL_MIN = PEDAL_BANDS[1][1]  # the default: where groups.csv's middle pedal band starts
 FIRST_GEAR_RATIO = DDCTParams().ratio(1)  # the nominal car's overall first-gear ratio
 RATIO_TOLERANCE = 0.01  # relative: gear ratios of one gearbox lie much further apart
 MAX_RATIO = 100.0  # overall ratios of cars lie far below (the nominal first gear is about 14)
-PEDAL, RATIO_NEW = ob.SHIFT_INDEX["pedal"], ob.SHIFT_INDEX["ratio_new"]
+PEDAL, RATIO_NEW, RATIO_OLD = ob.SHIFT_INDEX["pedal"], ob.SHIFT_INDEX["ratio_new"], ob.SHIFT_INDEX["ratio_old"]
 # One column each in every action mode, the pedal unscaled.
 assert ob.INDEX["pedal"] == PEDAL and ob.SCALE[PEDAL] == ob.SHIFT_SCALE[PEDAL] == 1.0
 assert ob.INDEX["ratio_new"] == RATIO_NEW and ob.SCALE[RATIO_NEW] == ob.SHIFT_SCALE[RATIO_NEW]
+assert ob.INDEX["ratio_old"] == RATIO_OLD and ob.SCALE[RATIO_OLD] == ob.SHIFT_SCALE[RATIO_OLD]
 
 
 class GatedPolicy:
     """``predict`` of ``power_off`` where the observation's pedal is below ``pedal_below``, else of
     ``power_on``; with a ``power_off_first`` expert, of that one on power-off shifts into the gear
-    whose overall ratio is ``first_gear_ratio``."""
+    whose overall ratio is ``first_gear_ratio``; with a ``power_on_down`` expert, of that one on
+    downshifts with the pedal at or above ``down_pedal_min``."""
 
     def __init__(self, power_off: Any, power_on: Any, pedal_below: float = PEDAL_BELOW,
-                 power_off_first: Any = None, first_gear_ratio: float = FIRST_GEAR_RATIO) -> None:
+                 power_off_first: Any = None, first_gear_ratio: float = FIRST_GEAR_RATIO,
+                 power_on_down: Any = None, down_pedal_min: float = DOWN_PEDAL_MIN) -> None:
         self.power_off, self.power_on, self.pedal_below = power_off, power_on, float(pedal_below)
         self.power_off_first, self.first_gear_ratio = power_off_first, float(first_gear_ratio)
+        self.power_on_down, self.down_pedal_min = power_on_down, float(down_pedal_min)
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
@@ -79,8 +90,12 @@ class GatedPolicy:
         if self.power_off_first is not None:
             ratio = obs[..., RATIO_NEW].astype(float) * ob.SHIFT_SCALE[RATIO_NEW]
             first = off & (np.abs(ratio - self.first_gear_ratio) <= RATIO_TOLERANCE * self.first_gear_ratio)
-            choice = np.where(first, 2, choice)
+            choice = np.where(first, len(experts), choice)
             experts.append(self.power_off_first)
+        if self.power_on_down is not None:
+            down = (obs[..., RATIO_NEW] > obs[..., RATIO_OLD]) & (obs[..., PEDAL] >= self.down_pedal_min)
+            choice = np.where(down, len(experts), choice)
+            experts.append(self.power_on_down)
         used = np.unique(choice)
         if len(used) == 1:  # one expert for the whole batch (always so for a single env)
             return np.asarray(experts[used[0]].predict(obs, deterministic=deterministic)[0], dtype=np.float32), state
@@ -129,15 +144,27 @@ def load_gated(folder: Path, config: dict[str, Any], trust_pickles: bool = False
     try:
         pedal_below = check_pedal_below(config.get("pedal_below", PEDAL_BELOW))
         first_gear_ratio = check_ratio(config.get("first_gear_ratio", FIRST_GEAR_RATIO))
+        down_pedal_min = check_down_pedal_min(config.get("down_pedal_min", DOWN_PEDAL_MIN), pedal_below)
     except ValueError as e:
         raise AgentFormatError(f"{folder / 'config.json'}: {e}; fix the file") from None
-    names = (POWER_OFF, POWER_ON, POWER_OFF_FIRST) if "first_gear_ratio" in config else (POWER_OFF, POWER_ON)
+    names = [POWER_OFF, POWER_ON]
+    names += [POWER_OFF_FIRST] if "first_gear_ratio" in config else []
+    names += [POWER_ON_DOWN] if "down_pedal_min" in config else []
     policies, action_mode, configs = load_experts({name: folder / name for name in names}, trust_pickles)
     full = {**config, "agent": GATED, "pedal_below": pedal_below, "env_kwargs": {"action_mode": action_mode},
             "experts": configs}
     policy = GatedPolicy(policies[POWER_OFF], policies[POWER_ON], pedal_below, policies.get(POWER_OFF_FIRST),
-                         first_gear_ratio)
+                         first_gear_ratio, policies.get(POWER_ON_DOWN), down_pedal_min)
     return policy, None, full
+
+
+def check_down_pedal_min(value: Any, pedal_below: float) -> float:
+    """``value`` as the lowest pedal of the power-on downshift expert, in [``pedal_below``, 1],
+    else a ``ValueError``."""
+    pedal = real_number(value, "down_pedal_min")
+    if not pedal_below <= pedal <= 1.0:
+        raise ValueError(f"down_pedal_min must be a number in [pedal_below = {pedal_below:g}, 1], got {value!r}")
+    return pedal
 
 
 def check_ratio(value: Any) -> float:
@@ -150,7 +177,8 @@ def check_ratio(value: Any) -> float:
 
 
 def write_gated(out: Path, power_off: Path, power_on: Path, pedal_below: float = PEDAL_BELOW,
-                power_off_first: Path | None = None, first_gear_ratio: float = FIRST_GEAR_RATIO) -> Path:
+                power_off_first: Path | None = None, first_gear_ratio: float = FIRST_GEAR_RATIO,
+                power_on_down: Path | None = None, down_pedal_min: float = DOWN_PEDAL_MIN) -> Path:
     """Write a gated agent folder at ``out`` (new or empty) from the expert folders, copied in, and
     check it by loading it."""
     from agents.loading import CONFIG_FILE, NORMALIZATION_FILE, POLICY_FILE, atomic_write_text, load_agent, read_config
@@ -163,6 +191,9 @@ def write_gated(out: Path, power_off: Path, power_on: Path, pedal_below: float =
     if power_off_first is not None:
         folders[POWER_OFF_FIRST] = power_off_first
         extra["first_gear_ratio"] = check_ratio(first_gear_ratio)
+    if power_on_down is not None:
+        folders[POWER_ON_DOWN] = power_on_down
+        extra["down_pedal_min"] = check_down_pedal_min(down_pedal_min, pedal_below)
     _, action_mode, _ = load_experts(folders)  # refuse before anything is written
     out.mkdir(parents=True, exist_ok=True)
     for name, src in folders.items():
@@ -190,15 +221,22 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--first-gear-ratio", type=float, default=FIRST_GEAR_RATIO,
                         help=f"overall first-gear ratio, gear x final drive (default {FIRST_GEAR_RATIO:g}, "
                              "the nominal car's)")
+    parser.add_argument("--power-on-down", type=Path, default=None,
+                        help="the agent folder for power-on downshifts with the pedal at or above --down-pedal-min "
+                             "(default: --power-on's)")
+    parser.add_argument("--down-pedal-min", type=float, default=DOWN_PEDAL_MIN,
+                        help=f"lowest pedal of the power-on downshift expert (default {DOWN_PEDAL_MIN:g})")
     args = parser.parse_args(argv)
     try:
         write_gated(args.out, args.power_off, args.power_on, args.pedal_below, args.power_off_first,
-                    args.first_gear_ratio)
+                    args.first_gear_ratio, args.power_on_down, args.down_pedal_min)
     except (ValueError, OSError) as e:
         print(f"{parser.prog}: error: {e}", file=sys.stderr)
         raise SystemExit(2) from None
     first = f", {args.power_off_first} on power-off downshifts into first gear" if args.power_off_first else ""
-    print(f"wrote {args.out}: {args.power_off} below pedal {args.pedal_below:g}, {args.power_on} above{first}")
+    down = (f", {args.power_on_down} on downshifts at pedal {args.down_pedal_min:g} and above"
+            if args.power_on_down else "")
+    print(f"wrote {args.out}: {args.power_off} below pedal {args.pedal_below:g}, {args.power_on} above{first}{down}")
 
 
 if __name__ == "__main__":

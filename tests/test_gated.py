@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from agents.gated import FIRST_GEAR_RATIO, PEDAL, RATIO_NEW, GatedPolicy, write_gated
+from agents.gated import FIRST_GEAR_RATIO, PEDAL, RATIO_NEW, RATIO_OLD, GatedPolicy, write_gated
 from agents.loading import AgentFormatError, acting_env_kwargs, load_agent
 from ddct_gym import observation as ob
 from ddct_gym.env import DDCTShiftVectorEnv
@@ -48,6 +48,20 @@ def test_the_first_gear_expert_takes_power_off_downshifts_into_first_gear_only()
     np.testing.assert_array_equal(gate.predict(obs[[0, 4]])[0][:, 0], [0.75, 0.75])  # one expert for the batch
     two = GatedPolicy(Constant(-0.5), Constant(0.5), 0.1)  # without it, the power-off expert drives them
     np.testing.assert_array_equal(two.predict(obs)[0][:, 1], [-0.5, -0.5, -0.5, 0.5, -0.5])
+
+
+def test_the_power_on_downshift_expert_takes_downshifts_from_its_pedal_on():
+    obs = np.zeros((5, ob.SHIFT_SIZE), dtype=np.float32)
+    obs[:, PEDAL] = [0.0, 0.3, 0.4, 0.9, 0.9]
+    p = DDCTParams()
+    old_new = [(2, 1), (3, 2), (4, 3), (5, 4), (4, 5)]  # four downshifts, then an upshift at pedal 0.9
+    obs[:, RATIO_OLD] = np.array([p.ratio(o) for o, _ in old_new]) / ob.SHIFT_SCALE[RATIO_OLD]
+    obs[:, RATIO_NEW] = np.array([p.ratio(n) for _, n in old_new]) / ob.SHIFT_SCALE[RATIO_NEW]
+    gate = GatedPolicy(Constant(-0.5), Constant(0.5), 0.1, power_off_first=Constant(0.75),
+                       power_on_down=Constant(0.25), down_pedal_min=0.4)
+    # power-off into first; a downshift below the expert's pedal; two at and above it; an upshift
+    np.testing.assert_array_equal(gate.predict(obs)[0][:, 0], [0.75, 0.5, 0.25, 0.25, 0.5])
+    np.testing.assert_array_equal(gate.predict(obs[2:4])[0][:, 0], [0.25, 0.25])  # one expert for the batch
 
 
 @pytest.fixture()
@@ -117,4 +131,22 @@ def test_a_three_expert_folder_drives_each_shift_with_its_expert(tmp_path, other
     assert not (tmp_path / "bad").exists()
     shutil.rmtree(gated / "power_off_first")
     with pytest.raises(AgentFormatError, match="power_off_first"):
+        load_agent(gated)
+
+
+def test_a_folder_with_a_power_on_downshift_expert_records_its_pedal_and_refuses_a_bad_one(tmp_path, other_scratch):
+    gated = write_gated(tmp_path / "gated", SCRATCH, SCRATCH, power_on_down=other_scratch, down_pedal_min=0.5)
+    policy, _, config = load_agent(gated)
+    assert sorted(config["experts"]) == ["power_off", "power_on", "power_on_down"] and config["down_pedal_min"] == 0.5
+    env = DDCTShiftVectorEnv(3, action_mode="shift")
+    obs, _ = env.reset(seed=[0, 1, 2], options={"scenarios": [
+        {"shift": "4-3", "pedal": 0.6}, {"shift": "4-3", "pedal": 0.4}, {"shift": "3-4", "pedal": 0.6}]})
+    base, down = load_agent(SCRATCH)[0].predict(obs)[0], load_agent(other_scratch)[0].predict(obs)[0]
+    np.testing.assert_array_equal(policy.predict(obs)[0], np.stack([down[0], base[1], base[2]]))
+    with pytest.raises(ValueError, match="down_pedal_min"):
+        write_gated(tmp_path / "bad", SCRATCH, SCRATCH, pedal_below=0.2, power_on_down=other_scratch,
+                    down_pedal_min=0.1)
+    config = json.loads((gated / "config.json").read_text())
+    (gated / "config.json").write_text(json.dumps({**config, "down_pedal_min": 1.5}))
+    with pytest.raises(AgentFormatError, match="down_pedal_min"):
         load_agent(gated)
