@@ -4,6 +4,7 @@
     python train.py --agent plan --total-timesteps 300000 --out runs/plan
     python train.py --algo sac --agent residual --out runs/sac_residual
     python train.py --resume runs/ppo --total-timesteps 4000000
+    python train.py --recipe agents/recipes/ppo_realistic.yml --out runs/ppo_realistic
 
 ``--agent`` is the agent kind (``agents/kinds.py``): ``scratch`` (the default), ``plain``,
 ``residual``, ``plan`` or ``plan+residual``. Each kind has its preset,
@@ -28,6 +29,9 @@ are saved, ``config.json`` marks the run unfinished, and train.py exits with one
 of its ``config.json`` (a flag given that contradicts them is refused; ``--total-timesteps``,
 ``--torch-threads`` and ``--[no-]progress-bar`` may change), appending to its ``progress.csv``
 (rows logged after the save it continues from move to ``progress.trimmed.csv``).
+
+``--recipe FILE --out OUT`` runs a training recipe (``agents/recipe.py``): several runs in
+order, each from an earlier one's agent, and the agent they make, in ``OUT/agent``.
 """
 
 from __future__ import annotations
@@ -917,11 +921,71 @@ class EnvTimer(VecEnvWrapper):
 # Training
 
 
+def run_recipe(argv: list[str]) -> None:
+    """``--recipe FILE --out OUT``: every stage of the recipe (``agents/recipe.py``) in order, each
+    a train.py run into ``OUT/stages/<name>`` (a finished one is kept), then the agent into
+    ``OUT/agent``."""
+    import shutil
+
+    from agents import recipe
+    from agents.gated import write_gated
+    from agents.loading import export_checkpoint
+
+    parser = _Parser(prog="train.py", description=recipe.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--recipe", type=Path, required=True)
+    parser.add_argument("--out", type=Path, required=True)
+    ns = parser.parse_args(argv)
+    try:
+        plan = recipe.load(ns.recipe, tuple(f.name for f in dataclasses.fields(Args)))
+    except ValueError as e:
+        _fail(str(e))
+    agent = ns.out / "agent"
+    if agent.exists():
+        _fail(f"--out {ns.out}: its agent folder {agent} exists already; choose another --out")
+    agents: dict[str, Path] = {}
+    for stage in plan.stages:
+        run = ns.out / "stages" / stage.name
+        if not _finished(run):
+            main(recipe.stage_argv(stage, agents, run) + (["--overwrite"] if run.exists() else []))
+        agents[stage.name] = run
+        if stage.checkpoint is not None:
+            chosen = run.with_name(f"{stage.name}_at_{stage.checkpoint}")
+            if not (chosen / CONFIG_FILE).is_file():
+                try:
+                    export_checkpoint(run, stage.checkpoint, chosen)
+                except ValueError as e:
+                    _fail(f"{ns.recipe}: stage {stage.name!r}: {e}")
+            agents[stage.name] = chosen
+    if plan.gate:
+        experts = {role: recipe.expert(value, agents) for role, value in plan.gate.items()}
+        try:
+            write_gated(agent, **experts, **plan.gate_settings)
+        except ValueError as e:
+            _fail(f"{ns.recipe}: gated: {e}")
+    else:
+        agent.mkdir(parents=True)
+        for name in (CONFIG_FILE, POLICY_FILE, NORMALIZATION_FILE):
+            shutil.copyfile(agents[plan.stages[-1].name] / name, agent / name)
+    print(f"train.py: the recipe {ns.recipe} wrote the agent {agent}")
+
+
+def _finished(run: Path) -> bool:
+    """Whether ``run`` holds a train.py run that finished."""
+    try:
+        return bool(read_config(run / CONFIG_FILE).get("finished"))
+    except (OSError, ValueError):
+        return False
+
+
 def main(argv: list[str] | None = None) -> None:
     import torch
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
+    argv = sys.argv[1:] if argv is None else argv
+    if any(a == "--recipe" or a.startswith("--recipe=") for a in argv):
+        run_recipe(argv)
+        return
     args = parse_args(argv)
     torch.set_num_threads(args.torch_threads)
     out = Path(args.out)

@@ -1,6 +1,7 @@
 """train.py end to end at smoke scale: PPO and SAC through the SB3 adapter, save/load, resume,
 interruptions, and flags that are refused."""
 
+import dataclasses
 import json
 import os
 import shutil
@@ -457,3 +458,59 @@ def test_a_checkpoint_becomes_an_agent_folder_that_acts_as_the_checkpoint(ppo_ru
     with pytest.raises(SystemExit):
         loading.main(["checkpoint", str(ppo_run), "7", str(tmp_path / "none")])
     assert "checkpoints at" in capsys.readouterr().err
+
+
+def _recipe(path, text):
+    path.write_text(text)
+    return path
+
+
+SMOKE_FLAGS = ("{total_timesteps: 1024, n_envs: 8, eval_freq: 0, checkpoint_freq: 512, progress_bar: false, "
+               "shifts: '1-2,2-1', torch_threads: 1")
+
+
+def test_a_recipe_trains_its_stages_in_order_and_gates_their_agents(tmp_path):
+    from agents import recipe
+
+    path = _recipe(tmp_path / "r.yml", f"""
+stages:
+  first: {{flags: {SMOKE_FLAGS}, seed: 3}}, checkpoint: 512}}
+  second: {{flags: {SMOKE_FLAGS}, seed: 4, init_from: first, start_stage: comfort}}}}
+gated: {{power_off: first, power_on: second, power_on_down: first, down_pedal_min: 0.5}}
+""")
+    out = tmp_path / "out"
+    train.main(["--recipe", str(path), "--out", str(out)])
+    first, second = out / "stages" / "first_at_512", out / "stages" / "second"
+    assert json.loads((first / "config.json").read_text())["checkpoint"]["steps"] == 512
+    second_config = json.loads((second / "config.json").read_text())
+    assert second_config["args"]["init_from"] == str(first)  # the earlier stage's chosen checkpoint
+    _, _, config = load_agent(out / "agent")
+    assert config["agent"] == "gated" and config["down_pedal_min"] == 0.5
+    assert sorted(config["experts"]) == ["power_off", "power_on", "power_on_down"]
+    assert (out / "agent" / "power_on" / "policy.pth").read_bytes() == (second / "policy.pth").read_bytes()
+    # a second run finds every stage finished and the agent written: it refuses to write it again
+    with pytest.raises(SystemExit):
+        train.main(["--recipe", str(path), "--out", str(out)])
+    with pytest.raises(ValueError, match="does not come before"):
+        recipe.load(_recipe(tmp_path / "bad.yml", "stages: {a: {flags: {init_from: b}}, b: {flags: {}}}"),
+                    ("init_from",))
+
+
+@pytest.mark.parametrize("text, message", [
+    ("[1, 2]", "a recipe is a mapping"),
+    ("stages: {a: {flags: {bogus: 1}}}", "unknown flag"),
+    ("stages: {a: {flags: {out: x}}}", "sets \\['out'\\] itself"),
+    ("stages: {a: {flags: {}, checkpoint: -3}}", "checkpoint must be"),
+    ("stages: {'a b': {flags: {}}}", "a stage name"),
+    ("stages: {a: {flags: {}}}\ngated: {power_on: a}", "at least power_off and power_on"),
+    ("stages: {a: {flags: {}}}\ngated: {power_off: a, power_on: a, cook: a}", "'gated' maps roles"),
+    ("stages: {}", "empty"),
+    ("stages: [", "not valid YAML"),
+])
+def test_a_recipe_that_cannot_run_is_refused_naming_the_file(tmp_path, text, message):
+    from agents import recipe
+
+    path = _recipe(tmp_path / "r.yml", text)
+    with pytest.raises(ValueError, match=message) as e:
+        recipe.load(path, tuple(f.name for f in dataclasses.fields(train.Args)))
+    assert str(path) in str(e.value)
