@@ -476,6 +476,17 @@ def test_the_shipped_randomizations_are_accepted_mid_run():
     venv.reset(seed=0)
     for rnd in ("default", "wide"):
         venv.set_distribution(randomize=rnd, power_off_share=0.3)
+    venv.set_distribution(randomize="wide", power_off_share=0.2, speed_spread=0.1)  # shifts as cars meet them
+    assert venv.core.distribution.speed_spread == 0.1
+
+
+def test_a_speed_spread_that_starts_the_engine_below_stall_is_refused_when_set():
+    venv = DDCTShiftVectorEnv(2)
+    venv.reset(seed=0, options={"shift": "2-1", "pedal": 0.0})  # 5 km/h: the engine in second near its stall
+    with pytest.raises(ValueError, match=r"set_distribution.*rpm"):
+        venv.set_distribution(speed_spread=0.5)
+    assert venv.core.distribution.speed_spread == 0.0  # the old distribution kept
+    venv.set_distribution(speed_spread=0.1)
 
 
 def test_an_impossible_autoreset_is_drawn_again_with_a_counted_warning(monkeypatch):
