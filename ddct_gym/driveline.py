@@ -103,6 +103,7 @@ from the control step's linearization (exact in the engine map cell the step sta
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -113,15 +114,28 @@ from ddct_gym.engine import EngineMap
 from ddct_gym.linalg import balance, expm
 from ddct_gym.params import DDCTParams, check_gear, real_number
 
-# np.einsum and np.clip are Python wrappers around these C functions. The event path calls
-# them hundreds of times per step, on a few rows each, where the wrapper costs more than the
-# arithmetic; the functions and so the results are the same.
-try:  # numpy >= 2
-    from numpy._core.multiarray import c_einsum as _einsum
-    from numpy._core.umath import clip as _clip
-except ImportError:  # numpy 1.x
-    from numpy.core.multiarray import c_einsum as _einsum
-    from numpy.core.umath import clip as _clip
+
+def array_kernels() -> tuple[Any, Any]:
+    """(einsum, clip) for the event path: the C functions behind ``np.einsum`` and ``np.clip``
+    where this numpy has them where numpy 1.x and 2.x keep them, else the public wrappers.
+
+    The event path calls them hundreds of times per step on a few rows each, where the Python
+    wrappers cost more than the arithmetic; the wrappers call these same functions, so the
+    results are the same bit for bit (``tests/test_fast_path.py`` runs both). The public
+    fallback makes a step about 4 % slower under random actions at N = 64, where events are
+    frequent, and never different.
+    """
+    for private in ("numpy._core", "numpy.core"):  # numpy >= 2, numpy 1.x
+        try:
+            multiarray = importlib.import_module(f"{private}.multiarray")
+            umath = importlib.import_module(f"{private}.umath")
+            return multiarray.c_einsum, umath.clip
+        except (ImportError, AttributeError):
+            continue
+    return np.einsum, np.clip
+
+
+_einsum, _clip = array_kernels()
 
 # State z (8) and the full vector w = [z, inputs] (15) that the matrices act on. The
 # engine and road torques come last: within a control step they are linear in omega_e and

@@ -172,3 +172,36 @@ def test_hermite_roots_in_python_floats_equal_the_array_path(monkeypatch):
     floats = driveline._hermite_root(g0, g1, d0, d1)
     assert np.isnan(array).sum() == 0 and ((array >= 0.0) & (array <= 1.0)).all()
     np.testing.assert_array_equal(floats, array)
+
+
+def test_the_public_numpy_kernels_give_the_same_bits_as_the_private_ones(monkeypatch):
+    def run(n=128, steps=120, seed=3):
+        rng = np.random.default_rng(seed)
+        dl = Driveline(n, record=True)
+        dl.reset(**_scenario(rng, n))
+        fmax = dl._force_max[:, 0]
+        u = rng.uniform(-1.0, 1.0, (n, 3))
+        for _ in range(steps):
+            u = np.where(rng.random((n, 1)) < 0.3, rng.uniform(-1.0, 1.0, (n, 3)), u)
+            x = np.clip((u + 0.9) / 1.9, 0.0, 1.0)
+            dl.step(x[:, :2] * fmax[:, None], x[:, 2])
+        return dl
+
+    chosen = driveline.array_kernels()
+    assert chosen[0] is not np.einsum  # this numpy has the C functions: the two paths differ
+    private = run()
+    monkeypatch.setattr(driveline, "_einsum", np.einsum)
+    monkeypatch.setattr(driveline, "_clip", np.clip)
+    public = run()
+    assert len(private.events) > 1000  # the event path, where the kernels are called, ran often
+    assert private.events == public.events
+    for name in ("state", "friction_work", "signals", "lock", "slip_dir"):
+        np.testing.assert_array_equal(getattr(public, name), getattr(private, name), err_msg=name)
+
+
+def test_without_the_c_functions_the_public_wrappers_are_chosen(monkeypatch):
+    def missing(name):
+        raise ImportError(name)
+
+    monkeypatch.setattr(driveline.importlib, "import_module", missing)
+    assert driveline.array_kernels() == (np.einsum, np.clip)
