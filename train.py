@@ -176,6 +176,9 @@ class Args:
     init_from: str = ""
     """an agent folder (train.py's format, same algo, kind and network) whose policy weights and
     normalization statistics start this run: fine-tuning, with a fresh optimizer and step count"""
+    init_log_std: float | None = None
+    """(ppo, with --init-from) the policy's log standard deviation, every action, after loading the
+    weights: a fine-tune explores again where training had narrowed the noise (default: as loaded)"""
     start_stage: str = ""
     """the curriculum stage to start in, by name (default: the first)"""
     resume: str = ""
@@ -356,6 +359,9 @@ def _check(parser: argparse.ArgumentParser, args: Args) -> None:
         parser.error(f"--randomization must be default or wide, got {args.randomization!r}")
     if args.init_from and not (Path(args.init_from) / CONFIG_FILE).is_file():
         parser.error(f"--init-from {args.init_from}: not an agent folder (no {CONFIG_FILE})")
+    if args.init_log_std is not None and not (args.init_from and args.algo == "ppo"
+                                              and math.isfinite(args.init_log_std) and -5 <= args.init_log_std <= 1):
+        parser.error(f"--init-log-std applies to ppo with --init-from, a number in [-5, 1]; got {args.init_log_std}")
     if args.action_mode and args.action_mode not in ACTION_MODES:
         parser.error(f"--action-mode must be one of {ACTION_MODES}, got {args.action_mode!r}")
     try:
@@ -1103,6 +1109,9 @@ def main(argv: list[str] | None = None) -> None:
     else:
         if init is not None:
             init_weights(model, vecnorm, Path(args.init_from), *init)
+            if args.init_log_std is not None:
+                with torch.no_grad():
+                    model.policy.log_std.fill_(args.init_log_std)
         if args.overwrite and out.is_dir() and any(out.iterdir()):
             try:
                 clear_folder(out, "--out", keep=inputs_of(args))

@@ -11,8 +11,9 @@ first gear is the exception: it comes at walking speed, where the engine turns b
 stall speed in first, so on a climb it races the stall and the new gear must lock early. A gated
 agent holds two or three trained agent folders and, at every step, acts with
 
-- ``power_off_first`` (if the folder has one) where the pedal is below ``pedal_below`` and the new
-  gear's overall ratio (observation ``ratio_new``) is within 1 % of ``first_gear_ratio``;
+- ``power_off_first`` (if the folder has one) where the pedal is below ``first_pedal_below``
+  (``pedal_below`` unless the config says) and the new gear's overall ratio (observation
+  ``ratio_new``) is within 1 % of ``first_gear_ratio``;
 - ``power_off`` on the other shifts with the pedal below ``pedal_below``;
 - ``power_on_down`` (if the folder has one) on downshifts (observation ``ratio_new`` above
   ``ratio_old``) with the pedal at or above ``down_pedal_min``: the engine must flare while the
@@ -76,10 +77,12 @@ class GatedPolicy:
 
     def __init__(self, power_off: Any, power_on: Any, pedal_below: float = PEDAL_BELOW,
                  power_off_first: Any = None, first_gear_ratio: float = FIRST_GEAR_RATIO,
-                 power_on_down: Any = None, down_pedal_min: float = DOWN_PEDAL_MIN) -> None:
+                 power_on_down: Any = None, down_pedal_min: float = DOWN_PEDAL_MIN,
+                 first_pedal_below: float | None = None) -> None:
         self.power_off, self.power_on, self.pedal_below = power_off, power_on, float(pedal_below)
         self.power_off_first, self.first_gear_ratio = power_off_first, float(first_gear_ratio)
         self.power_on_down, self.down_pedal_min = power_on_down, float(down_pedal_min)
+        self.first_pedal_below = self.pedal_below if first_pedal_below is None else float(first_pedal_below)
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
@@ -89,7 +92,8 @@ class GatedPolicy:
         experts = [self.power_off, self.power_on]
         if self.power_off_first is not None:
             ratio = obs[..., RATIO_NEW].astype(float) * ob.SHIFT_SCALE[RATIO_NEW]
-            first = off & (np.abs(ratio - self.first_gear_ratio) <= RATIO_TOLERANCE * self.first_gear_ratio)
+            low = obs[..., PEDAL] < self.first_pedal_below
+            first = low & (np.abs(ratio - self.first_gear_ratio) <= RATIO_TOLERANCE * self.first_gear_ratio)
             choice = np.where(first, len(experts), choice)
             experts.append(self.power_off_first)
         if self.power_on_down is not None:
@@ -145,6 +149,8 @@ def load_gated(folder: Path, config: dict[str, Any], trust_pickles: bool = False
         pedal_below = check_pedal_below(config.get("pedal_below", PEDAL_BELOW))
         first_gear_ratio = check_ratio(config.get("first_gear_ratio", FIRST_GEAR_RATIO))
         down_pedal_min = check_down_pedal_min(config.get("down_pedal_min", DOWN_PEDAL_MIN), pedal_below)
+        first_pedal_below = check_first_pedal_below(config.get("first_pedal_below", pedal_below), pedal_below,
+                                                    down_pedal_min)
     except ValueError as e:
         raise AgentFormatError(f"{folder / 'config.json'}: {e}; fix the file") from None
     names = [POWER_OFF, POWER_ON]
@@ -154,8 +160,18 @@ def load_gated(folder: Path, config: dict[str, Any], trust_pickles: bool = False
     full = {**config, "agent": GATED, "pedal_below": pedal_below, "env_kwargs": {"action_mode": action_mode},
             "experts": configs}
     policy = GatedPolicy(policies[POWER_OFF], policies[POWER_ON], pedal_below, policies.get(POWER_OFF_FIRST),
-                         first_gear_ratio, policies.get(POWER_ON_DOWN), down_pedal_min)
+                         first_gear_ratio, policies.get(POWER_ON_DOWN), down_pedal_min, first_pedal_below)
     return policy, None, full
+
+
+def check_first_pedal_below(value: Any, pedal_below: float, down_pedal_min: float) -> float:
+    """``value`` as the pedal below which the first-gear expert takes downshifts into first, in
+    [``pedal_below``, ``down_pedal_min``] so that it takes no shift from the downshift expert."""
+    pedal = real_number(value, "first_pedal_below")
+    if not pedal_below <= pedal <= down_pedal_min:
+        raise ValueError(f"first_pedal_below must be a number in [pedal_below = {pedal_below:g}, down_pedal_min = "
+                         f"{down_pedal_min:g}], got {value!r}")
+    return pedal
 
 
 def check_down_pedal_min(value: Any, pedal_below: float) -> float:
@@ -178,7 +194,8 @@ def check_ratio(value: Any) -> float:
 
 def write_gated(out: Path, power_off: Path, power_on: Path, pedal_below: float = PEDAL_BELOW,
                 power_off_first: Path | None = None, first_gear_ratio: float = FIRST_GEAR_RATIO,
-                power_on_down: Path | None = None, down_pedal_min: float = DOWN_PEDAL_MIN) -> Path:
+                power_on_down: Path | None = None, down_pedal_min: float = DOWN_PEDAL_MIN,
+                first_pedal_below: float | None = None) -> Path:
     """Write a gated agent folder at ``out`` (new or empty) from the expert folders, copied in, and
     check it by loading it."""
     from agents.loading import CONFIG_FILE, NORMALIZATION_FILE, POLICY_FILE, atomic_write_text, load_agent, read_config
@@ -194,6 +211,10 @@ def write_gated(out: Path, power_off: Path, power_on: Path, pedal_below: float =
     if power_on_down is not None:
         folders[POWER_ON_DOWN] = power_on_down
         extra["down_pedal_min"] = check_down_pedal_min(down_pedal_min, pedal_below)
+    if first_pedal_below is not None:
+        if power_off_first is None:
+            raise ValueError("first_pedal_below needs a first-gear expert (power_off_first)")
+        extra["first_pedal_below"] = check_first_pedal_below(first_pedal_below, pedal_below, down_pedal_min)
     _, action_mode, _ = load_experts(folders)  # refuse before anything is written
     out.mkdir(parents=True, exist_ok=True)
     for name, src in folders.items():
@@ -224,12 +245,15 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--power-on-down", type=Path, default=None,
                         help="the agent folder for power-on downshifts with the pedal at or above --down-pedal-min "
                              "(default: --power-on's)")
+    parser.add_argument("--first-pedal-below", type=float, default=None,
+                        help="pedal below which --power-off-first takes downshifts into first gear (default: "
+                             "--pedal-below)")
     parser.add_argument("--down-pedal-min", type=float, default=DOWN_PEDAL_MIN,
                         help=f"lowest pedal of the power-on downshift expert (default {DOWN_PEDAL_MIN:g})")
     args = parser.parse_args(argv)
     try:
         write_gated(args.out, args.power_off, args.power_on, args.pedal_below, args.power_off_first,
-                    args.first_gear_ratio, args.power_on_down, args.down_pedal_min)
+                    args.first_gear_ratio, args.power_on_down, args.down_pedal_min, args.first_pedal_below)
     except (ValueError, OSError) as e:
         print(f"{parser.prog}: error: {e}", file=sys.stderr)
         raise SystemExit(2) from None

@@ -150,3 +150,26 @@ def test_a_folder_with_a_power_on_downshift_expert_records_its_pedal_and_refuses
     (gated / "config.json").write_text(json.dumps({**config, "down_pedal_min": 1.5}))
     with pytest.raises(AgentFormatError, match="down_pedal_min"):
         load_agent(gated)
+
+
+def test_the_first_gear_expert_may_take_downshifts_into_first_up_to_its_own_pedal():
+    obs = np.zeros((4, ob.SHIFT_SIZE), dtype=np.float32)
+    obs[:, PEDAL] = [0.0, 0.3, 0.5, 0.3]
+    p = DDCTParams()
+    old_new = [(2, 1), (2, 1), (2, 1), (3, 2)]
+    obs[:, RATIO_OLD] = np.array([p.ratio(o) for o, _ in old_new]) / ob.SHIFT_SCALE[RATIO_OLD]
+    obs[:, RATIO_NEW] = np.array([p.ratio(n) for _, n in old_new]) / ob.SHIFT_SCALE[RATIO_NEW]
+    gate = GatedPolicy(Constant(-0.5), Constant(0.5), 0.1, power_off_first=Constant(0.75),
+                       power_on_down=Constant(0.25), down_pedal_min=0.4, first_pedal_below=0.4)
+    # into first at pedal 0 and 0.3: the first-gear expert; at 0.5: the downshift expert; 3-2: power-on
+    np.testing.assert_array_equal(gate.predict(obs)[0][:, 0], [0.75, 0.75, 0.25, 0.5])
+
+
+def test_a_first_pedal_beyond_the_downshift_experts_is_refused(tmp_path, other_scratch):
+    with pytest.raises(ValueError, match="first_pedal_below"):
+        write_gated(tmp_path / "a", SCRATCH, SCRATCH, power_off_first=other_scratch, power_on_down=other_scratch,
+                    down_pedal_min=0.4, first_pedal_below=0.5)
+    with pytest.raises(ValueError, match="first-gear expert"):
+        write_gated(tmp_path / "b", SCRATCH, SCRATCH, first_pedal_below=0.3)
+    gated = write_gated(tmp_path / "c", SCRATCH, SCRATCH, power_off_first=other_scratch, first_pedal_below=0.3)
+    assert load_agent(gated)[2]["first_pedal_below"] == 0.3
