@@ -197,6 +197,7 @@ from ddct_gym import observation as ob
 from ddct_gym.driveline import SIGNALS, ActuatorConfig, Driveline, StartError
 from ddct_gym.params import RPM_TO_RAD_S, DDCTParams, real_number, with_overrides
 from ddct_gym.scenarios import SHIFTS, WIDE, HardShiftReplay, Randomization, Scenario, ScenarioDistribution, parse_shift
+from ddct_gym.thermal import ThermalNetwork, ThermalParams
 
 CONTROL_DT = 0.01  # s
 EPISODE_LIMIT = 2.0  # s
@@ -324,6 +325,20 @@ def randomize_argument(value: Any) -> Randomization | None:
                      f"ranges, got {value!r}")
 
 
+def thermal_argument(value: Any) -> ThermalParams | None:
+    """The ``thermal`` argument: False or None (off), True (``ThermalParams()``), a
+    ``ThermalParams`` or a dict of its fields."""
+    if value is None or (isinstance(value, (bool, np.bool_)) and not value):
+        return None
+    if isinstance(value, (bool, np.bool_)):
+        return ThermalParams()
+    if isinstance(value, ThermalParams):
+        return value
+    if isinstance(value, Mapping):
+        return _fields_of(ThermalParams, value, "thermal")
+    raise ValueError(f"thermal must be True, False, None, a ThermalParams or a dict of its fields, got {value!r}")
+
+
 def actuators_argument(value: Any) -> ActuatorConfig | None:
     """The ``actuators`` argument: None, an ``ActuatorConfig`` or a dict of its fields."""
     if value is None or isinstance(value, ActuatorConfig):
@@ -381,6 +396,7 @@ _REWARD_SLICE = slice(_I["reward_jerk"], _I["reward_terminal"] + 1)
 _N_SIG = len(SIGNALS)
 _MASK_KEYS = tuple(f"_{k}" for k in (*INFO_KEYS, "gear_odd", "gear_even", "shift"))
 _SHIFT_NAMES = np.array(SHIFTS, dtype=object)
+THERMAL_KEYS = ("temp_cl1", "temp_cl2", "heat_stored", "heat_lost")  # info with thermal=True
 # phase by [old clutch, lock]: 0 old gear locked, 1 neither, 2 new gear locked
 _PHASE = np.array([[0, 0, 0], [1, 0, 2], [1, 2, 0]], dtype=float)
 _PHASE_FLAT = _PHASE.ravel()  # at 3 * old clutch + lock: one take instead of a 2-D fancy index
@@ -488,7 +504,8 @@ class ShiftCore:
                  power_off_share: float = 0.0, speed_spread: float = 0.0, action_mode: str = "absolute",
                  reward_weights: RewardWeights | Mapping[str, Any] | None = None,
                  obs_noise: float = 0.0, obs_delay: bool = False,
-                 actuators: ActuatorConfig | Mapping[str, Any] | None = None, substeps: int = 10) -> None:
+                 actuators: ActuatorConfig | Mapping[str, Any] | None = None, substeps: int = 10,
+                 thermal: bool | ThermalParams | Mapping[str, Any] | None = False) -> None:
         if not isinstance(action_mode, str) or action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
         try:
@@ -513,6 +530,10 @@ class ShiftCore:
         self.obs_delay = bool(obs_delay)
         self.actuators = actuators_argument(actuators)
         self.driveline = Driveline(n, self.params, CONTROL_DT, substeps, self.actuators)
+        thermal_params = thermal_argument(thermal)
+        # The thermal network only reads the friction work: nothing else depends on it.
+        self.thermal = None if thermal_params is None else ThermalNetwork(n, thermal_params, CONTROL_DT)
+        self._thermal_work = np.zeros((n, 2))  # per-clutch friction work at the last thermal step, J
         self.force_max = self.params.clutch_force_max
         kinetic = self.params.n_surfaces * self.params.mu_kinetic
         self._nominal_torque_per_newton = kinetic * np.array(
@@ -569,7 +590,8 @@ class ShiftCore:
         # stall and over-rev limits per sub-env: a scenario's params may override them
         everyone = np.ones(n, dtype=bool)
         everyone.flags.writeable = False
-        self._masks = dict.fromkeys(_MASK_KEYS, everyone)
+        self._masks = dict.fromkeys(_MASK_KEYS + (tuple(f"_{k}" for k in THERMAL_KEYS) if self.thermal else ()),
+                                    everyone)
         self._gears = np.zeros((2, n), dtype=np.int64)  # odd and even gear of each episode
         self._shift_names = np.full(n, SHIFTS[0], dtype=object)
         self._stall = np.full(n, self.driveline.engine.stall_speed)
@@ -645,6 +667,10 @@ class ShiftCore:
                 f"friction radius {radius:g} m) is {e.capacity:.1f} N m; lower the pedal or raise mu_static, "
                 f"the friction radius or clutch_force_max{NEEDS_RESET}") from e
         dl.set_clutch_actuators(idx, clutch_tau, clutch_rate)
+        if self.thermal is not None:
+            start = self.thermal.params.start_c
+            self.thermal.reset(idx, np.array([s.clutch_temperature or (start, start) for s in scen]).reshape(-1, 2))
+            self._thermal_work[idx] = dl.friction_work[idx]
         self._noise[idx] = noise
         self._any_noise = bool((self._noise > 0).any())
         self._engine_factor[idx] = engine_factor
@@ -753,6 +779,11 @@ class ShiftCore:
         force, throttle = self.commands(action)
         dl = self.driveline
         dl.step_in_range(force, throttle)
+        if self.thermal is not None:
+            # the heat of the step is exactly the friction work the integrator added in it
+            work_now = dl.friction_work
+            self.thermal.step(work_now - self._thermal_work)
+            self._thermal_work[:] = work_now
         w, col = self.reward_weights, self._col
         # The block's acceleration is still the last step's: the jerk needs no copy of it.
         fill = self._filled_from
@@ -873,10 +904,18 @@ class ShiftCore:
             out[name] = out[name].astype(bool)
         out["gear_odd"], out["gear_even"] = self._gears[0].copy(), self._gears[1].copy()
         out["shift"] = self._shift_names.copy()
+        if self.thermal is not None:
+            out.update(zip(THERMAL_KEYS, self._thermal_info().T, strict=True))
         out.update(self._masks)
         if ended is not None and ended.any():
             out["shift_duration"], out["_shift_duration"] = self.duration.copy(), ended.copy()
         return out
+
+    def _thermal_info(self) -> np.ndarray:
+        """``THERMAL_KEYS`` of every sub-env (N, 4): interface temperatures (C), heat stored and
+        heat lost since reset (J)."""
+        th = self.thermal
+        return np.column_stack((th.interface_c, th.heat_stored, th.heat_lost))
 
     def info_row(self, i: int, ended: bool) -> dict[str, Any]:
         """Info of sub-environment ``i`` as Python scalars (the single env's info)."""
@@ -885,6 +924,8 @@ class ShiftCore:
         dl = self.driveline
         out["gear_odd"], out["gear_even"] = int(dl.odd_gear[i]), int(dl.even_gear[i])
         out["shift"] = SHIFTS[self.shift_index[i]]
+        if self.thermal is not None:
+            out.update(zip(THERMAL_KEYS, self._thermal_info()[i].tolist(), strict=True))
         if ended:
             out["shift_duration"] = float(self.duration[i])
         return out

@@ -3,7 +3,8 @@
 A scenario is the shift (``"1-2"`` ... ``"5-6"`` up, ``"2-1"`` ... ``"6-5"`` down), the vehicle
 speed at the shift command (km/h), the driver's pedal (0..1; 0 is a power-off shift), the
 road grade (rad), optional parameter overrides, and optionally the episode's clutch actuator
-lag and rate limit and its sensor noise (docs/environment.md, Scenarios). ``Randomization``
+lag and rate limit, its sensor noise and its clutch start temperatures (docs/environment.md,
+Scenarios). ``Randomization``
 holds the domain randomization ranges (its docstring gives each factor's range and reason).
 """
 
@@ -17,6 +18,7 @@ import numpy as np
 
 from ddct_gym.driveline import ActuatorConfig
 from ddct_gym.params import DDCTParams, real_number, with_overrides
+from ddct_gym.thermal import check_temperature
 
 UPSHIFTS = ("1-2", "2-3", "3-4", "4-5", "5-6")
 DOWNSHIFTS = ("2-1", "3-2", "4-3", "5-4", "6-5")
@@ -26,7 +28,7 @@ SHIFTS = UPSHIFTS + DOWNSHIFTS
 _UPSHIFT_LINES = ((11.5, 20.0), (20.0, 35.0), (30.0, 45.0), (40.0, 55.0), (50.0, 60.0))
 _DOWNSHIFT_LINES = ((5.0, 7.0), (14.0, 25.0), (22.0, 35.0), (30.0, 45.0), (40.0, 50.0))
 
-SCENARIO_KEYS = ("shift", "speed_kmh", "pedal", "grade", "params", "actuators", "obs_noise")
+SCENARIO_KEYS = ("shift", "speed_kmh", "pedal", "grade", "params", "actuators", "obs_noise", "clutch_temperature")
 
 
 @dataclass(frozen=True)
@@ -235,7 +237,9 @@ def randomized_options(rnd: Randomization, rng: np.random.Generator, nominal: DD
 class Scenario:
     """One fully specified shift episode. ``actuators`` holds the clutch actuator settings of
     this episode (``clutch_time_constant``, ``clutch_rate_limit``) where they differ from the
-    env's, ``obs_noise`` the sensor noise std where it differs (None: the env's)."""
+    env's, ``obs_noise`` the sensor noise std where it differs (None: the env's),
+    ``clutch_temperature`` each clutch's start temperature (C) where given (None: the thermal
+    network's default, ``ddct_gym.thermal.ThermalParams.start_c``)."""
 
     shift: str
     speed_kmh: float
@@ -244,6 +248,7 @@ class Scenario:
     params: DDCTParams = field(repr=False)
     actuators: Mapping[str, float | None] = field(default_factory=dict, hash=False)
     obs_noise: float | None = None
+    clutch_temperature: tuple[float, float] | None = None
 
     @property
     def speed(self) -> float:
@@ -355,6 +360,7 @@ class ScenarioDistribution:
         obs_noise = _option(options, "obs_noise", None)
         if obs_noise is not None and obs_noise < 0:
             raise ValueError(f"reset option 'obs_noise' must be >= 0, got {options['obs_noise']!r}")
+        clutch_temperature = _clutch_temperature_option(options.get("clutch_temperature"))
         changes: dict[str, float] = {}
         if rnd is not None:
             f = rnd.factors(u[2:5], extra)
@@ -389,7 +395,7 @@ class ScenarioDistribution:
         if changes:
             params = with_overrides(params, changes)
         return Scenario(shift=shift, speed_kmh=speed_kmh, pedal=pedal, grade=params.road_grade, params=params,
-                        actuators=actuators, obs_noise=obs_noise)
+                        actuators=actuators, obs_noise=obs_noise, clutch_temperature=clutch_temperature)
 
 
 # Shifts as cars meet them: pedals anywhere, a fifth of them released (coasting, braking),
@@ -486,6 +492,23 @@ def _actuator_option(value: Any) -> dict[str, float | None]:
     except ValueError as e:
         raise ValueError(f"reset option 'actuators': {e}") from e
     return {k: getattr(checked, k) for k in value}
+
+
+def _clutch_temperature_option(value: Any) -> tuple[float, float] | None:
+    """The reset option ``clutch_temperature``: one temperature (C) for both clutches or a pair
+    (CL1, CL2), each finite and within ``ddct_gym.thermal.TEMPERATURE_RANGE_C``."""
+    if value is None:
+        return None
+    name = "reset option 'clutch_temperature'"
+    if isinstance(value, (str, bytes, Mapping)):
+        raise ValueError(f"{name} must be a temperature in C or a pair (CL1, CL2) of them, got {value!r}")
+    if isinstance(value, (Sequence, np.ndarray)):
+        pair = list(value)
+        if len(pair) != 2:
+            raise ValueError(f"{name} must be one temperature in C or a pair (CL1, CL2), got {value!r}")
+        return (check_temperature(pair[0], f"{name} (CL1)"), check_temperature(pair[1], f"{name} (CL2)"))
+    t = check_temperature(value, name)
+    return (t, t)
 
 
 def _between(bounds: tuple[float, float], u: float) -> float:

@@ -1,0 +1,152 @@
+"""Clutch heat: the calibration figures, the launch figure and the thermal network's cost.
+
+    python benchmarks/thermal.py                     # calibration (a)-(c) and energy balances
+    python benchmarks/thermal.py --figure benchmarks/figures/thermal_launches.png
+    python benchmarks/thermal.py --speed [--sizes 1 1024] [--steps 400] [--repeats 5]
+
+Calibration (docs/physics.md, Clutch heat): (a) the interface temperature rise of the
+``standard`` suite's shifts under the paper controller; (b) the interface peaks over ten
+emulated launches on a 12 % grade (``ddct_gym.thermal.launch_series``); (c) the bulk's cooling
+time constant. ``--speed`` times ``DDCTShiftVectorEnv.step`` (and the single env at N = 1) under
+the paper controller with the thermal network off and on, paired in one process: the two envs
+take turns in blocks of steps, so that machine load hits both alike, and the controller's own
+time is not counted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from baselines import PaperController
+from ddct_gym import suites
+from ddct_gym.env import DDCTShiftEnv, DDCTShiftVectorEnv
+from ddct_gym.thermal import (
+    INTERFACE,
+    LAUNCH_PAUSE_S,
+    LAUNCH_SLIP_S,
+    LAUNCHES,
+    ThermalParams,
+    bulk_cooling_time_constant,
+    figure,
+    launch_series,
+)
+
+
+def suite_rises(suite: str = "standard", thermal: ThermalParams | None = None) -> dict[str, np.ndarray]:
+    """Per shift of ``suite`` under the paper controller: its friction work (J), the peak rise
+    of the hotter interface over its start (K), and the episode's energy residual
+    ``friction_work - heat_stored - heat_lost`` (J) with its scale (the sum of their magnitudes)."""
+    scenarios = suites.load(suite)
+    n = len(scenarios)
+    env = DDCTShiftVectorEnv(n, thermal=thermal or True)
+    obs, info = env.reset(seed=[s["seed"] for s in scenarios],
+                          options={"scenarios": [{k: v for k, v in s.items() if k != "seed"} for s in scenarios]})
+    start = np.maximum(info["temp_cl1"], info["temp_cl2"])
+    controller, done = PaperController(), np.zeros(n, dtype=bool)
+    out = {k: np.zeros(n) for k in ("work", "rise", "residual", "scale")}
+    while not done.all():
+        obs, _, terminated, truncated, info = env.step(controller.predict(obs)[0])
+        ended = terminated | truncated
+        last = info["final_info"] if ended.any() else info
+        hot = np.where(ended, np.maximum(last["temp_cl1"], last["temp_cl2"]),
+                       np.maximum(info["temp_cl1"], info["temp_cl2"]))
+        live = ~done
+        out["rise"][live] = np.maximum(out["rise"][live], (hot - start)[live])
+        finished = ended & live
+        for key, value in (("work", last["friction_work"]),
+                           ("residual", last["friction_work"] - last["heat_stored"] - last["heat_lost"]),
+                           ("scale", last["friction_work"] + np.abs(last["heat_stored"]) + np.abs(last["heat_lost"]))):
+            out[key][finished] = value[finished]
+        done |= ended
+    return out
+
+
+def calibration() -> None:
+    p = ThermalParams()
+    r = suite_rises()
+    window = (r["work"] >= 500.0) & (r["work"] <= 4000.0)
+    print("(a) standard suite, paper controller: interface rise over the start, K")
+    print(f"    all {r['work'].size} shifts: mean {r['rise'].mean():.1f} (friction work mean {r['work'].mean():.0f} J)")
+    print(f"    the {window.sum()} shifts with 0.5-4 kJ: mean {r['rise'][window].mean():.1f}, "
+          f"{np.min(r['rise'][window]):.1f}..{np.max(r['rise'][window]):.1f} "
+          f"({np.mean(r['rise'][window] / r['work'][window]) * 1e3:.1f} K per kJ)")
+    print(f"    energy balance: max |residual| / scale {np.max(np.abs(r['residual']) / r['scale']):.1e}")
+    t, temps, net = launch_series(p)
+    period = LAUNCH_SLIP_S + LAUNCH_PAUSE_S
+    peaks = [temps[(t >= k * period) & (t < (k + 1) * period), INTERFACE[0]].max() for k in range(LAUNCHES)]
+    print(f"(b) {LAUNCHES} launches: interface peaks " + " ".join(f"{x:.0f}" for x in peaks) + " C")
+    print(f"    energy balance: residual {net.heat_in[0] - net.heat_stored[0] - net.heat_lost[0]:.1e} J "
+          f"of {net.heat_in[0]:.0f} J")
+    print(f"(c) bulk cooling time constant {bulk_cooling_time_constant(p) / 60:.1f} min; the network's time "
+          "constants " + " ".join(f"{x:.3g}" for x in p.time_constants()) + " s")
+
+
+def _step_seconds(env: object, controller: PaperController, obs: np.ndarray, steps: int) -> tuple[float, np.ndarray]:
+    """Seconds of ``steps`` env steps (the controller not counted) and the last observation;
+    the single env is reset where its episode ends."""
+    total = 0.0
+    for _ in range(steps):
+        action = controller.predict(obs if obs.ndim == 2 else obs[None])[0]
+        if obs.ndim == 1:
+            action = action[0]
+        start = time.perf_counter()
+        result = env.step(action)
+        total += time.perf_counter() - start
+        obs = result[0]
+        if obs.ndim == 1 and (result[2] or result[3]):
+            obs = env.reset()[0]
+            controller.reset()
+    return total, obs
+
+
+def paired(make: object, steps: int, repeats: int, block: int = 50) -> tuple[float, float]:
+    """Steps per second of the env ``make(thermal)`` makes, thermal off and on, in turns."""
+    envs, obs, controllers, seconds = {}, {}, {}, {False: [], True: []}
+    for on in (False, True):
+        envs[on] = make(on)
+        obs[on] = envs[on].reset(seed=0)[0]
+        controllers[on] = PaperController()
+    for _ in range(repeats):
+        total = {False: 0.0, True: 0.0}
+        for _ in range(max(steps // block, 1)):
+            for on in (False, True):
+                dt, obs[on] = _step_seconds(envs[on], controllers[on], obs[on], block)
+                total[on] += dt
+        for on in (False, True):
+            seconds[on].append(total[on])
+    per = max(steps // block, 1) * block
+    n = getattr(envs[False], "num_envs", 1)
+    return tuple(per * n / min(seconds[on]) for on in (False, True))
+
+
+def speed(sizes: list[int], steps: int, repeats: int) -> None:
+    print("env steps/s under the paper controller, thermal off / on (fastest of each, paired):")
+    rows = [("single env", lambda on: DDCTShiftEnv(thermal=on))]
+    rows += [(f"vector N={n}", lambda on, n=n: DDCTShiftVectorEnv(n, thermal=on)) for n in sizes]
+    for name, make in rows:
+        off, on = paired(make, steps, repeats)
+        print(f"  {name:14s} {off:10.0f} {on:10.0f}   cost {100 * (off / on - 1):+.1f} % of a step")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--figure", metavar="PNG", help="draw the emulated launches to this file")
+    parser.add_argument("--speed", action="store_true", help="time the env with the thermal network off and on")
+    parser.add_argument("--sizes", type=int, nargs="+", default=[1, 1024])
+    parser.add_argument("--steps", type=int, default=400)
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args()
+    if args.figure:
+        figure(args.figure)
+        print("wrote", args.figure)
+    if args.speed:
+        speed(args.sizes, args.steps, args.repeats)
+    if not (args.figure or args.speed):
+        calibration()
+
+
+if __name__ == "__main__":
+    main()
