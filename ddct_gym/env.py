@@ -925,7 +925,7 @@ class ShiftCore:
         out["gear_odd"], out["gear_even"] = int(dl.odd_gear[i]), int(dl.even_gear[i])
         out["shift"] = SHIFTS[self.shift_index[i]]
         if self.thermal is not None:
-            out.update(zip(THERMAL_KEYS, self._thermal_info()[i].tolist(), strict=True))
+            out.update(zip(THERMAL_KEYS, self.thermal.summary(i), strict=True))
         if ended:
             out["shift_duration"] = float(self.duration[i])
         return out

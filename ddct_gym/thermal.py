@@ -37,6 +37,7 @@ from ddct_gym.params import real_number
 
 NODES = ("interface_cl1", "plate_cl1", "interface_cl2", "plate_cl2", "centre_plate", "air")
 INTERFACE = (0, 2)  # node of each clutch's interface
+INTERFACE_COLUMNS = slice(0, 3, 2)  # ... as a slice: a view, not a copy
 PLATE = (1, 3)  # ... of each clutch's pressure plate
 CENTRE, AIR = 4, 5
 N_NODES = len(NODES)
@@ -198,43 +199,48 @@ def start_temperatures(params: ThermalParams, clutch_c: np.ndarray) -> np.ndarra
     return t
 
 
-def node_heat(params: ThermalParams, work_j: np.ndarray) -> np.ndarray:
-    """Heat (N, 6), J, that clutch friction work ``work_j`` (N, 2) puts into the nodes: the
-    interface share to each clutch's interface, the rest of both to the centre plate. The
-    centre plate's part is the work minus the interface's, so the nodes' sum is the work."""
-    q = np.zeros((work_j.shape[0], N_NODES))
-    q[:, list(INTERFACE)] = params.interface_heat_share * work_j
-    q[:, CENTRE] = (work_j - q[:, list(INTERFACE)]).sum(axis=1)
-    return q
+def heat_split(params: ThermalParams) -> np.ndarray:
+    """The (2, 6) matrix that maps each clutch's friction work (N, 2), J, to node heat (N, 6):
+    the interface share to each clutch's interface, the rest of both to the centre plate."""
+    split = np.zeros((2, N_NODES))
+    for k, node in enumerate(INTERFACE):
+        split[k, node] = params.interface_heat_share
+        split[k, CENTRE] = 1.0 - params.interface_heat_share
+    return split
 
 
 @dataclass(frozen=True)
 class StepMatrices:
-    """Backward Euler of the network over a step of ``dt`` s: ``T' = (C/dt T + Q/dt + g T_amb) @ inverse``
-    (``inverse`` is ``(C/dt + L + diag(g))^-T``), the loss to the ambient ``dt g (T' - T_amb)``."""
+    """Backward Euler of the network over a step of ``dt`` s, ``M T' = C/dt T + Q/dt + g T_amb``
+    with ``M = C/dt + L + diag(g)``, as row-vector products: ``T' = T @ from_temps + W @ from_work
+    + offset`` for per-clutch work ``W`` (N, 2) (``from_work`` holds the heat split), and the
+    step's loss to the ambient ``dt g (T' - T_amb)``."""
 
     dt: float
-    capacity_per_dt: np.ndarray  # (6,), W/K
-    ambient_g: np.ndarray  # (6,), W/K
+    from_temps: np.ndarray  # (6, 6): diag(C/dt) M^-T
+    from_work: np.ndarray  # (2, 6): split / dt M^-T
+    offset: np.ndarray  # (6,): g T_amb M^-T
+    ambient_g_dt: np.ndarray  # (6,), J/K: dt g
     ambient_c: float
-    inverse: np.ndarray  # (6, 6)
 
     @classmethod
     def of(cls, params: ThermalParams, dt: float) -> StepMatrices:
         c_dt = params.heat_capacities() / dt
-        system = np.diag(c_dt) + params.system_matrix()
-        return cls(dt, c_dt, params.ambient_conductances(), params.ambient_c, np.linalg.inv(system).T)
+        g = params.ambient_conductances()
+        inverse = np.linalg.inv(np.diag(c_dt) + params.system_matrix()).T
+        return cls(dt, c_dt[:, None] * inverse, heat_split(params) / dt @ inverse,
+                   g * params.ambient_c @ inverse, g * dt, params.ambient_c)
 
 
-def thermal_step(m: StepMatrices, temps_c: np.ndarray, heat_j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def thermal_step(m: StepMatrices, temps_c: np.ndarray, work_j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """One backward Euler step: new temperatures (N, 6), C, and each vehicle's heat lost to the
-    ambient over the step (N,), J, from node temperatures ``temps_c`` and step heat ``heat_j``."""
-    rhs = temps_c * m.capacity_per_dt
-    rhs += heat_j * (1.0 / m.dt)
-    rhs += m.ambient_g * m.ambient_c
-    new = rhs @ m.inverse
-    lost = (new - m.ambient_c) @ m.ambient_g
-    lost *= m.dt
+    ambient over the step (N,), J, from node temperatures ``temps_c`` and the per-clutch
+    friction work of the step ``work_j`` (N, 2), J."""
+    new = temps_c @ m.from_temps
+    new += work_j @ m.from_work
+    new += m.offset
+    lost = new @ m.ambient_g_dt
+    lost -= m.ambient_c * m.ambient_g_dt.sum()
     return new, lost
 
 
@@ -263,9 +269,9 @@ class ThermalNetwork:
         self.heat_lost[idx] = 0.0
 
     def step(self, work_j: np.ndarray) -> None:
-        heat = node_heat(self.params, work_j)
-        self.temps, lost = thermal_step(self.matrices, self.temps, heat)
-        self.heat_in += heat.sum(axis=1)
+        """Advance one step with per-clutch friction work ``work_j`` (N, 2), J, of the step."""
+        self.temps, lost = thermal_step(self.matrices, self.temps, work_j)
+        self.heat_in += work_j.sum(axis=1)
         self.heat_lost += lost
 
     @property
@@ -276,7 +282,13 @@ class ThermalNetwork:
     @property
     def interface_c(self) -> np.ndarray:
         """Interface temperature of each clutch (N, 2), C."""
-        return self.temps[:, list(INTERFACE)]
+        return self.temps[:, INTERFACE_COLUMNS]
+
+    def summary(self, i: int) -> list[float]:
+        """Vehicle ``i``'s interface temperatures (C), heat stored and heat lost (J)."""
+        t = self.temps[i]
+        return [float(t[INTERFACE[0]]), float(t[INTERFACE[1]]), float((t - self.start[i]) @ self.capacities),
+                float(self.heat_lost[i])]
 
 
 # ---------------------------------------------------------------- emulated launches
