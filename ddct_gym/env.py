@@ -128,6 +128,11 @@ single env): ``omega_e, omega_in, omega_cl1, omega_cl2, omega_out, omega_w`` (ra
 ``ratio_old``, ``ratio_new``, ``direction``, ``gear_odd``, ``gear_even``, ``shift``, and
 ``shift_duration`` (s) once the episode has ended.
 
+With ``thermal`` on, also ``temp_cl1``, ``temp_cl2`` (each clutch's interface temperature, C),
+``heat_stored`` (heat stored in the thermal network since reset, J) and ``heat_lost`` (heat given
+to the ambient since reset, J): ``friction_work = heat_stored + heat_lost`` to rounding in every
+episode (``ddct_gym.thermal``; docs/physics.md, Clutch heat).
+
 ## Arguments
 
 ``gymnasium.make("DDCTShift-v0", ...)`` / ``gymnasium.make_vec("DDCTShift-v0", num_envs=N, ...)``:
@@ -159,6 +164,10 @@ single env): ``omega_e, omega_in, omega_cl1, omega_cl2, omega_out, omega_w`` (ra
 - ``obs_noise``, ``obs_delay``: sensor noise std (observation units) and one-step delay.
 - ``actuators``: optional ``ActuatorConfig`` or a dict of its fields (clutch lag and rate
   limit, engine lag).
+- ``thermal``: the clutch thermal network (``ddct_gym.thermal``): False (default, off), True
+  (``ThermalParams()``), a ``ThermalParams`` or a dict of its fields. It only reads the friction
+  work, so every other figure is the same with it on; off by default since it costs about 9 %
+  of a single env's step.
 - ``render_mode``: ``"rgb_array"`` draws the shift so far (speeds, forces, jerk).
 
 Every argument is checked at construction: a wrong type, a dict with unknown keys, NaN or
@@ -167,8 +176,12 @@ scalars are accepted wherever numbers are.
 
 ``reset(seed=..., options={...})`` takes a scenario: ``shift``, ``speed_kmh``, ``pedal``,
 ``grade`` (rad), ``params`` (a dict of ``DDCTParams`` overrides), ``actuators`` (a dict with
-``clutch_time_constant`` and/or ``clutch_rate_limit`` for this episode) and ``obs_noise``
-(this episode's sensor noise std); unspecified parts are drawn, or are the env's own. The
+``clutch_time_constant`` and/or ``clutch_rate_limit`` for this episode), ``obs_noise``
+(this episode's sensor noise std) and ``clutch_temperature`` (the thermal network's start, C:
+one number for every node of both clutches or a pair (CL1, CL2), the centre plate at the pair's
+mean; finite and within -40..400 C; default ``ThermalParams.start_c`` = 80 C, the ambient 25 C;
+checked and without effect while ``thermal`` is off); unspecified parts are drawn, or are the
+env's own. The
 vector env also takes ``options={"scenarios": [one dict per sub-env]}`` and a list of seeds;
 sub-env i is seeded with ``seed + i`` and equals a single env seeded so (to rounding where
 only some sub-envs' scenarios set ``actuators``: with actuator dynamics on any sub-env, all
