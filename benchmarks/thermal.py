@@ -23,16 +23,7 @@ import numpy as np
 from baselines import PaperController
 from ddct_gym import suites
 from ddct_gym.env import DDCTShiftEnv, DDCTShiftVectorEnv
-from ddct_gym.thermal import (
-    INTERFACE,
-    LAUNCH_PAUSE_S,
-    LAUNCH_SLIP_S,
-    LAUNCHES,
-    ThermalParams,
-    bulk_cooling_time_constant,
-    figure,
-    launch_series,
-)
+from ddct_gym.thermal import LAUNCHES, ThermalParams, bulk_cooling_time_constant, figure, launch_peaks, launch_series
 
 
 def suite_rises(suite: str = "standard", thermal: ThermalParams | None = None) -> dict[str, np.ndarray]:
@@ -75,8 +66,7 @@ def calibration() -> None:
           f"({np.mean(r['rise'][window] / r['work'][window]) * 1e3:.1f} K per kJ)")
     print(f"    energy balance: max |residual| / scale {np.max(np.abs(r['residual']) / r['scale']):.1e}")
     t, temps, net = launch_series(p)
-    period = LAUNCH_SLIP_S + LAUNCH_PAUSE_S
-    peaks = [temps[(t >= k * period) & (t < (k + 1) * period), INTERFACE[0]].max() for k in range(LAUNCHES)]
+    peaks = launch_peaks(t, temps)
     print(f"(b) {LAUNCHES} launches: interface peaks " + " ".join(f"{x:.0f}" for x in peaks) + " C")
     print(f"    energy balance: residual {net.heat_in[0] - net.heat_stored[0] - net.heat_lost[0]:.1e} J "
           f"of {net.heat_in[0]:.0f} J")

@@ -14,7 +14,7 @@ share ``interface_heat_share`` to the first. Linear conductances connect interfa
 plate, interface to centre plate (through the disc's two facings), each plate to the air, and
 the air to the ambient. ``ThermalParams`` gives every value with its source or derivation.
 
-The step is backward Euler of the linear network, one (N, 6) x (6, 6) product per control
+The step is backward Euler of the linear network, two small products per control
 step: ``C (T' - T) = dt (-L T' - g (T' - T_amb)) + Q`` with ``L`` the conductance Laplacian,
 whose columns sum to zero, so that summed over the nodes the stored heat changes by exactly the
 heat in ``Q`` minus the loss ``dt g (T' - T_amb)`` the step itself computes (to rounding, and
@@ -43,8 +43,8 @@ CENTRE, AIR = 4, 5
 N_NODES = len(NODES)
 TEMPERATURE_RANGE_C = (-40.0, 400.0)  # start temperatures a reset may set
 
-# A DDCT clutch facing: outer and inner radius (m), chosen so that the uniform-wear friction
-# radius (r_o + r_i) / 2 ... (2/3)(r_o^3 - r_i^3)/(r_o^2 - r_i^2) is 0.097 m, DDCTParams' CL1.
+# A DDCT clutch facing: outer and inner radius (m), chosen so that the uniform-pressure friction
+# radius (2/3)(r_o^3 - r_i^3)/(r_o^2 - r_i^2) is 0.097 m, DDCTParams' CL1.
 _FACE_OUTER_M, _FACE_INNER_M = 0.117, 0.075
 FACE_AREA_M2 = math.pi * (_FACE_OUTER_M ** 2 - _FACE_INNER_M ** 2)  # 0.0253 m^2
 LINING_CONDUCTIVITY_W_PER_M_K = 0.652  # new organic facing (Appl. Sci. 2019, 9(20):4287, Table A2)
@@ -333,6 +333,12 @@ def launch_series(params: ThermalParams | None = None, count: int = LAUNCHES, en
     return t, temps, net
 
 
+def launch_peaks(t_s: np.ndarray, temps_c: np.ndarray, node: int = INTERFACE[0], count: int = LAUNCHES,
+                 period_s: float = LAUNCH_SLIP_S + LAUNCH_PAUSE_S) -> list[float]:
+    """The peak temperature (C) of ``node`` in each launch's period of a ``launch_series``."""
+    return [float(temps_c[(t_s >= k * period_s) & (t_s < (k + 1) * period_s), node].max()) for k in range(count)]
+
+
 def figure(path: str, params: ThermalParams | None = None) -> None:
     """Interface and bulk temperatures over the emulated launches, as a PNG at ``path``."""
     import matplotlib
@@ -382,12 +388,11 @@ def main() -> None:
     print("time constants (s):", " ".join(f"{tau:.3g}" for tau in p.time_constants()))
     print(f"bulk cooling time constant: {bulk_cooling_time_constant(p) / 60:.1f} min")
     t, temps, net = launch_series(p)
-    period = LAUNCH_SLIP_S + LAUNCH_PAUSE_S
     print(f"{LAUNCHES} launches of {LAUNCH_ENERGY_J / 1e3:g} kJ over {LAUNCH_SLIP_S:g} s, {LAUNCH_PAUSE_S:g} s apart:")
-    for k in range(LAUNCHES):
-        window = (t >= k * period) & (t < (k + 1) * period)
-        print(f"  launch {k + 1:2d}: interface peak {temps[window, INTERFACE[0]].max():6.1f} C, pressure plate "
-              f"{temps[window, PLATE[0]].max():6.1f} C, centre plate {temps[window, CENTRE].max():6.1f} C")
+    peaks = [launch_peaks(t, temps, node) for node in (INTERFACE[0], PLATE[0], CENTRE)]
+    for k, (interface, plate, centre) in enumerate(zip(*peaks, strict=True)):
+        print(f"  launch {k + 1:2d}: interface peak {interface:6.1f} C, pressure plate {plate:6.1f} C, "
+              f"centre plate {centre:6.1f} C")
     balance = net.heat_in[0] - net.heat_stored[0] - net.heat_lost[0]
     print(f"heat in {net.heat_in[0]:.1f} J = stored {net.heat_stored[0]:.1f} J + lost {net.heat_lost[0]:.1f} J "
           f"(residual {balance:.2e} J)")

@@ -15,13 +15,11 @@ from ddct_gym.thermal import (
     AIR,
     CENTRE,
     INTERFACE,
-    LAUNCH_PAUSE_S,
-    LAUNCH_SLIP_S,
-    LAUNCHES,
     PLATE,
     ThermalNetwork,
     ThermalParams,
     bulk_cooling_time_constant,
+    launch_peaks,
     launch_series,
     start_temperatures,
 )
@@ -107,8 +105,7 @@ def test_calibration_standard_engagement_raises_interface_25_to_40_c() -> None:
 
 def test_calibration_ten_launches_pass_250_c() -> None:
     t, temps, net = launch_series()
-    period = LAUNCH_SLIP_S + LAUNCH_PAUSE_S
-    peaks = [temps[(t >= k * period) & (t < (k + 1) * period), INTERFACE[0]].max() for k in range(LAUNCHES)]
+    peaks = launch_peaks(t, temps)
     assert peaks[-1] > 250.0
     assert np.all(np.diff(peaks) > 0)  # the bulk builds up from launch to launch
     assert temps[:, INTERFACE[1]].max() < peaks[-1]  # CL2 only warms through the centre plate
