@@ -166,8 +166,8 @@ episode (``ddct_gym.thermal``; docs/physics.md, Clutch heat).
   limit, engine lag).
 - ``thermal``: the clutch thermal network (``ddct_gym.thermal``): False (default, off), True
   (``ThermalParams()``), a ``ThermalParams`` or a dict of its fields. It only reads the friction
-  work, so every other figure is the same with it on; off by default since it costs about 9 %
-  of a single env's step.
+  work, so every other figure is the same with it on; off by default since it costs 10-15 % of
+  a step at N = 1 (about 4 % at N = 1024; ``benchmarks/thermal.py --speed``).
 - ``render_mode``: ``"rgb_array"`` draws the shift so far (speeds, forces, jerk).
 
 Every argument is checked at construction: a wrong type, a dict with unknown keys, NaN or
