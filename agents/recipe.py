@@ -12,7 +12,8 @@ A recipe is a YAML mapping (parsed safely, never evaluated):
   validation figures its run logs, instead of the model saved at its end.
 - ``gated`` (optional): the experts of a gated agent (``agents.gated``) by role (``power_off``,
   ``power_on``, ``power_off_first``, ``power_on_down``), each a stage name or an agent folder,
-  and its thresholds (``pedal_below``, ``first_gear_ratio``, ``down_pedal_min``).
+  and its thresholds (``pedal_below``, ``first_gear_ratio``, ``first_pedal_below``,
+  ``down_pedal_min``).
 
 Stage ``s`` trains into ``OUT/stages/s``; the agent is ``OUT/agent``: the gated agent, or a copy
 of the last stage's agent. A stage whose run has finished is not trained again, so a recipe
@@ -30,7 +31,7 @@ from typing import Any
 import yaml
 
 GATE_ROLES = ("power_off", "power_on", "power_off_first", "power_on_down")
-GATE_SETTINGS = ("pedal_below", "first_gear_ratio", "down_pedal_min")
+GATE_SETTINGS = ("pedal_below", "first_gear_ratio", "first_pedal_below", "down_pedal_min")
 # Flags the recipe sets itself, per stage.
 RECIPE_FLAGS = ("out", "overwrite", "resume", "recipe")
 
