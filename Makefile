@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 # Shipped policies: the baselines, plus every agent folder under agents/pretrained/.
 RUN_POLICIES := --policy paper --policy ramp $(foreach d,$(wildcard agents/pretrained/*/config.json),--policy $(dir $(d)))
 
-.PHONY: install run demo test bench lint docs clean
+.PHONY: install run demo test test-slow bench lint docs clean
 
 # torch first, pinned exactly: on the benchmark machine (2 cores, no GPU, Python 3.11) the pin
 # gets the CPU build of 2.13.0, and any other version would pull a multi-GB CUDA build.
@@ -28,10 +28,14 @@ run: $(STAMP)
 demo: $(STAMP)
 	$(PY) -m ddct_gym.demo --out out/demo
 
-# ruff, the test suite, and the strict docs build (about 1 s; broken links or anchors fail it).
+# ruff, the fast tests, and the strict docs build (about 1 s; broken links or anchors fail it).
 test: $(STAMP) docs
 	$(PY) -m ruff check .
 	$(PY) -m pytest -q
+
+# The slow tests: smoke trainings, Ray Tune and RLlib, the wheel build, long sweeps.
+test-slow: $(STAMP)
+	$(PY) -m pytest -q -m slow
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_driveline.py
@@ -44,7 +48,6 @@ lint: $(STAMP)
 # from where they are drawn into docs/img/ (untracked), so the repository holds each once.
 DOC_IMAGES := $(wildcard baselines/figures/*.png benchmarks/figures/*.png agents/*.png agents/pretrained/*/*.png)
 docs: $(STAMP)
-	$(PY) -c "import material" 2>/dev/null || $(PY) -m pip install 'mkdocs-material>=9.5,<10'
 	rm -rf docs/img/baselines docs/img/benchmarks docs/img/agents
 	cp --parents $(DOC_IMAGES) docs/img/
 	NO_MKDOCS_2_WARNING=1 $(PY) -m mkdocs build --strict -d out/site

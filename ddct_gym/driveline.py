@@ -121,7 +121,7 @@ def array_kernels() -> tuple[Any, Any]:
 
     The event path calls them hundreds of times per step on a few rows each, where the Python
     wrappers cost more than the arithmetic; the wrappers call these same functions, so the
-    results are the same bit for bit (``tests/test_fast_path.py`` runs both). The public
+    results are the same bit for bit (``tests/test_grouped_products.py`` runs both). The public
     fallback makes a step about 4 % slower under random actions at N = 64, where events are
     frequent, and never different.
     """

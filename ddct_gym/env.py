@@ -115,7 +115,7 @@ capacity at ``clutch_force_max`` (static friction), e.g. ``{"shift": "3-4", "ped
 "params": {"mu_kinetic": 0.05, "mu_static": 0.05}}`` (191 N m against 58 N m); the start is
 never silently begun slipping. The sub-envs of that reset then need a new ``reset``. The
 default and the wide randomization and the shipped suites never hit it
-(``tests/test_env_hardening.py`` resets every suite scenario and the ranges' extreme corners).
+(``tests/test_env_input_checks.py`` resets every suite scenario and the ranges' extreme corners).
 
 ## Info
 
@@ -956,7 +956,7 @@ MAX_REDRAWS = 100  # draws of an autoreset before an impossible start is raised 
 def _corner_randomizations(rnd: Randomization | None) -> list[Randomization | None]:
     """Degenerate randomizations at the corners that load the old clutch most at the start:
     the lowest friction and friction radius and the strongest engine, mass and grade at both
-    ends (``tests/test_env_hardening.py`` checks the shipped ranges the same way)."""
+    ends (``tests/test_env_input_checks.py`` checks the shipped ranges the same way)."""
     if rnd is None:
         return [None]
 

@@ -7,7 +7,7 @@ import re
 
 import numpy as np
 import pytest
-from test_hardening_tools import make_agent
+from test_agent_loading_safety import make_agent
 
 import evaluate
 from ddct_gym import suites

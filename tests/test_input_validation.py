@@ -10,7 +10,7 @@ import re
 from pathlib import Path
 
 import pytest
-from test_hardening_tools import make_agent
+from test_agent_loading_safety import make_agent
 
 import evaluate
 import train
@@ -136,7 +136,7 @@ def test_an_intact_rllib_checkpoint_loads_and_acts(tmp_path):
 
 def _broken_weights(kind: str, path: Path, sentinel: Path) -> None:
     import torch
-    from test_hardening_tools import payload  # live: test_hardening_tools.py::test_payload_is_live
+    from test_agent_loading_safety import payload  # live: test_agent_loading_safety.py::test_payload_is_live
 
     state = torch.load(path, weights_only=True)
     if kind == "empty":

@@ -21,6 +21,8 @@ from agents.loading import load_agent
 from ddct_gym import suites
 from ddct_gym.rollout import rollout, summarize
 
+pytestmark = pytest.mark.slow  # a wheel built and installed in a fresh venv
+
 ROOT = Path(__file__).resolve().parents[1]
 SOURCES = ("pyproject.toml", "README.md", "ddct_gym", "baselines", "agents")
 

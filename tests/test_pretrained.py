@@ -75,6 +75,7 @@ def test_shipped_plan_agent_keeps_its_observation_layout_and_its_plans():
                                                [0.990148663520813, -0.6564626693725586]]), rtol=0, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_gated_agent_keeps_more_wide_shifts_within_the_bound_than_any_controller_setting():
     """On ``robust_wide`` the shipped gated agent completes more shifts within 10 m/s^3 than the
     paper controller at any ``time_scale`` of its sweep (failed shifts never count)."""

@@ -22,6 +22,7 @@ import pytest
 import ddct_gym  # noqa: F401
 from agents.rllib import NextStepAutoreset, make_env
 
+pytestmark = pytest.mark.slow  # Ray Tune and RLlib start a cluster
 ROOT = Path(__file__).resolve().parents[1]
 HAVE_RAY = importlib.util.find_spec("ray") is not None
 needs_ray = pytest.mark.skipif(not HAVE_RAY, reason="ray is not installed (pip install -e '.[ray]')")

@@ -405,6 +405,7 @@ def test_vecnormalize_statistics_roundtrip(make_venv, tmp_path):
     loaded.close()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("order", ["monitor_outside", "normalize_outside"])
 def test_ppo_short_run(make_venv, order, one_thread):
     """VecMonitor(VecNormalize(.)) as requested, and VecNormalize(VecMonitor(.)), which logs raw returns."""
@@ -422,6 +423,7 @@ def test_ppo_short_run(make_venv, order, one_thread):
     env.close()
 
 
+@pytest.mark.slow
 def test_sac_replay_buffer_gets_terminal_observations(make_venv, one_thread):
     """Off-policy path: next_obs of an ended transition is terminal_observation, not the reset obs."""
     n = 4
@@ -439,6 +441,7 @@ def test_sac_replay_buffer_gets_terminal_observations(make_venv, one_thread):
     env.close()
 
 
+@pytest.mark.slow
 def test_model_save_load_same_predictions(make_venv, tmp_path, one_thread):
     n = 4
     env = VecNormalize(SB3VecEnv(make_venv(n)))

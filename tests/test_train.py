@@ -32,6 +32,7 @@ def ppo_run(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_ppo_smoke_run_writes_an_agent_folder(ppo_run):
     for name in ("policy.pth", "normalization.json", "training_state.pth", "model.zip", "config.json", "progress.csv",
                  "learning_curve.png"):
@@ -49,6 +50,7 @@ def test_ppo_smoke_run_writes_an_agent_folder(ppo_run):
     assert "validation/success_rate" in (ppo_run / "progress.csv").read_text()
 
 
+@pytest.mark.slow
 def test_saved_agent_reloads_with_identical_deterministic_predictions(ppo_run):
     from stable_baselines3 import PPO
 
@@ -65,6 +67,7 @@ def test_saved_agent_reloads_with_identical_deterministic_predictions(ppo_run):
     assert result.metrics["peak_jerk"].shape == (2,) and np.isfinite(result.metrics["friction_work"]).all()
 
 
+@pytest.mark.slow
 def test_resume_continues_the_run_with_its_own_flags(ppo_run, tmp_path):
     run = tmp_path / "run"
     shutil.copytree(ppo_run, run)
@@ -83,6 +86,7 @@ def test_resume_continues_the_run_with_its_own_flags(ppo_run, tmp_path):
     assert steps == sorted(steps) and steps[-1] >= 3072
 
 
+@pytest.mark.slow
 def test_resume_refuses_flags_that_contradict_the_run(ppo_run, capsys):
     args = train.parse_args(["--resume", str(ppo_run), "--algo", "ppo", "--total-timesteps", "9999"])
     assert args.shifts == "1-2,2-1" and args.n_envs == 8 and args.total_timesteps == 9999 and args.out == str(ppo_run)
@@ -95,12 +99,14 @@ def test_resume_refuses_flags_that_contradict_the_run(ppo_run, capsys):
         assert name in err and err.count("\n") == 1, err
 
 
+@pytest.mark.slow
 def test_resume_refuses_a_run_with_nothing_to_continue(ppo_run, capsys):
     with pytest.raises(SystemExit) as exit_info:
         train.main(["--resume", str(ppo_run), "--total-timesteps", "1024", "--no-progress-bar"])
     assert exit_info.value.code == 2 and "nothing to continue" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_init_from_starts_a_new_run_from_an_agent_folders_weights(ppo_run, tmp_path):
     """Fine-tuning: the weights come from the folder (a zero learning rate keeps them), the run
     starts in the named curriculum stage and draws from the wide randomization."""
@@ -123,6 +129,7 @@ def test_init_from_starts_a_new_run_from_an_agent_folders_weights(ppo_run, tmp_p
                                             (["--randomization", "narrow"], "--randomization must be"),
                                             (["--start-stage", "nope"], "--start-stage 'nope' is not a stage"),
                                             (["--pedal-min", "0.5"], "leaves curriculum stage 'light'")])
+@pytest.mark.slow
 def test_fine_tuning_flags_refuse_bad_values_in_one_line(flags, message, tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_info:
         smoke_train(tmp_path / "run", *flags, steps=64)
@@ -131,6 +138,7 @@ def test_fine_tuning_flags_refuse_bad_values_in_one_line(flags, message, tmp_pat
     assert not (tmp_path / "run").exists()
 
 
+@pytest.mark.slow
 def test_init_from_refuses_an_agent_of_another_algo_and_resume(ppo_run, tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_info:
         smoke_train(tmp_path / "run", "--algo", "sac", "--init-from", str(ppo_run), steps=64)
@@ -140,6 +148,7 @@ def test_init_from_refuses_an_agent_of_another_algo_and_resume(ppo_run, tmp_path
     assert "--init-from and --start-stage start new runs only" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_sac_smoke_run(tmp_path):
     hp = tmp_path / "sac.yml"
     hp.write_text("DDCTShift-v0:\n  policy: MlpPolicy\n  learning_starts: 256\n  batch_size: 64\n  buffer_size: 5000\n"
@@ -199,6 +208,7 @@ def test_invalid_flags_are_refused_naming_the_flag(flags, name, capsys, tmp_path
     assert exit_info.value.code == 2 and err.startswith("train.py: error: ") and name in err, err
 
 
+@pytest.mark.slow
 def test_a_non_empty_out_is_refused_unless_overwritten(tmp_path, capsys, monkeypatch):
     out = tmp_path / "run"
     out.mkdir()
@@ -226,6 +236,7 @@ def _raise_boom(self, model, vecnorm):
     raise RuntimeError("boom")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("signame, code", [("SIGTERM", 143), ("SIGINT", 130)])
 def test_a_signal_saves_the_run_and_resume_continues_it(signame, code, tmp_path, capsys, monkeypatch):
     def send(self, model, vecnorm):
@@ -252,6 +263,7 @@ def test_a_signal_saves_the_run_and_resume_continues_it(signame, code, tmp_path,
     assert [s["status"] for s in config["sessions"]] == ["interrupted", "finished"]
 
 
+@pytest.mark.slow
 def test_plan_residual_smoke_run(tmp_path):
     smoke_train(tmp_path, "--algo", "ppo", "--agent", "plan+residual", "--tempo-range", "0.5,2")
     policy, wrap, config = load_agent(tmp_path)
@@ -262,6 +274,7 @@ def test_plan_residual_smoke_run(tmp_path):
     assert result.metrics["success"].all()
 
 
+@pytest.mark.slow
 def test_plan_smoke_run_learns_one_plan_per_shift(tmp_path):
     from agents.loading import SB3Policy
 
@@ -339,6 +352,7 @@ def test_settings_of_another_kind_are_refused(flags, name, capsys, tmp_path):
     assert exit_info.value.code == 2 and name in err and "applies to the agent kinds" in err, err
 
 
+@pytest.mark.slow
 def test_resume_reads_a_run_recorded_with_the_flag_style_kind_keys(tmp_path):
     run = tmp_path / "run"
     smoke_train(run, "--agent", "plan", steps=64, n_envs=16)
@@ -375,6 +389,7 @@ def test_learning_curves_against_steps_or_wall_clock_minutes(tmp_path):
     assert not plot([tmp_path / "missing"], tmp_path / "none.png")
 
 
+@pytest.mark.slow
 def test_front_curve_measures_every_checkpoint_against_the_front(tmp_path, monkeypatch, capsys):
     import sys
 
@@ -437,6 +452,7 @@ def test_validation_draws_shifts_as_cars_meet_them_and_never_a_test_suite():
     assert {s["shift"] for s in power_on} == {"3-2", "4-3"} and min(s["pedal"] for s in power_on) >= 0.1
 
 
+@pytest.mark.slow
 def test_a_checkpoint_becomes_an_agent_folder_that_acts_as_the_checkpoint(ppo_run, tmp_path, capsys):
     from agents import front_curve, loading
 
@@ -469,6 +485,7 @@ SMOKE_FLAGS = ("{total_timesteps: 1024, n_envs: 8, eval_freq: 0, checkpoint_freq
                "shifts: '1-2,2-1', torch_threads: 1")
 
 
+@pytest.mark.slow
 def test_a_recipe_trains_its_stages_in_order_and_gates_their_agents(tmp_path):
     from agents import recipe
 

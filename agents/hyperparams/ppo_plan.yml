@@ -3,7 +3,7 @@
 # exploration of the plan (std 0.6 of the action range), several epochs per batch. The env
 # arguments, the plan and the shaping are the shipped agents/pretrained/ppo_plan's, except the
 # failure penalty: 2000 keeps a failure costlier than the worst 2 s success of these weights
-# (tests/test_learnability.py). The shipped agent trained with 400:
+# (tests/test_shift_mode_and_curriculum.py). The shipped agent trained with 400:
 # python train.py --agent plan --reward failure_penalty=400 --total-timesteps 300000 --seed 27
 DDCTShift-v0:
   n_envs: 512

@@ -3,7 +3,7 @@
 # the controller's action. The hyperparameters of ppo_residual.yml on 128 envs; the reward
 # weights, the bound and the tempo range are those of the best such run of docs/results.md
 # (ppo_tempo), with a failure penalty of 2000 (the run's: 400): a failure stays costlier than the
-# worst 2 s success of these weights (tests/test_learnability.py).
+# worst 2 s success of these weights (tests/test_shift_mode_and_curriculum.py).
 DDCTShift-v0:
   n_envs: 128
   policy: MlpPolicy
