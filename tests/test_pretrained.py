@@ -86,3 +86,20 @@ def test_gated_agent_keeps_more_wide_shifts_within_the_bound_than_any_controller
     gated = rollout(policy, scenarios, acting_env_kwargs(config), wrap=wrap).metrics["comfort"].sum()
     sweep = {x: rollout(PaperController(time_scale=x), scenarios).metrics["comfort"].sum() for x in FRONT_TIME_SCALES}
     assert gated > max(sweep.values()), (gated, sweep)
+
+
+def test_realistic_agent_completes_the_realistic_suite_and_is_behind_the_controller_in_no_group():
+    """On shifts as cars meet them the shipped realistic agent completes every shift, and in
+    every kind of shift and pedal band keeps at least the controller's share (time_scale 1.0)
+    within 10 m/s^3."""
+    from baselines import PaperController
+    from ddct_gym.rollout import summarize_groups
+
+    scenarios = suites.load("realistic")
+    policy, wrap, config = load_agent(Path(__file__).parents[1] / "agents" / "pretrained" / "ppo_realistic")
+    agent = rollout(policy, scenarios, acting_env_kwargs(config), wrap=wrap)
+    controller = summarize_groups(rollout(PaperController(), scenarios))
+    assert agent.metrics["success"].all()
+    behind = {g: (s["comfort_share"], controller[g]["comfort_share"]) for g, s in summarize_groups(agent).items()
+              if s["comfort_share"] < controller[g]["comfort_share"]}
+    assert not behind, behind
