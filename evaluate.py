@@ -330,8 +330,8 @@ def write_report(out: Path, rows: list[dict[str, Any]], group_rows: list[dict[st
                   "duration (s) | torque hole | VDV |", "|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in rows:
             if r["suite"] == name:
-                lines.append(f"| {r['policy']} | {r['success_rate']:.0%} | {r['peak_jerk_mean']:.2f} | "
-                             f"{r['peak_jerk_max']:.2f} | {r['rms_jerk_mean']:.2f} | {r['comfort_share']:.0%} | "
+                lines.append(f"| {r['policy']} | {r['success_rate']:.1%} | {r['peak_jerk_mean']:.2f} | "
+                             f"{r['peak_jerk_max']:.2f} | {r['rms_jerk_mean']:.2f} | {r['comfort_share']:.1%} | "
                              f"{r['friction_work_mean']:.0f} | {r['friction_work_norm_mean']:.2f} | "
                              f"{r['shift_duration_mean']:.2f} | {r['torque_hole_mean']:.1f} | {r['vdv_mean']:.3f} |")
         lines.append("")
@@ -362,7 +362,7 @@ def group_table(group_rows: list[dict[str, Any]], suite: str, labels: list[str])
              f"where the controller keeps more shifts within {COMFORT_JERK:g} m/s^3.", "",
              "| policy | shifts | n | success | peak jerk mean | comfort | controller's comfort | friction work (J) | "
              "duration (s) |", "|---|---|---|---|---|---|---|---|---|"]
-    lines += [f"| {r['policy']} | {r['group']} | {int(r['n'])} | {r['success_rate']:.0%} | {r['peak_jerk_mean']:.2f} | "
+    lines += [f"| {r['policy']} | {r['group']} | {int(r['n'])} | {r['success_rate']:.1%} | {r['peak_jerk_mean']:.2f} | "
               f"{r['comfort_share']:.0%} | {r['controller_comfort_share']:.0%}"
               f"{' **controller**' if r['controller_more_comfortable'] else ''} | {r['friction_work_mean']:.0f} | "
               f"{r['shift_duration_mean']:.2f} |" for r in rows]
@@ -547,7 +547,7 @@ def front_table(results: dict[tuple[str, str], RolloutResult], args: Args, suite
         lines.append(f"| {label_of(spec, args)} | {s['peak_jerk_mean']:.2f} | {s['friction_work_mean']:.0f} | "
                      f"{at:.0f} | {below:+.1%} | {own['per_shift_saving_mean']:+.1%} / "
                      f"{own['per_shift_saving_median']:+.1%} | {own['at_or_below_own_front']:.0%} | "
-                     f"{s['comfort_share']:.1%} | {s['success_rate']:.0%} | {'met' if met else 'no'} |")
+                     f"{s['comfort_share']:.1%} | {s['success_rate']:.1%} | {'met' if met else 'no'} |")
     return [*lines, ""]
 
 

@@ -254,3 +254,15 @@ def test_front_is_interpolated_by_jerk_and_held_beyond_its_ends():
     assert front_work(1.5, jerk, work) == pytest.approx(2500.0)
     assert front_work(2.5, jerk, work) == pytest.approx(1500.0)
     assert front_work(9.0, jerk, work) == 1000.0 and front_work(0.1, jerk, work) == 3000.0
+
+
+def test_the_report_never_rounds_a_failure_away(tmp_path):
+    """A suite where the controller fails one shift in three: the tables say 66.7 %, not 67 %,
+    so that one failure in 200 never reads as 100 %."""
+    failing = suites.load("realistic")[110]  # a stall up a climb, with its own seed (its sensor noise)
+    path = tmp_path / "three.json"
+    suites.save([failing, {"shift": "1-2", "pedal": 0.3, "seed": 2},
+                 {"shift": "2-3", "pedal": 0.3, "seed": 3}], path)
+    evaluate.main(["--policy", "paper", "--suite", str(path), "--out", str(tmp_path / "out")])
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert "| paper | 66.7% |" in report and "| paper | power-off | 1 | 0.0% |" in report
