@@ -4,7 +4,7 @@
 # the realistic distribution for every shift, then two steps on downshifts at a deep pedal,
 # and the downshifts into first gear with the pedal released, whose exploration is re-opened
 # (--init-log-std) so that it finds the throttle blip that keeps the engine from stalling.
-# The power-off and power-on experts are ppo_gated's.
+# The realistic fine-tune drives every other power-on shift; the power-off expert is ppo_gated's.
 stages:
   realistic:
     flags: {agent: scratch, init_from: agents/pretrained/ppo_scratch, start_stage: comfort, randomization: wide,
@@ -33,7 +33,7 @@ stages:
     checkpoint: 1999872
 gated:
   power_off: agents/pretrained/ppo_gated/power_off
-  power_on: agents/pretrained/ppo_gated/power_on
+  power_on: realistic
   power_off_first: first_gear
   power_on_down: downshifts_longer
   first_pedal_below: 0.4
