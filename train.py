@@ -57,7 +57,6 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import yaml
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
 import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
@@ -83,6 +82,7 @@ from agents.loading import (
     policy_kwargs_for_sb3,
     read_config,
     read_training_state,
+    read_yaml,
     restore_training_state,
     save_policy,
     save_training_state,
@@ -522,12 +522,7 @@ def load_hyperparams(args: Args) -> dict[str, Any]:
     """The ``DDCTShift-v0`` section of the hyperparameter file, checked, as JSON data; a
     ``ValueError`` names the file."""
     path = hyperparams_path(args)
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except OSError as e:
-        raise ValueError(f"{path}: cannot read the hyperparameter file ({e})") from None
-    except yaml.YAMLError as e:
-        raise ValueError(f"{path}: not valid YAML ({str(e).splitlines()[0]})") from None
+    doc = read_yaml(path, "hyperparameter file")
     if not isinstance(doc, dict) or not isinstance(doc.get("DDCTShift-v0"), dict):
         raise ValueError(f"{path}: needs a 'DDCTShift-v0:' mapping of hyperparameters")
     hp = dict(doc["DDCTShift-v0"])

@@ -519,6 +519,19 @@ def read_config(path: Path) -> dict[str, Any]:
     return config
 
 
+def read_yaml(path: Path, what: str) -> Any:
+    """A YAML file's data, parsed safely (never evaluated); ``ValueError`` naming the file and
+    ``what`` it is for one that cannot be read or is not YAML."""
+    import yaml
+
+    try:
+        return yaml.safe_load(Path(path).read_text())
+    except OSError as e:
+        raise ValueError(f"{path}: cannot read the {what} ({e})") from None
+    except yaml.YAMLError as e:
+        raise ValueError(f"{path}: not valid YAML ({str(e).splitlines()[0]})") from None
+
+
 def read_json(path: Path) -> Any:
     """A JSON file's data; ``AgentFormatError`` naming the file for one that cannot be read, is
     not JSON, nests too deep to parse or holds a key twice (which JSON leaves undefined)."""

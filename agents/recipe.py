@@ -28,8 +28,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 GATE_ROLES = ("power_off", "power_on", "power_off_first", "power_on_down")
 GATE_SETTINGS = ("pedal_below", "first_gear_ratio", "first_pedal_below", "down_pedal_min")
 # Flags the recipe sets itself, per stage.
@@ -55,12 +53,9 @@ def load(path: Path, flag_names: tuple[str, ...]) -> Recipe:
     """The recipe in ``path``, checked: its keys, stage names, flags (among ``flag_names``, not
     one the recipe sets), ``init_from`` stages defined earlier, checkpoints and the gate's roles.
     Raises ``ValueError`` naming the file and the key."""
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as e:
-        raise ValueError(f"{path}: cannot read the recipe ({e})") from None
-    except yaml.YAMLError as e:
-        raise ValueError(f"{path}: not valid YAML ({str(e).splitlines()[0]})") from None
+    from agents.loading import read_yaml
+
+    data = read_yaml(path, "recipe")
     if not isinstance(data, dict) or set(data) - {"stages", "gated"} or not isinstance(data.get("stages"), dict):
         raise ValueError(f"{path}: a recipe is a mapping with 'stages' (a mapping of stage names) and optionally "
                          "'gated'")
