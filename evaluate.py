@@ -280,11 +280,11 @@ def run_all(args: Args, suite_names: list[str], loaded: dict[str, list[dict[str,
                             scenarios=json.dumps(result.scenarios), failure=np.array(result.failure),
                             **{f"trace_{k}": v for k, v in result.traces.items()},
                             **{f"metric_{k}": v for k, v in result.metrics.items()})
+    controller = {suite: summarize_groups(results[(CONTROLLER, suite)]) for suite in suite_names}
     group_rows = [{"policy": label_of(spec, args), "suite": Path(suite).stem, "group": group, **summary,
-                   **against_controller(summary, controller[group])}
+                   **against_controller(summary, controller[suite][group])}
                   for (spec, suite), result in results.items() if suite in suite_names
                   and (spec in args.policy or _is_sweep(spec, scales))
-                  for controller in [summarize_groups(results[(CONTROLLER, suite)])]
                   for group, summary in summarize_groups(result).items()]
     for name, columns, table in (("metrics.csv", COLUMNS, rows), ("groups.csv", GROUP_COLUMNS, group_rows)):
         with open(out / name, "w", newline="") as f:
