@@ -91,11 +91,11 @@ from agents.plan import PlanSpace
 from agents.residual import THROTTLE_SHARE, Correction
 from agents.shaping import PeakJerkShaping
 from ddct_gym import suites
-from ddct_gym.env import ACTION_MODES, RewardWeights
+from ddct_gym.env import ACTION_MODES, COMFORT_JERK, TASK_KWARGS, WIDE, RewardWeights, randomize_argument
 from ddct_gym.metrics import front_work
 from ddct_gym.rollout import rollout, summarize, summarize_groups
 from ddct_gym.sb3 import SB3VecEnv
-from ddct_gym.scenarios import MAX_SPEED_SPREAD, REALISTIC, SHIFTS, parse_shift
+from ddct_gym.scenarios import MAX_SPEED_SPREAD, REALISTIC, SHIFTS, ScenarioDistribution, parse_shift
 
 EPISODE_KEYS = ("friction_work", "peak_jerk", "success")
 VALIDATION_SEED_BASE = 500_000_000  # disjoint from training seeds (< 5e8) and evaluation seeds (>= 1e9)
@@ -635,16 +635,30 @@ def _checked_weights(weights: Any, path: Path, what: str) -> dict[str, float]:
 # Validation
 
 
-def validation_scenarios(shifts: list[str], pedal_range: tuple[float, float]) -> list[dict[str, Any]]:
-    """The fixed validation set of a run on ``shifts`` within ``pedal_range``: shifts as cars meet
-    them (``ddct_gym.scenarios.REALISTIC``, narrowed to the run's shifts and pedals), from a
-    generator seed of their own and with train.py's validation seeds, so that no checkpoint is
-    ever chosen on a test suite."""
+def validation_scenarios(shifts: list[str], pedal_range: tuple[float, float], wide: bool = True
+                         ) -> list[dict[str, Any]]:
+    """The fixed validation set of a run on ``shifts`` within ``pedal_range``, from a generator
+    seed of its own and with train.py's validation seeds, so that no checkpoint is ever chosen on
+    a test suite. A run on the wide cars (``wide``) validates on shifts as cars meet them
+    (``ddct_gym.scenarios.REALISTIC``, narrowed to the run's shifts and pedals); a run on the
+    default cars on the ``robust`` suite's distribution (``suites.ROBUST_RANDOMIZATION``, pedal
+    uniform), which it trains on."""
     released = pedal_range[0] == 0.0
-    distribution = dataclasses.replace(REALISTIC, pedal_range=pedal_range,
-                                       power_off_share=REALISTIC.power_off_share if released else 0.0)
+    if wide:
+        distribution = dataclasses.replace(REALISTIC, pedal_range=pedal_range,
+                                           power_off_share=REALISTIC.power_off_share if released else 0.0)
+    else:
+        distribution = ScenarioDistribution(pedal_range=pedal_range, randomization=suites.ROBUST_RANDOMIZATION)
     return suites.drawn(distribution, suites.VALIDATION_GENERATOR_SEED, suites.VALIDATION_PER_SHIFT,
                         VALIDATION_SEED_BASE, shifts)
+
+
+# A comfortable agent: what train.py reports the first time its validation meets it.
+COMFORT_FLOOR = {"success_rate": 0.99, "comfort_share": 0.95}
+
+
+def meets_comfort_floor(metrics: dict[str, float]) -> bool:
+    return all(metrics[k] >= v for k, v in COMFORT_FLOOR.items())
 
 
 class Validation:
@@ -656,7 +670,8 @@ class Validation:
     so the env runs them without the run's randomization."""
 
     def __init__(self, env_kwargs: dict[str, Any], wrap: Any) -> None:
-        self.scenarios = validation_scenarios(env_kwargs["shifts"], env_kwargs["pedal_range"])
+        wide = randomize_argument(env_kwargs["randomize"]) == WIDE
+        self.scenarios = validation_scenarios(env_kwargs["shifts"], env_kwargs["pedal_range"], wide)
         self.env_kwargs = {k: v for k, v in env_kwargs.items() if k not in DISTRIBUTION_KEYS}
         self.wrap = wrap
         self._sweep: dict[float, Any] | None = None
@@ -1009,14 +1024,16 @@ def main(argv: list[str] | None = None) -> None:
     preset = dict(hp.pop("env_kwargs"))
     comfort_weights = hp.pop("comfort_reward_weights", None)
     curriculum_name = hp.pop("curriculum", None)
-    randomize = {"default": True, "wide": "wide"}.get(args.randomization,
-                                                       args.randomize or preset.get("randomize", False))
+    # What a preset leaves out is the registered task's (TASK_KWARGS), as for gym.make_vec.
+    randomize = {"default": True, "wide": "wide"}.get(
+        args.randomization, args.randomize or preset.get("randomize", TASK_KWARGS["randomize"]))
     env_kwargs = {"shifts": shift_list(args.shifts), "pedal_range": (args.pedal_min, args.pedal_max),
                   "power_off_share": args.power_off_share, "speed_spread": args.speed_spread,
                   "replay_hard": args.replay_hard, "randomize": randomize,
-                  "action_mode": args.action_mode or preset.get("action_mode", "absolute")}
+                  "action_mode": args.action_mode or preset.get("action_mode", TASK_KWARGS["action_mode"])}
     try:
-        env_kwargs["reward_weights"] = reward_weights(args.reward, preset.get("reward_weights"))
+        env_kwargs["reward_weights"] = reward_weights(args.reward, preset.get("reward_weights",
+                                                                              TASK_KWARGS["reward_weights"]))
     except ValueError as e:
         _fail(str(e))
     init = init_source(Path(args.init_from), args.algo, spec, env_kwargs["action_mode"]) if args.init_from else None
@@ -1129,8 +1146,16 @@ def main(argv: list[str] | None = None) -> None:
         def _on_step(self) -> bool:
             if self.next_at is not None and self.num_timesteps >= self.next_at:
                 self.next_at += args.eval_freq
-                for k, v in validation(self.model, vecnorm).items():
+                metrics = validation(self.model, vecnorm)
+                for k, v in metrics.items():
                     self.logger.record(f"validation/{k}", v)
+                if "comfortable_at" not in config and meets_comfort_floor(metrics):
+                    config["comfortable_at"] = {"steps": int(self.num_timesteps),
+                                                "wall_s": time.perf_counter() - t0}
+                    print(f"validation: {100 * metrics['success_rate']:.1f} % success, "
+                          f"{100 * metrics['comfort_share']:.1f} % within {COMFORT_JERK:g} m/s^3 at "
+                          f"{self.num_timesteps} steps, {config['comfortable_at']['wall_s'] / 60:.1f} min of training",
+                          flush=True)
             return True
 
     def extra() -> dict[str, int]:
@@ -1208,6 +1233,11 @@ def main(argv: list[str] | None = None) -> None:
           f"env {100 * timer.seconds / max(wall, 1e-9):.0f} % of the time); wrote {out}")
     if final:
         print("validation:", json.dumps({k: round(v, 3) for k, v in final.items()}))
+    if args.eval_freq:
+        met = config.get("comfortable_at")
+        print(f"comfortable ({COMFORT_FLOOR['success_rate']:.0%} success, {COMFORT_FLOOR['comfort_share']:.0%} within "
+              f"{COMFORT_JERK:g} m/s^3 on the validation): "
+              + (f"first at {met['steps']} steps, {met['wall_s'] / 60:.1f} min" if met else "not reached"))
 
 
 def plot_learning_curve(out: Path) -> None:

@@ -50,7 +50,11 @@ SCRATCH: tuple[Stage, ...] = (
     Stage("randomized", (0.0, 1.0), True, threshold=0.95),
     Stage("comfort", (0.0, 1.0), True, comfort=True),
 )
-CURRICULA: dict[str, tuple[Stage, ...]] = {"scratch": SCRATCH}
+RANDOMIZED_THEN_COMFORT: tuple[Stage, ...] = (
+    Stage("randomized", (0.0, 1.0), True, threshold=0.95),
+    Stage("comfort", (0.0, 1.0), True, comfort=True),
+)
+CURRICULA: dict[str, tuple[Stage, ...]] = {"scratch": SCRATCH, "randomized_then_comfort": RANDOMIZED_THEN_COMFORT}
 
 
 class Schedule:

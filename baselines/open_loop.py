@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from baselines.observations import as_batch, new_episodes
+from baselines.shift_frame import in_shift_frame
 from ddct_gym.engine import EngineMap
 from ddct_gym.env import action_from_commands
 from ddct_gym.observation import INDEX, decode
@@ -51,7 +52,11 @@ class OpenLoopRamp:
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        """Absolute-mode actions (N, 3) float32 for observations (N, 18); (3,) for one (18,)."""
+        """Absolute-mode actions (N, 3) float32 for observations (N, 18); (3,) for one (18,).
+        Shift-frame observations (N, 21) get shift-mode actions through ``InShiftFrame``."""
+        framed = in_shift_frame(self, observation, state, episode_start, deterministic)
+        if framed is not None:
+            return framed
         obs, single = as_batch(observation)
         n = obs.shape[0]
         if n != self._n:

@@ -63,6 +63,7 @@ from typing import Any
 import numpy as np
 
 from baselines.observations import CONTROL_DT, as_batch, new_episodes
+from baselines.shift_frame import in_shift_frame
 from ddct_gym.engine import EngineMap
 from ddct_gym.env import action_from_commands
 from ddct_gym.observation import INDEX, SIZE, decode
@@ -476,10 +477,15 @@ class PaperController:
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
         """Absolute-mode actions (N, 3) float32 for observations (N, 18); (3,) for one (18,).
+        Observations of ``action_mode="shift"`` (N, 21) get shift-mode actions: the same plan,
+        run through ``baselines.shift_frame.InShiftFrame``.
 
         A sub-env starts a new shift plan when ``episode_start`` says so, or when its time
         since the shift command is 0 or went backwards (an autoreset), or on the first call.
         """
+        framed = in_shift_frame(self, observation, state, episode_start, deterministic)
+        if framed is not None:
+            return framed
         obs, single = as_batch(observation)
         n = obs.shape[0]
         if n != self.shift.phase.shape[0]:

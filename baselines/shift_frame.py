@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from ddct_gym.env import shift_action_from_commands
-from ddct_gym.observation import SHIFT_INDEX, SHIFT_SCALE, clutch_frame
+from ddct_gym.observation import SHIFT_INDEX, SHIFT_SCALE, SHIFT_SIZE, clutch_frame
 from ddct_gym.params import DDCTParams
 
 
@@ -43,3 +43,17 @@ class InShiftFrame:
         out = shift_action_from_commands(off_on, now, x[:, 2], obs[:, SHIFT_INDEX["pedal"]])
         return (out[0] if single else out), state
 
+
+
+def in_shift_frame(policy: Any, observation: Any, state: Any, episode_start: np.ndarray | None,
+                   deterministic: bool) -> tuple[np.ndarray, Any] | None:
+    """For a CL1/CL2-frame controller's ``predict``: the shift-mode action of a shift-frame
+    observation (``SHIFT_SIZE`` entries, ``action_mode="shift"``) through one ``InShiftFrame``
+    kept on the controller, or None for a CL1/CL2 observation, which the controller serves
+    itself. So the controllers run on either mode without a wrapper."""
+    if np.shape(observation)[-1:] != (SHIFT_SIZE,):
+        return None
+    frame = getattr(policy, "_in_shift_frame", None)
+    if frame is None:
+        frame = policy._in_shift_frame = InShiftFrame(policy, getattr(policy, "params", None))
+    return frame.predict(observation, state=state, episode_start=episode_start, deterministic=deterministic)

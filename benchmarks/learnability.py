@@ -1,20 +1,19 @@
 """How fast plain PPO learns DDCTShift-v0 from scratch, on three fixed difficulty levels.
 
-PPO from random weights, on the env's own actions in the shift mode, with the scratch preset's
-hyperparameters and learning reward weights (``agents/hyperparams/ppo_scratch.yml``), and no
-curriculum: each level's distribution stays fixed for the whole run.
+PPO from random weights with the hyperparameters of ``agents/hyperparams/ppo.yml`` on the
+registered task (``ddct_gym.env.TASK_KWARGS``: the shift action mode, the progress potential),
+and no curriculum: each level's distribution stays fixed for the whole run.
 
 - level 1: one nominal 1-2 upshift at pedal 0.3 (the paper's first case, at its schedule speed);
 - level 2: the ten shift types on the nominal car, pedal uniform in [0, 1];
-- level 3: the ten shift types under randomized mass, friction and grade (the distribution
-  the ``robust`` suite is drawn from).
+- level 3: the ten shift types under randomized mass, friction and grade (the registered task).
 
 For each level it prints the env steps and the wall-clock seconds until the training success
 rate (over the last ``--window`` ended shifts) first reaches 90 % and then 99 %, or "-" when the
 level's step budget ran out first.
 
     python benchmarks/learnability.py [--levels 1 2 3] [--max-steps 8000000] [--seed 0]
-    python benchmarks/learnability.py --levels 1 --action-mode absolute --progress 0   # an ablation
+    python benchmarks/learnability.py --levels 1 --progress-discount 0.995   # an ablation
 """
 
 from __future__ import annotations
@@ -32,6 +31,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # train.py sits at the top of the checkout
 import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
 import train
+from ddct_gym.env import TASK_KWARGS
 from ddct_gym.sb3 import SB3VecEnv
 
 LEVELS: dict[int, dict[str, Any]] = {
@@ -43,26 +43,28 @@ MARKS = (0.9, 0.99)
 
 
 def learn_level(level: int, max_steps: int, seed: int, window: int, action_mode: str | None = None,
-                progress: float | None = None) -> dict[float, tuple[int, float]]:
+                progress: float | None = None, progress_discount: float | None = None
+                ) -> dict[float, tuple[int, float]]:
     """Train on one level; the (steps, seconds) at which each success mark was first reached.
-    ``action_mode`` and ``progress`` (the potential's weight) replace the preset's, for ablations."""
+    ``action_mode``, ``progress`` (the potential's weight) and ``progress_discount`` replace the
+    registered task's, for ablations."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    hp = train.load_hyperparams(train.parse_args(["--agent", "scratch"]))
-    preset = hp.pop("env_kwargs")
-    for key in ("comfort_reward_weights", "curriculum", "n_timesteps"):
+    hp = train.load_hyperparams(train.parse_args(["--agent", "plain"]))
+    for key in ("env_kwargs", "n_timesteps"):
         hp.pop(key, None)
     n_envs = int(hp.pop("n_envs"))
     normalize = hp.pop("normalize")
     policy = hp.pop("policy")
-    learning = dict(preset["reward_weights"])
-    if progress is not None:
-        learning["progress"] = progress
-    weights = train.reward_weights(",".join(f"{k}={v}" for k, v in learning.items()))
-    venv = gym.make_vec("DDCTShift-v0", num_envs=n_envs, action_mode=action_mode or preset["action_mode"],
-                        reward_weights=weights, **LEVELS[level])
+    hp["policy_kwargs"] = train.policy_kwargs_for_sb3(hp["policy_kwargs"])
+    weights = dict(TASK_KWARGS["reward_weights"])
+    for name, value in (("progress", progress), ("progress_discount", progress_discount)):
+        if value is not None:
+            weights[name] = value
+    kwargs = {**LEVELS[level], "reward_weights": weights, **({"action_mode": action_mode} if action_mode else {})}
+    venv = gym.make_vec("DDCTShift-v0", num_envs=n_envs, **kwargs)
     adapter = SB3VecEnv(venv, final_info_keys=("success",))
     adapter.seed(seed)
     env = VecNormalize(VecMonitor(adapter), gamma=hp["gamma"], **normalize)
@@ -96,9 +98,11 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--window", type=int, default=500, help="ended shifts the success rate is taken over")
     parser.add_argument("--action-mode", choices=("absolute", "delta", "shift"), default=None,
-                        help="ablation: another action mode than the preset's shift mode")
+                        help="ablation: another action mode than the task's shift mode")
     parser.add_argument("--progress", type=float, default=None,
                         help="ablation: another weight of the progress potential (0: off)")
+    parser.add_argument("--progress-discount", type=float, default=None,
+                        help="ablation: another discount of the progress potential (the task's: 1)")
     parser.add_argument("--torch-threads", type=int, default=2)
     args = parser.parse_args()
     import torch
@@ -107,7 +111,8 @@ def main() -> None:
     print("| level | 90 % success: steps | s | 99 % success: steps | s |")
     print("|---|---|---|---|---|")
     for level in args.levels:
-        reached = learn_level(level, args.max_steps, args.seed, args.window, args.action_mode, args.progress)
+        reached = learn_level(level, args.max_steps, args.seed, args.window, args.action_mode, args.progress,
+                              args.progress_discount)
         cells = [f"{reached[m][0]:,} | {reached[m][1]:.0f}" if m in reached else "- | -" for m in MARKS]
         print(f"| {level} | {' | '.join(cells)} |", flush=True)
 

@@ -8,9 +8,12 @@ __all__ = ["ActuatorConfig", "DDCTParams", "Driveline", "EngineMap"]
 
 import gymnasium as _gym
 
+from ddct_gym.env import TASK_KWARGS as _TASK_KWARGS
+
 if "DDCTShift-v0" not in _gym.registry:
     _gym.register(
         id="DDCTShift-v0",
         entry_point="ddct_gym.env:DDCTShiftEnv",
         vector_entry_point="ddct_gym.env:DDCTShiftVectorEnv",
+        kwargs=_TASK_KWARGS,
     )

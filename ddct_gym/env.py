@@ -17,13 +17,13 @@ Ten shift types (``"1-2"`` ... ``"5-6"``, ``"2-1"`` ... ``"6-5"``), power-on and
 ``Box(-1, 1, (3,), float32)``. Values outside [-1, 1] are clipped; NaN, inf or a wrong shape
 raise ``ValueError``. Three modes (``action_mode``):
 
-- ``"absolute"`` (default): (CL1 force, CL2 force, throttle), ``x = clip((a + 0.9) / 1.9, 0, 1)``,
+- ``"absolute"`` (the classes' default): (CL1 force, CL2 force, throttle), ``x = clip((a + 0.9) / 1.9, 0, 1)``,
   force ``= clutch_force_max * x`` (N), throttle ``= x``; the dead band at the bottom makes
   "fully open" reachable without perfect precision. ``action_from_commands`` inverts it.
 - ``"delta"``: (CL1, CL2, throttle); each step adds ``a * 300 N`` to each force and ``a * 0.05``
   to the throttle (clipped to their ranges): the zero action holds the current commands.
-- ``"shift"``: the shift's own frame, (off-going force rate, oncoming force rate, throttle
-  intervention), made for learning from scratch. Each force action moves its applied force by
+- ``"shift"`` (the registered task's): the shift's own frame, (off-going force rate, oncoming
+  force rate, throttle intervention), made for learning from scratch. Each force action moves its applied force by
   ``a * 300 N`` per step (clipped to [0, ``clutch_force_max``]): the zero action holds, a held
   negative action opens the clutch fully, and how gently a clutch engages is how small the
   action is. The throttle action is an engine intervention with a wide "none" band: for
@@ -135,7 +135,13 @@ episode (``ddct_gym.thermal``; docs/physics.md, Clutch heat).
 
 ## Arguments
 
-``gymnasium.make("DDCTShift-v0", ...)`` / ``gymnasium.make_vec("DDCTShift-v0", num_envs=N, ...)``:
+``gymnasium.make("DDCTShift-v0", ...)`` / ``gymnasium.make_vec("DDCTShift-v0", num_envs=N, ...)``
+build the registered task: the classes with ``TASK_KWARGS``, i.e. ``action_mode="shift"``,
+``randomize="default"`` and ``reward_weights=TASK_REWARD_WEIGHTS`` (the defaults below plus the
+progress potential at 300, undiscounted), which PPO learns from random weights (docs/agents.md).
+Arguments given override them; ``randomize=False`` gives the paper's car. ``DDCTShiftEnv`` and
+``DDCTShiftVectorEnv`` built directly keep the bare defaults listed here (the absolute mode, the
+nominal car, no shaping), which the fixed suites and the evaluation use.
 
 - ``params``: nominal ``DDCTParams`` or a dict of its fields (default: the paper's Table 1
   plus the assumed values).
@@ -275,6 +281,13 @@ class RewardWeights:
         if not math.isfinite(worst):
             raise ValueError(f"RewardWeights {self}: weights this large overflow a shift's reward to -inf; scale "
                              "them down")
+
+
+# The task as registered: what ``gymnasium.make("DDCTShift-v0")`` builds with no arguments (the
+# module docstring, Arguments). The classes' own defaults stay the bare contract.
+TASK_REWARD_WEIGHTS = RewardWeights(progress=300.0, progress_discount=1.0)
+TASK_KWARGS: dict[str, Any] = {"action_mode": "shift", "randomize": "default",
+                               "reward_weights": dataclasses.asdict(TASK_REWARD_WEIGHTS)}
 
 
 class ResetNeededError(gym.error.ResetNeeded, RuntimeError):
