@@ -172,7 +172,7 @@ def test_converting_a_trusted_legacy_folder_keeps_its_actions(tmp_path, capsys):
 
     folder = tmp_path / "legacy"
     folder.mkdir()
-    venv = VecNormalize(DummyVecEnv([lambda: gym.make("DDCTShift-v0")]), norm_obs=True, norm_reward=True)
+    venv = VecNormalize(DummyVecEnv([lambda: gym.make("DDCTShift-v0", action_mode="absolute")]), norm_obs=True, norm_reward=True)
     venv.obs_rms.mean = np.linspace(-1, 1, 18)
     venv.obs_rms.var = np.linspace(0.2, 3.0, 18)
     model = PPO("MlpPolicy", venv, seed=3, device="cpu",

@@ -87,7 +87,7 @@ def test_predict_api_single_and_batched():
 
 def test_single_env_episode_matches_the_batched_run():
     """A sub-env's actions depend only on its own observations (per-env state, any batch size)."""
-    env = gymnasium.make("DDCTShift-v0")
+    env = gymnasium.make("DDCTShift-v0", action_mode="absolute", randomize=False)  # as rollout runs it
     policy = PaperController()
     obs, _ = env.reset(seed=3, options=PAPER[0])
     done, info = False, {}

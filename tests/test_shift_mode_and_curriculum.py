@@ -26,6 +26,7 @@ from ddct_gym.env import (
     SHIFT_HAND_BACK_RATE,
     SHIFT_THROTTLE_RATE,
     SLIP_SCALE,
+    TASK_REWARD_WEIGHTS,
     DDCTShiftVectorEnv,
     RewardWeights,
 )
@@ -152,7 +153,7 @@ def test_shift_frame_observation_swaps_the_clutches():
 def test_vector_equals_singles_shift_mode():
     """The native vector env in the shift mode equals single envs step for step, across
     autoresets with successes (the controller in the shift frame, noisy) and failures."""
-    n, kwargs = 4, {"action_mode": "shift", "randomize": True}
+    n, kwargs = 4, {"action_mode": "shift", "randomize": True, "reward_weights": TASK_REWARD_WEIGHTS}
     venv = DDCTShiftVectorEnv(n, **kwargs)
     singles = [gymnasium.make("DDCTShift-v0", **kwargs) for _ in range(n)]
     vobs, _ = venv.reset(seed=7)
