@@ -27,6 +27,12 @@ run): on a machine shared with other jobs, single runs can differ by a third.
 then every autoreset computes the step matrices of a new parameter set, and the ``resets us``
 column (the autoresets' part of the step) shows what that costs.
 
+``--ratios`` prints only the rates on randomized cars (``default`` and ``wide``) over the rate
+on nominal cars, the three envs stepped in turn in one process (one step each, so they share
+the machine's load):
+
+    python benchmarks/bench_env.py --ratios --sizes 4096 --policy paper [--steps 200] [--repeats 3]
+
 ``--reference`` runs the driveline's per-vehicle reference products instead of the grouped
 ones, for an A/B comparison under the same machine load.
 """
@@ -35,6 +41,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -187,6 +194,24 @@ def time_vector(n: int, steps: int, mode: str, policy: str, randomize: bool | st
             events.resolutions / per_step, events.resolution_seconds / max(events.resolutions, 1))
 
 
+def paired_rates(n: int, steps: int, mode: str, policy: str, cars: Sequence[str]) -> dict[str, float]:
+    """Env-steps/s of one vector env per kind of car (``off``: nominal; or a randomization),
+    stepped in turn, one step each, so that every env sees the same machine load."""
+    envs = {car: DDCTShiftVectorEnv(num_envs=n, action_mode=mode, randomize=False if car == "off" else car)
+            for car in cars}
+    obs = {car: env.reset(seed=0)[0] for car, env in envs.items()}
+    actions = {car: Actions(n, steps + 1, policy) for car in cars}
+    seconds = dict.fromkeys(cars, 0.0)
+    for k in range(steps + 1):
+        for car, env in envs.items():
+            action = actions[car](k, obs[car])
+            start = time.perf_counter()
+            obs[car] = env.step(action)[0]
+            if k:  # the first step builds the plans
+                seconds[car] += time.perf_counter() - start
+    return {car: n * steps / seconds[car] for car in cars}
+
+
 def time_single(steps: int, mode: str, policy: str, randomize: bool | str = False) -> tuple[float, float]:
     env = DDCTShiftEnv(action_mode=mode, randomize=randomize)
     obs, _ = env.reset(seed=0)
@@ -287,7 +312,12 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=1, help="measure each row this many times, keep the fastest")
     parser.add_argument("--randomize", default="off", choices=("off", "default", "wide"),
                         help="each episode's car drawn from robust's ranges (default) or the wide ones")
+    parser.add_argument("--ratios", action="store_true",
+                        help="only the randomized cars' rates over the nominal cars', stepped in turn in one process")
     args = parser.parse_args()
+    if args.ratios:
+        print_ratios(args)
+        return
     if args.reference:
         import functools
 
@@ -325,6 +355,21 @@ def main() -> None:
         per = time_sync(n, max(10, args.steps // 10), args.action_mode, args.policy)
         ratio = f" (native is {native[n] / (n / per):.0f}x)" if n in native else ""
         print(f"SyncVectorEnv N={n}: {n / per:,.0f} env-steps/s{ratio}")
+
+
+def print_ratios(args: argparse.Namespace) -> None:
+    """Per size: env-steps/s on nominal cars and on each randomization, the envs stepped in
+    turn (``--repeats`` rounds, the median ratio of the rounds)."""
+    cars = ("off", "default", "wide")
+    print(f"{args.policy} actions, action_mode={args.action_mode}: env-steps/s, cars stepped in turn; "
+          f"ratio over nominal cars (median of {args.repeats} rounds of {args.steps} steps)")
+    print(f"{'N':>6} {'nominal':>10} {'default':>10} {'wide':>10} {'default/nom':>12} {'wide/nom':>9}")
+    for n in args.sizes:
+        rounds = [paired_rates(n, args.steps, args.action_mode, args.policy, cars) for _ in range(args.repeats)]
+        rate = {car: float(np.median([r[car] for r in rounds])) for car in cars}
+        ratio = {car: float(np.median([r[car] / r["off"] for r in rounds])) for car in cars}
+        print(f"{n:>6} {rate['off']:>10,.0f} {rate['default']:>10,.0f} {rate['wide']:>10,.0f} "
+              f"{ratio['default']:>12.2f} {ratio['wide']:>9.2f}")
 
 
 if __name__ == "__main__":

@@ -331,6 +331,21 @@ def _discretize(a: np.ndarray, b: np.ndarray, cg: np.ndarray, h: float) -> tuple
     return m, g1
 
 
+def _lowest_event(y: np.ndarray) -> Any:
+    """A function giving each row's lowest event function of the outputs ``y`` (n, 12) as they
+    are when it is called (into one buffer). Three element-wise minima of the four strided
+    columns cost a fraction of one reduction along the rows."""
+    events = [y[:, G_SLIP1 + i] for i in range(4)]
+    low, other = np.empty(y.shape[0]), np.empty(y.shape[0])
+
+    def lowest() -> np.ndarray:
+        np.minimum(events[0], events[1], out=low)
+        np.minimum(events[2], events[3], out=other)
+        return np.minimum(low, other, out=low)
+
+    return lowest
+
+
 def _event_values(cgz: np.ndarray, cg0: np.ndarray, z: np.ndarray, fresh: np.ndarray | None) -> np.ndarray:
     """Event functions g (n, 4) at states z; the one that just fired (``fresh`` >= 0; None:
     none did) is masked, since it starts at zero."""
@@ -931,6 +946,17 @@ class Driveline:
         return (self._road_rolling[idx] * np.sign(omega_w) + self._road_grade[idx]
                 + self._drag[idx] * omega_w * np.abs(omega_w))
 
+    def use_per_vehicle_products(self, on: bool) -> None:
+        """Run every vehicle's substeps as its own product (``on``: the reference arithmetic) or
+        as grouped products (off). Grouping gains only where vehicles share a matrix: with a
+        parameter set per vehicle each group is one vehicle, and the per-vehicle products are the
+        faster path. Both are exact and agree to rounding; each is the same for a vehicle in
+        any batch."""
+        self.reference = bool(on)
+        self._plan = None
+        if self.reference:
+            self._use_per_vehicle()
+
     def _use_per_vehicle(self) -> None:
         """Allocate (and fill for the vehicles already reset) the per-vehicle step matrices of
         the reference and actuated substeps."""
@@ -1322,11 +1348,11 @@ class Driveline:
             y3 = np.empty((ids.size, 1, N_Y))
             first, count = start, self.substeps - int(start.min())
         v3, y = w[:, None, :N_V], y3[:, 0, :]
-        y_events, y_state, w_state = y[:, G_SLIP1:], y[:, :N_STATE], w[:, :N_STATE]
+        y_state, w_state = y[:, :N_STATE], w[:, :N_STATE]
         y_engine, w_engine = y[:, W_E], w[:, W_E]
         rise = np.empty((w.shape[0], 1))
         hold = np.empty((w.shape[0], N_Y))
-        minimum = np.minimum.reduce
+        lowest = _lowest_event(y)
         stopped: list[np.ndarray] = []
         stopped_at: list[np.ndarray] = []
         stopped_end: list[np.ndarray] = []
@@ -1341,8 +1367,8 @@ class Driveline:
             np.subtract(y_engine, w_engine, out=rise[:, 0])
             np.multiply(rise, g1_slope, out=hold)
             np.add(y, hold, out=y)
-            if minimum(y_events, axis=None) < 0.0:
-                hit = np.flatnonzero(y_events.min(axis=1) < 0.0)
+            if lowest().min() < 0.0:
+                hit = np.flatnonzero(lowest() < 0.0)
                 stopped.append(hit)
                 stopped_at.append(first[hit] + j)
                 stopped_end.append(y[hit].copy())
@@ -1376,8 +1402,9 @@ class Driveline:
         w = self._w
         v3, y3 = w[:, None, :N_V], self._y
         y = y3[:, 0, :]
-        y_events, y_state, w_state = y[:, G_SLIP1:], y[:, :N_STATE], w[:, :N_STATE]
+        y_state, w_state = y[:, :N_STATE], w[:, :N_STATE]
         y_engine, w_engine = y[:, W_E], w[:, W_E]
+        lowest = _lowest_event(y)
         rise = np.empty((self.num_vehicles, 1))
         hold = np.empty((self.num_vehicles, N_Y))
         for i in range(self.substeps):
@@ -1388,8 +1415,8 @@ class Driveline:
             np.subtract(y_engine, w_engine, out=rise[:, 0])
             np.multiply(rise, self._g1_slope, out=hold)
             np.add(y, hold, out=y)
-            if y_events.min() < 0.0:
-                ids = np.flatnonzero(y_events.min(axis=1) < 0.0)
+            if lowest().min() < 0.0:
+                ids = np.flatnonzero(lowest() < 0.0)
                 self._resolve_events(ids, np.full(ids.size, i * self.h))
             w_state[...] = y_state
             if log is not None:
