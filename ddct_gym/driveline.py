@@ -1397,8 +1397,145 @@ class Driveline:
         return vehicles, at
 
     def _substeps_actuated(self, log: np.ndarray | None) -> None:
-        """The substeps of one control step with actuator dynamics: the inputs change every
-        substep, so events are resolved in the substep they occur in."""
+        """The substeps of one control step with actuator dynamics. The clutch dynamics do not
+        depend on the state, so every substep's clutch inputs are computed first and events are
+        deferred across substeps as without actuators (one resolution per pass); an engine lag
+        follows the engine speed, and its events are resolved in the substep they occur in."""
+        if self._engine_lag > 0:
+            self._substeps_engine_lag(log)
+            return
+        inputs = self._clutch_inputs()
+        ids, start = None, None
+        while True:
+            frozen, at, unlock = self._actuated_pass(ids, start, inputs, log)
+            if frozen.size == 0:
+                break
+            fired = at[unlock] // self.substeps
+            at[unlock] %= self.substeps
+            self._set_substep_inputs(frozen, at, inputs)
+            if unlock.size:
+                # A clutch that no longer holds at its substep's start unlocks there and runs
+                # that substep in the new mode.
+                veh = frozen[unlock]
+                self._transition(veh, fired, self._w[veh, :N_STATE].copy(), at[unlock] * self.h)
+                at[unlock] -= 1
+            met = np.setdiff1d(np.arange(frozen.size), unlock, assume_unique=True)
+            if met.size:
+                veh = frozen[met]
+                self._resolve_events(veh, at[met] * self.h)
+                self._w[veh, :N_STATE] = self._y[veh, 0, :N_STATE]
+                if log is not None:
+                    log[veh, at[met] + 1] = self._w[veh][:, _LOG_COLUMNS]
+            more = at + 1 < self.substeps
+            ids, start = frozen[more], at[more] + 1
+            if ids.size == 0:
+                break
+        self._set_substep_inputs(self._all, np.full(self.num_vehicles, self.substeps - 1), inputs)
+
+    def _clutch_inputs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Kinetic torques and static capacities (substeps, N, 2) of every substep of this
+        control step from the clutch dynamics; leaves ``force`` at the last substep's."""
+        kinetic = np.empty((self.substeps, self.num_vehicles, 2))
+        capacity = np.empty_like(kinetic)
+        for i in range(self.substeps):
+            self.force[:] = self._clutch_step()
+            np.multiply(self.force, self._kinetic_per_newton, out=kinetic[i])
+            np.multiply(self.force, self._static_per_newton, out=capacity[i])
+        return kinetic, capacity
+
+    def _set_substep_inputs(self, veh: np.ndarray, at: np.ndarray, inputs: tuple[np.ndarray, np.ndarray]) -> None:
+        """The clutch inputs of substep ``at`` (per vehicle) into w for vehicles ``veh``."""
+        kinetic, capacity = inputs[0][at, veh], inputs[1][at, veh]
+        self._kinetic[veh] = kinetic
+        self._w[veh, U_TCL1:U_TCL2 + 1] = kinetic * self.slip_dir[veh]
+        self._w[veh, U_CAP1:U_CAP2 + 1] = capacity
+
+    def _actuated_pass(self, ids: np.ndarray | None, start: np.ndarray | None,
+                       inputs: tuple[np.ndarray, np.ndarray], log: np.ndarray | None
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``_substep_pass`` with the clutch inputs of each substep and the capacity check at
+        each substep's start. Returns the stopped vehicles, the substep each stopped in, and
+        the positions among them of those whose clutch unlocked (their ``at`` is the capacity
+        function that fired times ``substeps`` plus the substep)."""
+        whole = ids is None
+        kinetic, capacity = inputs
+        if whole:
+            veh, n, first = self._all, self.num_vehicles, np.zeros(self.num_vehicles, dtype=np.int64)
+            w, m_eff, g1_slope, check, dirs = self._w, self._m_eff, self._g1_slope, self._check_cur, self.slip_dir
+        else:
+            veh, n, first = ids, ids.size, start
+            w, m_eff, g1_slope, check, dirs = (self._w[ids], self._m_eff[ids], self._g1_slope[ids],
+                                               self._check_cur[ids], self.slip_dir[ids])
+        y3 = np.empty((n, 1, N_Y))
+        v3, y = w[:, None, :N_V], y3[:, 0, :]
+        y_state, w_state = y[:, :N_STATE], w[:, :N_STATE]
+        y_engine, w_engine = y[:, W_E], w[:, W_E]
+        w_torque, w_capacity = w[:, U_TCL1:U_TCL2 + 1], w[:, U_CAP1:U_CAP2 + 1]
+        lowest = _lowest_event(y)
+        rise, hold = np.empty((n, 1)), np.empty((n, N_Y))
+        running = np.ones(n, dtype=bool)
+        stopped: list[np.ndarray] = []
+        stopped_at: list[np.ndarray] = []
+        stopped_end: list[np.ndarray | None] = []
+        saved: list[np.ndarray] = []
+        for j in range(self.substeps - int(first.min())):
+            sub = first + j
+            if whole:
+                np.multiply(kinetic[j], dirs, out=w_torque)
+                w_capacity[...] = capacity[j]
+                live = running
+            else:
+                np.minimum(sub, self.substeps - 1, out=sub)
+                live = running & (first + j < self.substeps)
+                m_eff[~live] = self._hold_matrix
+                np.multiply(kinetic[sub, veh], dirs, out=w_torque)
+                w_capacity[...] = capacity[sub, veh]
+            g = np.matmul(w[:, None, :], check)[:, 0]
+            if g.min() < 0.0:
+                cols = np.flatnonzero((g.min(axis=1) < 0.0) & live)
+                if cols.size:
+                    fired = np.where(g[cols, 0] < 0.0, G_CAP_MINUS - G_SLIP1, G_CAP_PLUS - G_SLIP1)
+                    stopped.append(cols)
+                    stopped_at.append(fired * self.substeps + sub[cols])
+                    stopped_end.append(None)
+                    if whole:
+                        saved.append(m_eff[cols].copy())
+                    running[cols] = False
+                    m_eff[cols] = self._hold_matrix
+            np.matmul(v3, m_eff, out=y3)
+            np.subtract(y_engine, w_engine, out=rise[:, 0])
+            np.multiply(rise, g1_slope, out=hold)
+            np.add(y, hold, out=y)
+            if lowest().min() < 0.0:
+                hit = np.flatnonzero(lowest() < 0.0)
+                stopped.append(hit)
+                stopped_at.append(sub[hit])
+                stopped_end.append(y[hit].copy())
+                if whole:
+                    saved.append(m_eff[hit].copy())
+                running[hit] = False
+                m_eff[hit] = self._hold_matrix
+                y_state[hit] = w_state[hit]
+            w_state[...] = y_state
+            if log is not None:
+                on = np.flatnonzero(live & running) if not whole or stopped else slice(None)
+                log[veh[on], sub[on] + 1] = w[on][:, _LOG_COLUMNS]
+        if whole:
+            for cols, rows in zip(stopped, saved, strict=True):
+                m_eff[cols] = rows
+        else:
+            self._w[veh, :N_STATE] = w_state
+        if not stopped:
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        met = [(c, e) for c, e in zip(stopped, stopped_end, strict=True) if e is not None]
+        if met:
+            self._y[veh[np.concatenate([c for c, _ in met])], 0] = np.concatenate([e for _, e in met])
+        unlocked = np.concatenate([np.full(c.size, e is None) for c, e in zip(stopped, stopped_end, strict=True)])
+        return veh[np.concatenate(stopped)], np.concatenate(stopped_at), np.flatnonzero(unlocked)
+
+    def _substeps_engine_lag(self, log: np.ndarray | None) -> None:
+        """The substeps of one control step with an engine lag: the inputs change every
+        substep with the engine speed, so events are resolved in the substep they occur in."""
         w = self._w
         v3, y3 = w[:, None, :N_V], self._y
         y = y3[:, 0, :]
@@ -1440,21 +1577,22 @@ class Driveline:
     def _actuate(self) -> None:
         """One substep of the optional actuator dynamics (held within the substep)."""
         h = self.h
-        if self._any_lag or self._any_rate:
-            target = self.force_command
-            if self._any_lag:
-                lagged = self.force + (target - self.force) * self._lag_gain
-                target = lagged if self._all_lag else np.where(self._has_lag, lagged, target)
-            if self._any_rate:
-                target = np.clip(target, self.force - self._rate_step, self.force + self._rate_step)
-            self.force[:] = target
-        else:
-            self.force[:] = self.force_command
+        self.force[:] = self._clutch_step()
         self._set_inputs(slice(None))
         if self._engine_lag > 0:
             demand = self.engine.torque(self._w[:, W_E], self.throttle) * self._engine_factor
             self.engine_torque_state += (demand - self.engine_torque_state) * -np.expm1(-h / self._engine_lag)
             self._offset[:, 0] = self.engine_torque_state
+
+    def _clutch_step(self) -> np.ndarray:
+        """The clutch forces after one substep of the clutch dynamics (lag, then rate limit)."""
+        target = self.force_command
+        if self._any_lag:
+            lagged = self.force + (target - self.force) * self._lag_gain
+            target = lagged if self._all_lag else np.where(self._has_lag, lagged, target)
+        if self._any_rate:
+            target = np.clip(target, self.force - self._rate_step, self.force + self._rate_step)
+        return target
 
     def _unlock_at_step_start(self, t0: float = 0.0) -> None:
         """Unlock clutches whose capacity no longer holds the constraint torque at t0."""
