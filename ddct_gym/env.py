@@ -505,6 +505,15 @@ def shift_action_from_commands(force: np.ndarray, force_now: np.ndarray, throttl
     return np.concatenate((u_force, u_throttle[..., None]), -1).clip(-1.0, 1.0).astype(np.float32)
 
 
+def _normals(rngs: Sequence[np.random.Generator], which: Sequence[int]) -> np.ndarray:
+    """One vector of standard normals per measured signal from each generator ``rngs[k]``, k in
+    ``which``, filled into one array (as each generator's ``standard_normal(size)`` would draw)."""
+    noise = np.empty((len(which), ob.MEASURED.size))
+    for row, k in zip(noise, which, strict=True):
+        rngs[k].standard_normal(out=row)
+    return noise
+
+
 class ShiftCore:
     """Batched episode logic of DDCTShift-v0 on one ``Driveline``: scenarios, actions,
     observation, reward, termination and info. The single env is the batch of one; the
@@ -891,12 +900,10 @@ class ShiftCore:
             std = self._noise[self._rows[idx]]
             noisy = std > 0
             if noisy.all():
-                noise = np.stack([rngs[k].standard_normal(ob.MEASURED.size) for k in range(std.size)])
-                scaled[:, ob.MEASURED] += std[:, None] * noise
+                scaled[:, ob.MEASURED] += std[:, None] * _normals(rngs, range(std.size))
             elif noisy.any():
                 on = np.flatnonzero(noisy)
-                noise = np.stack([rngs[k].standard_normal(ob.MEASURED.size) for k in on.tolist()])
-                scaled[np.ix_(on, ob.MEASURED)] += std[on, None] * noise
+                scaled[np.ix_(on, ob.MEASURED)] += std[on, None] * _normals(rngs, on.tolist())
         if self.obs_delay:
             self._prev_obs[idx] = self._obs[idx]
         np.maximum(scaled, self._obs_low, out=scaled)

@@ -53,3 +53,40 @@ def test_bad_actuator_settings_raise():
         ActuatorConfig(clutch_time_constant=-1.0)
     with pytest.raises(ValueError, match="rate_limit"):
         ActuatorConfig(clutch_rate_limit=0.0)
+
+
+def _wide_run(in_substep: bool, record: bool, n: int = 96, steps: int = 110) -> tuple[np.ndarray, list, np.ndarray]:
+    """Episodes of the wide randomization (per-vehicle clutch lag and rate limit) under the
+    paper controller with random actions mixed in; the trajectory of every observable."""
+    from baselines import PaperController
+    from ddct_gym.env import DDCTShiftVectorEnv
+
+    env = DDCTShiftVectorEnv(num_envs=n, randomize="wide")
+    dl = env.core.driveline
+    dl.record = record
+    if in_substep:  # the loop that resolves each event in its own substep
+        dl._substeps_actuated = dl._substeps_engine_lag
+    obs, _ = env.reset(seed=3)
+    controller, rng = PaperController(), np.random.default_rng(0)
+    out = []
+    for _ in range(steps):
+        action = controller.predict(obs)[0]
+        action = np.where(rng.random((n, 1)) < 0.2, rng.uniform(-1, 1, (n, 3)), action).astype(np.float32)
+        obs, reward, *_ = env.step(action)
+        out.append(np.concatenate([dl.state.ravel(), dl.friction_work.ravel(), dl.lock, dl.signals.ravel(),
+                                   dl.force.ravel(), obs.ravel(), reward]))
+    return np.array(out), dl.events, dl.last_substeps
+
+
+@pytest.mark.parametrize("record", [False, True])
+def test_clutch_dynamics_with_events_deferred_equal_events_resolved_in_their_substep(record):
+    """Every substep's clutch inputs are computed first and events wait for one batched
+    resolution per pass; bit for bit the same as resolving each in the substep it occurs in
+    (unlocks at a substep's start, locks and reversals within one)."""
+    deferred, events, substeps = _wide_run(False, record)
+    in_substep, events_ref, substeps_ref = _wide_run(True, record)
+    np.testing.assert_array_equal(deferred, in_substep)
+    if record:
+        assert sorted(events) == sorted(events_ref)
+        assert {kind[:-1] for _, _, kind in events} == {"lock", "unlock", "reverse"}
+        np.testing.assert_array_equal(substeps, substeps_ref)

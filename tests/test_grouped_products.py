@@ -205,3 +205,43 @@ def test_without_the_c_functions_the_public_wrappers_are_chosen(monkeypatch):
 
     monkeypatch.setattr(driveline.importlib, "import_module", missing)
     assert driveline.array_kernels() == (np.einsum, np.clip)
+
+
+def test_randomized_masses_run_the_per_vehicle_products():
+    """A drawn mass gives each episode its own step matrices: the env then runs the per-vehicle
+    (reference) products, and the grouped ones again when no mass is drawn."""
+    from ddct_gym.env import DDCTShiftVectorEnv
+    from ddct_gym.scenarios import Randomization
+
+    env = DDCTShiftVectorEnv(num_envs=4, randomize="default")
+    assert env.core.driveline.reference
+    env.set_distribution(randomize=Randomization(mass=None))
+    assert not env.core.driveline.reference
+    assert not DDCTShiftVectorEnv(num_envs=4).core.driveline.reference
+
+
+def _crossover_per_vehicle(params, steps=60):
+    dl = Driveline(len(params))
+    dl.use_per_vehicle_products(True)
+    init = dl.reset(1, 2, 1, 17.51 / 3.6, 0.3, params=params)
+    out = []
+    for k in range(steps):
+        a = min(k / 25.0, 1.0)
+        force = np.stack((init["force"][:, 0] * (1.0 - a), np.full(dl.num_vehicles, 3500.0 * a)), axis=1)
+        dl.step(force, init["throttle"])
+        out.append(np.concatenate((dl.state[0], dl.signals[0], dl.friction_work[0], [dl.lock[0]])))
+    return np.array(out)
+
+
+def test_per_vehicle_products_compute_a_vehicle_the_same_in_any_batch():
+    """Switched on, the per-vehicle products give vehicle 0 the same trajectory alone and among
+    40 other parameter sets, bit for bit, and the reference driveline's."""
+    alone = _crossover_per_vehicle([BASE])
+    masses = [BASE] + [DDCTParams(vehicle_mass=1000.0 + 20.0 * i) for i in range(1, 41)]
+    np.testing.assert_array_equal(_crossover_per_vehicle(masses), alone)
+    ref = Driveline(1, reference=True)
+    init = ref.reset(1, 2, 1, 17.51 / 3.6, 0.3)
+    for k in range(60):
+        a = min(k / 25.0, 1.0)
+        ref.step(np.stack((init["force"][:, 0] * (1.0 - a), np.full(1, 3500.0 * a)), axis=1), init["throttle"])
+    np.testing.assert_array_equal(ref.state[0], alone[-1, :6])
