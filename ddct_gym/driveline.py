@@ -91,11 +91,16 @@ Actuator dynamics (``ActuatorConfig``; per-vehicle clutch lag and rate limit thr
 ``set_clutch_actuators``) change the forces or the engine torque every substep (an engine
 lag replaces the map's torque by the lag's state, held over the substep). While any vehicle
 has them, every vehicle runs the actuated substeps: one per-vehicle 13 x 12 product per
-substep with the loads folded into the matrix anew and the locked clutches checked each
-substep, events resolved in the substep they occur in; the friction work of a stretch
-without events uses the clutch torque of its last substep. ``Driveline(reference=True)``
-runs the same per-vehicle products without actuators, events batched across substeps as
-above: the reference arithmetic the grouped products are tested against.
+substep with the loads folded into the matrix and the locked clutches checked at each
+substep's start. The clutch dynamics do not depend on the state, so the clutch inputs of all
+ten substeps are computed first and events are batched across substeps as above (a clutch that
+unlocks at a substep's start is taken back there and runs that substep in its new mode); an
+engine lag follows the engine speed, and its events are resolved in the substep they occur
+in. The friction work of a stretch without events uses the clutch torque of its last
+substep. ``Driveline(reference=True)`` (or ``use_per_vehicle_products(True)``) runs the same
+per-vehicle products without actuators, events batched across substeps as above: the
+reference arithmetic the grouped products are tested against, and the faster one when every
+vehicle has its own parameters (the env uses it when it draws each car's mass).
 
 Truth signals are rows linear in ``w`` per mode; the engine and road torque in them come
 from the control step's linearization (exact in the engine map cell the step started in).
@@ -329,6 +334,18 @@ def _discretize(a: np.ndarray, b: np.ndarray, cg: np.ndarray, h: float) -> tuple
     g1[..., :N_STATE] = np.swapaxes(hold, -1, -2)
     g1[..., N_STATE:] = g1[..., :N_STATE] @ cg_z
     return m, g1
+
+
+def _held_product(v3: np.ndarray, m_eff: np.ndarray, y3: np.ndarray, g1_slope: np.ndarray, rise: np.ndarray,
+                  hold: np.ndarray) -> None:
+    """One per-vehicle substep into ``y3``: the product of w (``v3``, (n, 1, 13)) with its step
+    matrix, plus the first-order hold of the engine torque, its rise b * (omega_e(end) - omega_e)
+    times the hold response (``rise`` and ``hold`` are work arrays)."""
+    np.matmul(v3, m_eff, out=y3)
+    y = y3[:, 0, :]
+    np.subtract(y[:, W_E], v3[:, 0, W_E], out=rise[:, 0])
+    np.multiply(rise, g1_slope, out=hold)
+    np.add(y, hold, out=y)
 
 
 def _lowest_event(y: np.ndarray) -> Any:
@@ -572,7 +589,8 @@ class Driveline:
             kind), cumulative over resets) and the substep states of the last step
             (``last_substeps``), for tests and plots.
         reference: run every substep as one per-vehicle product with the loads folded into
-            the matrix (the arithmetic the grouped products are tested against; slower).
+            the matrix (the arithmetic the grouped products are tested against; slower where
+            vehicles share parameters, faster where each has its own).
     """
 
     def __init__(self, num_vehicles: int, params: DDCTParams | None = None, control_dt: float = 0.01,
@@ -1349,7 +1367,6 @@ class Driveline:
             first, count = start, self.substeps - int(start.min())
         v3, y = w[:, None, :N_V], y3[:, 0, :]
         y_state, w_state = y[:, :N_STATE], w[:, :N_STATE]
-        y_engine, w_engine = y[:, W_E], w[:, W_E]
         rise = np.empty((w.shape[0], 1))
         hold = np.empty((w.shape[0], N_Y))
         lowest = _lowest_event(y)
@@ -1362,11 +1379,7 @@ class Driveline:
                 ended = np.flatnonzero(first + j == self.substeps)
                 if ended.size:
                     m_eff[ended] = self._hold_matrix
-            np.matmul(v3, m_eff, out=y3)
-            # First-order hold of the engine torque: its rise b * (omega_e(end) - omega_e).
-            np.subtract(y_engine, w_engine, out=rise[:, 0])
-            np.multiply(rise, g1_slope, out=hold)
-            np.add(y, hold, out=y)
+            _held_product(v3, m_eff, y3, g1_slope, rise, hold)
             if lowest().min() < 0.0:
                 hit = np.flatnonzero(lowest() < 0.0)
                 stopped.append(hit)
@@ -1469,7 +1482,6 @@ class Driveline:
         y3 = np.empty((n, 1, N_Y))
         v3, y = w[:, None, :N_V], y3[:, 0, :]
         y_state, w_state = y[:, :N_STATE], w[:, :N_STATE]
-        y_engine, w_engine = y[:, W_E], w[:, W_E]
         w_torque, w_capacity = w[:, U_TCL1:U_TCL2 + 1], w[:, U_CAP1:U_CAP2 + 1]
         lowest = _lowest_event(y)
         rise, hold = np.empty((n, 1)), np.empty((n, N_Y))
@@ -1502,10 +1514,7 @@ class Driveline:
                         saved.append(m_eff[cols].copy())
                     running[cols] = False
                     m_eff[cols] = self._hold_matrix
-            np.matmul(v3, m_eff, out=y3)
-            np.subtract(y_engine, w_engine, out=rise[:, 0])
-            np.multiply(rise, g1_slope, out=hold)
-            np.add(y, hold, out=y)
+            _held_product(v3, m_eff, y3, g1_slope, rise, hold)
             if lowest().min() < 0.0:
                 hit = np.flatnonzero(lowest() < 0.0)
                 stopped.append(hit)
@@ -1540,7 +1549,6 @@ class Driveline:
         v3, y3 = w[:, None, :N_V], self._y
         y = y3[:, 0, :]
         y_state, w_state = y[:, :N_STATE], w[:, :N_STATE]
-        y_engine, w_engine = y[:, W_E], w[:, W_E]
         lowest = _lowest_event(y)
         rise = np.empty((self.num_vehicles, 1))
         hold = np.empty((self.num_vehicles, N_Y))
@@ -1548,10 +1556,7 @@ class Driveline:
             self._actuate()
             self._fold(slice(None))
             self._unlock_at_step_start(i * self.h)
-            np.matmul(v3, self._m_eff, out=y3)
-            np.subtract(y_engine, w_engine, out=rise[:, 0])
-            np.multiply(rise, self._g1_slope, out=hold)
-            np.add(y, hold, out=y)
+            _held_product(v3, self._m_eff, y3, self._g1_slope, rise, hold)
             if lowest().min() < 0.0:
                 ids = np.flatnonzero(lowest() < 0.0)
                 self._resolve_events(ids, np.full(ids.size, i * self.h))

@@ -84,9 +84,10 @@ def test_grouped_products_match_the_reference_over_randomized_steps():
           f"signals {worst['signals']:.1e}, event time {dt:.1e} s")
 
 
-def _crossover(params, steps=60):
+def _crossover(params, steps=60, per_vehicle=False):
     """A 1-2 crossover with slip, lock and unlock events; returns the trajectory of vehicle 0."""
     dl = Driveline(len(params))
+    dl.use_per_vehicle_products(per_vehicle)
     init = dl.reset(1, 2, 1, 17.51 / 3.6, 0.3, params=params)
     out = []
     for k in range(steps):
@@ -220,25 +221,12 @@ def test_randomized_masses_run_the_per_vehicle_products():
     assert not DDCTShiftVectorEnv(num_envs=4).core.driveline.reference
 
 
-def _crossover_per_vehicle(params, steps=60):
-    dl = Driveline(len(params))
-    dl.use_per_vehicle_products(True)
-    init = dl.reset(1, 2, 1, 17.51 / 3.6, 0.3, params=params)
-    out = []
-    for k in range(steps):
-        a = min(k / 25.0, 1.0)
-        force = np.stack((init["force"][:, 0] * (1.0 - a), np.full(dl.num_vehicles, 3500.0 * a)), axis=1)
-        dl.step(force, init["throttle"])
-        out.append(np.concatenate((dl.state[0], dl.signals[0], dl.friction_work[0], [dl.lock[0]])))
-    return np.array(out)
-
-
 def test_per_vehicle_products_compute_a_vehicle_the_same_in_any_batch():
     """Switched on, the per-vehicle products give vehicle 0 the same trajectory alone and among
     40 other parameter sets, bit for bit, and the reference driveline's."""
-    alone = _crossover_per_vehicle([BASE])
+    alone = _crossover([BASE], per_vehicle=True)
     masses = [BASE] + [DDCTParams(vehicle_mass=1000.0 + 20.0 * i) for i in range(1, 41)]
-    np.testing.assert_array_equal(_crossover_per_vehicle(masses), alone)
+    np.testing.assert_array_equal(_crossover(masses, per_vehicle=True), alone)
     ref = Driveline(1, reference=True)
     init = ref.reset(1, 2, 1, 17.51 / 3.6, 0.3)
     for k in range(60):
