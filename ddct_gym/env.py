@@ -552,7 +552,6 @@ class ShiftCore:
         self.obs_delay = bool(obs_delay)
         self.actuators = actuators_argument(actuators)
         self.driveline = Driveline(n, self.params, CONTROL_DT, substeps, self.actuators)
-        self._choose_products()
         thermal_params = thermal_argument(thermal)
         # The thermal network only reads the friction work: nothing else depends on it.
         self.thermal = None if thermal_params is None else ThermalNetwork(n, thermal_params, CONTROL_DT)
@@ -638,13 +637,6 @@ class ShiftCore:
                                                  d.pedal_range if pedal_range is None else pedal_range, rnd,
                                                  d.power_off_share if power_off_share is None else power_off_share,
                                                  d.speed_spread if speed_spread is None else speed_spread)
-        self._choose_products()
-
-    def _choose_products(self) -> None:
-        # A drawn mass gives every episode its own step matrices, so grouping would make groups
-        # of one vehicle: the per-vehicle products are then the faster exact arithmetic.
-        rnd = self.distribution.randomization
-        self.driveline.use_per_vehicle_products(rnd is not None and rnd.mass is not None)
 
     def set_reward_weights(self, weights: RewardWeights) -> None:
         """Use ``weights`` (a ``RewardWeights`` or a dict of its fields) from the next step on

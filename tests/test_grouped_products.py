@@ -208,19 +208,6 @@ def test_without_the_c_functions_the_public_wrappers_are_chosen(monkeypatch):
     assert driveline.array_kernels() == (np.einsum, np.clip)
 
 
-def test_randomized_masses_run_the_per_vehicle_products():
-    """A drawn mass gives each episode its own step matrices: the env then runs the per-vehicle
-    (reference) products, and the grouped ones again when no mass is drawn."""
-    from ddct_gym.env import DDCTShiftVectorEnv
-    from ddct_gym.scenarios import Randomization
-
-    env = DDCTShiftVectorEnv(num_envs=4, randomize="default")
-    assert env.core.driveline.reference
-    env.set_distribution(randomize=Randomization(mass=None))
-    assert not env.core.driveline.reference
-    assert not DDCTShiftVectorEnv(num_envs=4).core.driveline.reference
-
-
 def test_per_vehicle_products_compute_a_vehicle_the_same_in_any_batch():
     """Switched on, the per-vehicle products give vehicle 0 the same trajectory alone and among
     40 other parameter sets, bit for bit, and the reference driveline's."""
