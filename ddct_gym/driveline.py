@@ -99,8 +99,11 @@ engine lag follows the engine speed, and its events are resolved in the substep 
 in. The friction work of a stretch without events uses the clutch torque of its last
 substep. ``Driveline(reference=True)`` (or ``use_per_vehicle_products(True)``) runs the same
 per-vehicle products without actuators, events batched across substeps as above: the
-reference arithmetic the grouped products are tested against, and the faster one when every
-vehicle has its own parameters (the env uses it when it draws each car's mass).
+reference arithmetic the grouped products are tested against, and the faster one for a
+vehicle with parameters of its own. ``use_per_vehicle_products("non-nominal")`` (the env's
+choice) gives the per-vehicle products to each vehicle whose car differs from the nominal one
+in a step-matrix parameter and the grouped ones to the others, in one control step: the path
+follows from the vehicle's own car, so its result does not depend on its batch.
 
 Truth signals are rows linear in ``w`` per mode; the engine and road torque in them come
 from the control step's linearization (exact in the engine map cell the step started in).
@@ -658,6 +661,16 @@ class Driveline:
         self._plan: _Plan | None = None  # all vehicles, grouped; None when a mode or key changed
         self._slots_flat = np.zeros((self.substeps + 1) * _SLOT * (n + _SPARE))
         self._per_vehicle = False  # per-vehicle step matrices allocated (reference or actuated)
+        # Which vehicles run their own products: every one (reference), none, or those whose car
+        # differs from the nominal one in a step-matrix parameter (``use_per_vehicle_products``).
+        self._by_car = False
+        self._non_nominal = np.zeros(n, dtype=bool)
+        self._own = np.full(n, self.reference)
+        self._own_ids = self._grouped_ids = self._all
+        self._any_own = self._all_own = self.reference
+        nominal = self.params
+        self._nominal_key = np.array(_matrix_key(nominal, 1, 2))
+        self._nominal_ratio = np.array([0.0, *(nominal.ratio(g) for g in range(1, 7))])
         self._has_lag = np.zeros((n, 1), dtype=bool)
         self._lag_gain = np.ones((n, 1))
         self._rate_step = np.zeros((n, 1))
@@ -843,6 +856,8 @@ class Driveline:
         self._valid[idx] = False
         k = self._matrix_keys(plist, odd, even)
         self._load_params(idx, plist, odd, even, k)
+        if self._by_car and not self._actuated and (self._own[idx] != self._non_nominal[idx]).any():
+            self._choose_products()
         r = self.ratios[idx]
         r_k = np.where(locked == 1, r[:, 0], r[:, 1])
         (_, radius, _, _, _, i_e, i_in, stiffness_input, _, _, _, _, _, _, stiffness_output, _, _) = k.T
@@ -959,20 +974,47 @@ class Driveline:
             present = np.array([self._keys[t] for t in tkeys if t in self._keys], dtype=np.int64)
             self._table_add(missing, np.flatnonzero(others & self._valid), present)
         self._key[idx] = [self._keys[t] for t in tkeys]
+        other = keys != self._nominal_key
+        other[:, 2], other[:, 3] = keys[:, 2] != self._nominal_ratio[odd], keys[:, 3] != self._nominal_ratio[even]
+        self._non_nominal[idx] = other.any(axis=1)
 
     def _road_torque(self, idx: np.ndarray, omega_w: np.ndarray) -> np.ndarray:
         return (self._road_rolling[idx] * np.sign(omega_w) + self._road_grade[idx]
                 + self._drag[idx] * omega_w * np.abs(omega_w))
 
-    def use_per_vehicle_products(self, on: bool) -> None:
-        """Run every vehicle's substeps as its own product (``on``: the reference arithmetic) or
-        as grouped products (off). Grouping gains only where vehicles share a matrix: with a
-        parameter set per vehicle each group is one vehicle, and the per-vehicle products are the
-        faster path. Both are exact and agree to rounding; each is the same for a vehicle in
-        any batch."""
-        self.reference = bool(on)
+    def use_per_vehicle_products(self, on: bool | str) -> None:
+        """Run every vehicle's substeps as its own product (True: the reference arithmetic), as
+        grouped products (False), or, with ``"non-nominal"``, each vehicle whose car differs from
+        the nominal one in a step-matrix parameter (mass, inertias, stiffnesses, ratios) as its
+        own product and the others grouped. Grouping gains only where vehicles share a matrix:
+        a drawn car is a group of one, where the per-vehicle product is the faster path. Both
+        are exact and agree to rounding. The choice for a vehicle follows from its own car
+        alone, and each path computes a vehicle the same in any batch, so a vehicle's result
+        never depends on the other vehicles."""
+        if not (isinstance(on, (bool, np.bool_)) or on == "non-nominal"):
+            raise ValueError(f"per-vehicle products must be True, False or 'non-nominal', got {on!r}")
+        self.reference = on is True or on is np.True_
+        self._by_car = on == "non-nominal"
+        self._choose_products()
+
+    @property
+    def per_vehicle_products(self) -> np.ndarray:
+        """(N,) bool: which vehicles run their own products (a copy)."""
+        return self._own.copy()
+
+    def _choose_products(self) -> None:
+        """Which vehicles run their own products, from the mode and the cars (at each reset)."""
+        own = self._own
+        if self.reference or self._actuated:
+            own[:] = True
+        elif self._by_car:
+            np.copyto(own, self._non_nominal)
+        else:
+            own[:] = False
+        self._any_own, self._all_own = bool(own.any()), bool(own.all())
+        self._own_ids, self._grouped_ids = np.flatnonzero(own), np.flatnonzero(~own)
         self._plan = None
-        if self.reference:
+        if self._any_own:
             self._use_per_vehicle()
 
     def _use_per_vehicle(self) -> None:
@@ -1112,8 +1154,7 @@ class Driveline:
         self._rate_step[idx] = (self._clutch_rate[idx] * self.h)[:, None]
         self._any_rate = bool(np.isfinite(self._clutch_rate).any())
         self._actuated = self._engine_lag > 0 or self._any_lag or self._any_rate
-        if self._actuated or self.reference:
-            self._use_per_vehicle()
+        self._choose_products()
 
     def step_in_range(self, force: np.ndarray, throttle: np.ndarray) -> None:
         """``step`` for callers that guarantee finite inputs of the right shapes, forces in
@@ -1136,10 +1177,16 @@ class Driveline:
         if self._actuated:
             self._fold(slice(None))
             self._substeps_actuated(log)
-        elif self.reference:
+        elif self._all_own:
             self._fold(slice(None))
             self._unlock_at_step_start()
             self._substeps_deferred(log)
+        elif self._any_own:
+            own = self._own_ids
+            self._fold(own)
+            self._unlock_at_step_start(ids=own)
+            self._substeps_deferred(log, own)
+            self._substeps_grouped(log)
         else:
             self._substeps_grouped(log)
         # |T s| integrated: the slip keeps its sign within a segment, so |T| |q| is exact;
@@ -1148,8 +1195,10 @@ class Driveline:
         self.steps += 1
         np.multiply(self.steps, self.control_dt, out=self.time)
         self.last_substeps = log
-        if self._actuated or self.reference:
+        if self._all_own:
             self._update_signals(slice(None))
+        elif self._any_own:
+            self._update_signals(self._own_ids)
 
     # ------------------------------------------------------- grouped substeps
     def _slots(self, substeps: int, n: int) -> np.ndarray:
@@ -1180,9 +1229,7 @@ class Driveline:
     def _substeps_grouped(self, log: np.ndarray | None) -> None:
         """The substeps of one control step as grouped products, events resolved in batches
         across substeps (see the module docstring)."""
-        plan = self._plan
-        if plan is None:
-            plan = self._plan = self._build_plan(None)
+        plan = self._grouped_plan()
         slots, ids, start = self._pass(plan, None, log)
         while ids.size:
             sub = self._build_plan(ids)
@@ -1191,14 +1238,23 @@ class Driveline:
             x = slots[self.substeps, _S_IN]
         else:
             w = self._w
-            np.multiply(self._slope, w[:, W_E:W_W + 1], out=w[:, U_TE:U_TROAD + 1])
-            w[:, U_TE:U_TROAD + 1] += self._offset
-            plan = self._plan
-            if plan is None:
-                plan = self._plan = self._build_plan(None)
+            plan = self._grouped_plan()
+            if plan.n == self.num_vehicles:
+                np.multiply(self._slope, w[:, W_E:W_W + 1], out=w[:, U_TE:U_TROAD + 1])
+                w[:, U_TE:U_TROAD + 1] += self._offset
+            else:
+                ids = plan.ids
+                w[ids, U_TE:U_TROAD + 1] = self._slope[ids] * w[ids, W_E:W_W + 1] + self._offset[ids]
             x = plan.buffer("w", N_W)
             x[:, :plan.n] = (w if plan.identity else w[plan.ids]).T
         self._grouped_signals(plan, x)
+
+    def _grouped_plan(self) -> _Plan:
+        """The plan of the vehicles on grouped products (all of them unless some run their own)."""
+        plan = self._plan
+        if plan is None:
+            plan = self._plan = self._build_plan(self._grouped_ids if self._any_own else None)
+        return plan
 
     def _grouped_signals(self, plan: _Plan, x: np.ndarray) -> None:
         """Signals of the vehicles of ``plan`` from their vectors w, the columns of ``x``."""
@@ -1327,8 +1383,9 @@ class Driveline:
             live = (j < ran).nonzero()[0]
             log[ids[live], start[live] + j + 1] = slots[j + 1][rows][:, live].T
 
-    def _substeps_deferred(self, log: np.ndarray | None) -> None:
-        """The substeps of one control step, events resolved in batches across substeps.
+    def _substeps_deferred(self, log: np.ndarray | None, first: np.ndarray | None = None) -> None:
+        """The substeps of one control step of vehicles ``first`` (None: all), events resolved
+        in batches across substeps.
 
         Inputs are constant within the step, so a vehicle whose substep crosses an event can
         wait: it is frozen where that substep began while the others run on, then the events
@@ -1337,7 +1394,7 @@ class Driveline:
         event resolutions per step is then one per pass (1 + the most events any vehicle
         meets in a step), not one per substep, and each vehicle's arithmetic is unchanged.
         """
-        ids, start = None, None
+        ids, start = (None, None) if first is None else (first, np.zeros(first.size, dtype=np.int64))
         while True:
             frozen, at = self._substep_pass(ids, start, log)
             if frozen.size == 0:
@@ -1599,14 +1656,20 @@ class Driveline:
             target = np.clip(target, self.force - self._rate_step, self.force + self._rate_step)
         return target
 
-    def _unlock_at_step_start(self, t0: float = 0.0) -> None:
-        """Unlock clutches whose capacity no longer holds the constraint torque at t0."""
-        g = np.matmul(self._w[:, None, :], self._check_cur)[:, 0]  # inactive unless locked
-        if g.min() < 0.0:
-            ids = np.flatnonzero(g.min(axis=1) < 0.0)
+    def _unlock_at_step_start(self, t0: float = 0.0, ids: np.ndarray | None = None) -> None:
+        """Unlock clutches (of vehicles ``ids``; None: all) whose capacity no longer holds the
+        constraint torque at t0."""
+        if ids is None:
+            g = np.matmul(self._w[:, None, :], self._check_cur)[:, 0]  # inactive unless locked
+        else:
+            g = np.matmul(self._w[ids, None, :], self._check_cur[ids])[:, 0]
+        if g.min(initial=0.0) < 0.0:
+            rows = np.flatnonzero(g.min(axis=1) < 0.0)
+            ids = rows if ids is None else ids[rows]
+            g = g[rows]
             # Event function 2 is capacity minus the constraint torque: its breach unlocks
             # in the positive direction, function 3's in the negative one.
-            fired = np.where(g[ids, 0] < 0.0, G_CAP_MINUS - G_SLIP1, G_CAP_PLUS - G_SLIP1)
+            fired = np.where(g[:, 0] < 0.0, G_CAP_MINUS - G_SLIP1, G_CAP_PLUS - G_SLIP1)
             self._transition(ids, fired, self._w[ids, :N_STATE].copy(), np.full(ids.size, t0))
 
     # ----------------------------------------------------------------- events
@@ -1724,7 +1787,16 @@ class Driveline:
         """Truth signals; engine and road torque from the step's linearization (exact in
         the engine map cell the step started in)."""
         w = self._w
-        if not (self._actuated or self.reference):
+        if self._any_own and not self._all_own and not isinstance(idx, slice):
+            own = self._own[idx]
+            if own.any():
+                ids = idx[own]
+                w[ids, U_TE:U_TROAD + 1] = self._offset[ids] + self._slope[ids] * w[ids, W_E:W_W + 1]
+                self._signals[ids] = np.matmul(w[ids, None, :], self._s_cur[ids])
+            idx = idx[~own]
+            if not idx.size:
+                return
+        if not self._all_own:
             ids = self._all[idx]
             w[ids, U_TE:U_TROAD + 1] = self._offset[ids] + self._slope[ids] * w[ids, W_E:W_W + 1]
             plan = self._build_plan(ids)

@@ -552,6 +552,10 @@ class ShiftCore:
         self.obs_delay = bool(obs_delay)
         self.actuators = actuators_argument(actuators)
         self.driveline = Driveline(n, self.params, CONTROL_DT, substeps, self.actuators)
+        if not self.driveline.reference:
+            # A drawn car is a step-matrix group of its own: it runs the per-vehicle products,
+            # the faster path there, and nominal cars keep the grouped ones.
+            self.driveline.use_per_vehicle_products("non-nominal")
         thermal_params = thermal_argument(thermal)
         # The thermal network only reads the friction work: nothing else depends on it.
         self.thermal = None if thermal_params is None else ThermalNetwork(n, thermal_params, CONTROL_DT)

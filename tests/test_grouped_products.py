@@ -84,8 +84,8 @@ def test_grouped_products_match_the_reference_over_randomized_steps():
           f"signals {worst['signals']:.1e}, event time {dt:.1e} s")
 
 
-def _crossover(params, steps=60, per_vehicle=False):
-    """A 1-2 crossover with slip, lock and unlock events; returns the trajectory of vehicle 0."""
+def _crossover(params, steps=60, per_vehicle=False, vehicle=0):
+    """A 1-2 crossover with slip, lock and unlock events; returns the trajectory of ``vehicle``."""
     dl = Driveline(len(params))
     dl.use_per_vehicle_products(per_vehicle)
     init = dl.reset(1, 2, 1, 17.51 / 3.6, 0.3, params=params)
@@ -94,7 +94,8 @@ def _crossover(params, steps=60, per_vehicle=False):
         a = min(k / 25.0, 1.0)
         force = np.stack((init["force"][:, 0] * (1.0 - a), np.full(dl.num_vehicles, 3500.0 * a)), axis=1)
         dl.step(force, init["throttle"])
-        out.append(np.concatenate((dl.state[0], dl.signals[0], dl.friction_work[0], [dl.lock[0]])))
+        i = vehicle
+        out.append(np.concatenate((dl.state[i], dl.signals[i], dl.friction_work[i], [dl.lock[i]])))
     return np.array(out)
 
 
@@ -220,3 +221,24 @@ def test_per_vehicle_products_compute_a_vehicle_the_same_in_any_batch():
         a = min(k / 25.0, 1.0)
         ref.step(np.stack((init["force"][:, 0] * (1.0 - a), np.full(1, 3500.0 * a)), axis=1), init["throttle"])
     np.testing.assert_array_equal(ref.state[0], alone[-1, :6])
+
+
+def test_non_nominal_cars_run_their_own_products_and_nominal_cars_the_grouped_ones():
+    """With ``"non-nominal"`` the path follows each vehicle's car: in a batch mixing nominal
+    cars and cars of their own, a nominal car equals its grouped run alone and a heavier car
+    its per-vehicle (reference) run alone, bit for bit, and a reset that changes a vehicle's
+    car moves it to the other path."""
+    params = [BASE, HEAVY] + [BASE if i % 3 else DDCTParams(vehicle_mass=1100.0 + i) for i in range(2, 40)]
+    np.testing.assert_array_equal(_crossover(params, per_vehicle="non-nominal"), _crossover([BASE]))
+    np.testing.assert_array_equal(_crossover(params, per_vehicle="non-nominal", vehicle=1),
+                                  _crossover([HEAVY], per_vehicle=True))
+    dl = Driveline(3)
+    dl.use_per_vehicle_products("non-nominal")
+    dl.reset(1, 2, 1, 5.0, 0.3, params=[BASE, HEAVY, BASE])
+    assert dl.per_vehicle_products.tolist() == [False, True, False]
+    dl.reset(3, 4, 2, 12.0, 0.3, params=[HEAVY, BASE], index=[0, 1])
+    assert dl.per_vehicle_products.tolist() == [True, False, False]
+    dl.reset(3, 4, 2, 12.0, 0.3, params=BASE.replace(road_grade=0.05), index=[2])
+    assert not dl.per_vehicle_products[2]  # the road is no step-matrix parameter
+    with pytest.raises(ValueError, match="non-nominal"):
+        dl.use_per_vehicle_products("some")
