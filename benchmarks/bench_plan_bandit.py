@@ -14,12 +14,17 @@ agent's exploration) and prints, per size N:
   step cannot start a shift before the policy chose its plan, so this bounds what keeping the
   batch full could reach.
 
+- the bandit's all-reset step (every sub-env starts its next shift from its seed, one
+  vectorized reset of the native env), in us per sub-env, with the part spent computing the
+  step matrices of the new cars and the part drawing the scenarios.
+
 ``--compare MODULE`` measures another module's ``PlanBanditVectorEnv`` in alternation with the
 first, under the same load (an A/B comparison; e.g. an older copy of agents/plan_bandit.py on
 ``PYTHONPATH``).
 
     python benchmarks/bench_plan_bandit.py [--sizes 64 256] [--steps 4] [--rounds 2]
                                            [--module agents.plan_bandit] [--compare MODULE]
+                                           [--reset-sizes 512]
 """
 
 from __future__ import annotations
@@ -107,14 +112,56 @@ def bench_reference(n: int, env_steps: int, seed: int) -> tuple[float, float]:
     return ended / (time.perf_counter() - t0), ended / (time.process_time() - c0)
 
 
+def bench_all_reset(n: int, rounds: int, seed: int) -> tuple[float, float, float]:
+    """us per sub-env of the bandit's all-reset step (the fastest of ``rounds``), and of its
+    step-matrix computation and its scenario draws (in that same round)."""
+    from agents.plan_bandit import PlanBanditVectorEnv
+    from ddct_gym.scenarios import ScenarioDistribution
+
+    bandit = PlanBanditVectorEnv(shaped_env(n), SPACE)
+    bandit.reset(seed=seed)
+    driveline = bandit.env.unwrapped.core.driveline
+    parts = {"matrices": 0.0, "draws": 0.0}
+
+    def timed(method: Any, part: str) -> Any:
+        def run(*args: Any, **kwargs: Any) -> Any:
+            t0 = time.perf_counter()
+            try:
+                return method(*args, **kwargs)
+            finally:
+                parts[part] += time.perf_counter() - t0
+
+        return run
+
+    driveline._table_add = timed(driveline._table_add, "matrices")
+    draw = ScenarioDistribution.draw
+    ScenarioDistribution.draw = timed(draw, "draws")
+    rng = np.random.default_rng(seed)
+    best = (np.inf, 0.0, 0.0)
+    try:
+        for _ in range(rounds):
+            seeds = rng.integers(2**63, size=n)
+            parts.update(matrices=0.0, draws=0.0)
+            t0 = time.perf_counter()
+            bandit._start(seeds)
+            wall = time.perf_counter() - t0
+            if wall < best[0]:
+                best = (wall, parts["matrices"], parts["draws"])
+    finally:
+        ScenarioDistribution.draw = draw
+    return tuple(1e6 * x / n for x in best)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--sizes", type=int, nargs="+", default=[64, 256])
+    parser.add_argument("--sizes", type=int, nargs="*", default=[64, 256])
     parser.add_argument("--steps", type=int, default=4, help="bandit steps measured per size and round")
     parser.add_argument("--rounds", type=int, default=2, help="rounds, each measuring every module and the reference")
     parser.add_argument("--module", default="agents.plan_bandit")
     parser.add_argument("--compare", default=None, help="another module with a PlanBanditVectorEnv, measured in turn")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--reset-sizes", type=int, nargs="*", default=[512],
+                        help="sizes of the all-reset measurement (none: skip it)")
     args = parser.parse_args()
     modules = [args.module, *([args.compare] if args.compare else [])]
     for n in args.sizes:
@@ -129,6 +176,10 @@ def main() -> None:
             ref, ref_cpu = bench_reference(n, 300, args.seed + r)
             print(f"N={n:5d} round {r} {'straggler-free reference':24s} {ref:5.0f} shifts/s "
                   f"({ref_cpu:4.0f} per CPU s)", flush=True)
+    for n in args.reset_sizes:
+        total, matrices, draws = bench_all_reset(n, max(args.rounds, 3), args.seed)
+        print(f"N={n:5d} all-reset step: {total:5.0f} us per sub-env ({matrices:.0f} step matrices of the new cars, "
+              f"{draws:.0f} scenario draws)", flush=True)
 
 
 if __name__ == "__main__":

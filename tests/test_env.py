@@ -611,6 +611,30 @@ def test_same_seed_bit_identical_trajectories():
     assert np.array_equal(runs[0], runs[1])
 
 
+def test_a_batched_reset_equals_resets_one_sub_env_at_a_time():
+    """Sub-envs started in one reset call (one scenario draw per generator, one driveline reset)
+    step exactly as when each is started on its own, in another order and after other cars."""
+    n, seeds = 8, list(range(20, 28))
+    batched = DDCTShiftVectorEnv(num_envs=n, randomize=True)
+    first, info = batched.reset(seed=seeds)
+    single = DDCTShiftVectorEnv(num_envs=n, randomize=True)
+    single.reset(seed=list(range(100, 100 + n)))  # other cars in the driveline's table first
+    for i in reversed(range(n)):
+        obs, _ = single.reset(seed=seeds, options={"reset_mask": np.arange(n) == i})
+    np.testing.assert_array_equal(obs, first)
+    policy = MixedPolicy(n, np.random.default_rng(2), FMAX)
+    obs_b, ends = first, 0
+    for _ in range(120):  # through episode ends: the autoresets are batched in both envs
+        action = policy(obs_b, info)
+        obs_b, reward_b, term_b, trunc_b, info = batched.step(action)
+        obs_s, reward_s, term_s, trunc_s, _ = single.step(action)
+        np.testing.assert_array_equal(obs_s, obs_b)
+        np.testing.assert_array_equal(reward_s, reward_b)
+        np.testing.assert_array_equal(term_s | trunc_s, term_b | trunc_b)
+        ends += int((term_b | trunc_b).sum())
+    assert ends >= 2
+
+
 # ------------------------------------------------------------------------------------- observation, render
 def test_observation_layout_at_reset():
     env = gymnasium.make(ENV_ID)
