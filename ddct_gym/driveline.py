@@ -91,11 +91,19 @@ Actuator dynamics (``ActuatorConfig``; per-vehicle clutch lag and rate limit thr
 ``set_clutch_actuators``) change the forces or the engine torque every substep (an engine
 lag replaces the map's torque by the lag's state, held over the substep). While any vehicle
 has them, every vehicle runs the actuated substeps: one per-vehicle 13 x 12 product per
-substep with the loads folded into the matrix anew and the locked clutches checked each
-substep, events resolved in the substep they occur in; the friction work of a stretch
-without events uses the clutch torque of its last substep. ``Driveline(reference=True)``
-runs the same per-vehicle products without actuators, events batched across substeps as
-above: the reference arithmetic the grouped products are tested against.
+substep with the loads folded into the matrix and the locked clutches checked at each
+substep's start. The clutch dynamics do not depend on the state, so the clutch inputs of all
+ten substeps are computed first and events are batched across substeps as above (a clutch that
+unlocks at a substep's start is taken back there and runs that substep in its new mode); an
+engine lag follows the engine speed, and its events are resolved in the substep they occur
+in. The friction work of a stretch without events uses the clutch torque of its last
+substep. ``Driveline(reference=True)`` (or ``use_per_vehicle_products(True)``) runs the same
+per-vehicle products without actuators, events batched across substeps as above: the
+reference arithmetic the grouped products are tested against, and the faster one for a
+vehicle with parameters of its own. ``use_per_vehicle_products("non-nominal")`` (the env's
+choice) gives the per-vehicle products to each vehicle whose car differs from the nominal one
+in a step-matrix parameter and the grouped ones to the others, in one control step: the path
+follows from the vehicle's own car, so its result does not depend on its batch.
 
 Truth signals are rows linear in ``w`` per mode; the engine and road torque in them come
 from the control step's linearization (exact in the engine map cell the step started in).
@@ -331,6 +339,33 @@ def _discretize(a: np.ndarray, b: np.ndarray, cg: np.ndarray, h: float) -> tuple
     return m, g1
 
 
+def _held_product(v3: np.ndarray, m_eff: np.ndarray, y3: np.ndarray, g1_slope: np.ndarray, rise: np.ndarray,
+                  hold: np.ndarray) -> None:
+    """One per-vehicle substep into ``y3``: the product of w (``v3``, (n, 1, 13)) with its step
+    matrix, plus the first-order hold of the engine torque, its rise b * (omega_e(end) - omega_e)
+    times the hold response (``rise`` and ``hold`` are work arrays)."""
+    np.matmul(v3, m_eff, out=y3)
+    y = y3[:, 0, :]
+    np.subtract(y[:, W_E], v3[:, 0, W_E], out=rise[:, 0])
+    np.multiply(rise, g1_slope, out=hold)
+    np.add(y, hold, out=y)
+
+
+def _lowest_event(y: np.ndarray) -> Any:
+    """A function giving each row's lowest event function of the outputs ``y`` (n, 12) as they
+    are when it is called (into one buffer). Three element-wise minima of the four strided
+    columns cost a fraction of one reduction along the rows."""
+    events = [y[:, G_SLIP1 + i] for i in range(4)]
+    low, other = np.empty(y.shape[0]), np.empty(y.shape[0])
+
+    def lowest() -> np.ndarray:
+        np.minimum(events[0], events[1], out=low)
+        np.minimum(events[2], events[3], out=other)
+        return np.minimum(low, other, out=low)
+
+    return lowest
+
+
 def _event_values(cgz: np.ndarray, cg0: np.ndarray, z: np.ndarray, fresh: np.ndarray | None) -> np.ndarray:
     """Event functions g (n, 4) at states z; the one that just fired (``fresh`` >= 0; None:
     none did) is masked, since it starts at zero."""
@@ -557,7 +592,8 @@ class Driveline:
             kind), cumulative over resets) and the substep states of the last step
             (``last_substeps``), for tests and plots.
         reference: run every substep as one per-vehicle product with the loads folded into
-            the matrix (the arithmetic the grouped products are tested against; slower).
+            the matrix (the arithmetic the grouped products are tested against; slower where
+            vehicles share parameters, faster where each has its own).
     """
 
     def __init__(self, num_vehicles: int, params: DDCTParams | None = None, control_dt: float = 0.01,
@@ -625,6 +661,16 @@ class Driveline:
         self._plan: _Plan | None = None  # all vehicles, grouped; None when a mode or key changed
         self._slots_flat = np.zeros((self.substeps + 1) * _SLOT * (n + _SPARE))
         self._per_vehicle = False  # per-vehicle step matrices allocated (reference or actuated)
+        # Which vehicles run their own products: every one (reference), none, or those whose car
+        # differs from the nominal one in a step-matrix parameter (``use_per_vehicle_products``).
+        self._by_car = False
+        self._non_nominal = np.zeros(n, dtype=bool)
+        self._own = np.full(n, self.reference)
+        self._own_ids = self._grouped_ids = self._all
+        self._any_own = self._all_own = self.reference
+        nominal = self.params
+        self._nominal_key = np.array(_matrix_key(nominal, 1, 2))
+        self._nominal_ratio = np.array([0.0, *(nominal.ratio(g) for g in range(1, 7))])
         self._has_lag = np.zeros((n, 1), dtype=bool)
         self._lag_gain = np.ones((n, 1))
         self._rate_step = np.zeros((n, 1))
@@ -810,6 +856,8 @@ class Driveline:
         self._valid[idx] = False
         k = self._matrix_keys(plist, odd, even)
         self._load_params(idx, plist, odd, even, k)
+        if self._by_car and not self._actuated and (self._own[idx] != self._non_nominal[idx]).any():
+            self._choose_products()
         r = self.ratios[idx]
         r_k = np.where(locked == 1, r[:, 0], r[:, 1])
         (_, radius, _, _, _, i_e, i_in, stiffness_input, _, _, _, _, _, _, stiffness_output, _, _) = k.T
@@ -926,10 +974,48 @@ class Driveline:
             present = np.array([self._keys[t] for t in tkeys if t in self._keys], dtype=np.int64)
             self._table_add(missing, np.flatnonzero(others & self._valid), present)
         self._key[idx] = [self._keys[t] for t in tkeys]
+        other = keys != self._nominal_key
+        other[:, 2], other[:, 3] = keys[:, 2] != self._nominal_ratio[odd], keys[:, 3] != self._nominal_ratio[even]
+        self._non_nominal[idx] = other.any(axis=1)
 
     def _road_torque(self, idx: np.ndarray, omega_w: np.ndarray) -> np.ndarray:
         return (self._road_rolling[idx] * np.sign(omega_w) + self._road_grade[idx]
                 + self._drag[idx] * omega_w * np.abs(omega_w))
+
+    def use_per_vehicle_products(self, on: bool | str) -> None:
+        """Run every vehicle's substeps as its own product (True: the reference arithmetic), as
+        grouped products (False), or, with ``"non-nominal"``, each vehicle whose car differs from
+        the nominal one in a step-matrix parameter (mass, inertias, stiffnesses, ratios) as its
+        own product and the others grouped. Grouping gains only where vehicles share a matrix:
+        a drawn car is a group of one, where the per-vehicle product is the faster path. Both
+        are exact and agree to rounding. The choice for a vehicle follows from its own car
+        alone, and each path computes a vehicle the same in any batch, so a vehicle's result
+        never depends on the other vehicles."""
+        if not (isinstance(on, (bool, np.bool_)) or on == "non-nominal"):
+            raise ValueError(f"per-vehicle products must be True, False or 'non-nominal', got {on!r}")
+        self.reference = on is True or on is np.True_
+        self._by_car = on == "non-nominal"
+        self._choose_products()
+
+    @property
+    def per_vehicle_products(self) -> np.ndarray:
+        """(N,) bool: which vehicles run their own products (a copy)."""
+        return self._own.copy()
+
+    def _choose_products(self) -> None:
+        """Which vehicles run their own products, from the mode and the cars (at each reset)."""
+        own = self._own
+        if self.reference or self._actuated:
+            own[:] = True
+        elif self._by_car:
+            np.copyto(own, self._non_nominal)
+        else:
+            own[:] = False
+        self._any_own, self._all_own = bool(own.any()), bool(own.all())
+        self._own_ids, self._grouped_ids = np.flatnonzero(own), np.flatnonzero(~own)
+        self._plan = None
+        if self._any_own:
+            self._use_per_vehicle()
 
     def _use_per_vehicle(self) -> None:
         """Allocate (and fill for the vehicles already reset) the per-vehicle step matrices of
@@ -1068,8 +1154,7 @@ class Driveline:
         self._rate_step[idx] = (self._clutch_rate[idx] * self.h)[:, None]
         self._any_rate = bool(np.isfinite(self._clutch_rate).any())
         self._actuated = self._engine_lag > 0 or self._any_lag or self._any_rate
-        if self._actuated or self.reference:
-            self._use_per_vehicle()
+        self._choose_products()
 
     def step_in_range(self, force: np.ndarray, throttle: np.ndarray) -> None:
         """``step`` for callers that guarantee finite inputs of the right shapes, forces in
@@ -1092,10 +1177,16 @@ class Driveline:
         if self._actuated:
             self._fold(slice(None))
             self._substeps_actuated(log)
-        elif self.reference:
+        elif self._all_own:
             self._fold(slice(None))
             self._unlock_at_step_start()
             self._substeps_deferred(log)
+        elif self._any_own:
+            own = self._own_ids
+            self._fold(own)
+            self._unlock_at_step_start(ids=own)
+            self._substeps_deferred(log, own)
+            self._substeps_grouped(log)
         else:
             self._substeps_grouped(log)
         # |T s| integrated: the slip keeps its sign within a segment, so |T| |q| is exact;
@@ -1104,8 +1195,10 @@ class Driveline:
         self.steps += 1
         np.multiply(self.steps, self.control_dt, out=self.time)
         self.last_substeps = log
-        if self._actuated or self.reference:
+        if self._all_own:
             self._update_signals(slice(None))
+        elif self._any_own:
+            self._update_signals(self._own_ids)
 
     # ------------------------------------------------------- grouped substeps
     def _slots(self, substeps: int, n: int) -> np.ndarray:
@@ -1136,9 +1229,7 @@ class Driveline:
     def _substeps_grouped(self, log: np.ndarray | None) -> None:
         """The substeps of one control step as grouped products, events resolved in batches
         across substeps (see the module docstring)."""
-        plan = self._plan
-        if plan is None:
-            plan = self._plan = self._build_plan(None)
+        plan = self._grouped_plan()
         slots, ids, start = self._pass(plan, None, log)
         while ids.size:
             sub = self._build_plan(ids)
@@ -1147,14 +1238,23 @@ class Driveline:
             x = slots[self.substeps, _S_IN]
         else:
             w = self._w
-            np.multiply(self._slope, w[:, W_E:W_W + 1], out=w[:, U_TE:U_TROAD + 1])
-            w[:, U_TE:U_TROAD + 1] += self._offset
-            plan = self._plan
-            if plan is None:
-                plan = self._plan = self._build_plan(None)
+            plan = self._grouped_plan()
+            if plan.n == self.num_vehicles:
+                np.multiply(self._slope, w[:, W_E:W_W + 1], out=w[:, U_TE:U_TROAD + 1])
+                w[:, U_TE:U_TROAD + 1] += self._offset
+            else:
+                ids = plan.ids
+                w[ids, U_TE:U_TROAD + 1] = self._slope[ids] * w[ids, W_E:W_W + 1] + self._offset[ids]
             x = plan.buffer("w", N_W)
             x[:, :plan.n] = (w if plan.identity else w[plan.ids]).T
         self._grouped_signals(plan, x)
+
+    def _grouped_plan(self) -> _Plan:
+        """The plan of the vehicles on grouped products (all of them unless some run their own)."""
+        plan = self._plan
+        if plan is None:
+            plan = self._plan = self._build_plan(self._grouped_ids if self._any_own else None)
+        return plan
 
     def _grouped_signals(self, plan: _Plan, x: np.ndarray) -> None:
         """Signals of the vehicles of ``plan`` from their vectors w, the columns of ``x``."""
@@ -1283,8 +1383,9 @@ class Driveline:
             live = (j < ran).nonzero()[0]
             log[ids[live], start[live] + j + 1] = slots[j + 1][rows][:, live].T
 
-    def _substeps_deferred(self, log: np.ndarray | None) -> None:
-        """The substeps of one control step, events resolved in batches across substeps.
+    def _substeps_deferred(self, log: np.ndarray | None, first: np.ndarray | None = None) -> None:
+        """The substeps of one control step of vehicles ``first`` (None: all), events resolved
+        in batches across substeps.
 
         Inputs are constant within the step, so a vehicle whose substep crosses an event can
         wait: it is frozen where that substep began while the others run on, then the events
@@ -1293,7 +1394,7 @@ class Driveline:
         event resolutions per step is then one per pass (1 + the most events any vehicle
         meets in a step), not one per substep, and each vehicle's arithmetic is unchanged.
         """
-        ids, start = None, None
+        ids, start = (None, None) if first is None else (first, np.zeros(first.size, dtype=np.int64))
         while True:
             frozen, at = self._substep_pass(ids, start, log)
             if frozen.size == 0:
@@ -1322,11 +1423,10 @@ class Driveline:
             y3 = np.empty((ids.size, 1, N_Y))
             first, count = start, self.substeps - int(start.min())
         v3, y = w[:, None, :N_V], y3[:, 0, :]
-        y_events, y_state, w_state = y[:, G_SLIP1:], y[:, :N_STATE], w[:, :N_STATE]
-        y_engine, w_engine = y[:, W_E], w[:, W_E]
+        y_state, w_state = y[:, :N_STATE], w[:, :N_STATE]
         rise = np.empty((w.shape[0], 1))
         hold = np.empty((w.shape[0], N_Y))
-        minimum = np.minimum.reduce
+        lowest = _lowest_event(y)
         stopped: list[np.ndarray] = []
         stopped_at: list[np.ndarray] = []
         stopped_end: list[np.ndarray] = []
@@ -1336,13 +1436,9 @@ class Driveline:
                 ended = np.flatnonzero(first + j == self.substeps)
                 if ended.size:
                     m_eff[ended] = self._hold_matrix
-            np.matmul(v3, m_eff, out=y3)
-            # First-order hold of the engine torque: its rise b * (omega_e(end) - omega_e).
-            np.subtract(y_engine, w_engine, out=rise[:, 0])
-            np.multiply(rise, g1_slope, out=hold)
-            np.add(y, hold, out=y)
-            if minimum(y_events, axis=None) < 0.0:
-                hit = np.flatnonzero(y_events.min(axis=1) < 0.0)
+            _held_product(v3, m_eff, y3, g1_slope, rise, hold)
+            if lowest().min() < 0.0:
+                hit = np.flatnonzero(lowest() < 0.0)
                 stopped.append(hit)
                 stopped_at.append(first[hit] + j)
                 stopped_end.append(y[hit].copy())
@@ -1371,25 +1467,155 @@ class Driveline:
         return vehicles, at
 
     def _substeps_actuated(self, log: np.ndarray | None) -> None:
-        """The substeps of one control step with actuator dynamics: the inputs change every
-        substep, so events are resolved in the substep they occur in."""
+        """The substeps of one control step with actuator dynamics. The clutch dynamics do not
+        depend on the state, so every substep's clutch inputs are computed first and events are
+        deferred across substeps as without actuators (one resolution per pass); an engine lag
+        follows the engine speed, and its events are resolved in the substep they occur in."""
+        if self._engine_lag > 0:
+            self._substeps_engine_lag(log)
+            return
+        inputs = self._clutch_inputs()
+        ids, start = None, None
+        while True:
+            frozen, at, unlock = self._actuated_pass(ids, start, inputs, log)
+            if frozen.size == 0:
+                break
+            fired = at[unlock] // self.substeps
+            at[unlock] %= self.substeps
+            self._set_substep_inputs(frozen, at, inputs)
+            if unlock.size:
+                # A clutch that no longer holds at its substep's start unlocks there and runs
+                # that substep in the new mode.
+                veh = frozen[unlock]
+                self._transition(veh, fired, self._w[veh, :N_STATE].copy(), at[unlock] * self.h)
+                at[unlock] -= 1
+            met = np.setdiff1d(np.arange(frozen.size), unlock, assume_unique=True)
+            if met.size:
+                veh = frozen[met]
+                self._resolve_events(veh, at[met] * self.h)
+                self._w[veh, :N_STATE] = self._y[veh, 0, :N_STATE]
+                if log is not None:
+                    log[veh, at[met] + 1] = self._w[veh][:, _LOG_COLUMNS]
+            more = at + 1 < self.substeps
+            ids, start = frozen[more], at[more] + 1
+            if ids.size == 0:
+                break
+        self._set_substep_inputs(self._all, np.full(self.num_vehicles, self.substeps - 1), inputs)
+
+    def _clutch_inputs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Kinetic torques and static capacities (substeps, N, 2) of every substep of this
+        control step from the clutch dynamics; leaves ``force`` at the last substep's."""
+        kinetic = np.empty((self.substeps, self.num_vehicles, 2))
+        capacity = np.empty_like(kinetic)
+        for i in range(self.substeps):
+            self.force[:] = self._clutch_step()
+            np.multiply(self.force, self._kinetic_per_newton, out=kinetic[i])
+            np.multiply(self.force, self._static_per_newton, out=capacity[i])
+        return kinetic, capacity
+
+    def _set_substep_inputs(self, veh: np.ndarray, at: np.ndarray, inputs: tuple[np.ndarray, np.ndarray]) -> None:
+        """The clutch inputs of substep ``at`` (per vehicle) into w for vehicles ``veh``."""
+        kinetic, capacity = inputs[0][at, veh], inputs[1][at, veh]
+        self._kinetic[veh] = kinetic
+        self._w[veh, U_TCL1:U_TCL2 + 1] = kinetic * self.slip_dir[veh]
+        self._w[veh, U_CAP1:U_CAP2 + 1] = capacity
+
+    def _actuated_pass(self, ids: np.ndarray | None, start: np.ndarray | None,
+                       inputs: tuple[np.ndarray, np.ndarray], log: np.ndarray | None
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``_substep_pass`` with the clutch inputs of each substep and the capacity check at
+        each substep's start. Returns the stopped vehicles, the substep each stopped in, and
+        the positions among them of those whose clutch unlocked (their ``at`` is the capacity
+        function that fired times ``substeps`` plus the substep)."""
+        whole = ids is None
+        kinetic, capacity = inputs
+        if whole:
+            veh, n, first = self._all, self.num_vehicles, np.zeros(self.num_vehicles, dtype=np.int64)
+            w, m_eff, g1_slope, check, dirs = self._w, self._m_eff, self._g1_slope, self._check_cur, self.slip_dir
+        else:
+            veh, n, first = ids, ids.size, start
+            w, m_eff, g1_slope, check, dirs = (self._w[ids], self._m_eff[ids], self._g1_slope[ids],
+                                               self._check_cur[ids], self.slip_dir[ids])
+        y3 = np.empty((n, 1, N_Y))
+        v3, y = w[:, None, :N_V], y3[:, 0, :]
+        y_state, w_state = y[:, :N_STATE], w[:, :N_STATE]
+        w_torque, w_capacity = w[:, U_TCL1:U_TCL2 + 1], w[:, U_CAP1:U_CAP2 + 1]
+        lowest = _lowest_event(y)
+        rise, hold = np.empty((n, 1)), np.empty((n, N_Y))
+        running = np.ones(n, dtype=bool)
+        stopped: list[np.ndarray] = []
+        stopped_at: list[np.ndarray] = []
+        stopped_end: list[np.ndarray | None] = []
+        saved: list[np.ndarray] = []
+        for j in range(self.substeps - int(first.min())):
+            sub = first + j
+            if whole:
+                np.multiply(kinetic[j], dirs, out=w_torque)
+                w_capacity[...] = capacity[j]
+                live = running
+            else:
+                np.minimum(sub, self.substeps - 1, out=sub)
+                live = running & (first + j < self.substeps)
+                m_eff[~live] = self._hold_matrix
+                np.multiply(kinetic[sub, veh], dirs, out=w_torque)
+                w_capacity[...] = capacity[sub, veh]
+            g = np.matmul(w[:, None, :], check)[:, 0]
+            if g.min() < 0.0:
+                cols = np.flatnonzero((g.min(axis=1) < 0.0) & live)
+                if cols.size:
+                    fired = np.where(g[cols, 0] < 0.0, G_CAP_MINUS - G_SLIP1, G_CAP_PLUS - G_SLIP1)
+                    stopped.append(cols)
+                    stopped_at.append(fired * self.substeps + sub[cols])
+                    stopped_end.append(None)
+                    if whole:
+                        saved.append(m_eff[cols].copy())
+                    running[cols] = False
+                    m_eff[cols] = self._hold_matrix
+            _held_product(v3, m_eff, y3, g1_slope, rise, hold)
+            if lowest().min() < 0.0:
+                hit = np.flatnonzero(lowest() < 0.0)
+                stopped.append(hit)
+                stopped_at.append(sub[hit])
+                stopped_end.append(y[hit].copy())
+                if whole:
+                    saved.append(m_eff[hit].copy())
+                running[hit] = False
+                m_eff[hit] = self._hold_matrix
+                y_state[hit] = w_state[hit]
+            w_state[...] = y_state
+            if log is not None:
+                on = np.flatnonzero(live & running) if not whole or stopped else slice(None)
+                log[veh[on], sub[on] + 1] = w[on][:, _LOG_COLUMNS]
+        if whole:
+            for cols, rows in zip(stopped, saved, strict=True):
+                m_eff[cols] = rows
+        else:
+            self._w[veh, :N_STATE] = w_state
+        if not stopped:
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        met = [(c, e) for c, e in zip(stopped, stopped_end, strict=True) if e is not None]
+        if met:
+            self._y[veh[np.concatenate([c for c, _ in met])], 0] = np.concatenate([e for _, e in met])
+        unlocked = np.concatenate([np.full(c.size, e is None) for c, e in zip(stopped, stopped_end, strict=True)])
+        return veh[np.concatenate(stopped)], np.concatenate(stopped_at), np.flatnonzero(unlocked)
+
+    def _substeps_engine_lag(self, log: np.ndarray | None) -> None:
+        """The substeps of one control step with an engine lag: the inputs change every
+        substep with the engine speed, so events are resolved in the substep they occur in."""
         w = self._w
         v3, y3 = w[:, None, :N_V], self._y
         y = y3[:, 0, :]
-        y_events, y_state, w_state = y[:, G_SLIP1:], y[:, :N_STATE], w[:, :N_STATE]
-        y_engine, w_engine = y[:, W_E], w[:, W_E]
+        y_state, w_state = y[:, :N_STATE], w[:, :N_STATE]
+        lowest = _lowest_event(y)
         rise = np.empty((self.num_vehicles, 1))
         hold = np.empty((self.num_vehicles, N_Y))
         for i in range(self.substeps):
             self._actuate()
             self._fold(slice(None))
             self._unlock_at_step_start(i * self.h)
-            np.matmul(v3, self._m_eff, out=y3)
-            np.subtract(y_engine, w_engine, out=rise[:, 0])
-            np.multiply(rise, self._g1_slope, out=hold)
-            np.add(y, hold, out=y)
-            if y_events.min() < 0.0:
-                ids = np.flatnonzero(y_events.min(axis=1) < 0.0)
+            _held_product(v3, self._m_eff, y3, self._g1_slope, rise, hold)
+            if lowest().min() < 0.0:
+                ids = np.flatnonzero(lowest() < 0.0)
                 self._resolve_events(ids, np.full(ids.size, i * self.h))
             w_state[...] = y_state
             if log is not None:
@@ -1413,30 +1639,37 @@ class Driveline:
     def _actuate(self) -> None:
         """One substep of the optional actuator dynamics (held within the substep)."""
         h = self.h
-        if self._any_lag or self._any_rate:
-            target = self.force_command
-            if self._any_lag:
-                lagged = self.force + (target - self.force) * self._lag_gain
-                target = lagged if self._all_lag else np.where(self._has_lag, lagged, target)
-            if self._any_rate:
-                target = np.clip(target, self.force - self._rate_step, self.force + self._rate_step)
-            self.force[:] = target
-        else:
-            self.force[:] = self.force_command
+        self.force[:] = self._clutch_step()
         self._set_inputs(slice(None))
         if self._engine_lag > 0:
             demand = self.engine.torque(self._w[:, W_E], self.throttle) * self._engine_factor
             self.engine_torque_state += (demand - self.engine_torque_state) * -np.expm1(-h / self._engine_lag)
             self._offset[:, 0] = self.engine_torque_state
 
-    def _unlock_at_step_start(self, t0: float = 0.0) -> None:
-        """Unlock clutches whose capacity no longer holds the constraint torque at t0."""
-        g = np.matmul(self._w[:, None, :], self._check_cur)[:, 0]  # inactive unless locked
-        if g.min() < 0.0:
-            ids = np.flatnonzero(g.min(axis=1) < 0.0)
+    def _clutch_step(self) -> np.ndarray:
+        """The clutch forces after one substep of the clutch dynamics (lag, then rate limit)."""
+        target = self.force_command
+        if self._any_lag:
+            lagged = self.force + (target - self.force) * self._lag_gain
+            target = lagged if self._all_lag else np.where(self._has_lag, lagged, target)
+        if self._any_rate:
+            target = np.clip(target, self.force - self._rate_step, self.force + self._rate_step)
+        return target
+
+    def _unlock_at_step_start(self, t0: float = 0.0, ids: np.ndarray | None = None) -> None:
+        """Unlock clutches (of vehicles ``ids``; None: all) whose capacity no longer holds the
+        constraint torque at t0."""
+        if ids is None:
+            g = np.matmul(self._w[:, None, :], self._check_cur)[:, 0]  # inactive unless locked
+        else:
+            g = np.matmul(self._w[ids, None, :], self._check_cur[ids])[:, 0]
+        if g.min(initial=0.0) < 0.0:
+            rows = np.flatnonzero(g.min(axis=1) < 0.0)
+            ids = rows if ids is None else ids[rows]
+            g = g[rows]
             # Event function 2 is capacity minus the constraint torque: its breach unlocks
             # in the positive direction, function 3's in the negative one.
-            fired = np.where(g[ids, 0] < 0.0, G_CAP_MINUS - G_SLIP1, G_CAP_PLUS - G_SLIP1)
+            fired = np.where(g[:, 0] < 0.0, G_CAP_MINUS - G_SLIP1, G_CAP_PLUS - G_SLIP1)
             self._transition(ids, fired, self._w[ids, :N_STATE].copy(), np.full(ids.size, t0))
 
     # ----------------------------------------------------------------- events
@@ -1554,7 +1787,16 @@ class Driveline:
         """Truth signals; engine and road torque from the step's linearization (exact in
         the engine map cell the step started in)."""
         w = self._w
-        if not (self._actuated or self.reference):
+        if self._any_own and not self._all_own and not isinstance(idx, slice):
+            own = self._own[idx]
+            if own.any():
+                ids = idx[own]
+                w[ids, U_TE:U_TROAD + 1] = self._offset[ids] + self._slope[ids] * w[ids, W_E:W_W + 1]
+                self._signals[ids] = np.matmul(w[ids, None, :], self._s_cur[ids])
+            idx = idx[~own]
+            if not idx.size:
+                return
+        if not self._all_own:
             ids = self._all[idx]
             w[ids, U_TE:U_TROAD + 1] = self._offset[ids] + self._slope[ids] * w[ids, W_E:W_W + 1]
             plan = self._build_plan(ids)
