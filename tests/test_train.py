@@ -302,7 +302,8 @@ def test_each_kind_trains_from_its_preset_alone():
             path = train.hyperparams_path(args)
             assert path == train.HYPERPARAMS_DIR / f"{algo}{KINDS[kind].preset}.yml" and path.is_file(), path
             hp = train.load_hyperparams(args)
-            assert "reward_weights" in hp["env_kwargs"], path
+            # plain is the registered task as it is; every other kind's preset sets its reward
+            assert ("reward_weights" in hp["env_kwargs"]) == (kind != "plain"), path
             spec, shaping = train.agent_settings(args, hp, path)
             assert spec.kind == kind and (spec.correction is not None) == KINDS[kind].correction
             assert (spec.plan is not None) == KINDS[kind].plan and set(shaping) == {"peak_jerk_weight",

@@ -19,6 +19,7 @@ DDCTShift-v0:
   normalize: "{'norm_obs': False, 'norm_reward': True}"
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-0.5)"
   env_kwargs:
+    action_mode: absolute  # the controller's frame: the kind builds on its actions
     randomize: true
     reward_weights: {time: 0.002, friction_work: 1.0, jerk: 0.05, comfort: 2.0, failure_penalty: 2000.0}
   plan:

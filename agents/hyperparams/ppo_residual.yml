@@ -18,6 +18,7 @@ DDCTShift-v0:
   normalize: "{'norm_obs': False, 'norm_reward': True}"
   policy_kwargs: "dict(net_arch=dict(pi=[128, 128], vf=[128, 128]), log_std_init=-2.0)"
   env_kwargs:
+    action_mode: absolute  # the controller's frame: the kind builds on its actions
     randomize: true
     reward_weights: {time: 0.002, friction_work: 1.0, jerk: 0.05, comfort: 0.5, failure_penalty: 2000.0}
   correction:

@@ -17,6 +17,7 @@ DDCTShift-v0:
   normalize: "{'norm_obs': False, 'norm_reward': True}"
   policy_kwargs: "dict(net_arch=[256, 256], log_std_init=-3.0)"
   env_kwargs:
+    action_mode: absolute  # the controller's frame: the kind builds on its actions
     randomize: true
     reward_weights: {time: 0.002, friction_work: 1.0, jerk: 0.2, comfort: 2.0, failure_penalty: 2000.0}
   correction:
