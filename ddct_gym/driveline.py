@@ -112,7 +112,7 @@ import numpy as np
 
 from ddct_gym.engine import EngineMap
 from ddct_gym.linalg import balance, expm
-from ddct_gym.params import DDCTParams, check_gear, real_number
+from ddct_gym.params import RPM_TO_RAD_S, DDCTParams, check_gear, real_number
 
 
 def array_kernels() -> tuple[Any, Any]:
@@ -605,6 +605,9 @@ class Driveline:
         self.params_list: list[DDCTParams] = [self.params] * n
         self._kinetic_per_newton = np.zeros((n, 2))
         self._static_per_newton = np.zeros((n, 2))
+        # ... at the parameters' own coefficients; scale_friction moves the ones above
+        self._nominal_kinetic_per_newton = np.zeros((n, 2))
+        self._nominal_static_per_newton = np.zeros((n, 2))
         self._force_max = np.zeros((n, 1))
         self._road_rolling = np.zeros(n)
         self._road_grade = np.zeros(n)
@@ -773,7 +776,8 @@ class Driveline:
     def reset(self, odd_gear: int | np.ndarray, even_gear: int | np.ndarray, locked_clutch: int | np.ndarray,
               speed: float | np.ndarray, throttle: float | np.ndarray,
               params: DDCTParams | Sequence[DDCTParams] | None = None,
-              index: np.ndarray | Sequence[int] | None = None) -> dict[str, np.ndarray]:
+              index: np.ndarray | Sequence[int] | None = None,
+              friction_scale: tuple[np.ndarray, np.ndarray] | None = None) -> dict[str, np.ndarray]:
         """Put vehicles ``index`` (all by default) into the quasi-steady start of a shift.
 
         The clutch ``locked_clutch`` (1 or 2) carries gear ``odd_gear`` or ``even_gear``
@@ -786,14 +790,13 @@ class Driveline:
 
         A start the locked clutch cannot hold (its static capacity at ``clutch_force_max``
         below the torque it carries) raises ``StartError`` (a ``ValueError``); the vehicles
-        of ``index`` then need a new reset before ``step``.
+        of ``index`` then need a new reset before ``step``. ``friction_scale`` (kinetic,
+        static), each (n, 2), scales the coefficients from the start on (``scale_friction``).
         """
-        idx = np.arange(self.num_vehicles) if index is None else np.asarray(index, dtype=int).reshape(-1)
+        idx = self._index(index)
         n = idx.size
         if n == 0:
             return {"force": np.zeros((0, 2)), "throttle": np.zeros(0)}
-        if idx.min() < 0 or idx.max() >= self.num_vehicles or np.unique(idx).size != n:
-            raise ValueError(f"index must hold distinct vehicle numbers in 0..{self.num_vehicles - 1}")
         plist = self._param_list(params, n)
         odd = self._gears(odd_gear, n, "odd_gear", 1)
         even = self._gears(even_gear, n, "even_gear", 0)
@@ -810,6 +813,8 @@ class Driveline:
         self._valid[idx] = False
         k = self._matrix_keys(plist, odd, even)
         self._load_params(idx, plist, odd, even, k)
+        if friction_scale is not None:
+            self.scale_friction(idx, *friction_scale)
         r = self.ratios[idx]
         r_k = np.where(locked == 1, r[:, 0], r[:, 1])
         (_, radius, _, _, _, i_e, i_in, stiffness_input, _, _, _, _, _, _, stiffness_output, _, _) = k.T
@@ -829,15 +834,9 @@ class Driveline:
         z[:, W_OUT] = z[:, W_W] = omega_w
         z[:, TH_IN] = t_in / stiffness_input
         z[:, TH_OUT] = t_out / stiffness_output
-        self._w[idx, :N_STATE] = z
-        self.lock[idx] = locked
         other_slip = np.where(locked == 1, z[:, W_IN] - r[:, 1] * omega_w, z[:, W_IN] - r[:, 0] * omega_w)
         dirs = np.ones((n, 2))
         dirs[np.arange(n), 2 - locked] = np.where(other_slip < 0, -1.0, 1.0)
-        self.slip_dir[idx] = dirs
-        self.friction_work[idx] = 0.0
-        self.time[idx] = 0.0
-        self.steps[idx] = 0
         force_max = self._force_max[idx, 0]
         per_newton = self._kinetic_per_newton[idx, locked - 1] if n else np.zeros(0)
         clamp = np.clip(1.3 * np.abs(t_clutch) / per_newton, 0.03 * force_max, force_max)
@@ -851,15 +850,63 @@ class Driveline:
                              float(capacity[k]))
         force = np.zeros((n, 2))
         force[np.arange(n), locked - 1] = clamp
+        self._begin(idx, z, locked, dirs, force, pedal, engine_torque)
+        return {"force": force, "throttle": pedal.copy()}
+
+    def reset_standstill(self, odd_gear: int | np.ndarray, even_gear: int | np.ndarray, engine_rpm: float | np.ndarray,
+                         params: DDCTParams | Sequence[DDCTParams] | None = None,
+                         index: np.ndarray | Sequence[int] | None = None,
+                         friction_scale: tuple[np.ndarray, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+        """Put vehicles ``index`` (all by default) at rest with the engine idling: both clutches
+        open, gears ``odd_gear`` and ``even_gear`` preselected, the wheels and the gearbox still,
+        the engine and input shaft at ``engine_rpm`` with the throttle that holds it there (the
+        engine map's zero torque), both shafts untwisted (a brake held the car until now). On a
+        grade the car starts to roll back as soon as it runs; nothing holds it but a clutch.
+        Returns the initial commands: zero forces and that idle ``throttle`` (n,)."""
+        idx = self._index(index)
+        n = idx.size
+        plist = self._param_list(params, n)
+        odd = self._gears(odd_gear, n, "odd_gear", 1)
+        even = self._gears(even_gear, n, "even_gear", 0)
+        omega_e = self._finite(engine_rpm, n, "engine_rpm") * RPM_TO_RAD_S
+        if (omega_e <= self.engine.stall_speed).any():
+            raise ValueError(f"engine_rpm must be above the stall speed, got {engine_rpm!r}")
+        self._valid[idx] = False
+        self._load_params(idx, plist, odd, even, self._matrix_keys(plist, odd, even))
+        if friction_scale is not None:
+            self.scale_friction(idx, *friction_scale)
+        throttle = self.engine.throttle_for_torque(omega_e, np.zeros(n))
+        z = np.zeros((n, N_STATE))
+        z[:, W_E] = z[:, W_IN] = omega_e
+        force = np.zeros((n, 2))
+        self._begin(idx, z, np.zeros(n, dtype=int), np.ones((n, 2)), force, throttle,
+                    self.engine.torque(omega_e, throttle) * self._engine_factor[idx])
+        return {"force": force, "throttle": throttle}
+
+    def _index(self, index: np.ndarray | Sequence[int] | None) -> np.ndarray:
+        idx = np.arange(self.num_vehicles) if index is None else np.asarray(index, dtype=int).reshape(-1)
+        if idx.size and (idx.min() < 0 or idx.max() >= self.num_vehicles or np.unique(idx).size != idx.size):
+            raise ValueError(f"index must hold distinct vehicle numbers in 0..{self.num_vehicles - 1}")
+        return idx
+
+    def _begin(self, idx: np.ndarray, z: np.ndarray, locked: np.ndarray, dirs: np.ndarray, force: np.ndarray,
+               throttle: np.ndarray, engine_torque: np.ndarray) -> None:
+        """Start vehicles ``idx`` (their parameters loaded) at state ``z``, lock ``locked``, slip
+        directions ``dirs``, forces and throttle, the clock and the friction work at zero."""
+        self._w[idx, :N_STATE] = z
+        self.lock[idx] = locked
+        self.slip_dir[idx] = dirs
+        self.friction_work[idx] = 0.0
+        self.time[idx] = 0.0
+        self.steps[idx] = 0
         self.force[idx] = self.force_command[idx] = force
-        self.throttle[idx] = pedal
+        self.throttle[idx] = throttle
         self.engine_torque_state[idx] = engine_torque
         self._linearize_loads(idx)
         self._set_inputs(idx)
         self._load_mode(idx)
         self._valid[idx] = True
         self._update_signals(idx)
-        return {"force": force, "throttle": pedal.copy()}
 
     def _param_list(self, params: DDCTParams | Sequence[DDCTParams] | None, n: int) -> list[DDCTParams]:
         if params is None:
@@ -910,8 +957,8 @@ class Driveline:
                          for p in plist])
         n_mu_k, n_mu_s, rf1, rf2, fmax, radius, mass, grav, roll, grade, rho_cda = scal.T
         self._engine_factor[idx] = [p.engine_torque_factor for p in plist]
-        self._kinetic_per_newton[idx] = np.stack((n_mu_k * rf1, n_mu_k * rf2), axis=1)
-        self._static_per_newton[idx] = np.stack((n_mu_s * rf1, n_mu_s * rf2), axis=1)
+        self._kinetic_per_newton[idx] = self._nominal_kinetic_per_newton[idx] = np.stack((n_mu_k * rf1, n_mu_k * rf2), 1)
+        self._static_per_newton[idx] = self._nominal_static_per_newton[idx] = np.stack((n_mu_s * rf1, n_mu_s * rf2), 1)
         self._force_max[idx, 0] = fmax
         self._road_rolling[idx] = radius * roll * mass * grav * np.cos(grade)
         self._road_grade[idx] = radius * mass * grav * np.sin(grade)
@@ -1011,6 +1058,14 @@ class Driveline:
         locked = lock.nonzero()[0]
         dirs[locked, lock[locked] - 1] = 1.0
         return dirs
+
+    def scale_friction(self, index: np.ndarray | slice, kinetic: np.ndarray, static: np.ndarray) -> None:
+        """Each clutch's kinetic and static coefficients of vehicles ``index`` are their
+        parameters' times ``kinetic`` and ``static`` (len(index), 2) from the next step on
+        (``ddct_gym.friction``: fade with temperature, a slip-speed table). A reset returns
+        the coefficients to the parameters' own."""
+        self._kinetic_per_newton[index] = self._nominal_kinetic_per_newton[index] * kinetic
+        self._static_per_newton[index] = self._nominal_static_per_newton[index] * static
 
     def _set_inputs(self, idx: np.ndarray | slice) -> None:
         """Clutch torque and capacity inputs of w from the applied forces."""

@@ -210,7 +210,8 @@ from ddct_gym import observation as ob
 from ddct_gym.driveline import SIGNALS, ActuatorConfig, Driveline, StartError
 from ddct_gym.params import RPM_TO_RAD_S, DDCTParams, real_number, with_overrides
 from ddct_gym.scenarios import SHIFTS, WIDE, HardShiftReplay, Randomization, Scenario, ScenarioDistribution, parse_shift
-from ddct_gym.thermal import ThermalNetwork, ThermalParams
+from ddct_gym.friction import ClutchFriction
+from ddct_gym.thermal import ThermalNetwork, ThermalParams, estimated_work
 
 CONTROL_DT = 0.01  # s
 EPISODE_LIMIT = 2.0  # s
@@ -246,6 +247,13 @@ class RewardWeights:
     comfort_jerk: float = COMFORT_JERK  # m/s^3: the comfort term counts steps above this
     comfort_peak: float = 0.0  # per m/s^3 of the shift's peak |jerk| above comfort_jerk, charged as it rises
     comfort_peak_cap: float = 10.0  # m/s^3: the peak excess that comfort_peak charges at most
+    temperature: float = 0.0  # per C of the episode's peak interface temperature above temperature_threshold_c
+    temperature_threshold_c: float = 250.0  # C: the fade onset of the default facing
+    temperature_cap_c: float = 100.0  # C: the excess that temperature charges at most
+
+    def temperature_excess(self, peak_c: np.ndarray) -> np.ndarray:
+        """The part of a peak interface temperature (C) that the temperature term charges."""
+        return np.minimum(np.maximum(peak_c - self.temperature_threshold_c, 0.0), self.temperature_cap_c)
 
     def peak_excess(self, peak: np.ndarray) -> np.ndarray:
         """The part of a peak |jerk| (m/s^3) that the peak term charges: above ``comfort_jerk``,
@@ -258,7 +266,8 @@ class RewardWeights:
         failure penalty above it keeps failing the most expensive outcome."""
         steps = round(EPISODE_LIMIT / CONTROL_DT)
         return (steps * (self.jerk * self.jerk_cap + self.time + self.comfort)
-                + self.comfort_peak * self.comfort_peak_cap + self.friction_work * friction_work * 1e-3)
+                + self.comfort_peak * self.comfort_peak_cap + self.temperature * self.temperature_cap_c
+                + self.friction_work * friction_work * 1e-3)
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
@@ -400,12 +409,12 @@ INFO_KEYS: tuple[str, ...] = (
     *SIGNALS, "jerk", "F1", "F2", "throttle", "lock", "friction_work1", "friction_work2", "friction_work",
     "peak_jerk", "time", "phase", "success",
     "reward_jerk", "reward_work", "reward_time", "reward_comfort", "reward_progress", "reward_terminal",
-    "pedal", "ratio_old", "ratio_new", "direction",
+    "reward_temperature", "pedal", "ratio_old", "ratio_new", "direction", "mu_cl1", "mu_cl2",
 )
 _I = {k: i for i, k in enumerate(INFO_KEYS)}
 _INT_KEYS = ("lock", "phase")
 _BOOL_KEYS = ("success",)
-_REWARD_SLICE = slice(_I["reward_jerk"], _I["reward_terminal"] + 1)
+_REWARD_SLICE = slice(_I["reward_jerk"], _I["reward_temperature"] + 1)
 _N_SIG = len(SIGNALS)
 _MASK_KEYS = tuple(f"_{k}" for k in (*INFO_KEYS, "gear_odd", "gear_even", "shift"))
 _SHIFT_NAMES = np.array(SHIFTS, dtype=object)
@@ -414,11 +423,13 @@ THERMAL_KEYS = ("temp_cl1", "temp_cl2", "heat_stored", "heat_lost")  # info with
 _PHASE = np.array([[0, 0, 0], [1, 0, 2], [1, 2, 0]], dtype=float)
 _PHASE_FLAT = _PHASE.ravel()  # at 3 * old clutch + lock: one take instead of a 2-D fancy index
 _STEP_LIMIT = round(EPISODE_LIMIT / CONTROL_DT)
-# Columns the env derives beside the info block (ShiftCore._block): the scaled slips and the
-# lock flags of CL1 and CL2, so that the whole observation is one gather from the block.
+# Columns the env derives beside the info block (ShiftCore._block): the scaled slips, the lock
+# flags and the scaled temperature estimates of CL1 and CL2, so that the whole observation is
+# one gather from the block.
 _SLIPS = slice(len(INFO_KEYS), len(INFO_KEYS) + 2)
 _LOCKED = slice(len(INFO_KEYS) + 2, len(INFO_KEYS) + 4)
-_BLOCK_WIDTH = len(INFO_KEYS) + 4
+_TEMPS = slice(len(INFO_KEYS) + 4, len(INFO_KEYS) + 6)
+_BLOCK_WIDTH = len(INFO_KEYS) + 6
 _CLUTCHES = np.array([1.0, 2.0])
 # The signals, jerk, applied forces, throttle, lock and clutch works are consecutive in the
 # block, so that one concatenate fills them.
@@ -427,7 +438,8 @@ assert [_I[k] for k in ("jerk", "F1", "F2", "throttle", "lock", "friction_work1"
 assert _I["omega_cl1"] + 1 == _I["omega_cl2"] and _I["peak_jerk"] == _I["friction_work"] + 1
 
 
-def _observation_map(torque_per_newton: np.ndarray, frame: tuple[int, int] | None = None) -> np.ndarray:
+def _observation_map(torque_per_newton: np.ndarray, frame: tuple[int, int] | None = None,
+                     thermal: bool = False) -> np.ndarray:
     """Matrix P with scaled observation = info block @ P: what the TCU measures.
 
     ``frame=None``: the CL1/CL2 layout (``ob.NAMES``). ``frame=(off, on)``: the shift's own
@@ -436,7 +448,7 @@ def _observation_map(torque_per_newton: np.ndarray, frame: tuple[int, int] | Non
     ``ShiftCore._observe`` sets them as one rounded difference, since a product's two-term sum
     rounds differently with the batch size in some BLAS kernels (and a locked clutch's slip must be 0).
     """
-    names, scale = (ob.NAMES, ob.SCALE) if frame is None else (ob.SHIFT_NAMES, ob.SHIFT_SCALE)
+    names, scale, _, _ = ob.layout(frame is not None, thermal)
     clutches = (1, 2) if frame is None else frame
     p = np.zeros((len(INFO_KEYS), len(names)))
     direct = {"omega_e": "omega_e", "v": "v", "accel": "accel", "T_e_est": "T_e", "throttle": "throttle",
@@ -454,19 +466,22 @@ def _observation_map(torque_per_newton: np.ndarray, frame: tuple[int, int] | Non
     return p / scale
 
 
-def _observation_gather(p: np.ndarray, frame: tuple[int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+def _observation_gather(p: np.ndarray, frame: tuple[int, int] | None = None, thermal: bool = False
+                        ) -> tuple[np.ndarray, np.ndarray]:
     """Source column in the block and factor of each observation entry of map ``p``.
 
     Each column of ``p`` has one nonzero entry, so that ``info @ p`` is ``info[:, src] * factor``
     to the bit (the other terms add zeros): a gather and a product, far cheaper than the
     matrix product for a batch of one and still cheaper at thousands. The columns ``p`` leaves
-    zero take the derived block columns (slips, lock flags) with factor 1.
+    zero take the derived block columns (slips, lock flags, temperature estimates) with factor 1.
     """
-    names = ob.NAMES if frame is None else ob.SHIFT_NAMES
+    names = ob.layout(frame is not None, thermal)[0]
     clutches = (1, 2) if frame is None else frame
-    derived = {"slip1": _SLIPS.start, "slip2": _SLIPS.start + 1} if frame is None else {
+    derived = {"slip1": _SLIPS.start, "slip2": _SLIPS.start + 1,
+               "temp_cl1_est": _TEMPS.start, "temp_cl2_est": _TEMPS.start + 1} if frame is None else {
         "slip_off": _SLIPS.start + clutches[0] - 1, "slip_on": _SLIPS.start + clutches[1] - 1,
-        "locked_off": _LOCKED.start + clutches[0] - 1, "locked_on": _LOCKED.start + clutches[1] - 1}
+        "locked_off": _LOCKED.start + clutches[0] - 1, "locked_on": _LOCKED.start + clutches[1] - 1,
+        "temp_off_est": _TEMPS.start + clutches[0] - 1, "temp_on_est": _TEMPS.start + clutches[1] - 1}
     src, factor = np.zeros(len(names), dtype=np.int64), np.ones(len(names))
     for j, name in enumerate(names):
         rows = np.flatnonzero(p[:, j])
@@ -544,20 +559,31 @@ class ShiftCore:
         self.actuators = actuators_argument(actuators)
         self.driveline = Driveline(n, self.params, CONTROL_DT, substeps, self.actuators)
         thermal_params = thermal_argument(thermal)
-        # The thermal network only reads the friction work: nothing else depends on it.
+        # The thermal network reads the friction work; its interface temperatures set the fade
+        # of the friction, which stays 1 below the onset (the default start is far below it).
         self.thermal = None if thermal_params is None else ThermalNetwork(n, thermal_params, CONTROL_DT)
+        # the control unit's estimate: the same network on its nominal parameters, fed by estimated_work
+        self.estimate = None if thermal_params is None else ThermalNetwork(n, thermal_params, CONTROL_DT)
         self._thermal_work = np.zeros((n, 2))  # per-clutch friction work at the last thermal step, J
+        self.friction = ClutchFriction(n, self.params)
+        # the coefficients move with temperature (thermal on) or slip speed (a table)
+        self._friction_moves = self.thermal is not None or bool(self.params.slip_speed_nodes_rad_s)
+        if self.reward_weights.temperature and self.thermal is None:
+            raise ValueError("reward_weights.temperature charges the interface temperature: it needs thermal=True")
+        self._peak_temp = np.zeros(n)  # the episode's peak interface temperature (C)
         self.force_max = self.params.clutch_force_max
         kinetic = self.params.n_surfaces * self.params.mu_kinetic
         self._nominal_torque_per_newton = kinetic * np.array(
             [self.params.friction_radius_cl1, self.params.friction_radius_cl2])
         self.framed = action_mode == "shift"
+        observed_heat = self.thermal is not None
         # gather tables of the observation by old clutch (CL1, CL2); one frame without the shift frame
         frames = ((1, 2), (2, 1)) if self.framed else (None, None)
-        gathers = [_observation_gather(_observation_map(self._nominal_torque_per_newton, f), f) for f in frames]
+        gathers = [_observation_gather(_observation_map(self._nominal_torque_per_newton, f, observed_heat), f,
+                                       observed_heat) for f in frames]
         self._gather_src = np.stack([g[0] for g in gathers])
         self._gather_factor = np.stack([g[1] for g in gathers])
-        self._obs_low, self._obs_high = (ob.SHIFT_LOW, ob.SHIFT_HIGH) if self.framed else (ob.LOW, ob.HIGH)
+        _, _, self._obs_low, self._obs_high = ob.layout(self.framed, observed_heat)
         size = self._obs_low.size
         self._rows = np.arange(n)
         self._obs = np.zeros((n, size), dtype=np.float32)
@@ -634,7 +660,10 @@ class ShiftCore:
         (the progress potential restarts from now)."""
         if weights is None:
             raise ValueError("reward weights must be a RewardWeights or a dict of its fields, got None")
-        self.reward_weights = reward_weights_argument(weights)
+        weights = reward_weights_argument(weights)
+        if weights.temperature and self.thermal is None:
+            raise ValueError("reward_weights.temperature charges the interface temperature: it needs thermal=True")
+        self.reward_weights = weights
         self._potential[:] = self._progress_potential(slice(None))
 
     # ------------------------------------------------------------------ reset
@@ -665,9 +694,11 @@ class ShiftCore:
          odd, even, old_clutch, new_clutch, shift_index) = np.array(rows, dtype=float).reshape(-1, 13).T
         old_clutch = old_clutch.astype(np.int64)
         dl = self.driveline
+        clutch_c, fade = self._begin_heat(idx, scen)
         try:
             init = dl.reset(odd_gear=odd.astype(np.int64), even_gear=even.astype(np.int64), locked_clutch=old_clutch,
-                            speed=speed, throttle=pedal, params=[s.params for s in scen], index=idx)
+                            speed=speed, throttle=pedal, params=[s.params for s in scen], index=idx,
+                            friction_scale=fade)
         except StartError as e:
             self._started[idx] = self._all_started = False
             s = scen[e.position]
@@ -680,10 +711,7 @@ class ShiftCore:
                 f"friction radius {radius:g} m) is {e.capacity:.1f} N m; lower the pedal or raise mu_static, "
                 f"the friction radius or clutch_force_max{NEEDS_RESET}") from e
         dl.set_clutch_actuators(idx, clutch_tau, clutch_rate)
-        if self.thermal is not None:
-            start = self.thermal.params.start_c
-            self.thermal.reset(idx, np.array([s.clutch_temperature or (start, start) for s in scen]).reshape(-1, 2))
-            self._thermal_work[idx] = dl.friction_work[idx]
+        self._start_heat(idx, clutch_c)
         self._noise[idx] = noise
         self._any_noise = bool((self._noise > 0).any())
         self._engine_factor[idx] = engine_factor
@@ -725,6 +753,7 @@ class ShiftCore:
         info[idx, _I["F1"]:_I["throttle"] + 1] = np.concatenate((dl.force[idx], dl.throttle[idx, None]), axis=1)
         info[idx, _I["lock"]] = dl.lock[idx]
         info[idx, _I["phase"]] = _PHASE[self.old_clutch[idx], dl.lock[idx]]
+        self._update_friction(idx)
         self._potential[idx] = self._progress_potential(idx)
         self._observe(idx, rngs)
         self._prev_obs[idx] = self._obs[idx]
@@ -793,10 +822,7 @@ class ShiftCore:
         dl = self.driveline
         dl.step_in_range(force, throttle)
         if self.thermal is not None:
-            # the heat of the step is exactly the friction work the integrator added in it
-            work_now = dl.friction_work
-            self.thermal.step(work_now - self._thermal_work)
-            self._thermal_work[:] = work_now
+            self._heat_step()
         w, col = self.reward_weights, self._col
         # The block's acceleration is still the last step's: the jerk needs no copy of it.
         fill = self._filled_from
@@ -844,6 +870,10 @@ class ShiftCore:
         if w.comfort_peak:
             col["reward_comfort"][:] -= w.comfort_peak * (w.peak_excess(self._peak) - excess_before)
         np.subtract(success * w.success_bonus, failed * w.failure_penalty, out=col["reward_terminal"])
+        if self.thermal is not None:
+            self._temperature_reward(col["reward_temperature"])
+        if self._friction_moves:
+            self._update_friction(slice(None))
         if w.progress:
             potential = self._progress_potential(slice(None))
             np.subtract(w.progress_discount * potential, self._potential, out=col["reward_progress"])
@@ -851,6 +881,63 @@ class ShiftCore:
         reward = np.add.reduce(self._rewards, axis=1)
         self._observe(slice(None), rngs)
         return self.observation(), reward, success | failed, failed
+
+    # ----------------------------------------------------------- clutch heat
+    def _begin_heat(self, idx: np.ndarray, scen: Sequence[Any]) -> tuple[np.ndarray | None, Any]:
+        """The start temperatures (len(idx), 2) of episodes ``scen`` (None with the thermal
+        network off) and the fade they start with, as the driveline's ``friction_scale``."""
+        self.friction.reset(idx, [s.params for s in scen])
+        if self.thermal is None:
+            return None, None
+        start = self.thermal.params.start_c
+        clutch_c = np.array([s.clutch_temperature or (start, start) for s in scen], dtype=float).reshape(-1, 2)
+        fade = self.friction.factors(idx, clutch_c, np.zeros_like(clutch_c))[1]
+        return clutch_c, (fade, fade)
+
+    def _start_heat(self, idx: np.ndarray, clutch_c: np.ndarray | None) -> None:
+        """Start the thermal truth and the control unit's estimate of ``idx`` at ``clutch_c``."""
+        if self.thermal is None:
+            return
+        self.thermal.reset(idx, clutch_c)
+        self.estimate.reset(idx, clutch_c)
+        self._thermal_work[idx] = self.driveline.friction_work[idx]
+        self._peak_temp[idx] = clutch_c.max(axis=1)
+        self._block[idx, _TEMPS] = clutch_c / ob.TEMPERATURE_SCALE_C
+
+    def _heat_step(self) -> None:
+        """The thermal truth takes the friction work the integrator added in the step (exactly);
+        the control unit's estimate the work it computes from forces and measured slips."""
+        dl = self.driveline
+        work_now = dl.friction_work
+        self.thermal.step(work_now - self._thermal_work)
+        self._thermal_work[:] = work_now
+        sig = dl.signals
+        slip = sig[:, _I["omega_in"], None] - sig[:, _I["omega_cl1"]:_I["omega_cl2"] + 1]
+        slip *= dl.lock[:, None] != _CLUTCHES  # a locked clutch does not slip
+        self.estimate.step(estimated_work(self._nominal_torque_per_newton, dl.force, slip, CONTROL_DT))
+        np.multiply(self.estimate.interface_c, 1.0 / ob.TEMPERATURE_SCALE_C, out=self._block[:, _TEMPS])
+
+    def _temperature_reward(self, out: np.ndarray) -> None:
+        """The temperature term: the rise of the episode's peak interface temperature's excess
+        over the threshold, so that it sums to the weight times the excess of the peak."""
+        w = self.reward_weights
+        before = w.temperature_excess(self._peak_temp)
+        np.maximum(self._peak_temp, self.thermal.interface_c.max(axis=1), out=self._peak_temp)
+        np.multiply(w.temperature_excess(self._peak_temp) - before, -w.temperature, out=out)
+
+    def _update_friction(self, idx: np.ndarray | slice) -> None:
+        """The coefficients of the next step from the interface temperatures and the slips now,
+        into the driveline and ``info`` (``mu_cl1``, ``mu_cl2``: the kinetic ones)."""
+        mu = slice(_I["mu_cl1"], _I["mu_cl2"] + 1)
+        if not self._friction_moves:
+            self._info[idx, mu] = self.friction.mu_kinetic[idx]
+            return
+        info = self._info[idx]
+        slip = info[:, _I["omega_in"], None] - info[:, _I["omega_cl1"]:_I["omega_cl2"] + 1]
+        temps = None if self.thermal is None else self.thermal.interface_c[idx]
+        kinetic, static = self.friction.factors(idx, temps, slip)
+        self.driveline.scale_friction(idx, kinetic, static)
+        self._info[idx, mu] = self.friction.mu_kinetic[idx] * kinetic
 
     def _progress_potential(self, idx: np.ndarray | slice) -> np.ndarray:
         """The progress potential Phi (see the module docstring, Rewards): 0 exactly in the

@@ -52,6 +52,18 @@ _SHIFT_LAYOUT: tuple[tuple[str, float, float, float, str], ...] = (
     ("jerk", 50.0, -5.0, 5.0, "change of the measured acceleration over the last step (m/s^3)"),
 )
 
+# With the clutch thermal network on (``thermal=...``), the observation ends with the control
+# unit's estimate of each clutch's interface temperature: its own thermal model run on nominal
+# parameters from what it measures (ddct_gym.env, Observation Space).
+TEMPERATURE_SCALE_C = 300.0
+_TEMPERATURES = (("temp_cl1_est", TEMPERATURE_SCALE_C, -0.2, 1.5, "CL1 interface temperature estimate (C)"),
+                 ("temp_cl2_est", TEMPERATURE_SCALE_C, -0.2, 1.5, "CL2 interface temperature estimate (C)"))
+_SHIFT_TEMPERATURES = (("temp_off_est", TEMPERATURE_SCALE_C, -0.2, 1.5, "off-going clutch interface temperature "
+                        "estimate (C)"),
+                       ("temp_on_est", TEMPERATURE_SCALE_C, -0.2, 1.5, "oncoming clutch interface temperature "
+                        "estimate (C)"))
+
+
 def _columns(layout: tuple[tuple[str, float, float, float, str], ...]
              ) -> tuple[tuple[str, ...], dict[str, int], np.ndarray, np.ndarray, np.ndarray, int]:
     """Names, index by name, scales, lower and upper bounds, and size of a layout."""
@@ -63,13 +75,27 @@ def _columns(layout: tuple[tuple[str, float, float, float, str], ...]
 
 NAMES, INDEX, SCALE, LOW, HIGH, SIZE = _columns(_LAYOUT)
 SHIFT_NAMES, SHIFT_INDEX, SHIFT_SCALE, SHIFT_LOW, SHIFT_HIGH, SHIFT_SIZE = _columns(_SHIFT_LAYOUT)
+THERMAL_NAMES, THERMAL_INDEX, THERMAL_SCALE, THERMAL_LOW, THERMAL_HIGH, THERMAL_SIZE = _columns(
+    _LAYOUT + _TEMPERATURES)
+(SHIFT_THERMAL_NAMES, SHIFT_THERMAL_INDEX, SHIFT_THERMAL_SCALE, SHIFT_THERMAL_LOW, SHIFT_THERMAL_HIGH,
+ SHIFT_THERMAL_SIZE) = _columns(_SHIFT_LAYOUT + _SHIFT_TEMPERATURES)
 # Entries a sensor measures; optional sensor noise acts on these only.
 MEASURED = np.array([INDEX[n] for n in ("omega_e", "omega_cl1", "omega_cl2", "slip1", "slip2", "v", "accel")])
 
 
+def layout(framed: bool, thermal: bool) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray]:
+    """Names, scales, lower and upper bounds of the observation of a frame (the shift's or
+    CL1/CL2), with or without the temperature estimates."""
+    if framed:
+        return ((SHIFT_THERMAL_NAMES, SHIFT_THERMAL_SCALE, SHIFT_THERMAL_LOW, SHIFT_THERMAL_HIGH) if thermal
+                else (SHIFT_NAMES, SHIFT_SCALE, SHIFT_LOW, SHIFT_HIGH))
+    return (THERMAL_NAMES, THERMAL_SCALE, THERMAL_LOW, THERMAL_HIGH) if thermal else (NAMES, SCALE, LOW, HIGH)
+
+
 def decode(obs: np.ndarray) -> np.ndarray:
-    """Raw SI values from (a batch of) observations."""
-    return np.asarray(obs, dtype=float) * SCALE
+    """Raw SI values from (a batch of) observations; of the CL1/CL2 layout's first ``SIZE``
+    entries when the temperature estimates follow them."""
+    return np.asarray(obs, dtype=float)[..., :SIZE] * SCALE
 
 
 def clutch_frame(obs: np.ndarray, old_is_cl1: np.ndarray) -> np.ndarray:

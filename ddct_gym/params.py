@@ -48,9 +48,13 @@ _POSITIVE = (
     "friction_radius_cl2", "gravity", "clutch_force_max", "engine_fuel_cut_rpm",
     "engine_stall_rpm", "engine_overrev_rpm", "engine_torque_factor",
 )
-_NON_NEGATIVE = ("rolling_resistance", "drag_coefficient", "frontal_area", "air_density")
-_TABLES = ("gear_ratios", "engine_speed_nodes_rpm", "engine_throttle_nodes")
-_SCALAR_ORDER = (*_POSITIVE, *_NON_NEGATIVE, "road_grade")
+# mu(T): the interface temperature (C) at which a fade_depth is reached (docs/physics.md, Friction).
+FADE_REFERENCE_C = 350.0
+FADE_DEPTH_MAX = 0.6
+_NON_NEGATIVE = ("rolling_resistance", "drag_coefficient", "frontal_area", "air_density", "fade_depth")
+_TABLES = ("gear_ratios", "engine_speed_nodes_rpm", "engine_throttle_nodes", "slip_speed_nodes_rad_s",
+           "slip_friction_factors")
+_SCALAR_ORDER = (*_POSITIVE, *_NON_NEGATIVE, "road_grade", "fade_onset_c")
 _SCALARS = frozenset(_SCALAR_ORDER)
 
 
@@ -80,6 +84,20 @@ class DDCTParams:
     stall and over-rev speeds in rpm). ``engine_torque_factor`` is the true engine torque
     over the map's (1.0: the engine delivers its map; the control unit's estimate is always
     the map's value).
+
+    Friction that moves (docs/physics.md, Friction; ``ddct_gym.friction`` evaluates it), both
+    coefficients times ``fade(T) x slip(w)``:
+
+    - ``fade_onset_c`` (C, default 250) and ``fade_depth`` (default 0.3): with the clutch
+      thermal network on, each clutch's coefficients are flat up to its interface temperature
+      ``fade_onset_c`` and then fall linearly, by ``fade_depth`` of their value at
+      ``FADE_REFERENCE_C`` = 350 C (and on at that slope, to at most twice the depth): the
+      phenolic resin of organic facings decomposes from 250-300 C on. ``fade_depth = 0`` turns
+      it off. Needs ``0 < fade_onset_c < 350`` and ``0 <= fade_depth <= 0.6``.
+    - ``slip_speed_nodes_rad_s`` and ``slip_friction_factors`` (default empty: off): a table of
+      the kinetic coefficient's factor over the slip speed |w| (rad/s), as Modelica's
+      ``mu_pos``, linear between nodes and held beyond the last; the nodes increase strictly
+      from 0, the factors are > 0 and ``mu_kinetic x max(factor) <= mu_static``.
 
     Every number is checked: finite, in its range (strictly positive physical quantities,
     ``n_surfaces`` a positive integer, ``gear_ratios`` six strictly decreasing values, the
@@ -122,6 +140,10 @@ class DDCTParams:
     engine_stall_rpm: float = 250.0
     engine_overrev_rpm: float = 7000.0
     engine_torque_factor: float = 1.0
+    fade_onset_c: float = 250.0
+    fade_depth: float = 0.3
+    slip_speed_nodes_rad_s: tuple[float, ...] = ()
+    slip_friction_factors: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         self._check_scalars(_SCALARS)
@@ -138,6 +160,8 @@ class DDCTParams:
         if any(b >= a for a, b in itertools.pairwise(ratios)):
             raise ValueError(f"DDCTParams.gear_ratios must decrease strictly from gear 1 to gear 6, got {ratios!r}")
         _check_engine_table(self)
+        _check_slip_table(self)
+        _check_slip_against_static(self)
 
     def _check_scalars(self, names: frozenset[str] | tuple[str, ...]) -> None:
         """Store the scalar fields ``names`` as Python numbers and check them, then the checks
@@ -163,6 +187,10 @@ class DDCTParams:
             )
         if not self.engine_stall_rpm < self.engine_fuel_cut_rpm <= self.engine_overrev_rpm:
             raise ValueError("DDCTParams: engine_stall_rpm < engine_fuel_cut_rpm <= engine_overrev_rpm is required")
+        if not 0.0 < self.fade_onset_c < FADE_REFERENCE_C:
+            raise ValueError(f"DDCTParams.fade_onset_c must be in (0, {FADE_REFERENCE_C:g}) C, got {self.fade_onset_c!r}")
+        if not self.fade_depth <= FADE_DEPTH_MAX:
+            raise ValueError(f"DDCTParams.fade_depth must be in [0, {FADE_DEPTH_MAX:g}], got {self.fade_depth!r}")
 
     def ratio(self, gear: int) -> float:
         """Overall ratio gear x final drive for gear 1..6 (engine side over output side)."""
@@ -200,6 +228,24 @@ def _check_engine_table(p: DDCTParams) -> None:
             raise ValueError("DDCTParams.engine_torque_table: torque must be finite and non-decreasing in throttle")
 
 
+def _check_slip_table(p: DDCTParams) -> None:
+    nodes, factors = p.slip_speed_nodes_rad_s, p.slip_friction_factors
+    if len(nodes) != len(factors) or len(nodes) == 1:
+        raise ValueError("DDCTParams.slip_speed_nodes_rad_s and slip_friction_factors must be both empty or of "
+                         f"one length >= 2, got {len(nodes)} and {len(factors)}")
+    if nodes and (nodes[0] != 0.0 or any(b <= a for a, b in itertools.pairwise(nodes))):
+        raise ValueError(f"DDCTParams.slip_speed_nodes_rad_s must increase strictly from 0, got {nodes!r}")
+    if any(not f > 0 for f in factors):
+        raise ValueError(f"DDCTParams.slip_friction_factors must be > 0, got {factors!r}")
+
+
+def _check_slip_against_static(p: DDCTParams) -> None:
+    factors = p.slip_friction_factors
+    if factors and p.mu_kinetic * max(factors) > p.mu_static:
+        raise ValueError(f"DDCTParams: mu_kinetic x max(slip_friction_factors) ({p.mu_kinetic * max(factors):g}) "
+                         f"must be <= mu_static ({p.mu_static:g}): kinetic friction above static chatters")
+
+
 def check_gear(gear: int) -> int:
     """Validate a gear number 1..6 and return it as int."""
     if isinstance(gear, bool) or not float(gear).is_integer() or not 1 <= int(gear) <= 6:
@@ -225,6 +271,7 @@ def with_overrides(params: DDCTParams, overrides: dict[str, Any] | None) -> DDCT
         new.__dict__.update(params.__dict__)
         new.__dict__.update(clean)
         new._check_scalars(clean.keys())
+        _check_slip_against_static(new)
         return new
     if "engine_torque_table" in clean:
         clean["engine_torque_table"] = tuple(tuple(row) for row in clean["engine_torque_table"])

@@ -244,6 +244,17 @@ def thermal_step(m: StepMatrices, temps_c: np.ndarray, work_j: np.ndarray) -> tu
     return new, lost
 
 
+def estimated_work(torque_per_newton: np.ndarray, force_n: np.ndarray, slip_rad_s: np.ndarray,
+                   dt: float) -> np.ndarray:
+    """The friction work (N, 2), J, of a step of ``dt`` s as a control unit estimates it from
+    what it knows: its nominal torque per newton of each clutch (2,), N m/N, times the applied
+    forces (N, 2), N, times the measured slip speeds (N, 2), rad/s (zero for a locked clutch),
+    held over the step. It drifts from the truth as the friction does from nominal."""
+    work = np.abs(slip_rad_s * force_n)
+    work *= torque_per_newton * dt
+    return work
+
+
 class ThermalNetwork:
     """The thermal states of N vehicles and their energy account since each one's reset.
 

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from benchmarks.thermal import suite_rises
+from ddct_gym import observation as ob
 from ddct_gym import suites
 from ddct_gym.env import THERMAL_KEYS, DDCTShiftEnv, DDCTShiftVectorEnv
 from ddct_gym.params import DDCTParams
@@ -132,19 +133,40 @@ def test_thermal_info_only_when_on() -> None:
 
 
 def test_thermal_leaves_every_other_figure_bit_identical() -> None:
-    """The thermal states only read the friction work: observations, rewards and the rest of
-    the info are the same to the bit with the network on."""
+    """Without fade the thermal states only read the friction work: the observation (but for
+    the temperature estimates it gains at its end), the rewards and the rest of the info are
+    the same to the bit with the network on, though random actions heat the facings far."""
     runs = []
     for thermal in (False, True):
-        env = DDCTShiftVectorEnv(8, thermal=thermal, randomize="wide")
+        env = DDCTShiftVectorEnv(8, thermal=thermal, randomize="wide", params={"fade_depth": 0.0})
         obs, _ = env.reset(seed=5)
+        assert obs.shape == (8, ob.THERMAL_SIZE if thermal else ob.SIZE)
         rng = np.random.default_rng(1)
-        trace = [obs]
+        trace = [obs[:, :ob.SIZE]]
         for _ in range(120):
             obs, reward, term, _, info = env.step(rng.uniform(-1, 1, (8, 3)).astype(np.float32))
-            trace += [obs, reward, term, info["friction_work"], info["omega_e"]]
+            trace += [obs[:, :ob.SIZE], reward, term, info["friction_work"], info["omega_e"], info["mu_cl1"]]
         runs.append(trace)
+        if thermal:
+            assert info["temp_cl1"].max() > 300.0
     assert all(np.array_equal(a, b) for a, b in zip(*runs, strict=True))
+
+
+def test_shifts_below_the_fade_onset_are_unchanged() -> None:
+    """From the default start, a standard-suite shift whose interface stays below the fade
+    onset has the same figures to the bit with the thermal network (and its fade) on; the
+    shifts that pass it (the full-pedal low-gear upshifts) lose friction and move."""
+    from baselines import PaperController
+    from ddct_gym.rollout import rollout
+
+    scenarios = suites.load("standard")
+    off, on = (rollout(PaperController(), scenarios, {"thermal": thermal}) for thermal in (False, True))
+    peak = suite_rises()["rise"] + ThermalParams().start_c
+    cool = peak < DDCTParams().fade_onset_c
+    assert 30 <= cool.sum() < len(scenarios)
+    for key, value in off.metrics.items():
+        assert np.array_equal(value[cool], on.metrics[key][cool], equal_nan=True), key
+    assert not np.array_equal(off.metrics["friction_work"][~cool], on.metrics["friction_work"][~cool])
 
 
 @pytest.mark.parametrize("option, expected", [(150.0, (150.0, 150.0)), ([120.0, 40.0], (120.0, 40.0)),
