@@ -957,8 +957,10 @@ class Driveline:
                          for p in plist])
         n_mu_k, n_mu_s, rf1, rf2, fmax, radius, mass, grav, roll, grade, rho_cda = scal.T
         self._engine_factor[idx] = [p.engine_torque_factor for p in plist]
-        self._kinetic_per_newton[idx] = self._nominal_kinetic_per_newton[idx] = np.stack((n_mu_k * rf1, n_mu_k * rf2), 1)
-        self._static_per_newton[idx] = self._nominal_static_per_newton[idx] = np.stack((n_mu_s * rf1, n_mu_s * rf2), 1)
+        self._nominal_kinetic_per_newton[idx] = np.stack((n_mu_k * rf1, n_mu_k * rf2), axis=1)
+        self._nominal_static_per_newton[idx] = np.stack((n_mu_s * rf1, n_mu_s * rf2), axis=1)
+        self._kinetic_per_newton[idx] = self._nominal_kinetic_per_newton[idx]
+        self._static_per_newton[idx] = self._nominal_static_per_newton[idx]
         self._force_max[idx, 0] = fmax
         self._road_rolling[idx] = radius * roll * mass * grav * np.cos(grade)
         self._road_grade[idx] = radius * mass * grav * np.sin(grade)

@@ -208,9 +208,9 @@ from gymnasium.vector.utils import batch_space
 
 from ddct_gym import observation as ob
 from ddct_gym.driveline import SIGNALS, ActuatorConfig, Driveline, StartError
+from ddct_gym.friction import ClutchFriction
 from ddct_gym.params import RPM_TO_RAD_S, DDCTParams, real_number, with_overrides
 from ddct_gym.scenarios import SHIFTS, WIDE, HardShiftReplay, Randomization, Scenario, ScenarioDistribution, parse_shift
-from ddct_gym.friction import ClutchFriction
 from ddct_gym.thermal import ThermalNetwork, ThermalParams, estimated_work
 
 CONTROL_DT = 0.01  # s

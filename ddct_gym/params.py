@@ -188,7 +188,8 @@ class DDCTParams:
         if not self.engine_stall_rpm < self.engine_fuel_cut_rpm <= self.engine_overrev_rpm:
             raise ValueError("DDCTParams: engine_stall_rpm < engine_fuel_cut_rpm <= engine_overrev_rpm is required")
         if not 0.0 < self.fade_onset_c < FADE_REFERENCE_C:
-            raise ValueError(f"DDCTParams.fade_onset_c must be in (0, {FADE_REFERENCE_C:g}) C, got {self.fade_onset_c!r}")
+            raise ValueError(f"DDCTParams.fade_onset_c must be in (0, {FADE_REFERENCE_C:g}) C, "
+                             f"got {self.fade_onset_c!r}")
         if not self.fade_depth <= FADE_DEPTH_MAX:
             raise ValueError(f"DDCTParams.fade_depth must be in [0, {FADE_DEPTH_MAX:g}], got {self.fade_depth!r}")
 
