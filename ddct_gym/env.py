@@ -64,6 +64,15 @@ T_on_est``), and three more that a control unit derives: ``locked_off`` and ``lo
 19: 1 while that clutch is locked) and ``jerk`` (20: the change of the measured acceleration
 over the step, 50 m/s^3).
 
+With ``thermal`` on, the observation gains two entries at its end (20 in the CL1/CL2 frame, 23
+in the shift frame): ``temp_cl1_est``, ``temp_cl2_est`` (``temp_off_est``, ``temp_on_est`` in the
+shift frame), each clutch's interface temperature as the control unit estimates it (300 C): the
+same thermal network on its nominal parameters, fed each step by the friction work it computes
+from the applied forces, its nominal friction model and the slip speeds (``thermal.estimated_work``).
+It knows the start temperatures; it drifts from the truth (``info``) as the friction does from
+nominal (randomized friction, fade). An opt-in extension: the default observation, and every
+shipped agent's, stays the 18 (21) entries above.
+
 Never observed: the true mass, friction coefficients, friction radii, grade, engine torque
 error (``engine_torque_factor``) or actuator settings. Optional Gaussian sensor
 noise (``obs_noise``, in observation units, on the measured entries 0-6) and a one-step
@@ -88,7 +97,10 @@ failed shift pays extra for how far from synchronized it ended.
 clutch friction work of the step (J), ``peak`` the shift's peak |jerk| so far: the peak term
 (``comfort_peak``, default 0, off) charges the rise of the peak above the comfort bound, so that
 over a shift it sums to ``w_peak`` times the (capped, ``comfort_peak_cap`` 10 m/s^3) excess of the
-judged peak, whichever step caused it. Defaults (``RewardWeights``): 0.02, 0.2, 0.01, 0.1,
+judged peak, whichever step caused it. The temperature term (``RewardWeights.temperature``, per C,
+default 0, off; it needs ``thermal``) likewise charges the rise of the episode's peak interface
+temperature above ``temperature_threshold_c`` (250 C, capped at ``temperature_cap_c`` 100 C above
+it), in ``info["reward_temperature"]``. Defaults (``RewardWeights``): 0.02, 0.2, 0.01, 0.1,
 cap 25, bonus 5, penalty 150, comfort threshold ``comfort_jerk`` 10 m/s^3 (the comfort bound; a
 lower one trains with a margin below it). The worst cumulative step cost of a slow (2 s) success is
 200 x (0.02 x 25 + 0.01 + 0.1) + 0.2 x W/kJ = 122 + 0.2 W/kJ, below the failure penalty for
@@ -128,7 +140,9 @@ single env): ``omega_e, omega_in, omega_cl1, omega_cl2, omega_out, omega_w`` (ra
 ``ratio_old``, ``ratio_new``, ``direction``, ``gear_odd``, ``gear_even``, ``shift``, and
 ``shift_duration`` (s) once the episode has ended.
 
-With ``thermal`` on, also ``temp_cl1``, ``temp_cl2`` (each clutch's interface temperature, C),
+``mu_cl1``, ``mu_cl2``: each clutch's kinetic friction coefficient now, the episode's
+``mu_kinetic`` times its fade and slip-speed factors (``ddct_gym.friction``), which the next step
+uses. With ``thermal`` on, also ``temp_cl1``, ``temp_cl2`` (each clutch's interface temperature, C),
 ``heat_stored`` (heat stored in the thermal network since reset, J) and ``heat_lost`` (heat given
 to the ambient since reset, J): ``friction_work = heat_stored + heat_lost`` to rounding in every
 episode (``ddct_gym.thermal``; docs/physics.md, Clutch heat).
@@ -165,9 +179,15 @@ episode (``ddct_gym.thermal``; docs/physics.md, Clutch heat).
 - ``actuators``: optional ``ActuatorConfig`` or a dict of its fields (clutch lag and rate
   limit, engine lag).
 - ``thermal``: the clutch thermal network (``ddct_gym.thermal``): False (default, off), True
-  (``ThermalParams()``), a ``ThermalParams`` or a dict of its fields. It only reads the friction
-  work, so every other figure is the same with it on; off by default since it costs 10-15 % of
-  a step at N = 1 (about 4 % at N = 1024; ``benchmarks/thermal.py --speed``).
+  (``ThermalParams()``), a ``ThermalParams`` or a dict of its fields. It reads the friction
+  work, and its interface temperatures fade the friction above ``DDCTParams.fade_onset_c``
+  (``ddct_gym.friction``): below the onset every other figure is the same with it on, to the
+  bit. It adds the control unit's temperature estimates to the observation (Observation
+  Space). Off by default, so that the default observation and every shipped agent stay as they
+  are, and since it costs more than 5 % of a step (docs/physics.md, Friction, gives the
+  measured cost; ``benchmarks/bench_env.py --thermal``).
+- ``clutch_temperature_range``: each clutch's start temperature drawn uniform in (low, high), C,
+  where a reset's options give none (None, the default: ``ThermalParams.start_c``).
 - ``render_mode``: ``"rgb_array"`` draws the shift so far (speeds, forces, jerk).
 
 Every argument is checked at construction: a wrong type, a dict with unknown keys, NaN or
@@ -520,6 +540,19 @@ def shift_action_from_commands(force: np.ndarray, force_now: np.ndarray, throttl
     return np.concatenate((u_force, u_throttle[..., None]), -1).clip(-1.0, 1.0).astype(np.float32)
 
 
+@dataclass
+class EpisodeStart:
+    """What starting the driveline of a batch of episodes gives ``ShiftCore._begin``: the
+    per-scenario columns of ``ShiftCore._episode_rows``, the driveline's initial commands, the
+    start temperatures (None with the thermal network off), each episode's name and shift index."""
+
+    rows: tuple[np.ndarray, ...]
+    init: dict[str, np.ndarray]
+    clutch_c: np.ndarray | None
+    names: list[str]
+    shift_index: list[int]
+
+
 class ShiftCore:
     """Batched episode logic of DDCTShift-v0 on one ``Driveline``: scenarios, actions,
     observation, reward, termination and info. The single env is the batch of one; the
@@ -533,7 +566,8 @@ class ShiftCore:
                  reward_weights: RewardWeights | Mapping[str, Any] | None = None,
                  obs_noise: float = 0.0, obs_delay: bool = False,
                  actuators: ActuatorConfig | Mapping[str, Any] | None = None, substeps: int = 10,
-                 thermal: bool | ThermalParams | Mapping[str, Any] | None = False) -> None:
+                 thermal: bool | ThermalParams | Mapping[str, Any] | None = False,
+                 clutch_temperature_range: tuple[float, float] | None = None) -> None:
         if not isinstance(action_mode, str) or action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
         try:
@@ -551,7 +585,8 @@ class ShiftCore:
         rnd = randomize_argument(randomize)
         self.num_envs = n = int(num_envs)
         self.params = params_argument(params)
-        self.distribution = ScenarioDistribution(shifts, pedal_range, rnd, power_off_share, speed_spread)
+        self.distribution = ScenarioDistribution(shifts, pedal_range, rnd, power_off_share, speed_spread,
+                                                 clutch_temperature_range)
         self.action_mode = action_mode
         self.reward_weights = reward_weights_argument(reward_weights)
         self.obs_noise = float(obs_noise)
@@ -653,7 +688,8 @@ class ShiftCore:
         self.distribution = ScenarioDistribution(d.shifts if shifts is None else shifts,
                                                  d.pedal_range if pedal_range is None else pedal_range, rnd,
                                                  d.power_off_share if power_off_share is None else power_off_share,
-                                                 d.speed_spread if speed_spread is None else speed_spread)
+                                                 d.speed_spread if speed_spread is None else speed_spread,
+                                                 d.clutch_temperature_range)
 
     def set_reward_weights(self, weights: RewardWeights) -> None:
         """Use ``weights`` (a ``RewardWeights`` or a dict of its fields) from the next step on
@@ -673,32 +709,42 @@ class ShiftCore:
         where ``given`` holds a scenario, start that one instead of drawing."""
         scen = [self.distribution.draw(rngs[k], self.params, options[k]) if given is None or given[k] is None
                 else given[k] for k in range(len(idx))]
-        shifts = [parse_shift(s.shift) for s in scen]
+        self._begin(idx, scen, self._start(idx, scen), rngs)
+
+    def _episode_rows(self, scen: Sequence[Any], gears: Sequence[tuple[int, int, int, int]]) -> tuple[np.ndarray, ...]:
+        """Every per-scenario number in one pass, then one array per column: pedal, stall and
+        over-rev speeds (rpm), engine torque factor, sensor noise, clutch lag and rate limit, odd
+        and even gear, old and new clutch, for scenarios ``scen`` with ``gears`` (odd, even,
+        old clutch, new clutch) each."""
         base = self.actuators
         base_tau = 0.0 if base is None else base.clutch_time_constant
         base_rate = None if base is None else base.clutch_rate_limit
-        # Every per-scenario number in one pass, then one array per column.
         rows = []
+        for s, g in zip(scen, gears, strict=True):
+            p = s.params
+            rate = s.actuators.get("clutch_rate_limit", base_rate)
+            rows.append((s.pedal, p.engine_stall_rpm, p.engine_overrev_rpm, p.engine_torque_factor,
+                         self.obs_noise if s.obs_noise is None else s.obs_noise,
+                         s.actuators.get("clutch_time_constant", base_tau), np.inf if rate is None else rate, *g))
+        return tuple(np.array(rows, dtype=float).reshape(-1, 11).T)
+
+    def _start(self, idx: np.ndarray, scen: Sequence[Scenario]) -> EpisodeStart:
+        """Start the driveline of ``idx`` in the quasi-steady state before each shift."""
+        shifts = [parse_shift(s.shift) for s in scen]
         for s, sh in zip(scen, shifts, strict=True):
             p = s.params
             rpm = s.speed / p.wheel_radius * p.ratio(sh.old_gear) / RPM_TO_RAD_S
             if not p.engine_stall_rpm <= rpm <= p.engine_overrev_rpm:
                 raise ValueError(f"scenario {s.shift} at speed_kmh={s.speed_kmh:g} starts the engine at {rpm:.0f} rpm, "
                                  f"outside {p.engine_stall_rpm:g}..{p.engine_overrev_rpm:g} rpm")
-            rate = s.actuators.get("clutch_rate_limit", base_rate)
-            rows.append((s.speed, s.pedal, p.engine_stall_rpm, p.engine_overrev_rpm, p.engine_torque_factor,
-                         self.obs_noise if s.obs_noise is None else s.obs_noise,
-                         s.actuators.get("clutch_time_constant", base_tau), np.inf if rate is None else rate,
-                         sh.odd_gear, sh.even_gear, sh.old_clutch, sh.new_clutch, SHIFTS.index(sh.name)))
-        (speed, pedal, stall_rpm, overrev_rpm, engine_factor, noise, clutch_tau, clutch_rate,
-         odd, even, old_clutch, new_clutch, shift_index) = np.array(rows, dtype=float).reshape(-1, 13).T
-        old_clutch = old_clutch.astype(np.int64)
+        rows = self._episode_rows(scen, [(sh.odd_gear, sh.even_gear, sh.old_clutch, sh.new_clutch) for sh in shifts])
+        odd, even, old_clutch = (rows[k].astype(np.int64) for k in (7, 8, 9))
+        speed = np.array([s.speed for s in scen])
         dl = self.driveline
         clutch_c, fade = self._begin_heat(idx, scen)
         try:
-            init = dl.reset(odd_gear=odd.astype(np.int64), even_gear=even.astype(np.int64), locked_clutch=old_clutch,
-                            speed=speed, throttle=pedal, params=[s.params for s in scen], index=idx,
-                            friction_scale=fade)
+            init = dl.reset(odd_gear=odd, even_gear=even, locked_clutch=old_clutch, speed=speed, throttle=rows[0],
+                            params=[s.params for s in scen], index=idx, friction_scale=fade)
         except StartError as e:
             self._started[idx] = self._all_started = False
             s = scen[e.position]
@@ -710,8 +756,18 @@ class ShiftCore:
                 f"clutch_force_max ({p.clutch_force_max:g} N, mu_static {p.mu_static:g}, {p.n_surfaces} surfaces, "
                 f"friction radius {radius:g} m) is {e.capacity:.1f} N m; lower the pedal or raise mu_static, "
                 f"the friction radius or clutch_force_max{NEEDS_RESET}") from e
+        return EpisodeStart(rows, init, clutch_c, [s.name for s in shifts], [SHIFTS.index(s.name) for s in shifts])
+
+    def _begin(self, idx: np.ndarray, scen: Sequence[Any], start: EpisodeStart,
+               rngs: Sequence[np.random.Generator] | None) -> None:
+        """The episode state of ``idx`` from their started driveline: every per-episode array,
+        the info block's constants, the commands and the first observation."""
+        (pedal, stall_rpm, overrev_rpm, engine_factor, noise, clutch_tau, clutch_rate,
+         odd, even, old_clutch, new_clutch) = start.rows
+        old_clutch = old_clutch.astype(np.int64)
+        init, dl = start.init, self.driveline
         dl.set_clutch_actuators(idx, clutch_tau, clutch_rate)
-        self._start_heat(idx, clutch_c)
+        self._start_heat(idx, start.clutch_c)
         self._noise[idx] = noise
         self._any_noise = bool((self._noise > 0).any())
         self._engine_factor[idx] = engine_factor
@@ -731,9 +787,9 @@ class ShiftCore:
         self._obs_factor[idx] = self._gather_factor[self._off_col[idx]]
         self._on_disc_src[idx] = row + np.where(self.new_clutch[idx] == 1, _I["omega_cl1"], _I["omega_cl2"])
         self._off_force_src[idx] = row + np.where(self.old_clutch[idx] == 1, _I["F1"], _I["F2"])
-        self.shift_index[idx] = shift_index
+        self.shift_index[idx] = start.shift_index
         self._gears[:, idx] = odd, even
-        self._shift_names[idx] = [s.name for s in shifts]
+        self._shift_names[idx] = start.names
         r = dl.ratios[idx]
         old = np.where(self.old_clutch[idx] == 1, r[:, 0], r[:, 1])
         new = np.where(self.old_clutch[idx] == 1, r[:, 1], r[:, 0])
@@ -1023,7 +1079,7 @@ class ShiftCore:
         out["lock"], out["phase"], out["success"] = int(out["lock"]), int(out["phase"]), bool(out["success"])
         dl = self.driveline
         out["gear_odd"], out["gear_even"] = int(dl.odd_gear[i]), int(dl.even_gear[i])
-        out["shift"] = SHIFTS[self.shift_index[i]]
+        out["shift"] = self._shift_names[i]
         if self.thermal is not None:
             out.update(zip(THERMAL_KEYS, self.thermal.summary(i), strict=True))
         if ended:

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from ddct_gym.driveline import ActuatorConfig
-from ddct_gym.params import DDCTParams, real_number, with_overrides
+from ddct_gym.params import FADE_DEPTH_MAX, FADE_REFERENCE_C, DDCTParams, real_number, with_overrides
 from ddct_gym.thermal import check_temperature
 
 UPSHIFTS = ("1-2", "2-3", "3-4", "4-5", "5-6")
@@ -90,12 +90,28 @@ MAX_SPEED_SPREAD = 0.5  # ScenarioDistribution.speed_spread: at most +-50 % arou
 BASE_FACTORS = ("mass", "mu_kinetic", "grade")
 EXTRA_FACTORS = ("mu_static_ratio", "friction_radius", "friction_radius", "engine_torque", "clutch_time_constant",
                  "clutch_rate_limit", "obs_noise")
+# The friction fade's factors: two more numbers, drawn only when one of them is on, after the
+# speed's; then, when the distribution draws start temperatures, one per clutch.
+FADE_FACTORS = ("fade_onset", "fade_depth")
 _N_BASE_DRAWS = 5
 _N_EXTRA_DRAWS = len(EXTRA_FACTORS)
 # lowest allowed value (inclusive or not) of each range
 _RANGE_FLOOR = {"mass": (0.0, False), "mu_kinetic": (0.0, False), "grade": (-0.5, False),
                 "mu_static_ratio": (1.0, True), "friction_radius": (0.0, False), "engine_torque": (0.0, False),
-                "clutch_time_constant": (0.0, True), "clutch_rate_limit": (0.0, False), "obs_noise": (0.0, True)}
+                "clutch_time_constant": (0.0, True), "clutch_rate_limit": (0.0, False), "obs_noise": (0.0, True),
+                "fade_onset": (0.0, False), "fade_depth": (0.0, True)}
+
+
+def temperature_range(value: Any) -> tuple[float, float] | None:
+    """A start temperature range (low, high), C, checked (within the thermal network's reset range), or None."""
+    if value is None:
+        return None
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
+        raise ValueError(f"clutch_temperature_range must be a (low, high) pair in C or None, got {value!r}")
+    lo, hi = (check_temperature(v, "clutch_temperature_range") for v in value)
+    if not lo <= hi:
+        raise ValueError(f"clutch_temperature_range must be (low, high) with low <= high, got {value!r}")
+    return (lo, hi)
 
 
 @dataclass(frozen=True)
@@ -128,6 +144,11 @@ class Randomization:
       (observation units; 0.002 is 1.5 rad/s or 14 rpm on the speeds, 0.6 rad/s on the slips,
       0.08 m/s on the vehicle speed, 0.01 m/s^2 on the acceleration): the resolution and
       electrical noise of the speed sensors.
+    - ``fade_onset``: off / off, ``fade_onset_c`` (C, set): where the friction starts to fade
+      with the interface temperature (with the thermal network on); 220..280 C spans the
+      250-300 C at which phenolic resins decompose, less a margin for facings that go early.
+    - ``fade_depth``: off / off, ``fade_depth`` (set): the coefficient's loss at 350 C, 0.2..0.4
+      across organic facings. Neither is in ``wide()``, so that its draws stay as they were.
 
     The drawn values replace the env's own actuator lag and rate limit and its ``obs_noise``
     for that episode (the engine lag stays the env's); values a reset's options give are
@@ -144,6 +165,8 @@ class Randomization:
     clutch_time_constant: Range | None = None
     clutch_rate_limit: Range | None = None
     obs_noise: Range | None = None
+    fade_onset: Range | None = None
+    fade_depth: Range | None = None
 
     def __post_init__(self) -> None:
         for name, (floor, inclusive) in _RANGE_FLOOR.items():
@@ -159,6 +182,10 @@ class Randomization:
                 raise ValueError(f"Randomization.{name} must be {'>=' if inclusive else '>'} {floor:g}, got {value!r}")
             if name == "grade" and not hi < 0.5:
                 raise ValueError(f"Randomization.grade must lie in (-0.5, 0.5) rad, got {value!r}")
+            if name == "fade_onset" and not hi < FADE_REFERENCE_C:
+                raise ValueError(f"Randomization.fade_onset must lie below {FADE_REFERENCE_C:g} C, got {value!r}")
+            if name == "fade_depth" and not hi <= FADE_DEPTH_MAX:
+                raise ValueError(f"Randomization.fade_depth must lie in [0, {FADE_DEPTH_MAX:g}], got {value!r}")
             object.__setattr__(self, name, (lo, hi))
 
     @classmethod
@@ -171,6 +198,19 @@ class Randomization:
     def extended(self) -> bool:
         """True when a factor beyond mass, friction and grade is on (seven more draws per episode)."""
         return any(getattr(self, name) is not None for name in EXTRA_FACTORS)
+
+    @property
+    def fades(self) -> bool:
+        """True when the friction fade is randomized (two more draws per episode)."""
+        return self.fade_onset is not None or self.fade_depth is not None
+
+    def fade_factors(self, u: Sequence[float] | None) -> dict[str, float]:
+        """``fade_onset_c`` and ``fade_depth`` of the factors that are on, from two uniform
+        numbers (None when not ``fades``)."""
+        if u is None:
+            return {}
+        return {key: _between(getattr(self, name), x) for name, key, x in
+                zip(FADE_FACTORS, ("fade_onset_c", "fade_depth"), u, strict=True) if getattr(self, name) is not None}
 
     def factors(self, base: Sequence[float], extra: Sequence[float] | None) -> dict[str, float]:
         """The drawn values of the factors that are on, from uniform numbers in [0, 1): ``base``
@@ -230,6 +270,9 @@ def randomized_options(rnd: Randomization, rng: np.random.Generator, nominal: DD
         out["actuators"] = actuators
     if "obs_noise" in f:
         out["obs_noise"] = round(f["obs_noise"], 6)
+    fade = rnd.fade_factors(rng.random(len(FADE_FACTORS)) if rnd.fades else None)
+    if fade:
+        out.setdefault("params", {}).update({k: round(v, 6) for k, v in fade.items()})
     return out
 
 
@@ -269,7 +312,9 @@ class ScenarioDistribution:
     the shift command is the schedule's times a factor uniform in [1 - spread, 1 + spread]
     (0, the default: the schedule's speed). A driver meets the schedule's line while
     accelerating or braking, and a control unit's schedule moves with load and hysteresis, so
-    real shifts scatter around the line.
+    real shifts scatter around the line. ``clutch_temperature_range``: each clutch's start
+    temperature uniform in it (C), drawn per clutch (None, the default: the thermal network's
+    ``start_c``): a shift right after a hot launch, or a cold morning.
     """
 
     shifts: tuple[str, ...] = SHIFTS
@@ -277,6 +322,7 @@ class ScenarioDistribution:
     randomization: Randomization | None = None
     power_off_share: float = 0.0
     speed_spread: float = 0.0
+    clutch_temperature_range: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.shifts, str) or not hasattr(self.shifts, "__iter__"):
@@ -305,6 +351,16 @@ class ScenarioDistribution:
         object.__setattr__(self, "speed_spread", spread)
         if self.randomization is not None and not isinstance(self.randomization, Randomization):
             raise ValueError(f"randomization must be a Randomization or None, got {self.randomization!r}")
+        object.__setattr__(self, "clutch_temperature_range", temperature_range(self.clutch_temperature_range))
+
+    def draw_temperatures(self, rng: np.random.Generator) -> tuple[float, float] | None:
+        """Start temperatures (CL1, CL2), C, from two numbers of ``rng`` (None, drawing none,
+        without a ``clutch_temperature_range``)."""
+        bounds = self.clutch_temperature_range
+        if bounds is None:
+            return None
+        u = rng.random(2)
+        return (_between(bounds, float(u[0])), _between(bounds, float(u[1])))
 
     def _pedal(self, u: float) -> float:
         """The pedal of a uniform number ``u`` in [0, 1): released below ``power_off_share``."""
@@ -325,7 +381,8 @@ class ScenarioDistribution:
         mass, mu, grade), whatever the options say, so that streams stay aligned; a
         randomization with a factor beyond those three (``Randomization.extended``) draws
         seven more right after them, always all seven, and a ``speed_spread`` above 0 one more
-        after those, for the speed.
+        after those, for the speed; then two for a randomized fade (``Randomization.fades``) and
+        two for the start temperatures (``clutch_temperature_range``), each only when on.
         """
         if options is not None and not isinstance(options, Mapping):
             raise ValueError(f"reset options must be a dict, got {type(options).__name__}")
@@ -337,6 +394,8 @@ class ScenarioDistribution:
         u = rng.random(_N_BASE_DRAWS)
         extra = rng.random(_N_EXTRA_DRAWS) if rnd is not None and rnd.extended else None
         u_speed = float(rng.random()) if self.speed_spread > 0.0 else None
+        u_fade = rng.random(len(FADE_FACTORS)) if rnd is not None and rnd.fades else None
+        drawn_temperature = self.draw_temperatures(rng)
         shift = options.get("shift", self.shifts[min(int(u[0] * len(self.shifts)), len(self.shifts) - 1)])
         if not isinstance(shift, str):
             raise ValueError(f"unknown shift {shift!r}: reset option 'shift' must be one of {', '.join(SHIFTS)}")
@@ -361,8 +420,11 @@ class ScenarioDistribution:
         if obs_noise is not None and obs_noise < 0:
             raise ValueError(f"reset option 'obs_noise' must be >= 0, got {options['obs_noise']!r}")
         clutch_temperature = _clutch_temperature_option(options.get("clutch_temperature"))
+        if clutch_temperature is None:
+            clutch_temperature = drawn_temperature
         changes: dict[str, float] = {}
         if rnd is not None:
+            changes.update({k: v for k, v in rnd.fade_factors(u_fade).items() if k not in overrides})
             f = rnd.factors(u[2:5], extra)
             if "mass" in f and "vehicle_mass" not in overrides:
                 changes["vehicle_mass"] = params.vehicle_mass * f["mass"]
@@ -415,6 +477,9 @@ def written_out(distribution: ScenarioDistribution, rng: np.random.Generator, no
                            "pedal": pedal}
     if distribution.randomization is not None:
         out.update(randomized_options(distribution.randomization, rng, nominal))
+    temperatures = distribution.draw_temperatures(rng)
+    if temperatures is not None:
+        out["clutch_temperature"] = [round(t, 3) for t in temperatures]
     return out
 
 
