@@ -14,3 +14,10 @@ if "DDCTShift-v0" not in _gym.registry:
         entry_point="ddct_gym.env:DDCTShiftEnv",
         vector_entry_point="ddct_gym.env:DDCTShiftVectorEnv",
     )
+
+if "DDCTLaunch-v0" not in _gym.registry:
+    _gym.register(
+        id="DDCTLaunch-v0",
+        entry_point="ddct_gym.launch:DDCTLaunchEnv",
+        vector_entry_point="ddct_gym.launch:DDCTLaunchVectorEnv",
+    )

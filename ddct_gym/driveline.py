@@ -216,6 +216,17 @@ class ActuatorConfig:
         return self.clutch_time_constant > 0 or self.clutch_rate_limit is not None or self.engine_time_constant > 0
 
 
+# Rolling resistance turns with the wheel: full above this wheel speed, linear in it below
+# (rad/s; 0.1 m/s at the tyre), so that a car at rest is not kicked by its sign (a launch).
+ROLLING_FULL_SPEED = 0.3
+
+
+def rolling_direction(omega_w: np.ndarray) -> np.ndarray:
+    """The share and sign of the rolling resistance at wheel speeds ``omega_w`` (rad/s): +-1
+    beyond ``ROLLING_FULL_SPEED``, exactly as the sign, and linear through 0 at rest."""
+    return np.clip(omega_w * (1.0 / ROLLING_FULL_SPEED), -1.0, 1.0)
+
+
 def _matrix_key(p: DDCTParams, odd_gear: int, even_gear: int) -> tuple:
     return (p.vehicle_mass, p.wheel_radius, p.ratio(odd_gear), p.ratio(even_gear), p.final_drive,
             p.inertia_engine, p.inertia_input, p.stiffness_input, p.damping_input, p.inertia_cl1,
@@ -977,7 +988,7 @@ class Driveline:
         self._key[idx] = [self._keys[t] for t in tkeys]
 
     def _road_torque(self, idx: np.ndarray, omega_w: np.ndarray) -> np.ndarray:
-        return (self._road_rolling[idx] * np.sign(omega_w) + self._road_grade[idx]
+        return (self._road_rolling[idx] * rolling_direction(omega_w) + self._road_grade[idx]
                 + self._drag[idx] * omega_w * np.abs(omega_w))
 
     def _use_per_vehicle(self) -> None:
@@ -1464,7 +1475,7 @@ class Driveline:
         drag = self._drag[idx]
         drag_slope = 2.0 * drag * np.abs(omega_w)
         self._slope[idx, 1] = drag_slope
-        self._offset[idx, 1] = (self._road_rolling[idx] * np.sign(omega_w) + self._road_grade[idx]
+        self._offset[idx, 1] = (self._road_rolling[idx] * rolling_direction(omega_w) + self._road_grade[idx]
                                 - 0.5 * drag_slope * omega_w)
 
     def _actuate(self) -> None:

@@ -231,7 +231,7 @@ from ddct_gym.driveline import SIGNALS, ActuatorConfig, Driveline, StartError
 from ddct_gym.friction import ClutchFriction
 from ddct_gym.params import RPM_TO_RAD_S, DDCTParams, real_number, with_overrides
 from ddct_gym.scenarios import SHIFTS, WIDE, HardShiftReplay, Randomization, Scenario, ScenarioDistribution, parse_shift
-from ddct_gym.thermal import ThermalNetwork, ThermalParams, estimated_work
+from ddct_gym.thermal import INTERFACE_COLUMNS, ThermalNetwork, ThermalParams, estimated_work, start_temperatures
 
 CONTROL_DT = 0.01  # s
 EPISODE_LIMIT = 2.0  # s
@@ -442,7 +442,6 @@ THERMAL_KEYS = ("temp_cl1", "temp_cl2", "heat_stored", "heat_lost")  # info with
 # phase by [old clutch, lock]: 0 old gear locked, 1 neither, 2 new gear locked
 _PHASE = np.array([[0, 0, 0], [1, 0, 2], [1, 2, 0]], dtype=float)
 _PHASE_FLAT = _PHASE.ravel()  # at 3 * old clutch + lock: one take instead of a 2-D fancy index
-_STEP_LIMIT = round(EPISODE_LIMIT / CONTROL_DT)
 # Columns the env derives beside the info block (ShiftCore._block): the scaled slips, the lock
 # flags and the scaled temperature estimates of CL1 and CL2, so that the whole observation is
 # one gather from the block.
@@ -544,7 +543,7 @@ def shift_action_from_commands(force: np.ndarray, force_now: np.ndarray, throttl
 class EpisodeStart:
     """What starting the driveline of a batch of episodes gives ``ShiftCore._begin``: the
     per-scenario columns of ``ShiftCore._episode_rows``, the driveline's initial commands, the
-    start temperatures (None with the thermal network off), each episode's name and shift index."""
+    start node temperatures (None with the thermal network off), each episode's name and shift index."""
 
     rows: tuple[np.ndarray, ...]
     init: dict[str, np.ndarray]
@@ -558,6 +557,9 @@ class ShiftCore:
     observation, reward, termination and info. The single env is the batch of one; the
     vector env adds autoreset. Holds no random generator: callers pass theirs.
     """
+
+    episode_limit: ClassVar[float] = EPISODE_LIMIT  # s: the time limit, a failure
+    step_limit: ClassVar[int] = round(EPISODE_LIMIT / CONTROL_DT)
 
     def __init__(self, num_envs: int, params: DDCTParams | Mapping[str, Any] | None = None,
                  shifts: Sequence[str] = SHIFTS, pedal_range: tuple[float, float] = (0.0, 1.0),
@@ -654,7 +656,7 @@ class ShiftCore:
         self._prev_work = np.zeros(n)
         self._peak = self._col["peak_jerk"]
         self._hold = np.zeros(n, dtype=np.int64)
-        self.duration = np.full(n, EPISODE_LIMIT)
+        self.duration = np.full(n, self.episode_limit)
         self._cmd = np.zeros((n, 3))  # forces and throttle, in one array for one product per step
         self._cmd_flat = self._cmd.reshape(-1)
         self._cmd_force, self._cmd_throttle = self._cmd[:, :2], self._cmd[:, 2]
@@ -790,20 +792,15 @@ class ShiftCore:
         self.shift_index[idx] = start.shift_index
         self._gears[:, idx] = odd, even
         self._shift_names[idx] = start.names
-        r = dl.ratios[idx]
-        old = np.where(self.old_clutch[idx] == 1, r[:, 0], r[:, 1])
-        new = np.where(self.old_clutch[idx] == 1, r[:, 1], r[:, 0])
         info = self._info
         info[idx, _I["pedal"]] = self.pedal[idx]
-        info[idx, _I["ratio_old"]] = old
-        info[idx, _I["ratio_new"]] = new
-        info[idx, _I["direction"]] = np.where(new < old, 1.0, -1.0)
+        self._set_ratios(idx)
         self._cmd_force[idx] = self._init_force[idx] = init["force"]
         self._cmd_throttle[idx] = self._init_throttle[idx] = init["throttle"]
         self._prev_work[idx] = 0.0
         self._peak[idx] = 0.0
         self._hold[idx] = 0
-        self.duration[idx] = EPISODE_LIMIT
+        self.duration[idx] = self.episode_limit
         info[idx, _N_SIG:_REWARD_SLICE.stop] = 0.0
         info[idx, :_N_SIG] = dl.signals[idx]
         info[idx, _I["F1"]:_I["throttle"] + 1] = np.concatenate((dl.force[idx], dl.throttle[idx, None]), axis=1)
@@ -815,6 +812,15 @@ class ShiftCore:
         self._prev_obs[idx] = self._obs[idx]
         self._started[idx] = True
         self._all_started = bool(self._started.all())
+
+    def _set_ratios(self, idx: np.ndarray) -> None:
+        """The info block's ``ratio_old``, ``ratio_new`` and ``direction`` of episodes ``idx``."""
+        r, info = self.driveline.ratios[idx], self._info
+        old = np.where(self.old_clutch[idx] == 1, r[:, 0], r[:, 1])
+        new = np.where(self.old_clutch[idx] == 1, r[:, 1], r[:, 0])
+        info[idx, _I["ratio_old"]] = old
+        info[idx, _I["ratio_new"]] = new
+        info[idx, _I["direction"]] = np.where(new < old, 1.0, -1.0)
 
     def initial_action(self, idx: np.ndarray | slice = slice(None)) -> np.ndarray:
         """The action that holds the reset state (absolute mode; zeros in delta mode).
@@ -909,7 +915,7 @@ class ShiftCore:
         omega_e = col["omega_e"]
         failed = omega_e < self._stall
         failed |= omega_e > self._overrev
-        failed |= steps >= _STEP_LIMIT
+        failed |= steps >= self.step_limit
         np.greater(failed, success, out=failed)  # failed and not a success
         if np.count_nonzero(success):
             self.duration[success] = (steps[success] - SUCCESS_HOLD_STEPS + 1) * CONTROL_DT
@@ -940,25 +946,32 @@ class ShiftCore:
 
     # ----------------------------------------------------------- clutch heat
     def _begin_heat(self, idx: np.ndarray, scen: Sequence[Any]) -> tuple[np.ndarray | None, Any]:
-        """The start temperatures (len(idx), 2) of episodes ``scen`` (None with the thermal
-        network off) and the fade they start with, as the driveline's ``friction_scale``."""
+        """The start node temperatures (len(idx), 6) of episodes ``scen`` (None with the thermal
+        network off): each clutch's ``clutch_temperature`` or, where a scenario carries them, its
+        ``thermal_nodes``; and the fade they start with, as the driveline's ``friction_scale``."""
         self.friction.reset(idx, [s.params for s in scen])
         if self.thermal is None:
             return None, None
-        start = self.thermal.params.start_c
-        clutch_c = np.array([s.clutch_temperature or (start, start) for s in scen], dtype=float).reshape(-1, 2)
-        fade = self.friction.factors(idx, clutch_c, np.zeros_like(clutch_c))[1]
-        return clutch_c, (fade, fade)
+        p = self.thermal.params
+        clutch_c = np.array([s.clutch_temperature or (p.start_c, p.start_c) for s in scen], dtype=float)
+        nodes = start_temperatures(p, clutch_c.reshape(-1, 2))
+        for k, s in enumerate(scen):
+            if getattr(s, "thermal_nodes", None) is not None:
+                nodes[k] = s.thermal_nodes
+        interface = nodes[:, INTERFACE_COLUMNS]
+        fade = self.friction.factors(idx, interface, np.zeros_like(interface))[1]
+        return nodes, (fade, fade)
 
-    def _start_heat(self, idx: np.ndarray, clutch_c: np.ndarray | None) -> None:
-        """Start the thermal truth and the control unit's estimate of ``idx`` at ``clutch_c``."""
+    def _start_heat(self, idx: np.ndarray, nodes_c: np.ndarray | None) -> None:
+        """Start the thermal truth and the control unit's estimate of ``idx`` at ``nodes_c``."""
         if self.thermal is None:
             return
-        self.thermal.reset(idx, clutch_c)
-        self.estimate.reset(idx, clutch_c)
+        self.thermal.reset_nodes(idx, nodes_c)
+        self.estimate.reset_nodes(idx, nodes_c)
         self._thermal_work[idx] = self.driveline.friction_work[idx]
-        self._peak_temp[idx] = clutch_c.max(axis=1)
-        self._block[idx, _TEMPS] = clutch_c / ob.TEMPERATURE_SCALE_C
+        interface = nodes_c[:, INTERFACE_COLUMNS]
+        self._peak_temp[idx] = interface.max(axis=1)
+        self._block[idx, _TEMPS] = interface / ob.TEMPERATURE_SCALE_C
 
     def _heat_step(self) -> None:
         """The thermal truth takes the friction work the integrator added in the step (exactly);
@@ -1136,15 +1149,20 @@ def start_corners(distribution: ScenarioDistribution, params: DDCTParams,
     return scenarios
 
 
-def observation_space(action_mode: str) -> gym.spaces.Box:
-    """The observation space that goes with an action mode (the shift frame for ``"shift"``)."""
-    return SHIFT_OBSERVATION_SPACE if action_mode == "shift" else OBSERVATION_SPACE
+def observation_space(action_mode: str, thermal: bool = False) -> gym.spaces.Box:
+    """The observation space that goes with an action mode (the shift frame for ``"shift"``),
+    with the temperature estimates at its end when the thermal network is on."""
+    if not thermal:
+        return SHIFT_OBSERVATION_SPACE if action_mode == "shift" else OBSERVATION_SPACE
+    _, _, low, high = ob.layout(action_mode == "shift", True)
+    return gym.spaces.Box(low, high, (low.size,), np.float32)
 
 
 class DDCTShiftEnv(gym.Env):
     """Single DDCTShift-v0 environment (the batch of one of ``ShiftCore``); see the module docstring."""
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 25}
+    core_class: ClassVar[type] = ShiftCore
 
     def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -1152,10 +1170,10 @@ class DDCTShiftEnv(gym.Env):
         if "replay_hard" in kwargs:
             raise ValueError("replay_hard is an option of the vector env, whose autoresets it steers; "
                              "the single env starts only the scenarios its reset is given or draws")
-        self.core = ShiftCore(1, **kwargs)
+        self.core = self.core_class(1, **kwargs)
         self.params = self.core.params
         self.render_mode = render_mode
-        self.observation_space = observation_space(self.core.action_mode)
+        self.observation_space = observation_space(self.core.action_mode, self.core.thermal is not None)
         self.action_space = ACTION_SPACE
         self._index = np.zeros(1, dtype=np.int64)
         self._trace: list[dict[str, Any]] = []
@@ -1205,6 +1223,7 @@ class DDCTShiftVectorEnv(VectorEnv):
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.SAME_STEP}
+    core_class: ClassVar[type] = ShiftCore
 
     def __init__(self, num_envs: int = 1, render_mode: str | None = None, max_episode_steps: int | None = None,
                  replay_hard: float = 0.0, **kwargs: Any) -> None:
@@ -1215,11 +1234,11 @@ class DDCTShiftVectorEnv(VectorEnv):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
         self.num_envs = int(num_envs)
-        self.core = ShiftCore(self.num_envs, **kwargs)
+        self.core = self.core_class(self.num_envs, **kwargs)
         self.params = self.core.params
         self.render_mode = render_mode
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
-        self.single_observation_space = observation_space(self.core.action_mode)
+        self.single_observation_space = observation_space(self.core.action_mode, self.core.thermal is not None)
         self.single_action_space = ACTION_SPACE
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(ACTION_SPACE, self.num_envs)

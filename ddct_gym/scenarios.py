@@ -424,31 +424,8 @@ class ScenarioDistribution:
             clutch_temperature = drawn_temperature
         changes: dict[str, float] = {}
         if rnd is not None:
-            changes.update({k: v for k, v in rnd.fade_factors(u_fade).items() if k not in overrides})
-            f = rnd.factors(u[2:5], extra)
-            if "mass" in f and "vehicle_mass" not in overrides:
-                changes["vehicle_mass"] = params.vehicle_mass * f["mass"]
-            if "mu_kinetic" not in overrides and "mu_static" not in overrides:
-                mu_kinetic = params.mu_kinetic * f["mu_kinetic"] if "mu_kinetic" in f else params.mu_kinetic
-                if "mu_kinetic" in f:
-                    changes["mu_kinetic"] = mu_kinetic
-                if "mu_static_ratio" in f:
-                    changes["mu_static"] = mu_kinetic * f["mu_static_ratio"]
-                elif "mu_kinetic" in f:
-                    changes["mu_static"] = params.mu_static * f["mu_kinetic"]
-            for k in (1, 2):
-                name = f"friction_radius_cl{k}"
-                if name in f and name not in overrides:
-                    changes[name] = getattr(params, name) * f[name]
-            if "engine_torque" in f and "engine_torque_factor" not in overrides:
-                changes["engine_torque_factor"] = params.engine_torque_factor * f["engine_torque"]
-            if "grade" in f and "road_grade" not in overrides:
-                changes["road_grade"] = f["grade"]
-            for name in ("clutch_time_constant", "clutch_rate_limit"):
-                if name in f and name not in actuators:
-                    actuators[name] = f[name]
-            if "obs_noise" in f and obs_noise is None:
-                obs_noise = f["obs_noise"]
+            obs_noise = drawn_changes(rnd, rnd.factors(u[2:5], extra), rnd.fade_factors(u_fade), params, overrides,
+                                      changes, actuators, obs_noise)
         if "grade" in options:
             grade = _option(options, "grade", None)
             if not abs(grade) < 0.5:
@@ -458,6 +435,40 @@ class ScenarioDistribution:
             params = with_overrides(params, changes)
         return Scenario(shift=shift, speed_kmh=speed_kmh, pedal=pedal, grade=params.road_grade, params=params,
                         actuators=actuators, obs_noise=obs_noise, clutch_temperature=clutch_temperature)
+
+
+def drawn_changes(rnd: Randomization, f: Mapping[str, float], fade: Mapping[str, float], params: DDCTParams,
+                  overrides: Mapping[str, Any], changes: dict[str, float], actuators: dict[str, float | None],
+                  obs_noise: float | None) -> float | None:
+    """Write the drawn factors ``f`` (``Randomization.factors``) and ``fade``
+    (``Randomization.fade_factors``) into ``changes`` (parameter overrides) and ``actuators``,
+    where ``overrides`` and ``actuators`` do not set them already; returns the episode's sensor
+    noise (``obs_noise`` where given, else the drawn one)."""
+    changes.update({k: v for k, v in fade.items() if k not in overrides})
+    if "mass" in f and "vehicle_mass" not in overrides:
+        changes["vehicle_mass"] = params.vehicle_mass * f["mass"]
+    if "mu_kinetic" not in overrides and "mu_static" not in overrides:
+        mu_kinetic = params.mu_kinetic * f["mu_kinetic"] if "mu_kinetic" in f else params.mu_kinetic
+        if "mu_kinetic" in f:
+            changes["mu_kinetic"] = mu_kinetic
+        if "mu_static_ratio" in f:
+            changes["mu_static"] = mu_kinetic * f["mu_static_ratio"]
+        elif "mu_kinetic" in f:
+            changes["mu_static"] = params.mu_static * f["mu_kinetic"]
+    for k in (1, 2):
+        name = f"friction_radius_cl{k}"
+        if name in f and name not in overrides:
+            changes[name] = getattr(params, name) * f[name]
+    if "engine_torque" in f and "engine_torque_factor" not in overrides:
+        changes["engine_torque_factor"] = params.engine_torque_factor * f["engine_torque"]
+    if "grade" in f and "road_grade" not in overrides:
+        changes["road_grade"] = f["grade"]
+    for name in ("clutch_time_constant", "clutch_rate_limit"):
+        if name in f and name not in actuators:
+            actuators[name] = f[name]
+    if "obs_noise" in f and obs_noise is None:
+        obs_noise = f["obs_noise"]
+    return obs_noise
 
 
 # Shifts as cars meet them: pedals anywhere, a fifth of them released (coasting, braking),

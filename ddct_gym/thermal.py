@@ -199,6 +199,16 @@ def start_temperatures(params: ThermalParams, clutch_c: np.ndarray) -> np.ndarra
     return t
 
 
+def cooled(params: ThermalParams, temps_c: np.ndarray, seconds: float, dt: float = 0.1) -> np.ndarray:
+    """Node temperatures (N, 6), C, after ``seconds`` without friction heat from ``temps_c``
+    (the pause between two launches of an abuse test): backward Euler steps of ``dt`` s."""
+    m = StepMatrices.of(params, dt)
+    temps = np.asarray(temps_c, dtype=float).reshape(-1, N_NODES)
+    for _ in range(round(seconds / dt)):
+        temps = thermal_step(m, temps, np.zeros((temps.shape[0], 2)))[0]
+    return temps
+
+
 def heat_split(params: ThermalParams) -> np.ndarray:
     """The (2, 6) matrix that maps each clutch's friction work (N, 2), J, to node heat (N, 6):
     the interface share to each clutch's interface, the rest of both to the centre plate."""
@@ -275,7 +285,11 @@ class ThermalNetwork:
 
     def reset(self, idx: np.ndarray, clutch_c: np.ndarray) -> None:
         """Start vehicles ``idx`` at clutch temperatures ``clutch_c`` (len(idx), 2), C."""
-        self.temps[idx] = self.start[idx] = start_temperatures(self.params, clutch_c)
+        self.reset_nodes(idx, start_temperatures(self.params, clutch_c))
+
+    def reset_nodes(self, idx: np.ndarray, temps_c: np.ndarray) -> None:
+        """Start vehicles ``idx`` at node temperatures ``temps_c`` (len(idx), 6), C."""
+        self.temps[idx] = self.start[idx] = temps_c
         self.heat_in[idx] = 0.0
         self.heat_lost[idx] = 0.0
 
