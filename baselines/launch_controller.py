@@ -26,8 +26,9 @@ It sees only the observation and the nominal parameters (the clutch's torque per
 car's mass, the engine map) and a running estimate of the clutch's friction from the engine
 side's torque balance (``T_c = T_e - I dw_e/dt`` against the nominal torque of the applied
 force), so that a faded or off-nominal facing still carries the ramp's torque.
-``time_scale`` multiplies the ramp, the landing's slip threshold and the hand-back: faster launches slip for less time (less friction work) and jerk more; ``evaluate.py
---front`` sweeps ``LAUNCH_TIME_SCALES``.
+``time_scale`` multiplies the ramp, the landing's slip threshold and the hand-back: faster
+launches slip for less time (less friction work) and jerk more; ``evaluate.py --front`` sweeps
+``LAUNCH_TIME_SCALES``.
 """
 
 from __future__ import annotations

@@ -47,7 +47,8 @@ def grade_rad(percent: float) -> float:
 
 
 def least_pedal(grade: float) -> float:
-    """The least pedal a launch on ``grade`` (rad) is drawn with (``PEDAL_FLOOR`` + ``PEDAL_PER_GRADE`` x the grade's tangent)."""
+    """The least pedal a launch on ``grade`` (rad) is drawn with: ``PEDAL_FLOOR`` +
+    ``PEDAL_PER_GRADE`` x the grade's tangent."""
     return min(PEDAL_FLOOR + PEDAL_PER_GRADE * max(math.tan(grade), 0.0), 1.0)
 
 
