@@ -152,9 +152,22 @@ class DDCTLaunchEnv(DDCTShiftEnv):
 
 
 class DDCTLaunchVectorEnv(DDCTShiftVectorEnv):
-    """Native batched DDCTLaunch-v0 (autoreset ``SAME_STEP``, as DDCTShift-v0's)."""
+    """Native batched DDCTLaunch-v0 (autoreset ``SAME_STEP``, as DDCTShift-v0's).
+
+    ``final_nodes`` (N, 6) holds the thermal node temperatures (C) each sub-env's last ended
+    episode left, read before its autoreset: where the next launch of an abuse test starts
+    (``ddct_gym.launch_rollout``)."""
 
     core_class: ClassVar[type] = LaunchCore
+
+    def __init__(self, num_envs: int = 1, **kwargs: Any) -> None:
+        super().__init__(num_envs, **kwargs)
+        self.final_nodes = np.full((self.num_envs, 6), np.nan)
+
+    def _autoreset(self, idx: np.ndarray, given: Any) -> None:
+        if self.core.thermal is not None:
+            self.final_nodes[idx] = self.core.thermal.temps[idx]
+        super()._autoreset(idx, given)
 
     def set_distribution(self, *args: Any, **kwargs: Any) -> None:
         self.core.set_distribution(*args, **kwargs)

@@ -61,6 +61,7 @@ class RolloutResult:
     failure: list[str] = field(default_factory=list)
     groups: list[str] = field(default_factory=list)  # each shift's entry of SHIFT_GROUPS
     bands: list[str] = field(default_factory=list)  # each shift's banded_group
+    final_nodes: np.ndarray | None = None  # (n, 6): the thermal node temperatures each episode left (launches)
 
     def trace(self, i: int) -> dict[str, np.ndarray]:
         """Scenario ``i``'s per-step traces (``TRACE_KEYS``) up to the step its shift ended."""
@@ -69,22 +70,25 @@ class RolloutResult:
 
 
 def rollout(policy: Policy, scenarios: Sequence[dict[str, Any]], env_kwargs: dict[str, Any] | None = None,
-            wrap: Callable[[Any], Any] | None = None, deterministic: bool = True, max_steps: int = 400
-            ) -> RolloutResult:
+            wrap: Callable[[Any], Any] | None = None, deterministic: bool = True, max_steps: int = 400,
+            env_class: type = DDCTShiftVectorEnv, measure: Callable[..., RolloutResult] | None = None,
+            trace_keys: tuple[str, ...] = TRACE_KEYS) -> RolloutResult:
     """Run ``policy`` once on every scenario (one sub-env each) and measure the shifts.
 
     ``wrap`` may wrap the vector env (e.g. a residual agent's observation augmentation)
     before the policy sees it; the measurements always come from the base env's info.
+    ``env_class``, ``measure`` (``_measure``'s arguments) and ``trace_keys`` serve other tasks
+    on the same core (``ddct_gym.launch_rollout``).
     """
     scenarios = [dict(s) for s in scenarios]
     n = len(scenarios)
-    base = DDCTShiftVectorEnv(num_envs=n, **(env_kwargs or {}))
+    base = env_class(num_envs=n, **(env_kwargs or {}))
     env = wrap(base) if wrap is not None else base
     seeds = [int(s.get("seed", i)) for i, s in enumerate(scenarios)]
     options = [{k: v for k, v in s.items() if k != "seed"} for s in scenarios]
     obs, info = env.reset(seed=seeds, options={"scenarios": options})
-    traces = {k: np.full((n, max_steps + 1), np.nan) for k in TRACE_KEYS}
-    _record(traces, info, 0, np.ones(n, dtype=bool))
+    traces = {k: np.full((n, max_steps + 1), np.nan) for k in trace_keys}
+    _record(traces, info, 0, np.ones(n, dtype=bool), trace_keys)
     running = np.ones(n, dtype=bool)
     length = np.zeros(n, dtype=int)
     state, episode_start = None, np.ones(n, dtype=bool)
@@ -97,23 +101,24 @@ def rollout(policy: Policy, scenarios: Sequence[dict[str, Any]], env_kwargs: dic
         source = info
         if ended.any():
             final_info = info["final_info"]
-            source = {k: np.where(ended, final_info[k], info[k]) if k in final_info else info[k] for k in TRACE_KEYS}
+            source = {k: np.where(ended, final_info[k], info[k]) if k in final_info else info[k] for k in trace_keys}
             newly = ended & running
             for k in ("success", "peak_jerk", "friction_work", "shift_duration", "omega_e"):
                 final.setdefault(k, np.full(n, np.nan))
                 final[k][newly] = final_info[k][newly]
-        _record(traces, source, step, running)
+        _record(traces, source, step, running, trace_keys)
         length[running] = step
         running &= ~ended
         if not running.any():
             break
     if running.any():
         raise RuntimeError(f"{running.sum()} shifts did not end within {max_steps} steps")
-    return _measure(base, scenarios, traces, final, length)
+    return (measure or _measure)(base, scenarios, traces, final, length)
 
 
-def _record(traces: dict[str, np.ndarray], info: dict[str, Any], step: int, mask: np.ndarray) -> None:
-    for k in TRACE_KEYS:
+def _record(traces: dict[str, np.ndarray], info: dict[str, Any], step: int, mask: np.ndarray,
+            keys: tuple[str, ...]) -> None:
+    for k in keys:
         traces[k][mask, step] = np.asarray(info[k], dtype=float)[mask]
 
 

@@ -17,6 +17,16 @@ A suite is a JSON list of scenarios; each is a dict of the env's reset options (
   speed (the schedule's +-10 %) and car (the wide randomization, static friction above
   kinetic included), all written out.
 
+Launch suites (``DDCTLaunch-v0``; ``ddct_gym.launch_rollout`` runs them), whose scenarios are
+launch reset options (``pedal``, ``grade``, ...) plus ``seed`` and, optionally,
+``after_previous_s``:
+
+- ``launch``: a fixed grid, nominal car from the default start temperature: the flat and 5, 12
+  and 20 % grades, each at the pedals 0.1, 0.3, 0.6, 0.8, 1 that climb it once CL1 is locked
+  (``launch_scenarios.least_pedal``), 14 launches.
+- ``launch_abuse``: ten launches on a 12 % grade at pedal 0.6, each from the temperatures the
+  previous one left after a pause of ``ABUSE_PAUSE_S`` (the abuse test of repeated hill starts).
+
 ``robust`` and ``robust_wide`` keep every pedal on the 0 / 0.3 / 0.6 / 0.9 grid at schedule
 speeds, and ``robust`` has ``mu_static = mu_kinetic``; they stay for comparison, and
 ``realistic`` is the suite to judge a policy on.
@@ -55,7 +65,14 @@ from ddct_gym.scenarios import (
 )
 
 SUITE_DIR = Path(__file__).with_name("suites")
-SUITES = ("paper", "standard", "robust", "robust_wide", "realistic")
+SHIFT_SUITES = ("paper", "standard", "robust", "robust_wide", "realistic")
+LAUNCH_SUITES = ("launch", "launch_abuse")
+SUITES = SHIFT_SUITES + LAUNCH_SUITES
+LAUNCH_GRADES_PERCENT = (0.0, 5.0, 12.0, 20.0)
+LAUNCH_PEDALS = (0.1, 0.3, 0.6, 0.8, 1.0)
+LAUNCH_SEED_OFFSET = 600_000
+ABUSE_LAUNCHES, ABUSE_GRADE_PERCENT, ABUSE_PEDAL = 10, 12.0, 0.6
+ABUSE_PAUSE_S = 20.0  # s between launches: the car pulls away, stops and rolls back to the start
 PEDALS = (0.0, 0.3, 0.6, 0.9)  # the pedals of the standard set and the randomized suites
 PEDALS_TEXT = ",".join(f"{p:g}" for p in PEDALS)
 EVAL_SEED_BASE = 1_000_000_000
@@ -110,9 +127,60 @@ def generate(name: str) -> list[dict[str, Any]]:
         return randomized(_ROBUST_WIDE_GENERATOR_SEED, ROBUST_DRAWS, ROBUST_WIDE_SEED_OFFSET, Randomization.wide())
     elif name == "realistic":
         return drawn(REALISTIC, _REALISTIC_GENERATOR_SEED, REALISTIC_PER_SHIFT, EVAL_SEED_BASE + REALISTIC_SEED_OFFSET)
+    elif name in LAUNCH_SUITES:
+        return launch_suite(name)
     else:
         raise ValueError(f"unknown suite {name!r}; shipped suites: {', '.join(SUITES)}")
     return [{**s, "seed": EVAL_SEED_BASE + i} for i, s in enumerate(scen)]
+
+
+def launch_suite(name: str) -> list[dict[str, Any]]:
+    """The scenarios of a shipped launch suite, ``launch`` or ``launch_abuse``."""
+    from ddct_gym.launch_rollout import CHAIN_KEY
+    from ddct_gym.launch_scenarios import grade_rad, least_pedal
+
+    if name == "launch":
+        scen = [{"pedal": p, "grade": round(grade_rad(g), 6)} for g in LAUNCH_GRADES_PERCENT for p in LAUNCH_PEDALS
+                if p >= least_pedal(grade_rad(g)) - 1e-9]
+    else:
+        scen = [{"pedal": ABUSE_PEDAL, "grade": round(grade_rad(ABUSE_GRADE_PERCENT), 6),
+                 **({CHAIN_KEY: ABUSE_PAUSE_S} if k else {})} for k in range(ABUSE_LAUNCHES)]
+    offset = LAUNCH_SEED_OFFSET + (0 if name == "launch" else 1000)
+    return [{**s, "seed": EVAL_SEED_BASE + offset + i} for i, s in enumerate(scen)]
+
+
+def is_launch_suite(scenarios: list[dict[str, Any]]) -> bool:
+    """A suite of launches: its scenarios name no shift."""
+    return all(isinstance(s, dict) and "shift" not in s for s in scenarios)
+
+
+def validate_launches(scenarios: list[Any], source: str = "suite") -> list[dict[str, Any]]:
+    """Check every scenario of a launch suite (keys, seed, what ``LaunchDistribution.draw``
+    checks, and that the launch env resets on it); ``ValueError`` names ``source`` and the index."""
+    from ddct_gym.launch import DDCTLaunchVectorEnv
+    from ddct_gym.launch_rollout import CHAIN_KEY
+    from ddct_gym.launch_scenarios import LAUNCH_KEYS, LaunchDistribution
+
+    allowed, rng, out = (*LAUNCH_KEYS, "seed", CHAIN_KEY), np.random.default_rng(0), []
+    for i, s in enumerate(scenarios):
+        where = f"{source}: scenario {i}"
+        unknown = sorted(set(s) - set(allowed))
+        if unknown:
+            raise ValueError(f"{where}: unknown key(s) {unknown}; allowed: {', '.join(allowed)}")
+        seed = s.get("seed")
+        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+            raise ValueError(f"{where}: 'seed' must be a non-negative integer, got {seed!r}")
+        pause = s.get(CHAIN_KEY, 0.0)
+        if not _is_number(pause) or pause < 0 or (CHAIN_KEY in s and i == 0):
+            raise ValueError(f"{where}: {CHAIN_KEY!r} must be a number of seconds >= 0, after a first scenario")
+        run = {k: v for k, v in s.items() if k not in ("seed", CHAIN_KEY)}
+        try:
+            LaunchDistribution().draw(rng, DDCTParams(), run)
+            DDCTLaunchVectorEnv(1).reset(seed=seed, options=run)
+        except (ValueError, TypeError) as e:
+            raise ValueError(f"{where}: {e}") from None
+        out.append(dict(s))
+    return out
 
 
 def randomized(generator_seed: int, draws: int, seed_offset: int = 0,
@@ -158,6 +226,8 @@ def validate(scenarios: Any, source: str = "suite") -> list[dict[str, Any]]:
     scenario the env itself refuses (e.g. an engine speed outside its range at the start)."""
     if not isinstance(scenarios, list) or not scenarios:
         raise ValueError(f"{source}: a suite must be a non-empty JSON list of scenario dicts")
+    if is_launch_suite(scenarios):
+        return validate_launches(scenarios, source)
     from ddct_gym.params import DDCTParams
     from ddct_gym.scenarios import ScenarioDistribution
 

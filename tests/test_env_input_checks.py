@@ -149,7 +149,7 @@ def test_driveline_refuses_the_start_with_its_numbers():
 
 
 def test_shipped_suites_start_possible():
-    for name in suites.SUITES:
+    for name in suites.SHIFT_SUITES:
         scenarios = suites.load(name)
         venv = DDCTShiftVectorEnv(len(scenarios))
         venv.reset(seed=[s["seed"] for s in scenarios],
