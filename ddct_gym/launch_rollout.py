@@ -97,8 +97,8 @@ def _joined(parts: list[RolloutResult], scenarios: list[dict[str, Any]]) -> Roll
 
     return RolloutResult(scenarios, {k: cat([p.metrics[k] for p in parts]) for k in parts[0].metrics},
                          {k: cat([p.traces[k] for p in parts]) for k in parts[0].traces},
-                         sum((p.failure for p in parts), []), sum((p.groups for p in parts), []),
-                         sum((p.bands for p in parts), []), cat([p.final_nodes for p in parts]))
+                         [x for p in parts for x in p.failure], [x for p in parts for x in p.groups],
+                         [x for p in parts for x in p.bands], cat([p.final_nodes for p in parts]))
 
 
 def summarize_launches(result: RolloutResult, select: np.ndarray | None = None) -> dict[str, float]:
