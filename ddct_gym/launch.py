@@ -29,7 +29,8 @@ controller counts its own steps beyond it).
 
 DDCTShift-v0's terms with ``LAUNCH_REWARD``: its jerk, friction work, time and comfort
 weights, and the temperature term on (0.05 per C of the launch's peak interface temperature
-above 250 C, at most 100 C). ``reward_weights`` replaces them.
+above 250 C, at most 100 C; without the thermal network, DDCTShift-v0's defaults).
+``reward_weights`` replaces them.
 
 ## Episode End
 
@@ -79,6 +80,7 @@ from ddct_gym.env import (
     RewardWeights,
     ShiftCore,
     randomize_argument,
+    thermal_argument,
 )
 from ddct_gym.launch_scenarios import IDLE_RPM, LAUNCH_RANDOMIZATION, LaunchDistribution, LaunchScenario
 from ddct_gym.scenarios import WIDE, Randomization
@@ -110,14 +112,14 @@ class LaunchCore(ShiftCore):
     def __init__(self, num_envs: int, pedal_range: tuple[float, float] = (0.1, 1.0),
                  grade_percent_range: tuple[float, float] = (0.0, 20.0), randomize: Any = False,
                  clutch_temperature_range: tuple[float, float] | None = None,
-                 reward_weights: RewardWeights | Mapping[str, Any] | None = LAUNCH_REWARD,
+                 reward_weights: RewardWeights | Mapping[str, Any] | None = None,
                  thermal: bool | ThermalParams | Mapping[str, Any] | None = True, **kwargs: Any) -> None:
         for name in ("shifts", "power_off_share", "speed_spread"):
             if name in kwargs:
                 raise ValueError(f"{name} is an argument of DDCTShift-v0; a launch has none")
         rnd = launch_randomization(randomize)
-        if reward_weights is None:
-            reward_weights = LAUNCH_REWARD
+        if reward_weights is None:  # the temperature term needs the thermal network
+            reward_weights = LAUNCH_REWARD if thermal_argument(thermal) is not None else RewardWeights()
         super().__init__(num_envs, reward_weights=reward_weights, thermal=thermal, **kwargs)
         self.distribution = LaunchDistribution(pedal_range, grade_percent_range, rnd, clutch_temperature_range)
 

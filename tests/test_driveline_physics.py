@@ -90,13 +90,14 @@ def test_quasi_steady_start(odd, even, locked, speed_kmh, pedal):
 
 
 # ------------------------------------------------------------------------ energy balance
-def test_energy_balance_over_a_shift():
-    p = DDCTParams()
-    case = CASES["crossover_12"]
-    out = run_integrator(case, p, substeps=100, record=True)
+def _energy_account(p: DDCTParams, odd: int, even: int, out: dict, substeps: int) -> dict[str, float]:
+    """Engine work, change of the stored energy, friction work, damper and road losses (J) over
+    a recorded run (``run_integrator``'s ``out``), from the substep states by the trapezoid
+    rule, and the residual of engine work = the rest."""
+    from ddct_gym.driveline import rolling_direction
+
     eng = EngineMap(p)
-    _r1, _r2 = p.ratio(case.odd_gear), p.ratio(case.even_gear)
-    J_o = _reflected_output_inertia(p, case.odd_gear, case.even_gear)
+    J_o = _reflected_output_inertia(p, odd, even)
     M_w = p.inertia_wheel + p.vehicle_mass * p.wheel_radius**2
     R = p.wheel_radius
     m, g, th = p.vehicle_mass, p.gravity, p.road_grade
@@ -107,17 +108,18 @@ def test_energy_balance_over_a_shift():
         kin = 0.5 * (p.inertia_engine * we**2 + p.inertia_input * win**2 + J_o * wout**2 + M_w * ww**2)
         return kin + 0.5 * p.stiffness_input * th_in**2 + 0.5 * p.stiffness_output * th_out**2
 
-    h = CONTROL_DT / 100
+    h = CONTROL_DT / substeps
     w_eng = w_damp = w_road = 0.0
     prev_end = np.array([_scalar(out["truth0"][k]) for k in STATE_KEYS])
     for k, sub in enumerate(out["substeps"]):
         s = np.asarray(sub)[0]
-        assert s.shape == (101, 6)
+        assert s.shape == (substeps + 1, 6)
         assert np.allclose(s[0], prev_end, rtol=1e-12, atol=1e-12), "substeps start at the previous step's end"
         we, win, wout, ww = s[:, 1], s[:, 2], s[:, 3], s[:, 5]
         v = R * ww
         T_e = eng.torque(we, np.full_like(we, out["throttle"][k]))
-        T_road = R * (p.rolling_resistance * m * g * math.cos(th) * np.sign(v) + m * g * math.sin(th)
+        # the rolling resistance of a step is the one of its start (the integrator holds its load)
+        T_road = R * (p.rolling_resistance * m * g * math.cos(th) * rolling_direction(ww[0]) + m * g * math.sin(th)
                       + b * v * np.abs(v))
         w_eng += np.trapezoid(T_e * we, dx=h)
         w_damp += np.trapezoid(p.damping_input * (we - win) ** 2 + p.damping_output * (wout - ww) ** 2, dx=h)
@@ -128,14 +130,46 @@ def test_energy_balance_over_a_shift():
     y0 = np.array([_scalar(out["truth0"][k]) for k in STATE_KEYS])
     w_fric = _scalar(out["truths"][-1]["friction_work"]) - _scalar(out["truth0"]["friction_work"])
     d_energy = energy(prev_end) - energy(y0)
-    resid = w_eng - (d_energy + w_fric + w_damp + w_road)
-    print(f"\nenergy over the 1-2 shift: engine {w_eng:.2f} J = dE {d_energy:.2f} + friction {w_fric:.2f} "
-          f"+ dampers {w_damp:.2f} + road {w_road:.2f} + residual {resid:.4f} J "
-          f"({abs(resid) / abs(w_eng):.2e} of engine work, bound 5e-3)")
+    return {"engine": w_eng, "stored": d_energy, "friction": w_fric, "dampers": w_damp, "road": w_road,
+            "residual": w_eng - (d_energy + w_fric + w_damp + w_road)}
+
+
+def test_energy_balance_over_a_shift():
+    p = DDCTParams()
+    case = CASES["crossover_12"]
+    out = run_integrator(case, p, substeps=100, record=True)
+    e = _energy_account(p, case.odd_gear, case.even_gear, out, 100)
+    print(f"\nenergy over the 1-2 shift: {e}")
     kinds = [k for _, k in out["events"]]
     assert "lock2" in kinds, "the run must contain the whole shift up to the CL2 lock"
-    assert w_fric > 100.0
-    assert abs(resid) < 5e-3 * abs(w_eng)
+    assert e["friction"] > 100.0
+    assert abs(e["residual"]) < 5e-3 * abs(e["engine"])
+
+
+def test_energy_balance_over_a_launch_with_fading_friction():
+    """A launch from standstill up a 12 % grade (the car rolls back first) while the clutch
+    coefficients move every step (``scale_friction``, as a fade does): the engine's work is the
+    stored energy, the friction work, the damper and the road losses, to the quadrature's
+    accuracy, and CL1 locks."""
+    p = DDCTParams(road_grade=math.atan(0.12))
+    dl = _driveline(params=p, substeps=100, record=True)
+    init = dl.reset_standstill(1, 2, 800.0)
+    truth0 = {k: np.array(v, dtype=float, copy=True) for k, v in dl.truth().items()}
+    truths, subs, throttles = [], [], []
+    for k in range(260):
+        factor = np.array([[1.0 - 0.4 * min(k / 150.0, 1.0), 1.0]])  # 40 % fade over 1.5 s
+        dl.scale_friction(np.array([0]), factor, factor)
+        force = min(k * 40.0, 4000.0)
+        throttle = float(init["throttle"][0]) + min(k / 30.0, 0.8)
+        dl.step(np.array([[force, 0.0]]), np.array([throttle]))
+        throttles.append(throttle)
+        truths.append({key: np.array(v, dtype=float, copy=True) for key, v in dl.truth().items()})
+        subs.append(np.array(dl.last_substeps, dtype=float, copy=True))
+    out = {"truth0": truth0, "truths": truths, "substeps": subs, "throttle": throttles}
+    e = _energy_account(p, 1, 2, out, 100)
+    assert min(_scalar(t["omega_w"]) for t in truths) < 0.0  # it rolled back
+    assert _scalar(truths[-1]["lock"]) == 1 and e["friction"] > 3e3
+    assert abs(e["residual"]) < 5e-3 * abs(e["engine"]), e
 
 
 # ------------------------------------------------------------------------ batch = singles

@@ -1,0 +1,179 @@
+"""DDCTLaunch-v0: the contract (checkers, autoreset, determinism, bad input), the standstill
+start, the energy account with fading friction, the launch suites and the launch controller."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from baselines.launch_controller import LaunchController
+from ddct_gym import observation as ob
+from ddct_gym import suites
+from ddct_gym.launch import LAUNCH_LIMIT, DDCTLaunchEnv, DDCTLaunchVectorEnv
+from ddct_gym.launch_rollout import launch_rollout, summarize_launches
+from ddct_gym.launch_scenarios import IDLE_RPM, LaunchDistribution, grade_rad, least_pedal
+from ddct_gym.params import RPM_TO_RAD_S, DDCTParams
+from ddct_gym.thermal import ThermalParams, cooled
+
+ENV_ID = "DDCTLaunch-v0"
+
+
+def residual(info: dict) -> np.ndarray:
+    w, stored, lost = (np.asarray(info[k], dtype=float) for k in ("friction_work", "heat_stored", "heat_lost"))
+    return np.abs(w - stored - lost) / np.maximum(np.abs(w) + np.abs(stored) + np.abs(lost), 1e-300)
+
+
+def test_gymnasium_checker_and_spaces() -> None:
+    check_env(gymnasium.make(ENV_ID).unwrapped)
+    env = gymnasium.make(ENV_ID)
+    assert env.observation_space.shape == (ob.THERMAL_SIZE,)
+    assert gymnasium.make(ENV_ID, action_mode="shift").observation_space.shape == (ob.SHIFT_THERMAL_SIZE,)
+    assert gymnasium.make(ENV_ID, thermal=False).observation_space.shape == (ob.SIZE,)
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+
+
+def test_standstill_start_holds_idle() -> None:
+    """The car stands, both clutches open, the engine at idle on the throttle that holds it; on
+    the flat holding the initial action keeps all of it (and fails at the time limit)."""
+    env = DDCTLaunchEnv()
+    _, info = env.reset(seed=0, options={"pedal": 0.5, "grade": 0.0})
+    assert info["v"] == 0.0 and info["lock"] == 0 and info["F1"] == info["F2"] == 0.0
+    assert info["omega_e"] == pytest.approx(IDLE_RPM * RPM_TO_RAD_S) and 0.0 < info["throttle"] < 0.2
+    assert info["shift"] == "launch" and info["ratio_old"] == 0.0 and info["direction"] == 1.0
+    done, steps = False, 0
+    while not done:
+        _, _, done, _, info = env.step(env.initial_action())
+        steps += 1
+    assert not info["success"] and steps == round(LAUNCH_LIMIT / 0.01)
+    assert info["omega_e"] == pytest.approx(IDLE_RPM * RPM_TO_RAD_S, rel=1e-6) and abs(info["v"]) < 1e-9
+
+
+def test_car_rolls_back_on_a_grade_until_cl1_carries_it() -> None:
+    env = DDCTLaunchEnv()
+    env.reset(seed=0, options={"pedal": 0.8, "grade": grade_rad(12.0)})
+    for _ in range(20):
+        _, _, _, _, info = env.step(env.initial_action())
+    # the grade less the rolling resistance, on the car and its rotating parts (the discs reflected
+    # through first and second gear add about 13 % to the car's inertia)
+    p, angle = DDCTParams(), grade_rad(12.0)
+    net = p.gravity * (math.sin(angle) - p.rolling_resistance * math.cos(angle))
+    assert -net * 0.2 < info["v"] < -0.8 * net * 0.2 and info["lock"] == 0
+
+
+def test_vector_env_equals_single_envs_and_autoresets_same_step() -> None:
+    n, steps = 3, 700
+    venv = gymnasium.make_vec(ENV_ID, num_envs=n, randomize=True, clutch_temperature_range=(40.0, 200.0))
+    singles = [gymnasium.make(ENV_ID, randomize=True, clutch_temperature_range=(40.0, 200.0)) for _ in range(n)]
+    vobs, _ = venv.reset(seed=11)
+    obs = [env.reset(seed=11 + i)[0] for i, env in enumerate(singles)]
+    controller, ended = LaunchController(), 0
+    for _ in range(steps):
+        actions = controller.predict(vobs)[0]
+        vobs, vrew, vterm, vtrunc, vinfo = venv.step(actions)
+        for i, env in enumerate(singles):
+            o, r, term, _, info = env.step(actions[i])
+            assert term == bool(vterm[i]) and r == pytest.approx(vrew[i], rel=1e-9, abs=1e-9)
+            if term:
+                np.testing.assert_allclose(vinfo["final_obs"][i], o, rtol=1e-6, atol=1e-6)
+                assert vinfo["final_info"]["temp_cl1"][i] == pytest.approx(info["temp_cl1"], rel=1e-9)
+                o, _ = env.reset()
+                assert vinfo["time"][i] == 0.0  # the new launch's reset info, same step
+                ended += 1
+            np.testing.assert_allclose(vobs[i], o, rtol=1e-6, atol=1e-6)
+    assert ended >= n
+
+
+def test_seeded_launches_repeat_exactly() -> None:
+    runs = []
+    for _ in range(2):
+        env = DDCTLaunchVectorEnv(2, randomize="wide")
+        obs, _ = env.reset(seed=3)
+        trace = [obs]
+        controller = LaunchController()
+        for _ in range(100):
+            obs, reward, *_ = env.step(controller.predict(obs)[0])
+            trace += [obs, reward]
+        runs.append(trace)
+    assert all(np.array_equal(a, b) for a, b in zip(*runs, strict=True))
+
+
+@pytest.mark.parametrize("options, match", [
+    ({"pedal": 0.0}, "pedal"), ({"pedal": 1.5}, "pedal"), ({"grade": 0.6}, "grade"), ({"shift": "1-2"}, "unknown"),
+    ({"clutch_temperature": 500.0}, "clutch_temperature"), ({"thermal_nodes": [80.0] * 5}, "thermal_nodes"),
+    ({"params": {"fade_onset_c": 400.0}}, "fade_onset_c"),
+])
+def test_bad_reset_options_are_refused(options: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        DDCTLaunchEnv().reset(seed=0, options=options)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"shifts": ["1-2"]}, "shifts"), ({"grade_percent_range": (0.0, 40.0)}, "grade_percent_range"),
+    ({"randomize": {"grade": (0.0, 0.1)}}, "grade"), ({"thermal": False, "reward_weights": {"temperature": 0.1}},
+                                                      "thermal"),
+])
+def test_bad_constructor_arguments_are_refused(kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        DDCTLaunchEnv(**kwargs)
+
+
+def test_bad_actions_and_steps_are_refused() -> None:
+    env = DDCTLaunchEnv()
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros(3))
+    env.reset(seed=0)
+    for bad in (np.full(3, np.nan), np.zeros(4)):
+        with pytest.raises(ValueError, match="action"):
+            env.step(bad)
+
+
+def test_distribution_draws_pedals_that_climb_and_temperatures() -> None:
+    d = LaunchDistribution(clutch_temperature_range=(30.0, 250.0))
+    rng = np.random.default_rng(0)
+    draws = [d.draw(rng, DDCTParams()) for _ in range(300)]
+    grades = np.array([math.tan(s.grade) for s in draws])
+    assert grades.min() >= 0.0 and grades.max() > 0.18 and grades.max() <= 0.2 + 1e-12
+    assert all(s.pedal >= least_pedal(s.grade) - 1e-12 for s in draws)
+    temps = np.array([s.clutch_temperature for s in draws])
+    assert temps.min() >= 30.0 and temps.max() <= 250.0 and np.ptp(temps) > 150.0
+
+
+def test_energy_account_closes_with_fade_and_slip_table() -> None:
+    """Random actions from hot starts, the friction fading and a slip-speed table on: the
+    thermal account closes to 1e-9 at every step, and the coefficient moves."""
+    table = {"slip_speed_nodes_rad_s": [0.0, 50.0, 200.0], "slip_friction_factors": [1.0, 0.9, 0.85]}
+    env = DDCTLaunchVectorEnv(4, params=table, clutch_temperature_range=(200.0, 320.0))
+    env.reset(seed=1)
+    rng = np.random.default_rng(0)
+    mus = []
+    for _ in range(300):
+        _, _, _, _, info = env.step(rng.uniform(-1, 1, (4, 3)).astype(np.float32))
+        assert residual(info).max() < 1e-9
+        mus.append(info["mu_cl1"])
+    assert np.ptp(mus) > 0.05
+
+
+def test_launch_controller_completes_the_launch_suite() -> None:
+    result = launch_rollout(LaunchController(), suites.load("launch"))
+    summary = summarize_launches(result)
+    assert summary["success_rate"] == 1.0 and summary["peak_jerk_max"] <= 10.0
+    work = result.metrics["friction_work"]
+    flat = np.array([s["grade"] == 0.0 for s in result.scenarios])
+    assert work[~flat].min() > work[flat].max() * 0.9 and result.metrics["temp_rise"].min() > 50.0
+
+
+def test_abuse_chain_starts_each_launch_from_the_last_ones_heat() -> None:
+    scenarios = suites.load("launch_abuse")[:3]
+    result = launch_rollout(LaunchController(), scenarios)
+    nodes = result.final_nodes
+    start = result.metrics["start_temp"]
+    for k in (1, 2):
+        expected = cooled(ThermalParams(), nodes[k - 1], scenarios[k]["after_previous_s"])[0]
+        assert start[k] == pytest.approx(max(expected[0], expected[2]), abs=1e-6)
+    assert np.all(np.diff(result.metrics["end_bulk_temp"]) > 0.5)  # the bulk heats launch by launch
+    assert np.all(np.diff(result.metrics["min_mu"]) < 0)  # ... and the friction fades further
