@@ -71,10 +71,11 @@ def test_vector_env_equals_single_envs_and_autoresets_same_step() -> None:
     singles = [gymnasium.make(ENV_ID, randomize=True, clutch_temperature_range=(40.0, 200.0)) for _ in range(n)]
     vobs, _ = venv.reset(seed=11)
     obs = [env.reset(seed=11 + i)[0] for i, env in enumerate(singles)]
+    np.testing.assert_allclose(vobs, np.stack(obs), rtol=1e-6, atol=1e-6)
     controller, ended = LaunchController(), 0
     for _ in range(steps):
         actions = controller.predict(vobs)[0]
-        vobs, vrew, vterm, vtrunc, vinfo = venv.step(actions)
+        vobs, vrew, vterm, _, vinfo = venv.step(actions)
         for i, env in enumerate(singles):
             o, r, term, _, info = env.step(actions[i])
             assert term == bool(vterm[i]) and r == pytest.approx(vrew[i], rel=1e-9, abs=1e-9)
