@@ -3,6 +3,7 @@
     python evaluate.py --policy paper --policy ramp --suite standard --out out/eval
     python evaluate.py --policy paper:time_scale=0.7 --policy runs/ppo --suite robust --front
     python evaluate.py --policy paper --suite my_suite.json
+    python evaluate.py --policy launch --suite launch,launch_abuse --front
 
 Policies: ``paper`` (the paper's controller, default knob), ``paper:time_scale=X``, ``ramp``
 (open-loop clutch-to-clutch ramp), or an agent folder written by ``train.py`` (``config.json``,
@@ -13,6 +14,12 @@ is its name, or as many of its last path parts as tell it apart from the other p
 Suites: ``paper``, ``standard``, ``robust``, ``robust_wide``, ``realistic``
 (``ddct_gym/suites/*.json``) or a JSON file of scenarios (reset options plus ``seed``); several
 with commas. Each policy runs each suite as one batch on the native vector env.
+
+Launch suites (``launch``, ``launch_abuse``, or a file of launch scenarios: no ``shift``) run on
+DDCTLaunch-v0 with the launch policies ``launch`` (``baselines.LaunchController``) and
+``launch:time_scale=X``; ``--front`` sweeps ``LAUNCH_TIME_SCALES`` (``--front-scales`` does not
+apply). Shift and launch suites are not mixed in one run. ``ddct_gym.launch_report`` writes
+their ``metrics.csv``, ``report.md``, traces and ``front_<suite>.png``.
 
 Writes into ``--out``: ``report.md`` (a table per suite), ``metrics.csv`` (one row per policy
 and suite), ``groups.csv`` (one row per policy, suite and kind of shift: power-off, power-on
@@ -193,7 +200,6 @@ def _front_scales(text: str) -> list[float]:
 def prepare(args: Args) -> tuple[list[str], dict[str, list[dict[str, Any]]], list[float]]:
     """Check every input before any work: (suite names, their scenarios, front scales). Sets
     ``args.labels`` and clears ``--out`` (with ``--overwrite``). Raises ``ValueError``."""
-    from agents.loading import check_clearable, check_out_folder, clear_folder, lock_folder
 
     suite_names = [s.strip() for s in args.suite.split(",") if s.strip()]
     if not suite_names:
@@ -207,6 +213,17 @@ def prepare(args: Args) -> tuple[list[str], dict[str, list[dict[str, Any]]], lis
             raise ValueError(f"suites {stems[stem]!r} and {name!r} would share the name {stem!r} in the report")
         stems[stem] = name
     loaded = {name: suites.load(name) for name in suite_names}
+    launches = [suites.is_launch_suite(s) for s in loaded.values()]
+    if any(launches):
+        if not all(launches):
+            raise ValueError(f"--suite {args.suite!r} mixes shift and launch suites: evaluate them in separate runs")
+        if args.policy == ["paper", "ramp"]:  # the default policies are the shift baselines
+            args.policy = ["launch"]
+        for spec in args.policy:
+            launch_policy(spec)
+        args.labels = policy_labels(args.policy)
+        _prepare_out(args, [Path(n) for n in suite_names if n not in suites.SUITES])
+        return suite_names, loaded, []
     if "paper" not in loaded:
         loaded["paper"] = suites.load("paper")  # the Fig. 7/8 traces
     scales = _front_scales(args.front_scales) if args.front else []
@@ -214,10 +231,17 @@ def prepare(args: Args) -> tuple[list[str], dict[str, list[dict[str, Any]]], lis
     args.labels = policy_labels(args.policy + [f for f in front_specs if f not in args.policy])
     for spec in args.policy:
         make_policy(spec, args.trust_pickles)  # fails here, before any work, if it cannot load
+    inputs = [path for path in (policy_path(p) for p in args.policy) if path is not None]
+    _prepare_out(args, inputs + [Path(n) for n in suite_names if n not in suites.SUITES])
+    return suite_names, loaded, scales
+
+
+def _prepare_out(args: Args, inputs: list[Path]) -> None:
+    """Check ``--out`` and clear it (with ``--overwrite``), keeping the run's ``inputs``; lock it."""
+    from agents.loading import check_clearable, check_out_folder, clear_folder, lock_folder
+
     out = Path(args.out)
     check_out_folder(out, "--out")
-    inputs = [path for path in (policy_path(p) for p in args.policy) if path is not None]
-    inputs += [Path(n) for n in suite_names if n not in suites.SUITES]
     if out.is_dir() and any(out.iterdir()):
         if not args.overwrite:
             raise ValueError(f"--out {out} is not empty: pass --overwrite to clear it, or choose another folder")
@@ -225,7 +249,37 @@ def prepare(args: Args) -> tuple[list[str], dict[str, list[dict[str, Any]]], lis
     lock_folder(out, "--out")  # held until main ends: a second run into the same --out is refused
     if any(out.iterdir()):
         clear_folder(out, "--out", keep=tuple(inputs))
-    return suite_names, loaded, scales
+
+
+def launch_policy(spec: str) -> Any:
+    """A fresh launch policy of a spec: ``launch`` or ``launch:time_scale=X``."""
+    from baselines import LaunchController
+
+    if spec == "launch":
+        return LaunchController()
+    match = re.fullmatch(r"launch:time_scale=(.*)", spec)
+    if match:
+        try:
+            scale = float(match.group(1))
+        except ValueError:
+            scale = math.nan
+        if math.isfinite(scale) and scale > 0:
+            return LaunchController(time_scale=scale)
+        raise ValueError(f"policy {spec!r}: time_scale must be a finite number > 0")
+    raise ValueError(f"policy {spec!r} does not drive launches: launch suites take launch or launch:time_scale=X")
+
+
+def run_launches(args: Args, suite_names: list[str], loaded: dict[str, list[dict[str, Any]]]) -> None:
+    """Evaluate launch policies on launch suites (``ddct_gym.launch_report``)."""
+    from baselines.launch_controller import LAUNCH_TIME_SCALES
+    from ddct_gym.launch_report import evaluate_launches
+
+    command = " ".join(["python evaluate.py", *(f"--policy {p}" for p in args.policy), f"--suite {args.suite}",
+                        *(["--front"] if args.front else [])])
+    text = evaluate_launches(Path(args.out), {p: (lambda p=p: launch_policy(p)) for p in args.policy},
+                             {name: loaded[name] for name in suite_names},
+                             list(LAUNCH_TIME_SCALES) if args.front else [], command)
+    print(text)
 
 
 def policy_path(spec: str) -> Path | None:
@@ -248,7 +302,10 @@ def main(argv: list[str] | None = None) -> None:
     except (ValueError, OSError) as e:
         _fail(str(e))
     try:
-        run_all(args, suite_names, loaded, scales)
+        if suites.is_launch_suite(loaded[suite_names[0]]):
+            run_launches(args, suite_names, loaded)
+        else:
+            run_all(args, suite_names, loaded, scales)
     finally:
         unlock_folder(Path(args.out))
 

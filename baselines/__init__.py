@@ -1,13 +1,15 @@
-"""Baseline shift controllers: the paper's controller and an open-loop ramp.
+"""Baseline controllers: the paper's shift controller, an open-loop ramp, and a launch controller.
 
-    from baselines import PaperController, OpenLoopRamp
+    from baselines import PaperController, OpenLoopRamp, LaunchController
 
 Both follow SB3's ``predict(obs, state=None, episode_start=None, deterministic=True)`` on
 batched observations of ``DDCTShift-v0`` (absolute action mode) and need no arguments; run
 them over scenarios with ``ddct_gym.rollout.rollout``. ``controller_front`` is the paper
 controller's ``time_scale`` front over a set of scenarios, ``controller_sweep`` its rollouts.
+``LaunchController`` drives ``DDCTLaunch-v0`` (``ddct_gym.launch_rollout.launch_rollout``).
 """
 
+from baselines.launch_controller import LAUNCH_TIME_SCALES, LaunchController, LaunchGains
 from baselines.open_loop import OpenLoopRamp
 from baselines.paper_controller import (
     FRONT_TIME_SCALES,
@@ -17,5 +19,5 @@ from baselines.paper_controller import (
     controller_sweep,
 )
 
-__all__ = ["FRONT_TIME_SCALES", "OpenLoopRamp", "PaperController", "PaperGains", "controller_front",
-           "controller_sweep"]
+__all__ = ["FRONT_TIME_SCALES", "LAUNCH_TIME_SCALES", "LaunchController", "LaunchGains", "OpenLoopRamp",
+           "PaperController", "PaperGains", "controller_front", "controller_sweep"]

@@ -45,7 +45,9 @@ from ddct_gym.observation import INDEX, decode
 from ddct_gym.params import RPM_TO_RAD_S, DDCTParams
 
 SLIP, LAND, HAND_BACK = 1, 2, 3  # phases (0: no launch yet)
-LAUNCH_TIME_SCALES = (0.6, 0.7, 0.8, 0.9, 1.0, 1.2, 1.4, 1.7, 2.0)
+# The time_scale settings of the launch front (evaluate.py --front): each completes every launch
+# of the launch suites; slower ones heat the facings past what a 20 % grade can still be climbed on.
+LAUNCH_TIME_SCALES = (0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
 
 
 @dataclass(frozen=True)
