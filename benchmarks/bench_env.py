@@ -29,6 +29,11 @@ column (the autoresets' part of the step) shows what that costs.
 
 ``--reference`` runs the driveline's per-vehicle reference products instead of the grouped
 ones, for an A/B comparison under the same machine load.
+
+``--thermal`` instead times the env with the clutch thermal network off and on (its fade, the
+temperature estimates and their observation entries), paired in one process under the paper
+controller: the two envs take turns in blocks of steps (``benchmarks/thermal.py``'s ``paired``),
+at each of ``--sizes``, ``--steps`` per turn round, the fastest of ``--repeats``.
 """
 
 from __future__ import annotations
@@ -287,7 +292,13 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=1, help="measure each row this many times, keep the fastest")
     parser.add_argument("--randomize", default="off", choices=("off", "default", "wide"),
                         help="each episode's car drawn from robust's ranges (default) or the wide ones")
+    parser.add_argument("--thermal", action="store_true", help="paired A/B: the thermal network off and on")
     args = parser.parse_args()
+    if args.thermal:
+        from thermal import speed  # benchmarks/thermal.py, beside this script
+
+        speed(args.sizes, args.steps, args.repeats)
+        return
     if args.reference:
         import functools
 

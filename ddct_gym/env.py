@@ -608,6 +608,7 @@ class ShiftCore:
         if self.reward_weights.temperature and self.thermal is None:
             raise ValueError("reward_weights.temperature charges the interface temperature: it needs thermal=True")
         self._peak_temp = np.zeros(n)  # the episode's peak interface temperature (C)
+        self._faded = True  # some coefficient may be off its parameters' value (False: none is)
         self.force_max = self.params.clutch_force_max
         kinetic = self.params.n_surfaces * self.params.mu_kinetic
         self._nominal_torque_per_newton = kinetic * np.array(
@@ -990,9 +991,10 @@ class ShiftCore:
         """The temperature term: the rise of the episode's peak interface temperature's excess
         over the threshold, so that it sums to the weight times the excess of the peak."""
         w = self.reward_weights
-        before = w.temperature_excess(self._peak_temp)
+        before = w.temperature_excess(self._peak_temp) if w.temperature else None
         np.maximum(self._peak_temp, self.thermal.interface_c.max(axis=1), out=self._peak_temp)
-        np.multiply(w.temperature_excess(self._peak_temp) - before, -w.temperature, out=out)
+        if before is not None:
+            np.multiply(w.temperature_excess(self._peak_temp) - before, -w.temperature, out=out)
 
     def _update_friction(self, idx: np.ndarray | slice) -> None:
         """The coefficients of the next step from the interface temperatures and the slips now,
@@ -1001,12 +1003,19 @@ class ShiftCore:
         if not self._friction_moves:
             self._info[idx, mu] = self.friction.mu_kinetic[idx]
             return
+        temps = None if self.thermal is None else self.thermal.interface_c[idx]
+        if isinstance(idx, slice) and not self._faded and not self.friction.slip_table[0] and \
+                temps.max() <= self.friction.onset_c.min():
+            return  # every clutch below every onset, and none faded since the last step: nothing moves
         info = self._info[idx]
         slip = info[:, _I["omega_in"], None] - info[:, _I["omega_cl1"]:_I["omega_cl2"] + 1]
-        temps = None if self.thermal is None else self.thermal.interface_c[idx]
         kinetic, static = self.friction.factors(idx, temps, slip)
         self.driveline.scale_friction(idx, kinetic, static)
         self._info[idx, mu] = self.friction.mu_kinetic[idx] * kinetic
+        if isinstance(idx, slice):
+            self._faded = bool((static < 1.0).any())
+        else:
+            self._faded = True  # a reset's rows: the next step looks at every sub-env again
 
     def _progress_potential(self, idx: np.ndarray | slice) -> np.ndarray:
         """The progress potential Phi (see the module docstring, Rewards): 0 exactly in the
