@@ -266,3 +266,28 @@ def test_the_report_never_rounds_a_failure_away(tmp_path):
     evaluate.main(["--policy", "paper", "--suite", str(path), "--out", str(tmp_path / "out")])
     report = (tmp_path / "out" / "report.md").read_text()
     assert "| paper | 66.7% |" in report and "| paper | power-off | 1 | 0.0% |" in report
+
+
+def test_launch_suites_write_their_table_and_front(tmp_path, capsys):
+    suite = tmp_path / "launches.json"
+    suites.save([{"pedal": 0.6, "grade": 0.0, "seed": 1}, {"pedal": 0.8, "grade": 0.05, "seed": 2},
+                 {"pedal": 0.8, "grade": 0.05, "seed": 3, "after_previous_s": 5.0}], suite)
+    out = tmp_path / "out"
+    evaluate.main(["--suite", str(suite), "--front", "--out", str(out)])
+    with open(out / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    from baselines.launch_controller import LAUNCH_TIME_SCALES
+    from ddct_gym.launch_report import LAUNCH_COLUMNS
+
+    assert list(rows[0]) == list(LAUNCH_COLUMNS) and len(rows) == 1 + len(LAUNCH_TIME_SCALES)
+    assert rows[0]["policy"] == "launch" and float(rows[0]["success_rate"]) == 1.0
+    # the chained launch starts warmer than the one it follows: its rise is smaller, its peak higher
+    traces = np.load(out / "traces" / "launch__launches.npz")
+    assert traces["metric_start_temp"][2] > traces["metric_start_temp"][1] + 20.0
+    assert (out / "front_launches.png").is_file() and "launch front" in (out / "report.md").read_text()
+    capsys.readouterr()
+    for argv, message in ((["--suite", f"{suite},standard"], "mixes shift and launch"),
+                          (["--suite", str(suite), "--policy", "paper"], "does not drive launches")):
+        with pytest.raises(SystemExit):
+            evaluate.main([*argv, "--out", str(tmp_path / "other")])
+        assert message in capsys.readouterr().err
