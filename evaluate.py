@@ -120,14 +120,8 @@ def make_policy(spec: str, trust_pickles: bool = False) -> tuple[Any, Any, dict[
 
     if spec == "paper":
         return PaperController(), None, {}
-    match = re.fullmatch(r"paper:time_scale=(.*)", spec)
-    if match:
-        try:
-            scale = float(match.group(1))
-        except ValueError:
-            scale = math.nan
-        if not (math.isfinite(scale) and scale > 0):
-            raise ValueError(f"policy {spec!r}: time_scale must be a finite number > 0")
+    scale = _time_scale(spec, "paper")
+    if scale is not None:
         return PaperController(time_scale=scale), None, {}
     if spec == "ramp":
         return OpenLoopRamp(), None, {}
@@ -251,21 +245,29 @@ def _prepare_out(args: Args, inputs: list[Path]) -> None:
         clear_folder(out, "--out", keep=tuple(inputs))
 
 
+def _time_scale(spec: str, controller: str) -> float | None:
+    """The X of a ``controller:time_scale=X`` spec (None for another spec), else ``ValueError``."""
+    match = re.fullmatch(rf"{controller}:time_scale=(.*)", spec)
+    if not match:
+        return None
+    try:
+        scale = float(match.group(1))
+    except ValueError:
+        scale = math.nan
+    if not (math.isfinite(scale) and scale > 0):
+        raise ValueError(f"policy {spec!r}: time_scale must be a finite number > 0")
+    return scale
+
+
 def launch_policy(spec: str) -> Any:
     """A fresh launch policy of a spec: ``launch`` or ``launch:time_scale=X``."""
     from baselines import LaunchController
 
     if spec == "launch":
         return LaunchController()
-    match = re.fullmatch(r"launch:time_scale=(.*)", spec)
-    if match:
-        try:
-            scale = float(match.group(1))
-        except ValueError:
-            scale = math.nan
-        if math.isfinite(scale) and scale > 0:
-            return LaunchController(time_scale=scale)
-        raise ValueError(f"policy {spec!r}: time_scale must be a finite number > 0")
+    scale = _time_scale(spec, "launch")
+    if scale is not None:
+        return LaunchController(time_scale=scale)
     raise ValueError(f"policy {spec!r} does not drive launches: launch suites take launch or launch:time_scale=X")
 
 

@@ -16,7 +16,7 @@ import numpy as np
 from ddct_gym import metrics
 from ddct_gym.env import CONTROL_DT
 from ddct_gym.launch import LAUNCH_LIMIT, DDCTLaunchVectorEnv
-from ddct_gym.rollout import TRACE_KEYS, Policy, RolloutResult, rollout
+from ddct_gym.rollout import TRACE_KEYS, Policy, RolloutResult, common_summary, rollout, selected
 from ddct_gym.thermal import PLATE, ThermalParams, cooled
 
 CHAIN_KEY = "after_previous_s"
@@ -103,15 +103,9 @@ def _joined(parts: list[RolloutResult], scenarios: list[dict[str, Any]]) -> Roll
 
 def summarize_launches(result: RolloutResult, select: np.ndarray | None = None) -> dict[str, float]:
     """Suite-level figures of launches (means and maxima; a failed launch counts ``LAUNCH_LIMIT``)."""
-    m = result.metrics if select is None else {k: np.asarray(v)[select] for k, v in result.metrics.items()}
+    m = selected(result, select)
     return {
-        "n": float(len(m["success"])),
-        "success_rate": float(np.mean(m["success"])),
-        "peak_jerk_mean": float(np.mean(m["peak_jerk"])),
-        "peak_jerk_max": float(np.max(m["peak_jerk"])),
-        "rms_jerk_mean": float(np.mean(m["rms_jerk"])),
-        "comfort_share": float(np.mean(m["comfort"])),
-        "friction_work_mean": float(np.mean(m["friction_work"])),
+        **common_summary(m),
         "launch_duration_mean": float(np.mean(m["launch_duration"])),
         "temp_rise_mean": float(np.mean(m["temp_rise"])),
         "peak_temp_max": float(np.max(m["peak_temp"])),

@@ -24,6 +24,8 @@ from ddct_gym.scenarios import (
     _actuator_option,
     _clutch_temperature_option,
     _option,
+    checked_options,
+    draw_temperatures,
     drawn_changes,
     temperature_range,
 )
@@ -107,19 +109,12 @@ class LaunchDistribution:
     def draw(self, rng: np.random.Generator, nominal: DDCTParams, options: Mapping[str, Any] | None = None
              ) -> LaunchScenario:
         """A launch: the parts in ``options`` as given, the rest drawn from ``rng``."""
-        if options is not None and not isinstance(options, Mapping):
-            raise ValueError(f"reset options must be a dict, got {type(options).__name__}")
-        options = dict(options or {})
-        unknown = sorted(set(options) - set(LAUNCH_KEYS), key=repr)
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {unknown}; known: {', '.join(LAUNCH_KEYS)}")
+        options = checked_options(options, LAUNCH_KEYS)
         rnd = self.randomization
         u = rng.random(_N_BASE_DRAWS)
         extra = rng.random(_N_EXTRA_DRAWS) if rnd is not None and rnd.extended else None
         u_fade = rng.random(len(FADE_FACTORS)) if rnd is not None and rnd.fades else None
-        bounds = self.clutch_temperature_range
-        drawn_temperature = None if bounds is None else tuple(bounds[0] + x * (bounds[1] - bounds[0])
-                                                              for x in rng.random(2).tolist())
+        drawn_temperature = draw_temperatures(self.clutch_temperature_range, rng)
         lo, hi = self.grade_percent_range
         grade = _option(options, "grade", grade_rad(lo + u[0] * (hi - lo)))
         if not abs(grade) < 0.5:

@@ -170,10 +170,14 @@ def _measure(env: DDCTShiftVectorEnv, scenarios: list[dict[str, Any]], traces: d
                          [shift_group(*k) for k in kinds], [banded_group(*k) for k in kinds])
 
 
-def summarize(result: RolloutResult, select: np.ndarray | None = None) -> dict[str, float]:
-    """Suite-level figures (means and maxima over the suite, or over the shifts a boolean ``select``
-    picks); a failed shift counts 2.0 s, never NaN."""
-    m = result.metrics if select is None else {k: np.asarray(v)[select] for k, v in result.metrics.items()}
+def selected(result: RolloutResult, select: np.ndarray | None) -> dict[str, np.ndarray]:
+    """The result's metrics, of the episodes a boolean ``select`` picks (None: all)."""
+    return result.metrics if select is None else {k: np.asarray(v)[select] for k, v in result.metrics.items()}
+
+
+def common_summary(m: dict[str, np.ndarray]) -> dict[str, float]:
+    """The figures shifts and launches share: count, success rate, peak jerk (mean, max), RMS
+    jerk, comfort share and friction work (means)."""
     return {
         "n": float(len(m["success"])),
         "success_rate": float(np.mean(m["success"])),
@@ -182,6 +186,15 @@ def summarize(result: RolloutResult, select: np.ndarray | None = None) -> dict[s
         "rms_jerk_mean": float(np.mean(m["rms_jerk"])),
         "comfort_share": float(np.mean(m["comfort"])),
         "friction_work_mean": float(np.mean(m["friction_work"])),
+    }
+
+
+def summarize(result: RolloutResult, select: np.ndarray | None = None) -> dict[str, float]:
+    """Suite-level figures (means and maxima over the suite, or over the shifts a boolean ``select``
+    picks); a failed shift counts 2.0 s, never NaN."""
+    m = selected(result, select)
+    return {
+        **common_summary(m),
         "friction_work_norm_mean": float(np.mean(m["friction_work_norm"])),
         "shift_duration_mean": float(np.mean(m["shift_duration"])),
         "torque_hole_mean": float(np.mean(m["torque_hole"])),

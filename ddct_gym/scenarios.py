@@ -353,14 +353,6 @@ class ScenarioDistribution:
             raise ValueError(f"randomization must be a Randomization or None, got {self.randomization!r}")
         object.__setattr__(self, "clutch_temperature_range", temperature_range(self.clutch_temperature_range))
 
-    def draw_temperatures(self, rng: np.random.Generator) -> tuple[float, float] | None:
-        """Start temperatures (CL1, CL2), C, from two numbers of ``rng`` (None, drawing none,
-        without a ``clutch_temperature_range``)."""
-        bounds = self.clutch_temperature_range
-        if bounds is None:
-            return None
-        u = rng.random(2)
-        return (_between(bounds, float(u[0])), _between(bounds, float(u[1])))
 
     def _pedal(self, u: float) -> float:
         """The pedal of a uniform number ``u`` in [0, 1): released below ``power_off_share``."""
@@ -384,18 +376,13 @@ class ScenarioDistribution:
         after those, for the speed; then two for a randomized fade (``Randomization.fades``) and
         two for the start temperatures (``clutch_temperature_range``), each only when on.
         """
-        if options is not None and not isinstance(options, Mapping):
-            raise ValueError(f"reset options must be a dict, got {type(options).__name__}")
-        options = dict(options or {})
-        unknown = sorted(set(options) - set(SCENARIO_KEYS), key=repr)
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {unknown}; known: {', '.join(SCENARIO_KEYS)}")
+        options = checked_options(options, SCENARIO_KEYS)
         rnd = self.randomization
         u = rng.random(_N_BASE_DRAWS)
         extra = rng.random(_N_EXTRA_DRAWS) if rnd is not None and rnd.extended else None
         u_speed = float(rng.random()) if self.speed_spread > 0.0 else None
         u_fade = rng.random(len(FADE_FACTORS)) if rnd is not None and rnd.fades else None
-        drawn_temperature = self.draw_temperatures(rng)
+        drawn_temperature = draw_temperatures(self.clutch_temperature_range, rng)
         shift = options.get("shift", self.shifts[min(int(u[0] * len(self.shifts)), len(self.shifts) - 1)])
         if not isinstance(shift, str):
             raise ValueError(f"unknown shift {shift!r}: reset option 'shift' must be one of {', '.join(SHIFTS)}")
@@ -488,7 +475,7 @@ def written_out(distribution: ScenarioDistribution, rng: np.random.Generator, no
                            "pedal": pedal}
     if distribution.randomization is not None:
         out.update(randomized_options(distribution.randomization, rng, nominal))
-    temperatures = distribution.draw_temperatures(rng)
+    temperatures = draw_temperatures(distribution.clutch_temperature_range, rng)
     if temperatures is not None:
         out["clutch_temperature"] = [round(t, 3) for t in temperatures]
     return out
@@ -585,6 +572,26 @@ def _clutch_temperature_option(value: Any) -> tuple[float, float] | None:
         return (check_temperature(pair[0], f"{name} (CL1)"), check_temperature(pair[1], f"{name} (CL2)"))
     t = check_temperature(value, name)
     return (t, t)
+
+
+def checked_options(options: Mapping[str, Any] | None, known: Sequence[str]) -> dict[str, Any]:
+    """A reset's options as a dict, ``ValueError`` for a non-dict or a key not in ``known``."""
+    if options is not None and not isinstance(options, Mapping):
+        raise ValueError(f"reset options must be a dict, got {type(options).__name__}")
+    options = dict(options or {})
+    unknown = sorted(set(options) - set(known), key=repr)
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {unknown}; known: {', '.join(known)}")
+    return options
+
+
+def draw_temperatures(bounds: tuple[float, float] | None, rng: np.random.Generator) -> tuple[float, float] | None:
+    """Start temperatures (CL1, CL2), C, uniform in ``bounds`` from two numbers of ``rng`` (None,
+    drawing none, without bounds)."""
+    if bounds is None:
+        return None
+    u = rng.random(2)
+    return (_between(bounds, float(u[0])), _between(bounds, float(u[1])))
 
 
 def _between(bounds: tuple[float, float], u: float) -> float:
