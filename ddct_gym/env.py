@@ -107,7 +107,7 @@ lower one trains with a margin below it). The worst cumulative step cost of a sl
 any W up to 140 kJ (a shift dissipates a few kJ); ``RewardWeights.worst_success_cost`` gives it for
 any weights, the peak term included. Every component is in ``info``
 (``reward_jerk``, ``reward_work``, ``reward_time``, ``reward_comfort``, ``reward_progress``,
-``reward_terminal``).
+``reward_terminal``, ``reward_temperature``).
 
 ## Episode End
 
