@@ -17,3 +17,10 @@ if "DDCTShift-v0" not in _gym.registry:
         vector_entry_point="ddct_gym.env:DDCTShiftVectorEnv",
         kwargs=_TASK_KWARGS,
     )
+
+if "DDCTLaunch-v0" not in _gym.registry:
+    _gym.register(
+        id="DDCTLaunch-v0",
+        entry_point="ddct_gym.launch:DDCTLaunchEnv",
+        vector_entry_point="ddct_gym.launch:DDCTLaunchVectorEnv",
+    )

@@ -64,6 +64,15 @@ T_on_est``), and three more that a control unit derives: ``locked_off`` and ``lo
 19: 1 while that clutch is locked) and ``jerk`` (20: the change of the measured acceleration
 over the step, 50 m/s^3).
 
+With ``thermal`` on, the observation gains two entries at its end (20 in the CL1/CL2 frame, 23
+in the shift frame): ``temp_cl1_est``, ``temp_cl2_est`` (``temp_off_est``, ``temp_on_est`` in the
+shift frame), each clutch's interface temperature as the control unit estimates it (300 C): the
+same thermal network on its nominal parameters, fed each step by the friction work it computes
+from the applied forces, its nominal friction model and the slip speeds (``thermal.estimated_work``).
+It knows the start temperatures; it drifts from the truth (``info``) as the friction does from
+nominal (randomized friction, fade). An opt-in extension: the default observation, and every
+shipped agent's, stays the 18 (21) entries above.
+
 Never observed: the true mass, friction coefficients, friction radii, grade, engine torque
 error (``engine_torque_factor``) or actuator settings. Optional Gaussian sensor
 noise (``obs_noise``, in observation units, on the measured entries 0-6) and a one-step
@@ -88,14 +97,17 @@ failed shift pays extra for how far from synchronized it ended.
 clutch friction work of the step (J), ``peak`` the shift's peak |jerk| so far: the peak term
 (``comfort_peak``, default 0, off) charges the rise of the peak above the comfort bound, so that
 over a shift it sums to ``w_peak`` times the (capped, ``comfort_peak_cap`` 10 m/s^3) excess of the
-judged peak, whichever step caused it. Defaults (``RewardWeights``): 0.02, 0.2, 0.01, 0.1,
+judged peak, whichever step caused it. The temperature term (``RewardWeights.temperature``, per C,
+default 0, off; it needs ``thermal``) likewise charges the rise of the episode's peak interface
+temperature above ``temperature_threshold_c`` (250 C, capped at ``temperature_cap_c`` 100 C above
+it), in ``info["reward_temperature"]``. Defaults (``RewardWeights``): 0.02, 0.2, 0.01, 0.1,
 cap 25, bonus 5, penalty 150, comfort threshold ``comfort_jerk`` 10 m/s^3 (the comfort bound; a
 lower one trains with a margin below it). The worst cumulative step cost of a slow (2 s) success is
 200 x (0.02 x 25 + 0.01 + 0.1) + 0.2 x W/kJ = 122 + 0.2 W/kJ, below the failure penalty for
 any W up to 140 kJ (a shift dissipates a few kJ); ``RewardWeights.worst_success_cost`` gives it for
 any weights, the peak term included. Every component is in ``info``
 (``reward_jerk``, ``reward_work``, ``reward_time``, ``reward_comfort``, ``reward_progress``,
-``reward_terminal``).
+``reward_terminal``, ``reward_temperature``).
 
 ## Episode End
 
@@ -128,7 +140,9 @@ single env): ``omega_e, omega_in, omega_cl1, omega_cl2, omega_out, omega_w`` (ra
 ``ratio_old``, ``ratio_new``, ``direction``, ``gear_odd``, ``gear_even``, ``shift``, and
 ``shift_duration`` (s) once the episode has ended.
 
-With ``thermal`` on, also ``temp_cl1``, ``temp_cl2`` (each clutch's interface temperature, C),
+``mu_cl1``, ``mu_cl2``: each clutch's kinetic friction coefficient now, the episode's
+``mu_kinetic`` times its fade and slip-speed factors (``ddct_gym.friction``), which the next step
+uses. With ``thermal`` on, also ``temp_cl1``, ``temp_cl2`` (each clutch's interface temperature, C),
 ``heat_stored`` (heat stored in the thermal network since reset, J) and ``heat_lost`` (heat given
 to the ambient since reset, J): ``friction_work = heat_stored + heat_lost`` to rounding in every
 episode (``ddct_gym.thermal``; docs/physics.md, Clutch heat).
@@ -171,9 +185,15 @@ nominal car, no shaping), which the fixed suites and the evaluation use.
 - ``actuators``: optional ``ActuatorConfig`` or a dict of its fields (clutch lag and rate
   limit, engine lag).
 - ``thermal``: the clutch thermal network (``ddct_gym.thermal``): False (default, off), True
-  (``ThermalParams()``), a ``ThermalParams`` or a dict of its fields. It only reads the friction
-  work, so every other figure is the same with it on; off by default since it costs 10-15 % of
-  a step at N = 1 (about 4 % at N = 1024; ``benchmarks/thermal.py --speed``).
+  (``ThermalParams()``), a ``ThermalParams`` or a dict of its fields. It reads the friction
+  work, and its interface temperatures fade the friction above ``DDCTParams.fade_onset_c``
+  (``ddct_gym.friction``): below the onset every other figure is the same with it on, to the
+  bit. It adds the control unit's temperature estimates to the observation (Observation
+  Space). Off by default, so that the default observation and every shipped agent stay as they
+  are, and since it costs more than 5 % of a step (docs/physics.md, Friction, gives the
+  measured cost; ``benchmarks/bench_env.py --thermal``).
+- ``clutch_temperature_range``: each clutch's start temperature drawn uniform in (low, high), C,
+  where a reset's options give none (None, the default: ``ThermalParams.start_c``).
 - ``render_mode``: ``"rgb_array"`` draws the shift so far (speeds, forces, jerk).
 
 Every argument is checked at construction: a wrong type, a dict with unknown keys, NaN or
@@ -214,9 +234,10 @@ from gymnasium.vector.utils import batch_space
 
 from ddct_gym import observation as ob
 from ddct_gym.driveline import SIGNALS, ActuatorConfig, Driveline, StartError
+from ddct_gym.friction import ClutchFriction
 from ddct_gym.params import RPM_TO_RAD_S, DDCTParams, real_number, with_overrides
 from ddct_gym.scenarios import SHIFTS, WIDE, HardShiftReplay, Randomization, Scenario, ScenarioDistribution, parse_shift
-from ddct_gym.thermal import ThermalNetwork, ThermalParams
+from ddct_gym.thermal import INTERFACE_COLUMNS, ThermalNetwork, ThermalParams, estimated_work, start_temperatures
 
 CONTROL_DT = 0.01  # s
 EPISODE_LIMIT = 2.0  # s
@@ -252,6 +273,13 @@ class RewardWeights:
     comfort_jerk: float = COMFORT_JERK  # m/s^3: the comfort term counts steps above this
     comfort_peak: float = 0.0  # per m/s^3 of the shift's peak |jerk| above comfort_jerk, charged as it rises
     comfort_peak_cap: float = 10.0  # m/s^3: the peak excess that comfort_peak charges at most
+    temperature: float = 0.0  # per C of the episode's peak interface temperature above temperature_threshold_c
+    temperature_threshold_c: float = 250.0  # C: the fade onset of the default facing
+    temperature_cap_c: float = 100.0  # C: the excess that temperature charges at most
+
+    def temperature_excess(self, peak_c: np.ndarray) -> np.ndarray:
+        """The part of a peak interface temperature (C) that the temperature term charges."""
+        return np.minimum(np.maximum(peak_c - self.temperature_threshold_c, 0.0), self.temperature_cap_c)
 
     def peak_excess(self, peak: np.ndarray) -> np.ndarray:
         """The part of a peak |jerk| (m/s^3) that the peak term charges: above ``comfort_jerk``,
@@ -264,7 +292,8 @@ class RewardWeights:
         failure penalty above it keeps failing the most expensive outcome."""
         steps = round(EPISODE_LIMIT / CONTROL_DT)
         return (steps * (self.jerk * self.jerk_cap + self.time + self.comfort)
-                + self.comfort_peak * self.comfort_peak_cap + self.friction_work * friction_work * 1e-3)
+                + self.comfort_peak * self.comfort_peak_cap + self.temperature * self.temperature_cap_c
+                + self.friction_work * friction_work * 1e-3)
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
@@ -413,12 +442,12 @@ INFO_KEYS: tuple[str, ...] = (
     *SIGNALS, "jerk", "F1", "F2", "throttle", "lock", "friction_work1", "friction_work2", "friction_work",
     "peak_jerk", "time", "phase", "success",
     "reward_jerk", "reward_work", "reward_time", "reward_comfort", "reward_progress", "reward_terminal",
-    "pedal", "ratio_old", "ratio_new", "direction",
+    "reward_temperature", "pedal", "ratio_old", "ratio_new", "direction", "mu_cl1", "mu_cl2",
 )
 _I = {k: i for i, k in enumerate(INFO_KEYS)}
 _INT_KEYS = ("lock", "phase")
 _BOOL_KEYS = ("success",)
-_REWARD_SLICE = slice(_I["reward_jerk"], _I["reward_terminal"] + 1)
+_REWARD_SLICE = slice(_I["reward_jerk"], _I["reward_temperature"] + 1)
 _N_SIG = len(SIGNALS)
 _MASK_KEYS = tuple(f"_{k}" for k in (*INFO_KEYS, "gear_odd", "gear_even", "shift"))
 _SHIFT_NAMES = np.array(SHIFTS, dtype=object)
@@ -426,12 +455,13 @@ THERMAL_KEYS = ("temp_cl1", "temp_cl2", "heat_stored", "heat_lost")  # info with
 # phase by [old clutch, lock]: 0 old gear locked, 1 neither, 2 new gear locked
 _PHASE = np.array([[0, 0, 0], [1, 0, 2], [1, 2, 0]], dtype=float)
 _PHASE_FLAT = _PHASE.ravel()  # at 3 * old clutch + lock: one take instead of a 2-D fancy index
-_STEP_LIMIT = round(EPISODE_LIMIT / CONTROL_DT)
-# Columns the env derives beside the info block (ShiftCore._block): the scaled slips and the
-# lock flags of CL1 and CL2, so that the whole observation is one gather from the block.
+# Columns the env derives beside the info block (ShiftCore._block): the scaled slips, the lock
+# flags and the scaled temperature estimates of CL1 and CL2, so that the whole observation is
+# one gather from the block.
 _SLIPS = slice(len(INFO_KEYS), len(INFO_KEYS) + 2)
 _LOCKED = slice(len(INFO_KEYS) + 2, len(INFO_KEYS) + 4)
-_BLOCK_WIDTH = len(INFO_KEYS) + 4
+_TEMPS = slice(len(INFO_KEYS) + 4, len(INFO_KEYS) + 6)
+_BLOCK_WIDTH = len(INFO_KEYS) + 6
 _CLUTCHES = np.array([1.0, 2.0])
 # The signals, jerk, applied forces, throttle, lock and clutch works are consecutive in the
 # block, so that one concatenate fills them.
@@ -440,7 +470,8 @@ assert [_I[k] for k in ("jerk", "F1", "F2", "throttle", "lock", "friction_work1"
 assert _I["omega_cl1"] + 1 == _I["omega_cl2"] and _I["peak_jerk"] == _I["friction_work"] + 1
 
 
-def _observation_map(torque_per_newton: np.ndarray, frame: tuple[int, int] | None = None) -> np.ndarray:
+def _observation_map(torque_per_newton: np.ndarray, frame: tuple[int, int] | None = None,
+                     thermal: bool = False) -> np.ndarray:
     """Matrix P with scaled observation = info block @ P: what the TCU measures.
 
     ``frame=None``: the CL1/CL2 layout (``ob.NAMES``). ``frame=(off, on)``: the shift's own
@@ -449,7 +480,7 @@ def _observation_map(torque_per_newton: np.ndarray, frame: tuple[int, int] | Non
     ``ShiftCore._observe`` sets them as one rounded difference, since a product's two-term sum
     rounds differently with the batch size in some BLAS kernels (and a locked clutch's slip must be 0).
     """
-    names, scale = (ob.NAMES, ob.SCALE) if frame is None else (ob.SHIFT_NAMES, ob.SHIFT_SCALE)
+    names, scale, _, _ = ob.layout(frame is not None, thermal)
     clutches = (1, 2) if frame is None else frame
     p = np.zeros((len(INFO_KEYS), len(names)))
     direct = {"omega_e": "omega_e", "v": "v", "accel": "accel", "T_e_est": "T_e", "throttle": "throttle",
@@ -467,19 +498,22 @@ def _observation_map(torque_per_newton: np.ndarray, frame: tuple[int, int] | Non
     return p / scale
 
 
-def _observation_gather(p: np.ndarray, frame: tuple[int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+def _observation_gather(p: np.ndarray, frame: tuple[int, int] | None = None, thermal: bool = False
+                        ) -> tuple[np.ndarray, np.ndarray]:
     """Source column in the block and factor of each observation entry of map ``p``.
 
     Each column of ``p`` has one nonzero entry, so that ``info @ p`` is ``info[:, src] * factor``
     to the bit (the other terms add zeros): a gather and a product, far cheaper than the
     matrix product for a batch of one and still cheaper at thousands. The columns ``p`` leaves
-    zero take the derived block columns (slips, lock flags) with factor 1.
+    zero take the derived block columns (slips, lock flags, temperature estimates) with factor 1.
     """
-    names = ob.NAMES if frame is None else ob.SHIFT_NAMES
+    names = ob.layout(frame is not None, thermal)[0]
     clutches = (1, 2) if frame is None else frame
-    derived = {"slip1": _SLIPS.start, "slip2": _SLIPS.start + 1} if frame is None else {
+    derived = {"slip1": _SLIPS.start, "slip2": _SLIPS.start + 1,
+               "temp_cl1_est": _TEMPS.start, "temp_cl2_est": _TEMPS.start + 1} if frame is None else {
         "slip_off": _SLIPS.start + clutches[0] - 1, "slip_on": _SLIPS.start + clutches[1] - 1,
-        "locked_off": _LOCKED.start + clutches[0] - 1, "locked_on": _LOCKED.start + clutches[1] - 1}
+        "locked_off": _LOCKED.start + clutches[0] - 1, "locked_on": _LOCKED.start + clutches[1] - 1,
+        "temp_off_est": _TEMPS.start + clutches[0] - 1, "temp_on_est": _TEMPS.start + clutches[1] - 1}
     src, factor = np.zeros(len(names), dtype=np.int64), np.ones(len(names))
     for j, name in enumerate(names):
         rows = np.flatnonzero(p[:, j])
@@ -527,11 +561,27 @@ def _normals(rngs: Sequence[np.random.Generator], which: Sequence[int]) -> np.nd
     return noise
 
 
+@dataclass
+class EpisodeStart:
+    """What starting the driveline of a batch of episodes gives ``ShiftCore._begin``: the
+    per-scenario columns of ``ShiftCore._episode_rows``, the driveline's initial commands, the
+    start node temperatures (None with the thermal network off), each episode's name and shift index."""
+
+    rows: tuple[np.ndarray, ...]
+    init: dict[str, np.ndarray]
+    clutch_c: np.ndarray | None
+    names: list[str]
+    shift_index: list[int]
+
+
 class ShiftCore:
     """Batched episode logic of DDCTShift-v0 on one ``Driveline``: scenarios, actions,
     observation, reward, termination and info. The single env is the batch of one; the
     vector env adds autoreset. Holds no random generator: callers pass theirs.
     """
+
+    episode_limit: ClassVar[float] = EPISODE_LIMIT  # s: the time limit, a failure
+    step_limit: ClassVar[int] = round(EPISODE_LIMIT / CONTROL_DT)
 
     def __init__(self, num_envs: int, params: DDCTParams | Mapping[str, Any] | None = None,
                  shifts: Sequence[str] = SHIFTS, pedal_range: tuple[float, float] = (0.0, 1.0),
@@ -540,7 +590,8 @@ class ShiftCore:
                  reward_weights: RewardWeights | Mapping[str, Any] | None = None,
                  obs_noise: float = 0.0, obs_delay: bool = False,
                  actuators: ActuatorConfig | Mapping[str, Any] | None = None, substeps: int = 10,
-                 thermal: bool | ThermalParams | Mapping[str, Any] | None = False) -> None:
+                 thermal: bool | ThermalParams | Mapping[str, Any] | None = False,
+                 clutch_temperature_range: tuple[float, float] | None = None) -> None:
         if not isinstance(action_mode, str) or action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
         try:
@@ -558,7 +609,8 @@ class ShiftCore:
         rnd = randomize_argument(randomize)
         self.num_envs = n = int(num_envs)
         self.params = params_argument(params)
-        self.distribution = ScenarioDistribution(shifts, pedal_range, rnd, power_off_share, speed_spread)
+        self.distribution = ScenarioDistribution(shifts, pedal_range, rnd, power_off_share, speed_spread,
+                                                 clutch_temperature_range)
         self.action_mode = action_mode
         self.reward_weights = reward_weights_argument(reward_weights)
         self.obs_noise = float(obs_noise)
@@ -570,20 +622,32 @@ class ShiftCore:
             # the faster path there, and nominal cars keep the grouped ones.
             self.driveline.use_per_vehicle_products("non-nominal")
         thermal_params = thermal_argument(thermal)
-        # The thermal network only reads the friction work: nothing else depends on it.
+        # The thermal network reads the friction work; its interface temperatures set the fade
+        # of the friction, which stays 1 below the onset (the default start is far below it).
         self.thermal = None if thermal_params is None else ThermalNetwork(n, thermal_params, CONTROL_DT)
+        # the control unit's estimate: the same network on its nominal parameters, fed by estimated_work
+        self.estimate = None if thermal_params is None else ThermalNetwork(n, thermal_params, CONTROL_DT)
         self._thermal_work = np.zeros((n, 2))  # per-clutch friction work at the last thermal step, J
+        self.friction = ClutchFriction(n, self.params)
+        # the coefficients move with temperature (thermal on) or slip speed (a table)
+        self._friction_moves = self.thermal is not None or bool(self.params.slip_speed_nodes_rad_s)
+        if self.reward_weights.temperature and self.thermal is None:
+            raise ValueError("reward_weights.temperature charges the interface temperature: it needs thermal=True")
+        self._peak_temp = np.zeros(n)  # the episode's peak interface temperature (C)
+        self._faded = True  # some coefficient may be off its parameters' value (False: none is)
         self.force_max = self.params.clutch_force_max
         kinetic = self.params.n_surfaces * self.params.mu_kinetic
         self._nominal_torque_per_newton = kinetic * np.array(
             [self.params.friction_radius_cl1, self.params.friction_radius_cl2])
         self.framed = action_mode == "shift"
+        observed_heat = self.thermal is not None
         # gather tables of the observation by old clutch (CL1, CL2); one frame without the shift frame
         frames = ((1, 2), (2, 1)) if self.framed else (None, None)
-        gathers = [_observation_gather(_observation_map(self._nominal_torque_per_newton, f), f) for f in frames]
+        gathers = [_observation_gather(_observation_map(self._nominal_torque_per_newton, f, observed_heat), f,
+                                       observed_heat) for f in frames]
         self._gather_src = np.stack([g[0] for g in gathers])
         self._gather_factor = np.stack([g[1] for g in gathers])
-        self._obs_low, self._obs_high = (ob.SHIFT_LOW, ob.SHIFT_HIGH) if self.framed else (ob.LOW, ob.HIGH)
+        _, _, self._obs_low, self._obs_high = ob.layout(self.framed, observed_heat)
         size = self._obs_low.size
         self._rows = np.arange(n)
         self._obs = np.zeros((n, size), dtype=np.float32)
@@ -619,7 +683,7 @@ class ShiftCore:
         self._prev_work = np.zeros(n)
         self._peak = self._col["peak_jerk"]
         self._hold = np.zeros(n, dtype=np.int64)
-        self.duration = np.full(n, EPISODE_LIMIT)
+        self.duration = np.full(n, self.episode_limit)
         self._cmd = np.zeros((n, 3))  # forces and throttle, in one array for one product per step
         self._cmd_flat = self._cmd.reshape(-1)
         self._cmd_force, self._cmd_throttle = self._cmd[:, :2], self._cmd[:, 2]
@@ -653,14 +717,18 @@ class ShiftCore:
         self.distribution = ScenarioDistribution(d.shifts if shifts is None else shifts,
                                                  d.pedal_range if pedal_range is None else pedal_range, rnd,
                                                  d.power_off_share if power_off_share is None else power_off_share,
-                                                 d.speed_spread if speed_spread is None else speed_spread)
+                                                 d.speed_spread if speed_spread is None else speed_spread,
+                                                 d.clutch_temperature_range)
 
     def set_reward_weights(self, weights: RewardWeights) -> None:
         """Use ``weights`` (a ``RewardWeights`` or a dict of its fields) from the next step on
         (the progress potential restarts from now)."""
         if weights is None:
             raise ValueError("reward weights must be a RewardWeights or a dict of its fields, got None")
-        self.reward_weights = reward_weights_argument(weights)
+        weights = reward_weights_argument(weights)
+        if weights.temperature and self.thermal is None:
+            raise ValueError("reward_weights.temperature charges the interface temperature: it needs thermal=True")
+        self.reward_weights = weights
         self._potential[:] = self._progress_potential(slice(None))
 
     # ------------------------------------------------------------------ reset
@@ -670,30 +738,42 @@ class ShiftCore:
         where ``given`` holds a scenario, start that one instead of drawing."""
         scen = [self.distribution.draw(rngs[k], self.params, options[k]) if given is None or given[k] is None
                 else given[k] for k in range(len(idx))]
-        shifts = [parse_shift(s.shift) for s in scen]
+        self._begin(idx, scen, self._start(idx, scen), rngs)
+
+    def _episode_rows(self, scen: Sequence[Any], gears: Sequence[tuple[int, int, int, int]]) -> tuple[np.ndarray, ...]:
+        """Every per-scenario number in one pass, then one array per column: pedal, stall and
+        over-rev speeds (rpm), engine torque factor, sensor noise, clutch lag and rate limit, odd
+        and even gear, old and new clutch, for scenarios ``scen`` with ``gears`` (odd, even,
+        old clutch, new clutch) each."""
         base = self.actuators
         base_tau = 0.0 if base is None else base.clutch_time_constant
         base_rate = None if base is None else base.clutch_rate_limit
-        # Every per-scenario number in one pass, then one array per column.
         rows = []
+        for s, g in zip(scen, gears, strict=True):
+            p = s.params
+            rate = s.actuators.get("clutch_rate_limit", base_rate)
+            rows.append((s.pedal, p.engine_stall_rpm, p.engine_overrev_rpm, p.engine_torque_factor,
+                         self.obs_noise if s.obs_noise is None else s.obs_noise,
+                         s.actuators.get("clutch_time_constant", base_tau), np.inf if rate is None else rate, *g))
+        return tuple(np.array(rows, dtype=float).reshape(-1, 11).T)
+
+    def _start(self, idx: np.ndarray, scen: Sequence[Scenario]) -> EpisodeStart:
+        """Start the driveline of ``idx`` in the quasi-steady state before each shift."""
+        shifts = [parse_shift(s.shift) for s in scen]
         for s, sh in zip(scen, shifts, strict=True):
             p = s.params
             rpm = s.speed / p.wheel_radius * p.ratio(sh.old_gear) / RPM_TO_RAD_S
             if not p.engine_stall_rpm <= rpm <= p.engine_overrev_rpm:
                 raise ValueError(f"scenario {s.shift} at speed_kmh={s.speed_kmh:g} starts the engine at {rpm:.0f} rpm, "
                                  f"outside {p.engine_stall_rpm:g}..{p.engine_overrev_rpm:g} rpm")
-            rate = s.actuators.get("clutch_rate_limit", base_rate)
-            rows.append((s.speed, s.pedal, p.engine_stall_rpm, p.engine_overrev_rpm, p.engine_torque_factor,
-                         self.obs_noise if s.obs_noise is None else s.obs_noise,
-                         s.actuators.get("clutch_time_constant", base_tau), np.inf if rate is None else rate,
-                         sh.odd_gear, sh.even_gear, sh.old_clutch, sh.new_clutch, SHIFTS.index(sh.name)))
-        (speed, pedal, stall_rpm, overrev_rpm, engine_factor, noise, clutch_tau, clutch_rate,
-         odd, even, old_clutch, new_clutch, shift_index) = np.array(rows, dtype=float).reshape(-1, 13).T
-        old_clutch = old_clutch.astype(np.int64)
+        rows = self._episode_rows(scen, [(sh.odd_gear, sh.even_gear, sh.old_clutch, sh.new_clutch) for sh in shifts])
+        odd, even, old_clutch = (rows[k].astype(np.int64) for k in (7, 8, 9))
+        speed = np.array([s.speed for s in scen])
         dl = self.driveline
+        clutch_c, fade = self._begin_heat(idx, scen)
         try:
-            init = dl.reset(odd_gear=odd.astype(np.int64), even_gear=even.astype(np.int64), locked_clutch=old_clutch,
-                            speed=speed, throttle=pedal, params=[s.params for s in scen], index=idx)
+            init = dl.reset(odd_gear=odd, even_gear=even, locked_clutch=old_clutch, speed=speed, throttle=rows[0],
+                            params=[s.params for s in scen], index=idx, friction_scale=fade)
         except StartError as e:
             self._started[idx] = self._all_started = False
             s = scen[e.position]
@@ -705,11 +785,18 @@ class ShiftCore:
                 f"clutch_force_max ({p.clutch_force_max:g} N, mu_static {p.mu_static:g}, {p.n_surfaces} surfaces, "
                 f"friction radius {radius:g} m) is {e.capacity:.1f} N m; lower the pedal or raise mu_static, "
                 f"the friction radius or clutch_force_max{NEEDS_RESET}") from e
+        return EpisodeStart(rows, init, clutch_c, [s.name for s in shifts], [SHIFTS.index(s.name) for s in shifts])
+
+    def _begin(self, idx: np.ndarray, scen: Sequence[Any], start: EpisodeStart,
+               rngs: Sequence[np.random.Generator] | None) -> None:
+        """The episode state of ``idx`` from their started driveline: every per-episode array,
+        the info block's constants, the commands and the first observation."""
+        (pedal, stall_rpm, overrev_rpm, engine_factor, noise, clutch_tau, clutch_rate,
+         odd, even, old_clutch, new_clutch) = start.rows
+        old_clutch = old_clutch.astype(np.int64)
+        init, dl = start.init, self.driveline
         dl.set_clutch_actuators(idx, clutch_tau, clutch_rate)
-        if self.thermal is not None:
-            start = self.thermal.params.start_c
-            self.thermal.reset(idx, np.array([s.clutch_temperature or (start, start) for s in scen]).reshape(-1, 2))
-            self._thermal_work[idx] = dl.friction_work[idx]
+        self._start_heat(idx, start.clutch_c)
         self._noise[idx] = noise
         self._any_noise = bool((self._noise > 0).any())
         self._engine_factor[idx] = engine_factor
@@ -729,33 +816,38 @@ class ShiftCore:
         self._obs_factor[idx] = self._gather_factor[self._off_col[idx]]
         self._on_disc_src[idx] = row + np.where(self.new_clutch[idx] == 1, _I["omega_cl1"], _I["omega_cl2"])
         self._off_force_src[idx] = row + np.where(self.old_clutch[idx] == 1, _I["F1"], _I["F2"])
-        self.shift_index[idx] = shift_index
+        self.shift_index[idx] = start.shift_index
         self._gears[:, idx] = odd, even
-        self._shift_names[idx] = [s.name for s in shifts]
-        r = dl.ratios[idx]
-        old = np.where(self.old_clutch[idx] == 1, r[:, 0], r[:, 1])
-        new = np.where(self.old_clutch[idx] == 1, r[:, 1], r[:, 0])
+        self._shift_names[idx] = start.names
         info = self._info
         info[idx, _I["pedal"]] = self.pedal[idx]
-        info[idx, _I["ratio_old"]] = old
-        info[idx, _I["ratio_new"]] = new
-        info[idx, _I["direction"]] = np.where(new < old, 1.0, -1.0)
+        self._set_ratios(idx)
         self._cmd_force[idx] = self._init_force[idx] = init["force"]
         self._cmd_throttle[idx] = self._init_throttle[idx] = init["throttle"]
         self._prev_work[idx] = 0.0
         self._peak[idx] = 0.0
         self._hold[idx] = 0
-        self.duration[idx] = EPISODE_LIMIT
+        self.duration[idx] = self.episode_limit
         info[idx, _N_SIG:_REWARD_SLICE.stop] = 0.0
         info[idx, :_N_SIG] = dl.signals[idx]
         info[idx, _I["F1"]:_I["throttle"] + 1] = np.concatenate((dl.force[idx], dl.throttle[idx, None]), axis=1)
         info[idx, _I["lock"]] = dl.lock[idx]
         info[idx, _I["phase"]] = _PHASE[self.old_clutch[idx], dl.lock[idx]]
+        self._update_friction(idx)
         self._potential[idx] = self._progress_potential(idx)
         self._observe(idx, rngs)
         self._prev_obs[idx] = self._obs[idx]
         self._started[idx] = True
         self._all_started = bool(self._started.all())
+
+    def _set_ratios(self, idx: np.ndarray) -> None:
+        """The info block's ``ratio_old``, ``ratio_new`` and ``direction`` of episodes ``idx``."""
+        r, info = self.driveline.ratios[idx], self._info
+        old = np.where(self.old_clutch[idx] == 1, r[:, 0], r[:, 1])
+        new = np.where(self.old_clutch[idx] == 1, r[:, 1], r[:, 0])
+        info[idx, _I["ratio_old"]] = old
+        info[idx, _I["ratio_new"]] = new
+        info[idx, _I["direction"]] = np.where(new < old, 1.0, -1.0)
 
     def initial_action(self, idx: np.ndarray | slice = slice(None)) -> np.ndarray:
         """The action that holds the reset state (absolute mode; zeros in delta mode).
@@ -819,10 +911,7 @@ class ShiftCore:
         dl = self.driveline
         dl.step_in_range(force, throttle)
         if self.thermal is not None:
-            # the heat of the step is exactly the friction work the integrator added in it
-            work_now = dl.friction_work
-            self.thermal.step(work_now - self._thermal_work)
-            self._thermal_work[:] = work_now
+            self._heat_step()
         w, col = self.reward_weights, self._col
         # The block's acceleration is still the last step's: the jerk needs no copy of it.
         fill = self._filled_from
@@ -853,7 +942,7 @@ class ShiftCore:
         omega_e = col["omega_e"]
         failed = omega_e < self._stall
         failed |= omega_e > self._overrev
-        failed |= steps >= _STEP_LIMIT
+        failed |= steps >= self.step_limit
         np.greater(failed, success, out=failed)  # failed and not a success
         if np.count_nonzero(success):
             self.duration[success] = (steps[success] - SUCCESS_HOLD_STEPS + 1) * CONTROL_DT
@@ -870,6 +959,10 @@ class ShiftCore:
         if w.comfort_peak:
             col["reward_comfort"][:] -= w.comfort_peak * (w.peak_excess(self._peak) - excess_before)
         np.subtract(success * w.success_bonus, failed * w.failure_penalty, out=col["reward_terminal"])
+        if self.thermal is not None:
+            self._temperature_reward(col["reward_temperature"])
+        if self._friction_moves:
+            self._update_friction(slice(None))
         if w.progress:
             potential = self._progress_potential(slice(None))
             np.subtract(w.progress_discount * potential, self._potential, out=col["reward_progress"])
@@ -877,6 +970,78 @@ class ShiftCore:
         reward = np.add.reduce(self._rewards, axis=1)
         self._observe(slice(None), rngs)
         return self.observation(), reward, success | failed, failed
+
+    # ----------------------------------------------------------- clutch heat
+    def _begin_heat(self, idx: np.ndarray, scen: Sequence[Any]) -> tuple[np.ndarray | None, Any]:
+        """The start node temperatures (len(idx), 6) of episodes ``scen`` (None with the thermal
+        network off): each clutch's ``clutch_temperature`` or, where a scenario carries them, its
+        ``thermal_nodes``; and the fade they start with, as the driveline's ``friction_scale``."""
+        self.friction.reset(idx, [s.params for s in scen])
+        if self.thermal is None:
+            return None, None
+        p = self.thermal.params
+        clutch_c = np.array([s.clutch_temperature or (p.start_c, p.start_c) for s in scen], dtype=float)
+        nodes = start_temperatures(p, clutch_c.reshape(-1, 2))
+        for k, s in enumerate(scen):
+            if getattr(s, "thermal_nodes", None) is not None:
+                nodes[k] = s.thermal_nodes
+        interface = nodes[:, INTERFACE_COLUMNS]
+        fade = self.friction.factors(idx, interface, np.zeros_like(interface))[1]
+        return nodes, (fade, fade)
+
+    def _start_heat(self, idx: np.ndarray, nodes_c: np.ndarray | None) -> None:
+        """Start the thermal truth and the control unit's estimate of ``idx`` at ``nodes_c``."""
+        if self.thermal is None:
+            return
+        self.thermal.reset_nodes(idx, nodes_c)
+        self.estimate.reset_nodes(idx, nodes_c)
+        self._thermal_work[idx] = self.driveline.friction_work[idx]
+        interface = nodes_c[:, INTERFACE_COLUMNS]
+        self._peak_temp[idx] = interface.max(axis=1)
+        self._block[idx, _TEMPS] = interface / ob.TEMPERATURE_SCALE_C
+
+    def _heat_step(self) -> None:
+        """The thermal truth takes the friction work the integrator added in the step (exactly);
+        the control unit's estimate the work it computes from forces and measured slips."""
+        dl = self.driveline
+        work_now = dl.friction_work
+        self.thermal.step(work_now - self._thermal_work)
+        self._thermal_work[:] = work_now
+        sig = dl.signals
+        slip = sig[:, _I["omega_in"], None] - sig[:, _I["omega_cl1"]:_I["omega_cl2"] + 1]
+        slip *= dl.lock[:, None] != _CLUTCHES  # a locked clutch does not slip
+        self.estimate.step(estimated_work(self._nominal_torque_per_newton, dl.force, slip, CONTROL_DT))
+        np.multiply(self.estimate.interface_c, 1.0 / ob.TEMPERATURE_SCALE_C, out=self._block[:, _TEMPS])
+
+    def _temperature_reward(self, out: np.ndarray) -> None:
+        """The temperature term: the rise of the episode's peak interface temperature's excess
+        over the threshold, so that it sums to the weight times the excess of the peak."""
+        w = self.reward_weights
+        before = w.temperature_excess(self._peak_temp) if w.temperature else None
+        np.maximum(self._peak_temp, self.thermal.interface_c.max(axis=1), out=self._peak_temp)
+        if before is not None:
+            np.multiply(w.temperature_excess(self._peak_temp) - before, -w.temperature, out=out)
+
+    def _update_friction(self, idx: np.ndarray | slice) -> None:
+        """The coefficients of the next step from the interface temperatures and the slips now,
+        into the driveline and ``info`` (``mu_cl1``, ``mu_cl2``: the kinetic ones)."""
+        mu = slice(_I["mu_cl1"], _I["mu_cl2"] + 1)
+        if not self._friction_moves:
+            self._info[idx, mu] = self.friction.mu_kinetic[idx]
+            return
+        temps = None if self.thermal is None else self.thermal.interface_c[idx]
+        if isinstance(idx, slice) and not self._faded and not self.friction.slip_table[0] and \
+                temps.max() <= self.friction.onset_c.min():
+            return  # every clutch below every onset, and none faded since the last step: nothing moves
+        info = self._info[idx]
+        slip = info[:, _I["omega_in"], None] - info[:, _I["omega_cl1"]:_I["omega_cl2"] + 1]
+        kinetic, static = self.friction.factors(idx, temps, slip)
+        self.driveline.scale_friction(idx, kinetic, static)
+        self._info[idx, mu] = self.friction.mu_kinetic[idx] * kinetic
+        if isinstance(idx, slice):
+            self._faded = bool((static < 1.0).any())
+        else:
+            self._faded = True  # a reset's rows: the next step looks at every sub-env again
 
     def _progress_potential(self, idx: np.ndarray | slice) -> np.ndarray:
         """The progress potential Phi (see the module docstring, Rewards): 0 exactly in the
@@ -960,7 +1125,7 @@ class ShiftCore:
         out["lock"], out["phase"], out["success"] = int(out["lock"]), int(out["phase"]), bool(out["success"])
         dl = self.driveline
         out["gear_odd"], out["gear_even"] = int(dl.odd_gear[i]), int(dl.even_gear[i])
-        out["shift"] = SHIFTS[self.shift_index[i]]
+        out["shift"] = self._shift_names[i]
         if self.thermal is not None:
             out.update(zip(THERMAL_KEYS, self.thermal.summary(i), strict=True))
         if ended:
@@ -1017,15 +1182,20 @@ def start_corners(distribution: ScenarioDistribution, params: DDCTParams,
     return scenarios
 
 
-def observation_space(action_mode: str) -> gym.spaces.Box:
-    """The observation space that goes with an action mode (the shift frame for ``"shift"``)."""
-    return SHIFT_OBSERVATION_SPACE if action_mode == "shift" else OBSERVATION_SPACE
+def observation_space(action_mode: str, thermal: bool = False) -> gym.spaces.Box:
+    """The observation space that goes with an action mode (the shift frame for ``"shift"``),
+    with the temperature estimates at its end when the thermal network is on."""
+    if not thermal:
+        return SHIFT_OBSERVATION_SPACE if action_mode == "shift" else OBSERVATION_SPACE
+    _, _, low, high = ob.layout(action_mode == "shift", True)
+    return gym.spaces.Box(low, high, (low.size,), np.float32)
 
 
 class DDCTShiftEnv(gym.Env):
     """Single DDCTShift-v0 environment (the batch of one of ``ShiftCore``); see the module docstring."""
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 25}
+    core_class: ClassVar[type] = ShiftCore
 
     def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -1033,10 +1203,10 @@ class DDCTShiftEnv(gym.Env):
         if "replay_hard" in kwargs:
             raise ValueError("replay_hard is an option of the vector env, whose autoresets it steers; "
                              "the single env starts only the scenarios its reset is given or draws")
-        self.core = ShiftCore(1, **kwargs)
+        self.core = self.core_class(1, **kwargs)
         self.params = self.core.params
         self.render_mode = render_mode
-        self.observation_space = observation_space(self.core.action_mode)
+        self.observation_space = observation_space(self.core.action_mode, self.core.thermal is not None)
         self.action_space = ACTION_SPACE
         self._index = np.zeros(1, dtype=np.int64)
         self._trace: list[dict[str, Any]] = []
@@ -1086,6 +1256,7 @@ class DDCTShiftVectorEnv(VectorEnv):
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.SAME_STEP}
+    core_class: ClassVar[type] = ShiftCore
 
     def __init__(self, num_envs: int = 1, render_mode: str | None = None, max_episode_steps: int | None = None,
                  replay_hard: float = 0.0, **kwargs: Any) -> None:
@@ -1096,11 +1267,11 @@ class DDCTShiftVectorEnv(VectorEnv):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
         self.num_envs = int(num_envs)
-        self.core = ShiftCore(self.num_envs, **kwargs)
+        self.core = self.core_class(self.num_envs, **kwargs)
         self.params = self.core.params
         self.render_mode = render_mode
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
-        self.single_observation_space = observation_space(self.core.action_mode)
+        self.single_observation_space = observation_space(self.core.action_mode, self.core.thermal is not None)
         self.single_action_space = ACTION_SPACE
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(ACTION_SPACE, self.num_envs)
