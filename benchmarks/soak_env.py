@@ -118,8 +118,9 @@ def soak(num_envs: int = 256, steps: int = 400, seed: int = 0, action_mode: str 
     ``AssertionError`` at the first violated check, and (``strict``) at the end if any number
     was not finite or the env raised. Returns counts and extremes, among them ``nonfinite``
     (non-finite numbers seen) and ``exceptions`` (exceptions the env raised)."""
+    # the unshaped reward: its parts sum to the reward, and its step costs have a known bound
     env = gym.make_vec("DDCTShift-v0", num_envs=num_envs, randomize=randomize, action_mode=action_mode,
-                       obs_noise=obs_noise)
+                       obs_noise=obs_noise, reward_weights={})
     core = env.unwrapped.core
     w = core.reward_weights
     rpm = 2 * np.pi / 60  # the nominal limits (randomization leaves them alone)

@@ -30,9 +30,10 @@ from ddct_gym.env import (
     action_from_commands,
 )
 from ddct_gym.params import DDCTParams
-from ddct_gym.scenarios import SHIFTS, schedule_speed_kmh
+from ddct_gym.scenarios import SHIFTS, Randomization, schedule_speed_kmh
+from tests.bare_env import BARE_ENV_ID
 
-ENV_ID = "DDCTShift-v0"
+ENV_ID = BARE_ENV_ID  # the contract as the classes build it; the registered task below
 P = DDCTParams()
 FMAX = P.clutch_force_max
 RPM = 2 * np.pi / 60
@@ -95,6 +96,47 @@ def test_gymnasium_check_env_unwrapped_and_wrapped():
 def test_sb3_check_env_unwrapped_and_wrapped():
     for env in (gymnasium.make(ENV_ID).unwrapped, gymnasium.make(ENV_ID), DDCTShiftEnv(action_mode="delta")):
         assert _recorded(lambda env=env: sb3_check_env(env, warn=True)) == set()
+
+
+def test_the_registered_task_is_the_classes_with_the_task_arguments():
+    """DDCTShift-v0 is the shift mode, the default randomized cars and the task's reward; given
+    arguments override them; the classes keep their own defaults."""
+    from ddct_gym.env import TASK_KWARGS, TASK_REWARD_WEIGHTS
+
+    assert gymnasium.spec("DDCTShift-v0").kwargs == TASK_KWARGS
+    for core in (gymnasium.make("DDCTShift-v0").unwrapped.core, gymnasium.make_vec("DDCTShift-v0", 3).core):
+        assert core.action_mode == "shift" and core.reward_weights == TASK_REWARD_WEIGHTS
+        assert core.distribution.randomization == Randomization()
+    assert TASK_REWARD_WEIGHTS.progress > 0 and TASK_REWARD_WEIGHTS.progress_discount == 1.0
+    env = gymnasium.make("DDCTShift-v0", randomize=False, action_mode="absolute")
+    assert env.unwrapped.core.distribution.randomization is None and env.observation_space.shape == (ob.SIZE,)
+    bare = DDCTShiftVectorEnv(2).core
+    assert bare.action_mode == "absolute" and bare.distribution.randomization is None
+    assert bare.reward_weights == RewardWeights()
+    obs, _ = gymnasium.make("DDCTShift-v0").reset(seed=0, options={"shift": "1-2", "pedal": 0.3})
+    assert obs.shape == (ob.SHIFT_SIZE,)
+    assert _recorded(lambda: gym_check_env(gymnasium.make("DDCTShift-v0").unwrapped)) == set()
+
+
+def test_the_registered_task_vector_env_equals_its_single_envs():
+    """On the registered task (randomized cars, the potential) the native vector env equals
+    single envs seeded seed + i, rewards included."""
+    n = 3
+    venv = gymnasium.make_vec("DDCTShift-v0", num_envs=n)
+    singles = [gymnasium.make("DDCTShift-v0") for _ in range(n)]
+    vobs, _ = venv.reset(seed=11)
+    for i, env in enumerate(singles):
+        np.testing.assert_array_equal(vobs[i], env.reset(seed=11 + i)[0])
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        actions = rng.uniform(-1, 1, (n, 3)).astype(np.float32)
+        vobs, vrew, vterm, _, _ = venv.step(actions)
+        for i, env in enumerate(singles):
+            obs, reward, terminated, _, _ = env.step(actions[i])
+            assert reward == pytest.approx(vrew[i], rel=1e-9, abs=1e-9) and terminated == bool(vterm[i])
+            if terminated:
+                obs, _ = env.reset()
+            np.testing.assert_array_equal(vobs[i], obs)
 
 
 def test_registration_and_return_types():

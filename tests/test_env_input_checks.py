@@ -23,8 +23,9 @@ from ddct_gym.env import DDCTShiftEnv, DDCTShiftVectorEnv, ResetNeededError, Rew
 from ddct_gym.params import DDCTParams, with_overrides
 from ddct_gym.sb3 import SB3VecEnv
 from ddct_gym.scenarios import SHIFTS, WIDE, Randomization
+from tests.bare_env import BARE_ENV_ID
 
-ENV_ID = "DDCTShift-v0"
+ENV_ID = BARE_ENV_ID  # the contract as the classes build it; the registered task below
 P = DDCTParams()
 SLIPPING_START = {"shift": "3-4", "pedal": 1.0, "params": {"mu_kinetic": 0.05, "mu_static": 0.05}}
 
