@@ -596,11 +596,38 @@ def load_agent(folder: str | Path, trust_pickles: bool = False
 
 
 def _zoo_config(folder: Path) -> dict[str, Any]:
+    """An rl-zoo3 run's config: its algorithm, and the action mode it trained in: its
+    hyperparameters' ``env_kwargs`` over the registered task's (``gym.make`` merges them so)."""
+    from ddct_gym.env import TASK_KWARGS
+
     algo = folder.parent.name.lower()  # rl-zoo3 writes logs/<algo>/<env id>_<run>/
     if algo not in ALGOS:
         raise AgentFormatError(f"{folder}: an rl-zoo3 run folder must sit in a folder named after its algorithm "
                                f"({', '.join(ALGOS)}), got {folder.parent.name!r}")
-    return {"algo": algo, "agent": "plain", "env_kwargs": {}}
+    env_kwargs = {**TASK_KWARGS, **_zoo_env_kwargs(folder / "DDCTShift-v0" / "config.yml")}
+    return {"algo": algo, "agent": "plain", "env_kwargs": {"action_mode": env_kwargs["action_mode"]}}
+
+
+def _zoo_env_kwargs(path: Path) -> dict[str, Any]:
+    """The ``env_kwargs`` of the hyperparameters rl-zoo3 saved (``config.yml``, an OrderedDict of
+    pairs under a Python tag, read as data: no tag constructs an object); {} without the file."""
+    import yaml
+
+    class PairsLoader(yaml.SafeLoader):
+        pass
+
+    PairsLoader.add_constructor("tag:yaml.org,2002:python/object/apply:collections.OrderedDict",
+                                lambda loader, node: dict(loader.construct_sequence(node.value[0], deep=True)))
+    if not path.is_file():
+        return {}
+    try:
+        saved = yaml.load(path.read_text(), Loader=PairsLoader)
+    except (OSError, yaml.YAMLError, TypeError, ValueError, IndexError) as e:
+        raise AgentFormatError(f"{path}: not rl-zoo3's saved hyperparameters ({e})") from None
+    env_kwargs = saved.get("env_kwargs", {}) if isinstance(saved, dict) else {}
+    if not isinstance(env_kwargs, dict):
+        raise AgentFormatError(f"{path}: env_kwargs must be a mapping, got {env_kwargs!r}")
+    return env_kwargs
 
 
 def load_model(model_path: Path, norm_path: Path, config: dict[str, Any], folder: Path | None = None,

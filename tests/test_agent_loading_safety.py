@@ -106,6 +106,27 @@ def test_rl_zoo_folder_is_refused_unless_trusted(tmp_path):
     assert not (tmp_path / "from_zip").exists() and not (tmp_path / "from_pkl").exists()
 
 
+def test_rl_zoo_saved_hyperparameters_give_the_action_mode_and_run_no_code(tmp_path):
+    """rl-zoo3's config.yml (an OrderedDict under a Python tag) is read as data: its env_kwargs
+    set the run's action mode over the registered task's; any other Python tag is refused unrun."""
+    from agents.loading import _zoo_config
+
+    run = tmp_path / "logs" / "ppo" / "DDCTShift-v0_1"
+    (run / "DDCTShift-v0").mkdir(parents=True)
+    assert _zoo_config(run)["env_kwargs"] == {"action_mode": "shift"}  # no config.yml: the registered task
+    saved = run / "DDCTShift-v0" / "config.yml"
+    saved.write_text("!!python/object/apply:collections.OrderedDict\n- - - gamma\n    - 0.995\n  - - policy\n"
+                     "    - MlpPolicy\n")
+    assert _zoo_config(run)["env_kwargs"] == {"action_mode": "shift"}
+    saved.write_text("!!python/object/apply:collections.OrderedDict\n- - - env_kwargs\n    - action_mode: absolute\n")
+    assert _zoo_config(run)["env_kwargs"] == {"action_mode": "absolute"}
+    marker = tmp_path / "ran"
+    saved.write_text(f"!!python/object/apply:os.system ['touch {marker}']\n")
+    with pytest.raises(AgentFormatError, match="not rl-zoo3's saved hyperparameters"):
+        _zoo_config(run)
+    assert not marker.exists()
+
+
 def test_crafted_policy_weights_are_refused(tmp_path):
     agent = tmp_path / "agent"
     make_agent(agent)
