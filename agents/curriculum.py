@@ -12,6 +12,9 @@ comfort terms of the reward up:
 | ``randomized`` | the run's randomization (``Randomization()``; ``.wide()`` with ``--randomization wide``) | the same |
 | ``comfort`` | as ``randomized`` | the preset's comfort weights |
 
+``RANDOMIZED_THEN_COMFORT`` keeps only the last two: the registered task's randomized cars from
+the start (on them a plain PPO learns to shift within a million steps), then comfort.
+
 A stage's pedal range is limited to the run's (``train.py --pedal-min/--pedal-max``): the
 curriculum narrows the scenarios a run asks for and never widens them, and a run whose range
 leaves a stage no pedal is refused (``stage_pedal_range``).
