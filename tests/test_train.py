@@ -302,8 +302,12 @@ def test_each_kind_trains_from_its_preset_alone():
             path = train.hyperparams_path(args)
             assert path == train.HYPERPARAMS_DIR / f"{algo}{KINDS[kind].preset}.yml" and path.is_file(), path
             hp = train.load_hyperparams(args)
-            # plain is the registered task as it is; every other kind's preset sets its reward
-            assert ("reward_weights" in hp["env_kwargs"]) == (kind != "plain"), path
+            # the kinds built on the controller's actions name its absolute mode; the others act
+            # in the shift mode, the registered task's where the preset leaves it out
+            on_controller = KINDS[kind].correction or KINDS[kind].plan
+            assert hp["env_kwargs"].get("action_mode", train.TASK_KWARGS["action_mode"]) == (
+                "absolute" if on_controller else "shift"), path
+            assert kind != "plain" or hp["env_kwargs"] == {}, path
             spec, shaping = train.agent_settings(args, hp, path)
             assert spec.kind == kind and (spec.correction is not None) == KINDS[kind].correction
             assert (spec.plan is not None) == KINDS[kind].plan and set(shaping) == {"peak_jerk_weight",
