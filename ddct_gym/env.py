@@ -236,6 +236,9 @@ from ddct_gym import observation as ob
 from ddct_gym.driveline import SIGNALS, ActuatorConfig, Driveline, StartError
 from ddct_gym.friction import ClutchFriction
 from ddct_gym.params import RPM_TO_RAD_S, DDCTParams, real_number, with_overrides
+from ddct_gym.shield import NominalModel, Shield, shield_argument
+from ddct_gym.shield import Measured as ShieldMeasured
+from ddct_gym.shield import project as shield_project
 from ddct_gym.scenarios import SHIFTS, WIDE, HardShiftReplay, Randomization, Scenario, ScenarioDistribution, parse_shift
 from ddct_gym.thermal import INTERFACE_COLUMNS, ThermalNetwork, ThermalParams, estimated_work, start_temperatures
 
@@ -276,6 +279,7 @@ class RewardWeights:
     temperature: float = 0.0  # per C of the episode's peak interface temperature above temperature_threshold_c
     temperature_threshold_c: float = 250.0  # C: the fade onset of the default facing
     temperature_cap_c: float = 100.0  # C: the excess that temperature charges at most
+    shield: float = 0.0  # per unit of the shield's projection distance (info["shield_delta"]); needs shield
 
     def temperature_excess(self, peak_c: np.ndarray) -> np.ndarray:
         """The part of a peak interface temperature (C) that the temperature term charges."""
@@ -452,6 +456,8 @@ _N_SIG = len(SIGNALS)
 _MASK_KEYS = tuple(f"_{k}" for k in (*INFO_KEYS, "gear_odd", "gear_even", "shift"))
 _SHIFT_NAMES = np.array(SHIFTS, dtype=object)
 THERMAL_KEYS = ("temp_cl1", "temp_cl2", "heat_stored", "heat_lost")  # info with thermal=True
+# info with a shield: shield_reason holds bit i for ddct_gym.shield.REASONS[i]
+SHIELD_KEYS = ("shield_active", "shield_reason", "shield_delta", "shield_interventions", "reward_shield")
 # phase by [old clutch, lock]: 0 old gear locked, 1 neither, 2 new gear locked
 _PHASE = np.array([[0, 0, 0], [1, 0, 2], [1, 2, 0]], dtype=float)
 _PHASE_FLAT = _PHASE.ravel()  # at 3 * old clutch + lock: one take instead of a 2-D fancy index
@@ -591,7 +597,8 @@ class ShiftCore:
                  obs_noise: float = 0.0, obs_delay: bool = False,
                  actuators: ActuatorConfig | Mapping[str, Any] | None = None, substeps: int = 10,
                  thermal: bool | ThermalParams | Mapping[str, Any] | None = False,
-                 clutch_temperature_range: tuple[float, float] | None = None) -> None:
+                 clutch_temperature_range: tuple[float, float] | None = None,
+                 shield: bool | Shield | Mapping[str, Any] | None = False) -> None:
         if not isinstance(action_mode, str) or action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
         try:
@@ -639,6 +646,7 @@ class ShiftCore:
         kinetic = self.params.n_surfaces * self.params.mu_kinetic
         self._nominal_torque_per_newton = kinetic * np.array(
             [self.params.friction_radius_cl1, self.params.friction_radius_cl2])
+        self._begin_shield(shield)
         self.framed = action_mode == "shift"
         observed_heat = self.thermal is not None
         # gather tables of the observation by old clutch (CL1, CL2); one frame without the shift frame
@@ -693,8 +701,8 @@ class ShiftCore:
         # stall and over-rev limits per sub-env: a scenario's params may override them
         everyone = np.ones(n, dtype=bool)
         everyone.flags.writeable = False
-        self._masks = dict.fromkeys(_MASK_KEYS + (tuple(f"_{k}" for k in THERMAL_KEYS) if self.thermal else ()),
-                                    everyone)
+        self._masks = dict.fromkeys(_MASK_KEYS + (tuple(f"_{k}" for k in THERMAL_KEYS) if self.thermal else ())
+                                    + (tuple(f"_{k}" for k in SHIELD_KEYS) if self.shield else ()), everyone)
         self._gears = np.zeros((2, n), dtype=np.int64)  # odd and even gear of each episode
         self._shift_names = np.full(n, SHIFTS[0], dtype=object)
         self._stall = np.full(n, self.driveline.engine.stall_speed)
@@ -728,6 +736,8 @@ class ShiftCore:
         weights = reward_weights_argument(weights)
         if weights.temperature and self.thermal is None:
             raise ValueError("reward_weights.temperature charges the interface temperature: it needs thermal=True")
+        if weights.shield and self.shield is None:
+            raise ValueError("reward_weights.shield charges the shield's projection distance: it needs shield=True")
         self.reward_weights = weights
         self._potential[:] = self._progress_potential(slice(None))
 
@@ -825,6 +835,8 @@ class ShiftCore:
         self._cmd_force[idx] = self._init_force[idx] = init["force"]
         self._cmd_throttle[idx] = self._init_throttle[idx] = init["throttle"]
         self._prev_work[idx] = 0.0
+        if self.shield is not None:
+            self._shield_reason[idx], self._shield_delta[idx], self._shield_count[idx] = 0, 0.0, 0
         self._peak[idx] = 0.0
         self._hold[idx] = 0
         self.duration[idx] = self.episode_limit
@@ -908,6 +920,8 @@ class ShiftCore:
             raise ResetNeededError(f"sub-env(s) {missing} have no episode to step (never reset, or the last reset "
                               "failed): call reset() before step()")
         force, throttle = self.commands(action)
+        if self.shield is not None:
+            self._shield_step()
         dl = self.driveline
         dl.step_in_range(force, throttle)
         if self.thermal is not None:
@@ -968,8 +982,41 @@ class ShiftCore:
             np.subtract(w.progress_discount * potential, self._potential, out=col["reward_progress"])
             self._potential[:] = potential
         reward = np.add.reduce(self._rewards, axis=1)
+        if w.shield:
+            reward -= w.shield * self._shield_delta
         self._observe(slice(None), rngs)
         return self.observation(), reward, success | failed, failed
+
+    # ---------------------------------------------------------------- shield
+    def _begin_shield(self, value: Any) -> None:
+        """The optional safety shield (``ddct_gym.shield``) on the nominal model."""
+        self.shield = shield_argument(value)
+        n = self.num_envs
+        self._shield_reason = np.zeros(n, dtype=np.int64)
+        self._shield_delta = np.zeros(n)
+        self._shield_count = np.zeros(n, dtype=np.int64)  # steps the shield changed, this episode
+        if self.reward_weights.shield and self.shield is None:
+            raise ValueError("reward_weights.shield charges the shield's projection distance: it needs shield=True")
+        p = self.params
+        self._shield_model = NominalModel(self._nominal_torque_per_newton, self.driveline.engine,
+                                          p.inertia_engine + p.inertia_input, p.clutch_force_max)
+
+    def _shield_step(self) -> None:
+        """Project this step's commands onto the shield's invariants, in place, and count."""
+        dl, col = self.driveline, self._col
+        seen = ShieldMeasured(col["omega_e"], self._discs, dl.force, dl.lock[:, None] == _CLUTCHES, self._stall,
+                              self._overrev, self.new_clutch - 1,
+                              None if self.estimate is None else self.estimate.interface_c)
+        force, throttle, self._shield_reason, self._shield_delta = shield_project(
+            self.shield, self._shield_model, seen, self._cmd_force, self._cmd_throttle)
+        self._cmd_force[:] = force
+        self._cmd_throttle[:] = throttle
+        self._shield_count += self._shield_reason != 0
+
+    def _shield_info(self) -> list[np.ndarray]:
+        """``SHIELD_KEYS`` of every sub-env, as arrays."""
+        return [self._shield_reason != 0, self._shield_reason.copy(), self._shield_delta.copy(),
+                self._shield_count.copy(), -self.reward_weights.shield * self._shield_delta]
 
     # ----------------------------------------------------------- clutch heat
     def _begin_heat(self, idx: np.ndarray, scen: Sequence[Any]) -> tuple[np.ndarray | None, Any]:
@@ -1108,6 +1155,8 @@ class ShiftCore:
         out["shift"] = self._shift_names.copy()
         if self.thermal is not None:
             out.update(zip(THERMAL_KEYS, self._thermal_info().T, strict=True))
+        if self.shield is not None:
+            out.update(zip(SHIELD_KEYS, self._shield_info(), strict=True))
         out.update(self._masks)
         if ended is not None and ended.any():
             out["shift_duration"], out["_shift_duration"] = self.duration.copy(), ended.copy()
@@ -1128,6 +1177,8 @@ class ShiftCore:
         out["shift"] = self._shift_names[i]
         if self.thermal is not None:
             out.update(zip(THERMAL_KEYS, self.thermal.summary(i), strict=True))
+        if self.shield is not None:
+            out.update(zip(SHIELD_KEYS, (v[i].item() for v in self._shield_info()), strict=True))
         if ended:
             out["shift_duration"] = float(self.duration[i])
         return out

@@ -1,0 +1,316 @@
+"""A transmission safety shield: projects each step's clutch and throttle commands onto the
+set that keeps four invariants, from what the control unit measures or estimates.
+
+The env maps an action to commands (clutch forces, N, and throttle) as usual; with the shield
+on, ``project`` then moves them to the nearest commands (in the scaled command space: each
+force over ``clutch_force_max``, the throttle as it is) that keep:
+
+- **no stall**, a discrete barrier on the engine speed ``omega_e``: the engine's net torque
+  must not pull it below ``stall + stall_margin`` faster than that margin would close in
+  ``barrier_time_s``. Nearest of opening the clutches that can drag it there or raising the
+  throttle (both if neither alone is enough).
+- **no over-rev**, the same barrier under ``overrev - overrev_margin``: lower the throttle or
+  open a clutch whose disc spins above the limit.
+- **no tie-up**: with ``C_k`` the nominal torque capacity of clutch ``k`` and ``T`` the engine
+  torque estimate, the excess ``min(C_1, C_2, C_1 + C_2 - |T|)`` (the torque the two clutches
+  can carry at once beyond what the handover needs) stays at or below
+  ``tie_up_margin_nm + tie_up_margin_share * |T|``.
+- **hot mode** (with the thermal model): while a slipping clutch's interface temperature
+  estimate is at or above ``hot_mode_c``, finish the engagement fast: an oncoming clutch is
+  clamped (``clutch_force_max``) and the off-going one opened, a hot off-going clutch is
+  opened, and the engine torque is cut (throttle 0). Stall and over-rev take precedence.
+
+The bounds use the nominal model only: nominal friction capacities, the engine map, the
+nominal engine-side inertia, the scenario's speed limits, and the uncertainty factors
+``friction_uncertainty`` (true capacity over nominal at most) and ``engine_uncertainty``
+(relative engine torque error at most) that cover the randomized cars. Actuator lag and rate
+limits move each applied force monotonically from its value at the step's start ``P`` toward
+the command ``Q``; every force within the step then lies below ``max(P, Q)``, so the bounds
+are taken there and hold at every substep for any such actuator.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from ddct_gym.engine import EngineMap
+from ddct_gym.params import RPM_TO_RAD_S
+
+REASONS = ("tie_up", "stall", "over_rev", "over_temp")  # bit i of ``shield_reason``
+TIE_UP, STALL, OVER_REV, OVER_TEMP = (1 << i for i in range(len(REASONS)))
+_SLACK_NM = 1e-6  # N m: the rounding an inverted engine map may leave on a bound it meets exactly
+
+
+@dataclass(frozen=True)
+class Shield:
+    """Margins and model bounds of the safety shield (see the module docstring)."""
+
+    tie_up_margin_nm: float = 20.0  # N m: the excess allowed at zero engine torque
+    tie_up_margin_share: float = 0.25  # ... plus this share of |engine torque estimate|
+    stall_margin_rpm: float = 30.0  # rpm above the stall speed the barrier keeps (starts go down to ~320 rpm)
+    overrev_margin_rpm: float = 300.0  # rpm below the over-rev speed the barrier keeps
+    barrier_time_s: float = 0.1  # s: the fastest approach to a speed bound, as margin / time
+    friction_uncertainty: float = 1.65  # true clutch capacity over the nominal kinetic one, at most
+    engine_uncertainty: float = 0.1  # relative error of the engine map's torque, at most
+    hot_mode_c: float = 300.0  # C: interface temperature estimate that starts the hot mode
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = float(getattr(self, f.name))
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"Shield.{f.name} must be finite and >= 0, got {getattr(self, f.name)!r}")
+            object.__setattr__(self, f.name, value)
+        if self.barrier_time_s <= 0 or self.friction_uncertainty < 1 or self.engine_uncertainty >= 1:
+            raise ValueError("Shield: barrier_time_s must be > 0, friction_uncertainty >= 1 and "
+                             "engine_uncertainty < 1")
+
+
+@dataclass
+class NominalModel:
+    """What the shield knows of the car: nominal capacities per newton (2,), N m/N, the engine
+    map, the engine-side inertia (kg m^2) and the force range (N)."""
+
+    torque_per_newton: np.ndarray
+    engine: EngineMap
+    inertia: float
+    force_max: float
+
+
+@dataclass
+class Measured:
+    """The control unit's view at the step's start, per sub-env: engine speed (N,), disc speeds
+    (N, 2), rad/s; applied forces (N, 2), N; locked clutches (N, 2) bool; speed limits (N,),
+    rad/s; oncoming clutch column (N,) 0 or 1; interface temperature estimates (N, 2), C, or None."""
+
+    omega_e: np.ndarray
+    omega_disc: np.ndarray
+    force: np.ndarray
+    locked: np.ndarray
+    stall: np.ndarray
+    overrev: np.ndarray
+    oncoming: np.ndarray
+    temp_c: np.ndarray | None
+
+
+def shield_argument(value: object) -> Shield | None:
+    """The env's ``shield`` argument: False or None (off), True (``Shield()``), a ``Shield`` or
+    a dict of its fields."""
+    if value is None or value is False or (isinstance(value, np.bool_) and not value):
+        return None
+    if value is True or isinstance(value, np.bool_):
+        return Shield()
+    if isinstance(value, Shield):
+        return value
+    if isinstance(value, dict):
+        known = {f.name for f in fields(Shield)}
+        unknown = sorted(set(value) - known)
+        if unknown:
+            raise ValueError(f"shield: unknown key(s) {unknown}; known: {', '.join(sorted(known))}")
+        return Shield(**value)
+    raise ValueError(f"shield must be True, False, None, a Shield or a dict of its fields, got {value!r}")
+
+
+def tie_up_excess(capacity: np.ndarray, torque: np.ndarray) -> np.ndarray:
+    """``min(C_1, C_2, C_1 + C_2 - |T|)`` (N m) of capacities (..., 2) and torques (...): the
+    torque both clutches carry at once beyond the handover's need. Nondecreasing in each capacity."""
+    return np.minimum(capacity.min(axis=-1), capacity.sum(axis=-1) - np.abs(torque))
+
+
+def tie_up_margin(cfg: Shield, torque: np.ndarray) -> np.ndarray:
+    """The excess (N m) the tie-up invariant allows at engine torque estimate ``torque``."""
+    return cfg.tie_up_margin_nm + cfg.tie_up_margin_share * np.abs(torque)
+
+
+def _level(p: np.ndarray, q: np.ndarray, weight: np.ndarray, budget: np.ndarray) -> np.ndarray:
+    """The highest level ``l`` in [0, max q] with ``sum_k weight_k max(p_k, min(q_k, l)) <= budget``
+    per row (rows (M, 2)), by bisection; rows whose floor ``sum weight p`` exceeds the budget get 0."""
+    lo, hi = np.zeros(len(q)), q.max(axis=1)
+    for _ in range(40):  # 2^-40 of the force range: far below a newton
+        mid = 0.5 * (lo + hi)
+        ok = (weight * np.maximum(p, np.minimum(q, mid[:, None]))).sum(axis=1) <= budget
+        lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+    return lo
+
+
+def _cap(q: np.ndarray, rows: np.ndarray, mask: np.ndarray, p: np.ndarray, weight: np.ndarray,
+         budget: np.ndarray) -> np.ndarray:
+    """Commands (len(rows), 2): ``q[rows]`` with the clutches ``mask`` lowered to the common
+    level at which their weighted upper forces fit ``budget``; the others unchanged."""
+    sub_q, sub_p = q[rows], np.where(mask, p[rows], 0.0)
+    w = np.where(mask, weight[rows], 0.0)
+    level = _level(sub_p, np.where(mask, sub_q, 0.0), w, budget)
+    return np.where(mask, np.minimum(sub_q, level[:, None]), sub_q)
+
+
+def _engine_low(torque: np.ndarray, e: float) -> np.ndarray:
+    return torque - e * np.abs(torque)
+
+
+def _throttle_for(model: NominalModel, omega: np.ndarray, need: np.ndarray, e: float) -> np.ndarray:
+    """The least throttle whose lowest plausible engine torque is at least ``need`` (N m)."""
+    nominal = np.where(need > 0, need / (1.0 - e), need / (1.0 + e))
+    return model.engine.throttle_for_torque(omega, nominal)
+
+
+def _stall(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr: np.ndarray,
+           active: np.ndarray) -> None:
+    """The stall barrier, in place on ``q`` and ``thr``; marks the rows it changed in ``active``."""
+    omega = m.omega_e
+    floor = m.stall + cfg.stall_margin_rpm * RPM_TO_RAD_S
+    least = -model.inertia * (omega - floor) / cfg.barrier_time_s  # N m: the lowest net torque allowed
+    # Friction pulls the engine only toward its disc's speed, and a locked clutch holds it at
+    # the disc's: only a clutch whose disc turns below the floor can drag the engine there.
+    drags = m.omega_disc < floor[:, None]
+    weight = cfg.friction_uncertainty * model.torque_per_newton * drags
+    e = cfg.engine_uncertainty
+    load = (weight * np.maximum(m.force, q)).sum(axis=1)
+    engine_nominal = model.engine.torque(omega, thr)
+    engine = _engine_low(engine_nominal, e)
+    # A clutch locked to a disc above the floor holds the engine there while even its lowest
+    # plausible capacity carries the engine torque and the other clutch's drag.
+    held_by = m.locked & (m.omega_disc >= floor[:, None]) & (
+        model.torque_per_newton * np.minimum(m.force, q) / cfg.friction_uncertainty
+        >= (load + (1.0 + e) * np.abs(engine_nominal))[:, None])
+    rows = np.flatnonzero((engine - load < least) & ~held_by.any(axis=1))
+    if rows.size == 0:
+        return
+    scale = np.array([model.force_max, model.force_max])
+    w, p, o, lst = weight[rows], m.force[rows], omega[rows], least[rows]
+    floor_load = (w * p).sum(axis=1)
+    # A: open the dragging clutches at this throttle
+    q_open = _cap(q, rows, w > 0, m.force, weight, engine[rows] - lst)
+    open_ok = floor_load <= engine[rows] - lst
+    d_open = np.linalg.norm((q[rows] - q_open) / scale, axis=1)
+    # B: raise the throttle at these forces
+    thr_raise = np.maximum(thr[rows], _throttle_for(model, o, lst + load[rows], e))
+    raise_ok = _engine_low(model.engine.torque(o, thr_raise), e) - load[rows] >= lst - _SLACK_NM
+    d_raise = thr_raise - thr[rows]
+    # C (neither alone): full throttle and the dragging clutches as open as that needs
+    full = _engine_low(model.engine.torque(o, np.ones_like(o)), e)
+    q_both = _cap(q, rows, w > 0, m.force, weight, full - lst)
+    use_open = open_ok & (~raise_ok | (d_open <= d_raise))
+    use_raise = raise_ok & ~use_open
+    new_q = np.where(use_open[:, None], q_open, np.where(use_raise[:, None], q[rows], q_both))
+    new_thr = np.where(use_open, thr[rows], np.where(use_raise, thr_raise, 1.0))
+    q[rows], thr[rows] = new_q, new_thr
+    active[rows] |= True
+
+
+def _over_rev(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr: np.ndarray,
+              active: np.ndarray) -> None:
+    """The over-rev barrier, in place on ``q`` and ``thr``; marks the rows it changed."""
+    omega = m.omega_e
+    ceiling = m.overrev - cfg.overrev_margin_rpm * RPM_TO_RAD_S
+    most = model.inertia * (ceiling - omega) / cfg.barrier_time_s  # N m: the highest net torque allowed
+    # Only a clutch whose disc spins above the ceiling can push the engine past it.
+    pushes = (m.omega_disc > ceiling[:, None]) & (m.omega_disc > omega[:, None])
+    weight = cfg.friction_uncertainty * model.torque_per_newton * pushes
+    e = cfg.engine_uncertainty
+    push = (weight * np.maximum(m.force, q)).sum(axis=1)
+    engine = model.engine.torque(omega, thr)
+    engine_high = engine + e * np.abs(engine)
+    rows = np.flatnonzero(engine_high + push > most)
+    if rows.size == 0:
+        return
+    scale = np.array([model.force_max, model.force_max])
+    o, mst = omega[rows], most[rows]
+    closed = model.engine.torque(o, np.zeros_like(o))
+    closed_high = closed + e * np.abs(closed)
+    # A: lower the throttle (the least cut that fits)
+    need = mst - push[rows]
+    thr_cut = np.minimum(thr[rows], model.engine.throttle_for_torque(o, np.where(need > 0, need / (1 + e),
+                                                                                  need / (1 - e))))
+    cut_ok = closed_high + push[rows] <= mst + _SLACK_NM
+    d_cut = thr[rows] - thr_cut
+    # B: open the pushing clutches at this throttle
+    q_open = _cap(q, rows, weight[rows] > 0, m.force, weight, mst - engine_high[rows])
+    open_ok = (weight[rows] * m.force[rows]).sum(axis=1) <= mst - engine_high[rows]
+    d_open = np.linalg.norm((q[rows] - q_open) / scale, axis=1)
+    use_cut = cut_ok & (~open_ok | (d_cut <= d_open))
+    use_open = open_ok & ~use_cut
+    q_both = _cap(q, rows, weight[rows] > 0, m.force, weight, mst - closed_high)
+    q[rows] = np.where(use_cut[:, None], q[rows], np.where(use_open[:, None], q_open, q_both))
+    thr[rows] = np.where(use_open, thr[rows], np.where(use_cut, thr_cut, 0.0))
+    active[rows] |= True
+
+
+def _hot_mode(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr: np.ndarray,
+              active: np.ndarray) -> None:
+    """The hot mode, in place on ``q`` and ``thr``; marks the rows it changed."""
+    if m.temp_c is None:
+        return
+    hot = (m.temp_c >= cfg.hot_mode_c) & ~m.locked
+    rows = np.flatnonzero(hot.any(axis=1))
+    if rows.size == 0:
+        return
+    on = m.oncoming[rows]
+    off = 1 - on
+    r = np.arange(rows.size)
+    hot_on = hot[rows, on]
+    sub = q[rows]
+    sub[r, on] = np.where(hot_on, model.force_max, sub[r, on])
+    sub[r, off] = 0.0  # a hot oncoming clutch finishes alone; a hot off-going one opens
+    q[rows] = sub
+    thr[rows] = 0.0
+    active[rows] |= True
+
+
+def _tie_up(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr: np.ndarray,
+            active: np.ndarray) -> None:
+    """The tie-up bound at the upper forces ``max(P, Q)``, in place on ``q``; marks changed rows."""
+    c = model.torque_per_newton
+    torque = model.engine.torque(m.omega_e, thr)
+    margin = tie_up_margin(cfg, torque)
+    upper = np.maximum(m.force, q) * c
+    rows = np.flatnonzero(tie_up_excess(upper, torque) > margin)
+    if rows.size == 0:
+        return
+    scale = model.force_max
+    p, qr, mg, t = m.force[rows], q[rows], margin[rows], np.abs(torque[rows])
+    cand, cost = [], []
+    for k in (0, 1):  # lower clutch k to the margin alone
+        qk = qr.copy()
+        qk[:, k] = np.minimum(qk[:, k], mg / c[k])
+        cand.append(qk)
+        cost.append(np.where(p[:, k] * c[k] <= mg, np.abs(qr - qk).sum(axis=1) / scale, np.inf))
+    both = np.ones_like(qr, dtype=bool)
+    weight = np.broadcast_to(c, q.shape)
+    q_sum = _cap(q, rows, both, m.force, weight, t + mg)  # both down to the handover's need
+    cand.append(q_sum)
+    cost.append(np.where((p * c).sum(axis=1) <= t + mg, np.linalg.norm((qr - q_sum) / scale, axis=1), np.inf))
+    costs = np.stack(cost)
+    chosen = np.stack(cand)[costs.argmin(axis=0), np.arange(rows.size)]
+    # Already tied up at the step's start (the torque fell): the command alone within the bound,
+    # so that the forces head out of the tie-up as fast as the actuators go.
+    fallback = _cap(q, rows, both, np.zeros_like(q), weight, t + mg)
+    q[rows] = np.where(np.isfinite(costs.min(axis=0))[:, None], chosen, fallback)
+    active[rows] |= True
+
+
+def project(cfg: Shield, model: NominalModel, m: Measured, force: np.ndarray, throttle: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Project commands ``force`` (N, 2), N, and ``throttle`` (N,) onto the invariants.
+
+    Returns the projected forces and throttle (new arrays), the reason bits (N,) int64 (bit i
+    set where invariant ``REASONS[i]`` changed the commands) and the change's size (N,): the
+    Euclidean norm of (force change / ``clutch_force_max``, throttle change). The order is hot
+    mode, then stall and over-rev (they override the hot mode), then tie-up (which only opens
+    clutches and so keeps the speed bounds' force choices safe)."""
+    q, thr = np.array(force, dtype=float), np.array(throttle, dtype=float)
+    reason = np.zeros(len(thr), dtype=np.int64)
+    for bit, part in ((OVER_TEMP, _hot_mode), (STALL, _stall), (OVER_REV, _over_rev), (TIE_UP, _tie_up)):
+        hit = np.zeros(len(thr), dtype=bool)
+        before_q, before_t = q.copy(), thr.copy()
+        part(cfg, model, m, q, thr, hit)
+        changed = hit & ((q != before_q).any(axis=1) | (thr != before_t))
+        reason |= changed * bit
+    delta = np.sqrt((((q - force) / model.force_max) ** 2).sum(axis=1) + (thr - throttle) ** 2)
+    return q, thr, reason, delta
+
+
+def reason_names(code: int) -> list[str]:
+    """The invariant names of a ``shield_reason`` code."""
+    return [name for i, name in enumerate(REASONS) if code >> i & 1]
