@@ -33,6 +33,7 @@ import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
 from ddct_gym import observation as ob
 from ddct_gym.env import CONTROL_DT, DELTA_THROTTLE, EPISODE_LIMIT, action_from_commands
 from ddct_gym.scenarios import WIDE, Randomization
+from ddct_gym.shield import REASONS
 
 MODES = ("uniform", "bang-bang", "held", "shift-like")
 
@@ -113,14 +114,15 @@ def _check_obs(obs: np.ndarray, where: str, log: list[str]) -> int:
 
 def soak(num_envs: int = 256, steps: int = 400, seed: int = 0, action_mode: str = "absolute",
          obs_noise: float = 0.0, verbose: bool = False, randomize: Randomization | bool | str = WIDE,
-         strict: bool = True) -> dict[str, Any]:
+         strict: bool = True, shield: bool = False) -> dict[str, Any]:
     """Run and check with the randomization ``randomize`` (the wide one by default). Raises
     ``AssertionError`` at the first violated check, and (``strict``) at the end if any number
     was not finite or the env raised. Returns counts and extremes, among them ``nonfinite``
-    (non-finite numbers seen) and ``exceptions`` (exceptions the env raised)."""
+    (non-finite numbers seen) and ``exceptions`` (exceptions the env raised); with ``shield``
+    (the safety shield on) also ``shield_steps``, the steps it changed the commands, by reason."""
     # the unshaped reward: its parts sum to the reward, and its step costs have a known bound
     env = gym.make_vec("DDCTShift-v0", num_envs=num_envs, randomize=randomize, action_mode=action_mode,
-                       obs_noise=obs_noise, reward_weights={})
+                       obs_noise=obs_noise, reward_weights={}, shield=shield)
     core = env.unwrapped.core
     w = core.reward_weights
     rpm = 2 * np.pi / 60  # the nominal limits (randomization leaves them alone)
@@ -139,6 +141,7 @@ def soak(num_envs: int = 256, steps: int = 400, seed: int = 0, action_mode: str 
     extremes = {"max_abs_jerk": 0.0, "max_friction_work": 0.0, "max_success_step_cost": 0.0,
                 "jerk_cap_hits": 0, "shifts_seen": set()}
     jerk_floor = -w.jerk * w.jerk_cap
+    shield_steps = dict.fromkeys(("any", *REASONS), 0)
     start = time.perf_counter()
     for k in range(steps):
         where = f"step {k}"
@@ -157,6 +160,12 @@ def soak(num_envs: int = 256, steps: int = 400, seed: int = 0, action_mode: str 
         if terminated.dtype != bool or truncated.dtype != bool or truncated.any():
             raise AssertionError(f"{where}: terminated/truncated must be bool arrays; no truncation without a limit")
         ended = terminated | truncated
+        if shield:
+            reason = np.where(ended, info["final_info"]["shield_reason"], info["shield_reason"]) if ended.any() \
+                else info["shield_reason"]
+            shield_steps["any"] += int(np.count_nonzero(reason))
+            for bit, name in enumerate(REASONS):
+                shield_steps[name] += int(np.count_nonzero(reason >> bit & 1))
         bad = _check_obs(obs, where, log) + _count_nonfinite_info(info, slice(None), where, log)
         bad += int((~np.isfinite(reward)).sum())
         if ended.any():
@@ -231,7 +240,7 @@ def soak(num_envs: int = 256, steps: int = 400, seed: int = 0, action_mode: str 
     if strict and (nonfinite or exceptions):
         raise AssertionError(f"{nonfinite} non-finite numbers, {exceptions} exceptions; first: {log[:5]}")
     return {"env_steps": num_envs * steps, "seconds": elapsed, "ends": ends, "nonfinite": nonfinite,
-            "exceptions": exceptions, "log": log, "factor_ranges": factors.ranges(),
+            "exceptions": exceptions, "log": log, **({"shield_steps": shield_steps} if shield else {}), "factor_ranges": factors.ranges(),
             "episodes_by_mode": {m: (int(e), int(s)) for m, (e, s) in zip(MODES, by_mode, strict=True)}, **extremes}
 
 
@@ -269,12 +278,14 @@ def main() -> None:
     parser.add_argument("--noise", type=float, default=0.0, help="obs_noise (the wide randomization draws its own)")
     parser.add_argument("--randomize", choices=("wide", "default"), default="wide",
                         help="Randomization.wide() (every factor, the default) or Randomization()")
+    parser.add_argument("--shield", action="store_true", help="the safety shield on; counts its interventions")
     args = parser.parse_args()
     mode = "delta" if args.delta else "absolute"
     print(f"DDCTShift-v0 soak: {args.num_envs} envs x {args.steps} steps = {args.num_envs * args.steps:,} env-steps, "
-          f"randomize={args.randomize!r}, all ten shifts, action_mode={mode}, obs_noise={args.noise}, seed={args.seed}")
+          f"randomize={args.randomize!r}, all ten shifts, action_mode={mode}, obs_noise={args.noise}, seed={args.seed}"
+          f"{', shield on' if args.shield else ''}")
     r = soak(args.num_envs, args.steps, args.seed, mode, args.noise, verbose=True, randomize=args.randomize,
-             strict=False)
+             strict=False, shield=args.shield)
     print(f"non-finite numbers: {r['nonfinite']}, exceptions: {r['exceptions']}")
     for line in r["log"][:20]:
         print(f"  {line}")
@@ -287,6 +298,10 @@ def main() -> None:
     print("  every failure is a stall, an over-rev or the 2.0 s limit; shift_duration in (0, 2] on success, 2.0 else;")
     print("  each success's cumulative step cost below the failure penalty")
     print(f"episode ends: {r['ends']}")
+    if args.shield:
+        steps = r["shield_steps"]
+        print(f"shield interventions (steps): {steps['any']:,} of {r['env_steps']:,} "
+              f"({steps['any'] / r['env_steps']:.2%}); by reason " + ", ".join(f"{k} {steps[k]:,}" for k in REASONS))
     print(f"episodes (ended, successes) by policy mode: {r['episodes_by_mode']}")
     print(f"shifts seen at episode ends: {sorted(r['shifts_seen'])}")
     print("randomized quantities over the episodes started (min .. max):")

@@ -283,11 +283,18 @@ def _tie_up(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr: n
     cost.append(np.where((p * c).sum(axis=1) <= t + mg, np.linalg.norm((qr - q_sum) / scale, axis=1), np.inf))
     costs = np.stack(cost)
     chosen = np.stack(cand)[costs.argmin(axis=0), np.arange(rows.size)]
-    # Already tied up at the step's start (the torque fell): the command alone within the bound,
-    # so that the forces head out of the tie-up as fast as the actuators go.
-    fallback = _cap(q, rows, both, np.zeros_like(q), weight, t + mg)
-    q[rows] = np.where(np.isfinite(costs.min(axis=0))[:, None], chosen, fallback)
+    # Tied up already at the step's start (the torque estimate fell below what the applied forces
+    # need): the command alone within the bound, so that the forces head out as fast as the
+    # actuators go, and the engine torque held up to what the forces still carry meanwhile.
+    stuck = ~np.isfinite(costs.min(axis=0))
+    fallback = np.minimum(_cap(q, rows, both, np.zeros_like(q), weight, t + mg), p)  # no force rises
+    q[rows] = np.where(stuck[:, None], fallback, chosen)
     active[rows] |= True
+    if stuck.any():
+        held = rows[stuck]
+        upper_sum = (np.maximum(m.force[held], q[held]) * c).sum(axis=1)
+        need = (upper_sum - cfg.tie_up_margin_nm) / (1.0 + cfg.tie_up_margin_share)
+        thr[held] = np.maximum(thr[held], model.engine.throttle_for_torque(m.omega_e[held], need))
 
 
 def project(cfg: Shield, model: NominalModel, m: Measured, force: np.ndarray, throttle: np.ndarray
@@ -297,11 +304,13 @@ def project(cfg: Shield, model: NominalModel, m: Measured, force: np.ndarray, th
     Returns the projected forces and throttle (new arrays), the reason bits (N,) int64 (bit i
     set where invariant ``REASONS[i]`` changed the commands) and the change's size (N,): the
     Euclidean norm of (force change / ``clutch_force_max``, throttle change). The order is hot
-    mode, then stall and over-rev (they override the hot mode), then tie-up (which only opens
-    clutches and so keeps the speed bounds' force choices safe)."""
+    mode, then stall and over-rev (they override the hot mode), then tie-up (which opens
+    clutches, and may hold the throttle up while lagging forces come down), then over-rev again
+    (which the held throttle must not break)."""
     q, thr = np.array(force, dtype=float), np.array(throttle, dtype=float)
     reason = np.zeros(len(thr), dtype=np.int64)
-    for bit, part in ((OVER_TEMP, _hot_mode), (STALL, _stall), (OVER_REV, _over_rev), (TIE_UP, _tie_up)):
+    parts = ((OVER_TEMP, _hot_mode), (STALL, _stall), (OVER_REV, _over_rev), (TIE_UP, _tie_up), (OVER_REV, _over_rev))
+    for bit, part in parts:
         hit = np.zeros(len(thr), dtype=bool)
         before_q, before_t = q.copy(), thr.copy()
         part(cfg, model, m, q, thr, hit)
