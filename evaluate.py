@@ -63,7 +63,7 @@ from baselines import FRONT_TIME_SCALES, front
 from ddct_gym import suites
 from ddct_gym.metrics import COMFORT_JERK, comfort_front_work, front_work
 from ddct_gym.rendering import shift_figure
-from ddct_gym.rollout import POWER_OFF_PEDAL, RolloutResult, rollout, summarize, summarize_groups
+from ddct_gym.rollout import POWER_OFF_PEDAL, TRACE_KEYS, RolloutResult, rollout, summarize, summarize_groups
 
 COLUMNS = ("policy", "suite", "n", "success_rate", "peak_jerk_mean", "peak_jerk_max", "rms_jerk_mean",
            "comfort_share", "friction_work_mean", "friction_work_norm_mean", "shift_duration_mean",
@@ -82,6 +82,7 @@ class Args:
     front: bool = False
     front_scales: str = ",".join(str(s) for s in FRONT_TIME_SCALES)
     overwrite: bool = False
+    shield: bool = False  # run every shift policy with the safety shield on; adds shield_share
     trust_pickles: bool = False
     labels: dict[str, str] = field(default_factory=dict)
     """each policy spec's label in the tables and file names (``policy_labels``)"""
@@ -103,6 +104,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--overwrite", action="store_true", help="clear a non-empty --out first")
     parser.add_argument("--front", action="store_true", help="also sweep the paper controller's time_scale")
     parser.add_argument("--front-scales", default=Args.front_scales)
+    parser.add_argument("--shield", action="store_true",
+                        help="every shift policy acts through the safety shield (ddct_gym.shield); metrics.csv and "
+                             "report.md gain the share of steps it changed")
     parser.add_argument("--trust-pickles", action="store_true",
                         help="load legacy pickled agent folders (this runs any code they hold)")
     return parser
@@ -111,7 +115,8 @@ def _parser() -> argparse.ArgumentParser:
 def parse_args(argv: list[str] | None = None) -> Args:
     ns = _parser().parse_args(argv)
     return Args(policy=ns.policy or ["paper", "ramp"], suite=ns.suite, out=ns.out, front=ns.front,
-                front_scales=ns.front_scales, overwrite=ns.overwrite, trust_pickles=ns.trust_pickles)
+                front_scales=ns.front_scales, overwrite=ns.overwrite, trust_pickles=ns.trust_pickles,
+                shield=ns.shield)
 
 
 def make_policy(spec: str, trust_pickles: bool = False) -> tuple[Any, Any, dict[str, Any]]:
@@ -176,9 +181,18 @@ def label_of(spec: str, args: Args | None = None) -> str:
     return Path(spec).name if Path(spec).is_dir() else spec
 
 
-def run(spec: str, scenarios: list[dict[str, Any]], trust_pickles: bool = False) -> RolloutResult:
+def run(spec: str, scenarios: list[dict[str, Any]], trust_pickles: bool = False, shield: bool = False
+        ) -> RolloutResult:
     policy, wrap, env_kwargs = make_policy(spec, trust_pickles)
-    return rollout(policy, scenarios, env_kwargs, wrap=wrap)
+    if not shield:
+        return rollout(policy, scenarios, env_kwargs, wrap=wrap)
+    return rollout(policy, scenarios, {**env_kwargs, "shield": True}, wrap=wrap,
+                   trace_keys=(*TRACE_KEYS, "shield_active"))
+
+
+def shield_share(result: RolloutResult) -> float:
+    """The share of the suite's control steps in which the shield changed the commands."""
+    return float(np.nanmean(result.traces["shield_active"][:, 1:]))
 
 
 def _front_scales(text: str) -> list[float]:
@@ -305,6 +319,8 @@ def main(argv: list[str] | None = None) -> None:
         _fail(str(e))
     try:
         if suites.is_launch_suite(loaded[suite_names[0]]):
+            if args.shield:
+                _fail("--shield applies to shift suites")
             run_launches(args, suite_names, loaded)
         else:
             run_all(args, suite_names, loaded, scales)
@@ -326,7 +342,7 @@ def run_all(args: Args, suite_names: list[str], loaded: dict[str, list[dict[str,
     for spec, suite in tqdm(jobs, desc="evaluating", unit="run"):
         if (spec, suite) not in results:
             start = time.perf_counter()
-            results[(spec, suite)] = run(spec, loaded[suite], args.trust_pickles)
+            results[(spec, suite)] = run(spec, loaded[suite], args.trust_pickles, args.shield)
             seconds[(spec, suite)] = time.perf_counter() - start
 
     rows = []
@@ -334,7 +350,8 @@ def run_all(args: Args, suite_names: list[str], loaded: dict[str, list[dict[str,
         if suite not in suite_names or not (spec in args.policy or _is_sweep(spec, scales)):
             continue
         against = front_comparison(results, args, spec, suite) if args.front and not _is_sweep(spec, scales) else {}
-        rows.append({"policy": label_of(spec, args), "suite": Path(suite).stem, **summarize(result), **against})
+        rows.append({"policy": label_of(spec, args), "suite": Path(suite).stem, **summarize(result), **against,
+                     **({"shield_share": shield_share(result)} if args.shield else {})})
         np.savez_compressed(out / "traces" / f"{_safe(label_of(spec, args))}__{_safe(Path(suite).stem)}.npz",
                             scenarios=json.dumps(result.scenarios), failure=np.array(result.failure),
                             **{f"trace_{k}": v for k, v in result.traces.items()},
@@ -345,7 +362,8 @@ def run_all(args: Args, suite_names: list[str], loaded: dict[str, list[dict[str,
                   for (spec, suite), result in results.items() if suite in suite_names
                   and (spec in args.policy or _is_sweep(spec, scales))
                   for group, summary in summarize_groups(result).items()]
-    for name, columns, table in (("metrics.csv", COLUMNS, rows), ("groups.csv", GROUP_COLUMNS, group_rows)):
+    metric_columns = (*COLUMNS, "shield_share") if args.shield else COLUMNS
+    for name, columns, table in (("metrics.csv", metric_columns, rows), ("groups.csv", GROUP_COLUMNS, group_rows)):
         with open(out / name, "w", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=columns)
             writer.writeheader()
@@ -371,7 +389,7 @@ def write_report(out: Path, rows: list[dict[str, Any]], group_rows: list[dict[st
                  seconds: dict[tuple[str, str], float], sizes: dict[str, int]) -> None:
     figures = paper_figures(out, results, args)
     command = " ".join(["python evaluate.py", *(f"--policy {p}" for p in args.policy), f"--suite {args.suite}",
-                        *(["--front"] if args.front else [])])
+                        *(["--front"] if args.front else []), *(["--shield"] if args.shield else [])])
     lines = ["# Evaluation report", "", f"Command: `{command}`", "",
              "Metrics, per shift and then averaged over the suite: success (the oncoming clutch locked, the "
              "off-going one released and the throttle back at the pedal, held for 200 ms, within 2 s and without "
@@ -394,6 +412,10 @@ def write_report(out: Path, rows: list[dict[str, Any]], group_rows: list[dict[st
                              f"{r['friction_work_mean']:.0f} | {r['friction_work_norm_mean']:.2f} | "
                              f"{r['shift_duration_mean']:.2f} | {r['torque_hole_mean']:.1f} | {r['vdv_mean']:.3f} |")
         lines.append("")
+        if args.shield:
+            lines += ["Safety shield on: the share of control steps in which it changed the commands.", "",
+                      "| policy | shield share |", "|---|---|"]
+            lines += [f"| {r['policy']} | {r['shield_share']:.2%} |" for r in rows if r["suite"] == name] + [""]
         lines += group_table(group_rows, name, [label_of(p, args) for p in args.policy])
         bars = bar_figure(out, name, {label_of(p, args): results[(p, suite)] for p in args.policy})
         lines += [f"![{name} per shift type]({bars})", ""]

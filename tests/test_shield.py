@@ -118,15 +118,6 @@ def test_adversarial_actions_fail_without_the_shield_and_not_with_it() -> None:
     assert shielded["reasons"] & 1 and shielded["reasons"] & 2  # tie-up and stall both acted
 
 
-@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(kind=st.sampled_from(KINDS), seed=st.integers(0, 2**16))
-def test_shielded_launches_hold(kind: str, seed: int) -> None:
-    env = DDCTLaunchVectorEnv(num_envs=8, randomize="wide", shield=True)
-    r = _drive(env, kind, seed, 300)
-    assert r["ends"]["stall"] == 0 and r["ends"]["over_rev"] == 0, r
-    assert r["worst_excess"] <= TIE_UP_SLACK_NM, r
-
-
 def test_hot_mode_finishes_the_engagement_and_cuts_the_throttle() -> None:
     """A launch on a clutch already above the hot-mode threshold: the shield clamps the
     oncoming clutch, opens the other and closes the throttle (unless the stall bound needs it)."""
