@@ -40,6 +40,9 @@ ones, for an A/B comparison under the same machine load.
 temperature estimates and their observation entries), paired in one process under the paper
 controller: the two envs take turns in blocks of steps (``benchmarks/thermal.py``'s ``paired``),
 at each of ``--sizes``, ``--steps`` per turn round, the fastest of ``--repeats``.
+
+``--shield`` times the env with the safety shield off and on the same way (paired, in one
+process, under the paper controller: the shield checks every step and acts on none).
 """
 
 from __future__ import annotations
@@ -320,6 +323,7 @@ def main() -> None:
     parser.add_argument("--ratios", action="store_true",
                         help="only the randomized cars' rates over the nominal cars', stepped in turn in one process")
     parser.add_argument("--thermal", action="store_true", help="paired A/B: the thermal network off and on")
+    parser.add_argument("--shield", action="store_true", help="paired A/B: the safety shield off and on")
     args = parser.parse_args()
     if args.ratios:
         print_ratios(args)
@@ -328,6 +332,14 @@ def main() -> None:
         from thermal import speed  # benchmarks/thermal.py, beside this script
 
         speed(args.sizes, args.steps, args.repeats)
+        return
+    if args.shield:
+        from thermal import paired  # benchmarks/thermal.py, beside this script
+
+        print("env steps/s under the paper controller, shield off / on (fastest of each, paired):")
+        for n in args.sizes:
+            off, on = paired(lambda on, n=n: DDCTShiftVectorEnv(n, shield=on), args.steps, args.repeats)
+            print(f"  vector N={n:<6d} {off:10.0f} {on:10.0f}   cost {100 * (off / on - 1):+.1f} % of a step")
         return
     if args.reference:
         import functools
