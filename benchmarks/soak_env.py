@@ -240,7 +240,8 @@ def soak(num_envs: int = 256, steps: int = 400, seed: int = 0, action_mode: str 
     if strict and (nonfinite or exceptions):
         raise AssertionError(f"{nonfinite} non-finite numbers, {exceptions} exceptions; first: {log[:5]}")
     return {"env_steps": num_envs * steps, "seconds": elapsed, "ends": ends, "nonfinite": nonfinite,
-            "exceptions": exceptions, "log": log, **({"shield_steps": shield_steps} if shield else {}), "factor_ranges": factors.ranges(),
+            "exceptions": exceptions, "log": log,
+            **({"shield_steps": shield_steps} if shield else {}), "factor_ranges": factors.ranges(),
             "episodes_by_mode": {m: (int(e), int(s)) for m, (e, s) in zip(MODES, by_mode, strict=True)}, **extremes}
 
 

@@ -236,10 +236,10 @@ from ddct_gym import observation as ob
 from ddct_gym.driveline import SIGNALS, ActuatorConfig, Driveline, StartError
 from ddct_gym.friction import ClutchFriction
 from ddct_gym.params import RPM_TO_RAD_S, DDCTParams, real_number, with_overrides
-from ddct_gym.shield import NominalModel, Shield, shield_argument
-from ddct_gym.shield import Measured as ShieldMeasured
-from ddct_gym.shield import project as shield_project
 from ddct_gym.scenarios import SHIFTS, WIDE, HardShiftReplay, Randomization, Scenario, ScenarioDistribution, parse_shift
+from ddct_gym.shield import Measured as ShieldMeasured
+from ddct_gym.shield import NominalModel, Shield, shield_argument
+from ddct_gym.shield import project as shield_project
 from ddct_gym.thermal import INTERFACE_COLUMNS, ThermalNetwork, ThermalParams, estimated_work, start_temperatures
 
 CONTROL_DT = 0.01  # s

@@ -72,7 +72,7 @@ def _drive(env: Any, kind: str, seed: int, steps: int) -> dict[str, Any]:
     for k in range(steps):
         omega_e = core._col["omega_e"].copy()  # the speed the shield decided on
         forces.begin()
-        _, _, terminated, truncated, info = env.step(_actions(kind, rng, env.num_envs, k))
+        _, _, terminated, _, info = env.step(_actions(kind, rng, env.num_envs, k))
         fin = info["final_info"] if terminated.any() else info
         throttle = np.where(terminated, fin["throttle"], info["throttle"])
         torque = model.engine.torque(omega_e, throttle)
@@ -124,9 +124,11 @@ def test_hot_mode_finishes_the_engagement_and_cuts_the_throttle() -> None:
     env = DDCTLaunchVectorEnv(num_envs=1, shield=Shield(hot_mode_c=150.0))
     env.reset(seed=0, options={"scenarios": [{"pedal": 0.5, "clutch_temperature": (200.0, 200.0)}]})
     _, _, _, _, info = env.step(np.array([[-0.5, -0.5, 0.5]]))  # CL1 partly closed at half throttle
+    force = env.core._cmd_force[0]  # the commands (the applied forces lag them)
     assert info["shield_reason"][0] & 8
-    assert info["F1"][0] == env.core.force_max and info["F2"][0] == 0.0
-    assert info["throttle"][0] == 0.0 or info["shield_reason"][0] & 2
+    assert force[1] == 0.0
+    if not info["shield_reason"][0] & 2:  # the stall bound overrides the hot mode
+        assert force[0] == env.core.force_max and info["throttle"][0] == 0.0
 
 
 def test_paper_controller_is_untouched_on_standard() -> None:
@@ -149,7 +151,7 @@ def test_info_counts_and_reward_term() -> None:
     for _ in range(30):
         a = np.array([1.0, 1.0, 0.0])  # both clutches clamped: a tie-up the shield must open
         _, r, done, _, info = env.step(a)
-        _, r0, _, _, info0 = charged.step(a)
+        _, r0, _, _, _ = charged.step(a)
         assert isinstance(info["shield_active"], bool) and isinstance(info["shield_reason"], int)
         assert info["shield_active"] == (info["shield_reason"] != 0) == (info["shield_delta"] > 0)
         count += info["shield_active"]
@@ -171,7 +173,7 @@ def test_shield_off_adds_nothing() -> None:
 @pytest.mark.parametrize("bad", [{"stall_margin_rpm": -1.0}, {"barrier_time_s": 0.0}, {"nope": 1.0},
                                  {"friction_uncertainty": 0.5}, "yes"])
 def test_bad_shield_arguments_are_refused(bad: Any) -> None:
-    with pytest.raises(ValueError, match="[Ss]hield"):
+    with pytest.raises(ValueError, match=r"[Ss]hield"):
         DDCTShiftEnv(shield=bad)
 
 
