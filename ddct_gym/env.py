@@ -152,7 +152,8 @@ episode (``ddct_gym.thermal``; docs/physics.md, Clutch heat).
 ``gymnasium.make("DDCTShift-v0", ...)`` / ``gymnasium.make_vec("DDCTShift-v0", num_envs=N, ...)``
 build the registered task: the classes with ``TASK_KWARGS``, i.e. ``action_mode="shift"``,
 ``randomize="default"`` and ``reward_weights=TASK_REWARD_WEIGHTS`` (the defaults below plus the
-progress potential at 300, undiscounted), which PPO learns from random weights (docs/agents.md).
+progress potential at 300, undiscounted, and the peak term at 5), which PPO learns from random
+weights (docs/environment.md, The registered task).
 Arguments given override them; ``randomize=False`` gives the paper's car. ``DDCTShiftEnv`` and
 ``DDCTShiftVectorEnv`` built directly keep the bare defaults listed here (the absolute mode, the
 nominal car, no shaping), which the fixed suites and the evaluation use.
@@ -318,7 +319,7 @@ class RewardWeights:
 
 # The task as registered: what ``gymnasium.make("DDCTShift-v0")`` builds with no arguments (the
 # module docstring, Arguments). The classes' own defaults stay the bare contract.
-TASK_REWARD_WEIGHTS = RewardWeights(progress=300.0, progress_discount=1.0)
+TASK_REWARD_WEIGHTS = RewardWeights(progress=300.0, progress_discount=1.0, comfort_peak=5.0)
 TASK_KWARGS: dict[str, Any] = {"action_mode": "shift", "randomize": "default",
                                "reward_weights": dataclasses.asdict(TASK_REWARD_WEIGHTS)}
 

@@ -27,7 +27,7 @@ def run_block(code: str, namespace: dict) -> str:
 
 
 def test_the_readme_has_the_quick_start_the_vector_loop_and_the_training_script():
-    assert len(BLOCKS) == 3 and "model.learn(1_000_000)" in BLOCKS[2]
+    assert len(BLOCKS) == 3 and "model.learn(2_000_000)" in BLOCKS[2]
 
 
 def test_quick_start_prints_its_comment_and_the_vector_loop_runs():
@@ -41,7 +41,7 @@ def test_quick_start_prints_its_comment_and_the_vector_loop_runs():
 
 def test_training_script_uses_the_shipped_ppo_hyperparameters():
     namespace: dict = {}
-    printed = run_block(BLOCKS[2].replace("model.learn(1_000_000)", f"model.learn({LEARN_STEPS})"), namespace)
+    printed = run_block(BLOCKS[2].replace("model.learn(2_000_000)", f"model.learn({LEARN_STEPS})"), namespace)
     assert re.fullmatch(r"\d+\.\d% of the robust shifts completed\n", printed)
     model = namespace["model"]
     hp = yaml.safe_load((ROOT / "agents" / "hyperparams" / "ppo.yml").read_text())["DDCTShift-v0"]

@@ -1,7 +1,7 @@
 # PPO on DDCTShift-v0 as registered (train.py --agent plain): no env_kwargs, so the env is the
 # registered task (ddct_gym.env.TASK_KWARGS: the shift action mode, the default randomized cars,
-# the progress potential). A plain SB3 script with these hyperparameters learns to complete the
-# shifts (README, "Train your own"). rl-zoo3 reads it as it is:
+# the undiscounted progress potential, a light peak term). A plain SB3 script with these
+# hyperparameters learns to complete the shifts (README, "Train your own"). rl-zoo3 reads it as it is:
 # python -m rl_zoo3.train --algo ppo --env DDCTShift-v0 --gym-packages ddct_gym -conf agents/hyperparams/ppo.yml
 DDCTShift-v0:
   n_envs: 64
