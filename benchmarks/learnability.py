@@ -13,7 +13,7 @@ rate (over the last ``--window`` ended shifts) first reaches 90 % and then 99 %,
 level's step budget ran out first.
 
     python benchmarks/learnability.py [--levels 1 2 3] [--max-steps 8000000] [--seed 0]
-    python benchmarks/learnability.py --levels 1 --progress-discount 0.995   # an ablation
+    python benchmarks/learnability.py --levels 1 --progress-discount 0.995 --comfort-peak 0   # an ablation
 """
 
 from __future__ import annotations
@@ -43,11 +43,11 @@ MARKS = (0.9, 0.99)
 
 
 def learn_level(level: int, max_steps: int, seed: int, window: int, action_mode: str | None = None,
-                progress: float | None = None, progress_discount: float | None = None
-                ) -> dict[float, tuple[int, float]]:
+                progress: float | None = None, progress_discount: float | None = None,
+                comfort_peak: float | None = None) -> dict[float, tuple[int, float]]:
     """Train on one level; the (steps, seconds) at which each success mark was first reached.
-    ``action_mode``, ``progress`` (the potential's weight) and ``progress_discount`` replace the
-    registered task's, for ablations."""
+    ``action_mode``, ``progress`` (the potential's weight), ``progress_discount`` and
+    ``comfort_peak`` (the peak term's weight) replace the registered task's, for ablations."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
@@ -60,7 +60,8 @@ def learn_level(level: int, max_steps: int, seed: int, window: int, action_mode:
     policy = hp.pop("policy")
     hp["policy_kwargs"] = train.policy_kwargs_for_sb3(hp["policy_kwargs"])
     weights = dict(TASK_KWARGS["reward_weights"])
-    for name, value in (("progress", progress), ("progress_discount", progress_discount)):
+    for name, value in (("progress", progress), ("progress_discount", progress_discount),
+                        ("comfort_peak", comfort_peak)):
         if value is not None:
             weights[name] = value
     kwargs = {**LEVELS[level], "reward_weights": weights, **({"action_mode": action_mode} if action_mode else {})}
@@ -103,6 +104,8 @@ def main() -> None:
                         help="ablation: another weight of the progress potential (0: off)")
     parser.add_argument("--progress-discount", type=float, default=None,
                         help="ablation: another discount of the progress potential (the task's: 1)")
+    parser.add_argument("--comfort-peak", type=float, default=None,
+                        help="ablation: another weight of the peak term (the task's: 5; 0: off)")
     parser.add_argument("--torch-threads", type=int, default=2)
     args = parser.parse_args()
     import torch
@@ -112,7 +115,7 @@ def main() -> None:
     print("|---|---|---|---|---|")
     for level in args.levels:
         reached = learn_level(level, args.max_steps, args.seed, args.window, args.action_mode, args.progress,
-                              args.progress_discount)
+                              args.progress_discount, args.comfort_peak)
         cells = [f"{reached[m][0]:,} | {reached[m][1]:.0f}" if m in reached else "- | -" for m in MARKS]
         print(f"| {level} | {' | '.join(cells)} |", flush=True)
 
