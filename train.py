@@ -98,6 +98,7 @@ from ddct_gym.sb3 import SB3VecEnv
 from ddct_gym.scenarios import MAX_SPEED_SPREAD, REALISTIC, SHIFTS, ScenarioDistribution, parse_shift
 
 EPISODE_KEYS = ("friction_work", "peak_jerk", "success")
+DEFAULT_TIMESTEPS = 200_000  # a run's steps when neither the flag nor the hyperparameter file gives them
 VALIDATION_SEED_BASE = 500_000_000  # disjoint from training seeds (< 5e8) and evaluation seeds (>= 1e9)
 # env arguments that only shape which training scenarios are drawn: validation runs fixed scenarios without them
 DISTRIBUTION_KEYS = ("shifts", "pedal_range", "power_off_share", "speed_spread", "replay_hard", "randomize")
@@ -135,8 +136,9 @@ class Args:
     over_jerk_weight: float | None = None
     """training-only shaping: reward per m/s^3 of each shift's peak |jerk| above 10 m/s^3 (default: the
     preset's, else 0)"""
-    total_timesteps: int = 200_000
-    """environment steps to train for (in total, counting a resumed run's steps)"""
+    total_timesteps: int = 0
+    """environment steps to train for (in total, counting a resumed run's steps); 0: the
+    hyperparameter file's n_timesteps (200,000 where it has none)"""
     n_envs: int = 0
     """parallel sub-environments (0: from the hyperparameter file)"""
     seed: int = 1
@@ -312,8 +314,8 @@ def _check(parser: argparse.ArgumentParser, args: Args) -> None:
     if args.agent not in KINDS:
         parser.error(f"--agent must be one of {', '.join(KINDS)}, got {args.agent!r}")
     kind = KINDS[args.agent]
-    if args.total_timesteps <= 0:
-        parser.error(f"--total-timesteps must be > 0, got {args.total_timesteps}")
+    if args.total_timesteps < 0:
+        parser.error(f"--total-timesteps must be > 0 (or 0: the hyperparameter file's), got {args.total_timesteps}")
     for name in ("n_envs", "eval_freq", "checkpoint_freq"):
         if getattr(args, name) < 0:
             parser.error(f"{_flag(name)} must be >= 0, got {getattr(args, name)}")
@@ -526,7 +528,10 @@ def load_hyperparams(args: Args) -> dict[str, Any]:
     if not isinstance(doc, dict) or not isinstance(doc.get("DDCTShift-v0"), dict):
         raise ValueError(f"{path}: needs a 'DDCTShift-v0:' mapping of hyperparameters")
     hp = dict(doc["DDCTShift-v0"])
-    hp.pop("n_timesteps", None)
+    steps = hp.pop("n_timesteps", DEFAULT_TIMESTEPS)
+    if not (isinstance(steps, (int, float)) and not isinstance(steps, bool) and math.isfinite(steps) and steps >= 1):
+        raise ValueError(f"{path}: n_timesteps must be a number >= 1, got {steps!r}")
+    hp["n_timesteps"] = int(steps)
     normalize = hp.get("normalize", {})
     if isinstance(normalize, str):
         try:
@@ -1010,6 +1015,9 @@ def main(argv: list[str] | None = None) -> None:
         hp = load_hyperparams(args)
     except ValueError as e:
         _fail(str(e))
+    preset_steps = hp.pop("n_timesteps")
+    if not args.total_timesteps:  # rl-zoo3's rule: the file's budget unless the flag gives one
+        args = dataclasses.replace(args, total_timesteps=preset_steps)
     hp_path = hyperparams_path(args)
     try:
         spec, shaping = agent_settings(args, hp, hp_path)

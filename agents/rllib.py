@@ -60,11 +60,11 @@ META_FILE = "ddct_rllib.json"
 MODULE_ID = "default_policy"
 ENV_ID = "ddct-shift-rllib"  # RLlib's name of make_env (tune.register_env)
 EPISODE_INFO_KEYS = ("success", "peak_jerk", "friction_work", "shift_duration")
-SCRATCH_PRESET = Path(__file__).parent / "hyperparams" / "ppo_scratch.yml"
+SCRATCH_PRESET = Path(__file__).parent / "hyperparams" / "ppo_scratch_four_stages.yml"
 
 
 def scratch_env_kwargs() -> dict[str, Any]:
-    """The env arguments of the scratch preset (``agents/hyperparams/ppo_scratch.yml``): the
+    """The env arguments of the four-stage scratch preset (``ppo_scratch_four_stages.yml``): the
     ``shift`` action mode, randomized cars and the progress potential."""
     preset = yaml.safe_load(SCRATCH_PRESET.read_text())["DDCTShift-v0"]
     return json.loads(json.dumps(preset["env_kwargs"]))

@@ -121,7 +121,10 @@ def test_init_from_starts_a_new_run_from_an_agent_folders_weights(ppo_run, tmp_p
     (source, _, _), (tuned, _, config) = load_agent(ppo_run), load_agent(out)
     np.testing.assert_array_equal(source.predict(obs, deterministic=True)[0], tuned.predict(obs, deterministic=True)[0])
     assert config["env_kwargs"]["randomize"] == "wide" and config["timing"]["total_timesteps"] == 512
-    assert train.read_training_state(out / "training_state.pth")["extra"]["curriculum_stage"] == 3
+    from agents.curriculum import CURRICULA
+
+    stages = [stage.name for stage in CURRICULA[config["curriculum"]]]
+    assert train.read_training_state(out / "training_state.pth")["extra"]["curriculum_stage"] == stages.index("comfort")
     assert config["args"]["init_from"] == str(ppo_run)
 
 
@@ -187,7 +190,7 @@ def test_bad_reward_weights_are_one_line_errors_naming_the_flag(spec, message, c
 
 
 @pytest.mark.parametrize("flags, name", [(["--checkpoint-freq", "-1"], "--checkpoint-freq"),
-                                         (["--total-timesteps", "0"], "--total-timesteps"),
+                                         (["--total-timesteps", "-5"], "--total-timesteps"),
                                          (["--eval-freq", "-5"], "--eval-freq"),
                                          (["--torch-threads", "0"], "--torch-threads"),
                                          (["--n-envs", "-2"], "--n-envs"), (["--shifts", "1-3"], "--shifts"),
@@ -291,6 +294,24 @@ def test_plan_smoke_run_learns_one_plan_per_shift(tmp_path):
     assert "rollout/ep_len_mean" in rows and "validation/friction_work_mean" in rows
     result = rollout(policy, suites.load("paper"), wrap=wrap)
     assert result.metrics["success"].all()
+
+
+def test_the_run_length_is_the_flag_or_the_hyperparameter_files(tmp_path):
+    """--total-timesteps 0 (the default) takes the file's n_timesteps, as rl-zoo3 does; a file
+    without one gives train.DEFAULT_TIMESTEPS; a broken one is refused naming the file."""
+    args = train.parse_args(["--out", "/nonexistent"])
+    assert args.total_timesteps == 0 and train.load_hyperparams(args)["n_timesteps"] == 6_000_000
+    bare = tmp_path / "bare.yml"
+    bare.write_text("DDCTShift-v0:\n  policy: MlpPolicy\n")
+    args = train.parse_args(["--hyperparams", str(bare), "--out", "/nonexistent"])
+    assert train.load_hyperparams(args)["n_timesteps"] == train.DEFAULT_TIMESTEPS
+    bare.write_text("DDCTShift-v0:\n  policy: MlpPolicy\n  n_timesteps: many\n")
+    with pytest.raises(ValueError, match=r"bare\.yml: n_timesteps must be a number"):
+        train.load_hyperparams(args)
+    out = tmp_path / "run"
+    bare.write_text("DDCTShift-v0:\n  n_timesteps: 512\n  n_steps: 64\n  batch_size: 64\n")
+    smoke_train(out, "--hyperparams", str(bare), steps=0)
+    assert json.loads((out / "config.json").read_text())["timing"]["total_timesteps"] == 512
 
 
 def test_each_kind_trains_from_its_preset_alone():

@@ -1,10 +1,10 @@
 # PPO from scratch on the env's own actions (train.py --agent scratch, the default): random
-# initial weights, no controller in the loop. The shift action mode (off-going / oncoming
-# clutch, wide bands, ramped commands), the progress potential, and the curriculum of
-# agents/curriculum.py: easy shifts first, then the randomized cars, then comfort.
+# initial weights, no controller in the loop. The registered task (shift mode, randomized cars,
+# the undiscounted progress potential and a light peak term) until 95 % of the shifts succeed,
+# then the comfort weights (the curriculum `randomized_then_comfort` of agents/curriculum.py).
 DDCTShift-v0:
   n_envs: 64
-  n_timesteps: !!float 3e7
+  n_timesteps: !!float 6e6
   policy: MlpPolicy
   n_steps: 64
   batch_size: 1024
@@ -16,10 +16,6 @@ DDCTShift-v0:
   ent_coef: 0.0
   normalize: "{'norm_obs': False, 'norm_reward': True}"
   policy_kwargs: "dict(net_arch=dict(pi=[128, 128], vf=[128, 128]), log_std_init=-1.0)"
-  env_kwargs:
-    action_mode: shift
-    randomize: true
-    reward_weights: {progress: 300.0, progress_discount: 0.995}
-  comfort_reward_weights: {progress: 300.0, progress_discount: 0.995, jerk: 0.05, jerk_cap: 100.0,
-                           comfort_jerk: 8.5, comfort: 1.0, comfort_peak: 30.0, failure_penalty: 2500.0}
-  curriculum: scratch
+  comfort_reward_weights: {jerk: 0.05, jerk_cap: 100.0, comfort_jerk: 8.5, comfort: 1.0, comfort_peak: 30.0,
+                           failure_penalty: 2500.0}
+  curriculum: randomized_then_comfort
