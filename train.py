@@ -315,7 +315,8 @@ def _check(parser: argparse.ArgumentParser, args: Args) -> None:
         parser.error(f"--agent must be one of {', '.join(KINDS)}, got {args.agent!r}")
     kind = KINDS[args.agent]
     if args.total_timesteps < 0:
-        parser.error(f"--total-timesteps must be > 0 (or 0: the hyperparameter file's), got {args.total_timesteps}")
+        parser.error(f"--total-timesteps must be > 0, got {args.total_timesteps} (or 0 for the hyperparameter file's "
+                     "n_timesteps)")
     for name in ("n_envs", "eval_freq", "checkpoint_freq"):
         if getattr(args, name) < 0:
             parser.error(f"{_flag(name)} must be >= 0, got {getattr(args, name)}")
