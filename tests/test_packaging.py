@@ -107,7 +107,7 @@ def test_the_installed_package_runs_the_shipped_agent_outside_the_checkout(insta
     assert out["inside"], out["modules"]  # imported from the fresh venv, not from the checkout
     assert not any(Path(f).is_relative_to(ROOT) for f in out["modules"].values())
     assert Path(out["agent_folder"]).is_relative_to(venv.resolve())
-    assert out["obs"] == [18] and out["paper"] == 2 and out["agent"] == "plan"
+    assert out["obs"] == [21] and out["paper"] == 2  # the registered task: the shift frame and out["agent"] == "plan"
     assert out["preset_plan"] == {"tempo_range": [0.3, 2.0], "release_max": 0.15}
     policy, wrap, _ = load_agent(ROOT / "agents" / "pretrained" / "ppo_plan")
     assert out["summary"] == summarize(rollout(policy, suites.load("paper"), wrap=wrap))

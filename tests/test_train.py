@@ -131,7 +131,9 @@ def test_init_from_starts_a_new_run_from_an_agent_folders_weights(ppo_run, tmp_p
 @pytest.mark.parametrize("flags, message", [(["--init-from", "nowhere"], "--init-from nowhere: not an agent folder"),
                                             (["--randomization", "narrow"], "--randomization must be"),
                                             (["--start-stage", "nope"], "--start-stage 'nope' is not a stage"),
-                                            (["--pedal-min", "0.5"], "leaves curriculum stage 'light'")])
+                                            (["--pedal-min", "0.5", "--hyperparams",
+                                              str(train.HYPERPARAMS_DIR / "ppo_scratch_four_stages.yml")],
+                                             "leaves curriculum stage 'light'")])
 @pytest.mark.slow
 def test_fine_tuning_flags_refuse_bad_values_in_one_line(flags, message, tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_info:
@@ -162,7 +164,7 @@ def test_sac_smoke_run(tmp_path):
                 "--no-progress-bar", "--torch-threads", "1"])
     policy, _, config = load_agent(tmp_path / "sac")
     assert config["algo"] == "sac" and config["timing"]["steps"] >= 800
-    action, _ = policy.predict(np.zeros((3, 18), dtype=np.float32))
+    action, _ = policy.predict(np.zeros((3, 21), dtype=np.float32))  # the registered task's shift frame
     assert action.shape == (3, 3) and np.all(np.abs(action) <= 1)
 
 
@@ -232,7 +234,7 @@ def test_a_non_empty_out_is_refused_unless_overwritten(tmp_path, capsys, monkeyp
     assert config["finished"] is False and config["status"] == "failed"
     assert config["interruption"]["by"] == "error" and "boom" in config["interruption"]["error"]
     policy, _, _ = load_agent(out)
-    assert policy.predict(np.zeros((1, 18), dtype=np.float32))[0].shape == (1, 3)
+    assert policy.predict(np.zeros((1, 21), dtype=np.float32))[0].shape == (1, 3)
 
 
 def _raise_boom(self, model, vecnorm):
