@@ -3,7 +3,8 @@
     from baselines import PaperController, OpenLoopRamp, LaunchController
 
 Both follow SB3's ``predict(obs, state=None, episode_start=None, deterministic=True)`` on
-batched observations of ``DDCTShift-v0`` (absolute action mode) and need no arguments; run
+batched observations of ``DDCTShift-v0`` in either action mode (shift-frame observations go
+through ``baselines.shift_frame.InShiftFrame``) and need no arguments; run
 them over scenarios with ``ddct_gym.rollout.rollout``. ``controller_front`` is the paper
 controller's ``time_scale`` front over a set of scenarios, ``controller_sweep`` its rollouts.
 ``LaunchController`` drives ``DDCTLaunch-v0`` (``ddct_gym.launch_rollout.launch_rollout``).

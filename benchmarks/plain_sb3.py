@@ -3,8 +3,9 @@
 The script is plain stable-baselines3 PPO on ``gym.make_vec("DDCTShift-v0", 64)`` (the registered
 task, no env arguments, no curriculum) with the hyperparameters of ``agents/hyperparams/ppo.yml``.
 This runs its code block from README.md with the seed and the step count given, then scores the
-policy on ``robust`` and on a 400-shift held-out draw of robust's distribution (the one
-``python -m ddct_gym.suites --holdout FILE`` writes), and prints one table row per seed:
+policy on ``robust``, ``realistic`` and a 400-shift held-out draw of each distribution (the ones
+``python -m ddct_gym.suites --holdout FILE [--distribution realistic]`` writes), and prints one
+table row per seed:
 
     python benchmarks/plain_sb3.py [--seeds 0 1] [--steps 1000000] [--torch-threads 1]
     python benchmarks/plain_sb3.py --env-kwargs '{"randomize": false}'   # another task, for comparison
@@ -30,6 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # train.py sits at the top of the checkout
 from ddct_gym import suites  # noqa: E402
 from ddct_gym.rollout import rollout  # noqa: E402
+from ddct_gym.scenarios import REALISTIC, SHIFTS  # noqa: E402
 
 LEARN = re.compile(r"model\.learn\((\d[\d_]*)\)")
 
@@ -45,6 +47,13 @@ def held_out_robust() -> list[dict]:
     return suites.randomized(271_828, 10, suites.HOLDOUT_SEED_OFFSETS["robust"])
 
 
+def held_out_realistic() -> list[dict]:
+    """The default held-out suite of shifts as cars meet them (400 shifts), as
+    ``python -m ddct_gym.suites --holdout FILE --distribution realistic`` writes it."""
+    return suites.drawn(REALISTIC, 271_828, suites.HOLDOUT_REALISTIC_PER_SHIFT,
+                        suites.EVAL_SEED_BASE + suites.HOLDOUT_SEED_OFFSETS["realistic"], SHIFTS)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
@@ -58,7 +67,8 @@ def main() -> None:
     torch.set_num_threads(args.torch_threads)
     script = readme_script()
     steps = args.steps or int(LEARN.search(script).group(1).replace("_", ""))
-    test = {"robust": suites.load("robust"), "held-out robust (400)": held_out_robust()}
+    test = {"robust": suites.load("robust"), "held-out robust (400)": held_out_robust(),
+            "realistic": suites.load("realistic"), "held-out realistic (400)": held_out_realistic()}
     print(f"| seed | steps | training s | {' | '.join(f'{name}: success, within 10 m/s^3' for name in test)} |")
     print("|---|---|---|" + "---|" * len(test))
     for seed in args.seeds:
