@@ -59,6 +59,7 @@ import numpy as np
 from tqdm import tqdm
 
 import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
+from agents.policies import launch_policy, make_policy
 from baselines import FRONT_TIME_SCALES, front
 from ddct_gym import suites
 from ddct_gym.metrics import COMFORT_JERK, comfort_front_work, front_work
@@ -117,32 +118,6 @@ def parse_args(argv: list[str] | None = None) -> Args:
     return Args(policy=ns.policy or ["paper", "ramp"], suite=ns.suite, out=ns.out, front=ns.front,
                 front_scales=ns.front_scales, overwrite=ns.overwrite, trust_pickles=ns.trust_pickles,
                 shield=ns.shield)
-
-
-def make_policy(spec: str, trust_pickles: bool = False) -> tuple[Any, Any, dict[str, Any]]:
-    """(policy, env wrapper or None, the env arguments it acts under) for a policy spec."""
-    from baselines import OpenLoopRamp, PaperController
-
-    if spec == "paper":
-        return PaperController(), None, {}
-    scale = _time_scale(spec, "paper")
-    if scale is not None:
-        return PaperController(time_scale=scale), None, {}
-    if spec == "ramp":
-        return OpenLoopRamp(), None, {}
-    if spec.startswith("rllib:"):  # an RLlib checkpoint (agents/rllib.py; needs the ray extra)
-        from agents.rllib import load_policy
-
-        policy, env_kwargs = load_policy(spec.removeprefix("rllib:"), trust_pickles=trust_pickles)
-        return policy, None, env_kwargs
-    if Path(spec).is_dir():
-        from agents.loading import acting_env_kwargs, load_agent
-
-        policy, wrap, config = load_agent(spec, trust_pickles=trust_pickles)
-        return policy, wrap, acting_env_kwargs(config)
-    hint = f" (no folder {spec})" if ("/" in spec or Path(spec).exists()) else ""
-    raise ValueError(f"unknown policy {spec!r}{hint}: use paper, paper:time_scale=X, ramp, an agent folder "
-                     "or rllib:CHECKPOINT_DIR")
 
 
 def policy_labels(specs: list[str]) -> dict[str, str]:
@@ -246,7 +221,7 @@ def prepare(args: Args) -> tuple[list[str], dict[str, list[dict[str, Any]]], lis
 
 def _prepare_out(args: Args, inputs: list[Path]) -> None:
     """Check ``--out`` and clear it (with ``--overwrite``), keeping the run's ``inputs``; lock it."""
-    from agents.loading import check_clearable, check_out_folder, clear_folder, lock_folder
+    from agents.folder import check_clearable, check_out_folder, clear_folder, lock_folder
 
     out = Path(args.out)
     check_out_folder(out, "--out")
@@ -257,32 +232,6 @@ def _prepare_out(args: Args, inputs: list[Path]) -> None:
     lock_folder(out, "--out")  # held until main ends: a second run into the same --out is refused
     if any(out.iterdir()):
         clear_folder(out, "--out", keep=tuple(inputs))
-
-
-def _time_scale(spec: str, controller: str) -> float | None:
-    """The X of a ``controller:time_scale=X`` spec (None for another spec), else ``ValueError``."""
-    match = re.fullmatch(rf"{controller}:time_scale=(.*)", spec)
-    if not match:
-        return None
-    try:
-        scale = float(match.group(1))
-    except ValueError:
-        scale = math.nan
-    if not (math.isfinite(scale) and scale > 0):
-        raise ValueError(f"policy {spec!r}: time_scale must be a finite number > 0")
-    return scale
-
-
-def launch_policy(spec: str) -> Any:
-    """A fresh launch policy of a spec: ``launch`` or ``launch:time_scale=X``."""
-    from baselines import LaunchController
-
-    if spec == "launch":
-        return LaunchController()
-    scale = _time_scale(spec, "launch")
-    if scale is not None:
-        return LaunchController(time_scale=scale)
-    raise ValueError(f"policy {spec!r} does not drive launches: launch suites take launch or launch:time_scale=X")
 
 
 def run_launches(args: Args, suite_names: list[str], loaded: dict[str, list[dict[str, Any]]]) -> None:
@@ -310,7 +259,7 @@ def _fail(message: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    from agents.loading import unlock_folder
+    from agents.folder import unlock_folder
 
     args = parse_args(argv)
     try:

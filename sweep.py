@@ -7,7 +7,7 @@
 Each trial is one ``train.main([...])`` run with the flags of ``--train`` and the trial's values
 (``NAME=a,b,c`` grids; ``hp.KEY=...`` for a key of the hyperparameter preset; samplers
 ``uniform(lo,hi)``, ``loguniform(lo,hi)``, ``randint(lo,hi)``, ``choice(a,b)`` drawn
-``--num-samples`` times; see ``agents/ray_tune.py``), asking Tune for ``--cpus-per-trial`` CPUs
+``--num-samples`` times; see ``agents/integrations/ray_tune.py``), asking Tune for ``--cpus-per-trial`` CPUs
 (default 1). At the end it writes ``<out>/trials.csv`` and ``<out>/trials.md`` (every trial, best
 first by ``--metric``) and copies the best trial's agent folder to ``<out>/best/``:
 
@@ -19,14 +19,14 @@ with it, the sweep joins that cluster (``--num-cpus`` is then ignored).
 
 from __future__ import annotations
 
-import argparse
-import dataclasses
 import os
 import shlex
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from agents.flags import parse
 
 
 @dataclass
@@ -56,25 +56,12 @@ class Args:
     """Tune's experiment name (a folder under the storage)"""
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, argparse's exit status
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
 # Counts that must be at least this: flag -> lowest value.
 _AT_LEAST = {"num_samples": 1, "cpus_per_trial": 1, "max_concurrent": 0, "num_cpus": 0}
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
-    parser = _Parser(prog="sweep.py", description=__doc__, allow_abbrev=False,
-                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    for f in dataclasses.fields(Args):
-        flag = "--" + f.name.replace("_", "-")
-        if f.name == "space":
-            parser.add_argument(flag, action="append", default=[], metavar="NAME=VALUES")
-        else:
-            parser.add_argument(flag, type=type(f.default), default=f.default)
-    args = Args(**vars(parser.parse_args(argv)))
+    args, parser = parse(Args, argv, "sweep.py", __doc__, appended=("space",))
     if args.mode not in ("max", "min"):
         parser.error(f"--mode must be max or min, got {args.mode!r}")
     if not args.space:
@@ -91,7 +78,7 @@ def parse_args(argv: list[str] | None = None) -> Args:
 def main(argv: list[str] | None = None) -> None:
     import ray
 
-    from agents import ray_tune
+    from agents.integrations import ray_tune
 
     args = parse_args(argv)
     command = " ".join(["python sweep.py", *(shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))])

@@ -51,6 +51,8 @@ from typing import Any
 
 import numpy as np
 
+from agents.folder import AGENT_FILES, CONFIG_FILE, AgentFormatError, atomic_write_text, read_config
+from agents.sb3_loading import acting_env_kwargs, load_sb3_agent
 from ddct_gym import observation as ob
 from ddct_gym.params import DDCTParams, real_number
 from ddct_gym.rollout import PEDAL_BANDS, POWER_OFF_PEDAL
@@ -122,13 +124,11 @@ def load_experts(folders: dict[str, Path], trust_pickles: bool = False
     (``power_off``, ``power_on``, optionally ``power_off_first``), or an ``AgentFormatError`` when
     they cannot be gated: a kind that acts through an env wrapper, or experts that act under
     different env arguments."""
-    from agents.loading import AgentFormatError, acting_env_kwargs, load_agent
-
     policies, modes, configs = {}, {}, {}
     for name, sub in folders.items():
         if not sub.is_dir():
             raise AgentFormatError(f"{sub}: no such agent folder (a gated agent needs {POWER_OFF}/ and {POWER_ON}/)")
-        policy, wrap, config = load_agent(sub, trust_pickles)
+        policy, wrap, config = load_sb3_agent(sub, trust_pickles)
         if wrap is not None or config.get("agent") == GATED:
             raise AgentFormatError(f"{sub}: a gated agent's experts must act on the env directly (got the "
                                    f"{config.get('agent')!r} kind)")
@@ -143,8 +143,6 @@ def load_experts(folders: dict[str, Path], trust_pickles: bool = False
 def load_gated(folder: Path, config: dict[str, Any], trust_pickles: bool = False) -> tuple[GatedPolicy, None, dict]:
     """(policy, no wrapper, config) of a gated agent folder; the config holds the experts' own
     under ``experts``."""
-    from agents.loading import AgentFormatError
-
     try:
         pedal_below = check_pedal_below(config.get("pedal_below", PEDAL_BELOW))
         first_gear_ratio = check_ratio(config.get("first_gear_ratio", FIRST_GEAR_RATIO))
@@ -152,7 +150,7 @@ def load_gated(folder: Path, config: dict[str, Any], trust_pickles: bool = False
         first_pedal_below = check_first_pedal_below(config.get("first_pedal_below", pedal_below), pedal_below,
                                                     down_pedal_min)
     except ValueError as e:
-        raise AgentFormatError(f"{folder / 'config.json'}: {e}; fix the file") from None
+        raise AgentFormatError(f"{folder / CONFIG_FILE}: {e}; fix the file") from None
     names = [POWER_OFF, POWER_ON]
     names += [POWER_OFF_FIRST] if "first_gear_ratio" in config else []
     names += [POWER_ON_DOWN] if "down_pedal_min" in config else []
@@ -198,8 +196,6 @@ def write_gated(out: Path, power_off: Path, power_on: Path, pedal_below: float =
                 first_pedal_below: float | None = None) -> Path:
     """Write a gated agent folder at ``out`` (new or empty) from the expert folders, copied in, and
     check it by loading it."""
-    from agents.loading import CONFIG_FILE, NORMALIZATION_FILE, POLICY_FILE, atomic_write_text, load_agent, read_config
-
     pedal_below = check_pedal_below(pedal_below)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise ValueError(f"{out}: exists and is not an empty folder; choose a new one")
@@ -219,13 +215,13 @@ def write_gated(out: Path, power_off: Path, power_on: Path, pedal_below: float =
     out.mkdir(parents=True, exist_ok=True)
     for name, src in folders.items():
         (out / name).mkdir()
-        for file in (CONFIG_FILE, POLICY_FILE, NORMALIZATION_FILE):
+        for file in AGENT_FILES:
             if (src / file).is_file():
                 shutil.copyfile(src / file, out / name / file)
     config = {"agent": GATED, "pedal_below": pedal_below, **extra,
               "algo": read_config(power_on / CONFIG_FILE).get("algo"), "env_kwargs": {"action_mode": action_mode}}
     atomic_write_text(out / CONFIG_FILE, json.dumps(config, indent=1))
-    load_agent(out)
+    load_gated(out, read_config(out / CONFIG_FILE))
     return out
 
 

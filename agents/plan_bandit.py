@@ -3,7 +3,7 @@
 Learned inside a 10 ms-step env (the ``plan+residual`` kind), the plan is one decision in a
 shift of ~60 steps, and PPO learns it from an advantage that the other steps' exploration
 blurs; in our runs it settles on plans far from the best ones (``python -m
-agents.plan_effect``). The plan alone is a contextual bandit, and ``PlanBanditVectorEnv``
+analysis.plan_effect``). The plan alone is a contextual bandit, and ``PlanBanditVectorEnv``
 poses it as one on the plan layer (``agents.plan.PlanVectorEnv``): one step of it is one whole
 shift.
 

@@ -23,6 +23,7 @@ start.
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -53,7 +54,7 @@ def load(path: Path, flag_names: tuple[str, ...]) -> Recipe:
     """The recipe in ``path``, checked: its keys, stage names, flags (among ``flag_names``, not
     one the recipe sets), ``init_from`` stages defined earlier, checkpoints and the gate's roles.
     Raises ``ValueError`` naming the file and the key."""
-    from agents.loading import read_yaml
+    from agents.folder import read_yaml
 
     data = read_yaml(path, "recipe")
     if not isinstance(data, dict) or set(data) - {"stages", "gated"} or not isinstance(data.get("stages"), dict):
@@ -113,3 +114,43 @@ def stage_argv(stage: Stage, agents: dict[str, Path], out: Path) -> list[str]:
 def expert(value: str, agents: dict[str, Path]) -> Path:
     """A gate role's agent: a stage's, or the folder named."""
     return agents[value] if value in agents else Path(value)
+
+
+def run(path: Path, out: Path, train_stage: Any) -> Path:
+    """Every stage of the recipe in ``path`` in order, each ``train_stage(argv)`` (train.py's
+    command line of the stage, into ``OUT/stages/<name>``; a finished one is kept), then the
+    agent into ``OUT/agent``; the agent folder. ``ValueError`` naming the file or stage."""
+    from agents.config import Args
+    from agents.folder import CONFIG_FILE, copy_agent
+    from agents.gated import write_gated
+    from agents.sb3_loading import export_checkpoint
+    from agents.training import finished
+
+    plan = load(path, tuple(f.name for f in dataclasses.fields(Args)))
+    agent = out / "agent"
+    if agent.exists():
+        raise ValueError(f"--out {out}: its agent folder {agent} exists already; choose another --out")
+    agents: dict[str, Path] = {}
+    for stage in plan.stages:
+        run_dir = out / "stages" / stage.name
+        if not finished(run_dir):
+            train_stage(stage_argv(stage, agents, run_dir) + (["--overwrite"] if run_dir.exists() else []))
+        agents[stage.name] = run_dir
+        if stage.checkpoint is not None:
+            chosen = run_dir.with_name(f"{stage.name}_at_{stage.checkpoint}")
+            if not (chosen / CONFIG_FILE).is_file():
+                try:
+                    export_checkpoint(run_dir, stage.checkpoint, chosen)
+                except ValueError as e:
+                    raise ValueError(f"{path}: stage {stage.name!r}: {e}") from None
+            agents[stage.name] = chosen
+    if plan.gate:
+        experts = {role: expert(value, agents) for role, value in plan.gate.items()}
+        try:
+            write_gated(agent, **experts, **plan.gate_settings)
+        except ValueError as e:
+            raise ValueError(f"{path}: gated: {e}") from None
+    else:
+        agent.mkdir(parents=True)
+        copy_agent(agents[plan.stages[-1].name], agent)
+    return agent

@@ -733,7 +733,7 @@ def controller_front(scenarios: Sequence[dict[str, Any]], env_kwargs: dict[str, 
     """The paper controller's front on ``scenarios``, run as ``ddct_gym.rollout.rollout`` runs
     them: mean peak jerk (m/s^3) and mean friction work (J) at each setting of
     ``FRONT_TIME_SCALES``, the curve learned agents are judged against (``evaluate.py --front``,
-    train.py's validation, ``agents.front_curve``; ``ddct_gym.metrics.front_work`` interpolates it)."""
+    train.py's validation, ``analysis.front_curve``; ``ddct_gym.metrics.front_work`` interpolates it)."""
     runs = [r.metrics for r in controller_sweep(scenarios, env_kwargs).values()]
     return np.array([m["peak_jerk"].mean() for m in runs]), np.array([m["friction_work"].mean() for m in runs])
 

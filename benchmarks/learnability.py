@@ -28,9 +28,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # train.py sits at the top of the checkout
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the checkout's packages
 import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
-import train
+from agents import config as agent_config
+from agents import sb3_loading
 from ddct_gym.env import TASK_KWARGS
 from ddct_gym.sb3 import SB3VecEnv
 
@@ -52,13 +53,13 @@ def learn_level(level: int, max_steps: int, seed: int, window: int, action_mode:
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    hp = train.load_hyperparams(train.parse_args(["--agent", "plain"]))
+    hp = agent_config.load_hyperparams(agent_config.parse_args(["--agent", "plain"]))
     for key in ("env_kwargs", "n_timesteps"):
         hp.pop(key, None)
     n_envs = int(hp.pop("n_envs"))
     normalize = hp.pop("normalize")
     policy = hp.pop("policy")
-    hp["policy_kwargs"] = train.policy_kwargs_for_sb3(hp["policy_kwargs"])
+    hp["policy_kwargs"] = sb3_loading.policy_kwargs_for_sb3(hp["policy_kwargs"])
     weights = dict(TASK_KWARGS["reward_weights"])
     for name, value in (("progress", progress), ("progress_discount", progress_discount),
                         ("comfort_peak", comfort_peak)):

@@ -18,8 +18,11 @@ import numpy as np
 import pytest
 import torch
 
-from agents import loading
-from agents.loading import AgentFormatError, Normalization, RunningStats, load_agent
+from agents import config as agent_config
+from agents import folder, loading, sb3_loading
+from agents.folder import AgentFormatError
+from agents.loading import load_agent
+from agents.sb3_loading import Normalization, RunningStats
 
 
 class _Touch:
@@ -30,6 +33,8 @@ class _Touch:
 
     def __reduce__(self):
         return (open, (self.path, "w"))
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def payload(path: Path) -> bytes:
@@ -50,9 +55,9 @@ def make_agent(folder: Path, *, algo: str = "ppo", norm_obs: bool = False, seed:
                               "normalize": {"norm_obs": norm_obs, "norm_reward": False}}, **config_extra}
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "config.json").write_text(json.dumps(config))
-    obs_space, action_space = loading.agent_spaces(config)
+    obs_space, action_space = sb3_loading.agent_spaces(config)
     torch.manual_seed(seed)
-    policy = loading.build_policy(config, obs_space, action_space)
+    policy = sb3_loading.build_policy(config, obs_space, action_space)
     torch.save(policy.state_dict(), folder / "policy.pth")
     if norm_obs:
         n = obs_space.shape[0]
@@ -109,7 +114,7 @@ def test_rl_zoo_folder_is_refused_unless_trusted(tmp_path):
 def test_rl_zoo_saved_hyperparameters_give_the_action_mode_and_run_no_code(tmp_path):
     """rl-zoo3's config.yml (an OrderedDict under a Python tag) is read as data: its env_kwargs
     set the run's action mode over the registered task's; any other Python tag is refused unrun."""
-    from agents.loading import _zoo_config
+    from agents.sb3_loading import _zoo_config
 
     run = tmp_path / "logs" / "ppo" / "DDCTShift-v0_1"
     (run / "DDCTShift-v0").mkdir(parents=True)
@@ -137,7 +142,7 @@ def test_crafted_policy_weights_are_refused(tmp_path):
 
 
 def test_checkpoint_loading_reads_the_safe_siblings_only(tmp_path):
-    """agents.front_curve hands load_model SB3's checkpoint names (zip, pkl)."""
+    """analysis.front_curve hands load_model SB3's checkpoint names (zip, pkl)."""
     run = tmp_path / "run"
     config = make_agent(run)
     ckpt = run / "checkpoints"
@@ -145,9 +150,10 @@ def test_checkpoint_loading_reads_the_safe_siblings_only(tmp_path):
     crafted_model_zip(ckpt / "ppo_64_steps.zip", tmp_path / "from_zip")
     (ckpt / "ppo_vecnormalize_64_steps.pkl").write_bytes(payload(tmp_path / "from_pkl"))
     with pytest.raises(AgentFormatError, match="legacy SB3 checkpoint"):
-        loading.load_model(ckpt / "ppo_64_steps.zip", ckpt / "ppo_vecnormalize_64_steps.pkl", config, run)
+        sb3_loading.load_model(ckpt / "ppo_64_steps.zip", ckpt / "ppo_vecnormalize_64_steps.pkl", config, run)
     (ckpt / "ppo_64_steps.pth").write_bytes((run / "policy.pth").read_bytes())
-    policy, _, _ = loading.load_model(ckpt / "ppo_64_steps.zip", ckpt / "ppo_vecnormalize_64_steps.pkl", config, run)
+    policy, _, _ = sb3_loading.load_model(ckpt / "ppo_64_steps.zip", ckpt / "ppo_vecnormalize_64_steps.pkl", config,
+                                          run)
     assert policy.predict(np.zeros((1, 18), dtype=np.float32))[0].shape == (1, 3)
     assert not (tmp_path / "from_zip").exists() and not (tmp_path / "from_pkl").exists()
 
@@ -231,19 +237,17 @@ def test_escape_payload_is_live_under_restricted_eval(tmp_path):
 
 
 def _args_with(tmp_path, policy_kwargs: str):
-    import train
-
     path = tmp_path / "evil.yml"
     path.write_text("DDCTShift-v0:\n  policy: MlpPolicy\n  normalize: \"{'norm_obs': False}\"\n"
                     f"  policy_kwargs: {json.dumps(policy_kwargs)}\n")
-    return train, train.parse_args(["--hyperparams", str(path), "--out", str(tmp_path / "out")]), path
+    return agent_config.parse_args(["--hyperparams", str(path), "--out", str(tmp_path / "out")]), path
 
 
 def test_crafted_policy_kwargs_are_refused_naming_the_file(tmp_path):
     sentinel = tmp_path / "sentinel"
-    train, args, path = _args_with(tmp_path, ESCAPE.format(path=str(sentinel)))
+    args, path = _args_with(tmp_path, ESCAPE.format(path=str(sentinel)))
     with pytest.raises(ValueError, match=re.escape(f"{path}: policy_kwargs")):
-        train.load_hyperparams(args)
+        agent_config.load_hyperparams(args)
     assert not sentinel.exists()
 
 
@@ -251,35 +255,32 @@ def test_crafted_policy_kwargs_are_refused_naming_the_file(tmp_path):
                                   "dict(net_arch=lambda: 1)", "dict(**{'a': 1})", "dict(x=open)",
                                   "dict(net_arch=nn.ReLU)", "[1, 2]", "dict(a=1"])
 def test_only_whitelisted_policy_kwargs_parse(text):
-    import train
 
     with pytest.raises(ValueError, match=r"my\.yml: policy_kwargs"):
-        train.parse_policy_kwargs(text, "my.yml")
+        agent_config.parse_policy_kwargs(text, "my.yml")
 
 
 def test_policy_kwargs_parse_into_json_data():
     import torch.nn as nn
 
-    import train
 
-    kwargs = train.parse_policy_kwargs("dict(net_arch=dict(pi=[128, 128], vf=[128, 128]), log_std_init=-1.0, "
+    kwargs = agent_config.parse_policy_kwargs("dict(net_arch=dict(pi=[128, 128], vf=[128, 128]), log_std_init=-1.0, "
                                        "activation_fn=nn.ReLU, ortho_init=False, optimizer_kwargs={'eps': 1e-5})",
                                        "x.yml")
     assert kwargs == {"net_arch": {"pi": [128, 128], "vf": [128, 128]}, "log_std_init": -1.0,
                       "activation_fn": "ReLU", "ortho_init": False, "optimizer_kwargs": {"eps": 1e-5}}
-    assert loading.policy_kwargs_for_sb3(kwargs)["activation_fn"] is nn.ReLU
-    assert train.parse_policy_kwargs("dict(activation_fn=torch.nn.Tanh)", "x.yml") == {"activation_fn": "Tanh"}
+    assert sb3_loading.policy_kwargs_for_sb3(kwargs)["activation_fn"] is nn.ReLU
+    assert agent_config.parse_policy_kwargs("dict(activation_fn=torch.nn.Tanh)", "x.yml") == {"activation_fn": "Tanh"}
 
 
 def test_shipped_hyperparameter_files_all_parse():
-    import train
 
-    files = sorted((Path(train.__file__).parent / "agents" / "hyperparams").glob("*.yml"))
+    files = sorted((ROOT / "agents" / "hyperparams").glob("*.yml"))
     assert files
     for path in files:
         algo = path.stem.split("_")[0]
-        args = train.parse_args(["--hyperparams", str(path), "--algo", algo, "--out", "/nonexistent"])
-        hp = train.load_hyperparams(args)
+        args = agent_config.parse_args(["--hyperparams", str(path), "--algo", algo, "--out", "/nonexistent"])
+        hp = agent_config.load_hyperparams(args)
         assert isinstance(hp.get("policy_kwargs", {}), dict) and json.loads(json.dumps(hp)) == hp, path
 
 
@@ -293,26 +294,25 @@ def test_shipped_hyperparameter_files_all_parse():
     ("  policy_kwargs: {activation_fn: Softmax}\n", "activation_fn 'Softmax'"),
 ])
 def test_malformed_hyperparameter_files_name_the_file(tmp_path, body, message):
-    import train
 
     path = tmp_path / "bad.yml"
     path.write_text("DDCTShift-v0:\n  policy: MlpPolicy\n" + body)
     with pytest.raises(ValueError, match=message) as err:
-        train.load_hyperparams(train.parse_args(["--hyperparams", str(path), "--out", str(tmp_path / "out")]))
+        agent_config.load_hyperparams(agent_config.parse_args(["--hyperparams", str(path), "--out",
+                                                               str(tmp_path / "out")]))
     assert str(path) in str(err.value)
 
 
 def test_unparsable_yaml_names_the_file(tmp_path):
-    import train
 
     path = tmp_path / "broken.yml"
     path.write_text("DDCTShift-v0: [unclosed\n")
-    args = train.parse_args(["--hyperparams", str(path), "--out", str(tmp_path / "out")])
+    args = agent_config.parse_args(["--hyperparams", str(path), "--out", str(tmp_path / "out")])
     with pytest.raises(ValueError, match=re.escape(f"{path}: not valid YAML")):
-        train.load_hyperparams(args)
+        agent_config.load_hyperparams(args)
     path.write_text("Other-v0: {}\n")
     with pytest.raises(ValueError, match="needs a 'DDCTShift-v0:' mapping"):
-        train.load_hyperparams(args)
+        agent_config.load_hyperparams(args)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -326,9 +326,9 @@ def test_clear_folder_refuses_folders_whose_loss_hurts(tmp_path, monkeypatch):
     (out / "g").write_text("y")
     monkeypatch.chdir(out / "sub")
     with pytest.raises(ValueError, match="current directory"):
-        loading.clear_folder(out, "--out")
+        folder.clear_folder(out, "--out")
     monkeypatch.chdir(tmp_path)
     with pytest.raises(ValueError, match="an input of this command"):
-        loading.clear_folder(out, "--out", keep=(out / "sub" / "f",))
-    loading.clear_folder(out, "--out")
+        folder.clear_folder(out, "--out", keep=(out / "sub" / "f",))
+    folder.clear_folder(out, "--out")
     assert out.is_dir() and not any(out.iterdir())

@@ -302,7 +302,8 @@ def test_agent_kinds_and_their_settings():
 
 
 def test_flag_style_configs_are_read_into_the_kinds():
-    from agents.loading import AgentFormatError, normalized_config
+    from agents.folder import AgentFormatError
+    from agents.sb3_loading import normalized_config
 
     base = {"algo": "ppo", "env_kwargs": {}}
     cases = [({}, "plain", None, None), ({"residual": False, "agent": "scratch"}, "scratch", None, None),

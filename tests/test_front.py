@@ -32,7 +32,7 @@ def test_sweep_points_in_any_order_and_shape_errors():
 def test_hard_shifts_names_the_breakaway_shift_and_not_the_easy_one():
     """A power-on 4-3 downshift at pedal 0.9 with mu_static 26 % above mu_kinetic stays above
     10 m/s^3 at every time_scale; with mu_static = mu_kinetic the controller brings it below."""
-    from agents import hard_shifts
+    from analysis import hard_shifts
 
     scenarios = [suites.load("standard")[0], suites.load("robust_wide")[111]]
     hard, lowest = hard_shifts.hard_shifts(scenarios, [])

@@ -8,12 +8,14 @@ import numpy as np
 import pytest
 import torch
 
+from agents.folder import AgentFormatError
 from agents.gated import FIRST_GEAR_RATIO, PEDAL, RATIO_NEW, RATIO_OLD, GatedPolicy, write_gated
-from agents.loading import AgentFormatError, acting_env_kwargs, load_agent
+from agents.loading import load_agent
+from agents.policies import make_policy
+from agents.sb3_loading import acting_env_kwargs
 from ddct_gym import observation as ob
 from ddct_gym.env import DDCTShiftVectorEnv
 from ddct_gym.params import DDCTParams
-from evaluate import make_policy
 
 PRETRAINED = Path(__file__).parents[1] / "agents" / "pretrained"
 SCRATCH, PLAN = PRETRAINED / "ppo_scratch", PRETRAINED / "ppo_plan"

@@ -14,6 +14,11 @@ from test_agent_loading_safety import make_agent
 
 import evaluate
 import train
+from agents import config as agent_config
+from agents import training
+from agents.folder import RunFolder
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _error(capsys, call, *args) -> str:
@@ -54,7 +59,7 @@ def test_overwrite_never_clears_a_suite_file_it_reads(tmp_path, capsys):
 def test_train_overwrite_never_clears_the_init_from_folder(tmp_path, capsys):
     start = tmp_path / "o" / "start"
     make_agent(start)
-    err = _error(capsys, train.parse_args, ["--agent", "plain", "--init-from", str(start), "--out",
+    err = _error(capsys, agent_config.parse_args, ["--agent", "plain", "--init-from", str(start), "--out",
                                             str(tmp_path / "o"), "--overwrite"])
     assert err.startswith("train.py: error: --out") and str(start) in err and "an input" in err
     assert (start / "policy.pth").exists()
@@ -63,9 +68,9 @@ def test_train_overwrite_never_clears_the_init_from_folder(tmp_path, capsys):
 def test_train_overwrite_never_clears_its_hyperparameter_file(tmp_path, capsys):
     hp = tmp_path / "o" / "hp.yml"
     hp.parent.mkdir()
-    hp.write_text(train.preset_path("ppo", "plain").read_text())
-    err = _error(capsys, train.parse_args, ["--agent", "plain", "--hyperparams", str(hp), "--out", str(hp.parent),
-                                            "--overwrite"])
+    hp.write_text(agent_config.preset_path("ppo", "plain").read_text())
+    err = _error(capsys, agent_config.parse_args, ["--agent", "plain", "--hyperparams", str(hp), "--out",
+                                                   str(hp.parent), "--overwrite"])
     assert str(hp) in err and hp.exists()
 
 
@@ -93,14 +98,14 @@ def test_an_out_below_a_file_is_a_one_line_error(tmp_path, capsys, tool):
     if tool == "evaluate":
         err = _error(capsys, evaluate.main, ["--policy", "ramp", "--suite", "paper", "--out", out])
     else:
-        err = _error(capsys, train.parse_args, ["--out", out])
+        err = _error(capsys, agent_config.parse_args, ["--out", out])
     assert f"--out {out} lies below the file {afile}" in err
     assert Path(afile).read_text() == "x"
 
 
 # ------------------------------------------------------------------------------- RLlib checkpoints
 def make_rllib_checkpoint(folder: Path, hiddens: tuple[int, ...] = (8, 8)) -> dict:
-    """A checkpoint folder as python -m agents.rllib writes it (random weights, no training)."""
+    """A checkpoint folder as python -m agents.integrations.rllib writes it (random weights, no training)."""
     import dataclasses
 
     import torch
@@ -109,7 +114,7 @@ def make_rllib_checkpoint(folder: Path, hiddens: tuple[int, ...] = (8, 8)) -> di
     from ray.rllib.algorithms.ppo.torch.default_ppo_torch_rl_module import DefaultPPOTorchRLModule
     from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
 
-    from agents.rllib import META_FILE, POLICY_WEIGHTS
+    from agents.integrations.rllib import META_FILE, POLICY_WEIGHTS
     from ddct_gym.env import ACTION_SPACE, observation_space
 
     model_config = {"fcnet_hiddens": list(hiddens), "fcnet_activation": "tanh", "vf_share_layers": False}
@@ -126,7 +131,7 @@ def make_rllib_checkpoint(folder: Path, hiddens: tuple[int, ...] = (8, 8)) -> di
 def test_an_intact_rllib_checkpoint_loads_and_acts(tmp_path):
     import numpy as np
 
-    from agents.rllib import load_policy
+    from agents.integrations.rllib import load_policy
 
     make_rllib_checkpoint(tmp_path / "ckpt")
     policy, acting = load_policy(tmp_path / "ckpt")
@@ -157,7 +162,7 @@ def _broken_weights(kind: str, path: Path, sentinel: Path) -> None:
 
 @pytest.mark.parametrize("kind", ["empty", "missing", "renamed", "shape", "pickle"])
 def test_broken_rllib_weights_are_an_error_naming_the_file(tmp_path, kind):
-    from agents.rllib import POLICY_WEIGHTS, load_policy
+    from agents.integrations.rllib import POLICY_WEIGHTS, load_policy
 
     make_rllib_checkpoint(tmp_path / "ckpt")
     weights = tmp_path / "ckpt" / POLICY_WEIGHTS
@@ -177,7 +182,7 @@ def test_broken_rllib_weights_are_an_error_naming_the_file(tmp_path, kind):
 def test_broken_rllib_metadata_is_an_error_naming_the_file_and_key(tmp_path, change, message):
     import time
 
-    from agents.rllib import META_FILE, load_policy
+    from agents.integrations.rllib import META_FILE, load_policy
 
     meta = make_rllib_checkpoint(tmp_path / "ckpt")
     change(meta)
@@ -189,7 +194,7 @@ def test_broken_rllib_metadata_is_an_error_naming_the_file_and_key(tmp_path, cha
 
 
 def test_rllib_metadata_that_is_not_json_names_the_file(tmp_path, capsys):
-    from agents.rllib import META_FILE
+    from agents.integrations.rllib import META_FILE
 
     make_rllib_checkpoint(tmp_path / "ckpt")
     (tmp_path / "ckpt" / META_FILE).write_text("{not json")
@@ -203,7 +208,8 @@ def test_rllib_metadata_that_is_not_json_names_the_file(tmp_path, capsys):
                                         ("gamma", 1.5), ("clip_reward", float("inf")), ("clip_obs", "5"),
                                         ("clip_obs", True)])
 def test_normalization_settings_are_validated_at_load(tmp_path, key, value):
-    from agents.loading import AgentFormatError, load_agent
+    from agents.folder import AgentFormatError
+    from agents.loading import load_agent
 
     agent = tmp_path / "agent"
     make_agent(agent, norm_obs=True)
@@ -219,9 +225,10 @@ def test_init_from_validates_the_normalization_file_too(tmp_path, capsys):
     make_agent(start, norm_obs=True)
     path = start / "normalization.json"
     path.write_text(json.dumps({**json.loads(path.read_text()), "gamma": float("nan")}))
-    spec = train.AgentSpec("plain")
-    err = _error(capsys, train.init_source, start, "ppo", spec, "absolute")
-    assert f"--init-from {start}: {path}: gamma must be a finite number" in err
+    cfg = agent_config.RunConfig.build(agent_config.parse_args(["--agent", "plain", "--action-mode", "absolute",
+                                                                "--out", str(tmp_path / "out")]))
+    with pytest.raises(training.RunError, match=re.escape(f"--init-from {start}: {path}: gamma must be a finite")):
+        training.init_source(start, cfg)
 
 
 @pytest.mark.parametrize("flags, differs", [(["--agent", "residual"], "agent kind 'scratch' (this run: 'residual')"),
@@ -229,7 +236,7 @@ def test_init_from_validates_the_normalization_file_too(tmp_path, capsys):
                                             (["--agent", "scratch", "--action-mode", "absolute"],
                                              "action_mode 'shift' (this run: 'absolute')")])
 def test_init_from_refuses_an_agent_whose_observations_mean_other_things(tmp_path, capsys, flags, differs):
-    shipped = Path(train.__file__).parent / "agents" / "pretrained" / "ppo_scratch"
+    shipped = ROOT / "agents" / "pretrained" / "ppo_scratch"
     err = _error(capsys, train.main, [*flags, "--init-from", str(shipped), "--out", str(tmp_path / "o"),
                                       "--total-timesteps", "64", "--no-progress-bar"])
     assert f"--init-from {shipped}" in err and differs in err
@@ -263,7 +270,7 @@ def test_a_local_file_named_like_a_shipped_suite_is_ambiguous(tmp_path, capsys, 
 
 
 def test_duplicate_json_keys_are_refused(tmp_path):
-    from agents.loading import AgentFormatError, read_config
+    from agents.folder import AgentFormatError, read_config
 
     path = tmp_path / "config.json"
     path.write_text('{"agent": "gated", "pedal_below": 0.1, "pedal_below": 0.9}')
@@ -275,7 +282,7 @@ def test_duplicate_json_keys_are_refused(tmp_path):
 @pytest.mark.parametrize("algo, net_arch", [("ppo", [3000, 3000, 3000, 3000]), ("ppo", {"pi": [16, 16], "vf": [4096]}),
                                             ("sac", [4096] * 24)])
 def test_a_net_arch_that_does_not_fit_the_weights_is_refused_before_building(tmp_path, algo, net_arch, monkeypatch):
-    from agents import loading
+    from agents import folder, loading, sb3_loading
 
     agent = tmp_path / "agent"
     make_agent(agent, algo=algo)
@@ -286,8 +293,8 @@ def test_a_net_arch_that_does_not_fit_the_weights_is_refused_before_building(tmp
     def never(*args, **kwargs):
         raise AssertionError("the policy was built before its architecture was checked")
 
-    monkeypatch.setattr(loading, "build_policy", never)
-    with pytest.raises(loading.AgentFormatError, match=r"policy_kwargs\.net_arch asks for") as e:
+    monkeypatch.setattr(sb3_loading, "build_policy", never)
+    with pytest.raises(folder.AgentFormatError, match=r"policy_kwargs\.net_arch asks for") as e:
         loading.load_agent(agent)
     assert str(agent / "policy.pth") in str(e.value) and "[16, 16]" in str(e.value)
 
@@ -346,7 +353,7 @@ def test_resume_refuses_args_of_the_wrong_type(run_copy, capsys, key, value):
     config = json.loads(path.read_text())
     config["args"][key] = value
     path.write_text(json.dumps(config))
-    err = _error(capsys, train.parse_args, ["--resume", str(run_copy), "--total-timesteps", "2048"])
+    err = _error(capsys, agent_config.parse_args, ["--resume", str(run_copy), "--total-timesteps", "2048"])
     assert f"{path}: args.{key} is {value!r}" in err
 
 
@@ -356,7 +363,7 @@ def test_resume_names_a_truncated_training_state_and_the_newest_intact_save(run_
     err = _error(capsys, train.main, ["--resume", str(run_copy), "--total-timesteps", "2048", "--no-progress-bar"])
     assert f"{state} is truncated" in err and "checkpoints/ppo_1024_steps.pth at 1024 steps" in err
     state.unlink()  # as the message says: then the checkpoint is the latest save
-    assert train.latest_save(run_copy, "ppo")[0] == 1024
+    assert RunFolder(run_copy).latest_save("ppo")[0] == 1024
 
 
 @pytest.mark.parametrize("key, value", [("hyperparams", ["a"]), ("env_kwargs", "shift"), ("hyperparams", 3)])
@@ -370,7 +377,7 @@ def test_config_sections_of_the_wrong_type_are_one_line_errors(tmp_path, capsys,
 
 
 # ------------------------------------------------------------------------------- gated configs, checkpoint export
-GATED = Path(train.__file__).parent / "agents" / "pretrained" / "ppo_gated"
+GATED = ROOT / "agents" / "pretrained" / "ppo_gated"
 
 
 def _gated_copy(tmp_path: Path, text: str) -> Path:
@@ -386,7 +393,8 @@ def _gated_copy(tmp_path: Path, text: str) -> Path:
     ('{"agent": "gated", "pedal_below": 0.1, "pedal_below": 0.9, "algo": "ppo"}', "['pedal_below'] given twice"),
 ])
 def test_gated_configs_refuse_duplicate_keys_and_absurd_ratios(tmp_path, text, message):
-    from agents.loading import AgentFormatError, load_agent
+    from agents.folder import AgentFormatError
+    from agents.loading import load_agent
 
     folder = _gated_copy(tmp_path, text)
     with pytest.raises(AgentFormatError, match=re.escape(message)) as e:
@@ -459,7 +467,7 @@ def test_sweep_inputs_are_checked_before_ray_starts(tmp_path, capsys, no_ray_sta
 
 
 def test_sweep_base_flags_are_not_checked_against_train_py_default_out(tmp_path, monkeypatch):
-    from agents import ray_tune
+    from agents.integrations import ray_tune
 
     monkeypatch.chdir(tmp_path)
     (tmp_path / "runs" / "agent").mkdir(parents=True)
@@ -468,7 +476,7 @@ def test_sweep_base_flags_are_not_checked_against_train_py_default_out(tmp_path,
 
 
 def test_a_reused_sweep_out_and_an_existing_best_are_refused(tmp_path, capsys, no_ray_start):
-    from agents import ray_tune
+    from agents.integrations import ray_tune
 
     (tmp_path / "sweep" / "best").mkdir(parents=True)
     (tmp_path / "sweep" / "best" / "policy.pth").write_text("an earlier sweep's best")

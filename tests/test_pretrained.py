@@ -5,7 +5,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.loading import acting_env_kwargs, load_agent
+from agents.loading import load_agent
+from agents.sb3_loading import acting_env_kwargs
 from ddct_gym import suites
 from ddct_gym.rollout import rollout
 

@@ -1,5 +1,5 @@
-"""Ray Tune sweeps of train.py and RLlib PPO on the native vector env (agents/ray_tune.py,
-agents/rllib.py, sweep.py), on a local Ray instance of 2 CPUs that the tests start.
+"""Ray Tune sweeps of train.py and RLlib PPO on the native vector env (agents/integrations/ray_tune.py,
+agents/integrations/rllib.py, sweep.py), on a local Ray instance of 2 CPUs that the tests start.
 
 The tests that need Ray skip when it is not installed (``pip install -e '.[ray]'``); the ones that
 check that the rest of the project does without it run everywhere.
@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 import ddct_gym  # noqa: F401
-from agents.rllib import NextStepAutoreset, make_env
+from agents.integrations.rllib import NextStepAutoreset, make_env
 
 pytestmark = pytest.mark.slow  # Ray Tune and RLlib start a cluster
 ROOT = Path(__file__).resolve().parents[1]
@@ -41,7 +41,7 @@ def _imports_ray(path: Path) -> bool:
 def test_the_env_baselines_and_train_py_never_import_ray():
     files = [ROOT / "train.py", *(p for pkg in NO_RAY_PACKAGES for p in (ROOT / pkg).rglob("*.py"))]
     assert [str(p.relative_to(ROOT)) for p in files if _imports_ray(p)] == []
-    modules = ["train", "evaluate", "agents.rllib", "agents.ray_tune"]
+    modules = ["train", "evaluate", "agents.integrations.rllib", "agents.integrations.ray_tune"]
     for pkg in NO_RAY_PACKAGES:
         modules += [pkg, *(m.name for m in pkgutil.walk_packages([str(ROOT / pkg)], prefix=pkg + "."))]
     code = ("import sys; sys.modules['ray'] = None\n"
@@ -92,7 +92,7 @@ def ray_local():
 
 @needs_ray
 def test_search_space_entries_are_checked():
-    from agents import ray_tune
+    from agents.integrations import ray_tune
 
     space = ray_tune.parse_space(["seed=1,2", "hp.learning_rate=loguniform(1e-5,1e-3)", "randomize=true,false"])
     assert space["train"]["seed"] == {"grid_search": [1, 2]}
@@ -109,7 +109,7 @@ def test_search_space_entries_are_checked():
 @needs_ray
 def test_a_two_trial_sweep_writes_its_table_and_best_agent_which_evaluates(ray_local, tmp_path):
     import evaluate
-    from agents import ray_tune
+    from agents.integrations import ray_tune
 
     out = tmp_path / "sweep"
     space = ray_tune.parse_space(["seed=1,2"])
@@ -133,7 +133,7 @@ def test_a_two_trial_sweep_writes_its_table_and_best_agent_which_evaluates(ray_l
 @needs_ray
 def test_rllib_ppo_on_the_native_vector_env_and_its_checkpoint_evaluates(ray_local, tmp_path, capsys):
     import evaluate
-    from agents import rllib
+    from agents.integrations import rllib
 
     ckpt = tmp_path / "rllib"
     args = rllib.Args(out=str(ckpt), total_timesteps=1024, num_env_runners=1, num_envs_per_env_runner=8,
@@ -152,7 +152,7 @@ def test_rllib_ppo_on_the_native_vector_env_and_its_checkpoint_evaluates(ray_loc
     # The pickle-free copy of the weights acts as RLlib's own checkpoint of the module does.
     from ray.rllib.core.rl_module.rl_module import RLModule
 
-    from agents.rllib import RLlibPolicy
+    from agents.integrations.rllib import RLlibPolicy
 
     module = RLModule.from_checkpoint(ckpt / "learner_group" / "learner" / "rl_module" / rllib.MODULE_ID)
     np.testing.assert_allclose(RLlibPolicy(module, {}).predict(obs)[0], action, atol=1e-6)

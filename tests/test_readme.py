@@ -12,7 +12,7 @@ from pathlib import Path
 
 import yaml
 
-from train import parse_policy_kwargs
+from agents.config import parse_policy_kwargs
 
 ROOT = Path(__file__).resolve().parents[1]
 BLOCKS = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), flags=re.S)

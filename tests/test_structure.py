@@ -76,7 +76,8 @@ def test_each_name_is_defined_once(name, home):
 
 
 def test_the_users_of_the_constants_hold_the_single_definitions():
-    from agents import front_curve, shaping
+    from agents import shaping
+    from analysis import front_curve
     from baselines import observations
     from ddct_gym import env, metrics
 

@@ -11,9 +11,15 @@ import numpy as np
 import pytest
 
 import train
+from agents import config as agent_config
+from agents import folder, training
+from agents import validation as agent_validation
+from agents.folder import RunFolder
 from agents.loading import load_agent
 from ddct_gym import suites
+from ddct_gym.env import TASK_KWARGS, RewardWeights
 from ddct_gym.rollout import rollout
+from ddct_gym.scenarios import SHIFTS
 
 
 def smoke_train(out, *flags, steps=1024, n_envs=8, eval_freq=0, checkpoint_freq=0):
@@ -54,7 +60,7 @@ def test_ppo_smoke_run_writes_an_agent_folder(ppo_run):
 def test_saved_agent_reloads_with_identical_deterministic_predictions(ppo_run):
     from stable_baselines3 import PPO
 
-    from agents.loading import acting_env_kwargs
+    from agents.sb3_loading import acting_env_kwargs
 
     policy, wrap, config = load_agent(ppo_run)
     assert wrap is None and config["env_kwargs"]["action_mode"] == "shift"  # the default agent, scratch
@@ -88,12 +94,12 @@ def test_resume_continues_the_run_with_its_own_flags(ppo_run, tmp_path):
 
 @pytest.mark.slow
 def test_resume_refuses_flags_that_contradict_the_run(ppo_run, capsys):
-    args = train.parse_args(["--resume", str(ppo_run), "--algo", "ppo", "--total-timesteps", "9999"])
+    args = agent_config.parse_args(["--resume", str(ppo_run), "--algo", "ppo", "--total-timesteps", "9999"])
     assert args.shifts == "1-2,2-1" and args.n_envs == 8 and args.total_timesteps == 9999 and args.out == str(ppo_run)
     for flags, name in ((["--algo", "sac"], "--algo"), (["--seed", "5"], "--seed"), (["--randomize"], "--randomize"),
                         (["--out", "elsewhere"], "--out"), (["--overwrite"], "--overwrite")):
         with pytest.raises(SystemExit) as exit_info:
-            train.parse_args(["--resume", str(ppo_run), *flags])
+            agent_config.parse_args(["--resume", str(ppo_run), *flags])
         assert exit_info.value.code == 2
         err = capsys.readouterr().err
         assert name in err and err.count("\n") == 1, err
@@ -110,7 +116,7 @@ def test_resume_refuses_a_run_with_nothing_to_continue(ppo_run, capsys):
 def test_init_from_starts_a_new_run_from_an_agent_folders_weights(ppo_run, tmp_path):
     """Fine-tuning: the weights come from the folder (a zero learning rate keeps them), the run
     starts in the named curriculum stage and draws from the wide randomization."""
-    preset = (train.HYPERPARAMS_DIR / "ppo_scratch.yml").read_text()
+    preset = (agent_config.HYPERPARAMS_DIR / "ppo_scratch.yml").read_text()
     frozen = tmp_path / "frozen.yml"
     frozen.write_text(preset.replace("learning_rate: !!float 3e-4", "learning_rate: 0.0"))
     assert frozen.read_text() != preset
@@ -124,7 +130,8 @@ def test_init_from_starts_a_new_run_from_an_agent_folders_weights(ppo_run, tmp_p
     from agents.curriculum import CURRICULA
 
     stages = [stage.name for stage in CURRICULA[config["curriculum"]]]
-    assert train.read_training_state(out / "training_state.pth")["extra"]["curriculum_stage"] == stages.index("comfort")
+    state = folder.read_training_state(out / "training_state.pth")
+    assert state["extra"]["curriculum_stage"] == stages.index("comfort")
     assert config["args"]["init_from"] == str(ppo_run)
 
 
@@ -132,7 +139,7 @@ def test_init_from_starts_a_new_run_from_an_agent_folders_weights(ppo_run, tmp_p
                                             (["--randomization", "narrow"], "--randomization must be"),
                                             (["--start-stage", "nope"], "--start-stage 'nope' is not a stage"),
                                             (["--pedal-min", "0.5", "--hyperparams",
-                                              str(train.HYPERPARAMS_DIR / "ppo_scratch_four_stages.yml")],
+                                              str(agent_config.HYPERPARAMS_DIR / "ppo_scratch_four_stages.yml")],
                                              "leaves curriculum stage 'light'")])
 @pytest.mark.slow
 def test_fine_tuning_flags_refuse_bad_values_in_one_line(flags, message, tmp_path, capsys):
@@ -149,7 +156,7 @@ def test_init_from_refuses_an_agent_of_another_algo_and_resume(ppo_run, tmp_path
         smoke_train(tmp_path / "run", "--algo", "sac", "--init-from", str(ppo_run), steps=64)
     assert exit_info.value.code == 2 and "holds a 'ppo' agent, this run trains sac" in capsys.readouterr().err
     with pytest.raises(SystemExit):
-        train.parse_args(["--resume", str(ppo_run), "--init-from", str(ppo_run)])
+        agent_config.parse_args(["--resume", str(ppo_run), "--init-from", str(ppo_run)])
     assert "--init-from and --start-stage start new runs only" in capsys.readouterr().err
 
 
@@ -170,15 +177,15 @@ def test_sac_smoke_run(tmp_path):
 
 def test_training_refuses_evaluation_seeds(tmp_path):
     with pytest.raises(SystemExit):
-        train.parse_args(["--seed", str(suites.EVAL_SEED_BASE), "--out", str(tmp_path)])
+        agent_config.parse_args(["--seed", str(suites.EVAL_SEED_BASE), "--out", str(tmp_path)])
 
 
 def test_reward_weight_overrides():
-    w = train.reward_weights("time=0.002, friction_work=1.0")
-    assert w.time == 0.002 and w.friction_work == 1.0 and w.jerk == train.RewardWeights().jerk
-    assert train.reward_weights("jerk=1", {"jerk": 0.5, "time": 0.01}).jerk == 1.0
+    w = agent_config.reward_weights("time=0.002, friction_work=1.0")
+    assert w.time == 0.002 and w.friction_work == 1.0 and w.jerk == RewardWeights().jerk
+    assert agent_config.reward_weights("jerk=1", {"jerk": 0.5, "time": 0.01}).jerk == 1.0
     with pytest.raises(ValueError, match="--reward: unknown weight 'speed'"):
-        train.reward_weights("speed=3")
+        agent_config.reward_weights("speed=3")
 
 
 @pytest.mark.parametrize("spec, message", [("jerk", "'jerk' is not name=value"), ("speed=3", "unknown weight 'speed'"),
@@ -186,7 +193,7 @@ def test_reward_weight_overrides():
                                            ("jerk=nan", "jerk must be")])
 def test_bad_reward_weights_are_one_line_errors_naming_the_flag(spec, message, capsys, tmp_path):
     with pytest.raises(SystemExit) as exit_info:
-        train.parse_args(["--reward", spec, "--out", str(tmp_path)])
+        agent_config.parse_args(["--reward", spec, "--out", str(tmp_path)])
     err = capsys.readouterr().err
     assert exit_info.value.code == 2 and "--reward" in err and message in err and err.count("\n") == 1, err
 
@@ -208,7 +215,7 @@ def test_bad_reward_weights_are_one_line_errors_naming_the_flag(spec, message, c
                                          (["--replay-hard", "-0.5"], "--replay-hard")])
 def test_invalid_flags_are_refused_naming_the_flag(flags, name, capsys, tmp_path):
     with pytest.raises(SystemExit) as exit_info:
-        train.parse_args([*flags, "--out", str(tmp_path)])
+        agent_config.parse_args([*flags, "--out", str(tmp_path)])
     err = capsys.readouterr().err
     assert exit_info.value.code == 2 and err.startswith("train.py: error: ") and name in err, err
 
@@ -223,7 +230,7 @@ def test_a_non_empty_out_is_refused_unless_overwritten(tmp_path, capsys, monkeyp
     assert exit_info.value.code == 2 and "not empty" in capsys.readouterr().err
     assert (out / "notes.txt").read_text() == "mine"
     # --overwrite clears it; a failure inside learn() then still leaves a saved, unfinished run
-    monkeypatch.setattr(train.Validation, "__call__", _raise_boom)
+    monkeypatch.setattr(agent_validation.Validation, "__call__", _raise_boom)
     with pytest.raises(SystemExit) as exit_info:
         smoke_train(out, "--algo", "ppo", "--agent", "plain", "--overwrite", steps=256, eval_freq=64)
     assert exit_info.value.code == 1
@@ -248,19 +255,19 @@ def test_a_signal_saves_the_run_and_resume_continues_it(signame, code, tmp_path,
         os.kill(os.getpid(), getattr(signal, signame))
         return {}
 
-    monkeypatch.setattr(train.Validation, "__call__", send)
+    monkeypatch.setattr(agent_validation.Validation, "__call__", send)
     out = tmp_path / "run"
     with pytest.raises(SystemExit) as exit_info:
         smoke_train(out, "--algo", "ppo", "--agent", "plain", steps=2048, eval_freq=512, checkpoint_freq=256)
     err = capsys.readouterr().err
     assert exit_info.value.code == code
     assert err.count("\n") == 1 and f"interrupted by {signame}" in err and f"--resume {out}" in err, err
-    assert signal.getsignal(signal.SIGTERM) is not train._interrupt  # handlers restored
+    assert signal.getsignal(signal.SIGTERM) is not training._interrupt  # handlers restored
     config = json.loads((out / "config.json").read_text())
     stopped_at = config["interruption"]["at_steps"]
     assert config["finished"] is False and config["status"] == "interrupted" and 512 <= stopped_at < 2048
     assert (out / "policy.pth").exists() and (out / "normalization.json").exists()
-    assert train.latest_save(out, "ppo")[0] == stopped_at
+    assert RunFolder(out).latest_save("ppo")[0] == stopped_at
     monkeypatch.undo()
     train.main(["--resume", str(out), "--total-timesteps", "2048", "--no-progress-bar"])
     config = json.loads((out / "config.json").read_text())
@@ -281,7 +288,7 @@ def test_plan_residual_smoke_run(tmp_path):
 
 @pytest.mark.slow
 def test_plan_smoke_run_learns_one_plan_per_shift(tmp_path):
-    from agents.loading import SB3Policy
+    from agents.sb3_loading import SB3Policy
 
     smoke_train(tmp_path, "--algo", "ppo", "--agent", "plan", "--peak-jerk-weight", "0.2", steps=64, n_envs=16,
                 eval_freq=32)
@@ -300,16 +307,16 @@ def test_plan_smoke_run_learns_one_plan_per_shift(tmp_path):
 
 def test_the_run_length_is_the_flag_or_the_hyperparameter_files(tmp_path):
     """--total-timesteps 0 (the default) takes the file's n_timesteps, as rl-zoo3 does; a file
-    without one gives train.DEFAULT_TIMESTEPS; a broken one is refused naming the file."""
-    args = train.parse_args(["--out", "/nonexistent"])
-    assert args.total_timesteps == 0 and train.load_hyperparams(args)["n_timesteps"] == 6_000_000
+    without one gives agent_config.DEFAULT_TIMESTEPS; a broken one is refused naming the file."""
+    args = agent_config.parse_args(["--out", "/nonexistent"])
+    assert args.total_timesteps == 0 and agent_config.load_hyperparams(args)["n_timesteps"] == 6_000_000
     bare = tmp_path / "bare.yml"
     bare.write_text("DDCTShift-v0:\n  policy: MlpPolicy\n")
-    args = train.parse_args(["--hyperparams", str(bare), "--out", "/nonexistent"])
-    assert train.load_hyperparams(args)["n_timesteps"] == train.DEFAULT_TIMESTEPS
+    args = agent_config.parse_args(["--hyperparams", str(bare), "--out", "/nonexistent"])
+    assert agent_config.load_hyperparams(args)["n_timesteps"] == agent_config.DEFAULT_TIMESTEPS
     bare.write_text("DDCTShift-v0:\n  policy: MlpPolicy\n  n_timesteps: many\n")
     with pytest.raises(ValueError, match=r"bare\.yml: n_timesteps must be a number"):
-        train.load_hyperparams(args)
+        agent_config.load_hyperparams(args)
     out = tmp_path / "run"
     bare.write_text("DDCTShift-v0:\n  n_timesteps: 512\n  n_steps: 64\n  batch_size: 64\n")
     smoke_train(out, "--hyperparams", str(bare), steps=0)
@@ -321,43 +328,45 @@ def test_each_kind_trains_from_its_preset_alone():
 
     for algo in ("ppo", "sac"):
         for kind in KINDS:
-            args = train.parse_args(["--algo", algo, "--agent", kind, "--out", "/nonexistent"])
-            path = train.hyperparams_path(args)
-            assert path == train.HYPERPARAMS_DIR / f"{algo}{KINDS[kind].preset}.yml" and path.is_file(), path
-            hp = train.load_hyperparams(args)
+            args = agent_config.parse_args(["--algo", algo, "--agent", kind, "--out", "/nonexistent"])
+            path = agent_config.hyperparams_path(args)
+            assert path == agent_config.HYPERPARAMS_DIR / f"{algo}{KINDS[kind].preset}.yml" and path.is_file(), path
+            hp = agent_config.load_hyperparams(args)
             # the kinds built on the controller's actions name its absolute mode; the others act
             # in the shift mode, the registered task's where the preset leaves it out
             on_controller = KINDS[kind].correction or KINDS[kind].plan
-            assert hp["env_kwargs"].get("action_mode", train.TASK_KWARGS["action_mode"]) == (
+            assert hp["env_kwargs"].get("action_mode", TASK_KWARGS["action_mode"]) == (
                 "absolute" if on_controller else "shift"), path
             assert kind != "plain" or hp["env_kwargs"] == {}, path
-            spec, shaping = train.agent_settings(args, hp, path)
+            spec, shaping = agent_config.agent_settings(args, hp, path)
             assert spec.kind == kind and (spec.correction is not None) == KINDS[kind].correction
             assert (spec.plan is not None) == KINDS[kind].plan and set(shaping) == {"peak_jerk_weight",
                                                                                     "over_jerk_weight"}
             assert not {"correction", "plan", "shaping"} & set(hp)  # the kind's sections are not SB3's
-    args = train.parse_args(["--agent", "plan+residual", "--residual-scale", "0.5", "--tempo-range", "0.5,1.5",
+    args = agent_config.parse_args(["--agent", "plan+residual", "--residual-scale", "0.5", "--tempo-range", "0.5,1.5",
                              "--release-max", "0.1", "--out", "/nonexistent"])
-    spec, _ = train.agent_settings(args, train.load_hyperparams(args), train.hyperparams_path(args))
+    spec, _ = agent_config.agent_settings(args, agent_config.load_hyperparams(args),
+                                          agent_config.hyperparams_path(args))
     assert spec.correction.scale == 0.5 and spec.plan.tempo_range == (0.5, 1.5) and spec.plan.release_max == 0.1
-    args = train.parse_args(["--agent", "plan", "--release-max", "0", "--out", "/nonexistent"])
-    spec, _ = train.agent_settings(args, train.load_hyperparams(args), train.hyperparams_path(args))
+    args = agent_config.parse_args(["--agent", "plan", "--release-max", "0", "--out", "/nonexistent"])
+    spec, _ = agent_config.agent_settings(args, agent_config.load_hyperparams(args),
+                                          agent_config.hyperparams_path(args))
     assert spec.plan.release_max is None and spec.plan.n_actions == 1  # 0: no release action
 
 
 def test_a_preset_of_another_kind_or_without_a_tempo_range_is_refused(tmp_path):
-    args = train.parse_args(["--agent", "plain", "--hyperparams", str(train.preset_path("ppo", "plan")),
+    args = agent_config.parse_args(["--agent", "plain", "--hyperparams", str(agent_config.preset_path("ppo", "plan")),
                              "--out", "/nonexistent"])
     with pytest.raises(ValueError, match=r"ppo_plan\.yml: its plan settings do not apply to --agent plain"):
-        train.agent_settings(args, train.load_hyperparams(args), train.hyperparams_path(args))
+        agent_config.agent_settings(args, agent_config.load_hyperparams(args), agent_config.hyperparams_path(args))
     hp = tmp_path / "plan.yml"
     hp.write_text("DDCTShift-v0:\n  policy: MlpPolicy\n  normalize: \"{'norm_obs': False}\"\n")
-    args = train.parse_args(["--agent", "plan", "--hyperparams", str(hp), "--out", "/nonexistent"])
+    args = agent_config.parse_args(["--agent", "plan", "--hyperparams", str(hp), "--out", "/nonexistent"])
     with pytest.raises(ValueError, match="needs the plan's tempo range"):
-        train.agent_settings(args, train.load_hyperparams(args), hp)
+        agent_config.agent_settings(args, agent_config.load_hyperparams(args), hp)
     hp.write_text("DDCTShift-v0:\n  policy: MlpPolicy\n  plan: {tempo_range: [2.0, 0.3]}\n")
     with pytest.raises(ValueError, match="tempo_range"):
-        train.load_hyperparams(args)
+        agent_config.load_hyperparams(args)
 
 
 @pytest.mark.parametrize("flag, hint", [("--residual", "--agent residual"), ("--plan-only", "--agent plan"),
@@ -365,7 +374,7 @@ def test_a_preset_of_another_kind_or_without_a_tempo_range_is_refused(tmp_path):
                                         ("--residual-tempo", "--tempo-range")])
 def test_flags_of_no_kind_name_the_agent_kind_to_use(flag, hint, capsys, tmp_path):
     with pytest.raises(SystemExit) as exit_info:
-        train.parse_args([flag, "--out", str(tmp_path)])
+        agent_config.parse_args([flag, "--out", str(tmp_path)])
     err = capsys.readouterr().err
     assert exit_info.value.code == 2 and hint in err and err.count("\n") == 1, err
 
@@ -375,7 +384,7 @@ def test_flags_of_no_kind_name_the_agent_kind_to_use(flag, hint, capsys, tmp_pat
                                          (["--agent", "scratch", "--release-max", "0.1"], "--release-max")])
 def test_settings_of_another_kind_are_refused(flags, name, capsys, tmp_path):
     with pytest.raises(SystemExit) as exit_info:
-        train.parse_args([*flags, "--out", str(tmp_path)])
+        agent_config.parse_args([*flags, "--out", str(tmp_path)])
     err = capsys.readouterr().err
     assert exit_info.value.code == 2 and name in err and "applies to the agent kinds" in err, err
 
@@ -402,7 +411,7 @@ def test_resume_reads_a_run_recorded_with_the_flag_style_kind_keys(tmp_path):
 
 
 def test_learning_curves_against_steps_or_wall_clock_minutes(tmp_path):
-    from agents.curves import plot, series
+    from agents.learning_curve import plot, series
 
     run = tmp_path / "run"
     run.mkdir()
@@ -421,7 +430,7 @@ def test_learning_curves_against_steps_or_wall_clock_minutes(tmp_path):
 def test_front_curve_measures_every_checkpoint_against_the_front(tmp_path, monkeypatch, capsys):
     import sys
 
-    from agents import front_curve
+    from analysis import front_curve
 
     run = tmp_path / "run"
     smoke_train(run, "--algo", "ppo", "--agent", "plan", "--release-max", "0", steps=128, n_envs=16,
@@ -450,8 +459,8 @@ def test_validation_measures_the_paper_controller_on_its_own_front():
 
     from baselines import PaperController
 
-    env_kwargs = {"shifts": train.shift_list("all"), "pedal_range": (0.0, 1.0), "randomize": True}
-    validation = train.Validation(env_kwargs, None)
+    env_kwargs = {"shifts": agent_config.shift_list("all"), "pedal_range": (0.0, 1.0), "randomize": True}
+    validation = agent_validation.Validation(env_kwargs, None)
     no_normalization = SimpleNamespace(norm_obs=False, clip_obs=10.0, epsilon=1e-8)
     default = validation(PaperController(), no_normalization)  # time_scale 1 is a point of the front
     assert default["n"] == 200 and default["below_front"] == pytest.approx(0.0, abs=1e-12)
@@ -464,8 +473,9 @@ def test_validation_measures_the_paper_controller_on_its_own_front():
 def test_validation_draws_shifts_as_cars_meet_them_and_never_a_test_suite():
     from ddct_gym.scenarios import schedule_speed_kmh
 
-    scen = train.validation_scenarios(list(train.SHIFTS), (0.0, 1.0))
-    assert len(scen) == 200 and all(train.VALIDATION_SEED_BASE <= s["seed"] < suites.EVAL_SEED_BASE for s in scen)
+    scen = agent_validation.validation_scenarios(list(SHIFTS), (0.0, 1.0))
+    base = agent_validation.VALIDATION_SEED_BASE
+    assert len(scen) == 200 and all(base <= s["seed"] < suites.EVAL_SEED_BASE for s in scen)
     pedals = np.array([s["pedal"] for s in scen])
     assert 0.1 < np.mean(pedals == 0.0) < 0.3 and len(set(pedals.tolist())) > 150  # off the grid
     factor = np.array([s["speed_kmh"] / schedule_speed_kmh(s["shift"], s["pedal"]) for s in scen])
@@ -476,13 +486,13 @@ def test_validation_draws_shifts_as_cars_meet_them_and_never_a_test_suite():
                for name in suites.SUITES for s in suites.load(name)}
     assert not shipped & {json.dumps({k: v for k, v in s.items() if k != "seed"}, sort_keys=True) for s in scen}
     # narrowed to a run's shifts and pedals: a power-on run validates on power-on shifts alone
-    power_on = train.validation_scenarios(["3-2", "4-3"], (0.1, 1.0))
+    power_on = agent_validation.validation_scenarios(["3-2", "4-3"], (0.1, 1.0))
     assert {s["shift"] for s in power_on} == {"3-2", "4-3"} and min(s["pedal"] for s in power_on) >= 0.1
 
 
 @pytest.mark.slow
 def test_a_checkpoint_becomes_an_agent_folder_that_acts_as_the_checkpoint(ppo_run, tmp_path, capsys):
-    from agents import front_curve, loading
+    from analysis import front_curve, loading, sb3_loading
 
     steps = front_curve.checkpoints(ppo_run)[0][0]
     folder = tmp_path / "ck"
@@ -491,7 +501,7 @@ def test_a_checkpoint_becomes_an_agent_folder_that_acts_as_the_checkpoint(ppo_ru
     exported, _, config = load_agent(folder)
     assert config["checkpoint"]["steps"] == steps
     config_run = json.loads((ppo_run / "config.json").read_text())
-    direct, _, _ = loading.load_model(ppo_run / "checkpoints" / f"ppo_{steps}_steps.pth",
+    direct, _, _ = sb3_loading.load_model(ppo_run / "checkpoints" / f"ppo_{steps}_steps.pth",
                                       ppo_run / "checkpoints" / f"ppo_vecnormalize_{steps}_steps.json", config_run)
     final, _, _ = load_agent(ppo_run)
     obs = np.random.default_rng(2).uniform(-1, 1, size=(32, 21)).astype(np.float32)
@@ -557,5 +567,5 @@ def test_a_recipe_that_cannot_run_is_refused_naming_the_file(tmp_path, text, mes
 
     path = _recipe(tmp_path / "r.yml", text)
     with pytest.raises(ValueError, match=message) as e:
-        recipe.load(path, tuple(f.name for f in dataclasses.fields(train.Args)))
+        recipe.load(path, tuple(f.name for f in dataclasses.fields(agent_config.Args)))
     assert str(path) in str(e.value)

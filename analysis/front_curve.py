@@ -1,6 +1,7 @@
 """Learning curves against the target: each checkpoint of a run against the controller's front.
 
-    python -m agents.front_curve runs/a runs/b ... [--suite robust] [--labels A,B] --out agents/front_curve.png
+    python -m analysis.front_curve runs/a runs/b ... [--suite robust] [--labels A,B] \
+        --out analysis/figures/front_curve.png
 
 For every run folder (``config.json`` and ``checkpoints/`` as train.py writes them; a run
 stopped early needs its ``config.json`` written by hand), evaluates each checkpoint on the
@@ -17,13 +18,12 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
-import re
 from pathlib import Path
 
 import numpy as np
 
-from agents.loading import acting_env_kwargs, load_model
+from agents.folder import RunFolder
+from agents.sb3_loading import acting_env_kwargs, load_model
 from baselines import controller_front
 from ddct_gym import suites
 from ddct_gym.metrics import COMFORT_JERK, front_work
@@ -32,19 +32,16 @@ from ddct_gym.suites import TARGET_BELOW_FRONT, TARGET_COMFORT
 
 
 def checkpoints(run: Path) -> list[tuple[int, Path, Path]]:
-    """(steps, model zip, normalization pkl) of a run's checkpoints, by steps."""
-    found = []
-    for model in (run / "checkpoints").glob("*_steps.zip"):
-        match = re.fullmatch(r"(\w+?)_(\d+)_steps", model.stem)
-        if match:
-            algo, steps = match.group(1), int(match.group(2))
-            found.append((steps, model, model.with_name(f"{algo}_vecnormalize_{steps}_steps.pkl")))
-    return sorted(found)
+    """(steps, policy weights, normalization statistics) of a run's checkpoints, by steps."""
+    folder = RunFolder(run)
+    algo = folder.read_config().get("algo", "")
+    return [(steps, (files := folder.checkpoint(algo, steps)).policy, files.normalization)
+            for steps in folder.checkpoint_steps(algo)]
 
 
 def minutes_at(run: Path, steps: int) -> float:
     """Wall-clock minutes of training when the run had taken ``steps`` steps (the nearest log row)."""
-    rows = [r for r in csv.DictReader((run / "progress.csv").open()) if r.get("time/time_elapsed")]
+    rows = [r for r in csv.DictReader(RunFolder(run).progress.open()) if r.get("time/time_elapsed")]
     logged = np.array([float(r["time/total_timesteps"]) for r in rows])
     return float(rows[int(np.abs(logged - steps).argmin())]["time/time_elapsed"]) / 60.0
 
@@ -64,7 +61,7 @@ def main() -> None:
     curves: dict[str, list[tuple[float, float, float]]] = {}
     print(f"{'run':>28} {'steps':>10} {'min':>6} {'jerk':>6} {'work J':>7} {'below':>7} {'comfort':>8}")
     for run, label in zip(args.runs, labels, strict=True):
-        config = json.loads((run / "config.json").read_text())
+        config = RunFolder(run).read_config()
         for steps, model, norm in checkpoints(run):
             policy, wrap, config = load_model(model, norm, config, run)
             m = rollout(policy, scenarios, acting_env_kwargs(config), wrap=wrap).metrics

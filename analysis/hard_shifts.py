@@ -1,6 +1,6 @@
 """The shifts that stay above the comfort bound for every policy tried, and why.
 
-    python -m agents.hard_shifts robust_wide agents/pretrained/ppo_scratch agents/pretrained/ppo_plan
+    python -m analysis.hard_shifts robust_wide agents/pretrained/ppo_scratch agents/pretrained/ppo_plan
 
 Runs the paper controller at every ``time_scale`` of its front and each given policy (an agent
 folder, or any ``evaluate.py`` policy spec) over the suite, and lists the shifts whose lowest
@@ -28,9 +28,9 @@ from ddct_gym.rollout import rollout
 
 
 def peaks(specs: Sequence[str], scenarios: list[dict[str, Any]]) -> dict[str, np.ndarray]:
-    """Peak |jerk| (m/s^3) per shift of each policy spec (``evaluate.make_policy``'s); infinite
+    """Peak |jerk| (m/s^3) per shift of each policy spec (``agents.policies.make_policy``'s); infinite
     where the policy fails the shift."""
-    from evaluate import make_policy
+    from agents.policies import make_policy
 
     out = {}
     for spec in specs:

@@ -1,7 +1,7 @@
 """RLlib PPO (new API stack) on DDCTShift-v0, each env runner stepping the native vector env.
 
-    python -m agents.rllib --total-timesteps 200000 --out runs/rllib
-    python -m agents.rllib --num-env-runners 2 --num-envs-per-env-runner 64 --out runs/rllib
+    python -m agents.integrations.rllib --total-timesteps 200000 --out runs/rllib
+    python -m agents.integrations.rllib --num-env-runners 2 --num-envs-per-env-runner 64 --out runs/rllib
     python evaluate.py --policy rllib:runs/rllib --suite paper
 
 How RLlib gets the native vector env: ``gym_env_vectorize_mode="vector_entry_point"``. RLlib
@@ -54,13 +54,15 @@ import yaml
 from gymnasium.vector import AutoresetMode
 
 import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
+from agents.flags import add_flags
+from agents.folder import PROGRESS_FILE
 
 POLICY_WEIGHTS = "ddct_policy.pth"
 META_FILE = "ddct_rllib.json"
 MODULE_ID = "default_policy"
 ENV_ID = "ddct-shift-rllib"  # RLlib's name of make_env (tune.register_env)
 EPISODE_INFO_KEYS = ("success", "peak_jerk", "friction_work", "shift_duration")
-SCRATCH_PRESET = Path(__file__).parent / "hyperparams" / "ppo_scratch_four_stages.yml"
+SCRATCH_PRESET = Path(__file__).resolve().parents[1] / "hyperparams" / "ppo_scratch_four_stages.yml"
 
 
 def scratch_env_kwargs() -> dict[str, Any]:
@@ -183,16 +185,9 @@ class Args:
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m agents.rllib", description=__doc__,
+    parser = argparse.ArgumentParser(prog="python -m agents.integrations.rllib", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter, allow_abbrev=False)
-    types = {"int": int, "float": float, "str": str}
-    for f in dataclasses.fields(Args):
-        flag = "--" + f.name.rstrip("_").replace("_", "-")
-        if f.type in ("bool", bool):
-            parser.add_argument(flag, dest=f.name, action=argparse.BooleanOptionalAction, default=f.default)
-        else:
-            parser.add_argument(flag, dest=f.name, type=types[str(f.type)], default=f.default)
-    return parser
+    return add_flags(parser, Args)
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
@@ -284,9 +279,9 @@ def train(args: Args) -> dict[str, Any]:
         algo.stop()
     meta = {"format": "ddct-rllib-ppo", "env_config": env_config_of(args), "model_config": model_config_of(args),
             "args": dataclasses.asdict(args), "ray_version": ray.__version__, "training": rows[-1],
-            "command": " ".join(["python -m agents.rllib", *sys.argv[1:]])}
+            "command": " ".join(["python -m agents.integrations.rllib", *sys.argv[1:]])}
     (out / META_FILE).write_text(json.dumps(meta, indent=1) + "\n")
-    with open(out / "progress.csv", "w", newline="") as f:
+    with open(out / PROGRESS_FILE, "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
         writer.writeheader()
         writer.writerows(rows)
@@ -333,7 +328,7 @@ def read_meta(path: Path) -> tuple[dict[str, Any], dict[str, Any]]:
     ``ValueError`` names the file and the key."""
     from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
 
-    from agents.loading import read_config
+    from agents.folder import read_config
     from ddct_gym.env import ACTION_MODES
 
     meta = read_config(path)
@@ -341,7 +336,7 @@ def read_meta(path: Path) -> tuple[dict[str, Any], dict[str, Any]]:
     for key, value in (("env_config", env_config), ("model_config", model_config)):
         if not isinstance(value, dict):
             raise ValueError(f"{path}: {key} must be a JSON object, got {value!r}; rewrite the file with "
-                             "python -m agents.rllib or fix the key")
+                             "python -m agents.integrations.rllib or fix the key")
     if env_config.get("action_mode", "absolute") not in ACTION_MODES:
         raise ValueError(f"{path}: env_config.action_mode must be one of {', '.join(ACTION_MODES)}, "
                          f"got {env_config['action_mode']!r}")
@@ -358,7 +353,7 @@ def read_meta(path: Path) -> tuple[dict[str, Any], dict[str, Any]]:
 
 def _check_hiddens(model_config: dict[str, Any], weights: dict[str, Any], folder: Path) -> None:
     """The actor encoder's layer widths in the weights must be model_config's fcnet_hiddens."""
-    from agents.loading import layer_widths
+    from agents.sb3_loading import layer_widths
 
     widths = layer_widths(weights, "encoder.actor_encoder.net.mlp.")
     if widths and widths != list(model_config["fcnet_hiddens"]):
@@ -368,12 +363,12 @@ def _check_hiddens(model_config: dict[str, Any], weights: dict[str, Any], folder
 
 def _check_fit(expected: dict[str, Any], weights: dict[str, Any], folder: Path) -> None:
     """Every parameter of the module in the weights, with its shape, and nothing else."""
-    from agents.loading import state_mismatch
+    from agents.sb3_loading import state_mismatch
 
     mismatch = state_mismatch(expected, weights)
     if mismatch:
         raise ValueError(f"{folder / POLICY_WEIGHTS} does not fit the RLModule {folder / META_FILE} describes: "
-                         f"{mismatch}; write both with python -m agents.rllib")
+                         f"{mismatch}; write both with python -m agents.integrations.rllib")
 
 
 def load_policy(folder: str | Path, trust_pickles: bool = False) -> tuple[RLlibPolicy, dict[str, Any]]:
@@ -390,7 +385,7 @@ def load_policy(folder: str | Path, trust_pickles: bool = False) -> tuple[RLlibP
     if not folder.is_dir():
         raise ValueError(f"no RLlib checkpoint folder {folder}")
     if (folder / META_FILE).exists() and (folder / POLICY_WEIGHTS).exists():
-        from agents.loading import read_weights
+        from agents.folder import read_weights
 
         env_config, model_config = read_meta(folder / META_FILE)
         weights = read_weights(folder / POLICY_WEIGHTS)  # tensors only: a pickle in it is refused
@@ -409,7 +404,8 @@ def load_policy(folder: str | Path, trust_pickles: bool = False) -> tuple[RLlibP
     if not module_dir.is_dir():
         raise ValueError(f"{folder} is not an RLlib algorithm checkpoint (no {module_dir.relative_to(folder)}/)")
     if not trust_pickles:
-        raise ValueError(f"{folder} has no {META_FILE} and {POLICY_WEIGHTS} (written by python -m agents.rllib); "
+        raise ValueError(f"{folder} has no {META_FILE} and {POLICY_WEIGHTS} (written by python -m "
+                         "agents.integrations.rllib); "
                          "reading its RLModule unpickles it: pass --trust-pickles")
     from ray.rllib.core.rl_module.rl_module import RLModule
 
@@ -424,13 +420,13 @@ def main(argv: list[str] | None = None) -> None:
     try:
         row = train(args)
     except FileExistsError as e:
-        print(f"agents.rllib: error: {e}", file=sys.stderr)
+        print(f"agents.integrations.rllib: error: {e}", file=sys.stderr)
         raise SystemExit(2) from None
     print(f"trained {row['env_steps']} env steps in {row['wall_s']:.0f} s ({row['steps_per_s']:.0f} steps/s); "
           f"wrote {Path(args.out).resolve()}; evaluate with: python evaluate.py --policy rllib:{args.out}")
 
 
-if __name__ == "__main__":  # run as agents.rllib, so that Ray ships its functions by reference
-    from agents.rllib import main as _main
+if __name__ == "__main__":  # run as agents.integrations.rllib, so that Ray ships its functions by reference
+    from agents.integrations.rllib import main as _main
 
     _main()

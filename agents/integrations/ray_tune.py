@@ -1,7 +1,8 @@
-"""Ray Tune sweeps of train.py: one trial = one ``train.main([...])`` run, its final validation
+"""Ray Tune sweeps of training runs: one trial = one ``agents.training.train`` run of train.py's
+flags (parsed by ``agents.config``), its final validation
 metrics reported to Tune, its agent folder kept as the trial's Tune checkpoint.
 
-    from agents import ray_tune
+    from agents.integrations import ray_tune
     space = ray_tune.parse_space(["seed=1,2,3,4,5", "hp.learning_rate=1e-4,3e-4"])
     results = ray_tune.run_sweep("runs/sweep", ["--agent", "scratch"], space, metric="validation/below_front")
     ray_tune.write_table(results, "runs/sweep", space, "validation/below_front")
@@ -34,36 +35,24 @@ as the trial's checkpoint, which Tune copies into the storage
 from __future__ import annotations
 
 import csv
-import importlib
 import inspect
 import itertools
-import json
 import math
 import re
 import shutil
-import sys
 from pathlib import Path
 from typing import Any
 
 import yaml
+
+from agents.config import Args, RunConfig, hyperparams_path, parse_args
+from agents.training import train
 
 METRICS = ("validation/success_rate", "validation/comfort_share", "validation/below_front",
            "validation/peak_jerk_mean", "validation/friction_work_mean")
 # Flags a trial sets itself (or that make no sense in a sweep).
 OWN_FLAGS = ("out", "overwrite", "resume", "progress_bar", "torch_threads", "hyperparams")
 _SAMPLERS = ("uniform", "loguniform", "randint", "choice")
-
-
-def _train_module() -> Any:
-    """The project's train.py (a top-level script beside the ``agents`` package)."""
-    try:
-        return importlib.import_module("train")
-    except ModuleNotFoundError:
-        root = Path(__file__).resolve().parent.parent
-        if not (root / "train.py").exists():
-            raise
-        sys.path.insert(0, str(root))
-        return importlib.import_module("train")
 
 
 def _value(text: str) -> Any:
@@ -81,7 +70,7 @@ def _value(text: str) -> Any:
 def _flag_names() -> dict[str, Any]:
     import dataclasses
 
-    return {f.name: f for f in dataclasses.fields(_train_module().Args) if f.name not in OWN_FLAGS}
+    return {f.name: f for f in dataclasses.fields(Args) if f.name not in OWN_FLAGS}
 
 
 def parse_space(items: list[str]) -> dict[str, dict[str, Any]]:
@@ -189,14 +178,13 @@ def parse_trial_flags(argv: list[str], cpus_per_trial: int = 1, values: dict[str
     import io
     import tempfile
 
-    train = _train_module()
     with tempfile.TemporaryDirectory() as scratch:
         flags = [*argv, "--out", str(Path(scratch) / "agent"), "--no-progress-bar", "--torch-threads",
                  str(max(cpus_per_trial, 1))]
         err = io.StringIO()
         try:
             with contextlib.redirect_stderr(err):
-                return train.parse_args(flags)
+                return parse_args(flags)
         except SystemExit:
             why = err.getvalue().strip().removeprefix("train.py: error: ")
             trial = f"the trial values {values}" if values else "the flags"
@@ -206,15 +194,14 @@ def parse_trial_flags(argv: list[str], cpus_per_trial: int = 1, values: dict[str
 def check_hyperparams(train_flags: list[str], space: dict[str, dict[str, Any]]) -> None:
     """Fails early (``ValueError``) when the base flags do not parse or an ``hp.`` key is neither
     in the preset nor an argument of the algorithm's SB3 class."""
-    train = _train_module()
     args = parse_trial_flags(train_flags)
-    preset = yaml.safe_load(train.hyperparams_path(args).read_text())["DDCTShift-v0"]
-    from agents.loading import algo_class
+    preset = yaml.safe_load(hyperparams_path(args).read_text())["DDCTShift-v0"]
+    from agents.sb3_loading import algo_class
 
     known = set(preset) | set(inspect.signature(algo_class(args.algo).__init__).parameters) - {"self", "env"}
     unknown = sorted(set(space["hp"]) - known)
     if unknown:
-        raise ValueError(f"hyperparameters {', '.join(unknown)} are neither in {train.hyperparams_path(args)} nor "
+        raise ValueError(f"hyperparameters {', '.join(unknown)} are neither in {hyperparams_path(args)} nor "
                          f"arguments of SB3's {args.algo.upper()}")
 
 
@@ -237,26 +224,23 @@ def train_trial(config: dict[str, Any]) -> None:
     trial's checkpoint."""
     from ray import tune
 
-    train = _train_module()
     trial_dir = Path(tune.get_context().get_trial_dir())
     trial_dir.mkdir(parents=True, exist_ok=True)
     out = trial_dir / "agent"
     argv = trial_argv(config["flags"], config.get("train", {}))
     threads = str(max(int(config.get("cpus_per_trial", 1)), 1))
     if config.get("hp"):
-        args = train.parse_args(argv)
-        doc = yaml.safe_load(train.hyperparams_path(args).read_text())
+        args = parse_args(argv)
+        doc = yaml.safe_load(hyperparams_path(args).read_text())
         doc["DDCTShift-v0"].update(config["hp"])
         hp_file = trial_dir / "hyperparams.yml"
         hp_file.write_text(yaml.safe_dump(doc, sort_keys=False))
         argv += ["--hyperparams", str(hp_file)]
     argv += ["--out", str(out), "--overwrite", "--no-progress-bar", "--torch-threads", threads]
     try:
-        train.main(argv)
-    except SystemExit as e:
-        if e.code not in (0, None):
-            raise RuntimeError(f"train.py {' '.join(argv)} exited with status {e.code}") from None
-    run = json.loads((out / "config.json").read_text())
+        run = train(RunConfig.build(parse_args(argv), command=" ".join(["python", "train.py", *argv])))
+    except SystemExit as e:  # parse_args' one-line error
+        raise RuntimeError(f"train.py {' '.join(argv)} exited with status {e.code}") from None
     metrics: dict[str, Any] = {f"validation/{k}": v for k, v in (run.get("validation") or {}).items()}
     metrics.update({f"timing/{k}": run["timing"][k] for k in ("steps", "wall_s", "steps_per_s")})
     tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(str(out)))

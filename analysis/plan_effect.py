@@ -1,6 +1,6 @@
 """Split a plan-action agent's result into its plan and its correction.
 
-    python -m agents.plan_effect agents/pretrained/ppo_plan [--suite robust]
+    python -m analysis.plan_effect agents/pretrained/ppo_plan [--suite robust]
 
 Runs the agent (``plan`` or ``plan+residual``) over the suite and records the plan (tempo,
 release) it chose for each shift, then runs the paper controller alone with exactly those plans
@@ -15,8 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from agents.loading import agent_spec, load_agent
+from agents.loading import load_agent
 from agents.plan import FixedPlans, PlanVectorEnv
+from agents.sb3_loading import agent_spec
 from ddct_gym import suites
 from ddct_gym.rollout import rollout, summarize
 

@@ -1,6 +1,6 @@
 """Learning curves from train.py's ``progress.csv``: one run, or several runs side by side.
 
-    python -m agents.curves runs/a runs/b ... --out agents/learning_curves.png [--x time] [--labels A,B]
+    python -m agents.learning_curve runs/a runs/b ... --out curves.png [--x time] [--labels A,B]
 
 ``--x time`` draws against wall-clock minutes instead of environment steps: the axis on which
 runs of different kinds (a step-level residual agent, a plan agent whose step is a whole shift)
@@ -14,6 +14,8 @@ import csv
 from pathlib import Path
 
 import numpy as np
+
+from agents.folder import RunFolder
 
 BELOW_FRONT = ("validation/below_front", "validation: friction work below the controller's front (share)")
 PANELS = (("rollout/ep_rew_mean", "episode return (raw)"), ("validation/success_rate", "validation success rate"),
@@ -37,7 +39,7 @@ def series(progress: Path, key: str, x: str = "steps") -> tuple[np.ndarray, np.n
 
 def plot(folders: list[Path], out: Path, labels: list[str] | None = None, x: str = "steps") -> bool:
     """Draw the six panels for every run folder with a progress.csv; False if none has one."""
-    named = [(f, labels[k] if labels else f.name) for k, f in enumerate(folders) if (f / "progress.csv").exists()]
+    named = [(f, labels[k] if labels else f.name) for k, f in enumerate(folders) if RunFolder(f).progress.exists()]
     if not named:
         return False
     import matplotlib
@@ -49,7 +51,7 @@ def plot(folders: list[Path], out: Path, labels: list[str] | None = None, x: str
     fig, axes = plt.subplots(2, 3, figsize=(15, 7.5))
     for folder, label in named:
         for ax, (key, _) in zip(axes.ravel(), panels, strict=True):
-            xs, ys = series(folder / "progress.csv", key, x)
+            xs, ys = series(RunFolder(folder).progress, key, x)
             ax.plot(xs, ys, marker="o" if 0 < xs.size < 30 else None, ms=3, label=label)
     for ax, (_, title) in zip(axes.ravel(), panels, strict=True):
         ax.set_title(title, fontsize=9)
