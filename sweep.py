@@ -1,6 +1,6 @@
 """Sweep train.py over seeds and hyperparameters with Ray Tune; keep a table and the best agent.
 
-    python sweep.py --out runs/sweep --space seed=1,2,3,4,5 --train "--agent scratch --total-timesteps 3000000"
+    python sweep.py --out runs/sweep --space seed=1,2,3,4,5 --train "--preset scratch --total-timesteps 3000000"
     python sweep.py --out runs/lr --space seed=1,2 --space hp.learning_rate=1e-4,3e-4 --metric validation/success_rate
     RAY_ADDRESS=auto python sweep.py ...     # on an existing Ray cluster (or through ray job submit)
 
@@ -34,7 +34,7 @@ class Args:
     out: str = "runs/sweep"
     """the sweep's folder: trials.csv, trials.md, best/ and (by default) Tune's files under tune/"""
     train: str = ""
-    """train.py's flags for every trial, one string (e.g. "--agent scratch --total-timesteps 3000000")"""
+    """train.py's flags for every trial, one string (e.g. "--preset scratch --total-timesteps 3000000")"""
     space: list[str] = field(default_factory=list)
     """NAME=a,b,c or NAME=sampler(...), repeatable; NAME a train.py flag or hp.KEY"""
     metric: str = "validation/below_front"

@@ -19,15 +19,14 @@ import ast
 import dataclasses
 import json
 import math
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from agents.flags import Parser, add_flags, flag
+from agents.flags import Parser, add_flags, flag, to_argv
 from agents.folder import CONFIG_FILE, AgentFormatError, check_clearable, check_out_folder, read_config, read_yaml
 from agents.kinds import KINDS, AgentSpec
-from agents.plan import PlanSpace
+from agents.plan_residual import PlanSpace
 from agents.residual import THROTTLE_SHARE, Correction
 from agents.sb3_loading import ACTIVATIONS, ALGOS, agent_spec, policy_kwargs_for_sb3
 from agents.validation import VALIDATION_SEED_BASE
@@ -35,46 +34,6 @@ from ddct_gym.env import ACTION_MODES, TASK_KWARGS, RewardWeights
 from ddct_gym.scenarios import MAX_SPEED_SPREAD, SHIFTS, parse_shift
 
 DEFAULT_TIMESTEPS = 200_000  # a run's steps when neither the flag nor the hyperparameter file gives them
-# Flags train.py does not take, and what does their job.
-NOT_FLAGS = {"--residual": "--agent residual or --agent plan+residual",
-             "--residual-tempo": "--agent plan+residual (or plan) with --tempo-range LO,HI",
-             "--residual-release": "--release-max S", "--plan-only": "--agent plan",
-             "--plan-mask": "--agent plan", "--residual-planner": "--agent plan+residual"}
-TRAIN_HELP = """Train a PPO or SAC shift policy on DDCTShift-v0 (native vector env, no subprocesses).
-
-    python train.py --algo ppo --total-timesteps 2000000 --out runs/ppo
-    python train.py --agent plan --total-timesteps 300000 --out runs/plan
-    python train.py --algo sac --agent residual --out runs/sac_residual
-    python train.py --resume runs/ppo --total-timesteps 4000000
-    python train.py --recipe agents/recipes/ppo_realistic.yml --out runs/ppo_realistic
-
-``--agent`` is the agent kind (``agents/kinds.py``): ``scratch`` (the default), ``plain``,
-``residual``, ``plan`` or ``plan+residual``. Each kind has its preset,
-``agents/hyperparams/<algo>_<kind>.yml`` (``plain``: ``<algo>.yml``; ``plan+residual``:
-``<algo>_plan_residual.yml``): SB3's hyperparameters, the env arguments with the reward
-weights, and the kind's settings (``correction``: the correction's bounds; ``plan``: the tempo
-range and release time; ``shaping``: the training-only peak-jerk shaping). Flags override them.
-
-Writes into ``--out`` (refused when it is not empty, unless ``--overwrite`` clears it first):
-``config.json`` (algorithm, agent kind and its settings, env kwargs, hyperparameters, seed, every flag; written at
-the start with ``"finished": false``, completed at the end with timing and validation), the
-agent in the pickle-free format of ``agents/loading.py`` (``policy.pth``, ``normalization.json``,
-and ``training_state.pth`` for ``--resume``), SB3's own ``model.zip`` (for users of
-``PPO.load``; this project never reads it), ``progress.csv`` and TensorBoard logs,
-``checkpoints/`` (``<algo>_<n>_steps.pth``, ``.state.pth``, ``<algo>_vecnormalize_<n>_steps.json``
-and SB3's ``<algo>_<n>_steps.zip``), and ``learning_curve.png`` (validation metrics over
-training). The folder is an agent that ``evaluate.py --policy FOLDER`` evaluates.
-
-On Ctrl-C (SIGINT), SIGTERM or an error inside training, the model and its statistics so far
-are saved, ``config.json`` marks the run unfinished, and train.py exits with one line.
-``--resume RUN_DIR`` continues a run from its latest checkpoint or saved model with every flag
-of its ``config.json`` (a flag given that contradicts them is refused; ``--total-timesteps``,
-``--torch-threads`` and ``--[no-]progress-bar`` may change), appending to its ``progress.csv``
-(rows logged after the save it continues from move to ``progress.trimmed.csv``).
-
-``--recipe FILE --out OUT`` runs a training recipe (``agents/recipe.py``): several runs in
-order, each from an earlier one's agent, and the agent they make, in ``OUT/agent``.
-"""
 
 
 @dataclass(frozen=True)
@@ -84,12 +43,13 @@ class Args:
 
     algo: str = "ppo"
     """ppo or sac"""
-    agent: str = "scratch"
-    """the agent kind (agents/kinds.py): scratch (the env's own actions in the shift frame, from random
-    weights, with the progress potential and a curriculum), plain (the env's defaults), residual (a
-    correction of the paper controller's action), plan (the controller's plan per shift, one step per
-    shift), plan+residual (the plan and a correction, 10 ms steps); its preset is
-    agents/hyperparams/<algo>_<kind>.yml"""
+    agent: str = "direct"
+    """the agent kind, what the policy acts through (agents/kinds.py): direct (the env's own actions),
+    residual (a correction of the paper controller's action), plan (the controller's plan per shift,
+    one step per shift), plan+residual (the plan and a correction, 10 ms steps)"""
+    preset: str = ""
+    """the training recipe: agents/hyperparams/<algo>_<preset>.yml (plain: <algo>.yml); default: the
+    kind's (direct: scratch, the registered task then comfort; the others: the kind's name)"""
     residual_scale: float | None = None
     """(kinds with a correction) bound of the correction of the forces, action units (default: the preset's)"""
     residual_throttle_share: float | None = None
@@ -101,12 +61,6 @@ class Args:
     release_max: float | None = None
     """(kinds with a plan) s: the plan's release action sets the controller's t_release per shift in
     [0, this]; 0: no release action (default: the preset's)"""
-    peak_jerk_weight: float | None = None
-    """training-only shaping: reward per m/s^3 of each shift's peak |jerk| (agents/shaping.py; default:
-    the preset's, else 0)"""
-    over_jerk_weight: float | None = None
-    """training-only shaping: reward per m/s^3 of each shift's peak |jerk| above 10 m/s^3 (default: the
-    preset's, else 0)"""
     total_timesteps: int = 0
     """environment steps to train for (in total, counting a resumed run's steps); 0: the
     hyperparameter file's n_timesteps (200,000 where it has none)"""
@@ -165,20 +119,16 @@ PER_INVOCATION = ("resume", "out", "overwrite", "init_from", "start_stage")
 RUNTIME_FLAGS = ("total_timesteps", "progress_bar", "torch_threads")
 
 
-def _parser(suppress: bool = False) -> argparse.ArgumentParser:
+def _parser(suppress: bool = False, description: str | None = None) -> argparse.ArgumentParser:
     """The command line; with ``suppress`` only the flags actually given end up in the namespace."""
-    parser = Parser(prog="train.py", description=TRAIN_HELP, formatter_class=argparse.RawDescriptionHelpFormatter,
+    parser = Parser(prog="train.py", description=description, formatter_class=argparse.RawDescriptionHelpFormatter,
                     allow_abbrev=False)
     return add_flags(parser, Args, suppress)
 
 
-def parse_args(argv: list[str] | None = None) -> Args:
-    parser = _parser()
-    for given in sys.argv[1:] if argv is None else argv:
-        name = given.partition("=")[0]
-        if name in NOT_FLAGS:
-            parser.error(f"{name} is not a flag of train.py: the agent kinds are chosen with --agent; use "
-                         f"{NOT_FLAGS[name]}")
+def parse_args(argv: list[str] | None = None, description: str | None = None) -> Args:
+    """train.py's flags, checked (``description``: its ``--help`` text); exits with one line naming the flag."""
+    parser = _parser(description=description)
     args = Args(**vars(parser.parse_args(argv)))
     if args.resume and (args.init_from or args.start_stage):
         parser.error("--resume continues a run where it stopped: --init-from and --start-stage start new runs only")
@@ -214,8 +164,6 @@ def _restored(parser: argparse.ArgumentParser, args: Args, given: dict[str, Any]
     except AgentFormatError as e:
         parser.error(f"--resume: {e}")
     restored["agent"] = spec.kind
-    if "tempo_range" not in saved:  # a run recorded with the flag-style kind keys: its settings as flags
-        restored.update(_kind_flags(spec))
     for name, value in given.items():
         if name in PER_INVOCATION:
             continue
@@ -236,17 +184,6 @@ def _of_flag_type(value: Any, kind: str) -> bool:
     number = type(value) in (int, float) and math.isfinite(value)
     return {"bool": type(value) is bool, "int": type(value) is int, "str": type(value) is str,
             "float": number, "float | None": value is None or number}[kind]
-
-
-def _kind_flags(spec: AgentSpec) -> dict[str, Any]:
-    """The flags that give an agent spec its settings."""
-    flags: dict[str, Any] = {}
-    if spec.correction is not None:
-        flags.update(residual_scale=spec.correction.scale, residual_throttle_share=spec.correction.throttle_share)
-    if spec.plan is not None:
-        flags.update(tempo_range=",".join(repr(x) for x in spec.plan.tempo_range),
-                     release_max=spec.plan.release_max or 0.0)
-    return flags
 
 
 def tempo_range(spec: str) -> tuple[float, float]:
@@ -296,10 +233,6 @@ def _check(parser: argparse.ArgumentParser, args: Args) -> None:
         parser.error(f"--release-max must be >= 0 s, got {args.release_max}")
     if not 0 <= args.seed < VALIDATION_SEED_BASE:
         parser.error(f"--seed must be in [0, {VALIDATION_SEED_BASE}) so that training never sees evaluation seeds")
-    for name in ("peak_jerk_weight", "over_jerk_weight"):
-        value = getattr(args, name)
-        if value is not None and not (math.isfinite(value) and value >= 0):
-            parser.error(f"{flag(name)} must be finite and >= 0, got {value}")
     try:
         shift_list(args.shifts)
     except ValueError as e:
@@ -326,6 +259,11 @@ def _check(parser: argparse.ArgumentParser, args: Args) -> None:
         parser.error(str(e))
     if args.hyperparams and not Path(args.hyperparams).is_file():
         parser.error(f"--hyperparams {args.hyperparams}: no such file")
+    if args.hyperparams and args.preset:
+        parser.error("--preset and --hyperparams exclude each other: --hyperparams names the preset file itself")
+    if args.preset and not preset_path(args.algo, args.preset).is_file():
+        parser.error(f"--preset {args.preset}: no preset {preset_path(args.algo, args.preset).name} for "
+                     f"--algo {args.algo}; the presets: {', '.join(presets(args.algo))}")
     out = Path(args.out)
     try:
         check_out_folder(out, "--out")
@@ -388,8 +326,7 @@ _ACTIVATION_PREFIXES = ("nn", "th.nn", "torch.nn")
 _NORMALIZE_KEYS = ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "epsilon")
 _PRESET_ENV_KEYS = ("action_mode", "randomize", "reward_weights")
 # The kind's settings a preset may hold, beside SB3's hyperparameters: section -> its keys.
-_PRESET_SECTIONS = {"correction": ("scale", "throttle_share"), "plan": ("tempo_range", "release_max"),
-                    "shaping": ("peak_jerk_weight", "over_jerk_weight")}
+_PRESET_SECTIONS = {"correction": ("scale", "throttle_share"), "plan": ("tempo_range", "release_max")}
 
 
 class _Activation(str):
@@ -465,13 +402,21 @@ def _plain(data: Any, source: str, what: str) -> Any:
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
 
 
-def preset_path(algo: str, agent: str) -> Path:
-    """The preset of an agent kind: agents/hyperparams/<algo><kind's preset>.yml."""
-    return HYPERPARAMS_DIR / f"{algo}{KINDS[agent].preset}.yml"
+def preset_path(algo: str, preset: str) -> Path:
+    """A preset's file: agents/hyperparams/<algo>_<preset>.yml (``plain``: <algo>.yml, rl-zoo3's name)."""
+    return HYPERPARAMS_DIR / (f"{algo}.yml" if preset == "plain" else f"{algo}_{preset}.yml")
+
+
+def presets(algo: str) -> list[str]:
+    """The shipped presets of an algorithm, by name."""
+    return sorted("plain" if p.stem == algo else p.stem.removeprefix(f"{algo}_")
+                  for p in HYPERPARAMS_DIR.glob(f"{algo}*.yml") if p.stem == algo or p.stem.startswith(f"{algo}_"))
 
 
 def hyperparams_path(args: Args) -> Path:
-    return Path(args.hyperparams) if args.hyperparams else preset_path(args.algo, args.agent)
+    if args.hyperparams:
+        return Path(args.hyperparams)
+    return preset_path(args.algo, args.preset or KINDS[args.agent].preset)
 
 
 def load_hyperparams(args: Args) -> dict[str, Any]:
@@ -537,21 +482,19 @@ def load_hyperparams(args: Args) -> dict[str, Any]:
             PlanSpace(**{"tempo_range": (1.0, 2.0), **hp["plan"]})
     except (TypeError, ValueError) as e:
         raise ValueError(f"{path}: {e}") from None
-    for key, value in hp.get("shaping", {}).items():
-        if not (type(value) in (int, float) and math.isfinite(value) and value >= 0):
-            raise ValueError(f"{path}: shaping.{key} must be a number >= 0, got {value!r}")
     return hp
 
 
-def agent_settings(args: Args, hp: dict[str, Any], source: Path) -> tuple[AgentSpec, dict[str, float]]:
-    """The agent spec and the shaping weights of a run: the preset's sections (popped from ``hp``),
-    overridden by the flags given; ``ValueError`` naming ``source`` for settings that make no agent."""
+def agent_settings(args: Args, hp: dict[str, Any], source: Path) -> AgentSpec:
+    """The agent spec of a run: the preset's sections (popped from ``hp``), overridden by the
+    flags given; ``ValueError`` naming ``source`` for settings that make no agent."""
     kind = KINDS[args.agent]
-    correction, plan, shaping = (hp.pop(section, None) for section in _PRESET_SECTIONS)
+    correction, plan = (hp.pop(section, None) for section in _PRESET_SECTIONS)
     for section, settings, wanted in (("correction", correction, kind.correction), ("plan", plan, kind.plan)):
         if settings is not None and not wanted:
             raise ValueError(f"{source}: its {section} settings do not apply to --agent {args.agent} (choose the "
-                             f"kind's preset, {preset_path(args.algo, args.agent).name}, or another kind)")
+                             f"kind's preset, {preset_path(args.algo, KINDS[args.agent].preset).name}, or another "
+                             "kind)")
     bounds = plan_space = None
     if kind.correction:
         settings = {"scale": 0.3, "throttle_share": THROTTLE_SHARE, **(correction or {})}
@@ -573,11 +516,7 @@ def agent_settings(args: Args, hp: dict[str, Any], source: Path) -> tuple[AgentS
             plan_space = PlanSpace(**settings)
         except ValueError as e:
             raise ValueError(f"{source}: plan: {e}") from None
-    weights = {"peak_jerk_weight": 0.0, "over_jerk_weight": 0.0, **(shaping or {})}
-    for name in weights:
-        if getattr(args, name) is not None:
-            weights[name] = getattr(args, name)
-    return AgentSpec(args.agent, bounds, plan_space), {k: float(v) for k, v in weights.items()}
+    return AgentSpec(args.agent, bounds, plan_space)
 
 
 def _checked_weights(weights: Any, path: Path, what: str) -> dict[str, float]:
@@ -597,7 +536,7 @@ def _checked_weights(weights: Any, path: Path, what: str) -> dict[str, float]:
 
 
 # Keys of config.json that make the run what it is: a resumed run must reproduce them from its flags.
-REPRODUCED = ("algo", "agent", "correction", "plan", "env_kwargs", "hyperparams", "shaping", "curriculum",
+REPRODUCED = ("algo", "agent", "correction", "plan", "env_kwargs", "hyperparams", "curriculum",
               "comfort_reward_weights", "seed")
 
 
@@ -619,7 +558,6 @@ class RunConfig:
     env_kwargs: dict[str, Any]
     hyperparams: dict[str, Any]
     hyperparams_file: str
-    shaping: dict[str, float]
     curriculum: str | None
     comfort_reward_weights: dict[str, float] | None
     seed: int
@@ -649,7 +587,7 @@ class RunConfig:
         preset_steps = hp.pop("n_timesteps")
         if not args.total_timesteps:  # rl-zoo3's rule: the file's budget unless the flag gives one
             args = dataclasses.replace(args, total_timesteps=preset_steps)
-        spec, shaping = agent_settings(args, hp, hyperparams_path(args))
+        spec = agent_settings(args, hp, hyperparams_path(args))
         n_envs = args.n_envs or int(hp.pop("n_envs", 16))
         hp.pop("n_envs", None)
         normalize = hp.pop("normalize")
@@ -672,19 +610,14 @@ class RunConfig:
             raise ValueError(f"--start-stage: {hyperparams_path(args)} has no curriculum")
         return cls(algo=args.algo, spec=spec, env_kwargs=env_kwargs,
                    hyperparams={**hp, "policy": policy_name, "normalize": normalize, "n_envs": n_envs},
-                   hyperparams_file=str(hyperparams_path(args)), shaping=shaping, curriculum=curriculum,
+                   hyperparams_file=str(hyperparams_path(args)), curriculum=curriculum,
                    comfort_reward_weights=comfort_weights, seed=args.seed, args=args, command=command)
 
     @classmethod
     def from_preset(cls, path: str | Path, overrides: dict[str, Any] | None = None) -> RunConfig:
         """The run of a preset file with ``overrides`` of train.py's flags (by field name, e.g.
         ``{"seed": 2, "total_timesteps": 10_000}``), checked as the command line is."""
-        argv = ["--hyperparams", str(path)]
-        for name, value in (overrides or {}).items():
-            if isinstance(value, bool):
-                argv.append(flag(name) if value else "--no-" + flag(name)[2:])
-            else:
-                argv += [flag(name), str(value)]
+        argv = ["--hyperparams", str(path), *to_argv(overrides or {})]
         return cls.build(parse_args(argv))
 
     def to_json(self) -> dict[str, Any]:
@@ -694,7 +627,7 @@ class RunConfig:
                 "env_kwargs": {**env, "shifts": list(env["shifts"]), "pedal_range": list(env["pedal_range"]),
                                "reward_weights": dataclasses.asdict(env["reward_weights"])},
                 "hyperparams": _json_data(self.hyperparams), "hyperparams_file": self.hyperparams_file,
-                "shaping": self.shaping, "curriculum": self.curriculum,
+                "curriculum": self.curriculum,
                 "comfort_reward_weights": self.comfort_reward_weights, "seed": self.seed,
                 "args": dataclasses.asdict(self.args), "command": self.command}
 
@@ -705,6 +638,9 @@ class RunConfig:
         missing = [k for k in (*REPRODUCED, "args") if k not in config]
         if missing:
             raise AgentFormatError(f"{source} lacks {', '.join(missing)}, which train.py writes")
+        if any((config.get("shaping") or {}).values()):
+            raise AgentFormatError(f"{source}: trained with a peak-jerk shaping wrapper ('shaping'), whose terms are "
+                                   "RewardWeights.peak_jerk and comfort_peak; this run cannot be continued as it was")
         names = {f.name for f in dataclasses.fields(Args)}
         try:
             args = Args(**{k: v for k, v in config["args"].items() if k in names})
@@ -713,7 +649,7 @@ class RunConfig:
                        reward_weights=RewardWeights(**env["reward_weights"]))
             return cls(algo=config["algo"], spec=agent_spec(config, source), env_kwargs=env,
                        hyperparams=dict(config["hyperparams"]), hyperparams_file=config.get("hyperparams_file", ""),
-                       shaping=dict(config["shaping"]), curriculum=config["curriculum"],
+                       curriculum=config["curriculum"],
                        comfort_reward_weights=config["comfort_reward_weights"], seed=int(config["seed"]), args=args,
                        command=config.get("command", ""))
         except (TypeError, ValueError, KeyError) as e:

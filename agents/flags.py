@@ -56,3 +56,15 @@ def parse(cls: Any, argv: list[str] | None, prog: str, description: str | None =
                     allow_abbrev=False)
     add_flags(parser, cls, appended=appended)
     return cls(**vars(parser.parse_args(argv))), parser
+
+
+def to_argv(values: dict[str, Any]) -> list[str]:
+    """The command line that sets fields by name: ``{"seed": 2, "progress_bar": False}`` ->
+    ``["--seed", "2", "--no-progress-bar"]``."""
+    argv: list[str] = []
+    for name, value in values.items():
+        if isinstance(value, bool):
+            argv.append(flag(name) if value else "--no-" + flag(name)[2:])
+        else:
+            argv += [flag(name), str(value)]
+    return argv

@@ -62,29 +62,14 @@ class RunFolder:
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
+        self.config = self.path / CONFIG_FILE
+        self.progress = self.path / PROGRESS_FILE
+        self.traceback = self.path / TRACEBACK_FILE
+        self.learning_curve = self.path / LEARNING_CURVE_FILE
+        self.checkpoints_dir = self.path / CHECKPOINTS_DIR
 
     def __repr__(self) -> str:
         return f"RunFolder({str(self.path)!r})"
-
-    @property
-    def config(self) -> Path:
-        return self.path / CONFIG_FILE
-
-    @property
-    def progress(self) -> Path:
-        return self.path / PROGRESS_FILE
-
-    @property
-    def traceback(self) -> Path:
-        return self.path / TRACEBACK_FILE
-
-    @property
-    def learning_curve(self) -> Path:
-        return self.path / LEARNING_CURVE_FILE
-
-    @property
-    def checkpoints_dir(self) -> Path:
-        return self.path / CHECKPOINTS_DIR
 
     def final(self) -> SaveFiles:
         """The model saved at the end of the run (or at its interruption)."""

@@ -1,14 +1,17 @@
-"""The agent kinds train.py trains and agents/loading.py loads, and what each acts through.
+"""The agent kinds: what a policy acts through. train.py trains them and agents/loading.py loads them.
 
-- ``scratch`` (``<algo>_scratch.yml``): the env's own action in its "shift" mode, from random
-  weights, with the progress potential and a curriculum; one step is 10 ms.
-- ``plain`` (``<algo>.yml``): the env's own action with the env's defaults; 10 ms.
-- ``residual`` (``<algo>_residual.yml``): a bounded correction of the paper controller's action
-  (``agents/residual.py``); 10 ms.
-- ``plan`` (``<algo>_plan.yml``): the controller's plan for the shift, chosen at its first step
-  (``agents/plan_bandit.py``); one step is one whole shift.
-- ``plan+residual`` (``<algo>_plan_residual.yml``): the plan at a shift's first step and a
-  correction at every step (``agents/plan.py``); 10 ms.
+- ``direct``: the env's own action (in the action mode its run trains in); one step is 10 ms.
+- ``residual``: a bounded correction of the paper controller's action (``agents/residual.py``);
+  10 ms.
+- ``plan``: the controller's plan for the shift, chosen at its first step (``agents/plan.py``);
+  one step is one whole shift.
+- ``plan+residual``: the plan at a shift's first step and a correction at every step
+  (``agents/plan_residual.py``); 10 ms.
+
+How a kind is trained is a preset (``agents/hyperparams/<algo>_<preset>.yml``, ``--preset``);
+each kind has its default one (``AgentKind.preset``): the ``direct`` kind's is ``scratch`` (the
+registered task, then a comfort stage), and ``plain`` (``<algo>.yml``) trains it on the
+registered task alone.
 
 An ``AgentSpec`` is a kind with its settings: the correction's bounds (``Correction``) for the
 kinds with a correction, the plan actions' ranges (``PlanSpace``) for the kinds with a plan. It
@@ -21,7 +24,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from agents.plan import PlanSpace
+from agents.plan_residual import PlanSpace
 from agents.residual import Correction
 
 
@@ -29,7 +32,7 @@ from agents.residual import Correction
 class AgentKind:
     name: str
     preset: str
-    """the hyperparameter file, agents/hyperparams/<algo><preset>.yml"""
+    """the kind's default preset (``agents.config.preset_path``)"""
     correction: bool
     """the policy corrects the paper controller's action at every step"""
     plan: bool
@@ -39,11 +42,10 @@ class AgentKind:
 
 
 KINDS: dict[str, AgentKind] = {k.name: k for k in (
-    AgentKind("scratch", "_scratch", correction=False, plan=False, shift_steps=False),
-    AgentKind("plain", "", correction=False, plan=False, shift_steps=False),
-    AgentKind("residual", "_residual", correction=True, plan=False, shift_steps=False),
-    AgentKind("plan", "_plan", correction=False, plan=True, shift_steps=True),
-    AgentKind("plan+residual", "_plan_residual", correction=True, plan=True, shift_steps=False),
+    AgentKind("direct", "scratch", correction=False, plan=False, shift_steps=False),
+    AgentKind("residual", "residual", correction=True, plan=False, shift_steps=False),
+    AgentKind("plan", "plan", correction=False, plan=True, shift_steps=True),
+    AgentKind("plan+residual", "plan_residual", correction=True, plan=True, shift_steps=False),
 )}
 
 
@@ -74,7 +76,7 @@ class AgentSpec:
         for the kinds whose step is 10 ms), around a fresh ``PaperController`` per wrapped env;
         None for the kinds that act on the env itself."""
         if self.plan is not None:
-            from agents.plan import PlanVectorEnv
+            from agents.plan_residual import PlanVectorEnv
 
             return lambda venv: PlanVectorEnv(venv, self.plan, self.correction)
         if self.correction is not None:
@@ -85,16 +87,15 @@ class AgentSpec:
             return lambda venv: ResidualVectorEnv(venv, PaperController(), c.scale, c.throttle_share)
         return None
 
-    def training_env(self, venv: Any, shaping: Callable[[Any], Any] | None = None) -> Any:
-        """The vector env the agent trains on: ``venv`` through the agent's wrapper and the
-        training-only ``shaping``; for the ``plan`` kind, shaped and then posed as a bandit."""
+    def training_env(self, venv: Any) -> Any:
+        """The vector env the agent trains on: ``venv`` through the agent's wrapper; for the
+        ``plan`` kind, posed as a bandit (one step per shift)."""
         if self.shift_steps:
-            from agents.plan_bandit import PlanBanditVectorEnv
+            from agents.plan import PlanBanditVectorEnv
 
-            return PlanBanditVectorEnv(shaping(venv) if shaping else venv, self.plan)
+            return PlanBanditVectorEnv(venv, self.plan)
         wrap = self.wrapper()
-        venv = wrap(venv) if wrap is not None else venv
-        return shaping(venv) if shaping else venv
+        return wrap(venv) if wrap is not None else venv
 
     def to_config(self) -> dict[str, Any]:
         """The ``agent``, ``correction`` and ``plan`` entries of config.json."""

@@ -1,12 +1,10 @@
 """Load a trained agent folder as a policy, without running any code that the folder holds.
 
-An agent folder, as ``train.py`` writes it:
+An agent folder, as ``train.py`` writes it (its files: ``agents.folder``):
 
 - ``config.json``: what the agent is (algorithm; its kind and the kind's settings, ``agent``,
   ``correction`` and ``plan`` as ``agents.kinds.AgentSpec`` writes them; env arguments;
-  hyperparameters including the policy class name and ``policy_kwargs``). A config that records
-  the kind in flag-style keys (``residual``, ``residual_tempo``, ``plan_only``, ...; the shipped
-  ``agents/pretrained/ppo_plan`` does) is read too, by ``normalized_config`` alone.
+  hyperparameters including the policy class name and ``policy_kwargs``).
 - ``policy.pth``: the SB3 policy's ``state_dict``, read with ``torch.load(weights_only=True)``
   (tensors only) into a policy built afresh from ``config.json`` and the observation and action
   spaces the agent acts in.

@@ -1,197 +1,148 @@
-"""The plan layer: a policy chooses the paper controller's plan for each shift.
+"""The ``plan`` kind: a policy that chooses the paper controller's plan for each shift, nothing else.
 
-The paper controller trades jerk against friction work through its plan: ``time_scale`` (every
-phase duration times it) and ``t_release`` (how long the off-going clutch of a power-on
-downshift takes from its clamp to the plan, s). ``PlanSpace`` maps plan actions in [-1, 1] to
-a plan: the tempo action to ``time_scale``, log-uniformly from ``tempo_range[0]`` (-1) to
-``tempo_range[1]`` (+1), and, with ``release_max``, the release action to ``t_release``,
-linearly from 0 (-1) to ``release_max`` s (+1).
+Learned inside a 10 ms-step env (the ``plan+residual`` kind), the plan is one decision in a
+shift of ~60 steps, and PPO learns it from an advantage that the other steps' exploration
+blurs; in our runs it settles on plans far from the best ones (``python -m
+analysis.plan_effect``). The plan alone is a contextual bandit, and ``PlanBanditVectorEnv``
+poses it as one on the plan layer (``agents.plan_residual.PlanVectorEnv``): one step of it is
+one whole shift.
 
-``PlanVectorEnv`` runs the controller on the native vector env with the plan the agent's
-action sets at each shift's first step:
+- Observation: the plan layer's at the shift's first step (the env's 18 entries, the
+  controller's first action, zeros for the plan not yet chosen).
+- Action: the plan actions only (tempo, and release time when configured), in [-1, 1].
+- Reward: the shift's undiscounted return in the wrapped env (its reward),
+  with the controller driving.
+- Every step terminates; ``final_info`` carries the shift's friction work, peak jerk,
+  success and duration, so ``VecMonitor`` logs them per shift.
 
-- Observation: the env's 18 entries, the controller's action for the coming step (3), and the
-  plan actions chosen for the current shift (zeros at its first step, before the choice), so
-  that the value of a state can depend on them. At a shift's first step this is what a plan
-  agent decides from.
-- Action: the plan actions (``PlanSpace.n_actions``), read at a shift's first step and ignored
-  after it; with a ``Correction`` (``agents/residual.py``), the three correction entries come
-  first and move the controller's action at every step (the ``plan+residual`` kind).
+One bandit step runs its N shifts as one batch from their first 10 ms step until the last one
+ends: every plan arrives at the step's start and every result is due at its return, so no shift
+can start within a step, and a step costs its slowest shift's steps whatever the batch does. A
+sub-env whose shift has ended cannot leave the native batch, so it holds its next (discarded)
+shift at the env's ``initial_action``, unplanned, which keeps that shift from ending (no success
+without the new clutch, no 2 s limit within one bandit step; one that stalls is held anew): each
+shift costs the autoreset at its end (which starts the discarded one, on the nominal car, whose
+matrices are cached) and the reset of its sub-env at the step's end, and no more.
 
-``agents/plan_bandit.py`` poses the choice of the plan alone as a contextual bandit on this
-layer, one step per shift. ``FixedPlans`` is a policy with a fixed plan per sub-env.
+Each shift is drawn from a seed of its own (``shift_seeds``): the first ones from ``reset``'s
+seed (an int: ``seed + i``, as the native env; or a list), the later ones from a generator seeded
+by it. A shift's scenario and result so depend on its seed and plan only, not on its batch or
+on when the others ended, and it can be replayed alone: ``reset(seed=shift_seed)`` of a single
+sub-env with that plan gives the same return and measurements. The options of ``reset`` apply
+to its shifts only; later shifts are drawn from the env's distribution.
+
+A trained plan model acts in ``PlanVectorEnv`` itself, step by step, which is how evaluate.py
+runs it: its observation there at a shift's first step is the one it was trained on.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium.vector import VectorWrapper
 from gymnasium.vector.utils import batch_space
 
-from agents.residual import N_CORRECTION, Correction, checked_actions
+from agents.plan_residual import PlanSpace, PlanVectorEnv
+from agents.residual import checked_actions
+
+FINAL_KEYS = ("friction_work", "peak_jerk", "success", "shift_duration")
 
 
-@dataclass(frozen=True)
-class PlanSpace:
-    """How plan actions in [-1, 1] map to the controller's plan (module docstring)."""
+class PlanBanditVectorEnv(gym.vector.VectorEnv):
+    """One step per shift: the action is the plan, the reward the shift's return."""
 
-    tempo_range: tuple[float, float]
-    """time_scale at tempo action -1 and +1 (log-uniform between)"""
-    release_max: float | None = None
-    """s, t_release at release action +1 (0 at -1, linear between); None: no release action"""
-
-    def __post_init__(self) -> None:
-        try:
-            lo, hi = (float(x) for x in self.tempo_range)
-        except (TypeError, ValueError):
-            lo = hi = float("nan")
-        if not (np.isfinite([lo, hi]).all() and 0 < lo < hi):
-            raise ValueError(f"tempo_range must be (lo, hi) with 0 < lo < hi, got {self.tempo_range!r}")
-        object.__setattr__(self, "tempo_range", (lo, hi))
-        if self.release_max is not None:
-            try:
-                release_max = float(self.release_max)
-            except (TypeError, ValueError):
-                release_max = float("nan")
-            if not (np.isfinite(release_max) and release_max > 0):
-                raise ValueError(f"release_max must be > 0 s (or None: no release action), got {self.release_max!r}")
-            object.__setattr__(self, "release_max", release_max)
-
-    @property
-    def n_actions(self) -> int:
-        """Plan actions: the tempo, and the release when ``release_max`` is set."""
-        return 1 + (self.release_max is not None)
-
-    def time_scale(self, actions: np.ndarray) -> np.ndarray:
-        """The ``time_scale`` of plan actions (N, n_actions) in [-1, 1]."""
-        lo, hi = self.tempo_range
-        return lo * (hi / lo) ** ((actions[:, 0] + 1.0) / 2.0)
-
-    def release(self, actions: np.ndarray) -> np.ndarray | None:
-        """The ``t_release`` (s) of plan actions, or None without a release action."""
-        if self.release_max is None:
-            return None
-        return self.release_max * (actions[:, 1] + 1.0) / 2.0
-
-
-class PlanVectorEnv(VectorWrapper):
-    """The paper controller drives the env with the plan the action sets at each shift's first
-    step (module docstring); observation: the env's 18 entries, the controller's action (3), the
-    plan actions; action: [the correction (3), with ``correction``], the plan actions."""
-
-    def __init__(self, env: gym.vector.VectorEnv, space: PlanSpace, correction: Correction | None = None,
-                 controller: Any = None) -> None:
-        super().__init__(env)
-        if controller is None:
-            from baselines import PaperController
-
-            controller = PaperController()
-        if not hasattr(controller, "replan"):
-            raise ValueError("the plan layer needs a controller with replan() (PaperController)")
+    def __init__(self, env: gym.vector.VectorEnv, space: PlanSpace, controller: Any = None,
+                 max_shift_steps: int = 400) -> None:
+        self.env = env
+        self.plan_env = PlanVectorEnv(env, space, controller=controller)
+        if not hasattr(env.unwrapped, "initial_action"):
+            raise ValueError("the plan bandit needs a native env with initial_action() (DDCTShiftVectorEnv)")
         self.space = space
-        self.correction = correction
-        self.controller = controller
-        n, n_plan = env.num_envs, space.n_actions
-        self.n_plan = n_plan
-        self.n_correction = N_CORRECTION if correction is not None else 0
-        self.single_action_space = gym.spaces.Box(-1.0, 1.0, (self.n_correction + n_plan,), dtype=np.float32)
-        self.action_space = batch_space(self.single_action_space, n)
-        extra = N_CORRECTION + n_plan
-        low = np.concatenate((env.single_observation_space.low, -np.ones(extra, np.float32)))
-        high = np.concatenate((env.single_observation_space.high, np.ones(extra, np.float32)))
-        self.single_observation_space = gym.spaces.Box(low, high, dtype=np.float32)
-        self.observation_space = batch_space(self.single_observation_space, n)
-        self.metadata = env.metadata
-        self.tempo = np.ones(n)  # the time_scale each sub-env's current shift runs at
-        self.release = np.zeros(n)  # and its t_release (s), with a release action
-        self._plan_action = np.zeros((n, n_plan), dtype=np.float32)
-        self._fresh = np.ones(n, dtype=bool)  # sub-envs at the first step of a shift
-        self._obs = np.zeros((n, env.single_observation_space.shape[0]), dtype=np.float32)
-        self._action = np.zeros((n, N_CORRECTION), dtype=np.float32)  # the controller's, for the coming step
-        self._state: Any = None
-        self._held: np.ndarray | None = None  # sub-envs that apply _hold_action instead (hold())
-        self._hold_action = np.zeros((n, N_CORRECTION), dtype=np.float32)
+        self.n_plan = space.n_actions
+        self.max_shift_steps = int(max_shift_steps)
+        self.num_envs = env.num_envs
+        self.single_observation_space = self.plan_env.single_observation_space
+        self.observation_space = self.plan_env.observation_space
+        self.single_action_space = gym.spaces.Box(-1.0, 1.0, (self.n_plan,), dtype=np.float32)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.metadata = {**env.metadata, "autoreset_mode": gym.vector.AutoresetMode.SAME_STEP}
+        self.render_mode = None
+        self._obs: np.ndarray | None = None
+        self._seed_source = np.random.default_rng()
+        self.shift_seeds = np.zeros(self.num_envs, dtype=np.int64)
+        """the seed each sub-env's coming shift was drawn from"""
 
-    @property
-    def plan_actions(self) -> np.ndarray:
-        """The plan actions each sub-env's current shift runs with (zeros before the choice)."""
-        return self._plan_action.copy()
+    def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        n = self.num_envs
+        if seed is None:
+            seeds = self._seed_source.integers(2**63, size=n)
+        elif isinstance(seed, (int, np.integer)):
+            seeds = int(seed) + np.arange(n)
+        else:
+            seeds = np.asarray(seed, dtype=np.int64)
+            if seeds.shape != (n,):
+                raise ValueError(f"seed must be an int or a list of {n} seeds, got {len(seeds)}")
+        self._seed_source = np.random.default_rng(seeds.tolist())
+        return self._start(seeds, options)
 
-    def _augment(self, obs: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
-        self._obs, self._fresh = obs, episode_start
-        self._action, self._state = self.controller.predict(obs, state=self._state, episode_start=episode_start)
-        self._plan_action[episode_start] = 0.0
-        return self._observation(obs, self._action, self._plan_action)
-
-    @staticmethod
-    def _observation(obs: np.ndarray, action: np.ndarray, plan: np.ndarray) -> np.ndarray:
-        return np.concatenate((obs, action, plan), axis=-1).astype(np.float32)
-
-    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
-        obs, info = self.env.reset(**kwargs)
-        self._state = None
-        self._held = None
-        return self._augment(obs, np.ones(self.num_envs, dtype=bool)), info
-
-    def hold(self, mask: np.ndarray, action: np.ndarray) -> None:
-        """From the next step until ``reset()``, the sub-envs in ``mask`` apply their rows of
-        ``action`` (N, 3) instead of the controller's, and their new shifts are not replanned:
-        for sub-envs whose episodes nobody reads, an action that keeps them from ending spares
-        the env their autoresets."""
-        self._held = np.asarray(mask, dtype=bool).copy()
-        self._hold_action[self._held] = np.asarray(action, dtype=np.float32)[self._held]
+    def _start(self, seeds: np.ndarray, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        self.shift_seeds = np.asarray(seeds, dtype=np.int64).copy()
+        self._obs, info = self.plan_env.reset(seed=self.shift_seeds.tolist(), options=options)
+        return self._obs, info
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        width = self.n_correction + self.n_plan
-        what = "plan+residual actions" if self.correction is not None else "plan actions"
-        actions = checked_actions(actions, self.num_envs, width, what)
-        self._set_plans(np.clip(actions[:, self.n_correction:].astype(np.float64), -1.0, 1.0))
-        applied = self._action
-        if self.correction is not None:
-            applied = self.correction.apply(self._action, actions[:, :N_CORRECTION])
-        if self._held is not None:
-            applied = np.where(self._held[:, None], self._hold_action, applied)
-        obs, reward, terminated, truncated, info = self.env.step(applied)
-        ended = terminated | truncated
-        if ended.any() and "final_obs" in info:
-            # The last observation of an ended episode, with the controller's action and plan at it.
-            final = info["final_obs"].copy()
-            for i in np.flatnonzero(ended):
-                final[i] = self._observation(final[i][None], self._action[i:i + 1], self._plan_action[i:i + 1])[0]
-            info = {**info, "final_obs": final}
-        return self._augment(obs, ended), reward, terminated, truncated, info
+        n = self.num_envs
+        plan = checked_actions(actions, n, self.n_plan, "plan actions")
+        if self._obs is None:
+            raise RuntimeError("call reset() before step()")
+        total, final = self._run_shifts(np.clip(plan, -1.0, 1.0))
+        final_obs = np.empty(n, dtype=object)
+        for i in range(n):
+            final_obs[i] = self._obs[i]
+        obs, info = self._start(self._seed_source.integers(2**63, size=n))
+        every = np.ones(n, dtype=bool)
+        final_info: dict[str, Any] = {**final, **{f"_{k}": every for k in FINAL_KEYS}}
+        final_info["success"] = final_info["success"].astype(bool)
+        info = {**info, "final_obs": final_obs, "_final_obs": every, "final_info": final_info, "_final_info": every}
+        return obs, total, every.copy(), np.zeros(n, dtype=bool), info
 
-    def _set_plans(self, plan: np.ndarray) -> None:
-        """Replan the shifts at their first step with the plan their actions ask for (not the
-        held ones: a replan costs a controller step of the replanned rows, and their actions
-        are not used)."""
-        fresh = self._fresh if self._held is None else self._fresh & ~self._held
-        if not fresh.any():
-            self._fresh = np.zeros_like(fresh)
-            return
-        scale = self.space.time_scale(plan)
-        self.tempo[fresh] = scale[fresh]
-        release = self.space.release(plan)
-        if release is not None:
-            self.release[fresh] = release[fresh]
-        self._plan_action[fresh] = plan[fresh]
-        first = self.controller.replan(self._obs, fresh, scale, release)
-        self._action[fresh] = first[fresh]
-        self._fresh = np.zeros_like(fresh)
+    def _run_shifts(self, plan: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Each sub-env's shift under its plan, to its end: the return and the ``FINAL_KEYS``."""
+        # Every autoreset within the step starts a discarded shift: the nominal car makes it
+        # cheap (its matrices are cached), and the wanted shifts are reset from their seeds.
+        native = self.env.unwrapped
+        randomization = native.core.distribution.randomization
+        native.set_distribution(randomize=False)
+        try:
+            return self._run_batch(plan)
+        finally:
+            native.set_distribution(randomize=randomization or False)
 
+    def _run_batch(self, plan: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        n = self.num_envs
+        native = self.env.unwrapped
+        total = np.zeros(n)
+        done = np.zeros(n, dtype=bool)
+        final = {k: np.zeros(n) for k in FINAL_KEYS}
+        hold = np.zeros((n, 3), dtype=np.float32)
+        for _ in range(self.max_shift_steps):
+            _, reward, terminated, truncated, info = self.plan_env.step(plan)
+            total += np.where(done, 0.0, reward)
+            ended = terminated | truncated
+            if not ended.any():
+                continue
+            first_end = ended & ~done
+            for k in FINAL_KEYS:
+                final[k][first_end] = np.asarray(info["final_info"][k], dtype=float)[first_end]
+            done |= ended
+            if done.all():
+                return total, final
+            # ended sub-envs (or a discarded shift that ended after all) now hold their next shift
+            hold[ended] = native.initial_action()[ended]
+            self.plan_env.hold(done, hold)
+        raise RuntimeError(f"{int((~done).sum())} shifts did not end within {self.max_shift_steps} steps")
 
-class FixedPlans:
-    """A policy of ``PlanVectorEnv`` without correction: plan actions fixed per sub-env (rows of
-    ``plan``, shape (N, number of plan actions); a 1-D ``plan`` is the tempo alone)."""
-
-    def __init__(self, plan: np.ndarray) -> None:
-        plan = np.asarray(plan, dtype=np.float32)
-        self.plan = plan[:, None] if plan.ndim == 1 else plan
-
-    def predict(self, obs: np.ndarray, state: Any = None, episode_start: Any = None,
-                deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        return self.plan[: len(obs)], state
+    def close(self, **kwargs: Any) -> None:
+        self.plan_env.close(**kwargs)

@@ -100,15 +100,10 @@ def load(path: Path, flag_names: tuple[str, ...]) -> Recipe:
 def stage_argv(stage: Stage, agents: dict[str, Path], out: Path) -> list[str]:
     """train.py's command line of ``stage``, with earlier stages' names in ``init_from``
     replaced by their agents (``agents``), training into ``out``."""
-    argv = []
-    for name, value in stage.flags.items():
-        flag = "--" + name.replace("_", "-")
-        if isinstance(value, bool):
-            argv.append(flag if value else "--no-" + flag[2:])
-        else:
-            value = str(agents[value]) if name == "init_from" and value in agents else value
-            argv += [flag, str(value)]
-    return [*argv, "--out", str(out)]
+    from agents.flags import to_argv
+
+    flags = {k: str(agents[v]) if k == "init_from" and v in agents else v for k, v in stage.flags.items()}
+    return [*to_argv(flags), "--out", str(out)]
 
 
 def expert(value: str, agents: dict[str, Path]) -> Path:

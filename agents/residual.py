@@ -6,7 +6,7 @@ observation the agent sees, and applies ``Correction.apply``: ``clip(base + boun
 clip(correction, -1, 1), -1, 1)``, the throttle's bound a third of the forces'. The zero
 correction therefore reproduces the base controller exactly, so training starts from it.
 
-The plan layer (``agents/plan.py``) applies the same ``Correction`` on top of a controller
+The plan layer (``agents/plan_residual.py``) applies the same ``Correction`` on top of a controller
 whose plan the policy chooses per shift (the ``plan+residual`` kind).
 """
 

@@ -45,11 +45,6 @@ from agents.folder import (
 ALGOS = ("ppo", "sac")
 # Policy classes a config may name, per algorithm ("MlpPolicy" is SB3's for each).
 POLICY_CLASSES = {"ppo": ("MlpPolicy",), "sac": ("MlpPolicy",)}
-# The flag-style kind keys a config.json may hold (residual: a correction; residual_tempo and
-# residual_release: the plan's ranges; plan_only: the plan kind); normalized_config reads them
-# into agent, correction and plan, and refuses the kinds it cannot build.
-FLAG_STYLE_KIND_KEYS = ("residual", "residual_scale", "residual_throttle_share", "residual_tempo", "residual_release",
-                        "residual_plan_flag", "plan_only", "residual_planner", "residual_planner_source")
 # Activation functions a policy_kwargs ``activation_fn`` may name (torch.nn classes).
 ACTIVATIONS = ("ReLU", "Tanh", "ELU", "LeakyReLU", "GELU", "SiLU", "Sigmoid")
 
@@ -421,44 +416,16 @@ def _policy_with(model: Any, norm: Normalization | None) -> SB3Policy:
 
 
 def normalized_config(config: dict[str, Any], source: str | Path = CONFIG_FILE) -> dict[str, Any]:
-    """``config`` with its kind as ``agent``, ``correction`` and ``plan`` (``AgentSpec.to_config``),
-    the flag-style kind keys (``FLAG_STYLE_KIND_KEYS``) read into them and dropped. A config
-    without any kind keys is a plain agent (an rl-zoo3 run, a hand-written config).
+    """``config`` with its kind as ``agent``, ``correction`` and ``plan`` (``AgentSpec.to_config``).
+    A config without a kind is a direct agent (an rl-zoo3 run, a hand-written config).
     ``AgentFormatError`` names ``source`` for settings that make no agent."""
-    from agents.kinds import KINDS, AgentSpec
-    from agents.residual import THROTTLE_SHARE
+    from agents.kinds import AgentSpec
 
     for key in ("env_kwargs", "hyperparams"):
         if config.get(key) is not None and not isinstance(config[key], dict):
             raise AgentFormatError(f"{source}: {key} must be a JSON object, got {type(config[key]).__name__} "
                                    f"{config[key]!r:.40}; fix the file")
-    flag_style = {k: config[k] for k in FLAG_STYLE_KIND_KEYS if k in config}
-    out = {k: v for k, v in config.items() if k not in FLAG_STYLE_KIND_KEYS}
-    if "correction" in config or "plan" in config:
-        if any(flag_style.values()):
-            raise AgentFormatError(f"{source}: holds both correction/plan and the flag-style keys "
-                                   f"{', '.join(k for k, v in flag_style.items() if v)}: keep one of them")
-    elif flag_style:
-        if flag_style.get("residual_plan_flag"):
-            raise AgentFormatError(f"{source}: residual_plan_flag: agents with a plan-pending flag "
-                                   "(PlanMaskedPolicy) are not supported; train --agent plan+residual or --agent plan")
-        if flag_style.get("residual_planner"):
-            raise AgentFormatError(f"{source}: residual_planner: a correction on a planner folder is not supported; "
-                                   "train --agent plan+residual, or use the plan agent alone")
-        tempo = flag_style.get("residual_tempo")
-        if not flag_style.get("residual"):
-            kind = out.get("agent", "plain")
-        elif flag_style.get("plan_only"):
-            kind = "plan"
-        else:
-            kind = "plan+residual" if tempo else "residual"
-        out["agent"] = kind
-        if kind in KINDS and KINDS[kind].correction:
-            out["correction"] = {"scale": flag_style.get("residual_scale", 0.3),
-                                 "throttle_share": flag_style.get("residual_throttle_share", THROTTLE_SHARE)}
-        if kind in KINDS and KINDS[kind].plan:
-            out["plan"] = {"tempo_range": tempo, "release_max": flag_style.get("residual_release") or None}
-    out.setdefault("agent", "plain")
+    out = {"agent": "direct", **config}
     try:
         spec = AgentSpec.from_config(out)
     except ValueError as e:
@@ -530,7 +497,7 @@ def _zoo_config(folder: Path) -> dict[str, Any]:
         raise AgentFormatError(f"{folder}: an rl-zoo3 run folder must sit in a folder named after its algorithm "
                                f"({', '.join(ALGOS)}), got {folder.parent.name!r}")
     env_kwargs = {**TASK_KWARGS, **_zoo_env_kwargs(folder / "DDCTShift-v0" / "config.yml")}
-    return {"algo": algo, "agent": "plain", "env_kwargs": {"action_mode": env_kwargs["action_mode"]}}
+    return {"algo": algo, "agent": "direct", "env_kwargs": {"action_mode": env_kwargs["action_mode"]}}
 
 
 def _zoo_env_kwargs(path: Path) -> dict[str, Any]:

@@ -3,7 +3,7 @@ continues or starts the run in its folder (``agents.folder.RunFolder``), validat
 checkpoints it while it learns, and saves the agent at the end or at an interruption.
 
 The env stack: the native vector env (``gym.make_vec("DDCTShift-v0", ...)``) -> the kind's
-wrapper and the shaping (for the plan kind: the shaping, then the bandit) -> the SB3 adapter
+wrapper (for the plan kind: the bandit) -> the SB3 adapter
 -> a timer -> SB3's monitor -> normalization.
 
 On SIGINT, SIGTERM or an error inside training, the model and its statistics so far are
@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
-import functools
 import json
 import os
 import signal
@@ -51,7 +50,6 @@ from agents.sb3_loading import (
     load_weights,
     normalized_config,
 )
-from agents.shaping import PeakJerkShaping
 from agents.validation import COMFORT_FLOOR, Validation, meets_comfort_floor
 from ddct_gym.env import COMFORT_JERK
 from ddct_gym.sb3 import SB3VecEnv
@@ -212,11 +210,7 @@ def build_model(cfg: RunConfig) -> tuple[Any, Any, EnvTimer]:
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     venv = gym.make_vec("DDCTShift-v0", num_envs=cfg.n_envs, **cfg.env_kwargs)
-    shaped = None
-    if cfg.shaping["peak_jerk_weight"] or cfg.shaping["over_jerk_weight"]:
-        shaped = functools.partial(PeakJerkShaping, peak_weight=cfg.shaping["peak_jerk_weight"],
-                                   over_weight=cfg.shaping["over_jerk_weight"])
-    adapter = SB3VecEnv(cfg.spec.training_env(venv, shaped), final_info_keys=(*EPISODE_KEYS, "shift_duration"))
+    adapter = SB3VecEnv(cfg.spec.training_env(venv), final_info_keys=(*EPISODE_KEYS, "shift_duration"))
     adapter.seed(cfg.seed)
     timer = EnvTimer(adapter)
     monitored = VecMonitor(timer, info_keywords=EPISODE_KEYS)

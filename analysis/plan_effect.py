@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from agents.loading import load_agent
-from agents.plan import FixedPlans, PlanVectorEnv
+from agents.plan_residual import FixedPlans, PlanVectorEnv
 from agents.sb3_loading import agent_spec
 from ddct_gym import suites
 from ddct_gym.rollout import rollout, summarize

@@ -1,7 +1,7 @@
-"""Speed of the plan bandit (``agents.plan_bandit``): shifts per second of plan-agent training's env.
+"""Speed of the plan bandit (``agents.plan``): shifts per second of plan-agent training's env.
 
 Builds the env as ``train.py --agent plan`` does with ``agents/hyperparams/ppo_plan.yml`` (its
-randomization, reward weights, shaping and plan space), feeds uniformly random plans (a fresh
+randomization, reward weights and plan space), feeds uniformly random plans (a fresh
 agent's exploration) and prints, per size N:
 
 - shifts/s of ``PlanBanditVectorEnv`` (its step and reset, no policy), and per second of this
@@ -19,11 +19,11 @@ agent's exploration) and prints, per size N:
   step matrices of the new cars and the part drawing the scenarios.
 
 ``--compare MODULE`` measures another module's ``PlanBanditVectorEnv`` in alternation with the
-first, under the same load (an A/B comparison; e.g. an older copy of agents/plan_bandit.py on
+first, under the same load (an A/B comparison; e.g. an older copy of agents/plan.py on
 ``PYTHONPATH``).
 
     python benchmarks/bench_plan_bandit.py [--sizes 64 256] [--steps 4] [--rounds 2]
-                                           [--module agents.plan_bandit] [--compare MODULE]
+                                           [--module agents.plan] [--compare MODULE]
                                            [--reset-sizes 512]
 """
 
@@ -38,19 +38,17 @@ import gymnasium as gym
 import numpy as np
 
 import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
-from agents.plan import FixedPlans, PlanSpace, PlanVectorEnv
-from agents.shaping import PeakJerkShaping
+from agents.plan_residual import FixedPlans, PlanSpace, PlanVectorEnv
 from ddct_gym.env import RewardWeights
 
 # agents/hyperparams/ppo_plan.yml
-WEIGHTS = RewardWeights(time=0.002, friction_work=1.0, jerk=0.05, comfort=2.0, failure_penalty=2000.0)
+WEIGHTS = RewardWeights(time=0.002, friction_work=1.0, jerk=0.05, comfort=2.0, failure_penalty=2000.0,
+                        peak_jerk=0.3, comfort_peak=5.0, comfort_peak_cap=100.0)
 SPACE = PlanSpace((0.3, 2.0), release_max=0.15)
-SHAPING = (0.3, 5.0)
 
 
-def shaped_env(n: int) -> PeakJerkShaping:
-    venv = gym.make_vec("DDCTShift-v0", num_envs=n, randomize=True, reward_weights=WEIGHTS)
-    return PeakJerkShaping(venv, *SHAPING)
+def shaped_env(n: int) -> gym.vector.VectorEnv:
+    return gym.make_vec("DDCTShift-v0", num_envs=n, randomize=True, reward_weights=WEIGHTS)
 
 
 class StepCounter(gym.vector.VectorWrapper):
@@ -115,7 +113,7 @@ def bench_reference(n: int, env_steps: int, seed: int) -> tuple[float, float]:
 def bench_all_reset(n: int, rounds: int, seed: int) -> tuple[float, float, float]:
     """us per sub-env of the bandit's all-reset step (the fastest of ``rounds``), and of its
     step-matrix computation and its scenario draws (in that same round)."""
-    from agents.plan_bandit import PlanBanditVectorEnv
+    from agents.plan import PlanBanditVectorEnv
     from ddct_gym.scenarios import ScenarioDistribution
 
     bandit = PlanBanditVectorEnv(shaped_env(n), SPACE)
@@ -157,7 +155,7 @@ def main() -> None:
     parser.add_argument("--sizes", type=int, nargs="*", default=[64, 256])
     parser.add_argument("--steps", type=int, default=4, help="bandit steps measured per size and round")
     parser.add_argument("--rounds", type=int, default=2, help="rounds, each measuring every module and the reference")
-    parser.add_argument("--module", default="agents.plan_bandit")
+    parser.add_argument("--module", default="agents.plan")
     parser.add_argument("--compare", default=None, help="another module with a PlanBanditVectorEnv, measured in turn")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--reset-sizes", type=int, nargs="*", default=[512],

@@ -81,7 +81,8 @@ measurement delay (``obs_delay``), both off by default.
 ## Rewards
 
 Per step: ``-(w_jerk * min((J / 10)^2, jerk_cap) + w_work * dW / 1 kJ + w_time
-+ w_comfort * [|J| > comfort_jerk] + w_peak * d(min(max(peak - comfort_jerk, 0), peak_cap)))``,
++ w_comfort * [|J| > comfort_jerk] + w_peak * d(min(max(peak - comfort_jerk, 0), peak_cap))
++ w_whole * d(min(peak, whole_cap)))``,
 plus ``success_bonus`` on success and ``-failure_penalty`` on failure, plus the progress term
 ``gamma * Phi(s') - Phi(s)`` (``RewardWeights.progress``, default 0, off; discount ``progress_discount``).
 The potential is
@@ -97,7 +98,11 @@ failed shift pays extra for how far from synchronized it ended.
 clutch friction work of the step (J), ``peak`` the shift's peak |jerk| so far: the peak term
 (``comfort_peak``, default 0, off) charges the rise of the peak above the comfort bound, so that
 over a shift it sums to ``w_peak`` times the (capped, ``comfort_peak_cap`` 10 m/s^3) excess of the
-judged peak, whichever step caused it. The temperature term (``RewardWeights.temperature``, per C,
+judged peak, whichever step caused it. The whole-peak term (``peak_jerk``, default 0, off) charges
+the rise of the peak itself (up to ``peak_jerk_cap``, 100 m/s^3), so that over a shift it sums to
+``w_whole`` times the judged peak: the return then ranks shifts as ``friction work + lambda *
+peak jerk`` does (``lambda = peak_jerk / friction_work``, in kJ per m/s^3), the cost
+``baselines.tempo_oracle`` allocates by. The temperature term (``RewardWeights.temperature``, per C,
 default 0, off; it needs ``thermal``) likewise charges the rise of the episode's peak interface
 temperature above ``temperature_threshold_c`` (250 C, capped at ``temperature_cap_c`` 100 C above
 it), in ``info["reward_temperature"]``. Defaults (``RewardWeights``): 0.02, 0.2, 0.01, 0.1,
@@ -277,6 +282,8 @@ class RewardWeights:
     comfort_jerk: float = COMFORT_JERK  # m/s^3: the comfort term counts steps above this
     comfort_peak: float = 0.0  # per m/s^3 of the shift's peak |jerk| above comfort_jerk, charged as it rises
     comfort_peak_cap: float = 10.0  # m/s^3: the peak excess that comfort_peak charges at most
+    peak_jerk: float = 0.0  # per m/s^3 of the shift's whole peak |jerk|, charged as it rises
+    peak_jerk_cap: float = 100.0  # m/s^3: the peak that peak_jerk charges at most
     temperature: float = 0.0  # per C of the episode's peak interface temperature above temperature_threshold_c
     temperature_threshold_c: float = 250.0  # C: the fade onset of the default facing
     temperature_cap_c: float = 100.0  # C: the excess that temperature charges at most
@@ -297,7 +304,8 @@ class RewardWeights:
         failure penalty above it keeps failing the most expensive outcome."""
         steps = round(EPISODE_LIMIT / CONTROL_DT)
         return (steps * (self.jerk * self.jerk_cap + self.time + self.comfort)
-                + self.comfort_peak * self.comfort_peak_cap + self.temperature * self.temperature_cap_c
+                + self.comfort_peak * self.comfort_peak_cap + self.peak_jerk * self.peak_jerk_cap
+                + self.temperature * self.temperature_cap_c
                 + self.friction_work * friction_work * 1e-3)
 
     def __post_init__(self) -> None:
@@ -937,6 +945,8 @@ class ShiftCore:
         abs_jerk = np.abs(jerk)
         if w.comfort_peak:
             excess_before = w.peak_excess(self._peak)
+        if w.peak_jerk:
+            whole_before = np.minimum(self._peak, w.peak_jerk_cap)
         np.maximum(self._peak, abs_jerk, out=self._peak)
         work = col["friction_work"]
         np.add(col["friction_work1"], col["friction_work2"], out=work)
@@ -973,6 +983,8 @@ class ShiftCore:
         np.multiply(abs_jerk > w.comfort_jerk, -w.comfort, out=col["reward_comfort"])
         if w.comfort_peak:
             col["reward_comfort"][:] -= w.comfort_peak * (w.peak_excess(self._peak) - excess_before)
+        if w.peak_jerk:
+            col["reward_comfort"][:] -= w.peak_jerk * (np.minimum(self._peak, w.peak_jerk_cap) - whole_before)
         np.subtract(success * w.success_bonus, failed * w.failure_penalty, out=col["reward_terminal"])
         if self.thermal is not None:
             self._temperature_reward(col["reward_temperature"])

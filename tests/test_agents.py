@@ -1,19 +1,21 @@
 """The controller-in-the-loop layers: the residual correction (the zero correction is the base
 controller; bounds; augmented observations), the plan layer (each shift at its own plan), the
-plan bandit (one step is one shift), the shaping, and the agent kinds."""
+plan bandit (one step is one shift), and the agent kinds."""
 
 import numpy as np
 import pytest
 
 from agents.kinds import KINDS, AgentSpec
-from agents.plan import FixedPlans, PlanSpace, PlanVectorEnv
+from agents.plan_residual import FixedPlans, PlanSpace, PlanVectorEnv
 from agents.residual import THROTTLE_SHARE, Correction, ResidualVectorEnv
 from baselines import PaperController
 from ddct_gym import suites
-from ddct_gym.env import DDCTShiftVectorEnv
+from ddct_gym.env import DDCTShiftVectorEnv, RewardWeights
 from ddct_gym.rollout import rollout
 
 MEASURED = ("peak_jerk", "friction_work", "shift_duration")
+# the peak terms of agents/hyperparams/ppo_plan.yml's weights, for rewards that depend on the peak
+PEAK_TERMS = RewardWeights(peak_jerk=0.3, comfort_peak=2.0, comfort_peak_cap=100.0)
 
 
 class _Zero:
@@ -153,35 +155,8 @@ def test_plan_and_residual_compose_the_zero_correction_is_the_plan_alone():
     assert not np.array_equal(moved.metrics["friction_work"], alone.metrics["friction_work"])
 
 
-def test_peak_jerk_shaping_sums_to_the_peak_cost_of_each_shift():
-    from agents.shaping import PeakJerkShaping
-
-    n = 4
-    plain = ResidualVectorEnv(DDCTShiftVectorEnv(num_envs=n), PaperController(), 0.3)
-    shaped = PeakJerkShaping(ResidualVectorEnv(DDCTShiftVectorEnv(num_envs=n), PaperController(), 0.3), 0.3, 2.0)
-    options = {"shift": "2-3", "pedal": 0.3}
-    plain.reset(seed=3, options=options)
-    shaped.reset(seed=3, options=options)
-    rng = np.random.default_rng(0)
-    added, finished = np.zeros(n), []
-    for _ in range(400):  # random corrections on two sub-envs (peaks above 10 m/s^3), none or tiny on two
-        action = (rng.uniform(-1, 1, (n, 3)) * np.array([[1.0], [0.01], [0.0], [1.0]])).astype(np.float32)
-        _, r_plain, term, trunc, info = plain.step(action)
-        _, r_shaped, *_ = shaped.step(action)
-        added += r_shaped - r_plain
-        for i in np.flatnonzero(term | trunc):
-            peak = info["final_info"]["peak_jerk"][i]
-            finished.append((added[i], -(0.3 * peak + 2.0 * max(peak - 10.0, 0.0)), peak))
-            added[i] = 0.0
-    assert len(finished) >= 8 and any(p > 10 for *_, p in finished) and any(p < 10 for *_, p in finished)
-    np.testing.assert_allclose([a for a, *_ in finished], [b for _, b, _ in finished], rtol=1e-9, atol=1e-9)
-    with pytest.raises(ValueError, match="shaping weights"):
-        PeakJerkShaping(DDCTShiftVectorEnv(num_envs=1), -1.0)
-
-
 def test_plan_bandit_step_is_one_whole_shift_of_the_controller_with_that_plan():
-    from agents.plan_bandit import PlanBanditVectorEnv
-    from agents.shaping import PeakJerkShaping
+    from agents.plan import PlanBanditVectorEnv
 
     scenarios = suites.load("paper") * 2
     n = len(scenarios)
@@ -190,8 +165,8 @@ def test_plan_bandit_step_is_one_whole_shift_of_the_controller_with_that_plan():
     seeds = [int(s.get("seed", i)) for i, s in enumerate(scenarios)]
     options = {"scenarios": [{k: v for k, v in s.items() if k != "seed"} for s in scenarios]}
 
-    def shaped() -> PeakJerkShaping:
-        return PeakJerkShaping(DDCTShiftVectorEnv(num_envs=n), 0.3, 2.0)
+    def shaped() -> DDCTShiftVectorEnv:
+        return DDCTShiftVectorEnv(num_envs=n, reward_weights=PEAK_TERMS)
 
     bandit = PlanBanditVectorEnv(shaped(), space)
     assert bandit.single_action_space.shape == (2,) and bandit.single_observation_space.shape == (23,)
@@ -226,9 +201,8 @@ def test_plan_bandit_step_is_one_whole_shift_of_the_controller_with_that_plan():
 def _plan_shift_alone(env_kwargs: dict, space: PlanSpace, seed: int, plan: np.ndarray,
                       scenario: dict | None = None) -> tuple[float, dict]:
     """The return and final info of one shift run alone in the plan layer, from its seed."""
-    from agents.shaping import PeakJerkShaping
 
-    env = PlanVectorEnv(PeakJerkShaping(DDCTShiftVectorEnv(num_envs=1, **env_kwargs), 0.3, 2.0), space)
+    env = PlanVectorEnv(DDCTShiftVectorEnv(num_envs=1, **env_kwargs, reward_weights=PEAK_TERMS), space)
     env.reset(seed=[seed], options=None if scenario is None else {"scenarios": [scenario]})
     total = 0.0
     for _ in range(400):
@@ -244,8 +218,7 @@ def test_plan_bandit_shifts_equal_their_runs_alone_over_steps_with_stragglers():
     # Randomized scenarios and plans from the fastest to the slowest tempo: in each bandit step
     # most sub-envs end long before the last one and hold a discarded shift until it does. Every
     # shift of the next steps, started after that, still equals its run alone from its seed.
-    from agents.plan_bandit import PlanBanditVectorEnv
-    from agents.shaping import PeakJerkShaping
+    from agents.plan import PlanBanditVectorEnv
 
     n, env_kwargs = 6, {"randomize": True}
     space = PlanSpace((0.3, 2.0), release_max=0.15)
@@ -253,7 +226,7 @@ def test_plan_bandit_shifts_equal_their_runs_alone_over_steps_with_stragglers():
     plans[:, 0, 0], plans[:, 1, 0] = -1.0, 1.0
 
     def bandit() -> PlanBanditVectorEnv:
-        return PlanBanditVectorEnv(PeakJerkShaping(DDCTShiftVectorEnv(num_envs=n, **env_kwargs), 0.3, 2.0), space)
+        return PlanBanditVectorEnv(DDCTShiftVectorEnv(num_envs=n, **env_kwargs, reward_weights=PEAK_TERMS), space)
 
     env = bandit()
     obs, _ = env.reset(seed=11)
@@ -283,45 +256,41 @@ def test_plan_bandit_shifts_equal_their_runs_alone_over_steps_with_stragglers():
 
 
 def test_agent_kinds_and_their_settings():
-    assert set(KINDS) == {"scratch", "plain", "residual", "plan", "plan+residual"}
+    assert set(KINDS) == {"direct", "residual", "plan", "plan+residual"}
     plan, correction = PlanSpace((0.3, 2.0), 0.15), Correction(0.2)
     spec = AgentSpec("plan+residual", correction, plan)
     assert AgentSpec.from_config(spec.to_config()) == spec
     assert spec.to_config() == {"agent": "plan+residual",
                                 "correction": {"scale": 0.2, "throttle_share": THROTTLE_SHARE},
                                 "plan": {"tempo_range": [0.3, 2.0], "release_max": 0.15}}
-    assert AgentSpec("scratch").wrapper() is None and AgentSpec("plain").wrapper() is None
+    assert AgentSpec("direct").wrapper() is None
     for kind, width, obs_size in (("residual", 3, 21), ("plan", 2, 23), ("plan+residual", 5, 23)):
         settings = {"correction": correction if KINDS[kind].correction else None,
                     "plan": plan if KINDS[kind].plan else None}
         env = AgentSpec(kind, **settings).wrapper()(DDCTShiftVectorEnv(num_envs=1))
         assert env.single_action_space.shape == (width,) and env.single_observation_space.shape == (obs_size,)
-    for bad in (("residual", None, None), ("plan", correction, plan), ("plain", None, plan), ("mixed", None, None)):
+    for bad in (("residual", None, None), ("plan", correction, plan), ("direct", None, plan), ("mixed", None, None)):
         with pytest.raises(ValueError):
             AgentSpec(*bad)
 
 
-def test_flag_style_configs_are_read_into_the_kinds():
+def test_configs_are_read_into_the_kinds():
     from agents.folder import AgentFormatError
     from agents.sb3_loading import normalized_config
 
     base = {"algo": "ppo", "env_kwargs": {}}
-    cases = [({}, "plain", None, None), ({"residual": False, "agent": "scratch"}, "scratch", None, None),
-             ({"residual": True, "residual_scale": 0.2}, "residual", 0.2, None),
-             ({"residual": True, "residual_tempo": [0.3, 2.0]}, "plan+residual", 0.3, [0.3, 2.0]),
-             ({"residual": True, "residual_tempo": [0.3, 2.0], "residual_release": 0.15, "plan_only": True,
-               "residual_plan_flag": False}, "plan", None, [0.3, 2.0])]
+    cases = [({}, "direct", None, None), ({"agent": "direct"}, "direct", None, None),
+             ({"agent": "residual", "correction": {"scale": 0.2, "throttle_share": 0.5}}, "residual", 0.2, None),
+             ({"agent": "plan", "plan": {"tempo_range": [0.3, 2.0], "release_max": 0.15}}, "plan", None, [0.3, 2.0])]
     for keys, kind, scale, tempo in cases:
         config = normalized_config({**base, **keys})
-        assert config["agent"] == kind and not {"residual", "plan_only", "residual_tempo"} & set(config)
+        assert config["agent"] == kind
         assert (config["correction"] or {}).get("scale") == scale
         assert (config["plan"] or {}).get("tempo_range") == tempo
         assert normalized_config(config) == config  # the kinds' layout reads as itself
-    for keys, message in (({"residual": True, "residual_tempo": [0.3, 2.0], "residual_plan_flag": True},
-                           "residual_plan_flag"),
-                          ({"residual": True, "residual_planner": "planner"}, "residual_planner"),
-                          ({"residual": True, "plan_only": True}, "tempo_range"),
-                          ({"agent": "plan", "plan": None}, "needs its plan"),
-                          ({"agent": "residual", "correction": {"scale": 0.3}, "residual": True}, "keep one")):
+    for keys, message in (({"agent": "plan", "plan": None}, "needs its plan"),
+                          ({"agent": "direct", "correction": {"scale": 0.3}}, "has no correction"),
+                          ({"agent": "scratch"}, "unknown agent kind"),
+                          ({"agent": "flying"}, "unknown agent kind")):
         with pytest.raises(AgentFormatError, match=message):
             normalized_config({**base, **keys}, "my/config.json")

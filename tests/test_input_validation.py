@@ -59,7 +59,7 @@ def test_overwrite_never_clears_a_suite_file_it_reads(tmp_path, capsys):
 def test_train_overwrite_never_clears_the_init_from_folder(tmp_path, capsys):
     start = tmp_path / "o" / "start"
     make_agent(start)
-    err = _error(capsys, agent_config.parse_args, ["--agent", "plain", "--init-from", str(start), "--out",
+    err = _error(capsys, agent_config.parse_args, ["--preset", "plain", "--init-from", str(start), "--out",
                                             str(tmp_path / "o"), "--overwrite"])
     assert err.startswith("train.py: error: --out") and str(start) in err and "an input" in err
     assert (start / "policy.pth").exists()
@@ -69,7 +69,7 @@ def test_train_overwrite_never_clears_its_hyperparameter_file(tmp_path, capsys):
     hp = tmp_path / "o" / "hp.yml"
     hp.parent.mkdir()
     hp.write_text(agent_config.preset_path("ppo", "plain").read_text())
-    err = _error(capsys, agent_config.parse_args, ["--agent", "plain", "--hyperparams", str(hp), "--out",
+    err = _error(capsys, agent_config.parse_args, ["--hyperparams", str(hp), "--out",
                                                    str(hp.parent), "--overwrite"])
     assert str(hp) in err and hp.exists()
 
@@ -225,15 +225,15 @@ def test_init_from_validates_the_normalization_file_too(tmp_path, capsys):
     make_agent(start, norm_obs=True)
     path = start / "normalization.json"
     path.write_text(json.dumps({**json.loads(path.read_text()), "gamma": float("nan")}))
-    cfg = agent_config.RunConfig.build(agent_config.parse_args(["--agent", "plain", "--action-mode", "absolute",
+    cfg = agent_config.RunConfig.build(agent_config.parse_args(["--preset", "plain", "--action-mode", "absolute",
                                                                 "--out", str(tmp_path / "out")]))
     with pytest.raises(training.RunError, match=re.escape(f"--init-from {start}: {path}: gamma must be a finite")):
         training.init_source(start, cfg)
 
 
-@pytest.mark.parametrize("flags, differs", [(["--agent", "residual"], "agent kind 'scratch' (this run: 'residual')"),
-                                            (["--agent", "plain"], "agent kind 'scratch' (this run: 'plain')"),
-                                            (["--agent", "scratch", "--action-mode", "absolute"],
+@pytest.mark.parametrize("flags, differs", [(["--agent", "residual"], "agent kind 'direct' (this run: 'residual')"),
+                                            (["--agent", "plan"], "agent kind 'direct' (this run: 'plan')"),
+                                            (["--preset", "scratch", "--action-mode", "absolute"],
                                              "action_mode 'shift' (this run: 'absolute')")])
 def test_init_from_refuses_an_agent_whose_observations_mean_other_things(tmp_path, capsys, flags, differs):
     shipped = ROOT / "agents" / "pretrained" / "ppo_scratch"
@@ -472,7 +472,7 @@ def test_sweep_base_flags_are_not_checked_against_train_py_default_out(tmp_path,
     monkeypatch.chdir(tmp_path)
     (tmp_path / "runs" / "agent").mkdir(parents=True)
     (tmp_path / "runs" / "agent" / "config.json").write_text("{}")  # an earlier run at train.py's default --out
-    ray_tune.check_sweep(["--agent", "scratch"], ray_tune.parse_space(["seed=1,2"]), "validation/below_front")
+    ray_tune.check_sweep(["--preset", "scratch"], ray_tune.parse_space(["seed=1,2"]), "validation/below_front")
 
 
 def test_a_reused_sweep_out_and_an_existing_best_are_refused(tmp_path, capsys, no_ray_start):

@@ -1,6 +1,7 @@
 """The wheel ships what the package needs: built from a copy of the sources, installed into a
 fresh venv outside the checkout, it makes the env, loads a shipped suite, a hyperparameter
-file and the shipped agent from the installed package, and evaluates the agent on ``paper``.
+file and the shipped agent from the installed package, evaluates the agent on ``paper``, and
+trains a Ray Tune trial's run through the library (``agents.integrations.ray_tune``).
 
 The fresh venv sees the project venv's site-packages (torch, gymnasium, SB3, ...) through a
 plain path entry, after its own; the checkout is never on its path, which the test checks.
@@ -49,7 +50,17 @@ preset = yaml.safe_load(hyperparams.read_text())["DDCTShift-v0"]
 folder = Path(str(files("agents") / "pretrained" / "ppo_plan"))
 policy, wrap, config = load_agent(folder)
 summary = summarize(rollout(policy, paper, wrap=wrap))
-print(json.dumps({"modules": modules, "inside": all(Path(f).is_relative_to(venv) for f in modules.values()),
+# a Ray Tune trial's run, through the library alone: the flags parsed as a trial parses them, then train
+import dataclasses
+from agents.config import RunConfig
+from agents.integrations import ray_tune
+from agents.training import train
+args = ray_tune.parse_trial_flags(["--preset", "plain", "--total-timesteps", "64", "--n-envs", "2", "--eval-freq", "0",
+                                   "--checkpoint-freq", "0"])
+cfg = RunConfig.build(dataclasses.replace(args, out=str(Path(sys.argv[2]) / "trial")))
+run = train(cfg)
+print(json.dumps({"trial": {"finished": run["finished"], "hyperparams_file": cfg.hyperparams_file},
+                  "modules": modules, "inside": all(Path(f).is_relative_to(venv) for f in modules.values()),
                   "obs": list(obs.shape), "paper": len(paper), "preset_plan": preset["plan"],
                   "agent_folder": str(folder.resolve()), "agent": config["agent"], "summary": summary}))
 """
@@ -81,8 +92,8 @@ def installed(tmp_path_factory):
     # checkout among them) are not run.
     (site / "project_dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
     env = {"PATH": "/usr/bin:/bin", "HOME": str(tmp)}
-    run = subprocess.run([str(python), "-c", CHECK, str(venv)], cwd=tmp, env=env, capture_output=True, text=True,
-                         timeout=120)
+    run = subprocess.run([str(python), "-c", CHECK, str(venv), str(tmp)], cwd=tmp, env=env, capture_output=True,
+                         text=True, timeout=300)
     assert run.returncode == 0, run.stderr
     return venv, json.loads(run.stdout.strip().splitlines()[-1])
 
@@ -112,3 +123,9 @@ def test_the_installed_package_runs_the_shipped_agent_outside_the_checkout(insta
     policy, wrap, _ = load_agent(ROOT / "agents" / "pretrained" / "ppo_plan")
     assert out["summary"] == summarize(rollout(policy, suites.load("paper"), wrap=wrap))
     assert out["summary"]["success_rate"] == 1.0
+
+
+def test_a_tune_trials_run_trains_from_the_installed_package(installed):
+    venv, out = installed
+    assert out["trial"]["finished"]
+    assert Path(out["trial"]["hyperparams_file"]).resolve().is_relative_to(venv.resolve())  # the wheel's preset

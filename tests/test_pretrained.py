@@ -46,7 +46,7 @@ def test_shipped_agent_does_less_friction_work_than_the_controllers_front_on_sta
 def test_a_from_scratch_agent_ships():
     """At least one shipped agent learned from random weights on the env's own shift mode."""
     kinds = {p.name: load_agent(p)[2] for p in PRETRAINED}
-    scratch = [name for name, config in kinds.items() if config.get("agent") == "scratch"]
+    scratch = [name for name, config in kinds.items() if config.get("agent") == "direct"]
     assert scratch and all(kinds[n]["env_kwargs"]["action_mode"] == "shift" for n in scratch)
 
 

@@ -96,14 +96,14 @@ def test_search_space_entries_are_checked():
 
     space = ray_tune.parse_space(["seed=1,2", "hp.learning_rate=loguniform(1e-5,1e-3)", "randomize=true,false"])
     assert space["train"]["seed"] == {"grid_search": [1, 2]}
-    assert ray_tune.trial_argv(["--agent", "scratch"], {"seed": 2, "randomize": False}) == [
-        "--agent", "scratch", "--seed", "2", "--no-randomize"]
+    assert ray_tune.trial_argv(["--preset", "scratch"], {"seed": 2, "randomize": False}) == [
+        "--preset", "scratch", "--seed", "2", "--no-randomize"]
     for bad, why in [("seed", "NAME=VALUES"), ("sed=1,2", "not a train.py flag"), ("out=x", "not a train.py flag"),
                      ("hp.lr=loguniform(0,1)", "0 < lo < hi")]:
         with pytest.raises(ValueError, match=why):
             ray_tune.parse_space([bad])
     with pytest.raises(ValueError, match="learning_rat"):
-        ray_tune.check_hyperparams(["--agent", "scratch"], ray_tune.parse_space(["hp.learning_rat=1e-4"]))
+        ray_tune.check_hyperparams(["--preset", "scratch"], ray_tune.parse_space(["hp.learning_rat=1e-4"]))
 
 
 @needs_ray
@@ -113,7 +113,7 @@ def test_a_two_trial_sweep_writes_its_table_and_best_agent_which_evaluates(ray_l
 
     out = tmp_path / "sweep"
     space = ray_tune.parse_space(["seed=1,2"])
-    flags = ["--agent", "scratch", "--total-timesteps", "2048", "--n-envs", "8", "--checkpoint-freq", "0",
+    flags = ["--preset", "scratch", "--total-timesteps", "2048", "--n-envs", "8", "--checkpoint-freq", "0",
              "--shifts", "1-2"]  # a validation of 4 scenarios
     metric = "validation/below_front"
     results = ray_tune.run_sweep(out, flags, space, metric=metric)

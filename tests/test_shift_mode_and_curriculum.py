@@ -99,6 +99,29 @@ def test_peak_term_sums_to_the_capped_excess_of_the_shifts_peak(seed, threshold,
     np.testing.assert_allclose(total, -50.0 * np.minimum(np.maximum(peak - threshold, 0.0), cap), rtol=1e-12)
 
 
+@settings(max_examples=6, deadline=None)
+@given(seed=st.integers(0, 10_000), cap=st.sampled_from([5.0, 100.0]))
+def test_whole_peak_term_sums_to_the_capped_peak_of_the_shift(seed, cap):
+    """Over a shift the whole-peak term charges w * min(peak, cap), once, however the peak rose."""
+    w = RewardWeights(comfort=0.0, peak_jerk=3.0, peak_jerk_cap=cap)
+    env = DDCTShiftVectorEnv(3, action_mode="shift", randomize=True, reward_weights=w)
+    _, info0 = env.reset(seed=seed)
+    start = np.minimum(np.asarray(info0["peak_jerk"], dtype=float), cap)  # charged before the first step
+    rng = np.random.default_rng(seed)
+    total, done, peak = np.zeros(3), np.zeros(3, dtype=bool), np.zeros(3)
+    for _ in range(round(EPISODE_LIMIT / 0.01)):
+        _, _, terminated, _, info = env.step(rng.uniform(-1, 1, (3, 3)).astype(np.float32))
+        final = info.get("final_info", info)
+        comfort = np.where(terminated, final["reward_comfort"], info["reward_comfort"])
+        total += np.where(done, 0.0, comfort)
+        peak = np.where(done, peak, np.where(terminated, final["peak_jerk"], info["peak_jerk"]))
+        done |= terminated
+        if done.all():
+            break
+    assert done.all() and (peak > 0).all()
+    np.testing.assert_allclose(total, -3.0 * (np.minimum(peak, cap) - start), rtol=1e-12, atol=1e-12)
+
+
 def test_progress_is_off_by_default_and_zero_when_synchronized():
     env = DDCTShiftVectorEnv(1)
     env.reset(seed=0, options={"shift": "1-2", "pedal": 0.3})
@@ -259,6 +282,6 @@ def test_every_preset_keeps_failure_the_most_expensive_outcome(name, w):
     costs, the capped peak excess, 100 kJ of friction work) stays below the failure penalty."""
     steps = round(EPISODE_LIMIT / 0.01)
     worst = (steps * (w.jerk * w.jerk_cap + w.time + w.comfort) + w.comfort_peak * w.comfort_peak_cap
-             + w.friction_work * 100.0)
+             + w.peak_jerk * w.peak_jerk_cap + w.friction_work * 100.0)
     assert w.worst_success_cost() == pytest.approx(worst)
     assert worst < w.failure_penalty, (name, worst)

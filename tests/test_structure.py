@@ -76,12 +76,11 @@ def test_each_name_is_defined_once(name, home):
 
 
 def test_the_users_of_the_constants_hold_the_single_definitions():
-    from agents import shaping
     from analysis import front_curve
     from baselines import observations
     from ddct_gym import env, metrics
 
-    assert metrics.COMFORT_JERK is env.COMFORT_JERK and shaping.COMFORT_JERK is env.COMFORT_JERK
+    assert metrics.COMFORT_JERK is env.COMFORT_JERK
     assert metrics.CONTROL_DT is env.CONTROL_DT and observations.CONTROL_DT is env.CONTROL_DT
     assert front_curve.TARGET_BELOW_FRONT is suites.TARGET_BELOW_FRONT
     assert front_curve.TARGET_COMFORT is suites.TARGET_COMFORT

@@ -45,7 +45,7 @@ def test_ppo_smoke_run_writes_an_agent_folder(ppo_run):
         assert (ppo_run / name).exists(), name
     assert not list(ppo_run.rglob("*.pkl"))  # no pickles beside SB3's own model.zip
     config = json.loads((ppo_run / "config.json").read_text())
-    assert config["algo"] == "ppo" and config["agent"] == "scratch"
+    assert config["algo"] == "ppo" and config["agent"] == "direct"
     assert config["correction"] is None and config["plan"] is None
     assert config["finished"] is True and config["status"] == "finished"
     assert [s["status"] for s in config["sessions"]] == ["finished"]
@@ -226,13 +226,13 @@ def test_a_non_empty_out_is_refused_unless_overwritten(tmp_path, capsys, monkeyp
     out.mkdir()
     (out / "notes.txt").write_text("mine")
     with pytest.raises(SystemExit) as exit_info:
-        smoke_train(out, "--algo", "ppo", "--agent", "plain", steps=64)
+        smoke_train(out, "--algo", "ppo", "--preset", "plain", steps=64)
     assert exit_info.value.code == 2 and "not empty" in capsys.readouterr().err
     assert (out / "notes.txt").read_text() == "mine"
     # --overwrite clears it; a failure inside learn() then still leaves a saved, unfinished run
     monkeypatch.setattr(agent_validation.Validation, "__call__", _raise_boom)
     with pytest.raises(SystemExit) as exit_info:
-        smoke_train(out, "--algo", "ppo", "--agent", "plain", "--overwrite", steps=256, eval_freq=64)
+        smoke_train(out, "--algo", "ppo", "--preset", "plain", "--overwrite", steps=256, eval_freq=64)
     assert exit_info.value.code == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Traceback" not in err and "RuntimeError: boom" in err, err
@@ -258,7 +258,7 @@ def test_a_signal_saves_the_run_and_resume_continues_it(signame, code, tmp_path,
     monkeypatch.setattr(agent_validation.Validation, "__call__", send)
     out = tmp_path / "run"
     with pytest.raises(SystemExit) as exit_info:
-        smoke_train(out, "--algo", "ppo", "--agent", "plain", steps=2048, eval_freq=512, checkpoint_freq=256)
+        smoke_train(out, "--algo", "ppo", "--preset", "plain", steps=2048, eval_freq=512, checkpoint_freq=256)
     err = capsys.readouterr().err
     assert exit_info.value.code == code
     assert err.count("\n") == 1 and f"interrupted by {signame}" in err and f"--resume {out}" in err, err
@@ -290,12 +290,13 @@ def test_plan_residual_smoke_run(tmp_path):
 def test_plan_smoke_run_learns_one_plan_per_shift(tmp_path):
     from agents.sb3_loading import SB3Policy
 
-    smoke_train(tmp_path, "--algo", "ppo", "--agent", "plan", "--peak-jerk-weight", "0.2", steps=64, n_envs=16,
+    smoke_train(tmp_path, "--algo", "ppo", "--agent", "plan", "--reward", "peak_jerk=0.2", steps=64, n_envs=16,
                 eval_freq=32)
     policy, wrap, config = load_agent(tmp_path)
     assert config["agent"] == "plan" and isinstance(policy, SB3Policy)
     assert config["plan"] == {"tempo_range": [0.3, 2.0], "release_max": 0.15}  # the preset's
-    assert config["shaping"] == {"peak_jerk_weight": 0.2, "over_jerk_weight": 5.0}  # a flag over the preset
+    weights = config["env_kwargs"]["reward_weights"]
+    assert weights["peak_jerk"] == 0.2 and weights["comfort_peak"] == 5.0  # a flag over the preset
     assert config["env_kwargs"]["randomize"] and config["env_kwargs"]["reward_weights"]["comfort"] == 2.0
     assert policy.model.action_space.shape == (2,) and policy.model.observation_space.shape == (23,)
     assert config["timing"]["total_timesteps"] == 64  # shifts, one step each
@@ -330,34 +331,47 @@ def test_each_kind_trains_from_its_preset_alone():
         for kind in KINDS:
             args = agent_config.parse_args(["--algo", algo, "--agent", kind, "--out", "/nonexistent"])
             path = agent_config.hyperparams_path(args)
-            assert path == agent_config.HYPERPARAMS_DIR / f"{algo}{KINDS[kind].preset}.yml" and path.is_file(), path
+            assert path == agent_config.preset_path(algo, KINDS[kind].preset) and path.is_file(), path
             hp = agent_config.load_hyperparams(args)
             # the kinds built on the controller's actions name its absolute mode; the others act
             # in the shift mode, the registered task's where the preset leaves it out
             on_controller = KINDS[kind].correction or KINDS[kind].plan
             assert hp["env_kwargs"].get("action_mode", TASK_KWARGS["action_mode"]) == (
                 "absolute" if on_controller else "shift"), path
-            assert kind != "plain" or hp["env_kwargs"] == {}, path
-            spec, shaping = agent_config.agent_settings(args, hp, path)
+            spec = agent_config.agent_settings(args, hp, path)
             assert spec.kind == kind and (spec.correction is not None) == KINDS[kind].correction
-            assert (spec.plan is not None) == KINDS[kind].plan and set(shaping) == {"peak_jerk_weight",
-                                                                                    "over_jerk_weight"}
-            assert not {"correction", "plan", "shaping"} & set(hp)  # the kind's sections are not SB3's
+            assert (spec.plan is not None) == KINDS[kind].plan
+            assert not {"correction", "plan"} & set(hp)  # the kind's sections are not SB3's
     args = agent_config.parse_args(["--agent", "plan+residual", "--residual-scale", "0.5", "--tempo-range", "0.5,1.5",
                              "--release-max", "0.1", "--out", "/nonexistent"])
-    spec, _ = agent_config.agent_settings(args, agent_config.load_hyperparams(args),
+    spec = agent_config.agent_settings(args, agent_config.load_hyperparams(args),
                                           agent_config.hyperparams_path(args))
     assert spec.correction.scale == 0.5 and spec.plan.tempo_range == (0.5, 1.5) and spec.plan.release_max == 0.1
     args = agent_config.parse_args(["--agent", "plan", "--release-max", "0", "--out", "/nonexistent"])
-    spec, _ = agent_config.agent_settings(args, agent_config.load_hyperparams(args),
+    spec = agent_config.agent_settings(args, agent_config.load_hyperparams(args),
                                           agent_config.hyperparams_path(args))
     assert spec.plan.release_max is None and spec.plan.n_actions == 1  # 0: no release action
 
 
+def test_the_preset_is_the_training_recipe_and_the_kind_what_the_policy_acts_through(tmp_path, capsys):
+    plain = agent_config.parse_args(["--preset", "plain", "--out", "/nonexistent"])
+    assert plain.agent == "direct" and agent_config.hyperparams_path(plain) == agent_config.HYPERPARAMS_DIR / "ppo.yml"
+    default = agent_config.parse_args(["--out", "/nonexistent"])
+    assert agent_config.hyperparams_path(default) == agent_config.preset_path("ppo", "scratch")
+    assert "plain" in agent_config.presets("sac") and "scratch_four_stages" in agent_config.presets("ppo")
+    for flags, message in ((["--preset", "nope"], "--preset nope: no preset ppo_nope.yml for --algo ppo"),
+                           (["--preset", "plain", "--hyperparams", str(agent_config.preset_path("ppo", "plain"))],
+                            "exclude each other"),
+                           (["--agent", "scratch"], "--agent must be one of direct")):
+        with pytest.raises(SystemExit):
+            agent_config.parse_args([*flags, "--out", str(tmp_path / "o")])
+        assert message in capsys.readouterr().err
+
+
 def test_a_preset_of_another_kind_or_without_a_tempo_range_is_refused(tmp_path):
-    args = agent_config.parse_args(["--agent", "plain", "--hyperparams", str(agent_config.preset_path("ppo", "plan")),
-                             "--out", "/nonexistent"])
-    with pytest.raises(ValueError, match=r"ppo_plan\.yml: its plan settings do not apply to --agent plain"):
+    args = agent_config.parse_args(["--hyperparams", str(agent_config.preset_path("ppo", "plan")),
+                                    "--out", "/nonexistent"])
+    with pytest.raises(ValueError, match=r"ppo_plan\.yml: its plan settings do not apply to --agent direct"):
         agent_config.agent_settings(args, agent_config.load_hyperparams(args), agent_config.hyperparams_path(args))
     hp = tmp_path / "plan.yml"
     hp.write_text("DDCTShift-v0:\n  policy: MlpPolicy\n  normalize: \"{'norm_obs': False}\"\n")
@@ -369,45 +383,14 @@ def test_a_preset_of_another_kind_or_without_a_tempo_range_is_refused(tmp_path):
         agent_config.load_hyperparams(args)
 
 
-@pytest.mark.parametrize("flag, hint", [("--residual", "--agent residual"), ("--plan-only", "--agent plan"),
-                                        ("--plan-mask", "--agent"), ("--residual-planner=x", "--agent plan+residual"),
-                                        ("--residual-tempo", "--tempo-range")])
-def test_flags_of_no_kind_name_the_agent_kind_to_use(flag, hint, capsys, tmp_path):
-    with pytest.raises(SystemExit) as exit_info:
-        agent_config.parse_args([flag, "--out", str(tmp_path)])
-    err = capsys.readouterr().err
-    assert exit_info.value.code == 2 and hint in err and err.count("\n") == 1, err
-
-
 @pytest.mark.parametrize("flags, name", [(["--agent", "residual", "--tempo-range", "0.3,2"], "--tempo-range"),
                                          (["--agent", "plan", "--residual-scale", "0.2"], "--residual-scale"),
-                                         (["--agent", "scratch", "--release-max", "0.1"], "--release-max")])
+                                         (["--preset", "scratch", "--release-max", "0.1"], "--release-max")])
 def test_settings_of_another_kind_are_refused(flags, name, capsys, tmp_path):
     with pytest.raises(SystemExit) as exit_info:
         agent_config.parse_args([*flags, "--out", str(tmp_path)])
     err = capsys.readouterr().err
     assert exit_info.value.code == 2 and name in err and "applies to the agent kinds" in err, err
-
-
-@pytest.mark.slow
-def test_resume_reads_a_run_recorded_with_the_flag_style_kind_keys(tmp_path):
-    run = tmp_path / "run"
-    smoke_train(run, "--agent", "plan", steps=64, n_envs=16)
-    config = json.loads((run / "config.json").read_text())
-    args = {k: v for k, v in config["args"].items() if k not in ("tempo_range", "release_max", "residual_scale",
-                                                                  "residual_throttle_share")}
-    flag_style = {**{k: v for k, v in config.items() if k not in ("agent", "correction", "plan")},
-                  "residual": True, "residual_scale": 0.3, "residual_throttle_share": 1 / 3,
-                  "residual_tempo": [0.3, 2.0], "residual_release": 0.15, "residual_plan_flag": False,
-                  "plan_only": True, "args": {**args, "agent": "plain", "residual": True, "plan_only": True,
-                                              "residual_tempo": "0.3,2.0", "residual_release": 0.15}}
-    (run / "config.json").write_text(json.dumps(flag_style))
-    _, _, loaded = load_agent(run)
-    assert loaded["agent"] == "plan" and loaded["plan"] == config["plan"] and "plan_only" not in loaded
-    train.main(["--resume", str(run), "--total-timesteps", "128", "--no-progress-bar"])
-    resumed = json.loads((run / "config.json").read_text())
-    assert resumed["finished"] and resumed["timing"]["total_timesteps"] == 128
-    assert resumed["agent"] == "plan" and "residual" not in resumed  # the run folder now in the kinds' layout
 
 
 def test_learning_curves_against_steps_or_wall_clock_minutes(tmp_path):

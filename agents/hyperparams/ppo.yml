@@ -1,4 +1,4 @@
-# PPO on DDCTShift-v0 as registered (train.py --agent plain): no env_kwargs, so the env is the
+# PPO on DDCTShift-v0 as registered (train.py --preset plain): no env_kwargs, so the env is the
 # registered task (ddct_gym.env.TASK_KWARGS: the shift action mode, the default randomized cars,
 # the undiscounted progress potential, a light peak term). A plain SB3 script with these
 # hyperparameters learns to complete the shifts (README, "Train your own"). rl-zoo3 reads it as it is:

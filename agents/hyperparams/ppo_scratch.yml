@@ -1,4 +1,4 @@
-# PPO from scratch on the env's own actions (train.py --agent scratch, the default): random
+# PPO from scratch on the env's own actions (train.py --preset scratch, the default): random
 # initial weights, no controller in the loop. The registered task (shift mode, randomized cars,
 # the undiscounted progress potential and a light peak term) until 95 % of the shifts succeed,
 # then the comfort weights (the curriculum `randomized_then_comfort` of agents/curriculum.py).

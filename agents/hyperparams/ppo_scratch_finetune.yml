@@ -1,5 +1,5 @@
-# Fine-tuning a scratch agent (train.py --agent scratch --init-from FOLDER --start-stage comfort
-# --hyperparams agents/hyperparams/ppo_scratch_finetune.yml): the scratch preset with a third of
+# Fine-tuning a scratch agent (train.py --preset scratch_finetune --init-from FOLDER --start-stage
+# comfort): the scratch preset with a third of
 # its learning rate, half its clip range and 128 envs, smaller steps from weights that already
 # shift. The power-on expert of agents/pretrained/ppo_gated trained with it.
 DDCTShift-v0:

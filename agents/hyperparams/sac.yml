@@ -1,4 +1,4 @@
-# SAC on DDCTShift-v0 as registered (train.py --algo sac --agent plain): no env_kwargs, so the env
+# SAC on DDCTShift-v0 as registered (train.py --algo sac --preset plain): no env_kwargs, so the env
 # is the registered task (ddct_gym.env.TASK_KWARGS). Two gradient steps per vector step of 64
 # sub-envs: SAC's speed here is its gradient steps, and the env's samples are cheap. rl-zoo3
 # reads it as it is:

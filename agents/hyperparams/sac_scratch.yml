@@ -1,4 +1,4 @@
-# SAC from scratch on the env's own actions (train.py --algo sac --agent scratch): the registered
+# SAC from scratch on the env's own actions (train.py --algo sac --preset scratch): the registered
 # task (shift mode, randomized cars, the undiscounted progress potential), then the comfort
 # weights of ppo_scratch.yml once 95 % of the shifts succeed. Two gradient steps of batch 256 per
 # vector step of 64 envs (SAC's speed here is its gradient steps), and a small initial entropy

@@ -4,7 +4,7 @@ metrics reported to Tune, its agent folder kept as the trial's Tune checkpoint.
 
     from agents.integrations import ray_tune
     space = ray_tune.parse_space(["seed=1,2,3,4,5", "hp.learning_rate=1e-4,3e-4"])
-    results = ray_tune.run_sweep("runs/sweep", ["--agent", "scratch"], space, metric="validation/below_front")
+    results = ray_tune.run_sweep("runs/sweep", ["--preset", "scratch"], space, metric="validation/below_front")
     ray_tune.write_table(results, "runs/sweep", space, "validation/below_front")
     ray_tune.copy_best(results, "runs/sweep/best", "validation/below_front")
 
@@ -46,6 +46,7 @@ from typing import Any
 import yaml
 
 from agents.config import Args, RunConfig, hyperparams_path, parse_args
+from agents.flags import to_argv
 from agents.training import train
 
 METRICS = ("validation/success_rate", "validation/comfort_share", "validation/below_front",
@@ -207,15 +208,7 @@ def check_hyperparams(train_flags: list[str], space: dict[str, dict[str, Any]]) 
 
 def trial_argv(train_flags: list[str], params: dict[str, Any]) -> list[str]:
     """train.py's flags for one trial: the sweep's fixed flags, then the trial's values."""
-    flags = _flag_names()
-    argv = list(train_flags)
-    for key, value in params.items():
-        flag = "--" + key.replace("_", "-")
-        if flags[key].type in ("bool", bool):
-            argv.append(flag if value else "--no-" + flag[2:])
-        else:
-            argv += [flag, str(value)]
-    return argv
+    return [*train_flags, *to_argv(params)]
 
 
 def train_trial(config: dict[str, Any]) -> None:

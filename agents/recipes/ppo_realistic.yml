@@ -7,25 +7,25 @@
 # The realistic fine-tune drives every other power-on shift; the power-off expert is ppo_gated's.
 stages:
   realistic:
-    flags: {agent: scratch, init_from: agents/pretrained/ppo_scratch, start_stage: comfort, randomization: wide,
+    flags: {init_from: agents/pretrained/ppo_scratch, start_stage: comfort, randomization: wide,
             power_off_share: 0.2, speed_spread: 0.1, replay_hard: 0.5, seed: 61,
             hyperparams: agents/hyperparams/ppo_scratch_finetune.yml, total_timesteps: 2249856,
             eval_freq: 250000, checkpoint_freq: 250000, progress_bar: false, torch_threads: 1}
     checkpoint: 2249856
   downshifts:
-    flags: {agent: scratch, init_from: realistic, start_stage: comfort, randomization: wide, shifts: down,
+    flags: {init_from: realistic, start_stage: comfort, randomization: wide, shifts: down,
             pedal_min: 0.4, speed_spread: 0.1, replay_hard: 0.5, seed: 71,
             hyperparams: agents/hyperparams/ppo_scratch_finetune.yml, total_timesteps: 1499904,
             eval_freq: 250000, checkpoint_freq: 250000, progress_bar: false, torch_threads: 1}
     checkpoint: 1499904
   downshifts_longer:
-    flags: {agent: scratch, init_from: downshifts, start_stage: comfort, randomization: wide, shifts: down,
+    flags: {init_from: downshifts, start_stage: comfort, randomization: wide, shifts: down,
             pedal_min: 0.4, speed_spread: 0.1, replay_hard: 0.5, seed: 91,
             hyperparams: agents/hyperparams/ppo_scratch_finetune.yml, total_timesteps: 2999808,
             eval_freq: 500000, checkpoint_freq: 250000, progress_bar: false, torch_threads: 1}
     checkpoint: 2999808
   first_gear:
-    flags: {agent: scratch, init_from: agents/pretrained/ppo_gated/power_off_first, init_log_std: -1.0,
+    flags: {init_from: agents/pretrained/ppo_gated/power_off_first, init_log_std: -1.0,
             start_stage: comfort, randomization: wide, shifts: 2-1, pedal_max: 0.0, speed_spread: 0.1,
             replay_hard: 0.5, seed: 93, hyperparams: agents/hyperparams/ppo_scratch_finetune.yml,
             total_timesteps: 1999872, eval_freq: 500000, checkpoint_freq: 250000, progress_bar: false,
