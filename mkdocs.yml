@@ -19,6 +19,7 @@ nav:
   - Baselines: baselines.md
   - Agents: agents.md
   - Results: results.md
+  - Experiments: experiments.md
   - Ray: ray.md
 
 markdown_extensions:
