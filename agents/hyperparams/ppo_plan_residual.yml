@@ -1,7 +1,7 @@
 # PPO plan+residual (train.py --agent plan+residual): 10 ms steps; at a shift's first step the
 # action's plan entries set the paper controller's plan, at every step its first three correct
 # the controller's action. The hyperparameters of ppo_residual.yml on 128 envs; the reward
-# weights, the bound and the tempo range are those of the best such run of docs/results.md
+# weights, the bound and the tempo range are those of the best such run of docs/experiments.md
 # (ppo_tempo), with a failure penalty of 2000 (the run's: 400): a failure stays costlier than the
 # worst 2 s success of these weights (tests/test_shift_mode_and_curriculum.py).
 DDCTShift-v0:

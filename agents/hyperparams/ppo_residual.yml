@@ -1,7 +1,7 @@
 # PPO residual on the paper controller (train.py --agent residual). Small initial action noise:
 # the zero correction is the controller, and success needs a steady throttle and an off-going
 # force in the dead band. The reward weights and the bound are those of the bound-0.3 residual
-# run of docs/results.md, with a failure penalty of 2000 (the run's: 400): a failure stays costlier
+# run of docs/experiments.md, with a failure penalty of 2000 (the run's: 400): a failure stays costlier
 # than the worst 2 s success of these weights (tests/test_shift_mode_and_curriculum.py).
 DDCTShift-v0:
   n_envs: 64

@@ -1,6 +1,6 @@
 # SAC residual on the paper controller (train.py --algo sac --agent residual). Small initial
 # entropy: success needs a steady throttle and an off-going force in the dead band. The reward
-# weights and the bound are those of the SAC residual run of docs/results.md, with a failure
+# weights and the bound are those of the SAC residual run of docs/experiments.md, with a failure
 # penalty of 2000 (the run's: 400): a failure stays costlier than the worst 2 s success of these
 # weights (tests/test_shift_mode_and_curriculum.py).
 DDCTShift-v0:
