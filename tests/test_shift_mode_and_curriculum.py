@@ -76,50 +76,47 @@ def test_progress_term_telescopes(seed, discount, bias):
     np.testing.assert_allclose(total, gamma_t * phi_end - np.array(phi0), rtol=1e-9, atol=1e-9)
 
 
+def _comfort_reward_of_random_shifts(w: RewardWeights, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(each of 3 random-action shifts' summed comfort reward, its final peak |jerk|, its peak at
+    reset) on randomized cars under the weights ``w``."""
+    env = DDCTShiftVectorEnv(3, action_mode="shift", randomize=True, reward_weights=w)
+    _, info0 = env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    total, done, peak = np.zeros(3), np.zeros(3, dtype=bool), np.zeros(3)
+    for _ in range(round(EPISODE_LIMIT / 0.01)):
+        _, _, terminated, _, info = env.step(rng.uniform(-1, 1, (3, 3)).astype(np.float32))
+        final = info.get("final_info", info)
+        comfort = np.where(terminated, final["reward_comfort"], info["reward_comfort"])
+        total += np.where(done, 0.0, comfort)
+        peak = np.where(done, peak, np.where(terminated, final["peak_jerk"], info["peak_jerk"]))
+        done |= terminated
+        if done.all():
+            break
+    assert done.all()
+    return total, peak, np.asarray(info0["peak_jerk"], dtype=float)
+
+
 @settings(max_examples=8, deadline=None)
 @given(seed=st.integers(0, 10_000), threshold=st.sampled_from([4.0, 8.0, 10.0]),
        cap=st.sampled_from([2.0, 10.0, 1e6]))
 def test_peak_term_sums_to_the_capped_excess_of_the_shifts_peak(seed, threshold, cap):
     """Over a shift the peak term charges w * min(max(peak - comfort_jerk, 0), cap), once."""
     w = RewardWeights(comfort=0.0, comfort_jerk=threshold, comfort_peak=50.0, comfort_peak_cap=cap)
-    env = DDCTShiftVectorEnv(3, action_mode="shift", randomize=True, reward_weights=w)
-    env.reset(seed=seed)
-    rng = np.random.default_rng(seed)
-    total, done, peak = np.zeros(3), np.zeros(3, dtype=bool), np.zeros(3)
-    for _ in range(round(EPISODE_LIMIT / 0.01)):
-        _, _, terminated, _, info = env.step(rng.uniform(-1, 1, (3, 3)).astype(np.float32))
-        final = info.get("final_info", info)
-        comfort = np.where(terminated, final["reward_comfort"], info["reward_comfort"])
-        total += np.where(done, 0.0, comfort)
-        peak = np.where(done, peak, np.where(terminated, final["peak_jerk"], info["peak_jerk"]))
-        done |= terminated
-        if done.all():
-            break
-    assert done.all() and (peak > threshold).any()  # random actions exceed the bound
+    total, peak, _ = _comfort_reward_of_random_shifts(w, seed)
+    assert (peak > threshold).any()  # random actions exceed the bound
     np.testing.assert_allclose(total, -50.0 * np.minimum(np.maximum(peak - threshold, 0.0), cap), rtol=1e-12)
 
 
 @settings(max_examples=6, deadline=None)
 @given(seed=st.integers(0, 10_000), cap=st.sampled_from([5.0, 100.0]))
 def test_whole_peak_term_sums_to_the_capped_peak_of_the_shift(seed, cap):
-    """Over a shift the whole-peak term charges w * min(peak, cap), once, however the peak rose."""
-    w = RewardWeights(comfort=0.0, peak_jerk=3.0, peak_jerk_cap=cap)
-    env = DDCTShiftVectorEnv(3, action_mode="shift", randomize=True, reward_weights=w)
-    _, info0 = env.reset(seed=seed)
-    start = np.minimum(np.asarray(info0["peak_jerk"], dtype=float), cap)  # charged before the first step
-    rng = np.random.default_rng(seed)
-    total, done, peak = np.zeros(3), np.zeros(3, dtype=bool), np.zeros(3)
-    for _ in range(round(EPISODE_LIMIT / 0.01)):
-        _, _, terminated, _, info = env.step(rng.uniform(-1, 1, (3, 3)).astype(np.float32))
-        final = info.get("final_info", info)
-        comfort = np.where(terminated, final["reward_comfort"], info["reward_comfort"])
-        total += np.where(done, 0.0, comfort)
-        peak = np.where(done, peak, np.where(terminated, final["peak_jerk"], info["peak_jerk"]))
-        done |= terminated
-        if done.all():
-            break
-    assert done.all() and (peak > 0).all()
-    np.testing.assert_allclose(total, -3.0 * (np.minimum(peak, cap) - start), rtol=1e-12, atol=1e-12)
+    """Over a shift the whole-peak term charges w * min(peak, cap), once, however the peak rose
+    (less the peak at reset, which no step caused)."""
+    total, peak, start = _comfort_reward_of_random_shifts(RewardWeights(comfort=0.0, peak_jerk=3.0,
+                                                                        peak_jerk_cap=cap), seed)
+    assert (peak > 0).all()
+    np.testing.assert_allclose(total, -3.0 * (np.minimum(peak, cap) - np.minimum(start, cap)), rtol=1e-12,
+                               atol=1e-12)
 
 
 def test_progress_is_off_by_default_and_zero_when_synchronized():
