@@ -11,11 +11,13 @@ can move an event by a few times its 1e-13 s bracket tolerance).
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 
-from ddct_gym import driveline
-from ddct_gym.driveline import Driveline
+from ddct_gym import events, kernels
+from ddct_gym.driveline import ActuatorConfig, Driveline
 from ddct_gym.params import DDCTParams
 
 BASE = DDCTParams()
@@ -168,18 +170,21 @@ def test_hermite_roots_in_python_floats_equal_the_array_path(monkeypatch):
     g1 = -rng.uniform(0.0, 1.0, n) * 10.0 ** rng.integers(-12, 6, n)
     d0, d1 = (rng.normal(0.0, 1.0, n) * 10.0 ** rng.integers(-12, 8, n) for _ in range(2))
     g0[:20], d0[20:40], d1[20:40], g1[40:50], d0[50:60] = 0.0, 0.0, 0.0, -np.inf, 1e300
-    monkeypatch.setattr(driveline, "_SCALAR_ROOTS", 0)
-    array = driveline._hermite_root(g0, g1, d0, d1)
-    monkeypatch.setattr(driveline, "_SCALAR_ROOTS", n)
-    floats = driveline._hermite_root(g0, g1, d0, d1)
+    monkeypatch.setattr(events, "_SCALAR_ROOTS", 0)
+    array = events._hermite_root(g0, g1, d0, d1)
+    monkeypatch.setattr(events, "_SCALAR_ROOTS", n)
+    floats = events._hermite_root(g0, g1, d0, d1)
     assert np.isnan(array).sum() == 0 and ((array >= 0.0) & (array <= 1.0)).all()
     np.testing.assert_array_equal(floats, array)
 
 
 def test_the_public_numpy_kernels_give_the_same_bits_as_the_private_ones(monkeypatch):
-    def run(n=128, steps=120, seed=3):
+    """Shifts under random actions on the grouped, the per-vehicle and the actuated substeps,
+    once with the private kernels and once with every ddct_gym module's binding of them
+    replaced by the public fallback: the same events and states, bit for bit."""
+    def run(n=128, steps=120, seed=3, **kwargs):
         rng = np.random.default_rng(seed)
-        dl = Driveline(n, record=True)
+        dl = Driveline(n, record=True, **kwargs)
         dl.reset(**_scenario(rng, n))
         fmax = dl._force_max[:, 0]
         u = rng.uniform(-1.0, 1.0, (n, 3))
@@ -189,24 +194,34 @@ def test_the_public_numpy_kernels_give_the_same_bits_as_the_private_ones(monkeyp
             dl.step(x[:, :2] * fmax[:, None], x[:, 2])
         return dl
 
-    chosen = driveline.array_kernels()
-    assert chosen[0] is not np.einsum  # this numpy has the C functions: the two paths differ
-    private = run()
-    monkeypatch.setattr(driveline, "_einsum", np.einsum)
-    monkeypatch.setattr(driveline, "_clip", np.clip)
-    public = run()
-    assert len(private.events) > 1000  # the event path, where the kernels are called, ran often
-    assert private.events == public.events
-    for name in ("state", "friction_work", "signals", "lock", "slip_dir"):
-        np.testing.assert_array_equal(getattr(public, name), getattr(private, name), err_msg=name)
+    paths = [{}, {"reference": True}, {"actuators": ActuatorConfig(clutch_time_constant=0.02), "steps": 40}]
+    roots = []
+    hermite_root = events._hermite_root
+    monkeypatch.setattr(events, "_hermite_root", lambda g0, *rest: roots.append(g0.size) or hermite_root(g0, *rest))
+    private = [run(**kwargs) for kwargs in paths]
+    assert max(roots) > events._SCALAR_ROOTS  # the array path of the roots, where clip is called, ran
+    assert kernels.einsum is not np.einsum  # this numpy has the C functions: the two paths differ
+    patched = set()
+    for attr, chosen, public in (("einsum", kernels.einsum, np.einsum), ("clip", kernels.clip, np.clip)):
+        for name, module in list(sys.modules.items()):
+            if name.startswith("ddct_gym") and getattr(module, attr, None) is chosen:
+                monkeypatch.setattr(module, attr, public)
+                patched.add(name)
+    assert {"ddct_gym.kernels", "ddct_gym.model", "ddct_gym.events"} <= patched
+    for kwargs, first in zip(paths, private, strict=True):
+        again = run(**kwargs)
+        assert len(first.events) > 200  # the event path, where the kernels are called, ran often
+        assert again.events == first.events
+        for name in ("state", "friction_work", "signals", "lock", "slip_dir"):
+            np.testing.assert_array_equal(getattr(again, name), getattr(first, name), err_msg=name)
 
 
 def test_without_the_c_functions_the_public_wrappers_are_chosen(monkeypatch):
     def missing(name):
         raise ImportError(name)
 
-    monkeypatch.setattr(driveline.importlib, "import_module", missing)
-    assert driveline.array_kernels() == (np.einsum, np.clip)
+    monkeypatch.setattr(kernels.importlib, "import_module", missing)
+    assert kernels.array_kernels() == (np.einsum, np.clip)
 
 
 def test_per_vehicle_products_compute_a_vehicle_the_same_in_any_batch():
