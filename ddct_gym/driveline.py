@@ -3,17 +3,9 @@
 A ``Driveline`` advances N vehicles at once; every parameter may differ per vehicle.
 No Gymnasium here: the environment is a thin shell around this module. ``reset`` puts
 vehicles into the quasi-steady start of a shift and raises ``StartError`` for a start the
-locked clutch cannot hold.
-
-The model is split by what it holds; ``Driveline`` joins the three and adds the public calls:
-
-- ``ddct_gym/model.py``: the state, the equations per clutch mode, parameters to matrices, the
-  loads, lock and unlock (``DrivelineModel``); ``tests/reference.py`` codes the same equations
-  afresh and changes with them;
-- ``ddct_gym/integrator.py``: exact discretization, the grouped and per-vehicle substep paths
-  and their products (``Integrator``), with the method in full in its docstring;
-- ``ddct_gym/events.py``: the event search and resolution within a substep (``EventResolution``);
-- ``ddct_gym/kernels.py``: the numpy kernels of the event path, chosen at import.
+locked clutch cannot hold. ``Driveline`` joins the equations (``ddct_gym.model``), the
+integrator, whose docstring has the method in full (``ddct_gym.integrator``), and the event
+search (``ddct_gym.events``); docs/physics.md, Where to change what, says which holds what.
 """
 
 from __future__ import annotations
@@ -24,34 +16,15 @@ import numpy as np
 
 from ddct_gym.engine import EngineMap
 from ddct_gym.events import EventResolution
-from ddct_gym.integrator import _SLOT, _SPARE, Integrator, _Plan
-from ddct_gym.model import (
-    _LOG_COLUMNS,
-    N_STATE,
-    N_W,
-    N_Y,
-    SIGNAL_INDEX,
-    SIGNALS,
-    TH_IN,
-    TH_OUT,
-    U_ONE,
-    U_TROAD,
-    W_E,
-    W_IN,
-    W_OUT,
-    ActuatorConfig,
-    DrivelineModel,
-    StartError,
-    _matrix_key,
-    rolling_direction,
-)
+from ddct_gym.integrator import Integrator
+from ddct_gym.model import N_STATE, SIGNALS, W_E, W_IN, ActuatorConfig, DrivelineModel, StartError, rolling_direction
 from ddct_gym.params import RPM_TO_RAD_S, DDCTParams, check_gear
 
 __all__ = ["SIGNALS", "ActuatorConfig", "Driveline", "StartError", "rolling_direction"]
 
 
 class Driveline(Integrator, EventResolution, DrivelineModel):
-    """N DDCT drivelines stepped together; see the module docstring for the method.
+    """N DDCT drivelines stepped together; ``ddct_gym.integrator`` describes the method.
 
     Arguments:
         num_vehicles: batch size N.
@@ -90,65 +63,11 @@ class Driveline(Integrator, EventResolution, DrivelineModel):
         self._clutch_tau = np.full(n, cfg.clutch_time_constant if cfg is not None else 0.0)
         rate = None if cfg is None else cfg.clutch_rate_limit
         self._clutch_rate = np.full(n, np.inf if rate is None else rate)
-        self._engine_factor = np.ones(n)  # true engine torque over the map's, per vehicle
         self.record = record
         self.events: list[tuple[float, int, str]] = []
         self.last_substeps: np.ndarray | None = None
-
-        self._w = np.zeros((n, N_W))
-        self._w[:, U_ONE] = 1.0
-        self._y = np.zeros((n, 1, N_Y))
-        self.lock = np.zeros(n, dtype=np.int8)
-        self.slip_dir = np.ones((n, 2))
-        self.friction_work = np.zeros((n, 2))
-        self.time = np.zeros(n)
-        self.steps = np.zeros(n, dtype=np.int64)  # control steps since reset; time = steps * control_dt
-        self.force = np.zeros((n, 2))
-        self.force_command = np.zeros((n, 2))
-        self.throttle = np.zeros(n)
-        self.engine_torque_state = np.zeros(n)  # lagged engine torque (only with an engine lag)
-        self.odd_gear = np.ones(n, dtype=np.int8)
-        self.even_gear = np.full(n, 2, dtype=np.int8)
-        self.ratios = np.ones((n, 2))
-        self.params_list: list[DDCTParams] = [self.params] * n
-        self._kinetic_per_newton = np.zeros((n, 2))
-        self._static_per_newton = np.zeros((n, 2))
-        # ... at the parameters' own coefficients; scale_friction moves the ones above
-        self._nominal_kinetic_per_newton = np.zeros((n, 2))
-        self._nominal_static_per_newton = np.zeros((n, 2))
-        self._force_max = np.zeros((n, 1))
-        self._road_rolling = np.zeros(n)
-        self._road_grade = np.zeros(n)
-        self._drag = np.zeros(n)
-        self._offset = np.zeros((n, 2))
-        self._slope = np.zeros((n, 2))
-        self._kinetic = np.zeros((n, 2))
-        self._signals = np.zeros((n, 1, len(SIGNALS)))
-        self._valid = np.zeros(n, dtype=bool)
-        self._all = np.arange(n)
-        # Matrix table, one row per distinct (parameters, gear pair): continuous matrices,
-        # event and signal rows, the grouped step matrix (13 x 15: event functions, rise of
-        # omega_e, z) and hold response (13) of each mode, the event path's scaling.
-        self._key = np.zeros(n, dtype=np.int64)  # each vehicle's table row
-        self._keys: dict[tuple, int] = {}
-        self._tab: dict[str, np.ndarray] = {}
-        self._sig_mats: dict[int, tuple[np.ndarray, np.ndarray | None, np.ndarray]] = {}
-        self._plan: _Plan | None = None  # all vehicles, grouped; None when a mode or key changed
-        self._slots_flat = np.zeros((self.substeps + 1) * _SLOT * (n + _SPARE))
-        self._per_vehicle = False  # per-vehicle step matrices allocated (reference or actuated)
-        # Which vehicles run their own products: every one (reference), none, or those whose car
-        # differs from the nominal one in a step-matrix parameter (``use_per_vehicle_products``).
-        self._by_car = False
-        self._non_nominal = np.zeros(n, dtype=bool)
-        self._own = np.full(n, self.reference)
-        self._own_ids = self._grouped_ids = self._all
-        self._any_own = self._all_own = self.reference
-        nominal = self.params
-        self._nominal_key = np.array(_matrix_key(nominal, 1, 2))
-        self._nominal_ratio = np.array([0.0, *(nominal.ratio(g) for g in range(1, 7))])
-        self._has_lag = np.zeros((n, 1), dtype=bool)
-        self._lag_gain = np.ones((n, 1))
-        self._rate_step = np.zeros((n, 1))
+        self._init_model(n)
+        self._init_integrator(n)
         self._clutch_dynamics()
 
     # ------------------------------------------------------------------ reset
@@ -347,29 +266,3 @@ class Driveline(Integrator, EventResolution, DrivelineModel):
         self.force_command[:] = force
         self.throttle[:] = throttle
         self._advance()
-
-    @property
-    def signals(self) -> np.ndarray:
-        """(N, K) truth signals in the order of ``SIGNALS``, SI units (a view)."""
-        return self._signals[:, 0, :]
-
-    def signal(self, name: str) -> np.ndarray:
-        return self._signals[:, 0, SIGNAL_INDEX[name]]
-
-    def truth(self) -> dict[str, np.ndarray]:
-        """Copies of every truth quantity at the current time, keyed by name (SI units)."""
-        out = {name: self._signals[:, 0, i].copy() for i, name in enumerate(SIGNALS)}
-        w = self._w
-        out.update(T_road=w[:, U_TROAD].copy(), slip1=w[:, W_IN] - self.ratios[:, 0] * w[:, W_OUT],
-                   slip2=w[:, W_IN] - self.ratios[:, 1] * w[:, W_OUT], theta_in=w[:, TH_IN].copy(),
-                   theta_out=w[:, TH_OUT].copy())
-        out.update(F1=self.force[:, 0].copy(), F2=self.force[:, 1].copy(), throttle=self.throttle.copy(),
-                   lock=self.lock.astype(int), friction_work1=self.friction_work[:, 0].copy(),
-                   friction_work2=self.friction_work[:, 1].copy(),
-                   friction_work=self.friction_work.sum(axis=1), time=self.time.copy())
-        return out
-
-    @property
-    def state(self) -> np.ndarray:
-        """(N, 6) physical state: theta_in, omega_e, omega_in, omega_out, theta_out, omega_w."""
-        return self._w[:, _LOG_COLUMNS].copy()

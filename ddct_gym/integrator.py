@@ -99,6 +99,7 @@ from ddct_gym.model import (
     W_E,
     W_W,
     _continuous,
+    _matrix_key,
 )
 
 # Rows of a slot of the grouped substeps (vehicles are columns): the outputs of a substep
@@ -178,23 +179,8 @@ class _Plan:
     slot's output rows, slip signs folded in; the spare columns from n on stay zero.
     """
 
-    __slots__ = (
-        "any_locked",
-        "buffers",
-        "dirs",
-        "g1",
-        "identity",
-        "ids",
-        "keys",
-        "locked",
-        "modes",
-        "n",
-        "order",
-        "runs",
-        "stacked",
-        "stacked_mats",
-        "views",
-    )
+    __slots__ = ("any_locked", "buffers", "dirs", "g1", "identity", "ids", "keys", "locked", "modes", "n", "order",
+                 "runs", "stacked", "stacked_mats", "views")
 
     def __init__(self, ids: np.ndarray, identity: bool) -> None:
         self.ids, self.n, self.identity = ids, ids.size, identity
@@ -212,6 +198,30 @@ class _Plan:
 
 class Integrator:
     """The substep paths of a ``Driveline`` (a base class of it) and their matrix table."""
+
+    def _init_integrator(self, n: int) -> None:
+        """The work arrays, matrix table and product choice of ``n`` vehicles."""
+        self._y = np.zeros((n, 1, N_Y))
+        # Matrix table, one row per distinct (parameters, gear pair): continuous matrices,
+        # event and signal rows, the grouped step matrix (13 x 15: event functions, rise of
+        # omega_e, z) and hold response (13) of each mode, the event path's scaling.
+        self._key = np.zeros(n, dtype=np.int64)  # each vehicle's table row
+        self._keys: dict[tuple, int] = {}
+        self._tab: dict[str, np.ndarray] = {}
+        self._sig_mats: dict[int, tuple[np.ndarray, np.ndarray | None, np.ndarray]] = {}
+        self._plan: _Plan | None = None  # all vehicles, grouped; None when a mode or key changed
+        self._slots_flat = np.zeros((self.substeps + 1) * _SLOT * (n + _SPARE))
+        self._per_vehicle = False  # per-vehicle step matrices allocated (reference or actuated)
+        # Which vehicles run their own products: every one (reference), none, or those whose car
+        # differs from the nominal one in a step-matrix parameter (``use_per_vehicle_products``).
+        self._by_car = False
+        self._non_nominal = np.zeros(n, dtype=bool)
+        self._own = np.full(n, self.reference)
+        self._own_ids = self._grouped_ids = self._all
+        self._any_own = self._all_own = self.reference
+        nominal = self.params
+        self._nominal_key = np.array(_matrix_key(nominal, 1, 2))
+        self._nominal_ratio = np.array([0.0, *(nominal.ratio(g) for g in range(1, 7))])
 
     # ------------------------------------------------------------ matrix table
     def _table_add(self, keys: list[tuple], in_use: np.ndarray, also_keep: np.ndarray | None = None) -> None:

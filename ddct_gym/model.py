@@ -210,6 +210,43 @@ class StartError(ValueError):
 class DrivelineModel:
     """The equations on the per-vehicle arrays of a ``Driveline`` (a base class of it)."""
 
+    def _init_model(self, n: int) -> None:
+        """The per-vehicle arrays of the model (``n`` vehicles), before their first reset."""
+        self._engine_factor = np.ones(n)  # true engine torque over the map's, per vehicle
+        self._w = np.zeros((n, N_W))
+        self._w[:, U_ONE] = 1.0
+        self.lock = np.zeros(n, dtype=np.int8)
+        self.slip_dir = np.ones((n, 2))
+        self.friction_work = np.zeros((n, 2))
+        self.time = np.zeros(n)
+        self.steps = np.zeros(n, dtype=np.int64)  # control steps since reset; time = steps * control_dt
+        self.force = np.zeros((n, 2))
+        self.force_command = np.zeros((n, 2))
+        self.throttle = np.zeros(n)
+        self.engine_torque_state = np.zeros(n)  # lagged engine torque (only with an engine lag)
+        self.odd_gear = np.ones(n, dtype=np.int8)
+        self.even_gear = np.full(n, 2, dtype=np.int8)
+        self.ratios = np.ones((n, 2))
+        self.params_list: list[DDCTParams] = [self.params] * n
+        self._kinetic_per_newton = np.zeros((n, 2))
+        self._static_per_newton = np.zeros((n, 2))
+        # ... at the parameters' own coefficients; scale_friction moves the ones above
+        self._nominal_kinetic_per_newton = np.zeros((n, 2))
+        self._nominal_static_per_newton = np.zeros((n, 2))
+        self._force_max = np.zeros((n, 1))
+        self._road_rolling = np.zeros(n)
+        self._road_grade = np.zeros(n)
+        self._drag = np.zeros(n)
+        self._offset = np.zeros((n, 2))
+        self._slope = np.zeros((n, 2))
+        self._kinetic = np.zeros((n, 2))
+        self._signals = np.zeros((n, 1, len(SIGNALS)))
+        self._valid = np.zeros(n, dtype=bool)
+        self._all = np.arange(n)
+        self._has_lag = np.zeros((n, 1), dtype=bool)
+        self._lag_gain = np.ones((n, 1))
+        self._rate_step = np.zeros((n, 1))
+
     @staticmethod
     def _matrix_keys(plist: list[DDCTParams], odd: np.ndarray, even: np.ndarray) -> np.ndarray:
         return np.array([_matrix_key(p, o, e) for p, o, e in zip(plist, odd.tolist(), even.tolist(), strict=False)])
@@ -376,3 +413,29 @@ class DrivelineModel:
             self.events.extend(zip((self.time[veh] + t).tolist(), veh.tolist(), labels, strict=False))
         self._load_mode(veh)
         return np.where(holds, -1, clutch)
+
+    @property
+    def signals(self) -> np.ndarray:
+        """(N, K) truth signals in the order of ``SIGNALS``, SI units (a view)."""
+        return self._signals[:, 0, :]
+
+    def signal(self, name: str) -> np.ndarray:
+        return self._signals[:, 0, SIGNAL_INDEX[name]]
+
+    def truth(self) -> dict[str, np.ndarray]:
+        """Copies of every truth quantity at the current time, keyed by name (SI units)."""
+        out = {name: self._signals[:, 0, i].copy() for i, name in enumerate(SIGNALS)}
+        w = self._w
+        out.update(T_road=w[:, U_TROAD].copy(), slip1=w[:, W_IN] - self.ratios[:, 0] * w[:, W_OUT],
+                   slip2=w[:, W_IN] - self.ratios[:, 1] * w[:, W_OUT], theta_in=w[:, TH_IN].copy(),
+                   theta_out=w[:, TH_OUT].copy())
+        out.update(F1=self.force[:, 0].copy(), F2=self.force[:, 1].copy(), throttle=self.throttle.copy(),
+                   lock=self.lock.astype(int), friction_work1=self.friction_work[:, 0].copy(),
+                   friction_work2=self.friction_work[:, 1].copy(),
+                   friction_work=self.friction_work.sum(axis=1), time=self.time.copy())
+        return out
+
+    @property
+    def state(self) -> np.ndarray:
+        """(N, 6) physical state: theta_in, omega_e, omega_in, omega_out, theta_out, omega_w."""
+        return self._w[:, _LOG_COLUMNS].copy()
