@@ -111,7 +111,6 @@ class Driveline(Integrator, EventResolution, DrivelineModel):
         self._valid[idx] = False
         k = self._matrix_keys(plist, odd, even)
         self._load_params(idx, plist, odd, even, k)
-        self._table_rows(idx, k, odd, even)
         if self._by_car and not self._actuated and (self._own[idx] != self._non_nominal[idx]).any():
             self._choose_products()
         if friction_scale is not None:
@@ -139,9 +138,7 @@ class Driveline(Integrator, EventResolution, DrivelineModel):
         if (omega_e <= self.engine.stall_speed).any():
             raise ValueError(f"engine_rpm must be above the stall speed, got {engine_rpm!r}")
         self._valid[idx] = False
-        keys = self._matrix_keys(plist, odd, even)
-        self._load_params(idx, plist, odd, even, keys)
-        self._table_rows(idx, keys, odd, even)
+        self._load_params(idx, plist, odd, even, self._matrix_keys(plist, odd, even))
         if friction_scale is not None:
             self.scale_friction(idx, *friction_scale)
         throttle = self.engine.throttle_for_torque(omega_e, np.zeros(n))

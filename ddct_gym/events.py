@@ -2,18 +2,15 @@
 after it (``EventResolution._resolve_events``, called by the substep paths of
 ``ddct_gym.integrator``; the mode change itself is ``ddct_gym.model``'s ``_transition``).
 
-Each segment between events follows the linearized dynamics dz/dt = A z + f exactly. Its flow
-exp(aug t) [z0, 1], aug = [[A, f], [0, 0]], balanced by the per-vehicle scaling computed at
-reset, is the Taylor series applied to the start vector: the vectors (B h)^k x0, k = 0..31, are
-built by doubling (five batched products, with B squared between them), and the state at any
-time t is then one weighted sum. Rows whose balanced norm exceeds 4.5 use the matrix
-exponential instead. The first segment of a substep ends at the product's own result. The zero
-of each function that crossed is first guessed from the cubic Hermite interpolant of its values
-and rates at the segment's two ends (three Newton steps on the cubic; up to 24 such roots are
-computed in Python floats, which round each operation as numpy does, because at that size a
-numpy call costs more than a root's arithmetic); the earliest guess is refined by Newton steps
-on the exact flow (the slope from the dynamics), with bisection whenever a step leaves the
-bracket, until |g| <= 1e-8 (rad/s or N m) or the bracket is 1e-13 s wide (at most 30 steps). A
+Each segment between events follows the linearized dynamics dz/dt = A z + f exactly: its flow is
+the Taylor series of the matrix exponential applied to the start vector (``_Flow``, 32 terms built
+by doubling in five batched products). The first segment of a substep ends at the product's own
+result. The zero of each function that crossed is first guessed from the cubic Hermite
+interpolant of its values and rates at the segment's two ends (three Newton steps on the cubic;
+up to 24 such roots are computed in Python floats, which round each operation as numpy does,
+because at that size a numpy call costs more than a root's arithmetic); the earliest guess is
+refined by Newton steps on the exact flow (the slope from the dynamics), with bisection whenever
+a step leaves the bracket, until |g| <= 1e-8 (rad/s or N m) or the bracket is 1e-13 s wide (at most 30 steps). A
 function already negative at the segment's start fires at once. At the event the mode changes;
 the function that fired starts the next segment at zero and is masked there. The rest of the
 substep is integrated in the new mode, up to 8 events per substep; past that the substep is
@@ -153,13 +150,8 @@ class _Flow:
 def _locate(flow: _Flow, a: np.ndarray, f: np.ndarray, cgz: np.ndarray, cg0: np.ndarray,
             z0: np.ndarray, z1: np.ndarray, g_start: np.ndarray, g_end: np.ndarray, span: np.ndarray
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """First zero of the event functions in (0, span]: (time, state there, function index).
-
-    Each crossing function's zero is estimated from the cubic through its values and rates
-    at both ends (states z0, z1); the earliest one is refined by Newton steps on the exact
-    flow (derivative from the dynamics), kept inside the bracket by bisection. A function
-    already below zero at the start fires at once.
-    """
+    """First zero of the event functions in (0, span]: (time, state there, function index), from
+    the segment's ends z0, z1 as the module docstring says."""
     n = z0.shape[0]
     rows = np.arange(n)
     rate0 = einsum("nij,nj->ni", cgz, einsum("nij,nj->ni", a, z0) + f) * span[:, None]
@@ -226,13 +218,9 @@ class EventResolution:
                 einsum("nij,nj->ni", cg[:, :, N_STATE:], self._w[ids, N_STATE:]))
 
     def _resolve_events(self, ids: np.ndarray, t_substep: np.ndarray) -> None:
-        """Integrate the substeps starting at ``t_substep`` (s, per vehicle) of vehicles
-        ``ids`` through their clutch events.
-
-        Each segment between events is integrated exactly (linearized loads); the event
-        time is found by a safeguarded Newton search. Writes the end-of-substep state into
-        ``self._y``; updates mode, slip directions, friction work and current matrices.
-        """
+        """Integrate the substeps starting at ``t_substep`` (s, per vehicle) of vehicles ``ids``
+        through their clutch events (the module docstring). Writes the end-of-substep state into
+        ``self._y``; updates mode, slip directions, friction work and current matrices."""
         z = self._w[ids, :N_STATE].copy()
         done = np.zeros(ids.size)
         fresh = np.full(ids.size, -1)  # event function that starts at zero after an event

@@ -426,11 +426,7 @@ class Integrator:
         self._hold_matrix[U_ONE, G_SLIP1:] = _INACTIVE
         # rows omega_e, omega_w and one of the step matrix before folding
         self._m_engine_row, self._m_wheel_row, self._m_one_row = (np.zeros((n, N_Y)) for _ in range(3))
-        self._fold_tmp = np.zeros((n, N_Y))
-        self._m_te = np.zeros((n, N_Y))
-        self._m_troad = np.zeros((n, N_Y))
-        self._g1_cur = np.zeros((n, N_Y))
-        self._g1_slope = np.zeros((n, N_Y))
+        self._fold_tmp, self._m_te, self._m_troad, self._g1_cur, self._g1_slope = (np.zeros((n, N_Y)) for _ in range(5))
         self._check_cur = np.zeros((n, N_W, 2))
         self._s_cur = np.zeros((n, N_W, len(SIGNALS)))
         ready = np.flatnonzero(self._valid)
@@ -666,14 +662,9 @@ class Integrator:
             go_ids.append(veh)
             go_start.append(np.zeros(veh.size, dtype=np.int64))
         if hit.size:
-            veh = ids[hit]
-            self._resolve_events(veh, at * self.h)
-            w[veh, :N_STATE] = self._y[veh, 0, :N_STATE]
-            if log is not None:
-                log[veh, at + 1] = w[veh][:, _LOG_COLUMNS]
-            more = at + 1 < self.substeps
-            go_ids.append(veh[more])
-            go_start.append(at[more] + 1)
+            veh, on = self._resolve_frozen(ids[hit], at, log)
+            go_ids.append(veh)
+            go_start.append(on)
         if not go_ids:
             return slots, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
         return None, np.concatenate(go_ids), np.concatenate(go_start)
@@ -706,28 +697,26 @@ class Integrator:
 
     def _substeps_deferred(self, log: np.ndarray | None, first: np.ndarray | None = None) -> None:
         """The substeps of one control step of vehicles ``first`` (None: all), events resolved
-        in batches across substeps.
-
-        Inputs are constant within the step, so a vehicle whose substep crosses an event can
-        wait: it is frozen where that substep began while the others run on, then the events
-        of all frozen vehicles, whatever their substep, are resolved in one batched call, and
-        those vehicles continue from their next substep in a pass of their own. The number of
-        event resolutions per step is then one per pass (1 + the most events any vehicle
-        meets in a step), not one per substep, and each vehicle's arithmetic is unchanged.
-        """
+        in batches across substeps (the module docstring's "Events, batched across substeps")."""
         ids, start = (None, None) if first is None else (first, np.zeros(first.size, dtype=np.int64))
         while True:
             frozen, at = self._substep_pass(ids, start, log)
             if frozen.size == 0:
                 return
-            self._resolve_events(frozen, at * self.h)
-            self._w[frozen, :N_STATE] = self._y[frozen, 0, :N_STATE]
-            if log is not None:
-                log[frozen, at + 1] = self._w[frozen][:, _LOG_COLUMNS]
-            more = at + 1 < self.substeps
-            ids, start = frozen[more], at[more] + 1
+            ids, start = self._resolve_frozen(frozen, at, log)
             if ids.size == 0:
                 return
+
+    def _resolve_frozen(self, veh: np.ndarray, at: np.ndarray, log: np.ndarray | None
+                        ) -> tuple[np.ndarray, np.ndarray]:
+        """Resolve the events of vehicles ``veh``, each in its substep ``at``; returns those with
+        substeps left and the substep each goes on from."""
+        self._resolve_events(veh, at * self.h)
+        self._w[veh, :N_STATE] = self._y[veh, 0, :N_STATE]
+        if log is not None:
+            log[veh, at + 1] = self._w[veh][:, _LOG_COLUMNS]
+        more = at + 1 < self.substeps
+        return veh[more], at[more] + 1
 
     def _substep_pass(self, ids: np.ndarray | None, start: np.ndarray | None, log: np.ndarray | None
                       ) -> tuple[np.ndarray, np.ndarray]:
@@ -788,10 +777,8 @@ class Integrator:
         return vehicles, at
 
     def _substeps_actuated(self, log: np.ndarray | None) -> None:
-        """The substeps of one control step with actuator dynamics. The clutch dynamics do not
-        depend on the state, so every substep's clutch inputs are computed first and events are
-        deferred across substeps as without actuators (one resolution per pass); an engine lag
-        follows the engine speed, and its events are resolved in the substep they occur in."""
+        """The substeps of one control step with actuator dynamics (the module docstring's
+        "Actuator dynamics")."""
         if self._engine_lag > 0:
             self._substeps_engine_lag(log)
             return
@@ -812,11 +799,7 @@ class Integrator:
                 at[unlock] -= 1
             met = np.setdiff1d(np.arange(frozen.size), unlock, assume_unique=True)
             if met.size:
-                veh = frozen[met]
-                self._resolve_events(veh, at[met] * self.h)
-                self._w[veh, :N_STATE] = self._y[veh, 0, :N_STATE]
-                if log is not None:
-                    log[veh, at[met] + 1] = self._w[veh][:, _LOG_COLUMNS]
+                self._resolve_frozen(frozen[met], at[met], log)
             more = at + 1 < self.substeps
             ids, start = frozen[more], at[more] + 1
             if ids.size == 0:

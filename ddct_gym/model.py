@@ -234,12 +234,8 @@ class DrivelineModel:
         self._nominal_kinetic_per_newton = np.zeros((n, 2))
         self._nominal_static_per_newton = np.zeros((n, 2))
         self._force_max = np.zeros((n, 1))
-        self._road_rolling = np.zeros(n)
-        self._road_grade = np.zeros(n)
-        self._drag = np.zeros(n)
-        self._offset = np.zeros((n, 2))
-        self._slope = np.zeros((n, 2))
-        self._kinetic = np.zeros((n, 2))
+        self._road_rolling, self._road_grade, self._drag = np.zeros(n), np.zeros(n), np.zeros(n)
+        self._offset, self._slope, self._kinetic = (np.zeros((n, 2)) for _ in range(3))  # the loads a + b omega; T_cl
         self._signals = np.zeros((n, 1, len(SIGNALS)))
         self._valid = np.zeros(n, dtype=bool)
         self._all = np.arange(n)
@@ -253,7 +249,8 @@ class DrivelineModel:
 
     def _load_params(self, idx: np.ndarray, plist: list[DDCTParams], odd: np.ndarray, even: np.ndarray,
                      keys: np.ndarray) -> None:
-        """Per-vehicle parameters of vehicles ``idx``; ``keys`` are their ``_matrix_keys``."""
+        """Per-vehicle parameters of vehicles ``idx``, then their step matrices (``_table_rows``);
+        ``keys`` are their ``_matrix_keys``."""
         for i, p in zip(idx.tolist(), plist, strict=False):
             self.params_list[i] = p
         self.odd_gear[idx], self.even_gear[idx] = odd, even
@@ -272,6 +269,7 @@ class DrivelineModel:
         self._road_rolling[idx] = radius * roll * mass * grav * np.cos(grade)
         self._road_grade[idx] = radius * mass * grav * np.sin(grade)
         self._drag[idx] = 0.5 * rho_cda * radius**3
+        self._table_rows(idx, keys, odd, even)
 
     def _road_torque(self, idx: np.ndarray, omega_w: np.ndarray) -> np.ndarray:
         return (self._road_rolling[idx] * rolling_direction(omega_w) + self._road_grade[idx]
