@@ -17,10 +17,23 @@ import numpy as np
 from ddct_gym.engine import EngineMap
 from ddct_gym.events import EventResolution
 from ddct_gym.integrator import Integrator
-from ddct_gym.model import N_STATE, SIGNALS, W_E, W_IN, ActuatorConfig, DrivelineModel, StartError, rolling_direction
+from ddct_gym.model import (
+    N_STATE,
+    ROLLING_FULL_SPEED,
+    SIGNAL_INDEX,
+    SIGNALS,
+    W_E,
+    W_IN,
+    ActuatorConfig,
+    DrivelineModel,
+    StartError,
+    rolling_direction,
+)
 from ddct_gym.params import RPM_TO_RAD_S, DDCTParams, check_gear
 
-__all__ = ["SIGNALS", "ActuatorConfig", "Driveline", "StartError", "rolling_direction"]
+# The model's public names, importable from here as before the model had a module of its own
+__all__ = ["ROLLING_FULL_SPEED", "SIGNALS", "SIGNAL_INDEX", "ActuatorConfig", "Driveline", "StartError",
+           "rolling_direction"]
 
 
 class Driveline(Integrator, EventResolution, DrivelineModel):
@@ -70,7 +83,6 @@ class Driveline(Integrator, EventResolution, DrivelineModel):
         self._init_integrator(n)
         self._clutch_dynamics()
 
-    # ------------------------------------------------------------------ reset
     def reset(self, odd_gear: int | np.ndarray, even_gear: int | np.ndarray, locked_clutch: int | np.ndarray,
               speed: float | np.ndarray, throttle: float | np.ndarray,
               params: DDCTParams | Sequence[DDCTParams] | None = None,
@@ -206,7 +218,6 @@ class Driveline(Integrator, EventResolution, DrivelineModel):
             raise ValueError(f"{name} must be finite, got {value!r}")
         return arr
 
-    # ------------------------------------------------------------------- step
     def step(self, force: np.ndarray, throttle: np.ndarray) -> None:
         """Advance every vehicle by one control interval.
 

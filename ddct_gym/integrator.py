@@ -1,20 +1,17 @@
 """The integrator of the driveline model (``ddct_gym.model``): step matrices, the substep
 paths and their products; events are resolved by ``ddct_gym.events``.
 
-Step matrices. Per (parameters, gear pair) and mode the dynamics are linear in ``w`` and
-are discretized exactly over one physics substep h: the matrix exponential
-(``linalg.expm``) of the system augmented by its inputs and by two unit ramps. It gives a
-15 x 12 matrix from ``w`` at the substep's start to ``y``: ``z`` at its end and four event
-functions, an event when one turns negative (the slips of CL1 and CL2 times their slip
-directions; the locked clutch's static capacity minus and plus its constraint torque; an
-inactive function reads a large constant), and the 12-column response to a ramp of the
-engine torque. The matrices are computed at reset, in one batch for the keys not yet in the
-table that the vehicles share (each vehicle holds its key's row number). The stiff input
-shaft (eigenvalues near -1170 1/s) and the shuffle mode therefore carry no stability limit
-and no discretization error. Within a substep both loads hold their values at the substep's
-start (the inputs T_e and T_road of ``w``); the engine torque's rise over the substep, ``b``
-times the change of omega_e, is added through the ramp response (a first-order hold, second
-order in the weak engine-speed coupling).
+Step matrices. Per (parameters, gear pair) and mode the dynamics are linear in ``w`` and are
+discretized exactly over one physics substep h: the matrix exponential (``linalg.expm``) of the
+system augmented by its inputs and by two unit ramps. It gives a 15 x 12 matrix from ``w`` at
+the substep's start to ``y`` (``z`` at its end and the four event functions of
+``ddct_gym.model``) and the 12-column response to a ramp of the engine torque. The matrices are
+computed at reset, in one batch for the keys not yet in the table that the vehicles share (each
+vehicle holds its key's row number). The stiff input shaft (eigenvalues near -1170 1/s) and the
+shuffle mode therefore carry no stability limit and no discretization error. Within a substep
+both loads hold their values at the substep's start (the inputs T_e and T_road of ``w``); the
+engine torque's rise over the substep, ``b`` times the change of omega_e, is added through the
+ramp response (a first-order hold, second order in the weak engine-speed coupling).
 
 Grouped substeps. The vehicles of a control step are ordered by (table row, mode, slip
 directions); a group shares one 13 x 15 matrix (the step matrix with the slip signs folded
@@ -56,13 +53,10 @@ ten substeps are computed first and events are batched across substeps as above 
 unlocks at a substep's start is taken back there and runs that substep in its new mode); an
 engine lag follows the engine speed, and its events are resolved in the substep they occur
 in. The friction work of a stretch without events uses the clutch torque of its last
-substep. ``Driveline(reference=True)`` (or ``use_per_vehicle_products(True)``) runs the same
-per-vehicle products without actuators, events batched across substeps as above: the
-reference arithmetic the grouped products are tested against, and the faster one for a
-vehicle with parameters of its own. ``use_per_vehicle_products("non-nominal")`` (the env's
-choice) gives the per-vehicle products to each vehicle whose car differs from the nominal one
-in a step-matrix parameter and the grouped ones to the others, in one control step: the path
-follows from the vehicle's own car, so its result does not depend on its batch.
+substep. ``Driveline(reference=True)`` runs the same per-vehicle products without actuators,
+events batched across substeps as above: the reference arithmetic the grouped products are
+tested against; ``use_per_vehicle_products`` chooses the path per vehicle (the env's choice:
+its own products for a car of its own).
 """
 
 from __future__ import annotations
@@ -448,8 +442,7 @@ class Integrator:
         m[:, :, G_SLIP1:G_SLIP2 + 1] *= dirs[:, None, :]
         self._m_eff[idx] = m[:, :N_V]
         self._m_engine_row[idx], self._m_wheel_row[idx], self._m_one_row[idx] = m[:, W_E], m[:, W_W], m[:, U_ONE]
-        self._m_te[idx] = m[:, U_TE]
-        self._m_troad[idx] = m[:, U_TROAD]
+        self._m_te[idx], self._m_troad[idx] = m[:, U_TE], m[:, U_TROAD]
         hold = self._tab["hold"][keys, mode]
         g1 = np.concatenate((hold[:, _S_Z], hold[:, _S_EV]), axis=1)
         g1[:, G_SLIP1:G_SLIP2 + 1] *= dirs
@@ -942,29 +935,22 @@ class Integrator:
             self._transition(ids, fired, self._w[ids, :N_STATE].copy(), np.full(ids.size, t0))
 
     def _update_signals(self, idx: np.ndarray | slice) -> None:
-        """Truth signals; engine and road torque from the step's linearization (exact in
-        the engine map cell the step started in)."""
+        """Truth signals of vehicles ``idx`` (a slice: all, every one on its own products); engine
+        and road torque from the step's linearization (exact in the engine map cell the step
+        started in)."""
         w = self._w
-        if self._any_own and not self._all_own and not isinstance(idx, slice):
-            own = self._own[idx]
-            if own.any():
-                ids = idx[own]
-                w[ids, U_TE:U_TROAD + 1] = self._offset[ids] + self._slope[ids] * w[ids, W_E:W_W + 1]
-                self._signals[ids] = np.matmul(w[ids, None, :], self._s_cur[ids])
-            idx = idx[~own]
-            if not idx.size:
-                return
-        if not self._all_own:
-            ids = self._all[idx]
-            w[ids, U_TE:U_TROAD + 1] = self._offset[ids] + self._slope[ids] * w[ids, W_E:W_W + 1]
-            plan = self._build_plan(ids)
-            x = plan.buffer("w", N_W)
-            x[:, :plan.n] = w[plan.ids].T
-            self._grouped_signals(plan, x)
-        elif isinstance(idx, slice):
+        if isinstance(idx, slice):
             np.multiply(self._slope, w[:, W_E:W_W + 1], out=w[:, U_TE:U_TROAD + 1])
             w[:, U_TE:U_TROAD + 1] += self._offset
             np.matmul(w[:, None, :], self._s_cur, out=self._signals)
-        else:
-            w[idx, U_TE:U_TROAD + 1] = self._offset[idx] + self._slope[idx] * w[idx, W_E:W_W + 1]
-            self._signals[idx] = np.matmul(w[idx, None, :], self._s_cur[idx])
+            return
+        w[idx, U_TE:U_TROAD + 1] = self._offset[idx] + self._slope[idx] * w[idx, W_E:W_W + 1]
+        own = self._own[idx]
+        if own.any():
+            ids = idx[own]
+            self._signals[ids] = np.matmul(w[ids, None, :], self._s_cur[ids])
+        if not own.all():
+            plan = self._build_plan(idx[~own])
+            x = plan.buffer("w", N_W)
+            x[:, :plan.n] = w[plan.ids].T
+            self._grouped_signals(plan, x)
