@@ -194,7 +194,8 @@ def test_the_public_numpy_kernels_give_the_same_bits_as_the_private_ones(monkeyp
             dl.step(x[:, :2] * fmax[:, None], x[:, 2])
         return dl
 
-    paths = [{}, {"reference": True}, {"actuators": ActuatorConfig(clutch_time_constant=0.02), "steps": 40}]
+    lag = ActuatorConfig(clutch_time_constant=0.02)
+    paths = [{}, {"reference": True, "steps": 60}, {"actuators": lag, "steps": 30}]
     roots = []
     hermite_root = events._hermite_root
     monkeypatch.setattr(events, "_hermite_root", lambda g0, *rest: roots.append(g0.size) or hermite_root(g0, *rest))
