@@ -420,9 +420,9 @@ def test_front_curve_measures_every_checkpoint_against_the_front(tmp_path, monke
                 checkpoint_freq=64)
     found = front_curve.checkpoints(run)
     assert [steps for steps, *_ in found] == [64, 128]
-    for _, model, norm in found:  # SB3's zip for discovery; the pickle-free files beside it are what loads
-        assert model.exists() and model.with_suffix(".pth").exists()
-        assert norm.with_suffix(".json").exists() and not norm.exists()
+    for _, weights, norm in found:  # the pickle-free files, named by the run folder
+        assert weights.suffix == ".pth" and weights.exists() and weights.with_suffix(".zip").exists()
+        assert norm.suffix == ".json" and norm.exists()
     assert 0 <= front_curve.minutes_at(run, 64) <= front_curve.minutes_at(run, 128)
     out = tmp_path / "curve.png"
     argv = ["front_curve", str(run), "--suite", "paper", "--labels", "plan", "--out", str(out)]
@@ -475,7 +475,8 @@ def test_validation_draws_shifts_as_cars_meet_them_and_never_a_test_suite():
 
 @pytest.mark.slow
 def test_a_checkpoint_becomes_an_agent_folder_that_acts_as_the_checkpoint(ppo_run, tmp_path, capsys):
-    from analysis import front_curve, loading, sb3_loading
+    from agents import loading, sb3_loading
+    from analysis import front_curve
 
     steps = front_curve.checkpoints(ppo_run)[0][0]
     folder = tmp_path / "ck"
