@@ -846,6 +846,7 @@ class ShiftCore:
         self._prev_work[idx] = 0.0
         if self.shield is not None:
             self._shield_reason[idx], self._shield_delta[idx], self._shield_count[idx] = 0, 0.0, 0
+            self._shield_fresh[idx] = True
         self._peak[idx] = 0.0
         self._hold[idx] = 0
         self.duration[idx] = self.episode_limit
@@ -1008,6 +1009,8 @@ class ShiftCore:
         self._shield_reason = np.zeros(n, dtype=np.int64)
         self._shield_delta = np.zeros(n)
         self._shield_count = np.zeros(n, dtype=np.int64)  # steps the shield changed, this episode
+        self._shield_prev_discs = np.zeros((n, 2))  # rad/s: the disc speeds the last step started at
+        self._shield_fresh = np.ones(n, dtype=bool)  # a shift's first step: no speed change measured yet
         if self.reward_weights.shield and self.shield is None:
             raise ValueError("reward_weights.shield charges the shield's projection distance: it needs shield=True")
         p = self.params
@@ -1017,9 +1020,13 @@ class ShiftCore:
     def _shield_step(self) -> None:
         """Project this step's commands onto the shield's invariants, in place, and count."""
         dl, col = self.driveline, self._col
-        seen = ShieldMeasured(col["omega_e"], self._discs, dl.force, dl.lock[:, None] == _CLUTCHES, self._stall,
+        discs = self._discs
+        rate = np.where(self._shield_fresh[:, None], 0.0, (discs - self._shield_prev_discs) / CONTROL_DT)
+        self._shield_prev_discs[:] = discs
+        self._shield_fresh[:] = False
+        seen = ShieldMeasured(col["omega_e"], discs, dl.force, dl.lock[:, None] == _CLUTCHES, self._stall,
                               self._overrev, self.new_clutch - 1,
-                              None if self.estimate is None else self.estimate.interface_c)
+                              None if self.estimate is None else self.estimate.interface_c, rate)
         force, throttle, self._shield_reason, self._shield_delta = shield_project(
             self.shield, self._shield_model, seen, self._cmd_force, self._cmd_throttle)
         self._cmd_force[:] = force

@@ -8,7 +8,9 @@ force over ``clutch_force_max``, the throttle as it is) that keep:
 - **no stall**, a discrete barrier on the engine speed ``omega_e``: the engine's net torque
   must not pull it below ``stall + stall_margin`` faster than that margin would close in
   ``barrier_time_s``. Nearest of opening the clutches that can drag it there or raising the
-  throttle (both if neither alone is enough).
+  throttle (both if neither alone is enough). A clutch drags when its disc turns below the floor
+  or, at its measured deceleration, would within twice ``barrier_time_s`` (a car slowing to a
+  stop on a grade with a clutch closed): the actuators need that lead to release it.
 - **no over-rev**, the same barrier under ``overrev - overrev_margin``: lower the throttle or
   open a clutch whose disc spins above the limit.
 - **no tie-up**: with ``C_k`` the nominal torque capacity of clutch ``k`` and ``T`` the engine
@@ -83,7 +85,8 @@ class NominalModel:
 class Measured:
     """The control unit's view at the step's start, per sub-env: engine speed (N,), disc speeds
     (N, 2), rad/s; applied forces (N, 2), N; locked clutches (N, 2) bool; speed limits (N,),
-    rad/s; oncoming clutch column (N,) 0 or 1; interface temperature estimates (N, 2), C, or None."""
+    rad/s; oncoming clutch column (N,) 0 or 1; interface temperature estimates (N, 2), C, or None;
+    the disc speeds' change over the last step (N, 2), rad/s^2 (0 at a shift's first step)."""
 
     omega_e: np.ndarray
     omega_disc: np.ndarray
@@ -93,6 +96,7 @@ class Measured:
     overrev: np.ndarray
     oncoming: np.ndarray
     temp_c: np.ndarray | None
+    omega_disc_rate: np.ndarray | None = None
 
 
 def shield_argument(value: object) -> Shield | None:
@@ -162,8 +166,11 @@ def _stall(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr: np
     floor = m.stall + cfg.stall_margin_rpm * RPM_TO_RAD_S
     least = -model.inertia * (omega - floor) / cfg.barrier_time_s  # N m: the lowest net torque allowed
     # Friction pulls the engine only toward its disc's speed, and a locked clutch holds it at
-    # the disc's: only a clutch whose disc turns below the floor can drag the engine there.
-    drags = m.omega_disc < floor[:, None]
+    # the disc's: only a clutch whose disc turns below the floor can drag the engine there, or a
+    # disc that slows toward the floor (a car stopping on a grade) within the time the barrier
+    # and the actuators' release take.
+    rate = 0.0 if m.omega_disc_rate is None else np.minimum(m.omega_disc_rate, 0.0)
+    drags = m.omega_disc + 2.0 * cfg.barrier_time_s * rate < floor[:, None]
     weight = cfg.friction_uncertainty * model.torque_per_newton * drags
     e = cfg.engine_uncertainty
     load = (weight * np.maximum(m.force, q)).sum(axis=1)
@@ -171,7 +178,7 @@ def _stall(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr: np
     engine = _engine_low(engine_nominal, e)
     # A clutch locked to a disc above the floor holds the engine there while even its lowest
     # plausible capacity carries the engine torque and the other clutch's drag.
-    held_by = m.locked & (m.omega_disc >= floor[:, None]) & (
+    held_by = m.locked & ~drags & (
         model.torque_per_newton * np.minimum(m.force, q) / cfg.friction_uncertainty
         >= (load + (1.0 + e) * np.abs(engine_nominal))[:, None])
     rows = np.flatnonzero((engine - load < least) & ~held_by.any(axis=1))

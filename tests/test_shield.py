@@ -100,6 +100,36 @@ def test_shield_holds_under_arbitrary_actions(kind: str, randomize: str, seed: i
     assert r["worst_excess"] <= TIE_UP_SLACK_NM, r  # the tie-up bound at every substep
 
 
+@pytest.mark.slow
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(kind=st.sampled_from(KINDS), randomize=st.sampled_from(["default", "wide"]),
+       seed=st.integers(0, 2**16))
+def test_shield_keeps_launches_from_stalling_or_over_revving(kind: str, randomize: str, seed: int) -> None:
+    """A launch from standstill under arbitrary actions: no stall and no over-rev, also where a
+    car that is already moving slows toward the stall floor with a clutch closed (a grade)."""
+    r = _drive(DDCTLaunchVectorEnv(num_envs=16, randomize=randomize, shield=True), kind, seed, 300)
+    assert r["ends"]["stall"] == 0 and r["ends"]["over_rev"] == 0, r
+
+
+def test_a_disc_slowing_toward_the_floor_drags_the_engine_before_it_gets_there() -> None:
+    """The stall barrier acts on a closed clutch whose disc slows toward the stall floor (the
+    measured rate), before the disc is below it: with the rate it opens the clutch, without it not."""
+    from ddct_gym.shield import Measured, NominalModel, project
+
+    engine = DDCTShiftVectorEnv(num_envs=1).core.driveline.engine
+    model = NominalModel(np.array([0.06, 0.06]), engine, 0.2, 6000.0)
+    floor = 80.0  # rad/s: stall 77 rad/s plus the 30 rpm margin
+    seen = dict(omega_e=np.array([100.0]), omega_disc=np.array([[100.0, 300.0]]), force=np.array([[3000.0, 0.0]]),
+                locked=np.array([[True, False]]), stall=np.array([floor - 30 * np.pi / 30]),
+                overrev=np.array([700.0]), oncoming=np.array([0]), temp_c=None)
+    command, throttle = np.array([[6000.0, 0.0]]), np.array([0.0])
+    steady = project(Shield(), model, Measured(**seen, omega_disc_rate=np.zeros((1, 2))), command, throttle)
+    slowing = project(Shield(), model, Measured(**seen, omega_disc_rate=np.array([[-400.0, 0.0]])), command,
+                      throttle)
+    assert steady[2][0] == 0 and np.array_equal(steady[0], command)  # held by the lock, nothing to do
+    assert slowing[2][0] & 2 and slowing[0][0, 0] < command[0, 0]  # the stall bit: the clutch opens
+
+
 def test_adversarial_actions_fail_without_the_shield_and_not_with_it() -> None:
     """The adversarial sequences are real threats: unshielded they stall engines and tie the
     clutches up; shielded, neither."""
