@@ -96,7 +96,7 @@ def test_the_wheel_holds_the_suites_hyperparameters_and_pretrained_agent(install
     for name in ("ddct_gym/suites/paper.json", "ddct_gym/suites/robust.json", "agents/hyperparams/ppo_plan.yml",
                  "agents/hyperparams/ppo_scratch.yml", "agents/pretrained/ppo_plan/config.json",
                  "agents/pretrained/ppo_plan/policy.pth", "agents/pretrained/ppo_plan/normalization.json",
-                 "agents/kinds.py", "baselines/paper_controller.py"):
+                 "agents/kinds.py", "baselines/paper_controller.py", "ddct_gym/cycle_data/wltc_3b.csv"):
         assert name in names, name
     shipped = {p.relative_to(ROOT).as_posix() for p in (ROOT / "agents" / "hyperparams").glob("*.yml")}
     assert shipped <= names
