@@ -46,11 +46,11 @@ lint: $(STAMP)
 
 # The documentation site -> out/site. mkdocs needs the figures under docs/: they are copied
 # from where they are drawn into docs/img/ (untracked), so the repository holds each once.
-DOC_IMAGES := $(wildcard baselines/figures/*.png benchmarks/figures/*.png agents/*.png agents/pretrained/*/*.png)
+DOC_IMAGES := $(wildcard baselines/figures/*.png benchmarks/figures/*.png agents/*.png agents/pretrained/*/*.png ddct_gym/figures/*.png)
 docs: $(STAMP)
-	rm -rf docs/img/baselines docs/img/benchmarks docs/img/agents
+	rm -rf docs/img/baselines docs/img/benchmarks docs/img/agents docs/img/ddct_gym
 	cp --parents $(DOC_IMAGES) docs/img/
 	NO_MKDOCS_2_WARNING=1 $(PY) -m mkdocs build --strict -d out/site
 
 clean:
-	rm -rf $(VENV) out *.egg-info docs/img/baselines docs/img/benchmarks docs/img/agents
+	rm -rf $(VENV) out *.egg-info docs/img/baselines docs/img/benchmarks docs/img/agents docs/img/ddct_gym
