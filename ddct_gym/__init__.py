@@ -24,3 +24,10 @@ if "DDCTLaunch-v0" not in _gym.registry:
         entry_point="ddct_gym.launch:DDCTLaunchEnv",
         vector_entry_point="ddct_gym.launch:DDCTLaunchVectorEnv",
     )
+
+if "DDCTDrive-v0" not in _gym.registry:
+    _gym.register(
+        id="DDCTDrive-v0",
+        entry_point="ddct_gym.drive_env:DDCTDriveEnv",
+        vector_entry_point="ddct_gym.drive_env:DDCTDriveVectorEnv",
+    )

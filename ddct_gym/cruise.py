@@ -8,7 +8,8 @@ wheel, the twists carrying the quasi-steady torques of its acceleration, which i
 wheel-referred inertia ``(I_e + I_in) r_g^2 + J_o + J_w`` of ``Driveline.reset`` over ``R^2``
 (the idle shaft preselecting the next gear up), under the driver's wheel force, the true
 engine map (times the car's ``engine_torque_factor``) and the road load of the driveline
-(rolling resistance, grade and aerodynamic drag), in explicit Euler steps of ``CRUISE_DT``.
+(rolling resistance, grade and aerodynamic drag), in explicit Euler steps of ``CRUISE_DT``
+near a schedule line or a stop and ``CRUISE_DT_MAX`` elsewhere.
 The shuffle oscillation a window leaves in the shafts is dropped when the cruise takes over
 (docs/physics.md, Drive cycles, names this and the step as assumptions).
 """
@@ -25,7 +26,8 @@ from ddct_gym.driver import DriverParams, demanded_acceleration, integrated_erro
 from ddct_gym.engine import EngineMap
 from ddct_gym.params import DDCTParams
 
-CRUISE_DT = 0.1  # s: the cruise's step (the driver's and the road's time scales are seconds)
+CRUISE_DT = 0.1  # s: the cruise's step near an event (a schedule line, a stop)
+CRUISE_DT_MAX = 0.5  # s: ... elsewhere (the driver's and the road's time scales are seconds)
 GEAR_COLUMNS = 7  # column 0: both clutches open; 1..6: that gear locked
 
 
@@ -83,7 +85,7 @@ class RigidCars:
 
     def road_force(self, rows: np.ndarray | slice, v: np.ndarray) -> np.ndarray:
         """Road load (N) at speed ``v`` (m/s): the driveline's road torque over the wheel radius."""
-        direction = np.clip(v * (1.0 / ROLLING_FULL_SPEED) / self.radius[rows], -1.0, 1.0)
+        direction = np.minimum(np.maximum(v * (1.0 / ROLLING_FULL_SPEED) / self.radius[rows], -1.0), 1.0)
         return self.rolling_n[rows] * direction + self.grade_n[rows] + self.drag_n_s2_m2[rows] * v * np.abs(v)
 
 
@@ -112,10 +114,10 @@ def pedal_and_torque(engine: EngineMap, omega_e: np.ndarray, torque: np.ndarray)
     nodes = engine.torque_at_throttle_nodes(omega_e)
     closed, full = nodes[..., 0], nodes[..., -1]
     if nodes.shape[-1] == 2:
-        pedal = np.clip((torque - closed) / (full - closed), 0.0, 1.0)
+        pedal = np.minimum(np.maximum((torque - closed) / (full - closed), 0.0), 1.0)
     else:
         pedal = engine.throttle_for_torque(omega_e, torque)
-    return pedal, np.where(omega_e > engine.fuel_cut_speed, closed, np.clip(torque, closed, full))
+    return pedal, np.where(omega_e > engine.fuel_cut_speed, closed, np.minimum(np.maximum(torque, closed), full))
 
 
 def pedal_for(cars: RigidCars, nominal: RigidCars, engine: EngineMap, rows: np.ndarray, gear: np.ndarray,
@@ -146,7 +148,7 @@ def cruise_step(cars: RigidCars, nominal: RigidCars, engine: EngineMap, driver: 
     f_drive = torque * cars.engine_factor[rows] * ratio / radius  # 0 with the clutches open (ratio 0)
     mass = cars.mass_eq[rows, gear]
     brake_max = driver.brake_decel_max_m_s2 * mass
-    brake = np.clip(f_drive - f_dem, 0.0, brake_max) * (pedal <= 0.0)
+    brake = np.minimum(np.maximum(f_drive - f_dem, 0.0), brake_max) * (pedal <= 0.0)
     accel = rigid_acceleration(cars, rows, gear, v, f_drive - brake)
     v_new = np.maximum(v + accel * dt, 0.0)
     integral = integrated_error(driver, integral, v_ref - v, dt, pedal >= 1.0, brake >= brake_max)

@@ -55,4 +55,4 @@ def integrated_error(p: DriverParams, integral: np.ndarray, error: np.ndarray, d
     pedal) nor falling where ``hold_down`` (full brake), bounded by ``integral_limit_m``."""
     step = error * dt
     step = np.where((hold_up & (step > 0)) | (hold_down & (step < 0)), 0.0, step)
-    return np.clip(integral + step, -p.integral_limit_m, p.integral_limit_m)
+    return np.minimum(np.maximum(integral + step, -p.integral_limit_m), p.integral_limit_m)

@@ -1243,6 +1243,31 @@ def observation_space(action_mode: str, thermal: bool = False) -> gym.spaces.Box
     return gym.spaces.Box(low, high, (low.size,), np.float32)
 
 
+def per_env_options(options: dict[str, Any], n: int) -> list[dict[str, Any] | None]:
+    """A vector reset's options, one dict (or None) per sub-env: ``options["scenarios"]`` (a list
+    of ``n``) or the same options for all; the dict is the reset's own (``scenarios`` is popped)."""
+    scenarios = options.pop("scenarios", None)
+    if scenarios is None:
+        return [options or None] * n
+    if options:
+        raise ValueError(f"pass either 'scenarios' or one scenario's keys, not both: {sorted(options)}")
+    if len(scenarios) != n:
+        raise ValueError(f"options['scenarios'] must hold {n} dicts (one per sub-env), got {len(scenarios)}")
+    return [dict(s) if s is not None else None for s in scenarios]
+
+
+def final_step(obs: np.ndarray, info: dict[str, Any], ended: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+    """``final_obs`` and ``final_info`` of a ``SAME_STEP`` autoreset: the ended sub-envs' last
+    observations (None elsewhere) and the step's info with every key masked by ``ended``."""
+    final_obs = np.full(ended.size, None, dtype=object)
+    for i in np.flatnonzero(ended).tolist():
+        final_obs[i] = obs[i].copy()
+    final_info = {k: v for k, v in info.items() if not k.startswith("_")}
+    for k in list(final_info):
+        final_info[f"_{k}"] = ended
+    return final_obs, final_info
+
+
 class DDCTShiftEnv(gym.Env):
     """Single DDCTShift-v0 environment (the batch of one of ``ShiftCore``); see the module docstring."""
 
@@ -1348,15 +1373,7 @@ class DDCTShiftVectorEnv(VectorEnv):
             for i in idx.tolist():
                 self.rngs[i] = seeding.np_random(seeds[i])[0]
             self.replay.reseed(seeds[0])
-        scenarios = options.pop("scenarios", None)
-        if scenarios is not None:
-            if options:
-                raise ValueError(f"pass either 'scenarios' or one scenario's keys, not both: {sorted(options)}")
-            if len(scenarios) != n:
-                raise ValueError(f"options['scenarios'] must hold {n} dicts (one per sub-env), got {len(scenarios)}")
-            per_env = [dict(s) if s is not None else None for s in scenarios]
-        else:
-            per_env = [options or None] * n
+        per_env = per_env_options(options, n)
         self.core.reset(idx, [self.rngs[i] for i in idx.tolist()], [per_env[i] for i in idx.tolist()])
         # only options that reset accepted are reused by autoreset
         for i in idx.tolist():
@@ -1378,12 +1395,7 @@ class DDCTShiftVectorEnv(VectorEnv):
             self._trace.append(core.info_row(0, bool(ended[0])))
         if ended.any():
             idx = np.flatnonzero(ended)
-            final_obs = np.full(self.num_envs, None, dtype=object)
-            for i in idx.tolist():
-                final_obs[i] = obs[i].copy()
-            final_info = {k: v for k, v in info.items() if not k.startswith("_")}
-            for k in list(final_info):
-                final_info[f"_{k}"] = ended
+            final_obs, final_info = final_step(obs, info, ended)
             # Autoreset: each ended sub-env starts its next scenario from its own generator,
             # drawn like its first one (the options of the last reset apply again), or a hard
             # shift from the replay pool.

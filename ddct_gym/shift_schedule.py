@@ -82,13 +82,20 @@ class ShiftSchedule:
         return line[..., 0] + line[..., 1] * pedal
 
 
+def lines_kmh(schedule: ShiftSchedule, gear: np.ndarray, pedal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The speeds (km/h) at which ``gear`` (1..6) shifts up and down at ``pedal``: +inf in sixth
+    gear and -inf in first, where there is no such shift."""
+    gear = np.asarray(gear, dtype=np.int64)
+    up = np.where(gear < GEARS, schedule.up_kmh(np.minimum(gear, GEARS - 1), pedal), np.inf)
+    down = np.where(gear > 1, schedule.down_kmh(np.maximum(gear, 2), pedal), -np.inf)
+    return up, down
+
+
 def scheduled_gear(schedule: ShiftSchedule, gear: np.ndarray, speed_kmh: np.ndarray, pedal: np.ndarray) -> np.ndarray:
     """The gear (1..6) the schedule wants next from ``gear`` (1..6) at ``speed_kmh`` and
     ``pedal``: one gear up or down where a line is crossed, else ``gear``."""
-    gear = np.asarray(gear, dtype=np.int64)
-    up = (gear < GEARS) & (speed_kmh > schedule.up_kmh(np.minimum(gear, GEARS - 1), pedal))
-    down = (gear > 1) & (speed_kmh < schedule.down_kmh(np.maximum(gear, 2), pedal))
-    return gear + up - down
+    up, down = lines_kmh(schedule, gear, pedal)
+    return np.asarray(gear, dtype=np.int64) + (speed_kmh > up) - (speed_kmh < down)
 
 
 def start_gear(schedule: ShiftSchedule, speed_kmh: np.ndarray, pedal: np.ndarray) -> np.ndarray:
