@@ -37,6 +37,15 @@ and those that fail), and ``traces/<policy>__<suite>.npz`` (every per-step trace
 plots). An existing, non-empty ``--out`` is refused unless ``--overwrite`` (which clears it
 first).
 
+Whole drive cycles (``--cycle wltc_3b,ftp75``, ``ddct_gym.cycles.CYCLES``, or a segment
+``wltc_3b[0:120]`` from 0 to 120 s) run on DDCTDrive-v0,
+``--cars`` randomized cars each (default 5): a policy is a shift policy with a launch policy,
+``SHIFT[+LAUNCH]`` (``paper``, ``paper:time_scale=X`` or an agent folder acting in the shift
+frame; ``launch`` by default, ``launch:time_scale=X`` or a DDCTLaunch-v0 agent folder), so that
+``--policy paper`` is the paper's controller in the shift windows and the launch controller in
+the launch windows. ``ddct_gym.cycle_report`` writes ``cycle.csv``, ``report.md`` and a figure
+per cycle; ``--suite`` does not apply.
+
 User errors (an unknown policy or suite, a malformed suite file, an agent folder that cannot be
 loaded, ...) end with one line ``evaluate.py: error: ...`` and exit status 2.
 """
@@ -84,6 +93,8 @@ class Args:
     overwrite: bool = False
     shield: bool = False  # run every shift policy with the safety shield on; adds shield_share
     trust_pickles: bool = False
+    cycle: str | None = None  # drive cycles, comma-separated: DDCTDrive-v0 instead of the suites
+    cars: int = 5
     labels: dict[str, str] = field(default_factory=dict)
     """each policy spec's label in the tables and file names (``policy_labels``)"""
 
@@ -109,6 +120,9 @@ def _parser() -> argparse.ArgumentParser:
                              "report.md gain the share of steps it changed")
     parser.add_argument("--trust-pickles", action="store_true",
                         help="load legacy pickled agent folders (this runs any code they hold)")
+    parser.add_argument("--cycle", help="drive cycles, comma-separated (wltc_3b, wltc_3a, nedc, ftp75): run "
+                                        "DDCTDrive-v0 with SHIFT[+LAUNCH] policies instead of the suites")
+    parser.add_argument("--cars", type=int, default=Args.cars, help="randomized cars per cycle (with --cycle)")
     return parser
 
 
@@ -116,7 +130,7 @@ def parse_args(argv: list[str] | None = None) -> Args:
     ns = _parser().parse_args(argv)
     return Args(policy=ns.policy or ["paper", "ramp"], suite=ns.suite, out=ns.out, front=ns.front,
                 front_scales=ns.front_scales, overwrite=ns.overwrite, trust_pickles=ns.trust_pickles,
-                shield=ns.shield)
+                shield=ns.shield, cycle=ns.cycle, cars=ns.cars)
 
 
 def make_policy(spec: str, trust_pickles: bool = False) -> tuple[Any, Any, dict[str, Any]]:
@@ -298,6 +312,61 @@ def run_launches(args: Args, suite_names: list[str], loaded: dict[str, list[dict
     print(text)
 
 
+def cycle_policy(spec: str, trust_pickles: bool = False) -> Any:
+    """A fresh ``WindowPolicies`` of a ``SHIFT[+LAUNCH]`` spec (see the module docstring)."""
+    from baselines.shift_frame import InShiftFrame
+    from ddct_gym.drive_policy import WindowPolicies
+    from ddct_gym.observation import SHIFT_SIZE, SHIFT_THERMAL_SIZE
+
+    shift_spec, _, launch_spec = spec.partition("+")
+    parts = []
+    for role, part in (("shift", shift_spec), ("launch", launch_spec or "launch")):
+        if part == "launch" or part.startswith("launch:"):
+            if role == "shift":
+                raise ValueError(f"policy {spec!r}: the launch controller drives launches, not shifts")
+            parts.append((InShiftFrame(launch_policy(part)), SHIFT_SIZE))
+            continue
+        policy, wrap, env_kwargs = make_policy(part, trust_pickles)
+        if wrap is not None or env_kwargs.get("action_mode", "shift" if policy_path(part) is None else "absolute") \
+                != "shift":
+            raise ValueError(f"policy {part!r} acts in the absolute mode or through an env wrapper; DDCTDrive-v0's "
+                             "windows take shift-frame policies (action_mode='shift')")
+        size = getattr(getattr(policy, "model", None), "observation_space", None)
+        parts.append((policy, SHIFT_THERMAL_SIZE if size is not None and size.shape == (SHIFT_THERMAL_SIZE,)
+                      else SHIFT_SIZE))
+    (shift, shift_size), (launch, launch_size) = parts
+    return WindowPolicies(shift, launch, shift_size, launch_size)
+
+
+def run_cycles(args: Args) -> None:
+    """Evaluate ``SHIFT[+LAUNCH]`` policies over whole drive cycles (``ddct_gym.cycle_report``)."""
+    from agents.loading import unlock_folder
+    from ddct_gym.cycle_report import evaluate_cycles
+    from ddct_gym.cycles import cycle_argument
+
+    try:
+        cycles = [c.strip() for c in args.cycle.split(",") if c.strip()]
+        if not cycles:
+            raise ValueError("--cycle needs at least one cycle name")
+        for name in cycles:
+            cycle_argument(name)
+        if args.cars < 1:
+            raise ValueError(f"--cars must be >= 1, got {args.cars}")
+        for spec in args.policy:
+            cycle_policy(spec, args.trust_pickles)  # fails here, before any work, if it cannot load
+        labels = policy_labels(args.policy)
+        _prepare_out(args, [path for path in (policy_path(p.partition("+")[0]) for p in args.policy) if path])
+    except (ValueError, OSError) as e:
+        _fail(str(e))
+    command = " ".join(["python evaluate.py", *(f"--policy {p}" for p in args.policy), f"--cycle {args.cycle}",
+                        f"--cars {args.cars}"])
+    try:
+        print(evaluate_cycles(Path(args.out), {labels[p]: (lambda p=p: cycle_policy(p, args.trust_pickles))
+                                               for p in args.policy}, cycles, args.cars, command))
+    finally:
+        unlock_folder(Path(args.out))
+
+
 def policy_path(spec: str) -> Path | None:
     """The file or folder a policy spec reads (``rllib:DIR``'s DIR, an agent folder), else None."""
     path = Path(spec.removeprefix("rllib:"))
@@ -313,6 +382,9 @@ def main(argv: list[str] | None = None) -> None:
     from agents.loading import unlock_folder
 
     args = parse_args(argv)
+    if args.cycle is not None:
+        run_cycles(args)
+        return
     try:
         suite_names, loaded, scales = prepare(args)
     except (ValueError, OSError) as e:

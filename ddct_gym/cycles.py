@@ -11,6 +11,7 @@ neither package is a dependency. Between samples the trace is linear in time.
 from __future__ import annotations
 
 import functools
+import re
 from dataclasses import dataclass
 from importlib import resources
 
@@ -83,8 +84,18 @@ def load_cycle(name: str) -> DriveCycle:
 
 
 def cycle_argument(value: str | DriveCycle) -> DriveCycle:
-    """A cycle by name, or a ``DriveCycle`` as it is."""
-    return value if isinstance(value, DriveCycle) else load_cycle(value)
+    """A ``DriveCycle`` as it is, or by spec: a name of ``CYCLES``, or ``NAME[START:END]`` for the
+    segment from START to END seconds (the name ``DriveCycle.segment`` gives it)."""
+    if isinstance(value, DriveCycle):
+        return value
+    match = re.fullmatch(r"(\w+)\[([0-9.]+):([0-9.]+)\]", value) if isinstance(value, str) else None
+    if match is None:
+        return load_cycle(value)
+    try:
+        start, end = float(match.group(2)), float(match.group(3))
+    except ValueError:
+        raise ValueError(f"drive cycle segment {value!r}: START and END must be numbers of seconds") from None
+    return load_cycle(match.group(1)).segment(start, end - start)
 
 
 def main() -> None:

@@ -28,7 +28,7 @@ class DriverParams:
     speed_gain_per_s: float = 1.5  # m/s^2 asked per m/s below the trace
     integral_gain_per_s2: float = 0.3  # m/s^2 asked per m behind the trace
     integral_limit_m: float = 3.0  # the integral's bound, m
-    preview_s: float = 1.0  # s: the feedforward is the trace's slope over this look-ahead
+    preview_s: float = 0.5  # s: the feedforward is the trace's slope over this look-ahead
     brake_decel_max_m_s2: float = 8.0  # the strongest braking the driver applies
     launch_speed_kmh: float = 0.5  # a stopped driver starts when the trace ahead exceeds this
     stop_decel_m_s2: float = 1.5  # with the clutches open, a rolling car brakes at least this hard to a stop
