@@ -16,6 +16,7 @@ nav:
   - Overview: index.md
   - Physics: physics.md
   - Environment: environment.md
+  - Drive cycles: drive_cycle.md
   - Baselines: baselines.md
   - Agents: agents.md
   - Results: results.md

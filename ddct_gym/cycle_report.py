@@ -71,6 +71,18 @@ def balance_residual(cars: list[dict[str, float]]) -> float:
                for c in cars)
 
 
+def notable_windows(label: str, cycle: str, records: list[CycleRecord], worst: int = 5) -> str:
+    """One line: every failed window and the ``worst`` highest peak jerks, as (car, start time, kind)."""
+    def tell(car: int, w: dict[str, Any]) -> str:
+        return f"car {car} {w['kind']} at {w['start_s']:.1f} s ({w['peak_jerk']:.1f} m/s^3)"
+
+    windows = [(car, w) for car, rec in enumerate(records) for w in rec.windows]
+    failed = [tell(car, w) for car, w in windows if not w["success"]]
+    highest = [tell(car, w) for car, w in sorted(windows, key=lambda cw: -cw[1]["peak_jerk"])[:worst]]
+    return (f"- {label} on {cycle}: failed windows: {', '.join(failed) or 'none'}; highest peak jerks: "
+            f"{', '.join(highest)}.")
+
+
 def cycle_figure(path: Path, cycle: str, records: dict[str, CycleRecord], trace_t: np.ndarray,
                  trace_v: np.ndarray) -> None:
     """The figure of one cycle: speeds, gears, clutch temperatures and window peak jerks of car 0
@@ -125,7 +137,7 @@ def evaluate_cycles(out: Path, policies: dict[str, Callable[[], Any]], cycles: l
     ``cycle.csv``, ``report.md`` and a figure per cycle into ``out``. Returns the report's text."""
     from ddct_gym.cycles import cycle_argument
 
-    rows, residuals, figures = [], {}, []
+    rows, residuals, figures, notable = [], {}, [], []
     for cycle in cycles:
         records = {}
         for label, factory in policies.items():
@@ -133,6 +145,7 @@ def evaluate_cycles(out: Path, policies: dict[str, Callable[[], Any]], cycles: l
             rows.append(summary_row(label, cycle, per_car))
             residuals[(label, cycle)] = balance_residual(per_car)
             records[label] = recs[0]
+            notable.append(notable_windows(label, cycle, recs))
         c = cycle_argument(cycle)
         name = "cycle_" + re.sub(r"[^\w.-]+", "_", cycle).strip("_") + ".png"
         cycle_figure(out / name, cycle, records, c.time_s, c.speed_m_s)
@@ -151,7 +164,7 @@ def evaluate_cycles(out: Path, policies: dict[str, Callable[[], Any]], cycles: l
     for row in rows:
         cells = [f"{row[k]:.3g}" if isinstance(row[k], float) else str(row[k]) for k in CYCLE_COLUMNS]
         lines.append("| " + " | ".join((*cells, f"{residuals[(row['policy'], row['cycle'])]:.1e}")) + " |")
-    lines += ["", *(f"![{name}]({name})" for name in figures), ""]
+    lines += ["", *notable, "", *(f"![{name}]({name})" for name in figures), ""]
     text = "\n".join(lines)
     (out / "report.md").write_text(text)
     return text

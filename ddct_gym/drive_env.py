@@ -77,7 +77,8 @@ minus the trace's) and ``cycle_ended``.
   it); ``clutch_temperature``: every node's start, C (one number or a (CL1, CL2) pair; default
   ``ThermalParams.start_c``).
 - ``reward_weights``, ``peak_temperature``: the windows' weights and the cycle term (0, off).
-- ``cruise_dt``: the cruise's step (s, default 0.1); ``substeps``, ``obs_noise``: the windows'.
+- ``cruise_dt``, ``cruise_dt_max``: the cruise's step near a schedule line or a stop and elsewhere
+  (s, default 0.1 and 0.5); ``substeps``, ``obs_noise``: the windows'.
 - ``record``: keep each sub-env's ``CycleRecord`` (1 Hz speed, gear, clutch temperatures and
   its windows) in ``core.records``, for figures.
 

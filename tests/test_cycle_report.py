@@ -22,6 +22,7 @@ def test_a_cycle_run_writes_its_table_report_and_figure(tmp_path):
     assert 0.0 < float(row["trace_rmse_kmh"]) < 2.0 and float(row["friction_work_kj"]) > 10.0
     report = (out / "report.md").read_text()
     assert "## Drive cycles" in report and "python evaluate.py --policy paper --cycle wltc_3b[0:40] --cars 2" in report
+    assert "- paper on wltc_3b[0:40]: failed windows: none; highest peak jerks: car " in report
     assert (out / "cycle_wltc_3b_0_40.png").stat().st_size > 10_000
     with pytest.raises(SystemExit):  # the same --out again, without --overwrite
         evaluate.main(["--policy", "paper", "--cycle", "wltc_3b[0:40]", "--cars", "1", "--out", str(out)])
