@@ -289,7 +289,7 @@ def cycle_policy(spec: str, trust_pickles: bool = False) -> Any:
 
 def run_cycles(args: Args) -> None:
     """Evaluate ``SHIFT[+LAUNCH]`` policies over whole drive cycles (``ddct_gym.cycle_report``)."""
-    from agents.loading import unlock_folder
+    from agents.folder import unlock_folder
     from ddct_gym.cycle_report import evaluate_cycles
     from ddct_gym.cycles import cycle_argument
 
