@@ -14,6 +14,11 @@ comfort terms of the reward up:
 
 ``RANDOMIZED_THEN_COMFORT`` keeps only the last two: the registered task's randomized cars from
 the start (on them a plain PPO learns to shift within a million steps), then comfort.
+``RANDOMIZED_THEN_RAMPED_COMFORT`` is the same with the comfort weights ramped in: from the stage's
+start they move linearly from the learning weights to the comfort weights over ``ramp_steps`` env
+steps (1 M), every field of ``RewardWeights`` alike (``ramped_weights``). An off-policy learner
+(SAC) replays old transitions with the rewards they were stored with; a switch turns its whole
+buffer stale at once, a ramp only a little at a time.
 
 A stage's pedal range is limited to the run's (``train.py --pedal-min/--pedal-max``): the
 curriculum narrows the scenarios a run asks for and never widens them, and a run whose range
@@ -27,6 +32,7 @@ env through ``set_distribution`` and ``set_reward_weights``.
 
 from __future__ import annotations
 
+import dataclasses
 from collections import deque
 from dataclasses import dataclass
 from typing import Any
@@ -45,6 +51,7 @@ class Stage:
     randomize: bool
     comfort: bool = False  # use the comfort weights instead of the learning weights
     threshold: float = 0.9  # success rate over the window that ends the stage
+    ramp_steps: int = 0  # env steps over which a comfort stage's weights move from the learning ones (0: at once)
 
 
 SCRATCH: tuple[Stage, ...] = (
@@ -57,7 +64,12 @@ RANDOMIZED_THEN_COMFORT: tuple[Stage, ...] = (
     Stage("randomized", (0.0, 1.0), True, threshold=0.95),
     Stage("comfort", (0.0, 1.0), True, comfort=True),
 )
-CURRICULA: dict[str, tuple[Stage, ...]] = {"scratch": SCRATCH, "randomized_then_comfort": RANDOMIZED_THEN_COMFORT}
+RANDOMIZED_THEN_RAMPED_COMFORT: tuple[Stage, ...] = (
+    Stage("randomized", (0.0, 1.0), True, threshold=0.95),
+    Stage("comfort", (0.0, 1.0), True, comfort=True, ramp_steps=1_000_000),
+)
+CURRICULA: dict[str, tuple[Stage, ...]] = {"scratch": SCRATCH, "randomized_then_comfort": RANDOMIZED_THEN_COMFORT,
+                                           "randomized_then_ramped_comfort": RANDOMIZED_THEN_RAMPED_COMFORT}
 
 
 class Schedule:
@@ -101,15 +113,51 @@ def stage_pedal_range(stage: Stage, run_range: tuple[float, float] = (0.0, 1.0))
     return lo, hi
 
 
+def ramped_weights(learning: RewardWeights, comfort: RewardWeights, share: float) -> RewardWeights:
+    """The weights ``share`` (clipped to [0, 1]) of the way from ``learning`` to ``comfort``, field by field."""
+    share = min(max(float(share), 0.0), 1.0)
+    return RewardWeights(**{f.name: (1.0 - share) * getattr(learning, f.name) + share * getattr(comfort, f.name)
+                            for f in dataclasses.fields(RewardWeights)})
+
+
+def _call(env: Any) -> Any:
+    return env.env_method if hasattr(env, "env_method") else (lambda name, *a: getattr(env, name)(*a))
+
+
 def apply(env: Any, stage: Stage, learning: RewardWeights, comfort: RewardWeights,
           randomization: Any = True, pedal_range: tuple[float, float] = (0.0, 1.0)) -> None:
     """Set a vector env (or SB3 VecEnv around one, through ``env_method``) to ``stage`` within the
     run's ``pedal_range``; a randomized stage draws from ``randomization`` (any ``randomize``
-    argument of the env: True for ``Randomization()``, ``"wide"`` for ``Randomization.wide()``)."""
-    call = env.env_method if hasattr(env, "env_method") else (lambda name, *a: getattr(env, name)(*a))
+    argument of the env: True for ``Randomization()``, ``"wide"`` for ``Randomization.wide()``).
+    A ramped comfort stage starts at the learning weights (``Ramp`` moves them on)."""
+    call = _call(env)
     call("set_distribution", None, stage_pedal_range(stage, pedal_range),
          randomization if stage.randomize else False)
-    call("set_reward_weights", comfort if stage.comfort else learning)
+    call("set_reward_weights", comfort if stage.comfort and not stage.ramp_steps else learning)
+
+
+class Ramp:
+    """A ramped comfort stage's weights as its steps go by, set on the env each ``every`` env steps."""
+
+    def __init__(self, learning: RewardWeights, comfort: RewardWeights, ramp_steps: int, start_step: int,
+                 every: int = 10_000) -> None:
+        if ramp_steps < 1:
+            raise ValueError(f"ramp_steps must be >= 1, got {ramp_steps!r}")
+        self.learning, self.comfort, self.ramp_steps = learning, comfort, int(ramp_steps)
+        self.start_step, self.every = int(start_step), int(every)
+        self.share = 0.0
+        self._set_at: int | None = None
+
+    def update(self, env: Any, step: int) -> bool:
+        """Set the weights for env step ``step`` if ``every`` steps passed since the last setting or
+        the ramp just ended; True when it set them."""
+        share = min(max((step - self.start_step) / self.ramp_steps, 0.0), 1.0)
+        due = self._set_at is None or step - self._set_at >= self.every or (share == 1.0 and self.share < 1.0)
+        if not due or (self._set_at is not None and share == self.share):
+            return False
+        _call(env)("set_reward_weights", ramped_weights(self.learning, self.comfort, share))
+        self.share, self._set_at = share, step
+        return True
 
 
 def make_callback(stages: tuple[Stage, ...], learning: RewardWeights, comfort: RewardWeights,
@@ -125,16 +173,27 @@ def make_callback(stages: tuple[Stage, ...], learning: RewardWeights, comfort: R
             super().__init__(verbose=1)
             self.schedule = Schedule(stages, window)
 
+            self.ramp: Ramp | None = None
+
+        def _enter(self) -> None:
+            stage = self.schedule.stage
+            apply(self.training_env, stage, learning, comfort, randomization, pedal_range)
+            self.ramp = (Ramp(learning, comfort, stage.ramp_steps, self.num_timesteps)
+                         if stage.comfort and stage.ramp_steps else None)
+
         def _on_training_start(self) -> None:
-            apply(self.training_env, self.schedule.stage, learning, comfort, randomization, pedal_range)
+            self._enter()
 
         def _on_step(self) -> bool:
             ended = [info["success"] for info, done in zip(self.locals["infos"], self.locals["dones"], strict=True)
                      if done and "success" in info]
             if ended and self.schedule.record(np.array(ended)):
-                apply(self.training_env, self.schedule.stage, learning, comfort, randomization, pedal_range)
+                self._enter()
                 if self.verbose:
                     print(f"curriculum: stage {self.schedule.stage.name} at {self.num_timesteps} steps")
+            if self.ramp is not None:
+                self.ramp.update(self.training_env, self.num_timesteps)
+                self.logger.record("curriculum/comfort_share_of_weights", self.ramp.share)
             self.logger.record("curriculum/stage", self.schedule.index)
             self.logger.record("curriculum/success_rate", self.schedule.success_rate)
             return True

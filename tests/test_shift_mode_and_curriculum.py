@@ -13,7 +13,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
-from agents.curriculum import SCRATCH, Schedule, apply, stage_pedal_range
+from agents.curriculum import (
+    RANDOMIZED_THEN_RAMPED_COMFORT,
+    SCRATCH,
+    Ramp,
+    Schedule,
+    apply,
+    ramped_weights,
+    stage_pedal_range,
+)
 from baselines import PaperController
 from baselines.shift_frame import InShiftFrame
 from ddct_gym import observation as ob
@@ -240,6 +248,28 @@ def test_a_wide_curriculum_draws_its_randomized_stages_from_the_wide_ranges():
     apply(env, SCRATCH[-1], learning, comfort, randomization="wide")
     assert env.core.distribution.randomization == Randomization.wide() != Randomization()
     assert env.core.reward_weights == comfort
+
+
+def test_a_ramped_comfort_stage_moves_the_weights_from_the_learning_to_the_comfort_ones():
+    env = DDCTShiftVectorEnv(4, action_mode="shift")
+    learning = RewardWeights(progress=300.0, comfort_peak=5.0, failure_penalty=150.0)
+    comfort = RewardWeights(progress=300.0, comfort_peak=30.0, comfort_jerk=8.5, failure_penalty=2500.0)
+    stage = RANDOMIZED_THEN_RAMPED_COMFORT[-1]
+    apply(env, stage, learning, comfort)
+    assert env.core.reward_weights == learning  # the ramp starts where the learning stage ended
+    ramp = Ramp(learning, comfort, ramp_steps=1000, start_step=2000, every=100)
+    assert ramp.update(env, 2000) and env.core.reward_weights == learning
+    assert not ramp.update(env, 2050)  # fewer than `every` steps since the last setting
+    assert ramp.update(env, 2500)
+    half = env.core.reward_weights
+    assert (half.comfort_peak, half.comfort_jerk, half.failure_penalty) == pytest.approx((17.5, 9.25, 1325.0))
+    assert half.progress == 300.0
+    assert ramp.update(env, 2990) and ramp.update(env, 3000)  # the ramp's end is set at once
+    assert env.core.reward_weights == comfort and ramp.share == 1.0
+    assert not ramp.update(env, 9000)  # nothing left to move
+    assert ramped_weights(learning, comfort, -1.0) == learning and ramped_weights(learning, comfort, 2.0) == comfort
+    with pytest.raises(ValueError, match="ramp_steps"):
+        Ramp(learning, comfort, ramp_steps=0, start_step=0)
 
 
 def _preset_weights() -> list[tuple[str, RewardWeights]]:
