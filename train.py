@@ -1122,6 +1122,8 @@ def main(argv: list[str] | None = None) -> None:
         if curriculum is not None:
             stage = int(state.get("extra", {}).get("curriculum_stage", 0))
             curriculum.schedule.index = min(max(stage, 0), len(curriculum.schedule.stages) - 1)
+            started = state.get("extra", {}).get("curriculum_stage_start")
+            curriculum.stage_started_at = None if started is None else int(started)
             check_stages(curriculum.schedule, env_kwargs["pedal_range"])
         config = {**stored, "args": {**stored.get("args", {}), **{k: getattr(args, k) for k in RUNTIME_FLAGS}}}
         trimmed = trim_progress(out / "progress.csv", start_steps)
@@ -1168,7 +1170,11 @@ def main(argv: list[str] | None = None) -> None:
             return True
 
     def extra() -> dict[str, int]:
-        return {"curriculum_stage": curriculum.schedule.index} if curriculum is not None else {}
+        if curriculum is None:
+            return {}
+        started = curriculum.stage_started_at
+        return {"curriculum_stage": curriculum.schedule.index, **({} if started is None else
+                                                                  {"curriculum_stage_start": int(started)})}
 
     class CheckpointCallback(BaseCallback):
         def __init__(self, every: int) -> None:

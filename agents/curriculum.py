@@ -174,11 +174,15 @@ def make_callback(stages: tuple[Stage, ...], learning: RewardWeights, comfort: R
             self.schedule = Schedule(stages, window)
 
             self.ramp: Ramp | None = None
+            # the env step at which the current stage began (a resumed run sets it, so its ramp goes on)
+            self.stage_started_at: int | None = None
 
         def _enter(self) -> None:
             stage = self.schedule.stage
+            if self.stage_started_at is None:
+                self.stage_started_at = int(self.num_timesteps)
             apply(self.training_env, stage, learning, comfort, randomization, pedal_range)
-            self.ramp = (Ramp(learning, comfort, stage.ramp_steps, self.num_timesteps)
+            self.ramp = (Ramp(learning, comfort, stage.ramp_steps, self.stage_started_at)
                          if stage.comfort and stage.ramp_steps else None)
 
         def _on_training_start(self) -> None:
@@ -188,6 +192,7 @@ def make_callback(stages: tuple[Stage, ...], learning: RewardWeights, comfort: R
             ended = [info["success"] for info, done in zip(self.locals["infos"], self.locals["dones"], strict=True)
                      if done and "success" in info]
             if ended and self.schedule.record(np.array(ended)):
+                self.stage_started_at = None
                 self._enter()
                 if self.verbose:
                     print(f"curriculum: stage {self.schedule.stage.name} at {self.num_timesteps} steps")

@@ -559,3 +559,22 @@ def test_a_recipe_that_cannot_run_is_refused_naming_the_file(tmp_path, text, mes
     with pytest.raises(ValueError, match=message) as e:
         recipe.load(path, tuple(f.name for f in dataclasses.fields(train.Args)))
     assert str(path) in str(e.value)
+
+
+@pytest.mark.slow
+def test_a_resumed_run_goes_on_with_its_comfort_ramp_where_it_was(tmp_path):
+    """The ramped comfort stage's start is saved with the run: a resumed run ramps on from it
+    instead of starting the ramp again at the resumed step."""
+    preset = (train.HYPERPARAMS_DIR / "ppo_scratch.yml").read_text()
+    ramped = tmp_path / "ramped.yml"
+    ramped.write_text(preset.replace("curriculum: randomized_then_comfort",
+                                     "curriculum: randomized_then_ramped_comfort"))
+    assert ramped.read_text() != preset
+    out = tmp_path / "run"
+    smoke_train(out, "--hyperparams", str(ramped), "--start-stage", "comfort", steps=512, checkpoint_freq=512)
+    assert train.read_training_state(out / "training_state.pth")["extra"] == {"curriculum_stage": 1,
+                                                                           "curriculum_stage_start": 0}
+    train.main(["--resume", str(out), "--total-timesteps", "1024", "--no-progress-bar"])
+    state = train.read_training_state(out / "training_state.pth")
+    assert state["extra"] == {"curriculum_stage": 1, "curriculum_stage_start": 0}
+    assert state["num_timesteps"] == 1024
