@@ -258,6 +258,8 @@ def _resume(cfg: RunConfig, folder: RunFolder, model: Any, vecnorm: Any, curricu
     if curriculum is not None:
         stage = int(state.get("extra", {}).get("curriculum_stage", 0))
         curriculum.schedule.index = min(max(stage, 0), len(curriculum.schedule.stages) - 1)
+        started = state.get("extra", {}).get("curriculum_stage_start")
+        curriculum.stage_started_at = None if started is None else int(started)  # a ramp goes on where it was
         check_stages(curriculum.schedule, cfg.env_kwargs["pedal_range"])
     config = {**stored, "args": {**stored.get("args", {}), **{k: getattr(cfg.args, k) for k in RUNTIME_FLAGS}}}
     trimmed = folder.trim_progress(start_steps)
@@ -313,7 +315,12 @@ def _callbacks(cfg: RunConfig, folder: RunFolder, model: Any, vecnorm: Any, curr
 
 
 def _extra(curriculum: Any) -> dict[str, int]:
-    return {"curriculum_stage": curriculum.schedule.index} if curriculum is not None else {}
+    """The curriculum's place, saved with the training state: its stage, and the step it began at."""
+    if curriculum is None:
+        return {}
+    started = curriculum.stage_started_at
+    return {"curriculum_stage": curriculum.schedule.index,
+            **({} if started is None else {"curriculum_stage_start": int(started)})}
 
 
 def train(cfg: RunConfig, folder: RunFolder | None = None) -> dict[str, Any]:

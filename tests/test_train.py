@@ -362,7 +362,7 @@ def test_the_preset_is_the_training_recipe_and_the_kind_what_the_policy_acts_thr
     for flags, message in ((["--preset", "nope"], "--preset nope: no preset ppo_nope.yml for --algo ppo"),
                            (["--preset", "plain", "--hyperparams", str(agent_config.preset_path("ppo", "plain"))],
                             "exclude each other"),
-                           (["--agent", "scratch"], "--agent must be one of direct")):
+                           (["--preset", "scratch"], "--agent must be one of direct")):
         with pytest.raises(SystemExit):
             agent_config.parse_args([*flags, "--out", str(tmp_path / "o")])
         assert message in capsys.readouterr().err
@@ -553,3 +553,22 @@ def test_a_recipe_that_cannot_run_is_refused_naming_the_file(tmp_path, text, mes
     with pytest.raises(ValueError, match=message) as e:
         recipe.load(path, tuple(f.name for f in dataclasses.fields(agent_config.Args)))
     assert str(path) in str(e.value)
+
+
+@pytest.mark.slow
+def test_a_resumed_run_goes_on_with_its_comfort_ramp_where_it_was(tmp_path):
+    """The ramped comfort stage's start is saved with the run: a resumed run ramps on from it
+    instead of starting the ramp again at the resumed step."""
+    preset = (agent_config.HYPERPARAMS_DIR / "ppo_scratch.yml").read_text()
+    ramped = tmp_path / "ramped.yml"
+    ramped.write_text(preset.replace("curriculum: randomized_then_comfort",
+                                     "curriculum: randomized_then_ramped_comfort"))
+    assert ramped.read_text() != preset
+    out = tmp_path / "run"
+    smoke_train(out, "--hyperparams", str(ramped), "--start-stage", "comfort", steps=512, checkpoint_freq=512)
+    assert folder.read_training_state(out / "training_state.pth")["extra"] == {"curriculum_stage": 1,
+                                                                           "curriculum_stage_start": 0}
+    train.main(["--resume", str(out), "--total-timesteps", "1024", "--no-progress-bar"])
+    state = folder.read_training_state(out / "training_state.pth")
+    assert state["extra"] == {"curriculum_stage": 1, "curriculum_stage_start": 0}
+    assert state["num_timesteps"] == 1024
