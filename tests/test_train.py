@@ -362,7 +362,7 @@ def test_the_preset_is_the_training_recipe_and_the_kind_what_the_policy_acts_thr
     for flags, message in ((["--preset", "nope"], "--preset nope: no preset ppo_nope.yml for --algo ppo"),
                            (["--preset", "plain", "--hyperparams", str(agent_config.preset_path("ppo", "plain"))],
                             "exclude each other"),
-                           (["--preset", "scratch"], "--agent must be one of direct")):
+                           (["--agent", "scratch"], "--agent must be one of direct")):
         with pytest.raises(SystemExit):
             agent_config.parse_args([*flags, "--out", str(tmp_path / "o")])
         assert message in capsys.readouterr().err
