@@ -437,6 +437,7 @@ def test_front_curve_measures_every_checkpoint_against_the_front(tmp_path, monke
     assert float(rows[0][4]) == pytest.approx(m["friction_work"].mean(), abs=0.6)
 
 
+@pytest.mark.slow  # the controller's front over the 200 validation draws: about 20 s
 def test_validation_measures_the_paper_controller_on_its_own_front():
     from types import SimpleNamespace
 
