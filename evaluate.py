@@ -263,6 +263,7 @@ def run_launches(args: Args, suite_names: list[str], loaded: dict[str, list[dict
 
 def cycle_policy(spec: str, trust_pickles: bool = False) -> Any:
     """A fresh ``WindowPolicies`` of a ``SHIFT[+LAUNCH]`` spec (see the module docstring)."""
+    from baselines import PaperController
     from baselines.shift_frame import InShiftFrame
     from ddct_gym.drive_policy import WindowPolicies
     from ddct_gym.observation import SHIFT_SIZE, SHIFT_THERMAL_SIZE
@@ -276,6 +277,8 @@ def cycle_policy(spec: str, trust_pickles: bool = False) -> Any:
             parts.append((InShiftFrame(launch_policy(part)), SHIFT_SIZE))
             continue
         policy, wrap, env_kwargs = make_policy(part, trust_pickles)
+        if isinstance(policy, PaperController):  # see PaperGains.sync_on_crossing
+            policy = PaperController(policy.time_scale, gains=policy.gains, sync_on_crossing=True)
         if wrap is not None or env_kwargs.get("action_mode", "shift" if policy_path(part) is None else "absolute") \
                 != "shift":
             raise ValueError(f"policy {part!r} acts in the absolute mode or through an env wrapper; DDCTDrive-v0's "

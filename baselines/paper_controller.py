@@ -136,6 +136,11 @@ class PaperGains:
     mu_ratio_min: float = 0.6   # each sample of the friction ratio is clipped into [min, max]
     mu_ratio_max: float = 1.6
     shape: str = "quintic"      # smoothstep of the torque ramps: "cubic" or "quintic"
+    # Past an inertia phase's planned end, count a slip that has crossed synchronism without
+    # locking as synchronized, so that the next phase closes the clutch. Off in the frozen
+    # defaults: the drive cycles' windows turn it on (a crossing too fast for the landing's small
+    # capacity otherwise holds the slip off synchronism until the time limit).
+    sync_on_crossing: bool = False
 
     def replace(self, **kw: Any) -> PaperGains:
         vals = {f.name: getattr(self, f.name) for f in fields(self)}
@@ -579,7 +584,7 @@ class PaperController:
             s.k_mu[rows[use], c[use]] = k + g.mu_gain * (sample - k)
 
     # ------------------------------------------------------------------ step
-    def _transitions(self, t: np.ndarray, raw: np.ndarray, locked_new: np.ndarray) -> None:
+    def _transitions(self, t: np.ndarray, raw: np.ndarray, locked_new: np.ndarray, s_new: np.ndarray) -> None:
         """Phase changes at this step: ends of planned phases, and locks of the new clutch."""
         g, s = self.gains, self.shift
 
@@ -589,10 +594,12 @@ class PaperController:
         m = (s.phase == TP) & (tau() >= 1.0)
         if m.any():
             self._plan_ipn(np.flatnonzero(m), raw)
-        m = (s.phase == IPO) & (tau() > g.ipo_lock_share) & locked_new
+        synced = locked_new | ((tau() >= 1.0) & (np.sign(s.dsig) * s_new > 0.0)) if g.sync_on_crossing else locked_new
+        m = (s.phase == IPO) & (tau() > g.ipo_lock_share) & synced
         if m.any():
             self._plan_tpl(np.flatnonzero(m), raw)
-        m = (((s.phase == IPN) & (tau() > g.ipn_lock_share)) | ((s.phase == TPL) & (tau() >= 1.0))) & locked_new
+        ipn_synced = (s.phase == IPN) & (tau() > g.ipn_lock_share) & synced
+        m = ipn_synced | ((s.phase == TPL) & (tau() >= 1.0) & locked_new)
         if m.any():
             self._plan_hb(np.flatnonzero(m), raw)
         m = (s.phase == HB) & (tau() >= 1.0) & ((t - s.t0) >= g.t_clamp)
@@ -601,7 +608,7 @@ class PaperController:
     def _step(self, raw: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Clutch forces (N, 2) and throttle of this step, phase by phase."""
         x = _Measured.of(raw, t, self.shift.c_old)
-        self._transitions(t, raw, np.abs(x.s_new) < self.gains.lock_tol)
+        self._transitions(t, raw, np.abs(x.s_new) < self.gains.lock_tol, x.s_new)
         s = self.shift
         x.tau = (t - s.t0) / np.maximum(s.dur, 1e-6)
         x.S = _smooth(x.tau, self.gains.shape)

@@ -4,7 +4,7 @@
     python benchmarks/drive_cycle.py --randomize default      # 64 cars of the default randomization
 
 Runs the native DDCTDrive-v0 vector env (``ddct_gym.drive_env``) with
-``WindowPolicies(InShiftFrame(PaperController()), InShiftFrame(LaunchController()))`` until every
+``WindowPolicies(InShiftFrame(PaperController(sync_on_crossing=True)), InShiftFrame(LaunchController()))`` until every
 car has finished its first cycle, and prints the wall time and its split: the windows' physics
 (the shift and launch steps of every car, one batched step each), the cruise between windows,
 the policies, and the env layer around them (observations, infos, window bookkeeping).
@@ -29,7 +29,7 @@ def run(cars: int, cycle: str, randomize: str | bool, seed: int) -> dict[str, fl
     env = gym.make_vec("DDCTDrive-v0", num_envs=cars, vectorization_mode="vector_entry_point", cycle=cycle,
                        randomize=randomize)
     core = env.unwrapped.core if hasattr(env, "unwrapped") else env.core
-    policy = WindowPolicies(InShiftFrame(PaperController()), InShiftFrame(LaunchController()))
+    policy = WindowPolicies(InShiftFrame(PaperController(sync_on_crossing=True)), InShiftFrame(LaunchController()))
     started = time.perf_counter()
     obs, _ = env.reset(seed=seed)
     done = np.zeros(cars, dtype=bool)

@@ -166,3 +166,21 @@ def test_replan_leaves_the_other_sub_envs_exactly_as_they_were():
         # and the replanned one as if its plan had been the slower one from the start
         np.testing.assert_array_equal(action[0], slow.predict(obs)[0][0])
         obs, *_ = env.step(action)
+
+
+def test_sync_on_crossing_closes_a_landing_that_crossed_synchronism_without_locking():
+    """A low-pedal 3-2 in the shift frame crosses synchronism too fast for the landing's small
+    capacity: the frozen defaults hold the slip off synchronism until the time limit, the gain
+    closes the clutch."""
+    from ddct_gym.env import DDCTShiftEnv
+
+    outcome = {}
+    for crossing in (False, True):
+        env, controller = DDCTShiftEnv(action_mode="shift"), PaperController(sync_on_crossing=crossing)
+        obs, info = env.reset(seed=0, options={"shift": "3-2", "speed_kmh": 15.49, "pedal": 0.069})
+        done = False
+        while not done:
+            obs, _, done, _, info = env.step(controller.predict(obs)[0])
+        outcome[crossing] = (info["success"], info["time"])
+    assert outcome[False] == (False, 2.0)
+    assert outcome[True][0] and outcome[True][1] < 1.0
