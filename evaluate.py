@@ -7,9 +7,9 @@
 
 Policies: ``paper`` (the paper's controller, default knob), ``paper:time_scale=X``, ``ramp``
 (open-loop clutch-to-clutch ramp), or an agent folder written by ``train.py`` (``config.json``,
-``policy.pth``, ``normalization.json``; see ``agents/loading.py``). Legacy pickled folders
-(``model.zip`` and ``vecnormalize.pkl`` only, or an rl-zoo3 run folder) need ``--trust-pickles``,
-or better a one-time ``python -m agents.loading convert FOLDER``. A folder's label in the tables
+``policy.pth``, ``normalization.json``; see ``agents/loading.py``). An rl-zoo3 run folder
+(pickles only) needs ``--trust-pickles``, or better a one-time ``python -m agents.loading convert
+FOLDER``. A folder's label in the tables
 is its name, or as many of its last path parts as tell it apart from the other policies.
 Suites: ``paper``, ``standard``, ``robust``, ``robust_wide``, ``realistic``
 (``ddct_gym/suites/*.json``) or a JSON file of scenarios (reset options plus ``seed``); several
@@ -68,6 +68,7 @@ import numpy as np
 from tqdm import tqdm
 
 import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
+from agents.flags import Parser
 from agents.policies import launch_policy, make_policy
 from baselines import FRONT_TIME_SCALES, front
 from ddct_gym import suites
@@ -100,13 +101,8 @@ class Args:
     """each policy spec's label in the tables and file names (``policy_labels``)"""
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, argparse's exit status
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
 def _parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="evaluate.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = Parser(prog="evaluate.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--policy", action="append", help="policy spec (repeatable); default: paper and ramp")
     parser.add_argument("--suite", default=Args.suite,
                         help="suite name(s) or JSON file(s), comma-separated; a bare shipped name is the shipped "
@@ -120,7 +116,7 @@ def _parser() -> argparse.ArgumentParser:
                         help="every shift policy acts through the safety shield (ddct_gym.shield); metrics.csv and "
                              "report.md gain the share of steps it changed")
     parser.add_argument("--trust-pickles", action="store_true",
-                        help="load legacy pickled agent folders (this runs any code they hold)")
+                        help="load rl-zoo3 run folders, which are pickles (this runs any code they hold)")
     parser.add_argument("--cycle", help="drive cycles, comma-separated (wltc_3b, wltc_3a, nedc, ftp75): run "
                                         "DDCTDrive-v0 with SHIFT[+LAUNCH] policies instead of the suites")
     parser.add_argument("--cars", type=int, default=Args.cars, help="randomized cars per cycle (with --cycle)")
@@ -128,10 +124,8 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
-    ns = _parser().parse_args(argv)
-    return Args(policy=ns.policy or ["paper", "ramp"], suite=ns.suite, out=ns.out, front=ns.front,
-                front_scales=ns.front_scales, overwrite=ns.overwrite, trust_pickles=ns.trust_pickles,
-                shield=ns.shield, cycle=ns.cycle, cars=ns.cars)
+    ns = vars(_parser().parse_args(argv))
+    return Args(**{**ns, "policy": ns["policy"] or Args().policy})
 
 
 def policy_labels(specs: list[str]) -> dict[str, str]:
@@ -253,12 +247,9 @@ def run_launches(args: Args, suite_names: list[str], loaded: dict[str, list[dict
     from baselines.launch_controller import LAUNCH_TIME_SCALES
     from ddct_gym.launch_report import evaluate_launches
 
-    command = " ".join(["python evaluate.py", *(f"--policy {p}" for p in args.policy), f"--suite {args.suite}",
-                        *(["--front"] if args.front else [])])
-    text = evaluate_launches(Path(args.out), {p: (lambda p=p: launch_policy(p)) for p in args.policy},
-                             {name: loaded[name] for name in suite_names},
-                             list(LAUNCH_TIME_SCALES) if args.front else [], command)
-    print(text)
+    print(evaluate_launches(Path(args.out), {p: (lambda p=p: launch_policy(p)) for p in args.policy},
+                            {name: loaded[name] for name in suite_names},
+                            list(LAUNCH_TIME_SCALES) if args.front else [], command_of(args)))
 
 
 def cycle_policy(spec: str, trust_pickles: bool = False) -> Any:
@@ -307,13 +298,20 @@ def run_cycles(args: Args) -> None:
         _prepare_out(args, [path for path in (policy_path(p.partition("+")[0]) for p in args.policy) if path])
     except (ValueError, OSError) as e:
         _fail(str(e))
-    command = " ".join(["python evaluate.py", *(f"--policy {p}" for p in args.policy), f"--cycle {args.cycle}",
-                        f"--cars {args.cars}"])
     try:
         print(evaluate_cycles(Path(args.out), {labels[p]: (lambda p=p: cycle_policy(p, args.trust_pickles))
-                                               for p in args.policy}, cycles, args.cars, command))
+                                               for p in args.policy}, cycles, args.cars, command_of(args)))
     finally:
         unlock_folder(Path(args.out))
+
+
+def command_of(args: Args) -> str:
+    """The command line of an evaluation, for its report."""
+    if args.cycle:
+        options = [f"--cycle {args.cycle}", f"--cars {args.cars}"]
+    else:
+        options = [f"--suite {args.suite}", *(f"--{name}" for name in ("front", "shield") if getattr(args, name))]
+    return " ".join(["python evaluate.py", *(f"--policy {p}" for p in args.policy), *options])
 
 
 def policy_path(spec: str) -> Path | None:
@@ -409,9 +407,7 @@ def write_report(out: Path, rows: list[dict[str, Any]], group_rows: list[dict[st
                  results: dict[tuple[str, str], RolloutResult], args: Args, suite_names: list[str],
                  seconds: dict[tuple[str, str], float], sizes: dict[str, int]) -> None:
     figures = paper_figures(out, results, args)
-    command = " ".join(["python evaluate.py", *(f"--policy {p}" for p in args.policy), f"--suite {args.suite}",
-                        *(["--front"] if args.front else []), *(["--shield"] if args.shield else [])])
-    lines = ["# Evaluation report", "", f"Command: `{command}`", "",
+    lines = ["# Evaluation report", "", f"Command: `{command_of(args)}`", "",
              "Metrics, per shift and then averaged over the suite: success (the oncoming clutch locked, the "
              "off-going one released and the throttle back at the pedal, held for 200 ms, within 2 s and without "
              "stalling or over-revving the engine), peak and RMS jerk (m/s^3: the change of the vehicle's "
@@ -444,7 +440,7 @@ def write_report(out: Path, rows: list[dict[str, Any]], group_rows: list[dict[st
             front_png = front_figure(out, name, results, args, suite)
             spread = per_shift_figure(out, name, results, args, suite)
             comfort = comfort_figure(out, name, results, args, suite)
-            comfort_front = comfort_front_figure(out, name, results, args, suite)
+            comfort_front = front_figure(out, name, results, args, suite, comfort=True)
             lines += [*front_table(results, args, suite), f"![{name} front]({front_png})", "",
                       *comfort_front_table(results, args, suite), f"![{name} comfort front]({comfort_front})", "",
                       f"![{name} per-shift savings]({spread})", "", f"![{name} comfort]({comfort})", ""]
@@ -541,7 +537,7 @@ def front_comparison(results: dict[tuple[str, str], RolloutResult], args: Args, 
     at = front_work(s["peak_jerk_mean"], np.array([p["peak_jerk_mean"] for p in pts]),
                     np.array([p["friction_work_mean"] for p in pts]))
     own = front.summary(per_shift(results, args, spec, suite_key))
-    return {"below_front": 1.0 - s["friction_work_mean"] / at, **own, **comfort_place(s, pts)}
+    return {"front_work": at, "below_front": 1.0 - s["friction_work_mean"] / at, **own, **comfort_place(s, pts)}
 
 
 def comfort_place(policy: dict[str, float], sweep: list[dict[str, float]]) -> dict[str, float]:
@@ -630,9 +626,6 @@ def front_table(results: dict[tuple[str, str], RolloutResult], args: Args, suite
     whether it meets the target (``ddct_gym.suites.meets_target``): every shift succeeds, at
     least ``TARGET_COMFORT`` of them within the comfort bound, and a mean friction work at least
     ``TARGET_BELOW_FRONT`` below the front's at the same mean peak jerk."""
-    _, pts = front_points(results, args, suite_key)
-    jerk = np.array([p["peak_jerk_mean"] for p in pts])
-    work = np.array([p["friction_work_mean"] for p in pts])
     lines = [f"Against the paper controller's front (time_scale {args.front_scales}; linear between its points, "
              f"its nearest end beyond them). Target: {suites.target_text()}.", "",
              "Per shift: the saving against that shift's own sweep at the policy's peak jerk on it (mean, median, "
@@ -641,13 +634,10 @@ def front_table(results: dict[tuple[str, str], RolloutResult], args: Args, suite
              "per-shift saving mean / median | at or below own front | comfort | success | target |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for spec in args.policy:
-        s = summarize(results[(spec, suite_key)])
-        at = front_work(s["peak_jerk_mean"], jerk, work)
-        below = 1.0 - s["friction_work_mean"] / at
-        met = suites.meets_target(s["success_rate"], s["comfort_share"], below)
-        own = front.summary(per_shift(results, args, spec, suite_key))
+        s, own = summarize(results[(spec, suite_key)]), front_comparison(results, args, spec, suite_key)
+        met = suites.meets_target(s["success_rate"], s["comfort_share"], own["below_front"])
         lines.append(f"| {label_of(spec, args)} | {s['peak_jerk_mean']:.2f} | {s['friction_work_mean']:.0f} | "
-                     f"{at:.0f} | {below:+.1%} | {own['per_shift_saving_mean']:+.1%} / "
+                     f"{own['front_work']:.0f} | {own['below_front']:+.1%} | {own['per_shift_saving_mean']:+.1%} / "
                      f"{own['per_shift_saving_median']:+.1%} | {own['at_or_below_own_front']:.0%} | "
                      f"{s['comfort_share']:.1%} | {s['success_rate']:.1%} | {'met' if met else 'no'} |")
     return [*lines, ""]
@@ -674,40 +664,28 @@ def comfort_front_table(results: dict[tuple[str, str], RolloutResult], args: Arg
     return [*lines, ""]
 
 
-def comfort_front_figure(out: Path, suite: str, results: dict[tuple[str, str], RolloutResult], args: Args,
-                         suite_key: str) -> str:
-    """The controller's sweep in (share within the comfort bound, mean friction work), every
-    other policy as a point."""
-    import matplotlib.pyplot as plt
-
-    scales, pts = front_points(results, args, suite_key)
-    fig, ax = plt.subplots(figsize=(7, 5))
-    ax.plot([100 * p["comfort_share"] for p in pts], [p["friction_work_mean"] for p in pts], "o-", color="k",
-            label="paper controller, time_scale sweep")
-    for x, p in zip(scales, pts, strict=True):
-        ax.annotate(f"{x:g}", (100 * p["comfort_share"], p["friction_work_mean"]), fontsize=7, xytext=(3, 3),
-                    textcoords="offset points")
-    for spec in args.policy:
-        s = summarize(results[(spec, suite_key)])
-        ax.plot(100 * s["comfort_share"], s["friction_work_mean"], "*", ms=12, label=label_of(spec, args))
-    return _finish(fig, ax, out / f"comfort_front_{suite}.png", f"suite {suite}: comfort versus friction work",
-                   f"shifts completed within {COMFORT_JERK:g} m/s$^3$ (%)", "mean friction work (J)")
-
-
 def front_figure(out: Path, suite: str, results: dict[tuple[str, str], RolloutResult], args: Args,
-                 suite_key: str) -> str:
+                 suite_key: str, comfort: bool = False) -> str:
+    """The controller's sweep in (mean peak jerk, or with ``comfort`` the share within the comfort
+    bound, against mean friction work), every other policy as a point."""
     import matplotlib.pyplot as plt
+
+    def x(s: dict[str, float]) -> float:
+        return 100 * s["comfort_share"] if comfort else s["peak_jerk_mean"]
 
     scales, pts = front_points(results, args, suite_key)
     fig, ax = plt.subplots(figsize=(7, 5))
-    ax.plot([p["peak_jerk_mean"] for p in pts], [p["friction_work_mean"] for p in pts], "o-", color="k",
+    ax.plot([x(p) for p in pts], [p["friction_work_mean"] for p in pts], "o-", color="k",
             label="paper controller, time_scale sweep")
-    for x, p in zip(scales, pts, strict=True):
-        ax.annotate(f"{x:g}", (p["peak_jerk_mean"], p["friction_work_mean"]), fontsize=7, xytext=(3, 3),
+    for scale, p in zip(scales, pts, strict=True):
+        ax.annotate(f"{scale:g}", (x(p), p["friction_work_mean"]), fontsize=7, xytext=(3, 3),
                     textcoords="offset points")
     for spec in args.policy:
         s = summarize(results[(spec, suite_key)])
-        ax.plot(s["peak_jerk_mean"], s["friction_work_mean"], "*", ms=12, label=label_of(spec, args))
+        ax.plot(x(s), s["friction_work_mean"], "*", ms=12, label=label_of(spec, args))
+    if comfort:
+        return _finish(fig, ax, out / f"comfort_front_{suite}.png", f"suite {suite}: comfort versus friction work",
+                       f"shifts completed within {COMFORT_JERK:g} m/s$^3$ (%)", "mean friction work (J)")
     return _finish(fig, ax, out / f"front_{suite}.png", f"suite {suite}: jerk versus friction work",
                    "mean peak jerk (m/s$^3$)", "mean friction work (J)")
 

@@ -23,12 +23,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from agents.flags import Parser, add_flags, flag, to_argv
+from agents import folder as run_folder
+from agents.flags import flag, parse, parser_of, to_argv
 from agents.folder import CONFIG_FILE, AgentFormatError, check_clearable, check_out_folder, read_config, read_yaml
 from agents.kinds import KINDS, AgentSpec
 from agents.plan_residual import PlanSpace
 from agents.residual import THROTTLE_SHARE, Correction
-from agents.sb3_loading import ACTIVATIONS, ALGOS, agent_spec, policy_kwargs_for_sb3
+from agents.sb3_loading import ACTIVATIONS, ALGOS, agent_spec, outside, policy_kwargs_for_sb3
 from agents.validation import VALIDATION_SEED_BASE
 from ddct_gym.env import ACTION_MODES, TASK_KWARGS, RewardWeights
 from ddct_gym.scenarios import MAX_SPEED_SPREAD, SHIFTS, parse_shift
@@ -39,7 +40,6 @@ DEFAULT_TIMESTEPS = 200_000  # a run's steps when neither the flag nor the hyper
 @dataclass(frozen=True)
 class Args:
     """The flags of train.py, with their defaults (``python train.py --help``)."""
-
 
     algo: str = "ppo"
     """ppo or sac"""
@@ -119,21 +119,13 @@ PER_INVOCATION = ("resume", "out", "overwrite", "init_from", "start_stage")
 RUNTIME_FLAGS = ("total_timesteps", "progress_bar", "torch_threads")
 
 
-def _parser(suppress: bool = False, description: str | None = None) -> argparse.ArgumentParser:
-    """The command line; with ``suppress`` only the flags actually given end up in the namespace."""
-    parser = Parser(prog="train.py", description=description, formatter_class=argparse.RawDescriptionHelpFormatter,
-                    allow_abbrev=False)
-    return add_flags(parser, Args, suppress)
-
-
 def parse_args(argv: list[str] | None = None, description: str | None = None) -> Args:
     """train.py's flags, checked (``description``: its ``--help`` text); exits with one line naming the flag."""
-    parser = _parser(description=description)
-    args = Args(**vars(parser.parse_args(argv)))
+    args, parser = parse(Args, argv, "train.py", description)
     if args.resume and (args.init_from or args.start_stage):
         parser.error("--resume continues a run where it stopped: --init-from and --start-stage start new runs only")
-    if args.resume:
-        args = _restored(parser, args, vars(_parser(suppress=True).parse_args(argv)))
+    if args.resume:  # the flags given, told from defaults
+        args = _restored(parser, args, vars(parser_of(Args, "train.py", suppress=True).parse_args(argv)))
     _check(parser, args)
     return args
 
@@ -197,6 +189,13 @@ def tempo_range(spec: str) -> tuple[float, float]:
     return lo, hi
 
 
+# The numeric flags' ranges: name -> (lowest, highest, whether the lowest is allowed).
+_INTERVALS = {"n_envs": (0, math.inf, True), "eval_freq": (0, math.inf, True), "checkpoint_freq": (0, math.inf, True),
+              "torch_threads": (1, math.inf, True), "residual_scale": (0, 2, False),
+              "residual_throttle_share": (0, math.inf, False), "release_max": (0, math.inf, True),
+              "power_off_share": (0, 1, True), "replay_hard": (0, 1, True), "speed_spread": (0, MAX_SPEED_SPREAD, True)}
+
+
 def _check(parser: argparse.ArgumentParser, args: Args) -> None:
     """Every flag checked up front; an error names the flag."""
     if args.algo not in ALGOS:
@@ -207,11 +206,6 @@ def _check(parser: argparse.ArgumentParser, args: Args) -> None:
     if args.total_timesteps < 0:
         parser.error(f"--total-timesteps must be > 0, got {args.total_timesteps} (or 0 for the hyperparameter file's "
                      "n_timesteps)")
-    for name in ("n_envs", "eval_freq", "checkpoint_freq"):
-        if getattr(args, name) < 0:
-            parser.error(f"{flag(name)} must be >= 0, got {getattr(args, name)}")
-    if args.torch_threads < 1:
-        parser.error(f"--torch-threads must be >= 1, got {args.torch_threads}")
     with_correction = ", ".join(k for k, v in KINDS.items() if v.correction)
     with_plan = ", ".join(k for k, v in KINDS.items() if v.plan)
     for name, needs, kinds in (("residual_scale", kind.correction, with_correction),
@@ -219,18 +213,15 @@ def _check(parser: argparse.ArgumentParser, args: Args) -> None:
                                ("tempo_range", kind.plan, with_plan), ("release_max", kind.plan, with_plan)):
         if getattr(args, name) not in (None, "") and not needs:
             parser.error(f"{flag(name)} applies to the agent kinds {kinds}, not to --agent {args.agent}")
-    if args.residual_scale is not None and not (math.isfinite(args.residual_scale) and 0 < args.residual_scale <= 2):
-        parser.error(f"--residual-scale must be in (0, 2], got {args.residual_scale}")
-    if args.residual_throttle_share is not None and not (math.isfinite(args.residual_throttle_share)
-                                                         and args.residual_throttle_share > 0):
-        parser.error(f"--residual-throttle-share must be > 0, got {args.residual_throttle_share}")
+    for name, interval in _INTERVALS.items():
+        bounds = None if getattr(args, name) is None else outside(getattr(args, name), *interval)
+        if bounds:
+            parser.error(f"{flag(name)} must be a finite number {bounds}, got {getattr(args, name)}")
     if args.tempo_range:
         try:
             tempo_range(args.tempo_range)
         except ValueError as e:
             parser.error(str(e))
-    if args.release_max is not None and not (math.isfinite(args.release_max) and args.release_max >= 0):
-        parser.error(f"--release-max must be >= 0 s, got {args.release_max}")
     if not 0 <= args.seed < VALIDATION_SEED_BASE:
         parser.error(f"--seed must be in [0, {VALIDATION_SEED_BASE}) so that training never sees evaluation seeds")
     try:
@@ -240,10 +231,6 @@ def _check(parser: argparse.ArgumentParser, args: Args) -> None:
     if not 0.0 <= args.pedal_min <= args.pedal_max <= 1.0:
         parser.error(f"--pedal-min and --pedal-max must satisfy 0 <= min <= max <= 1, got {args.pedal_min}, "
                      f"{args.pedal_max}")
-    for name, high in (("power_off_share", 1.0), ("replay_hard", 1.0), ("speed_spread", MAX_SPEED_SPREAD)):
-        value = getattr(args, name)
-        if not (math.isfinite(value) and 0.0 <= value <= high):
-            parser.error(f"{flag(name)} must be in [0, {high:g}], got {value}")
     if args.randomization not in ("", "default", "wide"):
         parser.error(f"--randomization must be default or wide, got {args.randomization!r}")
     if args.init_from and not (Path(args.init_from) / CONFIG_FILE).is_file():
@@ -388,17 +375,6 @@ def parse_policy_kwargs(text: str, source: str) -> dict[str, Any]:
     return json.loads(json.dumps(kwargs))
 
 
-def _plain(data: Any, source: str, what: str) -> Any:
-    """YAML data as JSON data (numbers, strings, booleans, None, lists, string-keyed dicts)."""
-    if data is None or type(data) in (bool, int, float, str):
-        return data
-    if isinstance(data, list):
-        return [_plain(v, source, what) for v in data]
-    if isinstance(data, dict) and all(isinstance(k, str) for k in data):
-        return {k: _plain(v, source, what) for k, v in data.items()}
-    raise ValueError(f"{source}: {what} holds {data!r}, not plain data")
-
-
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
 
 
@@ -440,11 +416,11 @@ def load_hyperparams(args: Args) -> dict[str, Any]:
     if not isinstance(normalize, dict) or set(normalize) - set(_NORMALIZE_KEYS):
         raise ValueError(f"{path}: normalize must be a dict with keys among {', '.join(_NORMALIZE_KEYS)}, "
                          f"got {normalize!r}")
-    hp["normalize"] = _plain(normalize, str(path), "normalize")
+    hp["normalize"] = run_folder.plain_data(normalize, f"{path}: normalize")
     if isinstance(hp.get("policy_kwargs"), str):  # rl-zoo3 writes them as Python expressions
         hp["policy_kwargs"] = parse_policy_kwargs(hp["policy_kwargs"], str(path))
     elif "policy_kwargs" in hp:
-        hp["policy_kwargs"] = _plain(hp["policy_kwargs"], str(path), "policy_kwargs")
+        hp["policy_kwargs"] = run_folder.plain_data(hp["policy_kwargs"], f"{path}: policy_kwargs")
         if not isinstance(hp["policy_kwargs"], dict):
             raise ValueError(f"{path}: policy_kwargs must be a dict")
     if "policy_kwargs" in hp:
@@ -457,9 +433,8 @@ def load_hyperparams(args: Args) -> dict[str, Any]:
         raise ValueError(f"{path}: env_kwargs must be a dict with keys among {', '.join(_PRESET_ENV_KEYS)}")
     if env.get("action_mode", "absolute") not in ACTION_MODES:
         raise ValueError(f"{path}: env_kwargs.action_mode must be one of {ACTION_MODES}")
-    for key in ("reward_weights",):
-        if key in env:
-            env[key] = _checked_weights(env[key], path, f"env_kwargs.{key}")
+    if "reward_weights" in env:
+        env["reward_weights"] = _checked_weights(env["reward_weights"], path, "env_kwargs.reward_weights")
     if hp.get("comfort_reward_weights") is not None:
         hp["comfort_reward_weights"] = _checked_weights(hp["comfort_reward_weights"], path, "comfort_reward_weights")
     if hp.get("curriculum") is not None:
@@ -471,7 +446,7 @@ def load_hyperparams(args: Args) -> dict[str, Any]:
         raise ValueError(f"{path}: n_envs must be an integer >= 1, got {hp['n_envs']!r}")
     for section, keys in _PRESET_SECTIONS.items():
         if section in hp:
-            settings = _plain(hp[section], str(path), section)
+            settings = run_folder.plain_data(hp[section], f"{path}: {section}")
             if not isinstance(settings, dict) or set(settings) - set(keys):
                 raise ValueError(f"{path}: {section} must be a mapping with keys among {', '.join(keys)}")
             hp[section] = settings
@@ -526,9 +501,7 @@ def _checked_weights(weights: Any, path: Path, what: str) -> dict[str, float]:
         RewardWeights(**weights)
     except (TypeError, ValueError) as e:
         raise ValueError(f"{path}: {what}: {e}") from None
-    return _plain(weights, str(path), what)
-
-
+    return run_folder.plain_data(weights, f"{path}: {what}")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -638,9 +611,6 @@ class RunConfig:
         missing = [k for k in (*REPRODUCED, "args") if k not in config]
         if missing:
             raise AgentFormatError(f"{source} lacks {', '.join(missing)}, which train.py writes")
-        if any((config.get("shaping") or {}).values()):
-            raise AgentFormatError(f"{source}: trained with a peak-jerk shaping wrapper ('shaping'), whose terms are "
-                                   "RewardWeights.peak_jerk and comfort_peak; this run cannot be continued as it was")
         names = {f.name for f in dataclasses.fields(Args)}
         try:
             args = Args(**{k: v for k, v in config["args"].items() if k in names})

@@ -49,12 +49,19 @@ def add_flags(parser: argparse.ArgumentParser, cls: Any, suppress: bool = False,
     return parser
 
 
+def parser_of(cls: Any, prog: str, description: str | None = None, suppress: bool = False,
+              appended: tuple[str, ...] = ()) -> Parser:
+    """The command line of the dataclass ``cls`` (``add_flags``), ``description`` its ``--help`` text."""
+    parser = Parser(prog=prog, description=description, formatter_class=argparse.RawDescriptionHelpFormatter,
+                    allow_abbrev=False)
+    add_flags(parser, cls, suppress, appended)
+    return parser
+
+
 def parse(cls: Any, argv: list[str] | None, prog: str, description: str | None = None,
           appended: tuple[str, ...] = ()) -> tuple[Any, Parser]:
     """(an instance of the dataclass ``cls`` from ``argv``, its parser for further errors)."""
-    parser = Parser(prog=prog, description=description, formatter_class=argparse.RawDescriptionHelpFormatter,
-                    allow_abbrev=False)
-    add_flags(parser, cls, appended=appended)
+    parser = parser_of(cls, prog, description, appended=appended)
     return cls(**vars(parser.parse_args(argv))), parser
 
 

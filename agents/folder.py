@@ -188,6 +188,18 @@ def read_json(path: Path) -> Any:
                                "it") from None
 
 
+def plain_data(data: Any, what: str) -> Any:
+    """``data`` as JSON data (numbers, strings, booleans, None, lists, string-keyed dicts; tuples
+    become lists); ``ValueError`` naming ``what`` for anything else."""
+    if data is None or type(data) in (bool, int, float, str):
+        return data
+    if isinstance(data, list | tuple):
+        return [plain_data(v, what) for v in data]
+    if isinstance(data, dict) and all(isinstance(k, str) for k in data):
+        return {k: plain_data(v, what) for k, v in data.items()}
+    raise ValueError(f"{what} holds {data!r}, not plain data")
+
+
 def read_config(path: Path) -> dict[str, Any]:
     config = read_json(path)
     if not isinstance(config, dict):

@@ -110,12 +110,26 @@ class GatedPolicy:
         return np.select([choice[..., None] == i for i in actions], list(actions.values())).astype(np.float32), state
 
 
-def check_pedal_below(value: Any) -> float:
-    """``value`` as a pedal threshold in (0, 1], else a ``ValueError``."""
-    pedal = real_number(value, "pedal_below")
-    if not 0.0 < pedal <= 1.0:
-        raise ValueError(f"pedal_below must be a number in (0, 1], got {value!r}")
-    return pedal
+def _number_in(value: Any, name: str, low: float, high: float, interval: str, low_allowed: bool = True) -> float:
+    """``value`` as a number from ``low`` to ``high`` (``interval``: the range as text), else a ``ValueError``."""
+    number = real_number(value, name)
+    if not ((low <= number if low_allowed else low < number) and number <= high):
+        raise ValueError(f"{name} must be a number in {interval}, got {value!r}")
+    return number
+
+
+def gate_settings(config: dict[str, Any]) -> dict[str, float]:
+    """The gates of a gated agent's config (defaults for those it leaves out), checked; a
+    ``ValueError`` names the key. The first-gear expert's pedal lies in [``pedal_below``,
+    ``down_pedal_min``], so that it takes no shift from the downshift expert."""
+    pedal_below = _number_in(config.get("pedal_below", PEDAL_BELOW), "pedal_below", 0.0, 1.0, "(0, 1]", False)
+    down = _number_in(config.get("down_pedal_min", DOWN_PEDAL_MIN), "down_pedal_min", pedal_below, 1.0,
+                      f"[pedal_below = {pedal_below:g}, 1]")
+    ratio = _number_in(config.get("first_gear_ratio", FIRST_GEAR_RATIO), "first_gear_ratio", 0.0, MAX_RATIO,
+                       f"(0, {MAX_RATIO:g}] (gear x final drive)", False)
+    first = _number_in(config.get("first_pedal_below", pedal_below), "first_pedal_below", pedal_below, down,
+                       f"[pedal_below = {pedal_below:g}, down_pedal_min = {down:g}]")
+    return {"pedal_below": pedal_below, "first_gear_ratio": ratio, "down_pedal_min": down, "first_pedal_below": first}
 
 
 def load_experts(folders: dict[str, Path], trust_pickles: bool = False
@@ -144,50 +158,18 @@ def load_gated(folder: Path, config: dict[str, Any], trust_pickles: bool = False
     """(policy, no wrapper, config) of a gated agent folder; the config holds the experts' own
     under ``experts``."""
     try:
-        pedal_below = check_pedal_below(config.get("pedal_below", PEDAL_BELOW))
-        first_gear_ratio = check_ratio(config.get("first_gear_ratio", FIRST_GEAR_RATIO))
-        down_pedal_min = check_down_pedal_min(config.get("down_pedal_min", DOWN_PEDAL_MIN), pedal_below)
-        first_pedal_below = check_first_pedal_below(config.get("first_pedal_below", pedal_below), pedal_below,
-                                                    down_pedal_min)
+        gates = gate_settings(config)
     except ValueError as e:
         raise AgentFormatError(f"{folder / CONFIG_FILE}: {e}; fix the file") from None
     names = [POWER_OFF, POWER_ON]
     names += [POWER_OFF_FIRST] if "first_gear_ratio" in config else []
     names += [POWER_ON_DOWN] if "down_pedal_min" in config else []
     policies, action_mode, configs = load_experts({name: folder / name for name in names}, trust_pickles)
-    full = {**config, "agent": GATED, "pedal_below": pedal_below, "env_kwargs": {"action_mode": action_mode},
+    full = {**config, "agent": GATED, "pedal_below": gates["pedal_below"], "env_kwargs": {"action_mode": action_mode},
             "experts": configs}
-    policy = GatedPolicy(policies[POWER_OFF], policies[POWER_ON], pedal_below, policies.get(POWER_OFF_FIRST),
-                         first_gear_ratio, policies.get(POWER_ON_DOWN), down_pedal_min, first_pedal_below)
+    policy = GatedPolicy(policies[POWER_OFF], policies[POWER_ON], power_off_first=policies.get(POWER_OFF_FIRST),
+                         power_on_down=policies.get(POWER_ON_DOWN), **gates)
     return policy, None, full
-
-
-def check_first_pedal_below(value: Any, pedal_below: float, down_pedal_min: float) -> float:
-    """``value`` as the pedal below which the first-gear expert takes downshifts into first, in
-    [``pedal_below``, ``down_pedal_min``] so that it takes no shift from the downshift expert."""
-    pedal = real_number(value, "first_pedal_below")
-    if not pedal_below <= pedal <= down_pedal_min:
-        raise ValueError(f"first_pedal_below must be a number in [pedal_below = {pedal_below:g}, down_pedal_min = "
-                         f"{down_pedal_min:g}], got {value!r}")
-    return pedal
-
-
-def check_down_pedal_min(value: Any, pedal_below: float) -> float:
-    """``value`` as the lowest pedal of the power-on downshift expert, in [``pedal_below``, 1],
-    else a ``ValueError``."""
-    pedal = real_number(value, "down_pedal_min")
-    if not pedal_below <= pedal <= 1.0:
-        raise ValueError(f"down_pedal_min must be a number in [pedal_below = {pedal_below:g}, 1], got {value!r}")
-    return pedal
-
-
-def check_ratio(value: Any) -> float:
-    """``value`` as an overall gear ratio (> 0), else a ``ValueError``."""
-    ratio = real_number(value, "first_gear_ratio")
-    if not 0.0 < ratio <= MAX_RATIO:
-        raise ValueError(f"first_gear_ratio must be a number in (0, {MAX_RATIO:g}] (gear x final drive), "
-                         f"got {value!r}")
-    return ratio
 
 
 def write_gated(out: Path, power_off: Path, power_on: Path, pedal_below: float = PEDAL_BELOW,
@@ -196,21 +178,22 @@ def write_gated(out: Path, power_off: Path, power_on: Path, pedal_below: float =
                 first_pedal_below: float | None = None) -> Path:
     """Write a gated agent folder at ``out`` (new or empty) from the expert folders, copied in, and
     check it by loading it."""
-    pedal_below = check_pedal_below(pedal_below)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise ValueError(f"{out}: exists and is not an empty folder; choose a new one")
     folders = {POWER_OFF: power_off, POWER_ON: power_on}
-    extra: dict[str, float] = {}
+    config: dict[str, Any] = {"agent": GATED, "pedal_below": pedal_below}
     if power_off_first is not None:
         folders[POWER_OFF_FIRST] = power_off_first
-        extra["first_gear_ratio"] = check_ratio(first_gear_ratio)
+        config["first_gear_ratio"] = first_gear_ratio
     if power_on_down is not None:
         folders[POWER_ON_DOWN] = power_on_down
-        extra["down_pedal_min"] = check_down_pedal_min(down_pedal_min, pedal_below)
+        config["down_pedal_min"] = down_pedal_min
     if first_pedal_below is not None:
         if power_off_first is None:
             raise ValueError("first_pedal_below needs a first-gear expert (power_off_first)")
-        extra["first_pedal_below"] = check_first_pedal_below(first_pedal_below, pedal_below, down_pedal_min)
+        config["first_pedal_below"] = first_pedal_below
+    gates = gate_settings(config)
+    config.update({key: gates[key] for key in config if key in gates})
     _, action_mode, _ = load_experts(folders)  # refuse before anything is written
     out.mkdir(parents=True, exist_ok=True)
     for name, src in folders.items():
@@ -218,8 +201,7 @@ def write_gated(out: Path, power_off: Path, power_on: Path, pedal_below: float =
         for file in AGENT_FILES:
             if (src / file).is_file():
                 shutil.copyfile(src / file, out / name / file)
-    config = {"agent": GATED, "pedal_below": pedal_below, **extra,
-              "algo": read_config(power_on / CONFIG_FILE).get("algo"), "env_kwargs": {"action_mode": action_mode}}
+    config.update(algo=read_config(power_on / CONFIG_FILE).get("algo"), env_kwargs={"action_mode": action_mode})
     atomic_write_text(out / CONFIG_FILE, json.dumps(config, indent=1))
     load_gated(out, read_config(out / CONFIG_FILE))
     return out

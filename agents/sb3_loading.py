@@ -9,10 +9,9 @@ observation and return normalization statistics (SB3's ``VecNormalize``: ``obs_r
 ``clip_obs``, ``epsilon``, ``norm_obs``, ...). SB3's ``model.zip`` is never opened here: SB3
 unpickles parts of it, and unpickling can run arbitrary code.
 
-Legacy folders (``model.zip`` plus ``vecnormalize.pkl`` only, or an rl-zoo3 run folder) load
-only with ``trust_pickles=True``, with a warning; ``convert`` rewrites a trusted one once.
+An rl-zoo3 run folder (pickles only) loads only with ``trust_pickles=True``, with a warning;
+``convert`` rewrites a trusted one once.
 """
-
 
 from __future__ import annotations
 
@@ -27,20 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from agents.folder import (
-    CONFIG_FILE,
-    LEGACY_NORMALIZATION_FILE,
-    NORMALIZATION_FILE,
-    POLICY_FILE,
-    SB3_MODEL_FILE,
-    AgentFormatError,
-    RunFolder,
-    atomic_write_text,
-    read_config,
-    read_json,
-    read_weights,
-    save_policy,
-)
+from agents import folder as agent_folder
+from agents.folder import CONFIG_FILE, LEGACY_NORMALIZATION_FILE, NORMALIZATION_FILE, POLICY_FILE, AgentFormatError
 
 ALGOS = ("ppo", "sac")
 # Policy classes a config may name, per algorithm ("MlpPolicy" is SB3's for each).
@@ -121,28 +108,17 @@ def policy_kwargs_to_json(kwargs: dict[str, Any], source: str = "policy_kwargs")
     not plain data is refused."""
     import torch.nn as nn
 
-    out = {}
-    for key, value in kwargs.items():
-        if key == "activation_fn" and isinstance(value, type):
-            if not (issubclass(value, nn.Module) and value.__name__ in ACTIVATIONS
-                    and getattr(nn, value.__name__) is value):
-                raise AgentFormatError(f"{source}: activation_fn {value!r} is not one of {', '.join(ACTIVATIONS)}")
-            value = value.__name__
-        try:
-            if json.loads(json.dumps(value)) != _listed(value):
-                raise TypeError
-        except (TypeError, ValueError):
-            raise AgentFormatError(f"{source}: policy_kwargs[{key!r}] = {value!r} is not plain data") from None
-        out[key] = _listed(value)
-    return out
-
-
-def _listed(value: Any) -> Any:
-    if isinstance(value, tuple | list):
-        return [_listed(v) for v in value]
-    if isinstance(value, dict):
-        return {k: _listed(v) for k, v in value.items()}
-    return value
+    out = dict(kwargs)
+    value = out.get("activation_fn")
+    if isinstance(value, type):
+        if not (issubclass(value, nn.Module) and getattr(nn, value.__name__, None) is value
+                and value.__name__ in ACTIVATIONS):
+            raise AgentFormatError(f"{source}: activation_fn {value!r} is not one of {', '.join(ACTIVATIONS)}")
+        out["activation_fn"] = value.__name__
+    try:
+        return agent_folder.plain_data(out, f"{source}: policy_kwargs")
+    except ValueError as e:
+        raise AgentFormatError(str(e)) from None
 
 
 def _policy_class(algo: str, name: str, source: str) -> Any:
@@ -203,7 +179,7 @@ def load_weights(policy: Any, path: Path, config: dict[str, Any], source: str = 
                  state: dict[str, Any] | None = None) -> None:
     """Load ``path``'s weights (``state``, when already read) into ``policy``; a disagreement
     with the config says what disagrees."""
-    state = read_weights(path) if state is None else state
+    state = agent_folder.read_weights(path) if state is None else state
     _check_algo(state, path, config, source)
     mismatch = state_mismatch(policy.state_dict(), state)
     if mismatch:
@@ -278,6 +254,18 @@ class RunningStats:
     var: np.ndarray
     count: float
 
+    @classmethod
+    def of(cls, rms: Any) -> RunningStats | None:
+        """SB3's ``RunningMeanStd``, or its JSON data, as plain arrays (None stays None)."""
+        if rms is None:
+            return None
+        data = rms if isinstance(rms, dict) else vars(rms)
+        return cls(np.asarray(data["mean"], dtype=np.float64), np.asarray(data["var"], dtype=np.float64),
+                   float(data["count"]))
+
+    def to_json(self) -> dict[str, Any]:
+        return {"mean": self.mean.tolist(), "var": self.var.tolist(), "count": self.count}
+
 
 @dataclass
 class Normalization:
@@ -296,39 +284,21 @@ class Normalization:
     @classmethod
     def of(cls, vecnorm: Any) -> Normalization:
         state = vars(vecnorm)  # an unpickled VecNormalize has no venv to forward missing attributes to
-
-        def stats(name: str) -> RunningStats | None:
-            rms = state.get(name)
-            if rms is None:
-                return None
-            return RunningStats(np.asarray(rms.mean, dtype=np.float64), np.asarray(rms.var, dtype=np.float64),
-                                float(rms.count))
-
-        return cls(stats("obs_rms"), stats("ret_rms"), bool(state["norm_obs"]), bool(state["norm_reward"]),
-                   float(state["clip_obs"]), float(state["clip_reward"]), float(state["gamma"]),
-                   float(state["epsilon"]))
+        return cls(RunningStats.of(state.get("obs_rms")), RunningStats.of(state.get("ret_rms")),
+                   **{k: bool(state[k]) for k in NORMALIZATION_FLAGS},
+                   **{k: float(state[k]) for k in NORMALIZATION_SETTINGS})
 
     def to_json(self) -> dict[str, Any]:
-        def stats(rms: RunningStats | None) -> dict[str, Any] | None:
-            return None if rms is None else {"mean": rms.mean.tolist(), "var": rms.var.tolist(), "count": rms.count}
-
-        return {"norm_obs": self.norm_obs, "norm_reward": self.norm_reward, "clip_obs": self.clip_obs,
-                "clip_reward": self.clip_reward, "gamma": self.gamma, "epsilon": self.epsilon,
-                "obs_rms": stats(self.obs_rms), "ret_rms": stats(self.ret_rms)}
+        data = {k: getattr(self, k) for k in (*NORMALIZATION_FLAGS, *NORMALIZATION_SETTINGS, "obs_rms", "ret_rms")}
+        return {k: v.to_json() if isinstance(v, RunningStats) else v for k, v in data.items()}
 
     @classmethod
     def read(cls, path: Path) -> Normalization:
-        def stats(data: Any) -> RunningStats | None:
-            if data is None:
-                return None
-            return RunningStats(np.asarray(data["mean"], dtype=np.float64), np.asarray(data["var"], dtype=np.float64),
-                                float(data["count"]))
-
-        data = read_json(path)
+        data = agent_folder.read_json(path)
         try:
-            flags = {k: data[k] for k in ("norm_obs", "norm_reward")}
+            flags = {k: data[k] for k in NORMALIZATION_FLAGS}
             numbers = {k: _setting(data[k], k, path) for k in NORMALIZATION_SETTINGS}
-            obs, ret = stats(data["obs_rms"]), stats(data["ret_rms"])
+            obs, ret = RunningStats.of(data["obs_rms"]), RunningStats.of(data["ret_rms"])
         except (ValueError, KeyError, TypeError) as e:
             if isinstance(e, AgentFormatError):
                 raise
@@ -346,12 +316,12 @@ class Normalization:
         return cls(obs, ret, **flags, **numbers)
 
     def write(self, path: Path) -> None:
-        atomic_write_text(path, json.dumps(self.to_json()) + "\n")
+        agent_folder.atomic_write_text(path, json.dumps(self.to_json()) + "\n")
 
     def apply_to(self, vecnorm: Any) -> None:
         """Set a ``VecNormalize``'s statistics and settings to these (train.py --resume)."""
-        for name in ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "gamma", "epsilon"):
-            if name in ("norm_obs", "norm_reward") and getattr(vecnorm, name) != getattr(self, name):
+        for name in (*NORMALIZATION_FLAGS, *NORMALIZATION_SETTINGS):
+            if name in NORMALIZATION_FLAGS and getattr(vecnorm, name) != getattr(self, name):
                 raise AgentFormatError(f"{name} is {getattr(self, name)} in the saved statistics, "
                                        f"{getattr(vecnorm, name)} for the env")
             setattr(vecnorm, name, getattr(self, name))
@@ -364,20 +334,28 @@ class Normalization:
             rms.mean, rms.var, rms.count = mine.mean.copy(), mine.var.copy(), mine.count
 
 
+NORMALIZATION_FLAGS = ("norm_obs", "norm_reward")
 # The numeric settings of a normalization file: name -> (lowest, highest, whether lowest is allowed).
 NORMALIZATION_SETTINGS = {"clip_obs": (0.0, math.inf, False), "clip_reward": (0.0, math.inf, False),
                           "gamma": (0.0, 1.0, True), "epsilon": (0.0, math.inf, False)}
 
 
+def outside(value: Any, low: float, high: float, low_allowed: bool) -> str | None:
+    """The range a number must lie in (e.g. ``> 0 and <= 1``) when ``value`` is not a finite
+    number within it; None when it is."""
+    number = float(value) if type(value) in (int, float) else math.nan
+    if math.isfinite(number) and (low <= number if low_allowed else low < number) and number <= high:
+        return None
+    return f"{'>=' if low_allowed else '>'} {low:g}" + (f" and <= {high:g}" if math.isfinite(high) else "")
+
+
 def _setting(value: Any, name: str, path: Path) -> float:
     """A normalization setting as a float within ``NORMALIZATION_SETTINGS``' range, else an error."""
-    lo, hi, inclusive = NORMALIZATION_SETTINGS[name]
-    number = float(value) if type(value) in (int, float) else math.nan
-    if not (math.isfinite(number) and (lo <= number if inclusive else lo < number) and number <= hi):
-        bounds = f"{'>=' if inclusive else '>'} {lo:g}" + (f" and <= {hi:g}" if math.isfinite(hi) else "")
+    bounds = outside(value, *NORMALIZATION_SETTINGS[name])
+    if bounds:
         raise AgentFormatError(f"{path}: {name} must be a finite number {bounds}, got {value!r}; fix the file or "
                                "write it again from the run")
-    return number
+    return float(value)
 
 
 def trained_with_obs_norm(config: dict[str, Any]) -> bool | None:
@@ -440,11 +418,6 @@ def agent_spec(config: dict[str, Any], source: str | Path = CONFIG_FILE) -> Any:
     return AgentSpec.from_config(normalized_config(config, source))
 
 
-def agent_wrapper(config: dict[str, Any], source: str | Path = CONFIG_FILE) -> Callable[[Any], Any] | None:
-    """The env wrapper the agent acts through (None for the kinds that act on the env itself)."""
-    return agent_spec(config, source).wrapper()
-
-
 def _convert_hint(folder: Path) -> str:
     return (f"loading pickles can run arbitrary code. If you trust where {folder} comes from, convert it once with "
             f"`python -m agents.loading convert {folder}` (or load it with trust_pickles=True, evaluate.py "
@@ -452,30 +425,20 @@ def _convert_hint(folder: Path) -> str:
 
 
 def load_sb3_agent(folder: str | Path, trust_pickles: bool = False
-               ) -> tuple[Any, Callable[[Any], Any] | None, dict[str, Any]]:
-    """(policy, env wrapper or None, config) of an agent folder.
-
-    Reads ``config.json``, ``policy.pth`` and ``normalization.json``; no code from the folder
-    runs. A legacy folder (``model.zip`` and ``vecnormalize.pkl`` only, or an rl-zoo3 run folder)
-    loads only with ``trust_pickles=True``, with a warning; otherwise ``AgentFormatError`` says how to
+                   ) -> tuple[Any, Callable[[Any], Any] | None, dict[str, Any]]:
+    """(policy, env wrapper or None, config) of an agent folder: ``config.json``, ``policy.pth``
+    and ``normalization.json``, with no code from the folder run. An rl-zoo3 run folder loads
+    only with ``trust_pickles=True``, with a warning; otherwise ``AgentFormatError`` says how to
     convert it."""
     folder = Path(folder)
     if not folder.is_dir():
         raise AgentFormatError(f"{folder}: no such agent folder")
-    config_path = folder / CONFIG_FILE
-    if config_path.exists():
-        config = read_config(config_path)
-        if (folder / POLICY_FILE).exists():
-            return load_model(folder / POLICY_FILE, folder / NORMALIZATION_FILE, config, folder, trust_pickles)
-        legacy = folder / SB3_MODEL_FILE
-        if not legacy.exists():
+    if (folder / CONFIG_FILE).exists():
+        config = agent_folder.read_config(folder / CONFIG_FILE)
+        if not (folder / POLICY_FILE).exists():
             raise AgentFormatError(f"{folder}: {POLICY_FILE} is missing (the policy weights train.py writes beside "
                                    f"{CONFIG_FILE})")
-        if not trust_pickles:
-            raise AgentFormatError(f"{folder}: only the legacy pickle files ({SB3_MODEL_FILE}, "
-                                   f"{LEGACY_NORMALIZATION_FILE}) hold this agent, no {POLICY_FILE}; "
-                                   + _convert_hint(folder))
-        return _load_legacy(legacy, folder / LEGACY_NORMALIZATION_FILE, config, folder)
+        return load_model(folder / POLICY_FILE, folder / NORMALIZATION_FILE, config, folder)
     # rl-zoo3: <folder>/DDCTShift-v0.zip and <folder>/DDCTShift-v0/vecnormalize.pkl
     zips = sorted(folder.glob("*.zip"))
     if not zips:
@@ -522,49 +485,43 @@ def _zoo_env_kwargs(path: Path) -> dict[str, Any]:
     return env_kwargs
 
 
-def load_model(model_path: Path, norm_path: Path, config: dict[str, Any], folder: Path | None = None,
-               trust_pickles: bool = False) -> tuple[Any, Callable[[Any], Any] | None, dict[str, Any]]:
+def load_model(weights: Path, norm_path: Path, config: dict[str, Any], folder: Path | None = None
+               ) -> tuple[Any, Callable[[Any], Any] | None, dict[str, Any]]:
     """(policy, env wrapper or None, config) of one saved model under a run's ``config``: its
-    weights (``*.pth``) and normalization statistics (``*.json``). Given SB3's checkpoint names
-    (``<algo>_<n>_steps.zip``, ``<algo>_vecnormalize_<n>_steps.pkl``, as ``analysis.front_curve``
-    lists them), it reads the ``.pth`` and ``.json`` train.py writes beside them; the pickles only
-    with ``trust_pickles=True``."""
-    model_path, norm_path = Path(model_path), Path(norm_path)
-    weights = model_path.with_suffix(".pth") if model_path.suffix == ".zip" else model_path
-    norm_json = norm_path.with_suffix(".json") if norm_path.suffix == ".pkl" else norm_path
-    if not weights.exists() and model_path.suffix == ".zip" and model_path.exists():
-        if not trust_pickles:
-            raise AgentFormatError(f"{model_path}: a legacy SB3 checkpoint without {weights.name}; "
-                                   + _convert_hint(model_path))
-        return _load_legacy(model_path, norm_path, config, folder)
+    weights (``*.pth``) and normalization statistics (``*.json``; none: the run did not normalize)."""
+    weights, norm_path = Path(weights), Path(norm_path)
     source = str(Path(folder) / CONFIG_FILE) if folder is not None else CONFIG_FILE
     config = normalized_config(config, source)
-    state = read_weights(weights)
+    state = agent_folder.read_weights(weights)
     check_net_arch(config, state, weights, source)
     observation_space, action_space = agent_spaces(config)
     policy = build_policy(config, observation_space, action_space, source)
     load_weights(policy, weights, config, source, state)
-    norm = Normalization.read(norm_json) if norm_json.exists() else None
-    norm = _check_normalization(norm, config, norm_json, observation_space.shape, source)
-    return _policy_with(LoadedModel(policy), norm), agent_wrapper(config), config
+    norm = Normalization.read(norm_path) if norm_path.exists() else None
+    norm = _check_normalization(norm, config, norm_path, observation_space.shape, source)
+    return _policy_with(LoadedModel(policy), norm), agent_spec(config).wrapper(), config
 
 
-def _load_legacy(model_path: Path, norm_path: Path, config: dict[str, Any], folder: Path | None
+def _load_legacy(model_path: Path, norm_path: Path, config: dict[str, Any], folder: Path
                  ) -> tuple[Any, Callable[[Any], Any] | None, dict[str, Any]]:
     """The pickled format: SB3's ``load`` and ``pickle.load``. Only for trusted files."""
-    import pickle
-
-    source = str(Path(folder) / CONFIG_FILE) if folder is not None else CONFIG_FILE
-    config = normalized_config(config, source)
+    config = normalized_config(config, folder / CONFIG_FILE)
     warnings.warn(f"loading the pickled agent files {model_path} and {norm_path.name} (trust_pickles=True): "
                   "this runs any code they hold", UserWarning, stacklevel=3)
     model = algo_class(config["algo"]).load(model_path, device="cpu")
-    norm = None
-    if norm_path.exists():
-        with open(norm_path, "rb") as f:
-            norm = Normalization.of(pickle.load(f))
-    norm = _check_normalization(norm, config, norm_path, model.observation_space.shape, source)
-    return _policy_with(model, norm), agent_wrapper(config), config
+    norm = _read_pickled_normalization(norm_path)
+    norm = _check_normalization(norm, config, norm_path, model.observation_space.shape, str(folder / CONFIG_FILE))
+    return _policy_with(model, norm), agent_spec(config).wrapper(), config
+
+
+def _read_pickled_normalization(path: Path) -> Normalization | None:
+    """SB3's pickled ``VecNormalize`` (None without the file). Unpickles: only for trusted files."""
+    import pickle
+
+    if not path.exists():
+        return None
+    with open(path, "rb") as f:
+        return Normalization.of(pickle.load(f))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -572,23 +529,15 @@ def _load_legacy(model_path: Path, norm_path: Path, config: dict[str, Any], fold
 
 
 def convert(folder: str | Path, delete_pickles: bool = False) -> Path:
-    """Rewrite a trusted legacy agent folder into the pickle-free format (``policy.pth``,
+    """Rewrite a trusted rl-zoo3 run folder into the pickle-free format (``policy.pth``,
     ``normalization.json``, ``config.json``), check that the result acts exactly as the
-    legacy one, and optionally delete the pickles. Loads the pickles: only for trusted folders."""
+    pickled one, and optionally delete the pickles. Loads the pickles: only for trusted folders."""
     folder = Path(folder)
-    config_path = folder / CONFIG_FILE
-    if config_path.exists():
-        config = read_config(config_path)
-        model_path, norm_path = folder / SB3_MODEL_FILE, folder / LEGACY_NORMALIZATION_FILE
-    else:
-        zips = sorted(folder.glob("*.zip"))
-        if not zips:
-            raise AgentFormatError(f"{folder}: no legacy agent here (no {SB3_MODEL_FILE}, no rl-zoo3 model zip)")
-        config, model_path = _zoo_config(folder), zips[0]
-        norm_path = folder / model_path.stem / LEGACY_NORMALIZATION_FILE
-    if not model_path.exists():
-        raise AgentFormatError(f"{model_path}: missing (nothing to convert)")
-    config = normalized_config(config, config_path)
+    zips = sorted(folder.glob("*.zip"))
+    if (folder / CONFIG_FILE).exists() or not zips:
+        raise AgentFormatError(f"{folder}: no rl-zoo3 run folder here (a model zip and no {CONFIG_FILE})")
+    config, model_path = normalized_config(_zoo_config(folder), folder / CONFIG_FILE), zips[0]
+    norm_path = folder / model_path.stem / LEGACY_NORMALIZATION_FILE
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         legacy_policy, _, _ = _load_legacy(model_path, norm_path, config, folder)
@@ -600,19 +549,14 @@ def convert(folder: str | Path, delete_pickles: bool = False) -> Path:
                   else f"{type(model.policy).__module__}.{type(model.policy).__name__}")
     if model.use_sde:
         hp["use_sde"] = True
-    norm = None
-    if norm_path.exists():
-        import pickle
-
-        with open(norm_path, "rb") as f:
-            norm = Normalization.of(pickle.load(f))
+    norm = _read_pickled_normalization(norm_path)
     hp.setdefault("normalize", {"norm_obs": norm.norm_obs if norm else False,
                                 "norm_reward": norm.norm_reward if norm else False})
     config = {**config, "hyperparams": hp, "converted_from": [model_path.name] + ([norm_path.name] if norm else [])}
-    save_policy(model, folder / POLICY_FILE)
+    agent_folder.save_policy(model, folder / POLICY_FILE)
     if norm is not None:
         norm.write(folder / NORMALIZATION_FILE)
-    atomic_write_text(config_path, json.dumps(config, indent=1) + "\n")
+    agent_folder.atomic_write_text(folder / CONFIG_FILE, json.dumps(config, indent=1) + "\n")
     converted, _, _ = load_sb3_agent(folder)
     obs_space = converted.model.observation_space
     rng = np.random.default_rng(0)
@@ -635,14 +579,14 @@ def export_checkpoint(run: Path, steps: int, out: Path) -> Path:
     config_path = run / CONFIG_FILE
     if not config_path.is_file():
         raise AgentFormatError(f"{run}: not a train.py run folder (no {CONFIG_FILE})")
-    config = read_config(config_path)
+    config = agent_folder.read_config(config_path)
     algo = config.get("algo")
     if algo not in ALGOS:  # it names the checkpoint files: nothing else may reach outside the run
         raise AgentFormatError(f"{config_path}: algo must be one of {', '.join(ALGOS)}, got {algo!r}")
-    files = RunFolder(run).checkpoint(algo, steps)
+    files = agent_folder.RunFolder(run).checkpoint(algo, steps)
     weights, norm = files.policy, files.normalization
     if not weights.is_file():
-        found = RunFolder(run).checkpoint_steps(algo)
+        found = agent_folder.RunFolder(run).checkpoint_steps(algo)
         raise AgentFormatError(f"{run}: no checkpoint at {steps} steps; checkpoints at {found or 'none'}")
     if out.exists() and any(out.iterdir()):
         raise ValueError(f"{out} is not empty; choose a new folder")
@@ -654,7 +598,7 @@ def export_checkpoint(run: Path, steps: int, out: Path) -> Path:
         if norm.is_file():
             shutil.copyfile(norm, out / NORMALIZATION_FILE)
         config["checkpoint"] = {"run": str(run), "steps": int(steps)}
-        atomic_write_text(out / CONFIG_FILE, json.dumps(config, indent=1) + "\n")
+        agent_folder.atomic_write_text(out / CONFIG_FILE, json.dumps(config, indent=1) + "\n")
         load_sb3_agent(out)
     except BaseException:  # a refused export leaves nothing behind
         for path in written:

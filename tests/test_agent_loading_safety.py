@@ -86,19 +86,16 @@ def test_new_format_ignores_crafted_pickles_beside_it(tmp_path):
     assert not (tmp_path / "from_zip").exists() and not (tmp_path / "from_pkl").exists()
 
 
-def test_legacy_pickle_folder_is_refused_unless_trusted(tmp_path):
-    agent = tmp_path / "legacy"
+def test_a_config_with_pickles_and_no_policy_weights_is_refused_even_trusted(tmp_path):
+    agent = tmp_path / "pickled"
     agent.mkdir()
     (agent / "config.json").write_text(json.dumps({"algo": "ppo", "residual": False, "env_kwargs": {}}))
     crafted_model_zip(agent / "model.zip", tmp_path / "from_zip")
     (agent / "vecnormalize.pkl").write_bytes(payload(tmp_path / "from_pkl"))
-    with pytest.raises(AgentFormatError, match=r"python -m agents.loading convert .*legacy"):
-        load_agent(agent)
+    for trust in (False, True):
+        with pytest.raises(AgentFormatError, match=r"pickled: policy\.pth is missing"):
+            load_agent(agent, trust_pickles=trust)
     assert not (tmp_path / "from_zip").exists() and not (tmp_path / "from_pkl").exists()
-    # Trusted explicitly, the same folder does run its code: the gate is what kept it from running.
-    with pytest.warns(UserWarning, match="trust_pickles"), pytest.raises(Exception):  # noqa: B017
-        load_agent(agent, trust_pickles=True)
-    assert (tmp_path / "from_zip").exists()
 
 
 def test_rl_zoo_folder_is_refused_unless_trusted(tmp_path):
@@ -106,9 +103,13 @@ def test_rl_zoo_folder_is_refused_unless_trusted(tmp_path):
     (run / "DDCTShift-v0").mkdir(parents=True)
     crafted_model_zip(run / "DDCTShift-v0.zip", tmp_path / "from_zip")
     (run / "DDCTShift-v0" / "vecnormalize.pkl").write_bytes(payload(tmp_path / "from_pkl"))
-    with pytest.raises(AgentFormatError, match=r"rl-zoo3 run folder .* holds pickles"):
+    with pytest.raises(AgentFormatError, match=r"rl-zoo3 run folder .* holds pickles.*agents.loading convert"):
         load_agent(run)
     assert not (tmp_path / "from_zip").exists() and not (tmp_path / "from_pkl").exists()
+    # Trusted explicitly, the same folder does run its code: the gate is what kept it from running.
+    with pytest.warns(UserWarning, match="trust_pickles"), pytest.raises(Exception):  # noqa: B017
+        load_agent(run, trust_pickles=True)
+    assert (tmp_path / "from_zip").exists()
 
 
 def test_rl_zoo_saved_hyperparameters_give_the_action_mode_and_run_no_code(tmp_path):
@@ -141,18 +142,18 @@ def test_crafted_policy_weights_are_refused(tmp_path):
     assert not (tmp_path / "from_pth").exists()
 
 
-def test_checkpoint_loading_reads_the_safe_siblings_only(tmp_path):
-    """analysis.front_curve hands load_model SB3's checkpoint names (zip, pkl)."""
+def test_checkpoint_loading_never_opens_the_pickles_beside_it(tmp_path):
+    """A run's checkpoint loads from its .pth and .json; SB3's zip beside them stays unopened."""
     run = tmp_path / "run"
     config = make_agent(run)
     ckpt = run / "checkpoints"
     ckpt.mkdir()
     crafted_model_zip(ckpt / "ppo_64_steps.zip", tmp_path / "from_zip")
     (ckpt / "ppo_vecnormalize_64_steps.pkl").write_bytes(payload(tmp_path / "from_pkl"))
-    with pytest.raises(AgentFormatError, match="legacy SB3 checkpoint"):
-        sb3_loading.load_model(ckpt / "ppo_64_steps.zip", ckpt / "ppo_vecnormalize_64_steps.pkl", config, run)
+    with pytest.raises(AgentFormatError, match=r"ppo_64_steps\.pth: missing"):
+        sb3_loading.load_model(ckpt / "ppo_64_steps.pth", ckpt / "ppo_vecnormalize_64_steps.json", config, run)
     (ckpt / "ppo_64_steps.pth").write_bytes((run / "policy.pth").read_bytes())
-    policy, _, _ = sb3_loading.load_model(ckpt / "ppo_64_steps.zip", ckpt / "ppo_vecnormalize_64_steps.pkl", config,
+    policy, _, _ = sb3_loading.load_model(ckpt / "ppo_64_steps.pth", ckpt / "ppo_vecnormalize_64_steps.json", config,
                                           run)
     assert policy.predict(np.zeros((1, 18), dtype=np.float32))[0].shape == (1, 3)
     assert not (tmp_path / "from_zip").exists() and not (tmp_path / "from_pkl").exists()
@@ -189,7 +190,7 @@ def test_missing_observation_statistics_are_an_error(tmp_path):
         load_agent(agent)
 
 
-def test_converting_a_trusted_legacy_folder_keeps_its_actions(tmp_path, capsys):
+def test_converting_a_trusted_rl_zoo_folder_keeps_its_actions(tmp_path, capsys):
     import gymnasium as gym
     import torch.nn as nn
     from stable_baselines3 import PPO
@@ -197,25 +198,25 @@ def test_converting_a_trusted_legacy_folder_keeps_its_actions(tmp_path, capsys):
 
     import ddct_gym  # noqa: F401
 
-    folder = tmp_path / "legacy"
-    folder.mkdir()
+    folder = tmp_path / "logs" / "ppo" / "DDCTShift-v0_1"
+    (folder / "DDCTShift-v0").mkdir(parents=True)
     venv = VecNormalize(DummyVecEnv([lambda: gym.make("DDCTShift-v0", action_mode="absolute")]), norm_obs=True,
                         norm_reward=True)
     venv.obs_rms.mean = np.linspace(-1, 1, 18)
     venv.obs_rms.var = np.linspace(0.2, 3.0, 18)
     model = PPO("MlpPolicy", venv, seed=3, device="cpu",
                 policy_kwargs={"net_arch": {"pi": [8], "vf": [8]}, "activation_fn": nn.ReLU, "log_std_init": -1.0})
-    model.save(folder / "model.zip")
-    venv.save(str(folder / "vecnormalize.pkl"))
-    (folder / "config.json").write_text(json.dumps({"algo": "ppo", "residual": False, "env_kwargs": {},
-                                                    "hyperparams": {"policy": "MlpPolicy", "normalize": {}}}))
+    model.save(folder / "DDCTShift-v0.zip")
+    venv.save(str(folder / "DDCTShift-v0" / "vecnormalize.pkl"))
+    (folder / "DDCTShift-v0" / "config.yml").write_text(  # as rl-zoo3 saves the run's hyperparameters
+        "!!python/object/apply:collections.OrderedDict\n- - - env_kwargs\n    - action_mode: absolute\n")
     with pytest.raises(AgentFormatError, match="convert"):
         load_agent(folder)
     with pytest.warns(UserWarning):
         legacy, _, _ = load_agent(folder, trust_pickles=True)
     loading.main(["convert", str(folder), "--delete-pickles"])
     assert "converted" in capsys.readouterr().out
-    assert not (folder / "model.zip").exists() and not (folder / "vecnormalize.pkl").exists()
+    assert not (folder / "DDCTShift-v0.zip").exists() and not (folder / "DDCTShift-v0" / "vecnormalize.pkl").exists()
     converted, _, config = load_agent(folder)
     assert config["hyperparams"]["policy_kwargs"]["activation_fn"] == "ReLU"
     assert isinstance(converted.model.policy.mlp_extractor.policy_net[1], nn.ReLU)

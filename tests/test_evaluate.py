@@ -230,8 +230,9 @@ def test_agent_folders_that_cannot_load_are_one_line_errors(tmp_path, capsys):
     (agent / "config.json").write_text(json.dumps({**config, "algo": "sac"}))
     assert "says algo 'sac'" in _error(capsys, ["--policy", str(agent), "--suite", "paper", "--out",
                                                str(tmp_path / "o")])
+    (agent / "config.json").unlink()
     (agent / "policy.pth").unlink()
-    (agent / "model.zip").write_bytes(b"PK")  # legacy format only
+    (agent / "DDCTShift-v0.zip").write_bytes(b"PK")  # an rl-zoo3 run folder: pickles only
     err = _error(capsys, ["--policy", str(agent), "--suite", "paper", "--out", str(tmp_path / "o")])
     assert "python -m agents.loading convert" in err and "--trust-pickles" in err
 

@@ -35,7 +35,6 @@ it. Any other RLlib checkpoint can be read through ``RLModule.from_checkpoint``,
 
 from __future__ import annotations
 
-import argparse
 import csv
 import dataclasses
 import json
@@ -54,7 +53,7 @@ import yaml
 from gymnasium.vector import AutoresetMode
 
 import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
-from agents.flags import add_flags
+from agents.flags import parse
 from agents.folder import PROGRESS_FILE
 
 POLICY_WEIGHTS = "ddct_policy.pth"
@@ -184,15 +183,8 @@ class Args:
     torch_threads: int = 1
 
 
-def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m agents.integrations.rllib", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter, allow_abbrev=False)
-    return add_flags(parser, Args)
-
-
 def parse_args(argv: list[str] | None = None) -> Args:
-    parser = _parser()
-    args = Args(**vars(parser.parse_args(argv)))
+    args, parser = parse(Args, argv, "python -m agents.integrations.rllib", __doc__)
     if args.vectorize not in ("vector_entry_point", "sync", "async"):
         parser.error(f"--vectorize must be vector_entry_point, sync or async, got {args.vectorize!r}")
     if args.env_config:
@@ -318,11 +310,6 @@ class RLlibPolicy:
         return (action[0] if single else action), state
 
 
-def _action_mode(env_config: dict[str, Any]) -> dict[str, Any]:
-    mode = env_config.get("action_mode", "absolute")
-    return {"action_mode": mode} if mode != "absolute" else {}
-
-
 def read_meta(path: Path) -> tuple[dict[str, Any], dict[str, Any]]:
     """(env_config, the RLModule's full model config) of a ``ddct_rllib.json``, checked; a
     ``ValueError`` names the file and the key."""
@@ -361,20 +348,11 @@ def _check_hiddens(model_config: dict[str, Any], weights: dict[str, Any], folder
                          f"fit {folder / POLICY_WEIGHTS}, whose layers are {widths} wide")
 
 
-def _check_fit(expected: dict[str, Any], weights: dict[str, Any], folder: Path) -> None:
-    """Every parameter of the module in the weights, with its shape, and nothing else."""
-    from agents.sb3_loading import state_mismatch
-
-    mismatch = state_mismatch(expected, weights)
-    if mismatch:
-        raise ValueError(f"{folder / POLICY_WEIGHTS} does not fit the RLModule {folder / META_FILE} describes: "
-                         f"{mismatch}; write both with python -m agents.integrations.rllib")
-
-
 def load_policy(folder: str | Path, trust_pickles: bool = False) -> tuple[RLlibPolicy, dict[str, Any]]:
     """(policy, the env arguments it acts under) of an RLlib checkpoint folder: from
     ``ddct_rllib.json`` and ``ddct_policy.pth`` when it has them (no pickle), else, with
     ``trust_pickles``, through ``RLModule.from_checkpoint`` (which unpickles)."""
+    from agents.sb3_loading import acting_env_kwargs, state_mismatch
     from ddct_gym.env import ACTION_SPACE, observation_space
 
     try:
@@ -396,9 +374,12 @@ def load_policy(folder: str | Path, trust_pickles: bool = False) -> tuple[RLlibP
                                              inference_only=False, model_config=model_config)
         except (TypeError, ValueError) as e:
             raise ValueError(f"{folder / META_FILE}: cannot build the RLModule from its model_config ({e})") from None
-        _check_fit(module.state_dict(), weights, folder)
+        mismatch = state_mismatch(module.state_dict(), weights)
+        if mismatch:
+            raise ValueError(f"{folder / POLICY_WEIGHTS} does not fit the RLModule {folder / META_FILE} describes: "
+                             f"{mismatch}; write both with python -m agents.integrations.rllib")
         module.load_state_dict(weights, strict=True)
-        acting = _action_mode(env_config)
+        acting = acting_env_kwargs({"env_kwargs": env_config})
         return RLlibPolicy(module, acting), acting
     module_dir = folder / "learner_group" / "learner" / "rl_module" / MODULE_ID
     if not module_dir.is_dir():
