@@ -211,7 +211,7 @@ scalars are accepted wherever numbers are.
 ``clutch_time_constant`` and/or ``clutch_rate_limit`` for this episode), ``obs_noise``
 (this episode's sensor noise std) and ``clutch_temperature`` (the thermal network's start, C:
 one number for every node of both clutches or a pair (CL1, CL2), the centre plate at the pair's
-mean; finite and within -40..400 C; default ``ThermalParams.start_c`` = 80 C, the ambient 25 C;
+mean; finite and within -40..400 C; default ``ThermalParams.start_c`` = 70 C, the ambient 25 C;
 checked and without effect while ``thermal`` is off); unspecified parts are drawn, or are the
 env's own. The
 vector env also takes ``options={"scenarios": [one dict per sub-env]}`` and a list of seeds;

@@ -66,8 +66,10 @@ class ThermalParams:
       9(20):4287, Table A2; worn: 614 J/(kg K), 0.353 W/(m K); density 2000 kg/m^3 assumed),
       0.8 mm over a shift's ~1 s of slip; a 0.8 mm layer over the face (0.0253 m^2, radii 0.075
       and 0.117 m for DDCTParams' 0.097 m friction radius) holds 0.0253 x 0.0008 x 2000 x 542 =
-      22 J/K. Calibrated to 20 J/K: a standard-suite engagement under the paper controller then
-      raises the interface by 25-40 C (docs/physics.md, Clutch heat).
+      22 J/K. Calibrated to 20 J/K with ``interface_plate_w_per_k`` (docs/physics.md, Clutch
+      heat, Calibration): a standard-suite engagement under the paper controller then raises the
+      interface by 25-40 C, the hottest standard shift stays below the fade onset, a launch on
+      12 % stays below 250 C and ten in a row pass it.
     - ``plate_heat_capacity_j_per_k`` = 960: a 2.0 kg cast iron pressure plate at 480 J/(kg K)
       (cast iron 460-500 J/(kg K); a 2-4 kg plate holds 1-2 kJ/K).
     - ``centre_plate_heat_capacity_j_per_k`` = 1680: the 3.5 kg cast iron centre plate, the
@@ -78,23 +80,28 @@ class ThermalParams:
 
     Conductances (W/K):
 
-    - ``interface_plate_w_per_k`` = 3.0: interface into its pressure plate. With the path
-      through the disc it sets the fast time constant, ``20 J/K / (3.0 + 2.36) W/K`` = 3.7 s.
-      Clutch temperature models fitted to test-rig and vehicle data (Myklebust and Eriksson,
-      Linkoeping, 2012-2015) have two time constants: a fast one of the friction surface
-      (seconds) and a slow one of the bulk (minutes). Calibrated so that ten back-to-back
-      launches on a 12 % grade take the interface past 250 C (``launch_series``).
+    - ``interface_plate_w_per_k`` = 30: interface into its pressure plate, a conductance from
+      the fast time constant. Clutch temperature models fitted to test-rig and vehicle data
+      (Myklebust and Eriksson, Linkoeping, 2012-2015) have two time constants: a fast one of the
+      friction surface (seconds and below) and a slow one of the bulk (minutes). The interface
+      node holds the plate's skin, which heat crosses in ``d^2 / alpha``: cast iron's
+      ``alpha = k / (rho c)`` = 50 / (7200 x 480) = 1.45e-5 m^2/s (grey iron, k = 50 W/(m K) and
+      7200 kg/m^3 assumed) takes a 3 mm skin in 0.62 s, and ``C / tau - interface_centre`` =
+      20 / 0.62 - 2.36 = 30 W/K. A launch slips for seconds, longer than this, a shift for a
+      fraction of a second: the interface sheds more of a launch's heat while it slips.
     - ``interface_centre_w_per_k`` = 2.36: interface through the disc's two 3.5 mm facings to
       the centre plate, ``k A / (2 t)`` = 0.652 x 0.0253 / 0.007.
-    - ``plate_air_w_per_k`` = 4.0: a pressure plate's back face and rim (0.1 m^2) to the air at
-      40 W/(m^2 K), forced convection of a disc spinning at 1000-3000 rpm (assumed).
+    - ``plate_air_w_per_k`` = 2.0: a pressure plate's back face and rim (0.1 m^2) to the air at
+      20 W/(m^2 K), forced convection of a plate spinning at 1000-3000 rpm in the closed
+      bell-housing, whose air turns with it (assumed: the low end of 20-40 W/(m^2 K)).
     - ``centre_air_w_per_k`` = 3.0: the centre plate's rim and vents (0.075 m^2) at 40 W/(m^2 K);
       its faces are covered by the discs.
     - ``air_ambient_w_per_k`` = 6.0: the bell-housing wall (0.4 m^2, inside and outside film in
       series, 15 W/(m^2 K) overall) to the ambient.
 
-    With these the slowest mode (the plates cooling through the air) has a time constant of
-    about 16 minutes (``time_constants``, ``bulk_cooling_time_constant``).
+    With these the fastest modes (the interfaces) have time constants of 0.6 s and the slowest
+    (the plates cooling through the air) one of about 19 minutes (``time_constants``,
+    ``bulk_cooling_time_constant``).
 
     Partition and temperatures:
 
@@ -103,8 +110,9 @@ class ThermalParams:
       normal force, slip and friction coefficient at nearly the same radius, so they generate
       the same heat.
     - ``ambient_c`` = 25: the air around the bell-housing.
-    - ``start_c`` = 80: every node at reset: a warmed-up car, whose gearbox and bell-housing run
-      at 70-90 C in traffic. The network is not at rest there (the plates cool toward 25 C at
+    - ``start_c`` = 70: every node at reset: a warmed-up car, whose gearbox and bell-housing run
+      at 70-90 C in traffic (the low end: from it the hottest standard-suite shift peaks at
+      248 C, below the fade onset). The network is not at rest there (the plates cool toward 25 C at
       minutes' time constants, a few hundred J over a 2 s shift, counted in ``heat_lost``): the
       engine's heat into the bell-housing, which holds it warm, is not modelled.
 
@@ -116,15 +124,15 @@ class ThermalParams:
     plate_heat_capacity_j_per_k: float = 2.0 * CAST_IRON_HEAT_CAPACITY_J_PER_KG_K
     centre_plate_heat_capacity_j_per_k: float = 3.5 * CAST_IRON_HEAT_CAPACITY_J_PER_KG_K
     air_heat_capacity_j_per_k: float = 11.0
-    interface_plate_w_per_k: float = 3.0
+    interface_plate_w_per_k: float = 30.0
     interface_centre_w_per_k: float = round(LINING_CONDUCTIVITY_W_PER_M_K * FACE_AREA_M2
                                             / (2.0 * LINING_THICKNESS_M), 2)
-    plate_air_w_per_k: float = 4.0
+    plate_air_w_per_k: float = 2.0
     centre_air_w_per_k: float = 3.0
     air_ambient_w_per_k: float = 6.0
     interface_heat_share: float = 0.5
     ambient_c: float = 25.0
-    start_c: float = 80.0
+    start_c: float = 70.0
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -317,8 +325,11 @@ class ThermalNetwork:
 
 
 # ---------------------------------------------------------------- emulated launches
-LAUNCH_ENERGY_J = 8.5e3  # a 1500 kg car launched at 1500 rpm: ~6 kJ on the flat, 7-10 kJ on a 12 % grade
-LAUNCH_SLIP_S = 1.5
+# DDCTLaunch-v0's launch on 12 % at pedal 0.6 under the launch controller (the launch_abuse suite's,
+# benchmarks/launch.py): 16.5 kJ; a pulse falling to zero over 2 s puts the interface within a few C
+# of that suite's peaks.
+LAUNCH_ENERGY_J = 16.5e3
+LAUNCH_SLIP_S = 2.0
 LAUNCH_PAUSE_S = 20.0
 LAUNCHES = 10
 

@@ -11,6 +11,7 @@ from ddct_gym.friction import fade_curve, slip_factor
 from ddct_gym.launch import DDCTLaunchEnv
 from ddct_gym.params import DDCTParams
 from ddct_gym.scenarios import Randomization, ScenarioDistribution, randomized_options
+from ddct_gym.thermal import ThermalParams
 
 
 def test_fade_is_flat_to_the_onset_then_loses_its_depth_at_350_c() -> None:
@@ -97,7 +98,7 @@ def test_temperature_estimate_tracks_nominal_friction_and_drifts_off_it() -> Non
     closely through a launch; with 20 % more friction than it assumes, it reads cold."""
     from baselines.launch_controller import LaunchController
 
-    gaps = []
+    gaps, rises = [], []
     for mu in (0.3, 0.36):
         env = DDCTLaunchEnv()
         obs, info = env.reset(seed=0, options={"pedal": 0.6, "grade": 0.0,
@@ -109,7 +110,8 @@ def test_temperature_estimate_tracks_nominal_friction_and_drifts_off_it() -> Non
             peak_true = max(peak_true, info["temp_cl1"])
             peak_est = max(peak_est, float(obs[-2]) * 300.0)
         gaps.append(peak_est - peak_true)
-    assert abs(gaps[0]) < 5.0 and gaps[1] < -15.0
+        rises.append(peak_true - ThermalParams().start_c)
+    assert abs(gaps[0]) < 5.0 and gaps[1] < -0.1 * rises[1]  # the estimate misses a tenth of the rise or more
 
 
 def test_temperature_reward_sums_to_the_weight_times_the_peak_excess() -> None:

@@ -177,4 +177,4 @@ def test_abuse_chain_starts_each_launch_from_the_last_ones_heat() -> None:
         expected = cooled(ThermalParams(), nodes[k - 1], scenarios[k]["after_previous_s"])[0]
         assert start[k] == pytest.approx(max(expected[0], expected[2]), abs=1e-6)
     assert np.all(np.diff(result.metrics["end_bulk_temp"]) > 0.5)  # the bulk heats launch by launch
-    assert np.all(np.diff(result.metrics["min_mu"]) < 0)  # ... and the friction fades further
+    assert np.all(np.diff(result.metrics["peak_temp"]) > 0)  # ... and so does the interface

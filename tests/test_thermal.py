@@ -104,10 +104,32 @@ def test_calibration_standard_engagement_raises_interface_25_to_40_c() -> None:
     assert np.max(np.abs(r["residual"]) / r["scale"]) < BALANCE
 
 
-def test_calibration_ten_launches_pass_250_c() -> None:
+def test_calibration_a_launch_on_12_percent_stays_below_250_c_and_ten_in_a_row_pass_it() -> None:
+    from baselines import LaunchController
+    from ddct_gym.launch_rollout import launch_rollout
+
+    peaks = launch_rollout(LaunchController(), suites.load("launch_abuse")).metrics["peak_temp"]
+    assert peaks[0] < 250.0 < peaks[-1]
+    assert np.all(np.diff(peaks) > 0)
+
+
+def test_calibration_standard_shifts_stay_below_the_fade_onset_and_launches_below_their_energy_share() -> None:
+    """From the default start every standard-suite shift stays below the fade onset; a launch,
+    which slips for seconds, raises the interface by less per kJ than a shift does."""
+    from baselines import LaunchController
+    from ddct_gym.launch_rollout import launch_rollout
+
+    r = suite_rises("standard")
+    assert np.max(r["rise"]) + ThermalParams().start_c < DDCTParams().fade_onset_c
+    launches = launch_rollout(LaunchController(), suites.load("launch")).metrics
+    window = (r["work"] >= 500.0) & (r["work"] <= 4000.0)
+    assert np.max(launches["temp_rise"] / launches["friction_work"]) < np.mean(r["rise"][window] / r["work"][window])
+
+
+def test_emulated_launches_build_up_the_bulk() -> None:
     t, temps, net = launch_series()
     peaks = launch_peaks(t, temps)
-    assert peaks[-1] > 250.0
+    assert peaks[0] < 250.0 < peaks[-1]
     assert np.all(np.diff(peaks) > 0)  # the bulk builds up from launch to launch
     assert temps[:, INTERFACE[1]].max() < peaks[-1]  # CL2 only warms through the centre plate
     assert residual(net.heat_in, net.heat_stored, net.heat_lost)[0] < BALANCE
@@ -127,7 +149,8 @@ def test_thermal_info_only_when_on() -> None:
     assert not set(THERMAL_KEYS) & set(info)
     env = DDCTShiftEnv(thermal=True)
     _, info = env.reset(seed=0)
-    assert info["temp_cl1"] == info["temp_cl2"] == 80.0 and info["heat_stored"] == info["heat_lost"] == 0.0
+    start = ThermalParams().start_c
+    assert info["temp_cl1"] == info["temp_cl2"] == start and info["heat_stored"] == info["heat_lost"] == 0.0
     _, info = DDCTShiftVectorEnv(3, thermal={"start_c": 60.0}).reset(seed=0)
     assert np.all(info["temp_cl1"] == 60.0) and np.all(info["_heat_lost"])
 
@@ -138,7 +161,8 @@ def test_thermal_leaves_every_other_figure_bit_identical() -> None:
     the same to the bit with the network on, though random actions heat the facings far."""
     runs = []
     for thermal in (False, True):
-        env = DDCTShiftVectorEnv(8, thermal=thermal, randomize="wide", params={"fade_depth": 0.0})
+        env = DDCTShiftVectorEnv(8, thermal={"start_c": 150.0} if thermal else False, randomize="wide",
+                                 params={"fade_depth": 0.0})
         obs, _ = env.reset(seed=5)
         assert obs.shape == (8, ob.THERMAL_SIZE if thermal else ob.SIZE)
         rng = np.random.default_rng(1)
@@ -148,25 +172,28 @@ def test_thermal_leaves_every_other_figure_bit_identical() -> None:
             trace += [obs[:, :ob.SIZE], reward, term, info["friction_work"], info["omega_e"], info["mu_cl1"]]
         runs.append(trace)
         if thermal:
-            assert info["temp_cl1"].max() > 300.0
+            assert info["temp_cl1"].max() > DDCTParams().fade_onset_c
     assert all(np.array_equal(a, b) for a, b in zip(*runs, strict=True))
 
 
 def test_shifts_below_the_fade_onset_are_unchanged() -> None:
-    """From the default start, a standard-suite shift whose interface stays below the fade
-    onset has the same figures to the bit with the thermal network (and its fade) on; the
-    shifts that pass it (the full-pedal low-gear upshifts) lose friction and move."""
+    """From the default start every standard-suite shift stays below the fade onset: its figures
+    are the same to the bit with the thermal network (and its fade) on. From a hot start the
+    shifts that pass the onset (the full-pedal low-gear upshifts) lose friction and move."""
     from baselines import PaperController
     from ddct_gym.rollout import rollout
 
     scenarios = suites.load("standard")
     off, on = (rollout(PaperController(), scenarios, {"thermal": thermal}) for thermal in (False, True))
-    peak = suite_rises()["rise"] + ThermalParams().start_c
-    cool = peak < DDCTParams().fade_onset_c
-    assert 30 <= cool.sum() < len(scenarios)
     for key, value in off.metrics.items():
-        assert np.array_equal(value[cool], on.metrics[key][cool], equal_nan=True), key
-    assert not np.array_equal(off.metrics["friction_work"][~cool], on.metrics["friction_work"][~cool])
+        assert np.array_equal(value, on.metrics[key], equal_nan=True), key
+    hot_start = 150.0
+    hot = rollout(PaperController(), scenarios, {"thermal": {"start_c": hot_start}})
+    peak = suite_rises(thermal=ThermalParams(start_c=hot_start))["rise"] + hot_start
+    cool = peak < DDCTParams().fade_onset_c
+    assert 0 < (~cool).sum() < len(scenarios) // 2
+    assert np.array_equal(off.metrics["friction_work"][cool], hot.metrics["friction_work"][cool])
+    assert not np.array_equal(off.metrics["friction_work"][~cool], hot.metrics["friction_work"][~cool])
 
 
 @pytest.mark.parametrize("option, expected", [(150.0, (150.0, 150.0)), ([120.0, 40.0], (120.0, 40.0)),
@@ -176,7 +203,7 @@ def test_reset_option_clutch_temperature(option: object, expected: tuple[float, 
     _, info = env.reset(seed=0, options={"shift": "1-2", "clutch_temperature": option})
     assert (info["temp_cl1"], info["temp_cl2"]) == expected
     _, info = env.reset(seed=0)  # the option does not outlive its reset
-    assert (info["temp_cl1"], info["temp_cl2"]) == (80.0, 80.0)
+    assert (info["temp_cl1"], info["temp_cl2"]) == (ThermalParams().start_c,) * 2
 
 
 @pytest.mark.parametrize("option, message", [
@@ -240,6 +267,6 @@ def test_vector_env_energy_balance_with_autoresets(randomize: bool | str) -> Non
             assert np.all(final["friction_work"][ended] > 0)
             for key in ("friction_work", "heat_stored", "heat_lost"):
                 assert np.all(info[key][ended] == 0.0)
-            assert np.all(info["temp_cl1"][ended] == 80.0)
+            assert np.all(info["temp_cl1"][ended] == ThermalParams().start_c)
             ended_total += ended.sum()
     assert ended_total >= 2 * n
