@@ -16,10 +16,11 @@ Suites: ``paper``, ``standard``, ``robust``, ``robust_wide``, ``realistic``
 with commas. Each policy runs each suite as one batch on the native vector env.
 
 Launch suites (``launch``, ``launch_abuse``, or a file of launch scenarios: no ``shift``) run on
-DDCTLaunch-v0 with the launch policies ``launch`` (``baselines.LaunchController``) and
-``launch:time_scale=X``; ``--front`` sweeps ``LAUNCH_TIME_SCALES`` (``--front-scales`` does not
-apply). Shift and launch suites are not mixed in one run. ``ddct_gym.launch_report`` writes
-their ``metrics.csv``, ``report.md``, traces and ``front_<suite>.png``.
+DDCTLaunch-v0 with the launch policies ``launch`` (``baselines.LaunchController``),
+``launch:time_scale=X`` and agent folders trained on DDCTLaunch-v0; ``--front`` sweeps
+``LAUNCH_TIME_SCALES`` (``--front-scales`` does not apply). Shift and launch suites are not mixed
+in one run. ``ddct_gym.launch_report`` writes their ``metrics.csv``, ``report.md``, traces and
+``front_<suite>.png``.
 
 Writes into ``--out``: ``report.md`` (a table per suite), ``metrics.csv`` (one row per policy
 and suite), ``groups.csv`` (one row per policy, suite and kind of shift: power-off, power-on
@@ -68,7 +69,7 @@ import numpy as np
 from tqdm import tqdm
 
 import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
-from agents.policies import launch_policy, make_policy
+from agents.policies import launch_agent, launch_policy, make_policy
 from baselines import FRONT_TIME_SCALES, front
 from ddct_gym import suites
 from ddct_gym.metrics import COMFORT_JERK, comfort_front_work, front_work
@@ -217,9 +218,10 @@ def prepare(args: Args) -> tuple[list[str], dict[str, list[dict[str, Any]]], lis
         if args.policy == ["paper", "ramp"]:  # the default policies are the shift baselines
             args.policy = ["launch"]
         for spec in args.policy:
-            launch_policy(spec)
+            launch_agent(spec, args.trust_pickles)  # fails here, before any work, if it cannot load
         args.labels = policy_labels(args.policy)
-        _prepare_out(args, [Path(n) for n in suite_names if n not in suites.SUITES])
+        inputs = [path for path in (policy_path(p) for p in args.policy) if path is not None]
+        _prepare_out(args, inputs + [Path(n) for n in suite_names if n not in suites.SUITES])
         return suite_names, loaded, []
     if "paper" not in loaded:
         loaded["paper"] = suites.load("paper")  # the Fig. 7/8 traces
@@ -255,7 +257,8 @@ def run_launches(args: Args, suite_names: list[str], loaded: dict[str, list[dict
 
     command = " ".join(["python evaluate.py", *(f"--policy {p}" for p in args.policy), f"--suite {args.suite}",
                         *(["--front"] if args.front else [])])
-    text = evaluate_launches(Path(args.out), {p: (lambda p=p: launch_policy(p)) for p in args.policy},
+    policies = {p: (lambda p=p: launch_agent(p, args.trust_pickles)) for p in args.policy}
+    text = evaluate_launches(Path(args.out), policies,
                              {name: loaded[name] for name in suite_names},
                              list(LAUNCH_TIME_SCALES) if args.front else [], command)
     print(text)

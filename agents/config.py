@@ -31,9 +31,17 @@ from agents.residual import THROTTLE_SHARE, Correction
 from agents.sb3_loading import ACTIVATIONS, ALGOS, agent_spec, policy_kwargs_for_sb3
 from agents.validation import VALIDATION_SEED_BASE
 from ddct_gym.env import ACTION_MODES, TASK_KWARGS, RewardWeights
+from ddct_gym.launch import LAUNCH_REWARD
 from ddct_gym.scenarios import MAX_SPEED_SPREAD, SHIFTS, parse_shift
 
 DEFAULT_TIMESTEPS = 200_000  # a run's steps when neither the flag nor the hyperparameter file gives them
+SHIFT_ENV, LAUNCH_ENV = "DDCTShift-v0", "DDCTLaunch-v0"
+ENV_IDS = (SHIFT_ENV, LAUNCH_ENV)  # the envs a run trains on: its preset's section is named by one
+# DDCTLaunch-v0 as registered (its classes' defaults, the thermal network on)
+LAUNCH_TASK_KWARGS: dict[str, Any] = {"action_mode": "absolute", "randomize": False,
+                                      "reward_weights": dataclasses.asdict(LAUNCH_REWARD)}
+# train.py's flags that shape DDCTShift-v0's shifts: a launch run leaves them at their defaults
+_SHIFT_ONLY_FLAGS = {"shifts": "all", "power_off_share": 0.0, "speed_spread": 0.0, "replay_hard": 0.0}
 
 
 @dataclass(frozen=True)
@@ -420,13 +428,16 @@ def hyperparams_path(args: Args) -> Path:
 
 
 def load_hyperparams(args: Args) -> dict[str, Any]:
-    """The ``DDCTShift-v0`` section of the hyperparameter file, checked, as JSON data; a
-    ``ValueError`` names the file."""
+    """The hyperparameter file's one section, named by the env id it trains on (``ENV_IDS``, as
+    rl-zoo3 names it), checked, as JSON data with that id as ``env_id``; a ``ValueError`` names the file."""
     path = hyperparams_path(args)
     doc = read_yaml(path, "hyperparameter file")
-    if not isinstance(doc, dict) or not isinstance(doc.get("DDCTShift-v0"), dict):
-        raise ValueError(f"{path}: needs a 'DDCTShift-v0:' mapping of hyperparameters")
-    hp = dict(doc["DDCTShift-v0"])
+    sections = [k for k in ENV_IDS if isinstance(doc, dict) and isinstance(doc.get(k), dict)]
+    if len(sections) != 1:
+        raise ValueError(f"{path}: needs one mapping of hyperparameters named by its env, "
+                         f"{' or '.join(repr(k + ':') for k in ENV_IDS)}")
+    hp = dict(doc[sections[0]])
+    hp["env_id"] = sections[0]
     steps = hp.pop("n_timesteps", DEFAULT_TIMESTEPS)
     if not (isinstance(steps, (int, float)) and not isinstance(steps, bool) and math.isfinite(steps) and steps >= 1):
         raise ValueError(f"{path}: n_timesteps must be a number >= 1, got {steps!r}")
@@ -519,6 +530,19 @@ def agent_settings(args: Args, hp: dict[str, Any], source: Path) -> AgentSpec:
     return AgentSpec(args.agent, bounds, plan_space)
 
 
+def _launch_env_kwargs(args: Args, env_kwargs: dict[str, Any], curriculum: str | None, spec: AgentSpec,
+                       source: Path) -> dict[str, Any]:
+    """DDCTLaunch-v0's arguments of a run: the pedal range, randomization, action mode and reward
+    weights; ``ValueError`` for what shapes shifts only (the shift flags, a curriculum, a kind
+    other than direct)."""
+    for name, default in _SHIFT_ONLY_FLAGS.items():
+        if getattr(args, name) != default:
+            raise ValueError(f"{flag(name)} shapes DDCTShift-v0's shifts; {source} trains on {LAUNCH_ENV}")
+    if curriculum or spec.kind != "direct":
+        raise ValueError(f"{source}: a {LAUNCH_ENV} run takes --agent direct and no curriculum")
+    return {k: env_kwargs[k] for k in ("pedal_range", "randomize", "action_mode", "reward_weights")}
+
+
 def _checked_weights(weights: Any, path: Path, what: str) -> dict[str, float]:
     if not isinstance(weights, dict):
         raise ValueError(f"{path}: {what} must be a mapping of RewardWeights fields")
@@ -563,6 +587,7 @@ class RunConfig:
     seed: int
     args: Args
     command: str = ""
+    env_id: str = SHIFT_ENV
 
     @property
     def n_envs(self) -> int:
@@ -584,6 +609,7 @@ class RunConfig:
         """The run of ``args`` (checked by ``parse_args``): its preset read and the flags applied
         over it; ``ValueError`` naming the file or flag for settings that make no run."""
         hp = load_hyperparams(args)
+        env_id = hp.pop("env_id")
         preset_steps = hp.pop("n_timesteps")
         if not args.total_timesteps:  # rl-zoo3's rule: the file's budget unless the flag gives one
             args = dataclasses.replace(args, total_timesteps=preset_steps)
@@ -598,20 +624,24 @@ class RunConfig:
         comfort_weights = hp.pop("comfort_reward_weights", None)
         curriculum = hp.pop("curriculum", None)
         # What a preset leaves out is the registered task's (TASK_KWARGS), as for gym.make_vec.
+        task = TASK_KWARGS if env_id == SHIFT_ENV else LAUNCH_TASK_KWARGS
         randomize = {"default": True, "wide": "wide"}.get(
-            args.randomization, args.randomize or preset.get("randomize", TASK_KWARGS["randomize"]))
+            args.randomization, args.randomize or preset.get("randomize", task["randomize"]))
         env_kwargs = {"shifts": shift_list(args.shifts), "pedal_range": (args.pedal_min, args.pedal_max),
                       "power_off_share": args.power_off_share, "speed_spread": args.speed_spread,
                       "replay_hard": args.replay_hard, "randomize": randomize,
-                      "action_mode": args.action_mode or preset.get("action_mode", TASK_KWARGS["action_mode"]),
+                      "action_mode": args.action_mode or preset.get("action_mode", task["action_mode"]),
                       "reward_weights": reward_weights(args.reward, preset.get("reward_weights",
-                                                                               TASK_KWARGS["reward_weights"]))}
+                                                                               task["reward_weights"]))}
         if args.start_stage and not curriculum:
             raise ValueError(f"--start-stage: {hyperparams_path(args)} has no curriculum")
+        if env_id == LAUNCH_ENV:
+            env_kwargs = _launch_env_kwargs(args, env_kwargs, curriculum, spec, hyperparams_path(args))
         return cls(algo=args.algo, spec=spec, env_kwargs=env_kwargs,
                    hyperparams={**hp, "policy": policy_name, "normalize": normalize, "n_envs": n_envs},
                    hyperparams_file=str(hyperparams_path(args)), curriculum=curriculum,
-                   comfort_reward_weights=comfort_weights, seed=args.seed, args=args, command=command)
+                   comfort_reward_weights=comfort_weights, seed=args.seed, args=args, command=command,
+                   env_id=env_id)
 
     @classmethod
     def from_preset(cls, path: str | Path, overrides: dict[str, Any] | None = None) -> RunConfig:
@@ -621,10 +651,12 @@ class RunConfig:
         return cls.build(parse_args(argv))
 
     def to_json(self) -> dict[str, Any]:
-        """The run's ``config.json`` data (JSON types only)."""
+        """The run's ``config.json`` data (JSON types only); ``env_id`` where it is not DDCTShift-v0."""
         env = self.env_kwargs
-        return {"algo": self.algo, **self.spec.to_config(),
-                "env_kwargs": {**env, "shifts": list(env["shifts"]), "pedal_range": list(env["pedal_range"]),
+        return {"algo": self.algo, **self.spec.to_config(), **({} if self.env_id == SHIFT_ENV else
+                                                                {"env_id": self.env_id}),
+                "env_kwargs": {**env, **({"shifts": list(env["shifts"])} if "shifts" in env else {}),
+                               "pedal_range": list(env["pedal_range"]),
                                "reward_weights": dataclasses.asdict(env["reward_weights"])},
                 "hyperparams": _json_data(self.hyperparams), "hyperparams_file": self.hyperparams_file,
                 "curriculum": self.curriculum,
@@ -644,14 +676,17 @@ class RunConfig:
         names = {f.name for f in dataclasses.fields(Args)}
         try:
             args = Args(**{k: v for k, v in config["args"].items() if k in names})
+            env_id = config.get("env_id", SHIFT_ENV)
+            if env_id not in ENV_IDS:
+                raise ValueError(f"env_id {env_id!r} is not one of {', '.join(ENV_IDS)}")
             env = dict(config["env_kwargs"])
-            env.update(shifts=tuple(env["shifts"]), pedal_range=tuple(env["pedal_range"]),
-                       reward_weights=RewardWeights(**env["reward_weights"]))
+            env.update(pedal_range=tuple(env["pedal_range"]), reward_weights=RewardWeights(**env["reward_weights"]),
+                       **({"shifts": tuple(env["shifts"])} if env_id == SHIFT_ENV else {}))
             return cls(algo=config["algo"], spec=agent_spec(config, source), env_kwargs=env,
                        hyperparams=dict(config["hyperparams"]), hyperparams_file=config.get("hyperparams_file", ""),
                        curriculum=config["curriculum"],
                        comfort_reward_weights=config["comfort_reward_weights"], seed=int(config["seed"]), args=args,
-                       command=config.get("command", ""))
+                       command=config.get("command", ""), env_id=env_id)
         except (TypeError, ValueError, KeyError) as e:
             raise AgentFormatError(f"{source}: not a run configuration train.py wrote ({type(e).__name__}: {e})") \
                 from None

@@ -4,7 +4,8 @@
 - ``ramp``: the open-loop ramp (``baselines.OpenLoopRamp``);
 - an agent folder (``agents.loading.load_agent``);
 - ``rllib:CHECKPOINT_DIR``: an RLlib checkpoint (``agents.integrations.rllib``; needs the ray extra);
-- for launch suites: ``launch`` / ``launch:time_scale=X`` (``baselines.LaunchController``).
+- for launch suites: ``launch`` / ``launch:time_scale=X`` (``baselines.LaunchController``), or an
+  agent folder trained on DDCTLaunch-v0 (``launch_agent``).
 """
 
 from __future__ import annotations
@@ -57,7 +58,7 @@ def time_scale_of(spec: str, controller: str) -> float | None:
 
 
 def launch_policy(spec: str) -> Any:
-    """A fresh launch policy of a spec: ``launch`` or ``launch:time_scale=X``."""
+    """A fresh launch controller of a spec: ``launch`` or ``launch:time_scale=X``."""
     from baselines import LaunchController
 
     if spec == "launch":
@@ -65,4 +66,20 @@ def launch_policy(spec: str) -> Any:
     scale = time_scale_of(spec, "launch")
     if scale is not None:
         return LaunchController(time_scale=scale)
-    raise ValueError(f"policy {spec!r} does not drive launches: launch suites take launch or launch:time_scale=X")
+    raise ValueError(f"policy {spec!r} does not drive launches: launch suites take launch, launch:time_scale=X "
+                     "or a DDCTLaunch-v0 agent folder")
+
+
+def launch_agent(spec: str, trust_pickles: bool = False) -> tuple[Any, dict[str, Any]]:
+    """(policy, the env arguments it acts under) of a launch spec: the launch controller's
+    (``launch_policy``), or an agent folder trained on DDCTLaunch-v0 (its config's ``env_id``)."""
+    if not Path(spec).is_dir():
+        return launch_policy(spec), {}
+    from agents.loading import load_agent
+    from agents.sb3_loading import acting_env_kwargs
+
+    policy, wrap, config = load_agent(spec, trust_pickles=trust_pickles)
+    if config.get("env_id") != "DDCTLaunch-v0" or wrap is not None:
+        raise ValueError(f"policy {spec!r} is not a DDCTLaunch-v0 agent (its config.json has no env_id "
+                         "DDCTLaunch-v0): launch suites take launch, launch:time_scale=X or a launch agent folder")
+    return policy, acting_env_kwargs(config)

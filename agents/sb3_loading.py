@@ -159,10 +159,13 @@ def _policy_class(algo: str, name: str, source: str) -> Any:
 def agent_spaces(config: dict[str, Any]) -> tuple[Any, Any]:
     """(observation space, action space) of one sub-env as the agent acts in it: the env in the
     agent's action mode (``ddct_gym.env.observation_space(mode)``, ``ACTION_SPACE``), through its
-    kind's wrapper. A plan agent's are those it trained with in ``PlanBanditVectorEnv``."""
+    kind's wrapper. A plan agent's are those it trained with in ``PlanBanditVectorEnv``; a
+    DDCTLaunch-v0 agent's (``env_id``) those of the launch env, thermal network on."""
     from ddct_gym.env import DDCTShiftVectorEnv
+    from ddct_gym.launch import DDCTLaunchVectorEnv
 
-    venv = DDCTShiftVectorEnv(num_envs=1, **acting_env_kwargs(config))
+    env_class = DDCTLaunchVectorEnv if config.get("env_id") == "DDCTLaunch-v0" else DDCTShiftVectorEnv
+    venv = env_class(num_envs=1, **acting_env_kwargs(config))
     wrap = agent_spec(config).wrapper()
     if wrap is not None:
         venv = wrap(venv)

@@ -2,7 +2,8 @@
 continues or starts the run in its folder (``agents.folder.RunFolder``), validates and
 checkpoints it while it learns, and saves the agent at the end or at an interruption.
 
-The env stack: the native vector env (``gym.make_vec("DDCTShift-v0", ...)``) -> the kind's
+The env stack: the native vector env (``gym.make_vec("DDCTShift-v0", ...)``, or the preset's
+env, ``RunConfig.env_id``) -> the kind's
 wrapper (for the plan kind: the bandit) -> the SB3 adapter
 -> a timer -> SB3's monitor -> normalization.
 
@@ -27,7 +28,7 @@ import gymnasium as gym
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
 import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
-from agents.config import RUNTIME_FLAGS, RunConfig, inputs_of
+from agents.config import RUNTIME_FLAGS, SHIFT_ENV, RunConfig, inputs_of
 from agents.folder import (
     CONFIG_FILE,
     NORMALIZATION_FILE,
@@ -42,6 +43,7 @@ from agents.folder import (
     save_policy,
     save_training_state,
 )
+from agents.launch_validation import LaunchValidation
 from agents.sb3_loading import (
     Normalization,
     acting_env_kwargs,
@@ -209,7 +211,7 @@ def build_model(cfg: RunConfig) -> tuple[Any, Any, EnvTimer]:
     """(SB3 model, its VecNormalize, the env timer) of a run, from fresh weights."""
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    venv = gym.make_vec("DDCTShift-v0", num_envs=cfg.n_envs, **cfg.env_kwargs)
+    venv = gym.make_vec(cfg.env_id, num_envs=cfg.n_envs, **cfg.env_kwargs)
     adapter = SB3VecEnv(cfg.spec.training_env(venv), final_info_keys=(*EPISODE_KEYS, "shift_duration"))
     adapter.seed(cfg.seed)
     timer = EnvTimer(adapter)
@@ -269,7 +271,7 @@ def _resume(cfg: RunConfig, folder: RunFolder, model: Any, vecnorm: Any, curricu
 
 
 def _callbacks(cfg: RunConfig, folder: RunFolder, model: Any, vecnorm: Any, curriculum: Any,
-               validation: Validation, config: dict[str, Any], t0: list[float]) -> list[Any]:
+               validation: Validation | LaunchValidation, config: dict[str, Any], t0: list[float]) -> list[Any]:
     """Validation every ``eval_freq`` steps (recording when it first meets ``COMFORT_FLOOR``),
     the curriculum, and checkpoints every ``checkpoint_freq`` steps."""
     from stable_baselines3.common.callbacks import BaseCallback
@@ -355,7 +357,8 @@ def train(cfg: RunConfig, folder: RunFolder | None = None) -> dict[str, Any]:
     config.update(finished=False, status="running", sessions=[*config.get("sessions", []), session])
     folder.write_config(config)
     model.set_logger(make_logger(folder))
-    validation = Validation(cfg.env_kwargs, cfg.spec.wrapper())
+    validation = Validation(cfg.env_kwargs, cfg.spec.wrapper()) if cfg.env_id == SHIFT_ENV \
+        else LaunchValidation(cfg.env_kwargs)
     t0 = [time.perf_counter()]
     callbacks = _callbacks(cfg, folder, model, vecnorm, curriculum, validation, config, t0)
 

@@ -31,17 +31,17 @@ def sweep_label(scale: float) -> str:
     return f"launch:time_scale={scale:g}"
 
 
-def evaluate_launches(out: Path, policies: dict[str, Callable[[], Any]], loaded: dict[str, list[dict[str, Any]]],
-                      front_scales: list[float], command: str) -> str:
-    """Run every policy (label: a factory of a fresh policy) and, with ``front_scales``, the
-    launch controller's sweep on every launch suite; write the tables, traces and figures into
-    ``out``. Returns the report's text."""
+def evaluate_launches(out: Path, policies: dict[str, Callable[[], tuple[Any, dict[str, Any]]]],
+                      loaded: dict[str, list[dict[str, Any]]], front_scales: list[float], command: str) -> str:
+    """Run every policy (label: a factory of a fresh policy and the env arguments it acts
+    under) and, with ``front_scales``, the launch controller's sweep on every launch suite;
+    write the tables, traces and figures into ``out``. Returns the report's text."""
     from baselines.launch_controller import LaunchController
 
     (out / "traces").mkdir(parents=True, exist_ok=True)
     runs = dict(policies)
-    runs.update({sweep_label(x): (lambda x=x: LaunchController(time_scale=x)) for x in front_scales})
-    results = {(label, suite): launch_rollout(make(), scenarios) for suite, scenarios in loaded.items()
+    runs.update({sweep_label(x): (lambda x=x: (LaunchController(time_scale=x), {})) for x in front_scales})
+    results = {(label, suite): _run(make, scenarios) for suite, scenarios in loaded.items()
                for label, make in runs.items()}
     rows = []
     for (label, suite), result in results.items():
@@ -82,6 +82,11 @@ def evaluate_launches(out: Path, policies: dict[str, Callable[[], Any]], loaded:
     text = "\n".join(lines)
     (out / "report.md").write_text(text)
     return text
+
+
+def _run(make: Callable[[], tuple[Any, dict[str, Any]]], scenarios: list[dict[str, Any]]) -> RolloutResult:
+    policy, env_kwargs = make()
+    return launch_rollout(policy, scenarios, env_kwargs)
 
 
 def front_figure(out: Path, suite: str, results: dict[str, RolloutResult], scales: list[float],

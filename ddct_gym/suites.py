@@ -83,8 +83,9 @@ ROBUST_WIDE_SEED_OFFSET = 200_000  # robust_wide's scenario seeds: disjoint from
 _REALISTIC_GENERATOR_SEED = 14_142_135
 REALISTIC_PER_SHIFT = 20
 REALISTIC_SEED_OFFSET = 400_000
-HOLDOUT_SEED_OFFSETS = {"robust": 100_000, "robust_wide": 300_000, "realistic": 500_000}
+HOLDOUT_SEED_OFFSETS = {"robust": 100_000, "robust_wide": 300_000, "realistic": 500_000, "launch": 700_000}
 HOLDOUT_REALISTIC_PER_SHIFT = 40  # a 400-shift held-out realistic suite
+HOLDOUT_LAUNCHES = 40  # a held-out launch suite: launches of DDCTLaunch-v0's default distribution
 # robust was drawn with static and kinetic friction scaled together: kept so for comparison
 ROBUST_RANDOMIZATION = Randomization(mu_static_ratio=None)
 # Training validates on a realistic draw of its own generator seed (with train.py's validation
@@ -147,6 +148,21 @@ def launch_suite(name: str) -> list[dict[str, Any]]:
                  **({CHAIN_KEY: ABUSE_PAUSE_S} if k else {})} for k in range(ABUSE_LAUNCHES)]
     offset = LAUNCH_SEED_OFFSET + (0 if name == "launch" else 1000)
     return [{**s, "seed": EVAL_SEED_BASE + offset + i} for i, s in enumerate(scen)]
+
+
+def drawn_launches(generator_seed: int, count: int, seed_base: int) -> list[dict[str, Any]]:
+    """``count`` launches of DDCTLaunch-v0's default distribution (grade uniform in 0..20 %, the
+    pedal uniform from the grade's least pedal to 1, the nominal car from the default start
+    temperature), drawn from ``generator_seed`` and written out as ``pedal`` and ``grade``, with
+    scenario seeds from ``seed_base``: a held-out launch suite, or a training run's validation."""
+    from ddct_gym.launch_scenarios import LaunchDistribution
+
+    distribution, nominal, rng = LaunchDistribution(), DDCTParams(), np.random.default_rng(generator_seed)
+    out = []
+    for i in range(count):
+        launch = distribution.draw(rng, nominal)
+        out.append({"pedal": round(launch.pedal, 6), "grade": round(launch.grade, 6), "seed": seed_base + i})
+    return out
 
 
 def is_launch_suite(scenarios: list[dict[str, Any]]) -> bool:
@@ -316,19 +332,21 @@ def save(scenarios: list[dict[str, Any]], path: str | Path) -> None:
 
 def main() -> None:
     """``python -m ddct_gym.suites`` rewrites the shipped suites; ``--holdout FILE
-    [--distribution robust|robust_wide|realistic] [--generator-seed S] [--draws D]`` writes a
-    held-out suite of robust's (default), robust_wide's or realistic's distribution instead."""
+    [--distribution robust|robust_wide|realistic|launch] [--generator-seed S] [--draws D]`` writes a
+    held-out suite of robust's (default), robust_wide's, realistic's or DDCTLaunch-v0's distribution instead."""
     import argparse
 
     parser = argparse.ArgumentParser(description=main.__doc__)
     parser.add_argument("--holdout", type=Path, help="write a held-out randomized suite to this file")
     parser.add_argument("--generator-seed", type=int, default=271_828)
     parser.add_argument("--draws", type=int, default=None,
-                        help="draws per shift and pedal (robust, robust_wide; default 10), or per shift "
-                             f"(realistic; default {HOLDOUT_REALISTIC_PER_SHIFT}): 400 shifts")
+                        help="draws per shift and pedal (robust, robust_wide; default 10), per shift "
+                             f"(realistic; default {HOLDOUT_REALISTIC_PER_SHIFT}: 400 shifts), or launches "
+                             f"(launch; default {HOLDOUT_LAUNCHES})")
     parser.add_argument("--distribution", choices=tuple(HOLDOUT_SEED_OFFSETS), default="robust",
-                        help="the held-out suite's distribution: robust's (default), robust_wide's, or realistic's "
-                             "(pedals uniform, speeds around the schedule, the wide randomization)")
+                        help="the held-out suite's distribution: robust's (default), robust_wide's, realistic's "
+                             "(pedals uniform, speeds around the schedule, the wide randomization), or launch "
+                             "(DDCTLaunch-v0's launches: grade 0..20 %%, pedal from the grade's least, nominal car)")
     parser.add_argument("--shifts", default=",".join(SHIFTS), help="comma-separated shifts (default: all ten)")
     parser.add_argument("--pedals", default=PEDALS_TEXT,
                         help="comma-separated pedals in [0, 1] (default: 0,0.3,0.6,0.9)")
@@ -336,11 +354,14 @@ def main() -> None:
     if args.holdout:
         if args.generator_seed in RESERVED_GENERATOR_SEEDS:
             parser.error("that generator seed draws a shipped randomized suite or the training validation")
-        realistic = args.distribution == "realistic"
+        realistic, launch = args.distribution == "realistic", args.distribution == "launch"
         if args.draws is None:
-            args.draws = HOLDOUT_REALISTIC_PER_SHIFT if realistic else 10
-        if realistic and args.pedals != PEDALS_TEXT:
-            parser.error("--pedals applies to the grid suites (robust, robust_wide); realistic draws its pedals")
+            args.draws = HOLDOUT_LAUNCHES if launch else HOLDOUT_REALISTIC_PER_SHIFT if realistic else 10
+        if (realistic or launch) and args.pedals != PEDALS_TEXT:
+            parser.error(f"--pedals applies to the grid suites (robust, robust_wide); {args.distribution} draws its "
+                         "pedals")
+        if launch and args.shifts != ",".join(SHIFTS):
+            parser.error("--shifts does not apply to --distribution launch")
         if args.draws < 1:
             parser.error(f"--draws must be >= 1, got {args.draws}")
         shifts = tuple(x.strip() for x in args.shifts.split(","))
@@ -353,7 +374,9 @@ def main() -> None:
         if not all(0.0 <= p <= 1.0 for p in pedals):
             parser.error(f"--pedals must lie in [0, 1], got {args.pedals}")
         offset = HOLDOUT_SEED_OFFSETS[args.distribution]
-        if realistic:
+        if launch:
+            scenarios = drawn_launches(args.generator_seed, args.draws, EVAL_SEED_BASE + offset)
+        elif realistic:
             scenarios = drawn(REALISTIC, args.generator_seed, args.draws, EVAL_SEED_BASE + offset, shifts)
         else:
             rnd = Randomization.wide() if args.distribution == "robust_wide" else ROBUST_RANDOMIZATION

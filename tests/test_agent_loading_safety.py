@@ -311,7 +311,7 @@ def test_unparsable_yaml_names_the_file(tmp_path):
     with pytest.raises(ValueError, match=re.escape(f"{path}: not valid YAML")):
         agent_config.load_hyperparams(args)
     path.write_text("Other-v0: {}\n")
-    with pytest.raises(ValueError, match="needs a 'DDCTShift-v0:' mapping"):
+    with pytest.raises(ValueError, match="needs one mapping of hyperparameters named by its env, 'DDCTShift-v0:' or"):
         agent_config.load_hyperparams(args)
 
 

@@ -178,3 +178,19 @@ def test_abuse_chain_starts_each_launch_from_the_last_ones_heat() -> None:
         assert start[k] == pytest.approx(max(expected[0], expected[2]), abs=1e-6)
     assert np.all(np.diff(result.metrics["end_bulk_temp"]) > 0.5)  # the bulk heats launch by launch
     assert np.all(np.diff(result.metrics["peak_temp"]) > 0)  # ... and so does the interface
+
+
+def test_a_held_out_launch_suite_is_drawn_from_its_own_seed(tmp_path):
+    import subprocess
+    import sys
+
+    path = tmp_path / "holdout.json"
+    subprocess.run([sys.executable, "-m", "ddct_gym.suites", "--holdout", str(path), "--distribution", "launch",
+                    "--generator-seed", "7", "--draws", "12"], check=True, capture_output=True)
+    held = suites.load(str(path))
+    assert len(held) == 12 and suites.is_launch_suite(held)
+    assert held == suites.drawn_launches(7, 12, suites.EVAL_SEED_BASE + suites.HOLDOUT_SEED_OFFSETS["launch"])
+    grades = np.tan([s["grade"] for s in held]) * 100.0
+    assert grades.min() >= 0.0 and grades.max() <= 20.0 and np.ptp(grades) > 5.0
+    assert all(s["pedal"] >= least_pedal(s["grade"]) - 1e-5 for s in held)  # to the written rounding
+    assert {s["seed"] for s in held}.isdisjoint(s["seed"] for s in suites.load("launch"))

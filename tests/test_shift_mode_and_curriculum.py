@@ -295,7 +295,7 @@ def test_a_ramped_comfort_stage_moves_the_weights_from_the_learning_to_the_comfo
 def _preset_weights() -> list[tuple[str, RewardWeights]]:
     out = []
     for path in sorted(HYPERPARAMS.glob("*.yml")):
-        hp = yaml.safe_load(path.read_text())["DDCTShift-v0"]
+        hp = next(iter(yaml.safe_load(path.read_text()).values()))  # the one section, named by its env
         base = RewardWeights(**hp.get("env_kwargs", {}).get("reward_weights", {}))
         out.append((path.name, base))
         if "comfort_reward_weights" in hp:

@@ -573,3 +573,43 @@ def test_a_resumed_run_goes_on_with_its_comfort_ramp_where_it_was(tmp_path):
     state = folder.read_training_state(out / "training_state.pth")
     assert state["extra"] == {"curriculum_stage": 1, "curriculum_stage_start": 0}
     assert state["num_timesteps"] == 1024
+
+
+def test_the_launch_preset_trains_on_ddctlaunch_with_launch_arguments(tmp_path):
+    """The preset's section names its env: a launch run builds DDCTLaunch-v0 with its own
+    arguments, writes env_id into config.json and reads it back; shift flags are refused."""
+    cfg = agent_config.RunConfig.build(agent_config.parse_args(["--preset", "launch", "--out", str(tmp_path / "a")]))
+    assert cfg.env_id == "DDCTLaunch-v0" and cfg.curriculum is None
+    assert set(cfg.env_kwargs) == {"pedal_range", "randomize", "action_mode", "reward_weights"}
+    assert cfg.reward_weights.temperature > 0 and cfg.env_kwargs["action_mode"] == "shift"
+    data = cfg.to_json()
+    assert data["env_id"] == "DDCTLaunch-v0" and "shifts" not in data["env_kwargs"]
+    again = agent_config.RunConfig.from_json(json.loads(json.dumps(data)))
+    assert again.env_id == cfg.env_id and again.differences(cfg) == []
+    shift = agent_config.RunConfig.build(agent_config.parse_args(["--out", str(tmp_path / "b")]))
+    assert shift.env_id == "DDCTShift-v0" and "env_id" not in shift.to_json()
+    for flags in (["--shifts", "1-2"], ["--power-off-share", "0.2"], ["--replay-hard", "0.1"]):
+        with pytest.raises(ValueError, match="shapes DDCTShift-v0's shifts"):
+            agent_config.RunConfig.build(agent_config.parse_args(["--preset", "launch", *flags,
+                                                                  "--out", str(tmp_path / "c")]))
+
+
+@pytest.mark.slow
+def test_launch_smoke_run_is_a_launch_agent(tmp_path):
+    from agents.policies import launch_agent
+
+    out = tmp_path / "launch"
+    train.main(["--preset", "launch", "--total-timesteps", "1024", "--n-envs", "8", "--eval-freq", "1024",
+                "--checkpoint-freq", "0", "--out", str(out), "--no-progress-bar", "--torch-threads", "1"])
+    config = json.loads((out / "config.json").read_text())
+    assert config["finished"] and config["env_id"] == "DDCTLaunch-v0" and "below_front" in config["validation"]
+    policy, env_kwargs = launch_agent(str(out))
+    assert env_kwargs == {"action_mode": "shift"}
+    assert policy.model.observation_space.shape == (23,)  # the shift frame with the temperature estimates
+
+
+def test_launch_suites_refuse_a_shift_agent():
+    from agents.policies import launch_agent
+
+    with pytest.raises(ValueError, match="is not a DDCTLaunch-v0 agent"):
+        launch_agent(str(agent_config.Path(__file__).parents[1] / "agents" / "pretrained" / "ppo_scratch"))
