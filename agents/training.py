@@ -146,7 +146,8 @@ def init_source(folder: Path, cfg: RunConfig) -> tuple[dict[str, Any], Normaliza
         pairs = (("agent kind", config["agent"], cfg.spec.kind), ("action_mode", mode, action_mode))
         differ = [f"{what} {theirs!r} (this run: {mine!r})" for what, theirs, mine in pairs if theirs != mine]
         if not differ:
-            run = {"algo": cfg.algo, **cfg.spec.to_config(), "env_kwargs": {"action_mode": action_mode}}
+            run = {"algo": cfg.algo, **cfg.spec.to_config(), "env_kwargs": {"action_mode": action_mode},
+                   "env_id": cfg.env_id}
             theirs_space, mine_space = agent_spaces(config)[0], agent_spaces(run)[0]
             if theirs_space != mine_space:
                 differ.append(f"observations {theirs_space} (this run: {mine_space})")
