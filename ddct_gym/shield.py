@@ -117,10 +117,16 @@ def shield_argument(value: object) -> Shield | None:
     raise ValueError(f"shield must be True, False, None, a Shield or a dict of its fields, got {value!r}")
 
 
+def _pair_sum(x: np.ndarray) -> np.ndarray:
+    """``x.sum(axis=1)`` of an (M, 2) array, bit for bit, without the slow short-axis reduction."""
+    return x[:, 0] + x[:, 1]
+
+
 def tie_up_excess(capacity: np.ndarray, torque: np.ndarray) -> np.ndarray:
     """``min(C_1, C_2, C_1 + C_2 - |T|)`` (N m) of capacities (..., 2) and torques (...): the
     torque both clutches carry at once beyond the handover's need. Nondecreasing in each capacity."""
-    return np.minimum(capacity.min(axis=-1), capacity.sum(axis=-1) - np.abs(torque))
+    c1, c2 = capacity[..., 0], capacity[..., 1]
+    return np.minimum(np.minimum(c1, c2), (c1 + c2) - np.abs(torque))
 
 
 def tie_up_margin(cfg: Shield, torque: np.ndarray) -> np.ndarray:
@@ -131,10 +137,10 @@ def tie_up_margin(cfg: Shield, torque: np.ndarray) -> np.ndarray:
 def _level(p: np.ndarray, q: np.ndarray, weight: np.ndarray, budget: np.ndarray) -> np.ndarray:
     """The highest level ``l`` in [0, max q] with ``sum_k weight_k max(p_k, min(q_k, l)) <= budget``
     per row (rows (M, 2)), by bisection; rows whose floor ``sum weight p`` exceeds the budget get 0."""
-    lo, hi = np.zeros(len(q)), q.max(axis=1)
+    lo, hi = np.zeros(len(q)), np.maximum(q[:, 0], q[:, 1])
     for _ in range(40):  # 2^-40 of the force range: far below a newton
         mid = 0.5 * (lo + hi)
-        ok = (weight * np.maximum(p, np.minimum(q, mid[:, None]))).sum(axis=1) <= budget
+        ok = _pair_sum(weight * np.maximum(p, np.minimum(q, mid[:, None]))) <= budget
         lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
     return lo
 
@@ -159,9 +165,12 @@ def _throttle_for(model: NominalModel, omega: np.ndarray, need: np.ndarray, e: f
     return model.engine.throttle_for_torque(omega, nominal)
 
 
+Step = tuple[np.ndarray, np.ndarray, np.ndarray]  # rows, their projected forces (M, 2), N, and throttles (M,)
+
+
 def _stall(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr: np.ndarray,
-           active: np.ndarray) -> None:
-    """The stall barrier, in place on ``q`` and ``thr``; marks the rows it changed in ``active``."""
+           torque: np.ndarray) -> Step | None:
+    """The stall barrier on commands ``q``, ``thr`` (nominal engine torque ``torque``, N m)."""
     omega = m.omega_e
     floor = m.stall + cfg.stall_margin_rpm * RPM_TO_RAD_S
     least = -model.inertia * (omega - floor) / cfg.barrier_time_s  # N m: the lowest net torque allowed
@@ -173,20 +182,22 @@ def _stall(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr: np
     drags = m.omega_disc + 2.0 * cfg.barrier_time_s * rate < floor[:, None]
     weight = cfg.friction_uncertainty * model.torque_per_newton * drags
     e = cfg.engine_uncertainty
-    load = (weight * np.maximum(m.force, q)).sum(axis=1)
-    engine_nominal = model.engine.torque(omega, thr)
-    engine = _engine_low(engine_nominal, e)
+    load = _pair_sum(weight * np.maximum(m.force, q))
+    engine = _engine_low(torque, e)
+    near = np.flatnonzero(engine - load < least)
+    if near.size == 0:
+        return None
     # A clutch locked to a disc above the floor holds the engine there while even its lowest
     # plausible capacity carries the engine torque and the other clutch's drag.
-    held_by = m.locked & ~drags & (
-        model.torque_per_newton * np.minimum(m.force, q) / cfg.friction_uncertainty
-        >= (load + (1.0 + e) * np.abs(engine_nominal))[:, None])
-    rows = np.flatnonzero((engine - load < least) & ~held_by.any(axis=1))
+    held_by = m.locked[near] & ~drags[near] & (
+        model.torque_per_newton * np.minimum(m.force[near], q[near]) / cfg.friction_uncertainty
+        >= (load[near] + (1.0 + e) * np.abs(torque[near]))[:, None])
+    rows = near[~(held_by[:, 0] | held_by[:, 1])]
     if rows.size == 0:
-        return
+        return None
     scale = np.array([model.force_max, model.force_max])
     w, p, o, lst = weight[rows], m.force[rows], omega[rows], least[rows]
-    floor_load = (w * p).sum(axis=1)
+    floor_load = _pair_sum(w * p)
     # A: open the dragging clutches at this throttle
     q_open = _cap(q, rows, w > 0, m.force, weight, engine[rows] - lst)
     open_ok = floor_load <= engine[rows] - lst
@@ -202,13 +213,12 @@ def _stall(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr: np
     use_raise = raise_ok & ~use_open
     new_q = np.where(use_open[:, None], q_open, np.where(use_raise[:, None], q[rows], q_both))
     new_thr = np.where(use_open, thr[rows], np.where(use_raise, thr_raise, 1.0))
-    q[rows], thr[rows] = new_q, new_thr
-    active[rows] |= True
+    return rows, new_q, new_thr
 
 
 def _over_rev(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr: np.ndarray,
-              active: np.ndarray) -> None:
-    """The over-rev barrier, in place on ``q`` and ``thr``; marks the rows it changed."""
+              torque: np.ndarray) -> Step | None:
+    """The over-rev barrier on commands ``q``, ``thr`` (nominal engine torque ``torque``, N m)."""
     omega = m.omega_e
     ceiling = m.overrev - cfg.overrev_margin_rpm * RPM_TO_RAD_S
     most = model.inertia * (ceiling - omega) / cfg.barrier_time_s  # N m: the highest net torque allowed
@@ -216,12 +226,11 @@ def _over_rev(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr:
     pushes = (m.omega_disc > ceiling[:, None]) & (m.omega_disc > omega[:, None])
     weight = cfg.friction_uncertainty * model.torque_per_newton * pushes
     e = cfg.engine_uncertainty
-    push = (weight * np.maximum(m.force, q)).sum(axis=1)
-    engine = model.engine.torque(omega, thr)
-    engine_high = engine + e * np.abs(engine)
+    push = _pair_sum(weight * np.maximum(m.force, q))
+    engine_high = torque + e * np.abs(torque)
     rows = np.flatnonzero(engine_high + push > most)
     if rows.size == 0:
-        return
+        return None
     scale = np.array([model.force_max, model.force_max])
     o, mst = omega[rows], most[rows]
     closed = model.engine.torque(o, np.zeros_like(o))
@@ -234,47 +243,45 @@ def _over_rev(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr:
     d_cut = thr[rows] - thr_cut
     # B: open the pushing clutches at this throttle
     q_open = _cap(q, rows, weight[rows] > 0, m.force, weight, mst - engine_high[rows])
-    open_ok = (weight[rows] * m.force[rows]).sum(axis=1) <= mst - engine_high[rows]
+    open_ok = _pair_sum(weight[rows] * m.force[rows]) <= mst - engine_high[rows]
     d_open = np.linalg.norm((q[rows] - q_open) / scale, axis=1)
     use_cut = cut_ok & (~open_ok | (d_cut <= d_open))
     use_open = open_ok & ~use_cut
     q_both = _cap(q, rows, weight[rows] > 0, m.force, weight, mst - closed_high)
-    q[rows] = np.where(use_cut[:, None], q[rows], np.where(use_open[:, None], q_open, q_both))
-    thr[rows] = np.where(use_open, thr[rows], np.where(use_cut, thr_cut, 0.0))
-    active[rows] |= True
+    new_q = np.where(use_cut[:, None], q[rows], np.where(use_open[:, None], q_open, q_both))
+    new_thr = np.where(use_open, thr[rows], np.where(use_cut, thr_cut, 0.0))
+    return rows, new_q, new_thr
 
 
 def _hot_mode(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr: np.ndarray,
-              active: np.ndarray) -> None:
-    """The hot mode, in place on ``q`` and ``thr``; marks the rows it changed."""
+              torque: np.ndarray) -> Step | None:
+    """The hot mode on commands ``q``, ``thr``."""
     if m.temp_c is None:
-        return
+        return None
     hot = (m.temp_c >= cfg.hot_mode_c) & ~m.locked
-    rows = np.flatnonzero(hot.any(axis=1))
+    rows = np.flatnonzero(hot[:, 0] | hot[:, 1])
     if rows.size == 0:
-        return
+        return None
     on = m.oncoming[rows]
     off = 1 - on
     r = np.arange(rows.size)
     hot_on = hot[rows, on]
-    sub = q[rows]
-    sub[r, on] = np.where(hot_on, model.force_max, sub[r, on])
-    sub[r, off] = 0.0  # a hot oncoming clutch finishes alone; a hot off-going one opens
-    q[rows] = sub
-    thr[rows] = 0.0
-    active[rows] |= True
+    new_q = q[rows]
+    new_q[r, on] = np.where(hot_on, model.force_max, new_q[r, on])
+    new_q[r, off] = 0.0  # a hot oncoming clutch finishes alone; a hot off-going one opens
+    return rows, new_q, np.zeros(rows.size)
 
 
 def _tie_up(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr: np.ndarray,
-            active: np.ndarray) -> None:
-    """The tie-up bound at the upper forces ``max(P, Q)``, in place on ``q``; marks changed rows."""
+            torque: np.ndarray) -> Step | None:
+    """The tie-up bound at the upper forces ``max(P, Q)`` on commands ``q`` (nominal engine
+    torque ``torque``, N m); the throttle only where forces tied up already come down."""
     c = model.torque_per_newton
-    torque = model.engine.torque(m.omega_e, thr)
     margin = tie_up_margin(cfg, torque)
     upper = np.maximum(m.force, q) * c
     rows = np.flatnonzero(tie_up_excess(upper, torque) > margin)
     if rows.size == 0:
-        return
+        return None
     scale = model.force_max
     p, qr, mg, t = m.force[rows], q[rows], margin[rows], np.abs(torque[rows])
     cand, cost = [], []
@@ -282,12 +289,12 @@ def _tie_up(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr: n
         qk = qr.copy()
         qk[:, k] = np.minimum(qk[:, k], mg / c[k])
         cand.append(qk)
-        cost.append(np.where(p[:, k] * c[k] <= mg, np.abs(qr - qk).sum(axis=1) / scale, np.inf))
+        cost.append(np.where(p[:, k] * c[k] <= mg, _pair_sum(np.abs(qr - qk)) / scale, np.inf))
     both = np.ones_like(qr, dtype=bool)
     weight = np.broadcast_to(c, q.shape)
     q_sum = _cap(q, rows, both, m.force, weight, t + mg)  # both down to the handover's need
     cand.append(q_sum)
-    cost.append(np.where((p * c).sum(axis=1) <= t + mg, np.linalg.norm((qr - q_sum) / scale, axis=1), np.inf))
+    cost.append(np.where(_pair_sum(p * c) <= t + mg, np.linalg.norm((qr - q_sum) / scale, axis=1), np.inf))
     costs = np.stack(cost)
     chosen = np.stack(cand)[costs.argmin(axis=0), np.arange(rows.size)]
     # Tied up already at the step's start (the torque estimate fell below what the applied forces
@@ -295,13 +302,47 @@ def _tie_up(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr: n
     # actuators go, and the engine torque held up to what the forces still carry meanwhile.
     stuck = ~np.isfinite(costs.min(axis=0))
     fallback = np.minimum(_cap(q, rows, both, np.zeros_like(q), weight, t + mg), p)  # no force rises
-    q[rows] = np.where(stuck[:, None], fallback, chosen)
-    active[rows] |= True
+    new_q = np.where(stuck[:, None], fallback, chosen)
+    new_thr = thr[rows]
     if stuck.any():
-        held = rows[stuck]
-        upper_sum = (np.maximum(m.force[held], q[held]) * c).sum(axis=1)
+        upper_sum = _pair_sum(np.maximum(p[stuck], new_q[stuck]) * c)
         need = (upper_sum - cfg.tie_up_margin_nm) / (1.0 + cfg.tie_up_margin_share)
-        thr[held] = np.maximum(thr[held], model.engine.throttle_for_torque(m.omega_e[held], need))
+        new_thr[stuck] = np.maximum(new_thr[stuck], model.engine.throttle_for_torque(m.omega_e[rows[stuck]], need))
+    return rows, new_q, new_thr
+
+
+def _rows_of(m: Measured, rows: np.ndarray) -> Measured:
+    """The measurements of sub-envs ``rows`` alone."""
+    return Measured(**{f.name: None if getattr(m, f.name) is None else getattr(m, f.name)[rows]
+                       for f in fields(Measured)})
+
+
+class _Commands:
+    """The commands under projection, the nominal engine torque at their throttle (kept current
+    on the rows a part changes, since every part but the hot mode reads it) and the reason bits."""
+
+    def __init__(self, model: NominalModel, omega_e: np.ndarray, force: np.ndarray, throttle: np.ndarray) -> None:
+        self.model, self.omega_e = model, omega_e
+        self.q, self.thr = np.array(force, dtype=float), np.array(throttle, dtype=float)
+        self.torque = model.engine.torque(omega_e, self.thr)
+        self.reason = np.zeros(len(self.thr), dtype=np.int64)
+
+    def apply(self, bit: int, step: Step | None, among: np.ndarray | None = None) -> np.ndarray:
+        """Write a part's ``step`` (its rows counted within ``among``, if given); returns the rows."""
+        if step is None:
+            return np.zeros(0, dtype=np.intp)
+        rows, new_q, new_thr = step
+        if among is not None:
+            rows = among[rows]
+        q, thr = self.q, self.thr
+        moved = new_thr != thr[rows]
+        changed = (new_q[:, 0] != q[rows, 0]) | (new_q[:, 1] != q[rows, 1]) | moved
+        q[rows], thr[rows] = new_q, new_thr
+        self.reason[rows[changed]] |= bit
+        if moved.any():
+            at = rows[moved]
+            self.torque[at] = self.model.engine.torque(self.omega_e[at], thr[at])
+        return rows
 
 
 def project(cfg: Shield, model: NominalModel, m: Measured, force: np.ndarray, throttle: np.ndarray
@@ -314,16 +355,23 @@ def project(cfg: Shield, model: NominalModel, m: Measured, force: np.ndarray, th
     mode, then stall and over-rev (they override the hot mode), then tie-up (which opens
     clutches, and may hold the throttle up while lagging forces come down), then over-rev again
     (which the held throttle must not break)."""
-    q, thr = np.array(force, dtype=float), np.array(throttle, dtype=float)
-    reason = np.zeros(len(thr), dtype=np.int64)
-    parts = ((OVER_TEMP, _hot_mode), (STALL, _stall), (OVER_REV, _over_rev), (TIE_UP, _tie_up), (OVER_REV, _over_rev))
-    for bit, part in parts:
-        hit = np.zeros(len(thr), dtype=bool)
-        before_q, before_t = q.copy(), thr.copy()
-        part(cfg, model, m, q, thr, hit)
-        changed = hit & ((q != before_q).any(axis=1) | (thr != before_t))
-        reason |= changed * bit
-    delta = np.sqrt((((q - force) / model.force_max) ** 2).sum(axis=1) + (thr - throttle) ** 2)
+    force, throttle = np.asarray(force), np.asarray(throttle)
+    cmd = _Commands(model, m.omega_e, force, throttle)
+    for bit, part in ((OVER_TEMP, _hot_mode), (STALL, _stall)):
+        cmd.apply(bit, part(cfg, model, m, cmd.q, cmd.thr, cmd.torque))
+    checked = cmd.apply(OVER_REV, _over_rev(cfg, model, m, cmd.q, cmd.thr, cmd.torque))
+    tied = cmd.apply(TIE_UP, _tie_up(cfg, model, m, cmd.q, cmd.thr, cmd.torque))
+    # Over-rev again: its bound holds already on every row neither it nor tie-up wrote.
+    again = tied if checked.size == 0 else checked if tied.size == 0 else np.union1d(checked, tied)
+    if again.size:
+        cmd.apply(OVER_REV, _over_rev(cfg, model, _rows_of(m, again), cmd.q[again], cmd.thr[again],
+                                      cmd.torque[again]), again)
+    q, thr, reason = cmd.q, cmd.thr, cmd.reason
+    delta = np.zeros(len(thr))
+    acted = np.flatnonzero(reason)
+    if acted.size:
+        step = (q[acted] - force[acted]) / model.force_max
+        delta[acted] = np.sqrt(_pair_sum(step ** 2) + (thr[acted] - throttle[acted]) ** 2)
     return q, thr, reason, delta
 
 

@@ -130,6 +130,42 @@ def test_a_disc_slowing_toward_the_floor_drags_the_engine_before_it_gets_there()
     assert slowing[2][0] & 2 and slowing[0][0, 0] < command[0, 0]  # the stall bit: the clutch opens
 
 
+def test_each_row_is_projected_as_if_alone(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The vectorized projection decides every sub-env from its own measurements alone (the
+    cheap path skips rows that cannot bind): a batch, its shuffled halves and single rows give
+    the same commands, reasons and deltas to the bit, also where the shield acts on most rows."""
+    import copy
+    from dataclasses import fields
+
+    import ddct_gym.env
+    from ddct_gym.shield import Measured, project
+
+    seen: list[tuple[Measured, np.ndarray, np.ndarray]] = []
+
+    def record(cfg: Shield, model: Any, m: Measured, force: np.ndarray, throttle: np.ndarray) -> Any:
+        seen.append((copy.deepcopy(m), force.copy(), throttle.copy()))
+        return project(cfg, model, m, force, throttle)
+
+    monkeypatch.setattr(ddct_gym.env, "shield_project", record)
+    env = DDCTShiftVectorEnv(num_envs=64, randomize="wide", shield=True)
+    rng = np.random.default_rng(5)
+    env.reset(seed=5)
+    for k in range(60):
+        env.step(_actions(KINDS[k % len(KINDS)], rng, 64, k))
+    acted = 0
+    for m, force, throttle in seen:
+        whole = project(env.core.shield, env.core._shield_model, m, force, throttle)
+        acted += int((whole[2] != 0).sum())
+        order = rng.permutation(64)
+        for part in (order[:32], order[32:], order[:1]):
+            alone = Measured(**{f.name: None if getattr(m, f.name) is None else getattr(m, f.name)[part]
+                                for f in fields(Measured)})
+            got = project(env.core.shield, env.core._shield_model, alone, force[part], throttle[part])
+            for g, w in zip(got, whole, strict=True):
+                assert g.dtype == w.dtype and np.array_equal(g, w[part])
+    assert acted > 64 * 60 // 4  # the shield acted on a good share of these rows
+
+
 def test_adversarial_actions_fail_without_the_shield_and_not_with_it() -> None:
     """The adversarial sequences are real threats: unshielded they stall engines and tie the
     clutches up; shielded, neither."""
