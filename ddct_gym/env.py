@@ -1009,7 +1009,7 @@ class ShiftCore:
         self._shield_reason = np.zeros(n, dtype=np.int64)
         self._shield_delta = np.zeros(n)
         self._shield_count = np.zeros(n, dtype=np.int64)  # steps the shield changed, this episode
-        self._shield_prev_discs = np.zeros((n, 2))  # rad/s: the disc speeds the last step started at
+        self._shield_prev_speeds = np.zeros((n, 3))  # rad/s: engine and disc speeds the last step started at
         self._shield_fresh = np.ones(n, dtype=bool)  # a shift's first step: no speed change measured yet
         if self.reward_weights.shield and self.shield is None:
             raise ValueError("reward_weights.shield charges the shield's projection distance: it needs shield=True")
@@ -1021,12 +1021,13 @@ class ShiftCore:
         """Project this step's commands onto the shield's invariants, in place, and count."""
         dl, col = self.driveline, self._col
         discs = self._discs
-        rate = np.where(self._shield_fresh[:, None], 0.0, (discs - self._shield_prev_discs) / CONTROL_DT)
-        self._shield_prev_discs[:] = discs
+        speeds = np.concatenate((col["omega_e"][:, None], discs), axis=1)
+        rate = np.where(self._shield_fresh[:, None], 0.0, (speeds - self._shield_prev_speeds) / CONTROL_DT)
+        self._shield_prev_speeds[:] = speeds
         self._shield_fresh[:] = False
         seen = ShieldMeasured(col["omega_e"], discs, dl.force, dl.lock[:, None] == _CLUTCHES, self._stall,
                               self._overrev, self.new_clutch - 1,
-                              None if self.estimate is None else self.estimate.interface_c, rate)
+                              None if self.estimate is None else self.estimate.interface_c, rate[:, 1:], rate[:, 0])
         force, throttle, self._shield_reason, self._shield_delta = shield_project(
             self.shield, self._shield_model, seen, self._cmd_force, self._cmd_throttle)
         self._cmd_force[:] = force

@@ -58,6 +58,8 @@ class Shield:
     friction_uncertainty: float = 1.65  # true clutch capacity over the nominal kinetic one, at most
     engine_uncertainty: float = 0.1  # relative error of the engine map's torque, at most
     hot_mode_c: float = 300.0  # C: interface temperature estimate that starts the hot mode
+    tie_up_lead_s: float = 0.05  # s: how far ahead along the engine speed's change the tie-up bound looks
+    tie_up_reserve_nm: float = 2.0  # N m: the projection keeps the excess this far below the bound
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -65,9 +67,10 @@ class Shield:
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"Shield.{f.name} must be finite and >= 0, got {getattr(self, f.name)!r}")
             object.__setattr__(self, f.name, value)
-        if self.barrier_time_s <= 0 or self.friction_uncertainty < 1 or self.engine_uncertainty >= 1:
-            raise ValueError("Shield: barrier_time_s must be > 0, friction_uncertainty >= 1 and "
-                             "engine_uncertainty < 1")
+        if (self.barrier_time_s <= 0 or self.friction_uncertainty < 1 or self.engine_uncertainty >= 1
+                or self.tie_up_reserve_nm >= self.tie_up_margin_nm):
+            raise ValueError("Shield: barrier_time_s must be > 0, friction_uncertainty >= 1, "
+                             "engine_uncertainty < 1 and tie_up_reserve_nm < tie_up_margin_nm")
 
 
 @dataclass
@@ -86,7 +89,8 @@ class Measured:
     """The control unit's view at the step's start, per sub-env: engine speed (N,), disc speeds
     (N, 2), rad/s; applied forces (N, 2), N; locked clutches (N, 2) bool; speed limits (N,),
     rad/s; oncoming clutch column (N,) 0 or 1; interface temperature estimates (N, 2), C, or None;
-    the disc speeds' change over the last step (N, 2), rad/s^2 (0 at a shift's first step)."""
+    the disc speeds' and the engine speed's change over the last step (N, 2) and (N,), rad/s^2
+    (0 at a shift's first step)."""
 
     omega_e: np.ndarray
     omega_disc: np.ndarray
@@ -97,6 +101,7 @@ class Measured:
     oncoming: np.ndarray
     temp_c: np.ndarray | None
     omega_disc_rate: np.ndarray | None = None
+    omega_e_rate: np.ndarray | None = None
 
 
 def shield_argument(value: object) -> Shield | None:
@@ -272,43 +277,66 @@ def _hot_mode(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr:
     return rows, new_q, np.zeros(rows.size)
 
 
+def _speed_ahead(cfg: Shield, m: Measured) -> np.ndarray | None:
+    """The engine speed (rad/s) ``tie_up_lead_s`` ahead at its measured change (None: unmeasured)."""
+    if m.omega_e_rate is None or not cfg.tie_up_lead_s:
+        return None
+    return m.omega_e + cfg.tie_up_lead_s * m.omega_e_rate
+
+
 def _tie_up(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr: np.ndarray,
             torque: np.ndarray) -> Step | None:
     """The tie-up bound at the upper forces ``max(P, Q)`` on commands ``q`` (nominal engine
     torque ``torque``, N m); the throttle only where forces tied up already come down."""
     c = model.torque_per_newton
-    margin = tie_up_margin(cfg, torque)
+    ahead = _speed_ahead(cfg, m)
+    if ahead is not None:  # the smaller torque magnitude over the lead: the tighter bound
+        torque_ahead = model.engine.torque(ahead, thr)
+        torque = np.where(torque * torque_ahead > 0, np.minimum(np.abs(torque), np.abs(torque_ahead)), 0.0)
+    aim = tie_up_margin(cfg, torque) - cfg.tie_up_reserve_nm  # the reserve covers what the lead misses
     upper = np.maximum(m.force, q) * c
-    rows = np.flatnonzero(tie_up_excess(upper, torque) > margin)
+    rows = np.flatnonzero(tie_up_excess(upper, torque) > aim)
     if rows.size == 0:
         return None
     scale = model.force_max
-    p, qr, mg, t = m.force[rows], q[rows], margin[rows], np.abs(torque[rows])
+    p, qr, mg, t = m.force[rows], q[rows], aim[rows], np.abs(torque[rows])
     cand, cost = [], []
     for k in (0, 1):  # lower clutch k to the margin alone
         qk = qr.copy()
         qk[:, k] = np.minimum(qk[:, k], mg / c[k])
         cand.append(qk)
-        cost.append(np.where(p[:, k] * c[k] <= mg, _pair_sum(np.abs(qr - qk)) / scale, np.inf))
+        cost.append(_pair_sum(np.abs(qr - qk)) / scale)
     both = np.ones_like(qr, dtype=bool)
     weight = np.broadcast_to(c, q.shape)
-    q_sum = _cap(q, rows, both, m.force, weight, t + mg)  # both down to the handover's need
-    cand.append(q_sum)
-    cost.append(np.where(_pair_sum(p * c) <= t + mg, np.linalg.norm((qr - q_sum) / scale, axis=1), np.inf))
+    for floor in (m.force, np.zeros_like(q)):  # both down to the handover's need
+        cand.append(_cap(q, rows, both, floor, weight, t + mg))
+        cost.append(np.linalg.norm((qr - cand[-1]) / scale, axis=1))
+    reachable = np.stack([p[:, 0] * c[0] <= mg, p[:, 1] * c[1] <= mg, _pair_sum(p * c) <= t + mg])
     costs = np.stack(cost)
-    chosen = np.stack(cand)[costs.argmin(axis=0), np.arange(rows.size)]
-    # Tied up already at the step's start (the torque estimate fell below what the applied forces
-    # need): the command alone within the bound, so that the forces head out as fast as the
-    # actuators go, and the engine torque held up to what the forces still carry meanwhile.
-    stuck = ~np.isfinite(costs.min(axis=0))
-    fallback = np.minimum(_cap(q, rows, both, np.zeros_like(q), weight, t + mg), p)  # no force rises
-    new_q = np.where(stuck[:, None], fallback, chosen)
+    chosen = np.stack(cand[:3])[np.where(reachable, costs[:3], np.inf).argmin(axis=0), np.arange(rows.size)]
+    # Tied up already at the step's start (the applied forces above what the bound allows): the
+    # nearest command that alone keeps the bound, so that the forces head out as fast as the
+    # actuators go (none rises), and the engine torque held up to what they still carry meanwhile.
+    stuck = ~reachable.any(axis=0)
+    alone = np.stack((cand[0], cand[1], cand[3]))[costs[[0, 1, 3]].argmin(axis=0), np.arange(rows.size)]
+    new_q = np.where(stuck[:, None], np.minimum(alone, p), chosen)
     new_thr = thr[rows]
     if stuck.any():
-        upper_sum = _pair_sum(np.maximum(p[stuck], new_q[stuck]) * c)
-        need = (upper_sum - cfg.tie_up_margin_nm) / (1.0 + cfg.tie_up_margin_share)
-        new_thr[stuck] = np.maximum(new_thr[stuck], model.engine.throttle_for_torque(m.omega_e[rows[stuck]], need))
+        held = rows[stuck]
+        need = _torque_to_hold(cfg, np.maximum(p[stuck], new_q[stuck]) * c)
+        for omega in (m.omega_e, ahead) if ahead is not None else (m.omega_e,):
+            new_thr[stuck] = np.maximum(new_thr[stuck], model.engine.throttle_for_torque(omega[held], need))
     return rows, new_q, new_thr
+
+
+def _torque_to_hold(cfg: Shield, capacity: np.ndarray) -> np.ndarray:
+    """The least engine torque (N m) at which capacities (M, 2) keep the bound less the reserve:
+    the handover's need then takes the sum's share, or the margin grows over the smaller one."""
+    m0 = cfg.tie_up_margin_nm - cfg.tie_up_reserve_nm
+    by_sum = (_pair_sum(capacity) - m0) / (1.0 + cfg.tie_up_margin_share)
+    if not cfg.tie_up_margin_share:
+        return by_sum
+    return np.minimum(by_sum, (np.minimum(capacity[:, 0], capacity[:, 1]) - m0) / cfg.tie_up_margin_share)
 
 
 def _rows_of(m: Measured, rows: np.ndarray) -> Measured:

@@ -19,9 +19,6 @@ from ddct_gym.rollout import rollout, summarize
 from ddct_gym.shield import REASONS, Shield, reason_names, tie_up_excess, tie_up_margin
 
 KINDS = ("uniform", "bang-bang", "tie-up", "stall", "flare")
-# N m: where lagging forces are still tied up when the torque estimate falls and even the full
-# throttle cannot hold the torque up, the bound is met only as fast as the actuators release
-TIE_UP_SLACK_NM = 1.0
 
 
 def _actions(kind: str, rng: np.random.Generator, n: int, step: int) -> np.ndarray:
@@ -97,18 +94,20 @@ def test_shield_holds_under_arbitrary_actions(kind: str, randomize: str, seed: i
     r = _drive(env, kind, seed, 220)
     assert r["ends"]["episodes"] >= 16  # every sub-env ended at least one shift
     assert r["ends"]["stall"] == 0 and r["ends"]["over_rev"] == 0, r
-    assert r["worst_excess"] <= TIE_UP_SLACK_NM, r  # the tie-up bound at every substep
+    assert r["worst_excess"] <= 0.0, r  # the tie-up bound at every substep
 
 
 @pytest.mark.slow
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(kind=st.sampled_from(KINDS), randomize=st.sampled_from(["default", "wide"]),
        seed=st.integers(0, 2**16))
-def test_shield_keeps_launches_from_stalling_or_over_revving(kind: str, randomize: str, seed: int) -> None:
+def test_shield_holds_on_launches(kind: str, randomize: str, seed: int) -> None:
     """A launch from standstill under arbitrary actions: no stall and no over-rev, also where a
-    car that is already moving slows toward the stall floor with a clutch closed (a grade)."""
+    car that is already moving slows toward the stall floor with a clutch closed (a grade); the
+    tie-up bound at every substep, also where both clutches clamp while the engine is dragged down."""
     r = _drive(DDCTLaunchVectorEnv(num_envs=16, randomize=randomize, shield=True), kind, seed, 300)
     assert r["ends"]["stall"] == 0 and r["ends"]["over_rev"] == 0, r
+    assert r["worst_excess"] <= 0.0, r
 
 
 def test_a_disc_slowing_toward_the_floor_drags_the_engine_before_it_gets_there() -> None:
