@@ -19,9 +19,6 @@ from ddct_gym.rollout import rollout, summarize
 from ddct_gym.shield import REASONS, Shield, reason_names, tie_up_excess, tie_up_margin
 
 KINDS = ("uniform", "bang-bang", "tie-up", "stall", "flare")
-# N m: where lagging forces are still tied up when the torque estimate falls and even the full
-# throttle cannot hold the torque up, the bound is met only as fast as the actuators release
-TIE_UP_SLACK_NM = 1.0
 
 
 def _actions(kind: str, rng: np.random.Generator, n: int, step: int) -> np.ndarray:
@@ -97,18 +94,20 @@ def test_shield_holds_under_arbitrary_actions(kind: str, randomize: str, seed: i
     r = _drive(env, kind, seed, 220)
     assert r["ends"]["episodes"] >= 16  # every sub-env ended at least one shift
     assert r["ends"]["stall"] == 0 and r["ends"]["over_rev"] == 0, r
-    assert r["worst_excess"] <= TIE_UP_SLACK_NM, r  # the tie-up bound at every substep
+    assert r["worst_excess"] <= 0.0, r  # the tie-up bound at every substep
 
 
 @pytest.mark.slow
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(kind=st.sampled_from(KINDS), randomize=st.sampled_from(["default", "wide"]),
        seed=st.integers(0, 2**16))
-def test_shield_keeps_launches_from_stalling_or_over_revving(kind: str, randomize: str, seed: int) -> None:
+def test_shield_holds_on_launches(kind: str, randomize: str, seed: int) -> None:
     """A launch from standstill under arbitrary actions: no stall and no over-rev, also where a
-    car that is already moving slows toward the stall floor with a clutch closed (a grade)."""
+    car that is already moving slows toward the stall floor with a clutch closed (a grade); the
+    tie-up bound at every substep, also where both clutches clamp while the engine is dragged down."""
     r = _drive(DDCTLaunchVectorEnv(num_envs=16, randomize=randomize, shield=True), kind, seed, 300)
     assert r["ends"]["stall"] == 0 and r["ends"]["over_rev"] == 0, r
+    assert r["worst_excess"] <= 0.0, r
 
 
 def test_a_disc_slowing_toward_the_floor_drags_the_engine_before_it_gets_there() -> None:
@@ -128,6 +127,42 @@ def test_a_disc_slowing_toward_the_floor_drags_the_engine_before_it_gets_there()
                       throttle)
     assert steady[2][0] == 0 and np.array_equal(steady[0], command)  # held by the lock, nothing to do
     assert slowing[2][0] & 2 and slowing[0][0, 0] < command[0, 0]  # the stall bit: the clutch opens
+
+
+def test_each_row_is_projected_as_if_alone(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The vectorized projection decides every sub-env from its own measurements alone (the
+    cheap path skips rows that cannot bind): a batch, its shuffled halves and single rows give
+    the same commands, reasons and deltas to the bit, also where the shield acts on most rows."""
+    import copy
+    from dataclasses import fields
+
+    import ddct_gym.env
+    from ddct_gym.shield import Measured, project
+
+    seen: list[tuple[Measured, np.ndarray, np.ndarray]] = []
+
+    def record(cfg: Shield, model: Any, m: Measured, force: np.ndarray, throttle: np.ndarray) -> Any:
+        seen.append((copy.deepcopy(m), force.copy(), throttle.copy()))
+        return project(cfg, model, m, force, throttle)
+
+    monkeypatch.setattr(ddct_gym.env, "shield_project", record)
+    env = DDCTShiftVectorEnv(num_envs=64, randomize="wide", shield=True)
+    rng = np.random.default_rng(5)
+    env.reset(seed=5)
+    for k in range(60):
+        env.step(_actions(KINDS[k % len(KINDS)], rng, 64, k))
+    acted = 0
+    for m, force, throttle in seen:
+        whole = project(env.core.shield, env.core._shield_model, m, force, throttle)
+        acted += int((whole[2] != 0).sum())
+        order = rng.permutation(64)
+        for part in (order[:32], order[32:], order[:1]):
+            alone = Measured(**{f.name: None if getattr(m, f.name) is None else getattr(m, f.name)[part]
+                                for f in fields(Measured)})
+            got = project(env.core.shield, env.core._shield_model, alone, force[part], throttle[part])
+            for g, w in zip(got, whole, strict=True):
+                assert g.dtype == w.dtype and np.array_equal(g, w[part])
+    assert acted > 64 * 60 // 4  # the shield acted on a good share of these rows
 
 
 def test_adversarial_actions_fail_without_the_shield_and_not_with_it() -> None:
