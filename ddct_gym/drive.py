@@ -26,6 +26,8 @@ from typing import Any
 import numpy as np
 
 from ddct_gym.cruise import CRUISE_DT, CRUISE_DT_MAX, RigidCars, cruise_step, pedal_for
+from ddct_gym.cruise_alone import COARSE_SLACK_M_S2, ENDED, NEAR_STOP_M_S, LoneCruise
+from ddct_gym.cruise_heat import HOT_C, CruiseCooling
 from ddct_gym.cycles import KMH, DriveCycle, cycle_argument
 from ddct_gym.drive_windows import DriveShift, WindowCore
 from ddct_gym.driver import DriverParams
@@ -45,27 +47,17 @@ from ddct_gym.launch_scenarios import LaunchDistribution, LaunchScenario
 from ddct_gym.params import RPM_TO_RAD_S, DDCTParams, real_number
 from ddct_gym.scenarios import checked_options
 from ddct_gym.shift_schedule import ShiftSchedule, lines_kmh, start_gear
-from ddct_gym.thermal import (
-    INTERFACE_COLUMNS,
-    StepMatrices,
-    ThermalParams,
-    check_temperature,
-    start_temperatures,
-    thermal_step,
-)
+from ddct_gym.thermal import INTERFACE_COLUMNS, ThermalParams, check_temperature, start_temperatures
 
 DRIVE_KEYS = ("params", "grade", "clutch_temperature")  # a drive reset's options
 SHIFT_WINDOW, LAUNCH_WINDOW = 1, 2
-HOT_C = 250.0  # C: an interface above this is in hot mode (the default facing's fade onset)
 LAUNCH_PEDAL_RANGE = (0.1, 1.0)  # DDCTLaunch-v0's: a launch presses the pedal
 LAUNCH_RPM = 1100.0  # the engine speed the driver's launch pedal is read at (the launch controller's range)
 CONTEXT_SIZE = 4  # window kind, cycle progress, trace speed now and PREVIEW_S ahead
 PREVIEW_S = 3.0
 SPEED_SCALE = 40.0  # m/s, the observation's speed scale
-# The cruise takes its fine step within a coarse step's travel of a schedule line (the trace's
-# slope plus this slack for the driver's correction), and below NEAR_STOP_M_S.
-COARSE_SLACK_M_S2 = 1.0
-NEAR_STOP_M_S = 3.0
+# Cruises of fewer cars than this run in Python floats (ddct_gym.cruise_alone), bit for bit alike.
+ALONE_MAX = 8
 
 
 def driver_argument(value: Any) -> DriverParams:
@@ -142,8 +134,9 @@ class DriveCore:
         self.cars = RigidCars.empty(n)
         self.nominal = RigidCars.of([self.params])
         self.car_params: list[DDCTParams] = [self.params] * n
-        self._cooling = {dt: StepMatrices.of(thermal_params, dt) for dt in (self.cruise_dt, self.cruise_dt_max)}
-        self.capacities = thermal_params.heat_capacities()
+        self.cooling = CruiseCooling(thermal_params, n, self.cruise_dt, self.cruise_dt_max)
+        self.capacities = self.cooling.capacities
+        self.calm = np.zeros(n, dtype=bool)  # the cruise's cooling may wait (CruiseCooling.is_calm)
         self.record = bool(record)
         self.records: list[CycleRecord | None] = [None] * n
         self.last_records: list[CycleRecord | None] = [None] * n  # each sub-env's record of its last cycle
@@ -162,6 +155,7 @@ class DriveCore:
         self.cruise_seconds = self.window_seconds = 0.0
         self.ended = np.zeros(n, dtype=bool)  # the cycle has ended: the sub-env needs a reset
         self._started = np.zeros(n, dtype=bool)
+        self._alone = LoneCruise(self)
 
     # ------------------------------------------------------------------ reset
     def reset(self, idx: np.ndarray, rngs: Sequence[np.random.Generator],
@@ -179,6 +173,7 @@ class DriveCore:
             self.rngs[i] = rngs[k]
         self.cars.load(idx, params)
         self.nodes[idx] = self.estimate[idx] = self.start_nodes[idx] = np.array(nodes)
+        self.cooling.pending[idx] = 0
         v0 = self.cycle.speed(np.zeros(idx.size))
         self.t[idx], self.v[idx], self.integral[idx], self.dwell_until[idx] = 0.0, v0, 0.0, -np.inf
         a0 = np.zeros(idx.size)
@@ -323,8 +318,22 @@ class DriveCore:
 
         The step is ``cruise_dt`` near anything that opens a window or the clutch (within a
         coarse step's travel of a schedule line, slow, standing, or holding a gear's dwell) and
-        ``cruise_dt_max`` elsewhere."""
+        ``cruise_dt_max`` elsewhere. A few cars cruise one by one in Python floats
+        (``ddct_gym.cruise_alone``, the same steps bit for bit)."""
         started = time.perf_counter()
+        self.calm[idx] = self.cooling.is_calm(self.nodes[idx], self.peak_temp[idx])
+        if idx.size < ALONE_MAX and not self.record:
+            ended = []
+            for i in idx.tolist():
+                target = self._alone.run(self, i)
+                rows = np.array([i])
+                self._take_heat(rows)
+                if target == ENDED:
+                    ended.append(i)
+                else:
+                    self._open(rows, np.array([target]))
+            self.cruise_seconds += time.perf_counter() - started
+            return np.array(ended, dtype=np.int64)
         end = self.cycle.duration_s
         d, s = self.driver, self.schedule
         fine, coarse = self.cruise_dt, self.cruise_dt_max
@@ -347,8 +356,10 @@ class DriveCore:
                       & (v_ahead > v_ref))
             opening = shift | launch
             if opening.any():
+                self._take_heat(active[opening])
                 self._open(active[opening], np.where(shift[opening], target[opening], 0))
             if at_end.any():
+                self._take_heat(active[at_end])
                 ended.append(active[at_end])
             go = ~(at_end | opening)
             if not go.all():
@@ -379,32 +390,40 @@ class DriveCore:
         return np.concatenate(ended) if ended else np.zeros(0, dtype=np.int64)
 
     def _cool(self, rows: np.ndarray, dt: np.ndarray) -> None:
-        """The cruise's clutch heat: the truth and the estimate cool for ``dt`` (no slip, no work)."""
-        for step_dt, m in self._cooling.items():
-            at = dt == step_dt
-            if at.all():
-                self._cool_rows(rows, m)
-                return
-            self._cool_rows(rows[at], m)
-        for k in np.flatnonzero(~np.isin(dt, list(self._cooling))).tolist():  # the cycle's last, shorter step
-            self._cool_rows(rows[[k]], StepMatrices.of(self.windows.thermal.params, float(dt[k])))
-
-    def _cool_rows(self, rows: np.ndarray, m: StepMatrices) -> None:
-        k = rows.size
-        if not k:
+        """The cruise's clutch heat over a step of ``dt`` (per car): a calm car counts the step,
+        a hot one (or a step of another length) steps, with the hot time and the peak."""
+        c = self.cooling
+        fine = dt == c.fine_dt
+        coarse = ~fine & (dt == c.coarse_dt)
+        waits = self.calm[rows] & (fine | coarse)
+        c.pending[rows, 0] += fine & waits
+        c.pending[rows, 1] += coarse & waits
+        if waits.all():
             return
-        both, lost = thermal_step(m, np.concatenate((self.nodes[rows], self.estimate[rows])), np.zeros((2 * k, 2)))
-        self.nodes[rows], self.estimate[rows] = both[:k], both[k:]
-        self.lost_j[rows] += lost[:k]
-        hottest = both[:k, INTERFACE_COLUMNS].max(axis=1)
-        self.hot_s[rows] += m.dt * (hottest > HOT_C)
-        self.peak_temp[rows] = np.maximum(self.peak_temp[rows], hottest)
+        for step_dt in np.unique(dt[~waits]).tolist():
+            r = rows[~waits & (dt == step_dt)]
+            self._take_heat(r)
+            self.nodes[r], self.estimate[r], lost, hottest = c.step(self.nodes[r], self.estimate[r], step_dt)
+            self.lost_j[r] += lost
+            self.hot_s[r] += step_dt * (hottest > HOT_C)
+            self.peak_temp[r] = np.maximum(self.peak_temp[r], hottest)
+            self.calm[r] = c.is_calm(self.nodes[r], self.peak_temp[r])
+
+    def _take_heat(self, rows: np.ndarray) -> None:
+        """Take the pending cooling steps of ``rows``."""
+        rows = rows[self.cooling.pending[rows].any(axis=1)]
+        if rows.size:
+            truth, estimate, lost = self.cooling.taken(rows, self.nodes[rows], self.estimate[rows])
+            self.nodes[rows], self.estimate[rows] = truth, estimate
+            self.lost_j[rows] += lost
+            self.cooling.pending[rows] = 0
 
     # ------------------------------------------------------------------ record
     def _log(self, rows: np.ndarray) -> None:
         """The 1 Hz record of cruising cars ``rows`` at their time now."""
-        for i in rows.tolist():
-            self._log_one(i, self.t[i], self.v[i], self.gear[i], self.nodes[i, INTERFACE_COLUMNS])
+        truth = self.cooling.taken(rows, self.nodes[rows], self.estimate[rows])[0]  # a view: nothing taken
+        for k, i in enumerate(rows.tolist()):
+            self._log_one(i, self.t[i], self.v[i], self.gear[i], truth[k, INTERFACE_COLUMNS])
 
     def _log_window(self, t: np.ndarray, v: np.ndarray, interface: np.ndarray) -> None:
         crossed = np.flatnonzero(np.floor(t + 1e-9) > np.floor(t - CONTROL_DT + 1e-9))

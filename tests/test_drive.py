@@ -12,6 +12,7 @@ from gymnasium.utils.env_checker import check_env
 
 from baselines import LaunchController, PaperController
 from baselines.shift_frame import InShiftFrame
+from ddct_gym import drive as drive_module
 from ddct_gym.drive_env import OBSERVATION_SPACE, DDCTDriveEnv, DDCTDriveVectorEnv
 from ddct_gym.drive_policy import WINDOW_INDEX, WindowPolicies
 from ddct_gym.env import RewardWeights
@@ -83,6 +84,28 @@ def test_seeded_drives_repeat_exactly() -> None:
             trace += [obs, reward]
         runs.append(trace)
     assert all(np.array_equal(a, b) for a, b in zip(*runs, strict=True))
+
+
+@pytest.mark.parametrize("start_c", [70.0, 240.0])
+def test_a_car_drives_bit_for_bit_alike_cruising_alone_or_in_a_batch(monkeypatch, start_c: float) -> None:
+    """Cruises of a few cars run in Python floats (ddct_gym.cruise_alone), of many in numpy: the
+    same drive bit for bit on randomized cars, with the cooling waiting (calm) or stepped (hot)."""
+    runs = []
+    for alone_max in (drive_module.ALONE_MAX, 0):
+        monkeypatch.setattr(drive_module, "ALONE_MAX", alone_max)
+        env = DDCTDriveVectorEnv(3, randomize=True, clutch_temperature=start_c, cycle="wltc_3b", duration_s=90.0)
+        obs, _ = env.reset(seed=4)
+        trace, policy, done, hot_s = [obs], controllers(), np.zeros(3, dtype=bool), 0.0
+        while not done.all():
+            obs, reward, terminated, _, info = env.step(policy.predict(obs)[0])
+            trace += [obs, reward]
+            if terminated.any():
+                trace += [np.asarray(v) for k, v in sorted(info["final_info"].items()) if not k.startswith("_")]
+                hot_s += info["final_info"]["hot_mode_s"][terminated].sum()
+            done |= terminated
+        runs.append(trace)
+        assert (hot_s > 0) == (start_c > 200.0) and env.core.cruise_steps > 500
+    assert len(runs[0]) == len(runs[1]) and all(np.array_equal(a, b) for a, b in zip(*runs, strict=True))
 
 
 def test_the_controllers_complete_every_window_and_follow_the_trace() -> None:

@@ -1,15 +1,18 @@
-"""The drive's parts: the shift schedule, the driver and the rigid cruise against the driveline."""
+"""The drive's parts: the shift schedule, the driver, the rigid cruise against the driveline and
+the cruise's cooling."""
 
 import numpy as np
 import pytest
 
 from ddct_gym.cruise import RigidCars, cruise_step, pedal_and_torque, rigid_acceleration
+from ddct_gym.cruise_heat import CruiseCooling, dot, rows_dot, rows_times, times
 from ddct_gym.driveline import Driveline
 from ddct_gym.driver import DriverParams, demanded_acceleration, integrated_error
 from ddct_gym.engine import EngineMap
 from ddct_gym.params import RPM_TO_RAD_S, DDCTParams
 from ddct_gym.scenarios import schedule_speed_kmh
 from ddct_gym.shift_schedule import ShiftSchedule, scheduled_gear, start_gear
+from ddct_gym.thermal import StepMatrices, ThermalParams, thermal_step
 
 
 def test_the_default_schedule_is_ddctshifts():
@@ -99,3 +102,32 @@ def test_a_cruise_step_follows_the_trace_and_brakes_a_car_with_open_clutches_to_
         v, integral = step.v, step.integral
     assert abs(v[0] - 15.0) < 0.05 and 0.0 < step.pedal[0] < 1.0
     assert v[1] == 0.0 and step.pedal[1] == 0.0
+
+
+def test_the_cruises_cooling_at_once_is_its_steps_one_by_one_and_heats_no_node():
+    """CruiseCooling takes n fine and m coarse backward Euler steps at once: the same
+    temperatures and heat lost as the steps one by one, no node beyond its start range and the
+    ambient (why a calm car's steps may wait), and the Python-float mirror bit for bit alike."""
+    params = ThermalParams()
+    cooling = CruiseCooling(params, 3, 0.1, 0.5)
+    rng = np.random.default_rng(0)
+    nodes = rng.uniform(40.0, 240.0, (3, 6))
+    estimate = nodes + rng.uniform(-5.0, 5.0, (3, 6))
+    cooling.pending[:] = [[7, 0], [0, 40], [25, 13]]
+    truth, est, lost = cooling.taken(np.arange(3), nodes, estimate)
+    for k, (fine, coarse) in enumerate(cooling.pending.tolist()):
+        x, e, total = nodes[k:k + 1], estimate[k:k + 1], 0.0
+        for dt in [0.1] * fine + [0.5] * coarse:
+            m = StepMatrices.of(params, dt)
+            e = thermal_step(m, e, np.zeros((1, 2)))[0]
+            x, step_lost = thermal_step(m, x, np.zeros((1, 2)))
+            total += float(step_lost[0])
+        np.testing.assert_allclose(truth[k], x[0], rtol=1e-12)
+        np.testing.assert_allclose(est[k], e[0], rtol=1e-12)
+        assert lost[k] == pytest.approx(total, rel=1e-9) and lost[k] > 0.0
+        assert truth[k].max() <= nodes[k].max() and truth[k].min() >= min(nodes[k].min(), params.ambient_c)
+    m = cooling.pending_matrix(25, 13)
+    assert times(nodes[2].tolist(), m.tolist()) == rows_times(nodes[2:3], m)[0].tolist()
+    assert times(nodes[2].tolist(), m.tolist()) == rows_times(nodes, np.stack([m] * 3))[2].tolist()
+    assert dot(nodes[1].tolist(), cooling.capacities.tolist()) == rows_dot(nodes, cooling.capacities)[1]
+    assert cooling.is_calm(np.array([[240.0] * 6, [251.0] * 6]), np.array([245.0, 300.0])).tolist() == [True, False]
