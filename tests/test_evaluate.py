@@ -282,9 +282,9 @@ def test_launch_suites_write_their_table_and_front(tmp_path, capsys):
 
     assert list(rows[0]) == list(LAUNCH_COLUMNS) and len(rows) == 1 + len(LAUNCH_TIME_SCALES)
     assert rows[0]["policy"] == "launch" and float(rows[0]["success_rate"]) == 1.0
-    # the chained launch starts warmer than the one it follows: its rise is smaller, its peak higher
+    # the chained launch starts from what the one before left after 5 s: warmer than the default start
     traces = np.load(out / "traces" / "launch__launches.npz")
-    assert traces["metric_start_temp"][2] > traces["metric_start_temp"][1] + 20.0
+    assert traces["metric_start_temp"][2] > traces["metric_start_temp"][1] + 2.0
     assert (out / "front_launches.png").is_file() and "launch front" in (out / "report.md").read_text()
     capsys.readouterr()
     for argv, message in ((["--suite", f"{suite},standard"], "mixes shift and launch"),

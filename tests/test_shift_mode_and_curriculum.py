@@ -306,9 +306,10 @@ def _preset_weights() -> list[tuple[str, RewardWeights]]:
 @pytest.mark.parametrize(("name", "w"), _preset_weights(), ids=[n for n, _ in _preset_weights()])
 def test_every_preset_keeps_failure_the_most_expensive_outcome(name, w):
     """The worst step cost of a 2 s success (200 steps of the capped jerk, the comfort and time
-    costs, the capped peak excess, 100 kJ of friction work) stays below the failure penalty."""
+    costs, the capped peak and temperature excesses, 100 kJ of friction work) stays below the
+    failure penalty."""
     steps = round(EPISODE_LIMIT / 0.01)
     worst = (steps * (w.jerk * w.jerk_cap + w.time + w.comfort) + w.comfort_peak * w.comfort_peak_cap
-             + w.peak_jerk * w.peak_jerk_cap + w.friction_work * 100.0)
+             + w.peak_jerk * w.peak_jerk_cap + w.temperature * w.temperature_cap_c + w.friction_work * 100.0)
     assert w.worst_success_cost() == pytest.approx(worst)
     assert worst < w.failure_penalty, (name, worst)
