@@ -30,7 +30,7 @@ def run(cars: int, cycle: str, randomize: str | bool, seed: int) -> dict[str, fl
                        randomize=randomize)
     core = env.unwrapped.core if hasattr(env, "unwrapped") else env.core
     policy = WindowPolicies(InShiftFrame(PaperController(sync_on_crossing=True)), InShiftFrame(LaunchController()))
-    started = time.perf_counter()
+    started, cpu_started = time.perf_counter(), time.process_time()
     obs, _ = env.reset(seed=seed)
     done = np.zeros(cars, dtype=bool)
     steps, policy_s, windows, ok = 0, 0.0, 0, 0
@@ -47,7 +47,8 @@ def run(cars: int, cycle: str, randomize: str | bool, seed: int) -> dict[str, fl
             ok += int((final["shifts_ok"][first] + final["launches_ok"][first]).sum())
             done |= terminated
     total = time.perf_counter() - started
-    return {"total_s": total, "vector_steps": steps, "windows_s": core.window_seconds, "cruise_s": core.cruise_seconds,
+    return {"total_s": total, "cpu_s": time.process_time() - cpu_started, "vector_steps": steps,
+            "windows_s": core.window_seconds, "cruise_s": core.cruise_seconds,
             "policy_s": policy_s, "window_car_steps": core.window_steps, "cruise_car_steps": core.cruise_steps,
             "windows": windows, "completed": ok}
 
@@ -61,8 +62,9 @@ def main() -> None:
     args = parser.parse_args()
     r = run(args.cars, args.cycle, False if args.randomize == "none" else args.randomize, args.seed)
     rest = r["total_s"] - r["windows_s"] - r["cruise_s"] - r["policy_s"]
-    print(f"{args.cycle}, {args.cars} cars (randomize {args.randomize}): {r['total_s']:.1f} s wall, "
-          f"{r['vector_steps']} vector steps, {r['windows']} windows of which {r['completed']} completed")
+    print(f"{args.cycle}, {args.cars} cars (randomize {args.randomize}): {r['total_s']:.1f} s wall "
+          f"({r['cpu_s']:.1f} s of CPU), {r['vector_steps']} vector steps, {r['windows']} windows of which "
+          f"{r['completed']} completed")
     print("| part | s | share | car-steps |\n|---|---|---|---|")
     for name, seconds, count in (("windows (physics)", r["windows_s"], r["window_car_steps"]),
                                  ("cruise", r["cruise_s"], r["cruise_car_steps"]), ("policies", r["policy_s"], ""),
