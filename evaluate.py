@@ -206,6 +206,7 @@ def prepare(args: Args) -> tuple[list[str], dict[str, list[dict[str, Any]]], lis
         stems[stem] = name
     loaded = {name: suites.load(name) for name in suite_names}
     launches = [suites.is_launch_suite(s) for s in loaded.values()]
+    scales: list[float] = []
     if any(launches):
         if not all(launches):
             raise ValueError(f"--suite {args.suite!r} mixes shift and launch suites: evaluate them in separate runs")
@@ -214,16 +215,14 @@ def prepare(args: Args) -> tuple[list[str], dict[str, list[dict[str, Any]]], lis
         for spec in args.policy:
             launch_agent(spec, args.trust_pickles)  # fails here, before any work, if it cannot load
         args.labels = policy_labels(args.policy)
-        inputs = [path for path in (policy_path(p) for p in args.policy) if path is not None]
-        _prepare_out(args, inputs + [Path(n) for n in suite_names if n not in suites.SUITES])
-        return suite_names, loaded, []
-    if "paper" not in loaded:
-        loaded["paper"] = suites.load("paper")  # the Fig. 7/8 traces
-    scales = _front_scales(args.front_scales) if args.front else []
-    front_specs = [f"paper:time_scale={x:g}" for x in scales]
-    args.labels = policy_labels(args.policy + [f for f in front_specs if f not in args.policy])
-    for spec in args.policy:
-        make_policy(spec, args.trust_pickles)  # fails here, before any work, if it cannot load
+    else:
+        if "paper" not in loaded:
+            loaded["paper"] = suites.load("paper")  # the Fig. 7/8 traces
+        scales = _front_scales(args.front_scales) if args.front else []
+        front_specs = [f"paper:time_scale={x:g}" for x in scales]
+        args.labels = policy_labels(args.policy + [f for f in front_specs if f not in args.policy])
+        for spec in args.policy:
+            make_policy(spec, args.trust_pickles)  # fails here, before any work, if it cannot load
     inputs = [path for path in (policy_path(p) for p in args.policy) if path is not None]
     _prepare_out(args, inputs + [Path(n) for n in suite_names if n not in suites.SUITES])
     return suite_names, loaded, scales
@@ -382,7 +381,8 @@ def run_all(args: Args, suite_names: list[str], loaded: dict[str, list[dict[str,
                             **{f"metric_{k}": v for k, v in result.metrics.items()})
     controller = {suite: summarize_groups(results[(CONTROLLER, suite)]) for suite in suite_names}
     group_rows = [{"policy": label_of(spec, args), "suite": Path(suite).stem, "group": group, **summary,
-                   **against_controller(summary, controller[suite][group])}
+                   "controller_comfort_share": controller[suite][group]["comfort_share"],
+                   "controller_more_comfortable": controller[suite][group]["comfort_share"] > summary["comfort_share"]}
                   for (spec, suite), result in results.items() if suite in suite_names
                   and (spec in args.policy or _is_sweep(spec, scales))
                   for group, summary in summarize_groups(result).items()]
@@ -395,13 +395,6 @@ def run_all(args: Args, suite_names: list[str], loaded: dict[str, list[dict[str,
                 writer.writerow({k: int(r[k]) if k == "n" else r.get(k, "") for k in columns})
     write_report(out, rows, group_rows, results, args, suite_names, seconds, {n: len(loaded[n]) for n in suite_names})
     print((out / "report.md").read_text())
-
-
-def against_controller(group: dict[str, float], controller: dict[str, float]) -> dict[str, Any]:
-    """A group's comfort beside the controller's (time_scale 1.0) on the same shifts, and whether
-    the controller keeps more of them within the comfort bound."""
-    return {"controller_comfort_share": controller["comfort_share"],
-            "controller_more_comfortable": controller["comfort_share"] > group["comfort_share"]}
 
 
 def _safe(name: str) -> str:

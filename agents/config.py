@@ -324,10 +324,6 @@ _PRESET_ENV_KEYS = ("action_mode", "randomize", "reward_weights")
 _PRESET_SECTIONS = {"correction": ("scale", "throttle_share"), "plan": ("tempo_range", "release_max")}
 
 
-class _Activation(str):
-    """An activation function named in policy_kwargs (by its torch.nn class name)."""
-
-
 def parse_policy_kwargs(text: str, source: str) -> dict[str, Any]:
     """rl-zoo3's ``policy_kwargs`` expression, parsed (never evaluated) into JSON data:
     ``dict(...)`` calls with keyword arguments, ``{...}`` with string keys, lists, tuples,
@@ -369,7 +365,7 @@ def parse_policy_kwargs(text: str, source: str) -> dict[str, Any]:
             if prefix in _ACTIVATION_PREFIXES and last in ACTIVATIONS:
                 if key != "activation_fn":
                     raise refuse(node, "an activation function goes in activation_fn only")
-                return _Activation(last)
+                return last
             raise refuse(node, "unknown name")
         raise refuse(node, "not allowed")
 
@@ -380,7 +376,7 @@ def parse_policy_kwargs(text: str, source: str) -> dict[str, Any]:
     kwargs = value(tree.body, None)
     if not isinstance(kwargs, dict):
         raise ValueError(f"{source}: policy_kwargs {text!r} must be a dict(...)")
-    return json.loads(json.dumps(kwargs))
+    return kwargs
 
 
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"

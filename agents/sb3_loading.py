@@ -169,15 +169,6 @@ def build_policy(config: dict[str, Any], observation_space: Any, action_space: A
     return policy.to("cpu")
 
 
-def _weights_algo(state: dict[str, Any]) -> str | None:
-    """Which algorithm's policy a state_dict is, from its parameter names."""
-    if any(k.startswith(("actor.", "critic.")) for k in state):
-        return "sac"
-    if any(k.startswith(("mlp_extractor.", "value_net.", "action_net.")) for k in state):
-        return "ppo"
-    return None
-
-
 def load_weights(policy: Any, path: Path, config: dict[str, Any], source: str = CONFIG_FILE,
                  state: dict[str, Any] | None = None) -> None:
     """Load ``path``'s weights (``state``, when already read) into ``policy``; a disagreement
@@ -193,7 +184,12 @@ def load_weights(policy: Any, path: Path, config: dict[str, Any], source: str = 
 
 
 def _check_algo(state: dict[str, Any], path: Path, config: dict[str, Any], source: str) -> None:
-    algo, held = config.get("algo"), _weights_algo(state)
+    """The config's algorithm against the one whose policy the weights are (by their parameter names)."""
+    algo, held = config.get("algo"), None
+    if any(k.startswith(("actor.", "critic.")) for k in state):
+        held = "sac"
+    elif any(k.startswith(("mlp_extractor.", "value_net.", "action_net.")) for k in state):
+        held = "ppo"
     if held is not None and held != algo:
         raise AgentFormatError(f"{source} says algo {algo!r}, but {path} holds {held.upper()} weights "
                                f"(parameters {', '.join(sorted(state)[:3])}, ...)")
@@ -421,12 +417,6 @@ def agent_spec(config: dict[str, Any], source: str | Path = CONFIG_FILE) -> Any:
     return AgentSpec.from_config(normalized_config(config, source))
 
 
-def _convert_hint(folder: Path) -> str:
-    return (f"loading pickles can run arbitrary code. If you trust where {folder} comes from, convert it once with "
-            f"`python -m agents.loading convert {folder}` (or load it with trust_pickles=True, evaluate.py "
-            "--trust-pickles)")
-
-
 def load_sb3_agent(folder: str | Path, trust_pickles: bool = False
                    ) -> tuple[Any, Callable[[Any], Any] | None, dict[str, Any]]:
     """(policy, env wrapper or None, config) of an agent folder: ``config.json``, ``policy.pth``
@@ -449,7 +439,9 @@ def load_sb3_agent(folder: str | Path, trust_pickles: bool = False
                                "rl-zoo3 run folder)")
     if not trust_pickles:
         raise AgentFormatError(f"{folder}: an rl-zoo3 run folder ({zips[0].name}, no {CONFIG_FILE}) holds pickles; "
-                               + _convert_hint(folder))
+                               f"loading pickles can run arbitrary code. If you trust where {folder} comes from, "
+                               f"convert it once with `python -m agents.loading convert {folder}` (or load it with "
+                               "trust_pickles=True, evaluate.py --trust-pickles)")
     return _load_legacy(zips[0], folder / zips[0].stem / LEGACY_NORMALIZATION_FILE, _zoo_config(folder), folder)
 
 

@@ -58,18 +58,12 @@ import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
 from ddct_gym.env import DDCTShiftEnv, DDCTShiftVectorEnv
 
 
-def random_actions(n: int, steps: int, seed: int = 0) -> np.ndarray:
-    # Random but shift-like: the oncoming force and throttle mostly high, so episodes end
-    # by success as well as by failure and autoreset is exercised.
-    rng = np.random.default_rng(seed)
-    return rng.uniform(-1, 1, size=(steps, n, 3)).astype(np.float32)
-
-
 class Actions:
     """Per-step actions for n envs: pre-drawn random ones, or the paper controller's."""
 
     def __init__(self, n: int, steps: int, policy: str, seed: int = 0) -> None:
-        self.random = random_actions(n, steps, seed) if policy == "random" else None
+        rng = np.random.default_rng(seed)  # uniform: episodes end by success and by failure, autoresets run
+        self.random = rng.uniform(-1, 1, size=(steps, n, 3)).astype(np.float32) if policy == "random" else None
         self.controller = None
         if policy == "paper":
             from baselines import PaperController
@@ -82,34 +76,22 @@ class Actions:
         return self.controller.predict(obs)[0]
 
 
-class PhysicsClock:
-    """Accumulates the time spent in the physics step proper (behind step/step_in_range)."""
+class Clock:
+    """Accumulates the time spent in ``owner.name``, which it wraps in place: the physics step
+    proper (a driveline's ``_advance``) or the autoresets (``ShiftCore.reset``)."""
 
-    def __init__(self, driveline: object) -> None:
+    def __init__(self, owner: object, name: str) -> None:
         self.seconds = 0.0
-        advance = driveline._advance
+        method = getattr(owner, name)
 
-        def timed_advance() -> None:
+        def timed(*args: object) -> object:
             t0 = time.perf_counter()
-            advance()
-            self.seconds += time.perf_counter() - t0
+            try:
+                return method(*args)
+            finally:
+                self.seconds += time.perf_counter() - t0
 
-        driveline._advance = timed_advance
-
-
-class ResetClock:
-    """Accumulates the time the vector env's autoresets spend in ``ShiftCore.reset``."""
-
-    def __init__(self, core: object) -> None:
-        self.seconds = 0.0
-        reset = core.reset
-
-        def timed_reset(*args: object) -> None:
-            t0 = time.perf_counter()
-            reset(*args)
-            self.seconds += time.perf_counter() - t0
-
-        core.reset = timed_reset
+        setattr(owner, name, timed)
 
 
 class EventClock:
@@ -185,9 +167,9 @@ def time_vector(n: int, steps: int, mode: str, policy: str, randomize: bool | st
     env = DDCTShiftVectorEnv(num_envs=n, action_mode=mode, randomize=randomize)
     obs, _ = env.reset(seed=0)
     actions = Actions(n, steps, policy)
-    clock = PhysicsClock(env.core.driveline)
+    clock = Clock(env.core.driveline, "_advance")
     events = EventClock(env.core.driveline)
-    resets = ResetClock(env.core)
+    resets = Clock(env.core, "reset")
     obs = env.step(actions(0, obs))[0]
     clock.seconds = events.seconds = resets.seconds = events.resolution_seconds = total = 0.0
     events.resolutions = 0
@@ -224,7 +206,7 @@ def time_single(steps: int, mode: str, policy: str, randomize: bool | str = Fals
     env = DDCTShiftEnv(action_mode=mode, randomize=randomize)
     obs, _ = env.reset(seed=0)
     actions = Actions(1, steps, policy)
-    clock = PhysicsClock(env.core.driveline)
+    clock = Clock(env.core.driveline, "_advance")
     total = 0.0
     for k in range(steps):
         action = actions(k, obs)

@@ -31,7 +31,6 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # train.py sits at the top of the checkout
 from ddct_gym import suites  # noqa: E402
 from ddct_gym.rollout import rollout  # noqa: E402
-from ddct_gym.scenarios import REALISTIC, SHIFTS  # noqa: E402
 
 LEARN = re.compile(r"model\.learn\((\d[\d_]*)\)")
 
@@ -40,18 +39,6 @@ def readme_script() -> str:
     """The README's block that trains the model (the one with ``model.learn``)."""
     blocks = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), flags=re.S)
     return next(b for b in blocks if LEARN.search(b))
-
-
-def held_out_robust() -> list[dict]:
-    """The default held-out suite of robust's distribution (400 shifts)."""
-    return suites.randomized(271_828, 10, suites.HOLDOUT_SEED_OFFSETS["robust"])
-
-
-def held_out_realistic() -> list[dict]:
-    """The default held-out suite of shifts as cars meet them (400 shifts), as
-    ``python -m ddct_gym.suites --holdout FILE --distribution realistic`` writes it."""
-    return suites.drawn(REALISTIC, 271_828, suites.HOLDOUT_REALISTIC_PER_SHIFT,
-                        suites.EVAL_SEED_BASE + suites.HOLDOUT_SEED_OFFSETS["realistic"], SHIFTS)
 
 
 def main() -> None:
@@ -67,8 +54,8 @@ def main() -> None:
     torch.set_num_threads(args.torch_threads)
     script = readme_script()
     steps = args.steps or int(LEARN.search(script).group(1).replace("_", ""))
-    test = {"robust": suites.load("robust"), "held-out robust (400)": held_out_robust(),
-            "realistic": suites.load("realistic"), "held-out realistic (400)": held_out_realistic()}
+    test = {"robust": suites.load("robust"), "held-out robust (400)": suites.holdout("robust"),
+            "realistic": suites.load("realistic"), "held-out realistic (400)": suites.holdout("realistic")}
     print(f"| seed | steps | training s | {' | '.join(f'{name}: success, within 10 m/s^3' for name in test)} |")
     print("|---|---|---|" + "---|" * len(test))
     for seed in args.seeds:

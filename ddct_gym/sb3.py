@@ -44,14 +44,9 @@ Semantics (the contract the wrapped vector env must follow):
     ``refresh_reset_infos=True`` entry ``i`` is also refreshed from the top-level info of an ended
     sub-env (which under ``SAME_STEP`` is the new episode's reset info), as ``DummyVecEnv`` does.
 
-* Cost: SB3 wants a list of N dicts per step. Building N empty dicts is unavoidable; beyond that,
-  the adapter does no per-env Python work over all keys. It loops only over the ended sub-envs
-  (times the keys taken from their ``final_info``, one fancy-index and ``tolist()`` per key) and
-  over the requested ``info_keys`` (one ``tolist()`` per key). Measured at N = 1024 on a trivial
-  vector env with 30 info keys (2-core machine): about 50 us per step over the raw env with no
-  sub-env ending, mostly building the 1024 dicts; about 45 us more per ``info_keys`` entry; with
-  ~3 % of the sub-envs ending per step about 170 us in all when every ``final_info`` key is
-  copied, 90 us with ``final_info_keys`` set to three keys (``refresh_reset_infos`` adds ~140 us).
+* Cost: SB3 wants a list of N dicts per step; beyond building them, the adapter loops only over
+  the ended sub-envs (one fancy-index and ``tolist()`` per ``final_info`` key taken) and over the
+  requested ``info_keys`` (one ``tolist()`` per key), never over every sub-env and key.
 
 * ``reset()`` uses SB3's pending seeds and options (``seed()`` / ``set_options()``), then clears
   them, as SB3 does:
@@ -118,9 +113,8 @@ def _options_equal(a: Any, b: Any) -> bool:
         return False
 
 
-def _unbatch_into(
-    batched: dict, idx: np.ndarray, out: list[dict], num_envs: int, skip: tuple = (), only: tuple | None = None
-) -> None:
+def _unbatch_into(batched: dict, idx: np.ndarray, out: list[dict], num_envs: int, skip: tuple = (),
+                  only: tuple | None = None) -> None:
     """Write rows ``idx`` of a Gymnasium batched info dict into the dicts ``out`` (``len(out) == len(idx)``).
 
     All keys but ``skip``, or only the keys ``only`` (those present).
@@ -183,28 +177,19 @@ class SB3VecEnv(VecEnv):
     See the module docstring for the exact semantics of infos, seeds and options.
     """
 
-    def __init__(
-        self,
-        venv: VectorEnv,
-        info_keys: Sequence[str] = (),
-        final_info_keys: Sequence[str] | None = None,
-        refresh_reset_infos: bool = False,
-    ):
+    def __init__(self, venv: VectorEnv, info_keys: Sequence[str] = (), final_info_keys: Sequence[str] | None = None,
+                 refresh_reset_infos: bool = False) -> None:
         mode = venv.metadata.get("autoreset_mode", None)
         if mode is None:
-            raise ValueError(
-                "SB3VecEnv needs a vector env that autoresets in the same step, declared as "
-                "metadata['autoreset_mode'] = gymnasium.vector.AutoresetMode.SAME_STEP; "
-                f"{type(venv).__name__} declares no autoreset_mode."
-            )
+            raise ValueError("SB3VecEnv needs a vector env that autoresets in the same step, declared as "
+                             "metadata['autoreset_mode'] = gymnasium.vector.AutoresetMode.SAME_STEP; "
+                             f"{type(venv).__name__} declares no autoreset_mode.")
         with contextlib.suppress(ValueError):  # also accept the enum's string value
             mode = AutoresetMode(mode)
         if mode != AutoresetMode.SAME_STEP:
-            raise ValueError(
-                f"SB3VecEnv needs AutoresetMode.SAME_STEP (SB3 expects the returned observation of an ended "
-                f"sub-env to be the next episode's first one), but the vector env uses {mode!r}. "
-                "For a SyncVectorEnv pass autoreset_mode=gymnasium.vector.AutoresetMode.SAME_STEP."
-            )
+            raise ValueError(f"SB3VecEnv needs AutoresetMode.SAME_STEP (SB3 expects the returned observation of an "
+                             f"ended sub-env to be the next episode's first one), but the vector env uses {mode!r}. "
+                             "For a SyncVectorEnv pass autoreset_mode=gymnasium.vector.AutoresetMode.SAME_STEP.")
         if isinstance(info_keys, str):
             info_keys = (info_keys,)
         if isinstance(final_info_keys, str):
@@ -212,8 +197,7 @@ class SB3VecEnv(VecEnv):
         self.venv = venv
         self.info_keys: tuple[str, ...] = tuple(info_keys)
         self.final_info_keys: tuple[str, ...] | None = (
-            None if final_info_keys is None else tuple(dict.fromkeys((*final_info_keys, *self.info_keys)))
-        )
+            None if final_info_keys is None else tuple(dict.fromkeys((*final_info_keys, *self.info_keys))))
         self.refresh_reset_infos = bool(refresh_reset_infos)
         self.num_envs = venv.num_envs  # get_attr (called by VecEnv.__init__) needs it
         self.spec = getattr(venv, "spec", None)  # VecMonitor reads venv.spec.id
@@ -226,11 +210,9 @@ class SB3VecEnv(VecEnv):
         seed = None if all(s is None for s in seeds) else [None if s is None else int(s) for s in seeds]
         first = self._options[0] if self._options else {}
         if not all(_options_equal(first, o) for o in self._options[1:]):
-            raise ValueError(
-                "SB3VecEnv passes one options dict to the whole vector env, but set_options() was given "
-                "different options per sub-env. Pass per-sub-env scenarios in the vector env's batch form "
-                "instead: venv.set_options({'scenarios': [scenario_0, ..., scenario_{N-1}]})."
-            )
+            raise ValueError("SB3VecEnv passes one options dict to the whole vector env, but set_options() was given "
+                             "different options per sub-env. Pass per-sub-env scenarios in the vector env's batch "
+                             "form instead: venv.set_options({'scenarios': [scenario_0, ..., scenario_{N-1}]}).")
         return {"seed": seed, "options": first or None}
 
     def reset(self) -> VecEnvObs:
@@ -296,10 +278,8 @@ class SB3VecEnv(VecEnv):
                 _unbatch_into(final_info, ended, out, n, only=self.final_info_keys)
             final_obs = vinfo.get("final_obs")
             if final_obs is None:
-                raise RuntimeError(
-                    "sub-envs ended but the vector env's info has no 'final_obs' "
-                    "(is it really AutoresetMode.SAME_STEP?)"
-                )
+                raise RuntimeError("sub-envs ended but the vector env's info has no 'final_obs' (is it really "
+                                   "AutoresetMode.SAME_STEP?)")
             time_limit = (truncated[ended] & ~terminated[ended]).tolist()
             for d, i, tl in zip(out, ended_l, time_limit, strict=True):
                 d["terminal_observation"] = _copy_obs(final_obs[i])
@@ -318,10 +298,8 @@ class SB3VecEnv(VecEnv):
     # ------------------------------------------------------------------ rendering
     def get_images(self) -> Sequence[np.ndarray | None]:
         if self.render_mode != "rgb_array":
-            warnings.warn(
-                f"The render mode is {self.render_mode}, but this method assumes it is `rgb_array` to obtain images.",
-                stacklevel=2,
-            )
+            warnings.warn(f"The render mode is {self.render_mode}, but this method assumes it is `rgb_array` to "
+                          "obtain images.", stacklevel=2)
             return [None for _ in range(self.num_envs)]
         frames = self.venv.render()
         if frames is None:
@@ -347,10 +325,8 @@ class SB3VecEnv(VecEnv):
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
         idx = set(self._get_indices(indices))
         if idx != set(range(self.num_envs)):
-            raise ValueError(
-                "SB3VecEnv wraps one vector env object, so set_attr would change all sub-envs; "
-                f"got indices {sorted(idx)} of {self.num_envs}."
-            )
+            raise ValueError("SB3VecEnv wraps one vector env object, so set_attr would change all sub-envs; "
+                             f"got indices {sorted(idx)} of {self.num_envs}.")
         try:
             holder = self._holder(attr_name)
         except AttributeError:

@@ -83,6 +83,7 @@ ROBUST_WIDE_SEED_OFFSET = 200_000  # robust_wide's scenario seeds: disjoint from
 _REALISTIC_GENERATOR_SEED = 14_142_135
 REALISTIC_PER_SHIFT = 20
 REALISTIC_SEED_OFFSET = 400_000
+HOLDOUT_GENERATOR_SEED = 271_828  # the default draw of a held-out suite (python -m ddct_gym.suites --holdout)
 HOLDOUT_SEED_OFFSETS = {"robust": 100_000, "robust_wide": 300_000, "realistic": 500_000, "launch": 700_000}
 HOLDOUT_REALISTIC_PER_SHIFT = 40  # a 400-shift held-out realistic suite
 HOLDOUT_LAUNCHES = 40  # a held-out launch suite: launches of DDCTLaunch-v0's default distribution
@@ -158,11 +159,23 @@ def drawn_launches(generator_seed: int, count: int, seed_base: int) -> list[dict
     from ddct_gym.launch_scenarios import LaunchDistribution
 
     distribution, nominal, rng = LaunchDistribution(), DDCTParams(), np.random.default_rng(generator_seed)
-    out = []
-    for i in range(count):
-        launch = distribution.draw(rng, nominal)
-        out.append({"pedal": round(launch.pedal, 6), "grade": round(launch.grade, 6), "seed": seed_base + i})
-    return out
+    launches = [distribution.draw(rng, nominal) for _ in range(count)]
+    return [{"pedal": round(x.pedal, 6), "grade": round(x.grade, 6), "seed": seed_base + i}
+            for i, x in enumerate(launches)]
+
+
+def holdout(distribution: str = "robust", generator_seed: int = HOLDOUT_GENERATOR_SEED, draws: int | None = None,
+            shifts: Sequence[str] = SHIFTS, pedals: Sequence[float] = PEDALS) -> list[dict[str, Any]]:
+    """A held-out suite of ``distribution`` (a key of ``HOLDOUT_SEED_OFFSETS``), as ``--holdout``
+    writes it: ``draws`` per shift and pedal (robust, robust_wide; default 10), per shift
+    (realistic; default ``HOLDOUT_REALISTIC_PER_SHIFT``) or launches (``HOLDOUT_LAUNCHES``)."""
+    offset = HOLDOUT_SEED_OFFSETS[distribution]
+    if distribution == "launch":
+        return drawn_launches(generator_seed, draws or HOLDOUT_LAUNCHES, EVAL_SEED_BASE + offset)
+    if distribution == "realistic":
+        return drawn(REALISTIC, generator_seed, draws or HOLDOUT_REALISTIC_PER_SHIFT, EVAL_SEED_BASE + offset, shifts)
+    rnd = Randomization.wide() if distribution == "robust_wide" else ROBUST_RANDOMIZATION
+    return randomized(generator_seed, draws or 10, offset, rnd, shifts, pedals)
 
 
 def is_launch_suite(scenarios: list[dict[str, Any]]) -> bool:
@@ -179,20 +192,14 @@ def validate_launches(scenarios: list[Any], source: str = "suite") -> list[dict[
 
     allowed, rng, out = (*LAUNCH_KEYS, "seed", CHAIN_KEY), np.random.default_rng(0), []
     for i, s in enumerate(scenarios):
-        where = f"{source}: scenario {i}"
-        unknown = sorted(set(s) - set(allowed))
-        if unknown:
-            raise ValueError(f"{where}: unknown key(s) {unknown}; allowed: {', '.join(allowed)}")
-        seed = s.get("seed")
-        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-            raise ValueError(f"{where}: 'seed' must be a non-negative integer, got {seed!r}")
+        where = _check_keys(s, allowed, f"{source}: scenario {i}")
         pause = s.get(CHAIN_KEY, 0.0)
         if not _is_number(pause) or pause < 0 or (CHAIN_KEY in s and i == 0):
             raise ValueError(f"{where}: {CHAIN_KEY!r} must be a number of seconds >= 0, after a first scenario")
         run = {k: v for k, v in s.items() if k not in ("seed", CHAIN_KEY)}
         try:
             LaunchDistribution().draw(rng, DDCTParams(), run)
-            DDCTLaunchVectorEnv(1).reset(seed=seed, options=run)
+            DDCTLaunchVectorEnv(1).reset(seed=s["seed"], options=run)
         except (ValueError, TypeError) as e:
             raise ValueError(f"{where}: {e}") from None
         out.append(dict(s))
@@ -234,6 +241,17 @@ def _is_number(value: Any) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
 
+def _check_keys(scenario: dict[str, Any], allowed: Sequence[str], where: str) -> str:
+    """``ValueError`` for a key outside ``allowed`` or a seed that is not a non-negative integer; ``where``."""
+    unknown = sorted(set(scenario) - set(allowed))
+    if unknown:
+        raise ValueError(f"{where}: unknown key(s) {unknown}; allowed: {', '.join(allowed)}")
+    seed = scenario.get("seed")
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise ValueError(f"{where}: 'seed' must be a non-negative integer, got {seed!r}")
+    return where
+
+
 def validate(scenarios: Any, source: str = "suite") -> list[dict[str, Any]]:
     """Check every scenario of a suite; returns it as a list of dicts. Raises ``ValueError``
     naming ``source`` and the scenario's index: unknown keys, missing or unknown shift, a seed
@@ -244,9 +262,6 @@ def validate(scenarios: Any, source: str = "suite") -> list[dict[str, Any]]:
         raise ValueError(f"{source}: a suite must be a non-empty JSON list of scenario dicts")
     if is_launch_suite(scenarios):
         return validate_launches(scenarios, source)
-    from ddct_gym.params import DDCTParams
-    from ddct_gym.scenarios import ScenarioDistribution
-
     nominal, distribution, rng = DDCTParams(), ScenarioDistribution(), np.random.default_rng(0)
     allowed = (*SCENARIO_KEYS, "seed")
     out = []
@@ -254,14 +269,9 @@ def validate(scenarios: Any, source: str = "suite") -> list[dict[str, Any]]:
         where = f"{source}: scenario {i}"
         if not isinstance(s, dict):
             raise ValueError(f"{where}: a scenario must be a dict, got {type(s).__name__}")
-        unknown = sorted(set(s) - set(allowed))
-        if unknown:
-            raise ValueError(f"{where}: unknown key(s) {unknown}; allowed: {', '.join(allowed)}")
+        _check_keys(s, allowed, where)
         if not isinstance(s.get("shift"), str):
             raise ValueError(f"{where}: 'shift' is required, a shift name ({', '.join(SHIFTS)})")
-        seed = s.get("seed")
-        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-            raise ValueError(f"{where}: 'seed' must be a non-negative integer, got {seed!r}")
         for key in ("speed_kmh", "pedal", "grade"):
             if key in s and not _is_number(s[key]):
                 raise ValueError(f"{where}: {key!r} must be a finite number, got {s[key]!r}")
@@ -338,7 +348,7 @@ def main() -> None:
 
     parser = argparse.ArgumentParser(description=main.__doc__)
     parser.add_argument("--holdout", type=Path, help="write a held-out randomized suite to this file")
-    parser.add_argument("--generator-seed", type=int, default=271_828)
+    parser.add_argument("--generator-seed", type=int, default=HOLDOUT_GENERATOR_SEED)
     parser.add_argument("--draws", type=int, default=None,
                         help="draws per shift and pedal (robust, robust_wide; default 10), per shift "
                              f"(realistic; default {HOLDOUT_REALISTIC_PER_SHIFT}: 400 shifts), or launches "
@@ -355,14 +365,12 @@ def main() -> None:
         if args.generator_seed in RESERVED_GENERATOR_SEEDS:
             parser.error("that generator seed draws a shipped randomized suite or the training validation")
         realistic, launch = args.distribution == "realistic", args.distribution == "launch"
-        if args.draws is None:
-            args.draws = HOLDOUT_LAUNCHES if launch else HOLDOUT_REALISTIC_PER_SHIFT if realistic else 10
         if (realistic or launch) and args.pedals != PEDALS_TEXT:
             parser.error(f"--pedals applies to the grid suites (robust, robust_wide); {args.distribution} draws its "
                          "pedals")
         if launch and args.shifts != ",".join(SHIFTS):
             parser.error("--shifts does not apply to --distribution launch")
-        if args.draws < 1:
+        if args.draws is not None and args.draws < 1:
             parser.error(f"--draws must be >= 1, got {args.draws}")
         shifts = tuple(x.strip() for x in args.shifts.split(","))
         try:
@@ -373,15 +381,7 @@ def main() -> None:
             parser.error(f"--shifts/--pedals: {e}")
         if not all(0.0 <= p <= 1.0 for p in pedals):
             parser.error(f"--pedals must lie in [0, 1], got {args.pedals}")
-        offset = HOLDOUT_SEED_OFFSETS[args.distribution]
-        if launch:
-            scenarios = drawn_launches(args.generator_seed, args.draws, EVAL_SEED_BASE + offset)
-        elif realistic:
-            scenarios = drawn(REALISTIC, args.generator_seed, args.draws, EVAL_SEED_BASE + offset, shifts)
-        else:
-            rnd = Randomization.wide() if args.distribution == "robust_wide" else ROBUST_RANDOMIZATION
-            scenarios = randomized(args.generator_seed, args.draws, offset, rnd, shifts, pedals)
-        save(scenarios, args.holdout)
+        save(holdout(args.distribution, args.generator_seed, args.draws, shifts, pedals), args.holdout)
         print(f"wrote {args.holdout}")
         return
     SUITE_DIR.mkdir(exist_ok=True)

@@ -35,6 +35,7 @@ as the trial's checkpoint, which Tune copies into the storage
 from __future__ import annotations
 
 import csv
+import dataclasses
 import inspect
 import itertools
 import math
@@ -68,19 +69,13 @@ def _value(text: str) -> Any:
     return text
 
 
-def _flag_names() -> dict[str, Any]:
-    import dataclasses
-
-    return {f.name: f for f in dataclasses.fields(Args) if f.name not in OWN_FLAGS}
-
-
 def parse_space(items: list[str]) -> dict[str, dict[str, Any]]:
     """``["seed=1,2", "hp.learning_rate=loguniform(1e-5,1e-3)"]`` -> Tune's search space:
     ``{"train": {"seed": grid_search([1, 2])}, "hp": {"learning_rate": loguniform(1e-5, 1e-3)}}``.
     A ``ValueError`` names what is wrong."""
     from ray import tune
 
-    flags = _flag_names()
+    flags = [f.name for f in dataclasses.fields(Args) if f.name not in OWN_FLAGS]
     space: dict[str, dict[str, Any]] = {"train": {}, "hp": {}}
     for item in items:
         name, sep, spec = item.partition("=")
@@ -273,12 +268,6 @@ def _absolute_paths(flags: list[str]) -> list[str]:
     return flags
 
 
-def _params(space: dict[str, dict[str, Any]]) -> list[tuple[str, str, str]]:
-    """(column of Tune's dataframe, name in the table, section) of each searched parameter."""
-    return [(f"config/{section}/{key}", key if section == "train" else f"hp.{key}", section)
-            for section in ("train", "hp") for key in space.get(section, {})]
-
-
 def trial_rows(results: Any, space: dict[str, dict[str, Any]], metric: str, mode: str = "max"
                ) -> list[dict[str, Any]]:
     """One row per trial, best first by ``metric`` (trials without it last)."""
@@ -287,9 +276,9 @@ def trial_rows(results: Any, space: dict[str, dict[str, Any]], metric: str, mode
         config, metrics = result.config or {}, result.metrics or {}
         row: dict[str, Any] = {"trial": metrics.get("trial_id", Path(result.path).name),
                                "status": "error" if result.error else "ok"}
-        for _, label, section in _params(space):
-            key = label.removeprefix("hp.")
-            row[label] = config.get(section, {}).get(key)
+        for section in ("train", "hp"):
+            for key in space.get(section, {}):
+                row[key if section == "train" else f"hp.{key}"] = config.get(section, {}).get(key)
         for m in (*METRICS, "timing/steps", "timing/steps_per_s", "timing/wall_s"):
             row[m] = metrics.get(m)
         if metric not in row:

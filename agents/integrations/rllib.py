@@ -64,13 +64,6 @@ EPISODE_INFO_KEYS = ("success", "peak_jerk", "friction_work", "shift_duration")
 SCRATCH_PRESET = Path(__file__).resolve().parents[1] / "hyperparams" / "ppo_scratch_four_stages.yml"
 
 
-def scratch_env_kwargs() -> dict[str, Any]:
-    """The env arguments of the four-stage scratch preset (``ppo_scratch_four_stages.yml``): the
-    ``shift`` action mode, randomized cars and the progress potential."""
-    preset = yaml.safe_load(SCRATCH_PRESET.read_text())["DDCTShift-v0"]
-    return json.loads(json.dumps(preset["env_kwargs"]))
-
-
 # ---------------------------------------------------------------------------------------------
 # The env as RLlib takes it
 
@@ -197,7 +190,11 @@ def parse_args(argv: list[str] | None = None) -> Args:
 
 
 def env_config_of(args: Args) -> dict[str, Any]:
-    return json.loads(args.env_config) if args.env_config else scratch_env_kwargs()
+    """``--env-config``, else the env arguments of the four-stage scratch preset
+    (``ppo_scratch_four_stages.yml``): the shift action mode, randomized cars, the progress potential."""
+    if args.env_config:
+        return json.loads(args.env_config)
+    return json.loads(json.dumps(yaml.safe_load(SCRATCH_PRESET.read_text())["DDCTShift-v0"]["env_kwargs"]))
 
 
 def model_config_of(args: Args) -> dict[str, Any]:
