@@ -27,11 +27,14 @@ def flag(name: str) -> str:
     return "--" + name.rstrip("_").replace("_", "-")
 
 
-def add_flags(parser: argparse.ArgumentParser, cls: Any, suppress: bool = False,
-              appended: tuple[str, ...] = ()) -> argparse.ArgumentParser:
-    """Add one flag per field of the dataclass ``cls`` to ``parser``: ``--[no-]name`` for a bool,
-    a repeatable flag for the fields in ``appended`` (lists), else a value of the field's type.
-    With ``suppress`` only the flags given end up in the namespace (to tell them from defaults)."""
+def parser_of(cls: Any, prog: str, description: str | None = None, suppress: bool = False,
+              appended: tuple[str, ...] = ()) -> Parser:
+    """The command line of the dataclass ``cls``, ``description`` its ``--help`` text: one flag per
+    field, ``--[no-]name`` for a bool, a repeatable flag for the fields in ``appended`` (lists), else
+    a value of the field's type. With ``suppress`` only the flags given end up in the namespace (to
+    tell them from defaults)."""
+    parser = Parser(prog=prog, description=description, formatter_class=argparse.RawDescriptionHelpFormatter,
+                    allow_abbrev=False)
     for field in dataclasses.fields(cls):
         default = argparse.SUPPRESS if suppress else (
             field.default_factory() if field.default_factory is not dataclasses.MISSING else field.default)
@@ -46,15 +49,6 @@ def add_flags(parser: argparse.ArgumentParser, cls: Any, suppress: bool = False,
             if kind is None:
                 raise TypeError(f"{cls.__name__}.{field.name}: no flag type for the annotation {field.type!r}")
             parser.add_argument(flag(field.name), dest=field.name, type=kind, default=default)
-    return parser
-
-
-def parser_of(cls: Any, prog: str, description: str | None = None, suppress: bool = False,
-              appended: tuple[str, ...] = ()) -> Parser:
-    """The command line of the dataclass ``cls`` (``add_flags``), ``description`` its ``--help`` text."""
-    parser = Parser(prog=prog, description=description, formatter_class=argparse.RawDescriptionHelpFormatter,
-                    allow_abbrev=False)
-    add_flags(parser, cls, suppress, appended)
     return parser
 
 

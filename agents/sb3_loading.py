@@ -41,7 +41,8 @@ ACTIVATIONS = ("ReLU", "Tanh", "ELU", "LeakyReLU", "GELU", "SiLU", "Sigmoid")
 
 
 class SB3Policy:
-    """A trained SB3 model (or ``LoadedModel``) behind the observation normalization it was trained with."""
+    """A trained SB3 model, or an SB3 policy (which acts through the same ``predict``), behind the
+    observation normalization it was trained with."""
 
     def __init__(self, model: Any, obs_rms: Any | None = None, clip_obs: float = 10.0, epsilon: float = 1e-8) -> None:
         self.model = model
@@ -57,19 +58,6 @@ class SB3Policy:
                           -self.clip_obs, self.clip_obs).astype(np.float32)
         action, state = self.model.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
         return np.asarray(action, dtype=np.float32), state
-
-
-class LoadedModel:
-    """The part of an SB3 model that acting needs: its policy and spaces, and ``predict``."""
-
-    def __init__(self, policy: Any) -> None:
-        self.policy = policy
-        self.observation_space = policy.observation_space
-        self.action_space = policy.action_space
-
-    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
-                deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        return self.policy.predict(observation, state=state, episode_start=episode_start, deterministic=deterministic)
 
 
 def acting_env_kwargs(config: dict[str, Any]) -> dict[str, Any]:
@@ -357,18 +345,14 @@ def _setting(value: Any, name: str, path: Path) -> float:
     return float(value)
 
 
-def trained_with_obs_norm(config: dict[str, Any]) -> bool | None:
-    """Whether the config's run normalized observations (VecNormalize's default is yes); None: unknown."""
-    hp = config.get("hyperparams")
-    if not isinstance(hp, dict):
-        return None
-    normalize = hp.get("normalize")
-    return bool((normalize or {}).get("norm_obs", True)) if isinstance(normalize, dict | type(None)) else None
-
-
 def _check_normalization(norm: Normalization | None, config: dict[str, Any], norm_path: Path, obs_shape: tuple,
                          source: str) -> Normalization | None:
-    wanted = trained_with_obs_norm(config)
+    """``norm`` against the config: whether its run normalized observations (VecNormalize's
+    default is yes; unknown without hyperparameters) and the observation's shape."""
+    hp = config.get("hyperparams")
+    normalize = hp.get("normalize") if isinstance(hp, dict) else None
+    known = isinstance(hp, dict) and isinstance(normalize, dict | type(None))
+    wanted = bool((normalize or {}).get("norm_obs", True)) if known else None
     if norm is None:
         if wanted:
             raise AgentFormatError(f"{source}: the agent was trained with observation normalization "
@@ -494,7 +478,7 @@ def load_model(weights: Path, norm_path: Path, config: dict[str, Any], folder: P
     load_weights(policy, weights, config, source, state)
     norm = Normalization.read(norm_path) if norm_path.exists() else None
     norm = _check_normalization(norm, config, norm_path, observation_space.shape, source)
-    return _policy_with(LoadedModel(policy), norm), agent_spec(config).wrapper(), config
+    return _policy_with(policy, norm), agent_spec(config).wrapper(), config
 
 
 def _load_legacy(model_path: Path, norm_path: Path, config: dict[str, Any], folder: Path

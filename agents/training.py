@@ -124,14 +124,6 @@ def _csv_log(path: Path) -> Any:
     return writer
 
 
-def make_logger(folder: RunFolder) -> Any:
-    from stable_baselines3.common.logger import Logger, make_output_format
-
-    formats = [make_output_format("stdout", str(folder.path)), _csv_log(folder.progress),
-               make_output_format("tensorboard", str(folder.path))]
-    return Logger(folder=str(folder.path), output_formats=formats)
-
-
 def init_source(folder: Path, cfg: RunConfig) -> tuple[dict[str, Any], Normalization | None]:
     """(config, normalization statistics) of the agent folder ``--init-from`` names, checked
     against this run before anything is built: the same algorithm, agent kind, action mode and
@@ -332,6 +324,7 @@ def train(cfg: RunConfig, folder: RunFolder | None = None) -> dict[str, Any]:
     cannot start, ``RunInterruptedError`` after saving a run that stopped early."""
     import torch
     from stable_baselines3.common.callbacks import CallbackList
+    from stable_baselines3.common.logger import Logger, make_output_format
 
     torch.set_num_threads(cfg.args.torch_threads)
     folder = folder or RunFolder(cfg.args.out)
@@ -357,7 +350,9 @@ def train(cfg: RunConfig, folder: RunFolder | None = None) -> dict[str, Any]:
     session = {"command": cfg.command, "started": _now(), "start_steps": start_steps, "status": "running"}
     config.update(finished=False, status="running", sessions=[*config.get("sessions", []), session])
     folder.write_config(config)
-    model.set_logger(make_logger(folder))
+    model.set_logger(Logger(folder=str(out), output_formats=[make_output_format("stdout", str(out)),
+                                                             _csv_log(folder.progress),
+                                                             make_output_format("tensorboard", str(out))]))
     validation = Validation(cfg.env_kwargs, cfg.spec.wrapper()) if cfg.env_id == SHIFT_ENV \
         else LaunchValidation(cfg.env_kwargs)
     t0 = [time.perf_counter()]

@@ -27,23 +27,17 @@ from ddct_gym.params import DDCTParams
 from ddct_gym.rollout import rollout
 
 
-def peaks(specs: Sequence[str], scenarios: list[dict[str, Any]]) -> dict[str, np.ndarray]:
-    """Peak |jerk| (m/s^3) per shift of each policy spec (``agents.policies.make_policy``'s); infinite
-    where the policy fails the shift."""
+def lowest_peaks(specs: Sequence[str], scenarios: list[dict[str, Any]]) -> np.ndarray:
+    """Each shift's lowest peak |jerk| (m/s^3) over the policy specs (``agents.policies.make_policy``'s)
+    that complete it (infinite where none does)."""
     from agents.policies import make_policy
 
-    out = {}
+    peaks = []
     for spec in specs:
         policy, wrap, env_kwargs = make_policy(spec)
         m = rollout(policy, scenarios, env_kwargs, wrap=wrap).metrics
-        out[spec] = np.where(m["success"], np.asarray(m["peak_jerk"], float), np.inf)
-    return out
-
-
-def lowest_peaks(specs: Sequence[str], scenarios: list[dict[str, Any]]) -> np.ndarray:
-    """Each shift's lowest peak |jerk| (m/s^3) over the policy specs that complete it (infinite
-    where none does)."""
-    return np.min(np.array(list(peaks(specs, scenarios).values())), axis=0)
+        peaks.append(np.where(m["success"], np.asarray(m["peak_jerk"], float), np.inf))
+    return np.min(np.array(peaks), axis=0)
 
 
 def sweep_specs() -> list[str]:

@@ -59,21 +59,15 @@ def paper_figures(out: Path, compare: bool = False) -> list[Path]:
 
 def front(out: Path, scales: tuple[float, ...] = SCALES) -> list[Path]:
     """The time_scale sweep over the standard set: (mean peak jerk, mean friction work) per setting."""
-    scen = scenario_dicts()
-    rows = []
-    for ts in scales:
-        r = rollout(PaperController(time_scale=ts), scen).metrics
-        rows.append(dict(policy="paper", time_scale=ts, success_rate=float(r["success"].mean()),
-                         peak_jerk_mean=float(r["peak_jerk"].mean()), peak_jerk_max=float(r["peak_jerk"].max()),
-                         friction_work_mean=float(r["friction_work"].mean()),
-                         friction_work_norm_mean=float(r["friction_work_norm"].mean()),
-                         shift_duration_mean=float(r["shift_duration"].mean())))
-    r = rollout(OpenLoopRamp(), scen).metrics
-    ramp = dict(policy="open-loop ramp", time_scale=float("nan"), success_rate=float(r["success"].mean()),
-                peak_jerk_mean=float(r["peak_jerk"].mean()), peak_jerk_max=float(r["peak_jerk"].max()),
-                friction_work_mean=float(r["friction_work"].mean()),
-                friction_work_norm_mean=float(r["friction_work_norm"].mean()),
-                shift_duration_mean=float(r["shift_duration"].mean()))
+    def row(policy: str, time_scale: float, controller: object) -> dict:
+        r = rollout(controller, scenario_dicts()).metrics
+        return dict(policy=policy, time_scale=time_scale, success_rate=float(r["success"].mean()),
+                    peak_jerk_mean=float(r["peak_jerk"].mean()), peak_jerk_max=float(r["peak_jerk"].max()),
+                    **{f"{k}_mean": float(r[k].mean())
+                       for k in ("friction_work", "friction_work_norm", "shift_duration")})
+
+    rows = [row("paper", ts, PaperController(time_scale=ts)) for ts in scales]
+    ramp = row("open-loop ramp", float("nan"), OpenLoopRamp())
     csv_path = out / "front_time_scale.csv"
     with csv_path.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(ramp))

@@ -38,14 +38,6 @@ class OpenLoopRamp:
         self._ratios = np.array([p.ratio(k) for k in range(1, 7)])
         self._n = 0
 
-    def _alloc(self, n: int) -> None:
-        self._n = n
-        self.c_old = np.zeros(n, dtype=int)
-        self.F0 = np.zeros(n)
-        self.F1 = np.zeros(n)
-        self.last_time = np.full(n, np.inf)
-        self.started = np.zeros(n, dtype=bool)
-
     def reset(self, mask: np.ndarray | None = None) -> None:
         if self._n:
             self.started[slice(None) if mask is None else np.asarray(mask, dtype=bool)] = False
@@ -59,8 +51,9 @@ class OpenLoopRamp:
             return framed
         obs, single = as_batch(observation)
         n = obs.shape[0]
-        if n != self._n:
-            self._alloc(n)
+        if n != self._n:  # a new batch size: fresh per-row state
+            self._n, self.c_old, self.F0, self.F1 = n, np.zeros(n, dtype=int), np.zeros(n), np.zeros(n)
+            self.last_time, self.started = np.full(n, np.inf), np.zeros(n, dtype=bool)
         x = decode(obs)
         t = x[:, INDEX["time"]]
         new = new_episodes(t, self.last_time, ~self.started, episode_start)

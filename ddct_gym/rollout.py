@@ -193,13 +193,8 @@ def summarize(result: RolloutResult, select: np.ndarray | None = None) -> dict[s
     """Suite-level figures (means and maxima over the suite, or over the shifts a boolean ``select``
     picks); a failed shift counts 2.0 s, never NaN."""
     m = selected(result, select)
-    return {
-        **common_summary(m),
-        "friction_work_norm_mean": float(np.mean(m["friction_work_norm"])),
-        "shift_duration_mean": float(np.mean(m["shift_duration"])),
-        "torque_hole_mean": float(np.mean(m["torque_hole"])),
-        "vdv_mean": float(np.mean(m["vdv"])),
-    }
+    return {**common_summary(m), **{f"{k}_mean": float(np.mean(m[k]))
+                                    for k in ("friction_work_norm", "shift_duration", "torque_hole", "vdv")}}
 
 
 def summarize_groups(result: RolloutResult) -> dict[str, dict[str, float]]:

@@ -219,7 +219,7 @@ def test_converting_a_trusted_rl_zoo_folder_keeps_its_actions(tmp_path, capsys):
     assert not (folder / "DDCTShift-v0.zip").exists() and not (folder / "DDCTShift-v0" / "vecnormalize.pkl").exists()
     converted, _, config = load_agent(folder)
     assert config["hyperparams"]["policy_kwargs"]["activation_fn"] == "ReLU"
-    assert isinstance(converted.model.policy.mlp_extractor.policy_net[1], nn.ReLU)
+    assert isinstance(converted.model.mlp_extractor.policy_net[1], nn.ReLU)
     obs = np.random.default_rng(1).normal(size=(64, 18)).astype(np.float32)
     np.testing.assert_array_equal(converted.predict(obs)[0], legacy.predict(obs)[0])
 
