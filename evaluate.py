@@ -100,6 +100,8 @@ class Args:
     cars: int = 5
     labels: dict[str, str] = field(default_factory=dict)
     """each policy spec's label in the tables and file names (``policy_labels``)"""
+    sweep: list[str] = field(default_factory=list)
+    """with ``--front``: the controller's ``--front-scales`` settings as policy specs"""
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -159,10 +161,9 @@ def policy_labels(specs: list[str]) -> dict[str, str]:
             raise ValueError(f"policies {', '.join(repr(s) for s in clashes[0])} cannot get distinct labels")
 
 
-def label_of(spec: str, args: Args | None = None) -> str:
-    if args is not None and spec in args.labels:
-        return args.labels[spec]
-    return Path(spec).name if Path(spec).is_dir() else spec
+def label_of(spec: str, args: Args) -> str:
+    """``spec``'s label (``policy_labels``); a baseline outside the policies asked for, its spec."""
+    return args.labels.get(spec, spec)
 
 
 def run(spec: str, scenarios: list[dict[str, Any]], trust_pickles: bool = False, shield: bool = False
@@ -189,9 +190,9 @@ def _front_scales(text: str) -> list[float]:
     return scales
 
 
-def prepare(args: Args) -> tuple[list[str], dict[str, list[dict[str, Any]]], list[float]]:
-    """Check every input before any work: (suite names, their scenarios, front scales). Sets
-    ``args.labels`` and clears ``--out`` (with ``--overwrite``). Raises ``ValueError``."""
+def prepare(args: Args) -> tuple[list[str], dict[str, list[dict[str, Any]]]]:
+    """Check every input before any work: (suite names, their scenarios). Sets ``args.labels``
+    and ``args.sweep`` and clears ``--out`` (with ``--overwrite``). Raises ``ValueError``."""
 
     suite_names = [s.strip() for s in args.suite.split(",") if s.strip()]
     if not suite_names:
@@ -206,7 +207,6 @@ def prepare(args: Args) -> tuple[list[str], dict[str, list[dict[str, Any]]], lis
         stems[stem] = name
     loaded = {name: suites.load(name) for name in suite_names}
     launches = [suites.is_launch_suite(s) for s in loaded.values()]
-    scales: list[float] = []
     if any(launches):
         if not all(launches):
             raise ValueError(f"--suite {args.suite!r} mixes shift and launch suites: evaluate them in separate runs")
@@ -218,14 +218,13 @@ def prepare(args: Args) -> tuple[list[str], dict[str, list[dict[str, Any]]], lis
     else:
         if "paper" not in loaded:
             loaded["paper"] = suites.load("paper")  # the Fig. 7/8 traces
-        scales = _front_scales(args.front_scales) if args.front else []
-        front_specs = [f"paper:time_scale={x:g}" for x in scales]
-        args.labels = policy_labels(args.policy + [f for f in front_specs if f not in args.policy])
+        args.sweep = [f"paper:time_scale={x:g}" for x in _front_scales(args.front_scales)] if args.front else []
+        args.labels = policy_labels(args.policy + [f for f in args.sweep if f not in args.policy])
         for spec in args.policy:
             make_policy(spec, args.trust_pickles)  # fails here, before any work, if it cannot load
     inputs = [path for path in (policy_path(p) for p in args.policy) if path is not None]
     _prepare_out(args, inputs + [Path(n) for n in suite_names if n not in suites.SUITES])
-    return suite_names, loaded, scales
+    return suite_names, loaded
 
 
 def _prepare_out(args: Args, inputs: list[Path]) -> None:
@@ -337,7 +336,7 @@ def main(argv: list[str] | None = None) -> None:
         run_cycles(args)
         return
     try:
-        suite_names, loaded, scales = prepare(args)
+        suite_names, loaded = prepare(args)
     except (ValueError, OSError) as e:
         _fail(str(e))
     try:
@@ -346,18 +345,17 @@ def main(argv: list[str] | None = None) -> None:
                 _fail("--shield applies to shift suites")
             run_launches(args, suite_names, loaded)
         else:
-            run_all(args, suite_names, loaded, scales)
+            run_all(args, suite_names, loaded)
     finally:
         unlock_folder(Path(args.out))
 
 
-def run_all(args: Args, suite_names: list[str], loaded: dict[str, list[dict[str, Any]]], scales: list[float]
-             ) -> None:
+def run_all(args: Args, suite_names: list[str], loaded: dict[str, list[dict[str, Any]]]) -> None:
     """Run every job ``prepare`` checked; write the tables, figures and traces into ``--out``."""
     out = Path(args.out)
     (out / "traces").mkdir(parents=True, exist_ok=True)
     jobs = [(p, s) for s in suite_names for p in args.policy]
-    jobs += [(f"paper:time_scale={x:g}", s) for s in suite_names for x in scales]
+    jobs += [(spec, s) for s in suite_names for spec in args.sweep]
     jobs += [(p, "paper") for p in args.policy if "paper" not in suite_names]  # for the Fig. 7/8 traces
     jobs += [(CONTROLLER, s) for s in suite_names]  # for the comparison group by group
     results: dict[tuple[str, str], RolloutResult] = {}
@@ -370,9 +368,9 @@ def run_all(args: Args, suite_names: list[str], loaded: dict[str, list[dict[str,
 
     rows = []
     for (spec, suite), result in results.items():
-        if suite not in suite_names or not (spec in args.policy or _is_sweep(spec, scales)):
+        if suite not in suite_names or not (spec in args.policy or spec in args.sweep):
             continue
-        against = front_comparison(results, args, spec, suite) if args.front and not _is_sweep(spec, scales) else {}
+        against = front_comparison(results, args, spec, suite) if args.front and spec not in args.sweep else {}
         rows.append({"policy": label_of(spec, args), "suite": Path(suite).stem, **summarize(result), **against,
                      **({"shield_share": shield_share(result)} if args.shield else {})})
         np.savez_compressed(out / "traces" / f"{_safe(label_of(spec, args))}__{_safe(Path(suite).stem)}.npz",
@@ -384,7 +382,7 @@ def run_all(args: Args, suite_names: list[str], loaded: dict[str, list[dict[str,
                    "controller_comfort_share": controller[suite][group]["comfort_share"],
                    "controller_more_comfortable": controller[suite][group]["comfort_share"] > summary["comfort_share"]}
                   for (spec, suite), result in results.items() if suite in suite_names
-                  and (spec in args.policy or _is_sweep(spec, scales))
+                  and (spec in args.policy or spec in args.sweep)
                   for group, summary in summarize_groups(result).items()]
     metric_columns = (*COLUMNS, "shield_share") if args.shield else COLUMNS
     for name, columns, table in (("metrics.csv", metric_columns, rows), ("groups.csv", GROUP_COLUMNS, group_rows)):
@@ -474,12 +472,7 @@ def paper_figures(out: Path, results: dict[tuple[str, str], RolloutResult], args
     names = []
     for index, (fname, title) in enumerate((("fig7_upshift_1-2.png", "1-2 upshift at 17.51 km/h, pedal 0.3"),
                                             ("fig8_downshift_2-1.png", "2-1 downshift at 7.069 km/h, pedal 0.3"))):
-        traces = {}
-        for p in args.policy:
-            tr = results[(p, "paper")].traces
-            valid = ~np.isnan(tr["time"][index])
-            traces[label_of(p, args)] = {k: v[index][valid] for k, v in tr.items()}
-        fig = shift_figure(traces, title=title)
+        fig = shift_figure({label_of(p, args): results[(p, "paper")].trace(index) for p in args.policy}, title=title)
         fig.savefig(out / fname, dpi=100)
         plt.close(fig)
         names.append(fname)
@@ -514,15 +507,9 @@ def bar_figure(out: Path, suite: str, results: dict[str, RolloutResult]) -> str:
     return name
 
 
-def front_points(results: dict[tuple[str, str], RolloutResult], args: Args, suite_key: str
-                 ) -> tuple[list[float], list[dict[str, float]]]:
-    """The controller's time_scale settings and their summaries on one suite."""
-    scales = _front_scales(args.front_scales)
-    return scales, [summarize(results[(f"paper:time_scale={x:g}", suite_key)]) for x in scales]
-
-
-def _is_sweep(spec: str, scales: list[float]) -> bool:
-    return spec in {f"paper:time_scale={x:g}" for x in scales}
+def front_points(results: dict[tuple[str, str], RolloutResult], args: Args, suite_key: str) -> list[dict[str, float]]:
+    """The summaries of the controller's time_scale settings on one suite."""
+    return [summarize(results[(spec, suite_key)]) for spec in args.sweep]
 
 
 def front_comparison(results: dict[tuple[str, str], RolloutResult], args: Args, spec: str, suite_key: str
@@ -530,7 +517,7 @@ def front_comparison(results: dict[tuple[str, str], RolloutResult], args: Args, 
     """A policy against the controller's front on one suite: ``below_front`` (mean friction work
     against the front at the policy's mean peak jerk) and the per-shift savings against each
     shift's own sweep (``baselines.front``)."""
-    _, pts = front_points(results, args, suite_key)
+    pts = front_points(results, args, suite_key)
     s = summarize(results[(spec, suite_key)])
     at = front_work(s["peak_jerk_mean"], np.array([p["peak_jerk_mean"] for p in pts]),
                     np.array([p["friction_work_mean"] for p in pts]))
@@ -551,7 +538,7 @@ def comfort_place(policy: dict[str, float], sweep: list[dict[str, float]]) -> di
 
 def per_shift(results: dict[tuple[str, str], RolloutResult], args: Args, spec: str, suite_key: str) -> np.ndarray:
     """Each shift's saving against the controller's own sweep on that shift."""
-    sweep = [results[(f"paper:time_scale={x:g}", suite_key)].metrics for x in _front_scales(args.front_scales)]
+    sweep = [results[(s, suite_key)].metrics for s in args.sweep]
     m = results[(spec, suite_key)].metrics
     return front.per_shift_savings(m["peak_jerk"], m["friction_work"], np.array([r["peak_jerk"] for r in sweep]),
                                    np.array([r["friction_work"] for r in sweep]))
@@ -578,8 +565,7 @@ def comfort_figure(out: Path, suite: str, results: dict[tuple[str, str], Rollout
     bound, completed above it, failed (which never count as within it)."""
     import matplotlib.pyplot as plt
 
-    sweep = [f"paper:time_scale={x:g}" for x in _front_scales(args.front_scales)]
-    specs = [*args.policy, *(s for s in sweep if s not in args.policy)]
+    specs = [*args.policy, *(s for s in args.sweep if s not in args.policy)]
     labels, parts = [], []
     for spec in specs:
         m = results[(spec, suite_key)].metrics
@@ -645,7 +631,7 @@ def comfort_front_table(results: dict[tuple[str, str], RolloutResult], args: Arg
     """Each policy against the controller's comfort front: its share within the comfort bound
     beside the sweep's best, and its friction work against the least of the settings that are at
     least as comfortable (``comfort_place``)."""
-    _, pts = front_points(results, args, suite_key)
+    pts = front_points(results, args, suite_key)
     lines = [f"Against the controller's comfort front (share of shifts completed within {COMFORT_JERK:g} m/s^3 "
              "against mean friction work, over the same sweep). A policy dominates it when it is at least as "
              "comfortable as the best setting and needs less friction work than every setting that is as "
@@ -671,7 +657,7 @@ def front_figure(out: Path, suite: str, results: dict[tuple[str, str], RolloutRe
     def x(s: dict[str, float]) -> float:
         return 100 * s["comfort_share"] if comfort else s["peak_jerk_mean"]
 
-    scales, pts = front_points(results, args, suite_key)
+    scales, pts = _front_scales(args.front_scales), front_points(results, args, suite_key)
     fig, ax = plt.subplots(figsize=(7, 5))
     ax.plot([x(p) for p in pts], [p["friction_work_mean"] for p in pts], "o-", color="k",
             label="paper controller, time_scale sweep")

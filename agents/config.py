@@ -147,6 +147,7 @@ def _restored(parser: argparse.ArgumentParser, args: Args, given: dict[str, Any]
         parser.error(f"--resume {run}: no such run folder (give the --out of the run to continue)")
     try:
         config = read_config(run / CONFIG_FILE)
+        spec = agent_spec(config, run / CONFIG_FILE)
     except AgentFormatError as e:
         parser.error(f"--resume: {e}")
     saved = config.get("args")
@@ -159,10 +160,6 @@ def _restored(parser: argparse.ArgumentParser, args: Args, given: dict[str, Any]
         if not _of_flag_type(restored[f.name], str(f.type)):
             parser.error(f"--resume: {run / CONFIG_FILE}: args.{f.name} is {restored[f.name]!r}, not {f.type}: the "
                          "file was edited; restore the value train.py wrote")
-    try:
-        spec = agent_spec(config, run / CONFIG_FILE)
-    except AgentFormatError as e:
-        parser.error(f"--resume: {e}")
     restored["agent"] = spec.kind
     for name, value in given.items():
         if name in PER_INVOCATION:

@@ -172,7 +172,6 @@ def make_callback(stages: tuple[Stage, ...], learning: RewardWeights, comfort: R
         def __init__(self) -> None:
             super().__init__(verbose=1)
             self.schedule = Schedule(stages, window)
-
             self.ramp: Ramp | None = None
             # the env step at which the current stage began (a resumed run sets it, so its ramp goes on)
             self.stage_started_at: int | None = None

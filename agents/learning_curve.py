@@ -17,13 +17,11 @@ import numpy as np
 
 from agents.folder import RunFolder
 
-BELOW_FRONT = ("validation/below_front", "validation: friction work below the controller's front (share)")
 PANELS = (("rollout/ep_rew_mean", "episode return (raw)"), ("validation/success_rate", "validation success rate"),
           ("validation/comfort_share", "validation share of shifts within 10 m/s$^3$"),
           ("validation/peak_jerk_mean", "validation mean peak jerk (m/s$^3$)"),
-          ("validation/friction_work_mean", "validation mean friction work (J)"), BELOW_FRONT)
-
-
+          ("validation/friction_work_mean", "validation mean friction work (J)"),
+          ("validation/below_front", "validation: friction work below the controller's front (share)"))
 X_AXES = {"steps": ("time/total_timesteps", 1.0, "environment steps"),
           "time": ("time/time_elapsed", 1.0 / 60.0, "wall-clock time (min)")}
 
@@ -47,13 +45,12 @@ def plot(folders: list[Path], out: Path, labels: list[str] | None = None, x: str
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    panels = list(PANELS)
     fig, axes = plt.subplots(2, 3, figsize=(15, 7.5))
     for folder, label in named:
-        for ax, (key, _) in zip(axes.ravel(), panels, strict=True):
+        for ax, (key, _) in zip(axes.ravel(), PANELS, strict=True):
             xs, ys = series(RunFolder(folder).progress, key, x)
             ax.plot(xs, ys, marker="o" if 0 < xs.size < 30 else None, ms=3, label=label)
-    for ax, (_, title) in zip(axes.ravel(), panels, strict=True):
+    for ax, (_, title) in zip(axes.ravel(), PANELS, strict=True):
         ax.set_title(title, fontsize=9)
         ax.set_xlabel(X_AXES[x][2])
         ax.grid(alpha=0.3)

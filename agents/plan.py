@@ -112,36 +112,30 @@ class PlanBanditVectorEnv(gym.vector.VectorEnv):
         """Each sub-env's shift under its plan, to its end: the return and the ``FINAL_KEYS``."""
         # Every autoreset within the step starts a discarded shift: the nominal car makes it
         # cheap (its matrices are cached), and the wanted shifts are reset from their seeds.
-        native = self.env.unwrapped
+        n, native = self.num_envs, self.env.unwrapped
         randomization = native.core.distribution.randomization
         native.set_distribution(randomize=False)
-        try:
-            return self._run_batch(plan)
-        finally:
-            native.set_distribution(randomize=randomization or False)
-
-    def _run_batch(self, plan: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        n = self.num_envs
-        native = self.env.unwrapped
-        total = np.zeros(n)
-        done = np.zeros(n, dtype=bool)
+        total, done = np.zeros(n), np.zeros(n, dtype=bool)
         final = {k: np.zeros(n) for k in FINAL_KEYS}
         hold = np.zeros((n, 3), dtype=np.float32)
-        for _ in range(self.max_shift_steps):
-            _, reward, terminated, truncated, info = self.plan_env.step(plan)
-            total += np.where(done, 0.0, reward)
-            ended = terminated | truncated
-            if not ended.any():
-                continue
-            first_end = ended & ~done
-            for k in FINAL_KEYS:
-                final[k][first_end] = np.asarray(info["final_info"][k], dtype=float)[first_end]
-            done |= ended
-            if done.all():
-                return total, final
-            # ended sub-envs (or a discarded shift that ended after all) now hold their next shift
-            hold[ended] = native.initial_action()[ended]
-            self.plan_env.hold(done, hold)
+        try:
+            for _ in range(self.max_shift_steps):
+                _, reward, terminated, truncated, info = self.plan_env.step(plan)
+                total += np.where(done, 0.0, reward)
+                ended = terminated | truncated
+                if not ended.any():
+                    continue
+                first_end = ended & ~done
+                for k in FINAL_KEYS:
+                    final[k][first_end] = np.asarray(info["final_info"][k], dtype=float)[first_end]
+                done |= ended
+                if done.all():
+                    return total, final
+                # ended sub-envs (or a discarded shift that ended after all) now hold their next shift
+                hold[ended] = native.initial_action()[ended]
+                self.plan_env.hold(done, hold)
+        finally:
+            native.set_distribution(randomize=randomization or False)
         raise RuntimeError(f"{int((~done).sum())} shifts did not end within {self.max_shift_steps} steps")
 
     def close(self, **kwargs: Any) -> None:

@@ -106,11 +106,6 @@ def stage_argv(stage: Stage, agents: dict[str, Path], out: Path) -> list[str]:
     return [*to_argv(flags), "--out", str(out)]
 
 
-def expert(value: str, agents: dict[str, Path]) -> Path:
-    """A gate role's agent: a stage's, or the folder named."""
-    return agents[value] if value in agents else Path(value)
-
-
 def run(path: Path, out: Path, train_stage: Any) -> Path:
     """Every stage of the recipe in ``path`` in order, each ``train_stage(argv)`` (train.py's
     command line of the stage, into ``OUT/stages/<name>``; a finished one is kept), then the
@@ -140,7 +135,7 @@ def run(path: Path, out: Path, train_stage: Any) -> Path:
                     raise ValueError(f"{path}: stage {stage.name!r}: {e}") from None
             agents[stage.name] = chosen
     if plan.gate:
-        experts = {role: expert(value, agents) for role, value in plan.gate.items()}
+        experts = {role: agents.get(value, Path(value)) for role, value in plan.gate.items()}  # a stage's, or a folder
         try:
             write_gated(agent, **experts, **plan.gate_settings)
         except ValueError as e:

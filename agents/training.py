@@ -18,6 +18,7 @@ import datetime
 import json
 import os
 import signal
+import sys
 import threading
 import time
 import traceback
@@ -44,6 +45,7 @@ from agents.folder import (
     save_training_state,
 )
 from agents.launch_validation import LaunchValidation
+from agents.learning_curve import plot
 from agents.sb3_loading import (
     Normalization,
     acting_env_kwargs,
@@ -52,7 +54,7 @@ from agents.sb3_loading import (
     load_weights,
     normalized_config,
 )
-from agents.validation import COMFORT_FLOOR, Validation, meets_comfort_floor
+from agents.validation import COMFORT_FLOOR, Validation
 from ddct_gym.env import COMFORT_JERK
 from ddct_gym.sb3 import SB3VecEnv
 
@@ -282,7 +284,7 @@ def _callbacks(cfg: RunConfig, folder: RunFolder, model: Any, vecnorm: Any, curr
                 metrics = validation(self.model, vecnorm)
                 for k, v in metrics.items():
                     self.logger.record(f"validation/{k}", v)
-                if "comfortable_at" not in config and meets_comfort_floor(metrics):
+                if "comfortable_at" not in config and all(metrics[k] >= v for k, v in COMFORT_FLOOR.items()):
                     config["comfortable_at"] = {"steps": int(self.num_timesteps),
                                                 "wall_s": time.perf_counter() - t0[0]}
                     print(f"validation: {100 * metrics['success_rate']:.1f} % success, "
@@ -396,7 +398,10 @@ def train(cfg: RunConfig, folder: RunFolder | None = None) -> dict[str, Any]:
             config["interruption"] = {"by": stopped[0], "at_steps": int(model.num_timesteps), "error": stopped[2]}
         folder.write_config(config)
         model.logger.close()
-        _plot_learning_curve(folder)
+        try:
+            plot([folder.path], folder.learning_curve)
+        except Exception as e:  # a figure never fails a run
+            print(f"train.py: {folder.learning_curve.name} not drawn ({type(e).__name__}: {e})", file=sys.stderr)
     finally:
         for s, previous in handlers.items():
             signal.signal(s, previous)
@@ -421,17 +426,6 @@ def _report(cfg: RunConfig, config: dict[str, Any], steps: int, wall: float, tim
         print(f"comfortable ({COMFORT_FLOOR['success_rate']:.0%} success, {COMFORT_FLOOR['comfort_share']:.0%} within "
               f"{COMFORT_JERK:g} m/s^3 on the validation): "
               + (f"first at {met['steps']} steps, {met['wall_s'] / 60:.1f} min" if met else "not reached"))
-
-
-def _plot_learning_curve(folder: RunFolder) -> None:
-    import sys
-
-    from agents.learning_curve import plot
-
-    try:
-        plot([folder.path], folder.learning_curve)
-    except Exception as e:
-        print(f"train.py: {folder.learning_curve.name} not drawn ({type(e).__name__}: {e})", file=sys.stderr)
 
 
 def finished(run: Path) -> bool:

@@ -43,12 +43,8 @@ def validation_scenarios(shifts: list[str], pedal_range: tuple[float, float], wi
                         VALIDATION_SEED_BASE, shifts)
 
 
-# A comfortable agent: what train.py reports the first time its validation meets it.
+# A comfortable agent: what train.py reports the first time its validation meets it (every figure at least this).
 COMFORT_FLOOR = {"success_rate": 0.99, "comfort_share": 0.95}
-
-
-def meets_comfort_floor(metrics: dict[str, float]) -> bool:
-    return all(metrics[k] >= v for k, v in COMFORT_FLOOR.items())
 
 
 class Validation:

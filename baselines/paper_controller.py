@@ -56,6 +56,7 @@ so that they end inside the 2.0 s episode. Gains: ``PaperGains``, defaults froze
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from typing import Any
@@ -143,12 +144,10 @@ class PaperGains:
     sync_on_crossing: bool = False
 
     def replace(self, **kw: Any) -> PaperGains:
-        vals = {f.name: getattr(self, f.name) for f in fields(self)}
-        unknown = set(kw) - set(vals)
+        unknown = set(kw) - {f.name for f in fields(self)}
         if unknown:
             raise ValueError(f"unknown gain(s) {sorted(unknown)}")
-        vals.update(kw)
-        return PaperGains(**vals)
+        return dataclasses.replace(self, **kw)
 
 
 @dataclass

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from baselines.observations import as_batch
 from ddct_gym.env import shift_action_from_commands
 from ddct_gym.observation import SHIFT_INDEX, SHIFT_SCALE, SHIFT_SIZE, clutch_frame
 from ddct_gym.params import DDCTParams
@@ -28,9 +29,7 @@ class InShiftFrame:
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        obs = np.asarray(observation, dtype=float)
-        single = obs.ndim == 1
-        obs = obs[None] if single else obs
+        obs, single = as_batch(observation)
         ratio_old = obs[:, SHIFT_INDEX["ratio_old"]] * SHIFT_SCALE[SHIFT_INDEX["ratio_old"]]
         old_gear = 1 + np.argmin(np.abs(ratio_old[:, None] - self._ratios[None, :]), axis=1)
         old_is_cl1 = old_gear % 2 == 1
@@ -42,7 +41,6 @@ class InShiftFrame:
         now = obs[:, [SHIFT_INDEX["F_off"], SHIFT_INDEX["F_on"]]] * SHIFT_SCALE[SHIFT_INDEX["F_off"]]
         out = shift_action_from_commands(off_on, now, x[:, 2], obs[:, SHIFT_INDEX["pedal"]])
         return (out[0] if single else out), state
-
 
 
 def in_shift_frame(policy: Any, observation: Any, state: Any, episode_start: np.ndarray | None,

@@ -26,8 +26,6 @@ from __future__ import annotations
 import argparse
 import time
 
-import numpy as np
-
 from baselines.paper_controller import PaperController, PaperGains
 from ddct_gym.rollout import rollout
 from ddct_gym.scenarios import scenario_dicts
@@ -94,9 +92,8 @@ def main() -> None:
                 print(f"round {rnd} {name}={base * f:.4g}: score {s:.3f}{mark}", flush=True)
     print(f"\nbest score {best_score:.3f} after {time.time() - t0:.0f} s; gains differing from the defaults:")
     default = PaperGains()
-    for k in vars(default):
-        if not np.isclose(getattr(best, k), getattr(default, k)) if not isinstance(getattr(best, k), str) else \
-                getattr(best, k) != getattr(default, k):
+    for k in vars(default):  # a gain the search kept is the default's own value
+        if getattr(best, k) != getattr(default, k):
             print(f"  {k}: {getattr(default, k)} -> {getattr(best, k)}")
 
 

@@ -26,7 +26,8 @@ def crossover(k: np.ndarray, clamp: np.ndarray) -> np.ndarray:
     return np.stack((clamp * (1.0 - a), 3500.0 * np.clip(k / 25.0, 0.0, 1.0)), axis=1)
 
 
-def run(n: int, steps: int, reference: bool = False) -> tuple[float, int]:
+def run(n: int, steps: int, reference: bool = False) -> float:
+    """Seconds per control step of ``n`` vehicles."""
     dl = Driveline(n, reference=reference)
     init = dl.reset(1, 2, 1, 17.51 / 3.6, 0.3)
     clamp, throttle = init["force"][:, 0], init["throttle"]
@@ -36,8 +37,7 @@ def run(n: int, steps: int, reference: bool = False) -> tuple[float, int]:
     start = time.perf_counter()
     for k in range(1, steps):
         dl.step(forces[k], throttle)
-    elapsed = time.perf_counter() - start
-    return elapsed / (steps - 1), sum(1 for _ in dl.lock)
+    return (time.perf_counter() - start) / (steps - 1)
 
 
 def count_operations(steps: int = 5, reference: bool = False) -> float:
@@ -75,7 +75,7 @@ def main() -> None:
     print(f"{'N':>7} {'us/step':>10} {'steps/s':>10} {'vehicle-steps/s':>16}")
     for n in args.sizes:
         steps = args.steps if n <= 4096 else max(40, args.steps // 3)
-        per_step, _ = run(n, steps, args.reference)
+        per_step = run(n, steps, args.reference)
         print(f"{n:>7} {per_step * 1e6:>10.1f} {1 / per_step:>10.0f} {n / per_step:>16,.0f}")
 
 

@@ -10,24 +10,10 @@ import gymnasium as _gym
 
 from ddct_gym.env import TASK_KWARGS as _TASK_KWARGS
 
-if "DDCTShift-v0" not in _gym.registry:
-    _gym.register(
-        id="DDCTShift-v0",
-        entry_point="ddct_gym.env:DDCTShiftEnv",
-        vector_entry_point="ddct_gym.env:DDCTShiftVectorEnv",
-        kwargs=_TASK_KWARGS,
-    )
-
-if "DDCTLaunch-v0" not in _gym.registry:
-    _gym.register(
-        id="DDCTLaunch-v0",
-        entry_point="ddct_gym.launch:DDCTLaunchEnv",
-        vector_entry_point="ddct_gym.launch:DDCTLaunchVectorEnv",
-    )
-
-if "DDCTDrive-v0" not in _gym.registry:
-    _gym.register(
-        id="DDCTDrive-v0",
-        entry_point="ddct_gym.drive_env:DDCTDriveEnv",
-        vector_entry_point="ddct_gym.drive_env:DDCTDriveVectorEnv",
-    )
+# id, entry point, vector entry point, the task's arguments
+_ENVS = (("DDCTShift-v0", "ddct_gym.env:DDCTShiftEnv", "ddct_gym.env:DDCTShiftVectorEnv", _TASK_KWARGS),
+         ("DDCTLaunch-v0", "ddct_gym.launch:DDCTLaunchEnv", "ddct_gym.launch:DDCTLaunchVectorEnv", None),
+         ("DDCTDrive-v0", "ddct_gym.drive_env:DDCTDriveEnv", "ddct_gym.drive_env:DDCTDriveVectorEnv", None))
+for _id, _entry_point, _vector_entry_point, _kwargs in _ENVS:
+    if _id not in _gym.registry:
+        _gym.register(id=_id, entry_point=_entry_point, vector_entry_point=_vector_entry_point, kwargs=_kwargs)

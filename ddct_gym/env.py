@@ -1339,9 +1339,9 @@ class DDCTShiftEnv(gym.Env):
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
             return None
-        from ddct_gym.rendering import trace_arrays, trace_rgb
+        from ddct_gym.rendering import render_rgb
 
-        return trace_rgb(trace_arrays(self._trace), title=self._trace[0]["shift"] if self._trace else "")
+        return render_rgb(self._trace)
 
 
 class DDCTShiftVectorEnv(VectorEnv):
@@ -1455,9 +1455,9 @@ class DDCTShiftVectorEnv(VectorEnv):
         """The shift so far of sub-environment 0."""
         if self.render_mode != "rgb_array":
             return None
-        from ddct_gym.rendering import trace_arrays, trace_rgb
+        from ddct_gym.rendering import render_rgb
 
-        return trace_rgb(trace_arrays(self._trace), title=self._trace[0]["shift"] if self._trace else "")
+        return render_rgb(self._trace)
 
     def initial_action(self) -> np.ndarray:
         """Actions (N, 3) that hold the states reached by the last reset of each sub-env."""

@@ -181,10 +181,8 @@ class DDCTParams:
         if not abs(self.road_grade) < 0.5:
             raise ValueError(f"DDCTParams.road_grade must be in (-0.5, 0.5) rad, got {self.road_grade!r}")
         if self.mu_static < self.mu_kinetic:
-            raise ValueError(
-                f"DDCTParams.mu_static ({self.mu_static}) must be >= mu_kinetic ({self.mu_kinetic}): "
-                "the other way round a clutch chatters between lock and slip without end"
-            )
+            raise ValueError(f"DDCTParams.mu_static ({self.mu_static}) must be >= mu_kinetic ({self.mu_kinetic}): "
+                             "the other way round a clutch chatters between lock and slip without end")
         if not self.engine_stall_rpm < self.engine_fuel_cut_rpm <= self.engine_overrev_rpm:
             raise ValueError("DDCTParams: engine_stall_rpm < engine_fuel_cut_rpm <= engine_overrev_rpm is required")
         if not 0.0 < self.fade_onset_c < FADE_REFERENCE_C:
@@ -217,13 +215,11 @@ def _check_engine_table(p: DDCTParams) -> None:
     if len(speeds) < 2 or any(b <= a for a, b in itertools.pairwise(speeds)):
         raise ValueError("DDCTParams.engine_speed_nodes_rpm must be >= 2 strictly increasing values")
     if len(throttles) < 2 or throttles[0] != 0.0 or throttles[-1] != 1.0 or any(
-        b <= a for a, b in itertools.pairwise(throttles)
-    ):
+            b <= a for a, b in itertools.pairwise(throttles)):
         raise ValueError("DDCTParams.engine_throttle_nodes must increase strictly from 0.0 to 1.0")
     if len(table) != len(speeds) or any(len(row) != len(throttles) for row in table):
-        raise ValueError(
-            "DDCTParams.engine_torque_table must have one row per speed node and one column per throttle node"
-        )
+        raise ValueError("DDCTParams.engine_torque_table must have one row per speed node and one column per "
+                         "throttle node")
     for row in table:
         if not all(math.isfinite(t) for t in row) or any(b < a for a, b in itertools.pairwise(row)):
             raise ValueError("DDCTParams.engine_torque_table: torque must be finite and non-decreasing in throttle")

@@ -17,11 +17,6 @@ TRACE_KEYS = ("time", "omega_e", "omega_cl1", "omega_cl2", "F1", "F2", "T_out", 
               "throttle", "v", "accel")
 
 
-def trace_arrays(infos: Sequence[Mapping[str, Any]]) -> dict[str, np.ndarray]:
-    """Arrays of the trace keys from a list of per-step info dicts."""
-    return {k: np.array([float(i[k]) for i in infos]) for k in TRACE_KEYS if infos and k in infos[0]}
-
-
 def shift_figure(traces: Mapping[str, Mapping[str, np.ndarray]], title: str = "", compact: bool = False) -> Figure:
     """Figure of one shift with one or more policies overlaid (``{label: trace arrays}``).
 
@@ -72,14 +67,12 @@ def shift_figure(traces: Mapping[str, Mapping[str, np.ndarray]], title: str = ""
     return fig
 
 
-def figure_rgb(fig: Figure) -> np.ndarray:
-    """The figure as an RGB uint8 array (H, W, 3); closes it."""
+def render_rgb(infos: Sequence[Mapping[str, Any]]) -> np.ndarray:
+    """RGB picture (H, W, 3 uint8) of a shift so far from its per-step info dicts, titled by its
+    shift (speeds, clutch forces, jerk), for ``render``."""
+    trace = {k: np.array([float(i[k]) for i in infos]) for k in TRACE_KEYS if infos and k in infos[0]}
+    fig = shift_figure({"": trace}, title=infos[0]["shift"] if infos else "", compact=True)
     fig.canvas.draw()
     rgb = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
     plt.close(fig)
     return rgb
-
-
-def trace_rgb(trace: Mapping[str, np.ndarray], title: str = "") -> np.ndarray:
-    """RGB picture of one trace (speeds, clutch forces, jerk), for ``render``."""
-    return figure_rgb(shift_figure({"": trace}, title=title, compact=True))

@@ -144,16 +144,9 @@ def _measure(env: DDCTShiftVectorEnv, scenarios: list[dict[str, Any]], traces: d
     success = final["success"].astype(bool)
     duration = np.where(success, final["shift_duration"], 2.0)
     peak = final["peak_jerk"]
-    failure = []
-    for i in range(n):
-        if success[i]:
-            failure.append("")
-        elif final["omega_e"][i] < core.driveline.engine.stall_speed:
-            failure.append("stall")
-        elif final["omega_e"][i] > core.driveline.engine.overrev_speed:
-            failure.append("overrev")
-        else:
-            failure.append("timeout")
+    omega_e, engine = final["omega_e"], core.driveline.engine
+    failure = np.select([success, omega_e < engine.stall_speed, omega_e > engine.overrev_speed],
+                        ["", "stall", "overrev"], "timeout").tolist()
     m = {
         "success": success,
         "peak_jerk": peak,

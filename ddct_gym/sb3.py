@@ -216,11 +216,9 @@ class SB3VecEnv(VecEnv):
         return {"seed": seed, "options": first or None}
 
     def reset(self) -> VecEnvObs:
-        kwargs = self._reset_kwargs()
-        obs, infos = self.venv.reset(**kwargs)
-        reset_infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
-        _unbatch_into(infos, np.arange(self.num_envs), reset_infos, self.num_envs)
-        self.reset_infos = reset_infos
+        obs, infos = self.venv.reset(**self._reset_kwargs())
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        _unbatch_into(infos, np.arange(self.num_envs), self.reset_infos, self.num_envs)
         self._reset_seeds()
         self._reset_options()
         return _copy_obs(obs)

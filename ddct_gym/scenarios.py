@@ -353,7 +353,6 @@ class ScenarioDistribution:
             raise ValueError(f"randomization must be a Randomization or None, got {self.randomization!r}")
         object.__setattr__(self, "clutch_temperature_range", temperature_range(self.clutch_temperature_range))
 
-
     def _pedal(self, u: float) -> float:
         """The pedal of a uniform number ``u`` in [0, 1): released below ``power_off_share``."""
         share, (lo, hi) = self.power_off_share, self.pedal_range

@@ -335,21 +335,11 @@ def read_meta(path: Path) -> tuple[dict[str, Any], dict[str, Any]]:
         raise ValueError(f"{path}: model_config is not an RLlib DefaultModelConfig ({e})") from None
 
 
-def _check_hiddens(model_config: dict[str, Any], weights: dict[str, Any], folder: Path) -> None:
-    """The actor encoder's layer widths in the weights must be model_config's fcnet_hiddens."""
-    from agents.sb3_loading import layer_widths
-
-    widths = layer_widths(weights, "encoder.actor_encoder.net.mlp.")
-    if widths and widths != list(model_config["fcnet_hiddens"]):
-        raise ValueError(f"{folder / META_FILE}: model_config.fcnet_hiddens {model_config['fcnet_hiddens']} does not "
-                         f"fit {folder / POLICY_WEIGHTS}, whose layers are {widths} wide")
-
-
 def load_policy(folder: str | Path, trust_pickles: bool = False) -> tuple[RLlibPolicy, dict[str, Any]]:
     """(policy, the env arguments it acts under) of an RLlib checkpoint folder: from
     ``ddct_rllib.json`` and ``ddct_policy.pth`` when it has them (no pickle), else, with
     ``trust_pickles``, through ``RLModule.from_checkpoint`` (which unpickles)."""
-    from agents.sb3_loading import acting_env_kwargs, state_mismatch
+    from agents.sb3_loading import acting_env_kwargs, layer_widths, state_mismatch
     from ddct_gym.env import ACTION_SPACE, observation_space
 
     try:
@@ -364,7 +354,10 @@ def load_policy(folder: str | Path, trust_pickles: bool = False) -> tuple[RLlibP
 
         env_config, model_config = read_meta(folder / META_FILE)
         weights = read_weights(folder / POLICY_WEIGHTS)  # tensors only: a pickle in it is refused
-        _check_hiddens(model_config, weights, folder)  # before building: a large net_arch takes long to build
+        widths = layer_widths(weights, "encoder.actor_encoder.net.mlp.")  # before building: a large net takes long
+        if widths and widths != list(model_config["fcnet_hiddens"]):
+            raise ValueError(f"{folder / META_FILE}: model_config.fcnet_hiddens {model_config['fcnet_hiddens']} does "
+                             f"not fit {folder / POLICY_WEIGHTS}, whose layers are {widths} wide")
         mode = env_config.get("action_mode", "absolute")
         try:
             module = DefaultPPOTorchRLModule(observation_space=observation_space(mode), action_space=ACTION_SPACE,
