@@ -100,6 +100,8 @@ class Args:
     cars: int = 5
     labels: dict[str, str] = field(default_factory=dict)
     """each policy spec's label in the tables and file names (``policy_labels``)"""
+    sweep: list[str] = field(default_factory=list)
+    """with ``--front``: the controller's ``--front-scales`` settings as policy specs"""
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -159,10 +161,9 @@ def policy_labels(specs: list[str]) -> dict[str, str]:
             raise ValueError(f"policies {', '.join(repr(s) for s in clashes[0])} cannot get distinct labels")
 
 
-def label_of(spec: str, args: Args | None = None) -> str:
-    if args is not None and spec in args.labels:
-        return args.labels[spec]
-    return Path(spec).name if Path(spec).is_dir() else spec
+def label_of(spec: str, args: Args) -> str:
+    """``spec``'s label (``policy_labels``); a baseline outside the policies asked for, its spec."""
+    return args.labels.get(spec, spec)
 
 
 def run(spec: str, scenarios: list[dict[str, Any]], trust_pickles: bool = False, shield: bool = False
@@ -189,9 +190,9 @@ def _front_scales(text: str) -> list[float]:
     return scales
 
 
-def prepare(args: Args) -> tuple[list[str], dict[str, list[dict[str, Any]]], list[float]]:
-    """Check every input before any work: (suite names, their scenarios, front scales). Sets
-    ``args.labels`` and clears ``--out`` (with ``--overwrite``). Raises ``ValueError``."""
+def prepare(args: Args) -> tuple[list[str], dict[str, list[dict[str, Any]]]]:
+    """Check every input before any work: (suite names, their scenarios). Sets ``args.labels``
+    and ``args.sweep`` and clears ``--out`` (with ``--overwrite``). Raises ``ValueError``."""
 
     suite_names = [s.strip() for s in args.suite.split(",") if s.strip()]
     if not suite_names:
@@ -214,19 +215,16 @@ def prepare(args: Args) -> tuple[list[str], dict[str, list[dict[str, Any]]], lis
         for spec in args.policy:
             launch_agent(spec, args.trust_pickles)  # fails here, before any work, if it cannot load
         args.labels = policy_labels(args.policy)
-        inputs = [path for path in (policy_path(p) for p in args.policy) if path is not None]
-        _prepare_out(args, inputs + [Path(n) for n in suite_names if n not in suites.SUITES])
-        return suite_names, loaded, []
-    if "paper" not in loaded:
-        loaded["paper"] = suites.load("paper")  # the Fig. 7/8 traces
-    scales = _front_scales(args.front_scales) if args.front else []
-    front_specs = [f"paper:time_scale={x:g}" for x in scales]
-    args.labels = policy_labels(args.policy + [f for f in front_specs if f not in args.policy])
-    for spec in args.policy:
-        make_policy(spec, args.trust_pickles)  # fails here, before any work, if it cannot load
+    else:
+        if "paper" not in loaded:
+            loaded["paper"] = suites.load("paper")  # the Fig. 7/8 traces
+        args.sweep = [f"paper:time_scale={x:g}" for x in _front_scales(args.front_scales)] if args.front else []
+        args.labels = policy_labels(args.policy + [f for f in args.sweep if f not in args.policy])
+        for spec in args.policy:
+            make_policy(spec, args.trust_pickles)  # fails here, before any work, if it cannot load
     inputs = [path for path in (policy_path(p) for p in args.policy) if path is not None]
     _prepare_out(args, inputs + [Path(n) for n in suite_names if n not in suites.SUITES])
-    return suite_names, loaded, scales
+    return suite_names, loaded
 
 
 def _prepare_out(args: Args, inputs: list[Path]) -> None:
@@ -338,7 +336,7 @@ def main(argv: list[str] | None = None) -> None:
         run_cycles(args)
         return
     try:
-        suite_names, loaded, scales = prepare(args)
+        suite_names, loaded = prepare(args)
     except (ValueError, OSError) as e:
         _fail(str(e))
     try:
@@ -347,18 +345,17 @@ def main(argv: list[str] | None = None) -> None:
                 _fail("--shield applies to shift suites")
             run_launches(args, suite_names, loaded)
         else:
-            run_all(args, suite_names, loaded, scales)
+            run_all(args, suite_names, loaded)
     finally:
         unlock_folder(Path(args.out))
 
 
-def run_all(args: Args, suite_names: list[str], loaded: dict[str, list[dict[str, Any]]], scales: list[float]
-             ) -> None:
+def run_all(args: Args, suite_names: list[str], loaded: dict[str, list[dict[str, Any]]]) -> None:
     """Run every job ``prepare`` checked; write the tables, figures and traces into ``--out``."""
     out = Path(args.out)
     (out / "traces").mkdir(parents=True, exist_ok=True)
     jobs = [(p, s) for s in suite_names for p in args.policy]
-    jobs += [(f"paper:time_scale={x:g}", s) for s in suite_names for x in scales]
+    jobs += [(spec, s) for s in suite_names for spec in args.sweep]
     jobs += [(p, "paper") for p in args.policy if "paper" not in suite_names]  # for the Fig. 7/8 traces
     jobs += [(CONTROLLER, s) for s in suite_names]  # for the comparison group by group
     results: dict[tuple[str, str], RolloutResult] = {}
@@ -371,9 +368,9 @@ def run_all(args: Args, suite_names: list[str], loaded: dict[str, list[dict[str,
 
     rows = []
     for (spec, suite), result in results.items():
-        if suite not in suite_names or not (spec in args.policy or _is_sweep(spec, scales)):
+        if suite not in suite_names or not (spec in args.policy or spec in args.sweep):
             continue
-        against = front_comparison(results, args, spec, suite) if args.front and not _is_sweep(spec, scales) else {}
+        against = front_comparison(results, args, spec, suite) if args.front and spec not in args.sweep else {}
         rows.append({"policy": label_of(spec, args), "suite": Path(suite).stem, **summarize(result), **against,
                      **({"shield_share": shield_share(result)} if args.shield else {})})
         np.savez_compressed(out / "traces" / f"{_safe(label_of(spec, args))}__{_safe(Path(suite).stem)}.npz",
@@ -382,9 +379,10 @@ def run_all(args: Args, suite_names: list[str], loaded: dict[str, list[dict[str,
                             **{f"metric_{k}": v for k, v in result.metrics.items()})
     controller = {suite: summarize_groups(results[(CONTROLLER, suite)]) for suite in suite_names}
     group_rows = [{"policy": label_of(spec, args), "suite": Path(suite).stem, "group": group, **summary,
-                   **against_controller(summary, controller[suite][group])}
+                   "controller_comfort_share": controller[suite][group]["comfort_share"],
+                   "controller_more_comfortable": controller[suite][group]["comfort_share"] > summary["comfort_share"]}
                   for (spec, suite), result in results.items() if suite in suite_names
-                  and (spec in args.policy or _is_sweep(spec, scales))
+                  and (spec in args.policy or spec in args.sweep)
                   for group, summary in summarize_groups(result).items()]
     metric_columns = (*COLUMNS, "shield_share") if args.shield else COLUMNS
     for name, columns, table in (("metrics.csv", metric_columns, rows), ("groups.csv", GROUP_COLUMNS, group_rows)):
@@ -395,13 +393,6 @@ def run_all(args: Args, suite_names: list[str], loaded: dict[str, list[dict[str,
                 writer.writerow({k: int(r[k]) if k == "n" else r.get(k, "") for k in columns})
     write_report(out, rows, group_rows, results, args, suite_names, seconds, {n: len(loaded[n]) for n in suite_names})
     print((out / "report.md").read_text())
-
-
-def against_controller(group: dict[str, float], controller: dict[str, float]) -> dict[str, Any]:
-    """A group's comfort beside the controller's (time_scale 1.0) on the same shifts, and whether
-    the controller keeps more of them within the comfort bound."""
-    return {"controller_comfort_share": controller["comfort_share"],
-            "controller_more_comfortable": controller["comfort_share"] > group["comfort_share"]}
 
 
 def _safe(name: str) -> str:
@@ -481,12 +472,7 @@ def paper_figures(out: Path, results: dict[tuple[str, str], RolloutResult], args
     names = []
     for index, (fname, title) in enumerate((("fig7_upshift_1-2.png", "1-2 upshift at 17.51 km/h, pedal 0.3"),
                                             ("fig8_downshift_2-1.png", "2-1 downshift at 7.069 km/h, pedal 0.3"))):
-        traces = {}
-        for p in args.policy:
-            tr = results[(p, "paper")].traces
-            valid = ~np.isnan(tr["time"][index])
-            traces[label_of(p, args)] = {k: v[index][valid] for k, v in tr.items()}
-        fig = shift_figure(traces, title=title)
+        fig = shift_figure({label_of(p, args): results[(p, "paper")].trace(index) for p in args.policy}, title=title)
         fig.savefig(out / fname, dpi=100)
         plt.close(fig)
         names.append(fname)
@@ -521,15 +507,9 @@ def bar_figure(out: Path, suite: str, results: dict[str, RolloutResult]) -> str:
     return name
 
 
-def front_points(results: dict[tuple[str, str], RolloutResult], args: Args, suite_key: str
-                 ) -> tuple[list[float], list[dict[str, float]]]:
-    """The controller's time_scale settings and their summaries on one suite."""
-    scales = _front_scales(args.front_scales)
-    return scales, [summarize(results[(f"paper:time_scale={x:g}", suite_key)]) for x in scales]
-
-
-def _is_sweep(spec: str, scales: list[float]) -> bool:
-    return spec in {f"paper:time_scale={x:g}" for x in scales}
+def front_points(results: dict[tuple[str, str], RolloutResult], args: Args, suite_key: str) -> list[dict[str, float]]:
+    """The summaries of the controller's time_scale settings on one suite."""
+    return [summarize(results[(spec, suite_key)]) for spec in args.sweep]
 
 
 def front_comparison(results: dict[tuple[str, str], RolloutResult], args: Args, spec: str, suite_key: str
@@ -537,7 +517,7 @@ def front_comparison(results: dict[tuple[str, str], RolloutResult], args: Args, 
     """A policy against the controller's front on one suite: ``below_front`` (mean friction work
     against the front at the policy's mean peak jerk) and the per-shift savings against each
     shift's own sweep (``baselines.front``)."""
-    _, pts = front_points(results, args, suite_key)
+    pts = front_points(results, args, suite_key)
     s = summarize(results[(spec, suite_key)])
     at = front_work(s["peak_jerk_mean"], np.array([p["peak_jerk_mean"] for p in pts]),
                     np.array([p["friction_work_mean"] for p in pts]))
@@ -558,7 +538,7 @@ def comfort_place(policy: dict[str, float], sweep: list[dict[str, float]]) -> di
 
 def per_shift(results: dict[tuple[str, str], RolloutResult], args: Args, spec: str, suite_key: str) -> np.ndarray:
     """Each shift's saving against the controller's own sweep on that shift."""
-    sweep = [results[(f"paper:time_scale={x:g}", suite_key)].metrics for x in _front_scales(args.front_scales)]
+    sweep = [results[(s, suite_key)].metrics for s in args.sweep]
     m = results[(spec, suite_key)].metrics
     return front.per_shift_savings(m["peak_jerk"], m["friction_work"], np.array([r["peak_jerk"] for r in sweep]),
                                    np.array([r["friction_work"] for r in sweep]))
@@ -585,8 +565,7 @@ def comfort_figure(out: Path, suite: str, results: dict[tuple[str, str], Rollout
     bound, completed above it, failed (which never count as within it)."""
     import matplotlib.pyplot as plt
 
-    sweep = [f"paper:time_scale={x:g}" for x in _front_scales(args.front_scales)]
-    specs = [*args.policy, *(s for s in sweep if s not in args.policy)]
+    specs = [*args.policy, *(s for s in args.sweep if s not in args.policy)]
     labels, parts = [], []
     for spec in specs:
         m = results[(spec, suite_key)].metrics
@@ -652,7 +631,7 @@ def comfort_front_table(results: dict[tuple[str, str], RolloutResult], args: Arg
     """Each policy against the controller's comfort front: its share within the comfort bound
     beside the sweep's best, and its friction work against the least of the settings that are at
     least as comfortable (``comfort_place``)."""
-    _, pts = front_points(results, args, suite_key)
+    pts = front_points(results, args, suite_key)
     lines = [f"Against the controller's comfort front (share of shifts completed within {COMFORT_JERK:g} m/s^3 "
              "against mean friction work, over the same sweep). A policy dominates it when it is at least as "
              "comfortable as the best setting and needs less friction work than every setting that is as "
@@ -678,7 +657,7 @@ def front_figure(out: Path, suite: str, results: dict[tuple[str, str], RolloutRe
     def x(s: dict[str, float]) -> float:
         return 100 * s["comfort_share"] if comfort else s["peak_jerk_mean"]
 
-    scales, pts = front_points(results, args, suite_key)
+    scales, pts = _front_scales(args.front_scales), front_points(results, args, suite_key)
     fig, ax = plt.subplots(figsize=(7, 5))
     ax.plot([x(p) for p in pts], [p["friction_work_mean"] for p in pts], "o-", color="k",
             label="paper controller, time_scale sweep")

@@ -147,6 +147,7 @@ def _restored(parser: argparse.ArgumentParser, args: Args, given: dict[str, Any]
         parser.error(f"--resume {run}: no such run folder (give the --out of the run to continue)")
     try:
         config = read_config(run / CONFIG_FILE)
+        spec = agent_spec(config, run / CONFIG_FILE)
     except AgentFormatError as e:
         parser.error(f"--resume: {e}")
     saved = config.get("args")
@@ -159,10 +160,6 @@ def _restored(parser: argparse.ArgumentParser, args: Args, given: dict[str, Any]
         if not _of_flag_type(restored[f.name], str(f.type)):
             parser.error(f"--resume: {run / CONFIG_FILE}: args.{f.name} is {restored[f.name]!r}, not {f.type}: the "
                          "file was edited; restore the value train.py wrote")
-    try:
-        spec = agent_spec(config, run / CONFIG_FILE)
-    except AgentFormatError as e:
-        parser.error(f"--resume: {e}")
     restored["agent"] = spec.kind
     for name, value in given.items():
         if name in PER_INVOCATION:
@@ -324,10 +321,6 @@ _PRESET_ENV_KEYS = ("action_mode", "randomize", "reward_weights")
 _PRESET_SECTIONS = {"correction": ("scale", "throttle_share"), "plan": ("tempo_range", "release_max")}
 
 
-class _Activation(str):
-    """An activation function named in policy_kwargs (by its torch.nn class name)."""
-
-
 def parse_policy_kwargs(text: str, source: str) -> dict[str, Any]:
     """rl-zoo3's ``policy_kwargs`` expression, parsed (never evaluated) into JSON data:
     ``dict(...)`` calls with keyword arguments, ``{...}`` with string keys, lists, tuples,
@@ -369,7 +362,7 @@ def parse_policy_kwargs(text: str, source: str) -> dict[str, Any]:
             if prefix in _ACTIVATION_PREFIXES and last in ACTIVATIONS:
                 if key != "activation_fn":
                     raise refuse(node, "an activation function goes in activation_fn only")
-                return _Activation(last)
+                return last
             raise refuse(node, "unknown name")
         raise refuse(node, "not allowed")
 
@@ -380,7 +373,7 @@ def parse_policy_kwargs(text: str, source: str) -> dict[str, Any]:
     kwargs = value(tree.body, None)
     if not isinstance(kwargs, dict):
         raise ValueError(f"{source}: policy_kwargs {text!r} must be a dict(...)")
-    return json.loads(json.dumps(kwargs))
+    return kwargs
 
 
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"

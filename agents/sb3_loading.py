@@ -41,7 +41,8 @@ ACTIVATIONS = ("ReLU", "Tanh", "ELU", "LeakyReLU", "GELU", "SiLU", "Sigmoid")
 
 
 class SB3Policy:
-    """A trained SB3 model (or ``LoadedModel``) behind the observation normalization it was trained with."""
+    """A trained SB3 model, or an SB3 policy (which acts through the same ``predict``), behind the
+    observation normalization it was trained with."""
 
     def __init__(self, model: Any, obs_rms: Any | None = None, clip_obs: float = 10.0, epsilon: float = 1e-8) -> None:
         self.model = model
@@ -57,19 +58,6 @@ class SB3Policy:
                           -self.clip_obs, self.clip_obs).astype(np.float32)
         action, state = self.model.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
         return np.asarray(action, dtype=np.float32), state
-
-
-class LoadedModel:
-    """The part of an SB3 model that acting needs: its policy and spaces, and ``predict``."""
-
-    def __init__(self, policy: Any) -> None:
-        self.policy = policy
-        self.observation_space = policy.observation_space
-        self.action_space = policy.action_space
-
-    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
-                deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        return self.policy.predict(observation, state=state, episode_start=episode_start, deterministic=deterministic)
 
 
 def acting_env_kwargs(config: dict[str, Any]) -> dict[str, Any]:
@@ -169,15 +157,6 @@ def build_policy(config: dict[str, Any], observation_space: Any, action_space: A
     return policy.to("cpu")
 
 
-def _weights_algo(state: dict[str, Any]) -> str | None:
-    """Which algorithm's policy a state_dict is, from its parameter names."""
-    if any(k.startswith(("actor.", "critic.")) for k in state):
-        return "sac"
-    if any(k.startswith(("mlp_extractor.", "value_net.", "action_net.")) for k in state):
-        return "ppo"
-    return None
-
-
 def load_weights(policy: Any, path: Path, config: dict[str, Any], source: str = CONFIG_FILE,
                  state: dict[str, Any] | None = None) -> None:
     """Load ``path``'s weights (``state``, when already read) into ``policy``; a disagreement
@@ -193,7 +172,12 @@ def load_weights(policy: Any, path: Path, config: dict[str, Any], source: str = 
 
 
 def _check_algo(state: dict[str, Any], path: Path, config: dict[str, Any], source: str) -> None:
-    algo, held = config.get("algo"), _weights_algo(state)
+    """The config's algorithm against the one whose policy the weights are (by their parameter names)."""
+    algo, held = config.get("algo"), None
+    if any(k.startswith(("actor.", "critic.")) for k in state):
+        held = "sac"
+    elif any(k.startswith(("mlp_extractor.", "value_net.", "action_net.")) for k in state):
+        held = "ppo"
     if held is not None and held != algo:
         raise AgentFormatError(f"{source} says algo {algo!r}, but {path} holds {held.upper()} weights "
                                f"(parameters {', '.join(sorted(state)[:3])}, ...)")
@@ -361,18 +345,14 @@ def _setting(value: Any, name: str, path: Path) -> float:
     return float(value)
 
 
-def trained_with_obs_norm(config: dict[str, Any]) -> bool | None:
-    """Whether the config's run normalized observations (VecNormalize's default is yes); None: unknown."""
-    hp = config.get("hyperparams")
-    if not isinstance(hp, dict):
-        return None
-    normalize = hp.get("normalize")
-    return bool((normalize or {}).get("norm_obs", True)) if isinstance(normalize, dict | type(None)) else None
-
-
 def _check_normalization(norm: Normalization | None, config: dict[str, Any], norm_path: Path, obs_shape: tuple,
                          source: str) -> Normalization | None:
-    wanted = trained_with_obs_norm(config)
+    """``norm`` against the config: whether its run normalized observations (VecNormalize's
+    default is yes; unknown without hyperparameters) and the observation's shape."""
+    hp = config.get("hyperparams")
+    normalize = hp.get("normalize") if isinstance(hp, dict) else None
+    known = isinstance(hp, dict) and isinstance(normalize, dict | type(None))
+    wanted = bool((normalize or {}).get("norm_obs", True)) if known else None
     if norm is None:
         if wanted:
             raise AgentFormatError(f"{source}: the agent was trained with observation normalization "
@@ -421,12 +401,6 @@ def agent_spec(config: dict[str, Any], source: str | Path = CONFIG_FILE) -> Any:
     return AgentSpec.from_config(normalized_config(config, source))
 
 
-def _convert_hint(folder: Path) -> str:
-    return (f"loading pickles can run arbitrary code. If you trust where {folder} comes from, convert it once with "
-            f"`python -m agents.loading convert {folder}` (or load it with trust_pickles=True, evaluate.py "
-            "--trust-pickles)")
-
-
 def load_sb3_agent(folder: str | Path, trust_pickles: bool = False
                    ) -> tuple[Any, Callable[[Any], Any] | None, dict[str, Any]]:
     """(policy, env wrapper or None, config) of an agent folder: ``config.json``, ``policy.pth``
@@ -449,7 +423,9 @@ def load_sb3_agent(folder: str | Path, trust_pickles: bool = False
                                "rl-zoo3 run folder)")
     if not trust_pickles:
         raise AgentFormatError(f"{folder}: an rl-zoo3 run folder ({zips[0].name}, no {CONFIG_FILE}) holds pickles; "
-                               + _convert_hint(folder))
+                               f"loading pickles can run arbitrary code. If you trust where {folder} comes from, "
+                               f"convert it once with `python -m agents.loading convert {folder}` (or load it with "
+                               "trust_pickles=True, evaluate.py --trust-pickles)")
     return _load_legacy(zips[0], folder / zips[0].stem / LEGACY_NORMALIZATION_FILE, _zoo_config(folder), folder)
 
 
@@ -502,7 +478,7 @@ def load_model(weights: Path, norm_path: Path, config: dict[str, Any], folder: P
     load_weights(policy, weights, config, source, state)
     norm = Normalization.read(norm_path) if norm_path.exists() else None
     norm = _check_normalization(norm, config, norm_path, observation_space.shape, source)
-    return _policy_with(LoadedModel(policy), norm), agent_spec(config).wrapper(), config
+    return _policy_with(policy, norm), agent_spec(config).wrapper(), config
 
 
 def _load_legacy(model_path: Path, norm_path: Path, config: dict[str, Any], folder: Path

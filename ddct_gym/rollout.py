@@ -144,16 +144,9 @@ def _measure(env: DDCTShiftVectorEnv, scenarios: list[dict[str, Any]], traces: d
     success = final["success"].astype(bool)
     duration = np.where(success, final["shift_duration"], 2.0)
     peak = final["peak_jerk"]
-    failure = []
-    for i in range(n):
-        if success[i]:
-            failure.append("")
-        elif final["omega_e"][i] < core.driveline.engine.stall_speed:
-            failure.append("stall")
-        elif final["omega_e"][i] > core.driveline.engine.overrev_speed:
-            failure.append("overrev")
-        else:
-            failure.append("timeout")
+    omega_e, engine = final["omega_e"], core.driveline.engine
+    failure = np.select([success, omega_e < engine.stall_speed, omega_e > engine.overrev_speed],
+                        ["", "stall", "overrev"], "timeout").tolist()
     m = {
         "success": success,
         "peak_jerk": peak,
@@ -193,13 +186,8 @@ def summarize(result: RolloutResult, select: np.ndarray | None = None) -> dict[s
     """Suite-level figures (means and maxima over the suite, or over the shifts a boolean ``select``
     picks); a failed shift counts 2.0 s, never NaN."""
     m = selected(result, select)
-    return {
-        **common_summary(m),
-        "friction_work_norm_mean": float(np.mean(m["friction_work_norm"])),
-        "shift_duration_mean": float(np.mean(m["shift_duration"])),
-        "torque_hole_mean": float(np.mean(m["torque_hole"])),
-        "vdv_mean": float(np.mean(m["vdv"])),
-    }
+    return {**common_summary(m), **{f"{k}_mean": float(np.mean(m[k]))
+                                    for k in ("friction_work_norm", "shift_duration", "torque_hole", "vdv")}}
 
 
 def summarize_groups(result: RolloutResult) -> dict[str, dict[str, float]]:
