@@ -50,7 +50,7 @@ class Args:
     """The flags of train.py, with their defaults (``python train.py --help``)."""
 
     algo: str = "ppo"
-    """ppo or sac"""
+    """ppo, sac or tqc (sb3-contrib's truncated quantile critics)"""
     agent: str = "direct"
     """the agent kind, what the policy acts through (agents/kinds.py): direct (the env's own actions),
     residual (a correction of the paper controller's action), plan (the controller's plan per shift,
@@ -259,6 +259,10 @@ def _check(parser: argparse.ArgumentParser, args: Args) -> None:
     if args.preset and not preset_path(args.algo, args.preset).is_file():
         parser.error(f"--preset {args.preset}: no preset {preset_path(args.algo, args.preset).name} for "
                      f"--algo {args.algo}; the presets: {', '.join(presets(args.algo))}")
+    kind_preset = preset_path(args.algo, KINDS[args.agent].preset)
+    if not (args.hyperparams or args.preset or args.resume or kind_preset.is_file()):
+        parser.error(f"--agent {args.agent} trains from its preset {kind_preset.name}, which --algo {args.algo} does "
+                     f"not have; name one with --preset ({', '.join(presets(args.algo))}) or --hyperparams")
     out = Path(args.out)
     try:
         check_out_folder(out, "--out")

@@ -29,9 +29,9 @@ import numpy as np
 from agents import folder as agent_folder
 from agents.folder import CONFIG_FILE, LEGACY_NORMALIZATION_FILE, NORMALIZATION_FILE, POLICY_FILE, AgentFormatError
 
-ALGOS = ("ppo", "sac")
-# Policy classes a config may name, per algorithm ("MlpPolicy" is SB3's for each).
-POLICY_CLASSES = {"ppo": ("MlpPolicy",), "sac": ("MlpPolicy",)}
+ALGOS = ("ppo", "sac", "tqc")
+# Policy classes a config may name, per algorithm ("MlpPolicy" is SB3's, or sb3-contrib's, for each).
+POLICY_CLASSES = {"ppo": ("MlpPolicy",), "sac": ("MlpPolicy",), "tqc": ("MlpPolicy",)}
 # Activation functions a policy_kwargs ``activation_fn`` may name (torch.nn classes).
 ACTIVATIONS = ("ReLU", "Tanh", "ELU", "LeakyReLU", "GELU", "SiLU", "Sigmoid")
 
@@ -80,11 +80,15 @@ def acting_env_kwargs(config: dict[str, Any]) -> dict[str, Any]:
 
 
 def algo_class(name: str) -> Any:
-    """SB3's class of an algorithm of ``ALGOS``."""
+    """SB3's class of an algorithm of ``ALGOS`` (TQC: sb3-contrib's)."""
     from stable_baselines3 import PPO, SAC
 
     if name not in ALGOS:
         raise ValueError(f"unknown algorithm {name!r}; known: {', '.join(ALGOS)}")
+    if name == "tqc":
+        from sb3_contrib import TQC
+
+        return TQC
     return {"ppo": PPO, "sac": SAC}[name]
 
 
@@ -127,6 +131,8 @@ def _policy_class(algo: str, name: str, source: str) -> Any:
                                f"({', '.join(POLICY_CLASSES.get(algo, ()))})")
     if algo == "ppo":
         from stable_baselines3.ppo import MlpPolicy
+    elif algo == "tqc":
+        from sb3_contrib.tqc import MlpPolicy
     else:
         from stable_baselines3.sac import MlpPolicy
     return MlpPolicy
@@ -170,9 +176,11 @@ def build_policy(config: dict[str, Any], observation_space: Any, action_space: A
 
 
 def _weights_algo(state: dict[str, Any]) -> str | None:
-    """Which algorithm's policy a state_dict is, from its parameter names."""
+    """Which algorithm's policy a state_dict is, from its parameter names (SAC's and TQC's
+    share them: a TQC critic puts out its quantiles, a SAC critic one value)."""
     if any(k.startswith(("actor.", "critic.")) for k in state):
-        return "sac"
+        widths = layer_widths(state, "critic.qf0.")
+        return "tqc" if widths and widths[-1] > 1 else "sac"
     if any(k.startswith(("mlp_extractor.", "value_net.", "action_net.")) for k in state):
         return "ppo"
     return None
@@ -214,8 +222,9 @@ def state_mismatch(expected: dict[str, Any], state: dict[str, Any]) -> str | Non
 # Where each algorithm's policy keeps its hidden layers: net_arch part -> (state_dict prefix,
 # whether the last layer under it is the output rather than a hidden layer).
 _HIDDEN_LAYERS = {"ppo": {"pi": ("mlp_extractor.policy_net.", False), "vf": ("mlp_extractor.value_net.", False)},
-                  "sac": {"pi": ("actor.latent_pi.", False), "qf": ("critic.qf0.", True)}}
-_DEFAULT_NET_ARCH = {"ppo": [64, 64], "sac": [256, 256]}
+                  "sac": {"pi": ("actor.latent_pi.", False), "qf": ("critic.qf0.", True)},
+                  "tqc": {"pi": ("actor.latent_pi.", False), "qf": ("critic.qf0.", True)}}
+_DEFAULT_NET_ARCH = {"ppo": [64, 64], "sac": [256, 256], "tqc": [256, 256]}
 
 
 def check_net_arch(config: dict[str, Any], state: dict[str, Any], path: Path, source: str) -> None:

@@ -159,6 +159,18 @@ def test_checkpoint_loading_never_opens_the_pickles_beside_it(tmp_path):
     assert not (tmp_path / "from_zip").exists() and not (tmp_path / "from_pkl").exists()
 
 
+def test_sac_and_tqc_weights_are_told_apart_by_their_critics(tmp_path):
+    # both name their parameters actor.* and critic.qf<i>.*; a TQC critic puts out its quantiles
+    for algo, other in (("tqc", "sac"), ("sac", "tqc")):
+        agent = tmp_path / algo
+        config = make_agent(agent, algo=algo, env_kwargs={"action_mode": "shift"})
+        policy, _, _ = load_agent(agent)
+        assert policy.predict(np.zeros((2, 21), dtype=np.float32))[0].shape == (2, 3)
+        (agent / "config.json").write_text(json.dumps({**config, "algo": other}))
+        with pytest.raises(AgentFormatError, match=rf"says algo '{other}', but .*policy\.pth holds {algo.upper()} "):
+            load_agent(agent)
+
+
 def test_missing_weights_and_disagreeing_algo_say_what_is_wrong(tmp_path):
     agent = tmp_path / "agent"
     make_agent(agent)

@@ -161,16 +161,17 @@ def test_init_from_refuses_an_agent_of_another_algo_and_resume(ppo_run, tmp_path
 
 
 @pytest.mark.slow
-def test_sac_smoke_run(tmp_path):
-    hp = tmp_path / "sac.yml"
+@pytest.mark.parametrize("algo", ["sac", "tqc"])
+def test_off_policy_smoke_run(tmp_path, algo):
+    hp = tmp_path / f"{algo}.yml"
     hp.write_text("DDCTShift-v0:\n  policy: MlpPolicy\n  learning_starts: 256\n  batch_size: 64\n  buffer_size: 5000\n"
                   "  train_freq: 1\n  gradient_steps: 1\n  normalize: \"{'norm_obs': False, 'norm_reward': True}\"\n"
                   "  policy_kwargs: \"dict(net_arch=[32, 32])\"\n")
-    train.main(["--algo", "sac", "--total-timesteps", "800", "--n-envs", "8", "--eval-freq", "0",
-                "--checkpoint-freq", "0", "--hyperparams", str(hp), "--out", str(tmp_path / "sac"),
+    train.main(["--algo", algo, "--total-timesteps", "800", "--n-envs", "8", "--eval-freq", "0",
+                "--checkpoint-freq", "0", "--hyperparams", str(hp), "--out", str(tmp_path / algo),
                 "--no-progress-bar", "--torch-threads", "1"])
-    policy, _, config = load_agent(tmp_path / "sac")
-    assert config["algo"] == "sac" and config["timing"]["steps"] >= 800
+    policy, _, config = load_agent(tmp_path / algo)
+    assert config["algo"] == algo and config["timing"]["steps"] >= 800
     action, _ = policy.predict(np.zeros((3, 21), dtype=np.float32))  # the registered task's shift frame
     assert action.shape == (3, 3) and np.all(np.abs(action) <= 1)
 
@@ -362,7 +363,9 @@ def test_the_preset_is_the_training_recipe_and_the_kind_what_the_policy_acts_thr
     for flags, message in ((["--preset", "nope"], "--preset nope: no preset ppo_nope.yml for --algo ppo"),
                            (["--preset", "plain", "--hyperparams", str(agent_config.preset_path("ppo", "plain"))],
                             "exclude each other"),
-                           (["--agent", "scratch"], "--agent must be one of direct")):
+                           (["--agent", "scratch"], "--agent must be one of direct"),
+                           (["--algo", "tqc", "--agent", "residual"], "--agent residual trains from its preset "
+                            "tqc_residual.yml, which --algo tqc does not have; name one with --preset (scratch)")):
         with pytest.raises(SystemExit):
             agent_config.parse_args([*flags, "--out", str(tmp_path / "o")])
         assert message in capsys.readouterr().err
