@@ -8,7 +8,6 @@ has no target networks. It validates on train.py's 200 robust draws every ``--ev
 and at the end, and prints one JSON line each (steps, training seconds without the validations,
 success, share within 10 m/s^3, peak jerk, friction work, saving against the controller's front):
 
-    pip install sb3-contrib==2.9.2
     python benchmarks/offpolicy_screen.py --algo tqc --steps 250000
     python benchmarks/offpolicy_screen.py --algo crossq --steps 250000 --max-wall-s 240
 """

@@ -411,7 +411,7 @@ def test_checkpoint_export_refuses_an_algo_that_leaves_the_run(run_copy, tmp_pat
     (run_copy / "config.json").write_text(json.dumps({**config, "algo": "../../x"}))
     out = tmp_path / "exported"
     err = _error(capsys, loading.main, ["checkpoint", str(run_copy), "1024", str(out)])
-    assert f"{run_copy / 'config.json'}: algo must be one of ppo, sac" in err
+    assert f"{run_copy / 'config.json'}: algo must be one of ppo, sac, tqc" in err
     assert not out.exists()
 
 
