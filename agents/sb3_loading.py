@@ -29,9 +29,9 @@ import numpy as np
 from agents import folder as agent_folder
 from agents.folder import CONFIG_FILE, LEGACY_NORMALIZATION_FILE, NORMALIZATION_FILE, POLICY_FILE, AgentFormatError
 
-ALGOS = ("ppo", "sac")
-# Policy classes a config may name, per algorithm ("MlpPolicy" is SB3's for each).
-POLICY_CLASSES = {"ppo": ("MlpPolicy",), "sac": ("MlpPolicy",)}
+ALGOS = ("ppo", "sac", "tqc")
+# Policy classes a config may name, per algorithm ("MlpPolicy" is SB3's, or sb3-contrib's, for each).
+POLICY_CLASSES = {"ppo": ("MlpPolicy",), "sac": ("MlpPolicy",), "tqc": ("MlpPolicy",)}
 # Activation functions a policy_kwargs ``activation_fn`` may name (torch.nn classes).
 ACTIVATIONS = ("ReLU", "Tanh", "ELU", "LeakyReLU", "GELU", "SiLU", "Sigmoid")
 
@@ -68,11 +68,15 @@ def acting_env_kwargs(config: dict[str, Any]) -> dict[str, Any]:
 
 
 def algo_class(name: str) -> Any:
-    """SB3's class of an algorithm of ``ALGOS``."""
+    """SB3's class of an algorithm of ``ALGOS`` (TQC: sb3-contrib's)."""
     from stable_baselines3 import PPO, SAC
 
     if name not in ALGOS:
         raise ValueError(f"unknown algorithm {name!r}; known: {', '.join(ALGOS)}")
+    if name == "tqc":
+        from sb3_contrib import TQC
+
+        return TQC
     return {"ppo": PPO, "sac": SAC}[name]
 
 
@@ -115,6 +119,8 @@ def _policy_class(algo: str, name: str, source: str) -> Any:
                                f"({', '.join(POLICY_CLASSES.get(algo, ()))})")
     if algo == "ppo":
         from stable_baselines3.ppo import MlpPolicy
+    elif algo == "tqc":
+        from sb3_contrib.tqc import MlpPolicy
     else:
         from stable_baselines3.sac import MlpPolicy
     return MlpPolicy
@@ -172,10 +178,12 @@ def load_weights(policy: Any, path: Path, config: dict[str, Any], source: str = 
 
 
 def _check_algo(state: dict[str, Any], path: Path, config: dict[str, Any], source: str) -> None:
-    """The config's algorithm against the one whose policy the weights are (by their parameter names)."""
+    """The config's algorithm against the one whose policy the weights are (by their parameter
+    names; SAC's and TQC's share them: a TQC critic puts out its quantiles, a SAC critic one value)."""
     algo, held = config.get("algo"), None
     if any(k.startswith(("actor.", "critic.")) for k in state):
-        held = "sac"
+        widths = layer_widths(state, "critic.qf0.")
+        held = "tqc" if widths and widths[-1] > 1 else "sac"
     elif any(k.startswith(("mlp_extractor.", "value_net.", "action_net.")) for k in state):
         held = "ppo"
     if held is not None and held != algo:
@@ -198,8 +206,9 @@ def state_mismatch(expected: dict[str, Any], state: dict[str, Any]) -> str | Non
 # Where each algorithm's policy keeps its hidden layers: net_arch part -> (state_dict prefix,
 # whether the last layer under it is the output rather than a hidden layer).
 _HIDDEN_LAYERS = {"ppo": {"pi": ("mlp_extractor.policy_net.", False), "vf": ("mlp_extractor.value_net.", False)},
-                  "sac": {"pi": ("actor.latent_pi.", False), "qf": ("critic.qf0.", True)}}
-_DEFAULT_NET_ARCH = {"ppo": [64, 64], "sac": [256, 256]}
+                  "sac": {"pi": ("actor.latent_pi.", False), "qf": ("critic.qf0.", True)},
+                  "tqc": {"pi": ("actor.latent_pi.", False), "qf": ("critic.qf0.", True)}}
+_DEFAULT_NET_ARCH = {"ppo": [64, 64], "sac": [256, 256], "tqc": [256, 256]}
 
 
 def check_net_arch(config: dict[str, Any], state: dict[str, Any], path: Path, source: str) -> None:
