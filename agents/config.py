@@ -96,6 +96,9 @@ class Args:
     comfort_jerk (hard-shift replay; 0: off)"""
     action_mode: str = ""
     """absolute, delta or shift (default: the preset's, else absolute)"""
+    shield: bool = False
+    """train and validate with the safety shield on (ddct_gym.shield: every action projected onto the
+    transmission's safety invariants); the agent then acts through it wherever it is evaluated"""
     reward: str = ""
     """reward weight overrides, e.g. 'time=0.002,friction_work=1.0' (fields of RewardWeights)"""
     hyperparams: str = ""
@@ -507,15 +510,16 @@ def agent_settings(args: Args, hp: dict[str, Any], source: Path) -> AgentSpec:
 
 def _launch_env_kwargs(args: Args, env_kwargs: dict[str, Any], curriculum: str | None, spec: AgentSpec,
                        source: Path) -> dict[str, Any]:
-    """DDCTLaunch-v0's arguments of a run: the pedal range, randomization, action mode and reward
-    weights; ``ValueError`` for what shapes shifts only (the shift flags, a curriculum, a kind
+    """DDCTLaunch-v0's arguments of a run: the pedal range, randomization, action mode, reward
+    weights and the shield where on; ``ValueError`` for what shapes shifts only (the shift flags, a curriculum, a kind
     other than direct)."""
     for name, default in _SHIFT_ONLY_FLAGS.items():
         if getattr(args, name) != default:
             raise ValueError(f"{flag(name)} shapes DDCTShift-v0's shifts; {source} trains on {LAUNCH_ENV}")
     if curriculum or spec.kind != "direct":
         raise ValueError(f"{source}: a {LAUNCH_ENV} run takes --agent direct and no curriculum")
-    return {k: env_kwargs[k] for k in ("pedal_range", "randomize", "action_mode", "reward_weights")}
+    keys = ("pedal_range", "randomize", "action_mode", "reward_weights", "shield")
+    return {k: env_kwargs[k] for k in keys if k in env_kwargs}
 
 
 def _checked_weights(weights: Any, path: Path, what: str) -> dict[str, float]:
@@ -606,6 +610,8 @@ class RunConfig:
                       "action_mode": args.action_mode or preset.get("action_mode", task["action_mode"]),
                       "reward_weights": reward_weights(args.reward, preset.get("reward_weights",
                                                                                task["reward_weights"]))}
+        if args.shield:  # only where on: an unshielded run's config.json stays as it was
+            env_kwargs["shield"] = True
         if args.start_stage and not curriculum:
             raise ValueError(f"--start-stage: {hyperparams_path(args)} has no curriculum")
         if env_id == LAUNCH_ENV:

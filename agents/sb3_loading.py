@@ -73,10 +73,11 @@ class LoadedModel:
 
 
 def acting_env_kwargs(config: dict[str, Any]) -> dict[str, Any]:
-    """The env arguments an agent must be evaluated under: the action mode it acts in (the
-    scenarios, and so the cars, come from the suite)."""
-    mode = (config.get("env_kwargs") or {}).get("action_mode", "absolute")
-    return {"action_mode": mode} if mode != "absolute" else {}
+    """The env arguments an agent must be evaluated under: the action mode it acts in and the
+    safety shield it was trained through (the scenarios, and so the cars, come from the suite)."""
+    env = config.get("env_kwargs") or {}
+    mode = env.get("action_mode", "absolute")
+    return {**({"action_mode": mode} if mode != "absolute" else {}), **({"shield": True} if env.get("shield") else {})}
 
 
 def algo_class(name: str) -> Any:

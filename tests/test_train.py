@@ -18,7 +18,7 @@ from agents.folder import RunFolder
 from agents.loading import load_agent
 from ddct_gym import suites
 from ddct_gym.env import TASK_KWARGS, RewardWeights
-from ddct_gym.rollout import rollout
+from ddct_gym.rollout import TRACE_KEYS, rollout
 from ddct_gym.scenarios import SHIFTS
 
 
@@ -613,3 +613,26 @@ def test_launch_suites_refuse_a_shift_agent():
 
     with pytest.raises(ValueError, match="is not a DDCTLaunch-v0 agent"):
         launch_agent(str(agent_config.Path(__file__).parents[1] / "agents" / "pretrained" / "ppo_scratch"))
+
+
+def test_a_shielded_run_trains_validates_and_acts_through_the_shield(tmp_path):
+    """--shield puts the safety shield into the run's env arguments (and only then): the run trains
+    and validates through it, and its agent is evaluated through it."""
+    from agents.policies import make_policy
+
+    plain = agent_config.RunConfig.build(agent_config.parse_args(["--out", str(tmp_path / "a")]))
+    assert "shield" not in plain.env_kwargs and "shield" not in plain.to_json()["env_kwargs"]
+    launch = agent_config.RunConfig.build(agent_config.parse_args(["--preset", "launch", "--shield",
+                                                                   "--out", str(tmp_path / "b")]))
+    assert launch.env_kwargs["shield"] is True
+    out = tmp_path / "shielded"
+    smoke_train(out, "--shield", steps=512, eval_freq=512)
+    config = json.loads((out / "config.json").read_text())
+    assert config["env_kwargs"]["shield"] is True and config["args"]["shield"] is True and config["finished"]
+    assert agent_config.RunConfig.from_json(config).env_kwargs["shield"] is True
+    _, _, env_kwargs = make_policy(str(out))
+    assert env_kwargs == {"action_mode": "shift", "shield": True}
+    scenarios = suites.load("standard")[:2]
+    policy, wrap, _ = make_policy(str(out))
+    result = rollout(policy, scenarios, env_kwargs, wrap=wrap, trace_keys=(*TRACE_KEYS, "shield_active"))
+    assert np.isfinite(np.nanmean(result.traces["shield_active"]))  # the env ran with the shield on
