@@ -20,7 +20,11 @@ force over ``clutch_force_max``, the throttle as it is) that keep:
 - **hot mode** (with the thermal model): while a slipping clutch's interface temperature
   estimate is at or above ``hot_mode_c``, finish the engagement fast: an oncoming clutch is
   clamped (``clutch_force_max``) and the off-going one opened, a hot off-going clutch is
-  opened, and the engine torque is cut (throttle 0). Stall and over-rev take precedence.
+  opened, and the engine torque is cut (throttle 0). Where the oncoming disc turns below
+  ``hot_lock_min_rpm`` (a launch at a crawl: the lock would hold the engine where the car's
+  load drags it into a stall faster than a clamped clutch releases), both clutches open instead
+  and the throttle stays, as the Ford DPS6 opens its clutches when hot. Stall and over-rev take
+  precedence.
 
 The bounds use the nominal model only: nominal friction capacities, the engine map, the
 nominal engine-side inertia, the scenario's speed limits, and the uncertainty factors
@@ -58,6 +62,7 @@ class Shield:
     friction_uncertainty: float = 1.65  # true clutch capacity over the nominal kinetic one, at most
     engine_uncertainty: float = 0.1  # relative error of the engine map's torque, at most
     hot_mode_c: float = 300.0  # C: interface temperature estimate that starts the hot mode
+    hot_lock_min_rpm: float = 800.0  # rpm: the least oncoming disc speed at which the hot mode finishes the engagement
     tie_up_lead_s: float = 0.05  # s: how far ahead along the engine speed's change the tie-up bound looks
     tie_up_reserve_nm: float = 2.0  # N m: the projection keeps the excess this far below the bound
 
@@ -270,11 +275,14 @@ def _hot_mode(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr:
     on = m.oncoming[rows]
     off = 1 - on
     r = np.arange(rows.size)
-    hot_on = hot[rows, on]
+    # A lock below the least speed would hold the engine where the car's load can pull it into a
+    # stall faster than the clutch releases: there the hot clutches open and the throttle stays.
+    finish = m.omega_disc[rows, on] >= cfg.hot_lock_min_rpm * RPM_TO_RAD_S
+    hot_on = hot[rows, on] & finish
     new_q = q[rows]
-    new_q[r, on] = np.where(hot_on, model.force_max, new_q[r, on])
+    new_q[r, on] = np.where(hot_on, model.force_max, np.where(finish, new_q[r, on], 0.0))
     new_q[r, off] = 0.0  # a hot oncoming clutch finishes alone; a hot off-going one opens
-    return rows, new_q, np.zeros(rows.size)
+    return rows, new_q, np.where(finish, 0.0, thr[rows])
 
 
 def _speed_ahead(cfg: Shield, m: Measured) -> np.ndarray | None:
@@ -288,6 +296,19 @@ def _tie_up(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr: n
             torque: np.ndarray) -> Step | None:
     """The tie-up bound at the upper forces ``max(P, Q)`` on commands ``q`` (nominal engine
     torque ``torque``, N m); the throttle only where forces tied up already come down."""
+    upper = np.maximum(m.force, q) * model.torque_per_newton
+    # The excess is at most the smaller capacity and the bound at least its zero-torque margin:
+    # only rows whose smaller capacity exceeds that can bind (one clutch open on most steps).
+    may = np.flatnonzero(np.minimum(upper[:, 0], upper[:, 1]) > cfg.tie_up_margin_nm - cfg.tie_up_reserve_nm)
+    if may.size == 0:
+        return None
+    step = _tie_up_rows(cfg, model, _rows_of(m, may), q[may], thr[may], torque[may])
+    return None if step is None else (may[step[0]], step[1], step[2])
+
+
+def _tie_up_rows(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr: np.ndarray,
+                 torque: np.ndarray) -> Step | None:
+    """``_tie_up`` on the rows that may bind."""
     c = model.torque_per_newton
     ahead = _speed_ahead(cfg, m)
     if ahead is not None:  # the smaller torque magnitude over the lead: the tighter bound

@@ -183,17 +183,29 @@ def test_adversarial_actions_fail_without_the_shield_and_not_with_it() -> None:
     assert shielded["reasons"] & 1 and shielded["reasons"] & 2  # tie-up and stall both acted
 
 
-def test_hot_mode_finishes_the_engagement_and_cuts_the_throttle() -> None:
-    """A launch on a clutch already above the hot-mode threshold: the shield clamps the
-    oncoming clutch, opens the other and closes the throttle (unless the stall bound needs it)."""
+def test_hot_mode_finishes_a_moving_engagement_and_opens_one_at_a_crawl() -> None:
+    """A slipping clutch above the hot-mode threshold: where its disc turns above
+    ``hot_lock_min_rpm`` the shield clamps it, opens the other and closes the throttle; at a crawl
+    (a lock there would let the car's load drag the engine into a stall) both clutches open and
+    the throttle stays."""
+    from ddct_gym.shield import Measured, NominalModel, project
+
+    engine = DDCTShiftVectorEnv(num_envs=1).core.driveline.engine
+    model = NominalModel(np.array([0.06, 0.06]), engine, 0.43, 6000.0)
+    command, throttle = np.array([[2000.0, 500.0]] * 2), np.array([0.5, 0.5])
+    seen = dict(omega_e=np.array([300.0, 300.0]), omega_disc=np.array([[120.0, 200.0], [30.0, 20.0]]),
+                force=np.array([[2000.0, 0.0]] * 2), locked=np.zeros((2, 2), dtype=bool),
+                stall=np.full(2, 26.2), overrev=np.full(2, 733.0), oncoming=np.array([0, 0]),
+                temp_c=np.array([[320.0, 100.0]] * 2))
+    force, thr, reason, _ = project(Shield(), model, Measured(**seen), command, throttle)
+    assert reason[0] == reason[1] == 8  # the hot mode alone
+    assert np.array_equal(force[0], [6000.0, 0.0]) and thr[0] == 0.0  # 1146 rpm: finish and cut
+    assert np.array_equal(force[1], [0.0, 0.0]) and thr[1] == 0.5  # 286 rpm: open, throttle kept
+    # In the env: a launch from standstill on a clutch already above the threshold opens it.
     env = DDCTLaunchVectorEnv(num_envs=1, shield=Shield(hot_mode_c=150.0))
     env.reset(seed=0, options={"scenarios": [{"pedal": 0.5, "clutch_temperature": (200.0, 200.0)}]})
     _, _, _, _, info = env.step(np.array([[-0.5, -0.5, 0.5]]))  # CL1 partly closed at half throttle
-    force = env.core._cmd_force[0]  # the commands (the applied forces lag them)
-    assert info["shield_reason"][0] & 8
-    assert force[1] == 0.0
-    if not info["shield_reason"][0] & 2:  # the stall bound overrides the hot mode
-        assert force[0] == env.core.force_max and info["throttle"][0] == 0.0
+    assert info["shield_reason"][0] & 8 and np.array_equal(env.core._cmd_force[0], [0.0, 0.0])
 
 
 def test_paper_controller_is_untouched_on_standard() -> None:
