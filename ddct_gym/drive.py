@@ -44,6 +44,7 @@ from ddct_gym.launch import launch_randomization
 from ddct_gym.launch_scenarios import LaunchDistribution, LaunchScenario
 from ddct_gym.params import RPM_TO_RAD_S, DDCTParams, real_number
 from ddct_gym.scenarios import checked_options
+from ddct_gym.shield import Shield
 from ddct_gym.shift_schedule import ShiftSchedule, lines_kmh, start_gear
 from ddct_gym.thermal import (
     INTERFACE_COLUMNS,
@@ -117,7 +118,8 @@ class DriveCore:
                  reward_weights: RewardWeights | Mapping[str, Any] | None = None, peak_temperature: float = 0.0,
                  clutch_temperature: float | tuple[float, float] | None = None, cruise_dt: float = CRUISE_DT,
                  cruise_dt_max: float = CRUISE_DT_MAX,
-                 substeps: int = 10, obs_noise: float = 0.0, record: bool = False) -> None:
+                 substeps: int = 10, obs_noise: float = 0.0, record: bool = False,
+                 shield: bool | Shield | Mapping[str, Any] | None = False) -> None:
         self.num_envs = n = int(num_envs)
         base = cycle_argument(cycle)
         self.cycle = base.segment(start_s, duration_s) if (start_s, duration_s) != (0.0, None) else base
@@ -136,7 +138,7 @@ class DriveCore:
         self.start_clutch_c = _clutch_pair(clutch_temperature, thermal_params.start_c, "clutch_temperature")
         self.cars_drawn = LaunchDistribution(LAUNCH_PEDAL_RANGE, (0.0, 0.0), launch_randomization(randomize))
         self.windows = WindowCore(n, params=self.params, reward_weights=reward_weights, thermal=thermal_params,
-                                  substeps=substeps, obs_noise=obs_noise)
+                                  substeps=substeps, obs_noise=obs_noise, shield=shield)
         self.reward_weights = self.windows.reward_weights
         self.engine = EngineMap(self.params)
         self.cars = RigidCars.empty(n)

@@ -79,6 +79,9 @@ minus the trace's) and ``cycle_ended``.
 - ``reward_weights``, ``peak_temperature``: the windows' weights and the cycle term (0, off).
 - ``cruise_dt``, ``cruise_dt_max``: the cruise's step near a schedule line or a stop and elsewhere
   (s, default 0.1 and 0.5); ``substeps``, ``obs_noise``: the windows'.
+- ``shield``: the safety shield in every window (``ddct_gym.shield``; as DDCTShift-v0's, off by
+  default): the info then holds the window's ``shield_*`` keys, ``shield_interventions``
+  counting the steps it changed in the window so far.
 - ``record``: keep each sub-env's ``CycleRecord`` (1 Hz speed, gear, clutch temperatures and
   its windows) in ``core.records``, for figures.
 

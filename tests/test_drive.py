@@ -172,3 +172,23 @@ def test_window_policies_route_each_kind_and_hold_the_other_kinds_rows() -> None
     np.testing.assert_array_equal(shift.seen[-1][:, 15], np.array([0.1, 0.1, 0.6], dtype=np.float32))
     with pytest.raises(ValueError, match="shift_size"):
         WindowPolicies(shift, launch, shift_size=18)
+
+
+def test_the_shield_guards_every_window_and_counts_what_it_changed() -> None:
+    """shield=True on DDCTDrive-v0: every window's commands go through the safety shield, whose
+    per-step keys the info holds; clamping both clutches at once (a tie-up) is opened by it and
+    counted, and the engine never stalls; without the shield the info has no shield keys."""
+    plain = DDCTDriveVectorEnv(num_envs=1, **SEGMENT)
+    _, info = plain.reset(seed=0)
+    assert not any(k.startswith("shield") for k in info)
+    env = DDCTDriveVectorEnv(num_envs=2, shield=True, **SEGMENT)
+    env.reset(seed=0)
+    acted = reasons = 0
+    for _ in range(150):
+        _, _, terminated, _, info = env.step(np.tile([1.0, 1.0, 0.0], (2, 1)))  # both clutches closing, shift frame
+        acted += int(np.count_nonzero(info["shield_active"]))
+        reasons |= int(np.bitwise_or.reduce(info["shield_reason"]))
+        assert np.all(info["shield_interventions"] >= info["shield_active"])
+        assert not terminated.any()
+    assert acted > 0 and reasons & 1  # the tie-up bound acted
+    assert info["shield_delta"].dtype == float
