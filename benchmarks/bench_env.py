@@ -42,7 +42,10 @@ controller: the two envs take turns in blocks of steps (``benchmarks/thermal.py`
 at each of ``--sizes``, ``--steps`` per turn round, the fastest of ``--repeats``.
 
 ``--shield`` times the env with the safety shield off and on the same way (paired, in one
-process, under the paper controller: the shield checks every step and acts on none).
+process, under the paper controller: the shield checks every step and acts on none);
+``--block`` sets the steps per turn (default 50; 10 pairs the turns closer on a loaded machine):
+
+    python benchmarks/bench_env.py --shield --sizes 4096 --steps 200 --repeats 5 --block 10
 """
 
 from __future__ import annotations
@@ -324,6 +327,8 @@ def main() -> None:
                         help="only the randomized cars' rates over the nominal cars', stepped in turn in one process")
     parser.add_argument("--thermal", action="store_true", help="paired A/B: the thermal network off and on")
     parser.add_argument("--shield", action="store_true", help="paired A/B: the safety shield off and on")
+    parser.add_argument("--block", type=int, default=50,
+                        help="(--shield) steps per turn of the paired A/B: shorter turns share the load closer")
     args = parser.parse_args()
     if args.ratios:
         print_ratios(args)
@@ -338,7 +343,7 @@ def main() -> None:
 
         print("env steps/s under the paper controller, shield off / on (fastest of each, paired):")
         for n in args.sizes:
-            off, on = paired(lambda on, n=n: DDCTShiftVectorEnv(n, shield=on), args.steps, args.repeats)
+            off, on = paired(lambda on, n=n: DDCTShiftVectorEnv(n, shield=on), args.steps, args.repeats, args.block)
             print(f"  vector N={n:<6d} {off:10.0f} {on:10.0f}   cost {100 * (off / on - 1):+.1f} % of a step")
         return
     if args.reference:

@@ -38,6 +38,7 @@ are taken there and hold at every substep for any such actuator.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -48,6 +49,7 @@ from ddct_gym.params import RPM_TO_RAD_S
 REASONS = ("tie_up", "stall", "over_rev", "over_temp")  # bit i of ``shield_reason``
 TIE_UP, STALL, OVER_REV, OVER_TEMP = (1 << i for i in range(len(REASONS)))
 _SLACK_NM = 1e-6  # N m: the rounding an inverted engine map may leave on a bound it meets exactly
+_ROUNDING_NM = 1.0  # N m: what the cheap row filters add to the map's extremes against rounding
 
 
 @dataclass(frozen=True)
@@ -178,18 +180,35 @@ def _throttle_for(model: NominalModel, omega: np.ndarray, need: np.ndarray, e: f
 Step = tuple[np.ndarray, np.ndarray, np.ndarray]  # rows, their projected forces (M, 2), N, and throttles (M,)
 
 
-def _stall(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr: np.ndarray,
-           torque: np.ndarray) -> Step | None:
-    """The stall barrier on commands ``q``, ``thr`` (nominal engine torque ``torque``, N m)."""
-    omega = m.omega_e
-    floor = m.stall + cfg.stall_margin_rpm * RPM_TO_RAD_S
-    least = -model.inertia * (omega - floor) / cfg.barrier_time_s  # N m: the lowest net torque allowed
+def _drags(cfg: Shield, m: Measured, floor: np.ndarray) -> np.ndarray:
+    """The clutches (N, 2) that can drag the engine to the stall floor (rad/s, (N,))."""
     # Friction pulls the engine only toward its disc's speed, and a locked clutch holds it at
     # the disc's: only a clutch whose disc turns below the floor can drag the engine there, or a
     # disc that slows toward the floor (a car stopping on a grade) within the time the barrier
     # and the actuators' release take.
     rate = 0.0 if m.omega_disc_rate is None else np.minimum(m.omega_disc_rate, 0.0)
-    drags = m.omega_disc + 2.0 * cfg.barrier_time_s * rate < floor[:, None]
+    return m.omega_disc + 2.0 * cfg.barrier_time_s * rate < floor[:, None]
+
+
+def _stall(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr: np.ndarray,
+           torque: np.ndarray | _Torque) -> Step | None:
+    """The stall barrier on commands ``q``, ``thr`` (nominal engine torque ``torque``, N m)."""
+    floor = m.stall + cfg.stall_margin_rpm * RPM_TO_RAD_S
+    drags = _drags(cfg, m, floor)
+    # Without a dragging clutch only the engine's own drag can pull it down: at most the map's
+    # lowest torque, plausibly, which binds only this close to the floor.
+    drag_nm = max(-float(model.engine.table.min()), 0.0) * (1.0 + cfg.engine_uncertainty) + _ROUNDING_NM
+    near = m.omega_e < floor + cfg.barrier_time_s * drag_nm / model.inertia
+    return _within(_stall_rows, np.flatnonzero(near | drags[:, 0] | drags[:, 1]), cfg, model, m, q, thr, torque)
+
+
+def _stall_rows(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr: np.ndarray,
+                torque: np.ndarray) -> Step | None:
+    """``_stall`` on the rows that may bind."""
+    omega = m.omega_e
+    floor = m.stall + cfg.stall_margin_rpm * RPM_TO_RAD_S
+    least = -model.inertia * (omega - floor) / cfg.barrier_time_s  # N m: the lowest net torque allowed
+    drags = _drags(cfg, m, floor)
     weight = cfg.friction_uncertainty * model.torque_per_newton * drags
     e = cfg.engine_uncertainty
     load = _pair_sum(weight * np.maximum(m.force, q))
@@ -227,8 +246,20 @@ def _stall(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr: np
 
 
 def _over_rev(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr: np.ndarray,
-              torque: np.ndarray) -> Step | None:
+              torque: np.ndarray | _Torque) -> Step | None:
     """The over-rev barrier on commands ``q``, ``thr`` (nominal engine torque ``torque``, N m)."""
+    ceiling = m.overrev - cfg.overrev_margin_rpm * RPM_TO_RAD_S
+    # Without a disc above the ceiling only the engine's own torque can push it up: at most the
+    # map's highest, plausibly, which binds only this close to the ceiling.
+    push_nm = max(float(model.engine.table.max()), 0.0) * (1.0 + cfg.engine_uncertainty) + _ROUNDING_NM
+    near = m.omega_e > ceiling - cfg.barrier_time_s * push_nm / model.inertia
+    above = m.omega_disc > ceiling[:, None]
+    return _within(_over_rev_rows, np.flatnonzero(near | above[:, 0] | above[:, 1]), cfg, model, m, q, thr, torque)
+
+
+def _over_rev_rows(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr: np.ndarray,
+                   torque: np.ndarray) -> Step | None:
+    """``_over_rev`` on the rows that may bind."""
     omega = m.omega_e
     ceiling = m.overrev - cfg.overrev_margin_rpm * RPM_TO_RAD_S
     most = model.inertia * (ceiling - omega) / cfg.barrier_time_s  # N m: the highest net torque allowed
@@ -264,7 +295,7 @@ def _over_rev(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr:
 
 
 def _hot_mode(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr: np.ndarray,
-              torque: np.ndarray) -> Step | None:
+              torque: np.ndarray | _Torque) -> Step | None:
     """The hot mode on commands ``q``, ``thr``."""
     if m.temp_c is None:
         return None
@@ -293,17 +324,14 @@ def _speed_ahead(cfg: Shield, m: Measured) -> np.ndarray | None:
 
 
 def _tie_up(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr: np.ndarray,
-            torque: np.ndarray) -> Step | None:
+            torque: np.ndarray | _Torque) -> Step | None:
     """The tie-up bound at the upper forces ``max(P, Q)`` on commands ``q`` (nominal engine
     torque ``torque``, N m); the throttle only where forces tied up already come down."""
     upper = np.maximum(m.force, q) * model.torque_per_newton
     # The excess is at most the smaller capacity and the bound at least its zero-torque margin:
     # only rows whose smaller capacity exceeds that can bind (one clutch open on most steps).
     may = np.flatnonzero(np.minimum(upper[:, 0], upper[:, 1]) > cfg.tie_up_margin_nm - cfg.tie_up_reserve_nm)
-    if may.size == 0:
-        return None
-    step = _tie_up_rows(cfg, model, _rows_of(m, may), q[may], thr[may], torque[may])
-    return None if step is None else (may[step[0]], step[1], step[2])
+    return _within(_tie_up_rows, may, cfg, model, m, q, thr, torque)
 
 
 def _tie_up_rows(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr: np.ndarray,
@@ -360,20 +388,53 @@ def _torque_to_hold(cfg: Shield, capacity: np.ndarray) -> np.ndarray:
     return np.minimum(by_sum, (np.minimum(capacity[:, 0], capacity[:, 1]) - m0) / cfg.tie_up_margin_share)
 
 
+Part = Callable[[Shield, NominalModel, Measured, np.ndarray, np.ndarray, np.ndarray], "Step | None"]
+
+
+def _within(part: Part, may: np.ndarray, cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray,
+            thr: np.ndarray, torque: np.ndarray | _Torque) -> Step | None:
+    """``part`` on the rows ``may`` alone (no other row can bind), its rows counted among all."""
+    if may.size == 0:
+        return None
+    if may.size == len(q):
+        return part(cfg, model, m, q, thr, torque[may])
+    step = part(cfg, model, _rows_of(m, may), q[may], thr[may], torque[may])
+    return None if step is None else (may[step[0]], step[1], step[2])
+
+
 def _rows_of(m: Measured, rows: np.ndarray) -> Measured:
     """The measurements of sub-envs ``rows`` alone."""
     return Measured(**{f.name: None if getattr(m, f.name) is None else getattr(m, f.name)[rows]
                        for f in fields(Measured)})
 
 
+class _Torque:
+    """The nominal engine torque (N m) at the commands' throttle ``thr`` (the live array), on
+    the rows asked for alone (the parts ask for the rows that may bind); ``forget`` the rows
+    whose throttle moved."""
+
+    def __init__(self, model: NominalModel, omega_e: np.ndarray, thr: np.ndarray) -> None:
+        self.model, self.omega_e, self.thr = model, omega_e, thr
+        self.value, self.known = np.zeros(len(thr)), np.zeros(len(thr), dtype=bool)
+
+    def __getitem__(self, rows: np.ndarray) -> np.ndarray:
+        missing = rows[~self.known[rows]]
+        if missing.size:
+            self.value[missing] = self.model.engine.torque(self.omega_e[missing], self.thr[missing])
+            self.known[missing] = True
+        return self.value[rows]
+
+    def forget(self, rows: np.ndarray) -> None:
+        self.known[rows] = False
+
+
 class _Commands:
-    """The commands under projection, the nominal engine torque at their throttle (kept current
-    on the rows a part changes, since every part but the hot mode reads it) and the reason bits."""
+    """The commands under projection, the nominal engine torque at their throttle (every part
+    but the hot mode reads it) and the reason bits."""
 
     def __init__(self, model: NominalModel, omega_e: np.ndarray, force: np.ndarray, throttle: np.ndarray) -> None:
-        self.model, self.omega_e = model, omega_e
         self.q, self.thr = np.array(force, dtype=float), np.array(throttle, dtype=float)
-        self.torque = model.engine.torque(omega_e, self.thr)
+        self.torque = _Torque(model, omega_e, self.thr)
         self.reason = np.zeros(len(self.thr), dtype=np.int64)
 
     def apply(self, bit: int, step: Step | None, among: np.ndarray | None = None) -> np.ndarray:
@@ -388,9 +449,7 @@ class _Commands:
         changed = (new_q[:, 0] != q[rows, 0]) | (new_q[:, 1] != q[rows, 1]) | moved
         q[rows], thr[rows] = new_q, new_thr
         self.reason[rows[changed]] |= bit
-        if moved.any():
-            at = rows[moved]
-            self.torque[at] = self.model.engine.torque(self.omega_e[at], thr[at])
+        self.torque.forget(rows[moved])
         return rows
 
 
