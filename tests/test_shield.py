@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from baselines import PaperController
@@ -101,6 +101,7 @@ def test_shield_holds_under_arbitrary_actions(kind: str, randomize: str, seed: i
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(kind=st.sampled_from(KINDS), randomize=st.sampled_from(["default", "wide"]),
        seed=st.integers(0, 2**16))
+@example(kind="flare", randomize="wide", seed=1002)  # a hot clutch at a crawl up a steep grade
 def test_shield_holds_on_launches(kind: str, randomize: str, seed: int) -> None:
     """A launch from standstill under arbitrary actions: no stall and no over-rev, also where a
     car that is already moving slows toward the stall floor with a clutch closed (a grade); the
