@@ -14,6 +14,7 @@ level's step budget ran out first.
 
     python benchmarks/learnability.py [--levels 1 2 3] [--max-steps 8000000] [--seed 0]
     python benchmarks/learnability.py --levels 1 --progress-discount 0.995 --comfort-peak 0   # an ablation
+    python benchmarks/learnability.py --levels 3 --shield   # through the safety shield (ddct_gym.shield)
 """
 
 from __future__ import annotations
@@ -45,10 +46,11 @@ MARKS = (0.9, 0.99)
 
 def learn_level(level: int, max_steps: int, seed: int, window: int, action_mode: str | None = None,
                 progress: float | None = None, progress_discount: float | None = None,
-                comfort_peak: float | None = None) -> dict[float, tuple[int, float]]:
+                comfort_peak: float | None = None, shield: bool = False) -> dict[float, tuple[int, float]]:
     """Train on one level; the (steps, seconds) at which each success mark was first reached.
     ``action_mode``, ``progress`` (the potential's weight), ``progress_discount`` and
-    ``comfort_peak`` (the peak term's weight) replace the registered task's, for ablations."""
+    ``comfort_peak`` (the peak term's weight) replace the registered task's, for ablations;
+    ``shield`` trains through the safety shield."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
@@ -65,7 +67,8 @@ def learn_level(level: int, max_steps: int, seed: int, window: int, action_mode:
                         ("comfort_peak", comfort_peak)):
         if value is not None:
             weights[name] = value
-    kwargs = {**LEVELS[level], "reward_weights": weights, **({"action_mode": action_mode} if action_mode else {})}
+    kwargs = {**LEVELS[level], "reward_weights": weights, **({"action_mode": action_mode} if action_mode else {}),
+              **({"shield": True} if shield else {})}
     venv = gym.make_vec("DDCTShift-v0", num_envs=n_envs, **kwargs)
     adapter = SB3VecEnv(venv, final_info_keys=("success",))
     adapter.seed(seed)
@@ -107,6 +110,7 @@ def main() -> None:
                         help="ablation: another discount of the progress potential (the task's: 1)")
     parser.add_argument("--comfort-peak", type=float, default=None,
                         help="ablation: another weight of the peak term (the task's: 5; 0: off)")
+    parser.add_argument("--shield", action="store_true", help="train through the safety shield")
     parser.add_argument("--torch-threads", type=int, default=2)
     args = parser.parse_args()
     import torch
@@ -116,7 +120,7 @@ def main() -> None:
     print("|---|---|---|---|---|")
     for level in args.levels:
         reached = learn_level(level, args.max_steps, args.seed, args.window, args.action_mode, args.progress,
-                              args.progress_discount, args.comfort_peak)
+                              args.progress_discount, args.comfort_peak, args.shield)
         cells = [f"{reached[m][0]:,} | {reached[m][1]:.0f}" if m in reached else "- | -" for m in MARKS]
         print(f"| {level} | {' | '.join(cells)} |", flush=True)
 
