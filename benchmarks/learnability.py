@@ -56,7 +56,7 @@ def learn_level(level: int, max_steps: int, seed: int, window: int, action_mode:
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     hp = agent_config.load_hyperparams(agent_config.parse_args(["--preset", "plain"]))
-    for key in ("env_kwargs", "n_timesteps"):
+    for key in ("env_kwargs", "n_timesteps", "env_id"):
         hp.pop(key, None)
     n_envs = int(hp.pop("n_envs"))
     normalize = hp.pop("normalize")
