@@ -308,12 +308,12 @@ def _hot_mode(cfg: Shield, model: NominalModel, m: Measured, q: np.ndarray, thr:
     r = np.arange(rows.size)
     # A lock below the least speed would hold the engine where the car's load can pull it into a
     # stall faster than the clutch releases: there the hot clutches open and the throttle stays.
-    finish = m.omega_disc[rows, on] >= cfg.hot_lock_min_rpm * RPM_TO_RAD_S
-    hot_on = hot[rows, on] & finish
+    crawl = hot[rows, on] & (m.omega_disc[rows, on] < cfg.hot_lock_min_rpm * RPM_TO_RAD_S)
+    hot_on = hot[rows, on] & ~crawl
     new_q = q[rows]
-    new_q[r, on] = np.where(hot_on, model.force_max, np.where(finish, new_q[r, on], 0.0))
+    new_q[r, on] = np.where(hot_on, model.force_max, np.where(crawl, 0.0, new_q[r, on]))
     new_q[r, off] = 0.0  # a hot oncoming clutch finishes alone; a hot off-going one opens
-    return rows, new_q, np.where(finish, 0.0, thr[rows])
+    return rows, new_q, np.where(crawl, thr[rows], 0.0)
 
 
 def _speed_ahead(cfg: Shield, m: Measured) -> np.ndarray | None:

@@ -193,15 +193,16 @@ def test_hot_mode_finishes_a_moving_engagement_and_opens_one_at_a_crawl() -> Non
 
     engine = DDCTShiftVectorEnv(num_envs=1).core.driveline.engine
     model = NominalModel(np.array([0.06, 0.06]), engine, 0.43, 6000.0)
-    command, throttle = np.array([[2000.0, 500.0]] * 2), np.array([0.5, 0.5])
-    seen = dict(omega_e=np.array([300.0, 300.0]), omega_disc=np.array([[120.0, 200.0], [30.0, 20.0]]),
-                force=np.array([[2000.0, 0.0]] * 2), locked=np.zeros((2, 2), dtype=bool),
-                stall=np.full(2, 26.2), overrev=np.full(2, 733.0), oncoming=np.array([0, 0]),
-                temp_c=np.array([[320.0, 100.0]] * 2))
+    command, throttle = np.array([[2000.0, 500.0]] * 3), np.array([0.5, 0.5, 0.5])
+    seen = dict(omega_e=np.full(3, 300.0), omega_disc=np.array([[120.0, 200.0], [30.0, 20.0], [30.0, 20.0]]),
+                force=np.array([[2000.0, 0.0]] * 3), locked=np.zeros((3, 2), dtype=bool),
+                stall=np.full(3, 26.2), overrev=np.full(3, 733.0), oncoming=np.array([0, 0, 0]),
+                temp_c=np.array([[320.0, 100.0], [320.0, 100.0], [100.0, 320.0]]))
     force, thr, reason, _ = project(Shield(), model, Measured(**seen), command, throttle)
-    assert reason[0] == reason[1] == 8  # the hot mode alone
+    assert reason[0] == reason[1] == reason[2] == 8  # the hot mode alone
     assert np.array_equal(force[0], [6000.0, 0.0]) and thr[0] == 0.0  # 1146 rpm: finish and cut
     assert np.array_equal(force[1], [0.0, 0.0]) and thr[1] == 0.5  # 286 rpm: open, throttle kept
+    assert np.array_equal(force[2], [2000.0, 0.0]) and thr[2] == 0.0  # a hot off-going clutch alone opens
     # In the env: a launch from standstill on a clutch already above the threshold opens it.
     env = DDCTLaunchVectorEnv(num_envs=1, shield=Shield(hot_mode_c=150.0))
     env.reset(seed=0, options={"scenarios": [{"pedal": 0.5, "clutch_temperature": (200.0, 200.0)}]})
