@@ -20,11 +20,12 @@ force over ``clutch_force_max``, the throttle as it is) that keep:
 - **hot mode** (with the thermal model): while a slipping clutch's interface temperature
   estimate is at or above ``hot_mode_c``, finish the engagement fast: an oncoming clutch is
   clamped (``clutch_force_max``) and the off-going one opened, a hot off-going clutch is
-  opened, and the engine torque is cut (throttle 0). Where the oncoming disc turns below
-  ``hot_lock_min_rpm`` (a launch at a crawl: the lock would hold the engine where the car's
-  load drags it into a stall faster than a clamped clutch releases), both clutches open instead
-  and the throttle stays, as the Ford DPS6 opens its clutches when hot. Stall and over-rev take
-  precedence.
+  opened, and the engine torque is cut (throttle 0). Where a hot oncoming clutch's disc turns
+  below ``hot_lock_min_rpm`` (a launch at a crawl: the lock would hold the engine where the
+  car's load drags it into a stall faster than a clamped clutch releases), both clutches open
+  instead and the throttle stays, as the Ford DPS6 opens its clutches when hot. Stall and
+  over-rev take precedence. Each bound is checked first on the rows that can bind at all, and
+  the engine map read on those rows alone: the projection costs little where it acts on few.
 
 The bounds use the nominal model only: nominal friction capacities, the engine map, the
 nominal engine-side inertia, the scenario's speed limits, and the uncertainty factors
