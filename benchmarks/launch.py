@@ -7,9 +7,11 @@
 Numbers: the interface temperature rise of the ``standard`` suite's shifts under the paper
 controller (per shift: mean, median, max), of the ``launch`` suite's launches on the flat and on
 12 % at each pedal, over the ``launch_abuse`` suite (each launch's start and peak interface, the
-CL1 pressure plate and centre plate at its end, its lowest friction coefficient), and the launch
-controller's summaries on both launch suites. ``--trace`` draws one launch (12 %, pedal 0.6):
-speeds, clutch forces and throttle, interface temperatures and the CL1 coefficient.
+CL1 pressure plate and centre plate at its end, its lowest friction coefficient), the launch
+controller's summaries on both launch suites, and how far the control unit's CL1 temperature
+estimate reads below the truth at the peak when the clutches grip 20 % more than nominal.
+``--trace`` draws one launch (12 %, pedal 0.6): speeds, clutch forces and throttle, interface
+temperatures and the CL1 coefficient.
 ``--abuse`` draws the ten abuse launches and their pauses on one time axis: the interface, the
 CL1 pressure plate and the centre plate, with the CL1 coefficient.
 """
@@ -27,9 +29,11 @@ from ddct_gym import suites
 from ddct_gym.launch import DDCTLaunchEnv
 from ddct_gym.launch_rollout import CHAIN_KEY, launch_rollout, summarize_launches
 from ddct_gym.launch_scenarios import grade_rad
+from ddct_gym.params import DDCTParams
 from ddct_gym.thermal import CENTRE, INTERFACE, PLATE, StepMatrices, ThermalParams, thermal_step
 
 PAUSE_DT = 0.1  # s: the steps of a pause's cooling in the abuse figure
+ESTIMATE_FRICTION_FACTOR = 1.2  # a clutch gripping 20 % more than the control unit's nominal model
 
 
 def one_launch(options: dict, nodes: list[float] | None = None) -> dict[str, np.ndarray]:
@@ -50,6 +54,21 @@ def one_launch(options: dict, nodes: list[float] | None = None) -> dict[str, np.
     out["nodes"] = a[:, 7:]
     out["success"] = np.array(info["success"])
     return out
+
+
+def estimate_peaks(options: dict, friction_factor: float) -> tuple[float, float]:
+    """(true, estimated) peak CL1 interface temperature (C) of one launch under the controller,
+    both clutches' coefficients ``friction_factor`` times nominal: the control unit's estimate
+    runs on the nominal friction model, so it drifts as the real friction does."""
+    mu = {k: friction_factor * getattr(DDCTParams(), k) for k in ("mu_kinetic", "mu_static")}
+    env = DDCTLaunchEnv()
+    obs, info = env.reset(seed=0, options=dict(options, params=mu))
+    controller, true_c, estimated_c, done = LaunchController(), [], [], False
+    while not done:
+        obs, _, done, _, info = env.step(controller.predict(obs)[0])
+        true_c.append(info["temp_cl1"])
+        estimated_c.append(float(env.core.estimate.interface_c[0, 0]))
+    return max(true_c), max(estimated_c)
 
 
 def abuse_series(params: ThermalParams | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
@@ -159,6 +178,11 @@ def numbers() -> None:
               f"{abuse.final_nodes[k, PLATE[0]]:6.1f} {abuse.final_nodes[k, CENTRE]:6.1f}  {m['min_mu'][k]:.3f}")
     for name, result in (("launch", launch), ("launch_abuse", abuse)):
         print(name, {k: round(v, 3) for k, v in summarize_launches(result).items()})
+    print(f"control unit's estimate, friction {ESTIMATE_FRICTION_FACTOR:g} x nominal: grade, pedal, true and "
+          "estimated peak CL1 interface (C)")
+    for grade in (0.0, 12.0):
+        true_c, estimated_c = estimate_peaks({"pedal": 0.6, "grade": grade_rad(grade)}, ESTIMATE_FRICTION_FACTOR)
+        print(f"  {grade:4.0f} %  0.6  {true_c:6.1f} {estimated_c:6.1f}  ({true_c - estimated_c:.1f} C below)")
 
 
 def main() -> None:
