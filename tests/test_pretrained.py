@@ -1,5 +1,6 @@
 """The shipped agents load and evaluate on the paper suite."""
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +11,15 @@ from agents.sb3_loading import acting_env_kwargs
 from ddct_gym import suites
 from ddct_gym.rollout import rollout
 
-PRETRAINED = sorted(p.parent for p in (Path(__file__).parents[1] / "agents" / "pretrained").glob("*/config.json"))
+SHIPPED = sorted(p.parent for p in (Path(__file__).parents[1] / "agents" / "pretrained").glob("*/config.json"))
+
+
+def _launch_agent(folder: Path) -> bool:
+    return json.loads((folder / "config.json").read_text()).get("env_id") == "DDCTLaunch-v0"
+
+
+PRETRAINED = [p for p in SHIPPED if not _launch_agent(p)]  # the shift agents
+LAUNCH_AGENTS = [p for p in SHIPPED if _launch_agent(p)]
 
 
 @pytest.mark.parametrize("folder", PRETRAINED, ids=[p.name for p in PRETRAINED])
@@ -52,6 +61,33 @@ def test_a_from_scratch_agent_ships():
 
 def test_an_agent_ships():
     assert PRETRAINED, "agents/pretrained/ holds no agent"
+
+
+def test_a_launch_agent_ships():
+    assert LAUNCH_AGENTS, "agents/pretrained/ holds no DDCTLaunch-v0 agent"
+
+
+@pytest.mark.parametrize("folder", LAUNCH_AGENTS, ids=[p.name for p in LAUNCH_AGENTS])
+def test_shipped_launch_agent_completes_the_launch_suite_below_the_launch_front(folder):
+    """Every launch of the ``launch`` suite succeeds, with at least 10 % less friction work than
+    the launch controller's time_scale front at its own mean peak jerk; its peaks stay near the
+    comfort bound (ppo_launch: 71 % within 10 m/s^3, its model card; the aim is 95 %)."""
+    from agents.policies import launch_agent
+    from baselines.launch_controller import LAUNCH_TIME_SCALES, LaunchController
+    from ddct_gym.launch_rollout import launch_rollout, summarize_launches
+    from ddct_gym.metrics import front_work
+
+    policy, env_kwargs = launch_agent(str(folder))
+    config = json.loads((folder / "config.json").read_text())
+    assert (folder / "README.md").exists() and "python train.py" in config["command"]
+    scenarios = suites.load("launch")
+    m = launch_rollout(policy, scenarios, env_kwargs).metrics
+    assert m["success"].all()
+    assert m["comfort"].mean() >= 0.7 and m["peak_jerk"].max() < 12.0
+    front = [summarize_launches(launch_rollout(LaunchController(time_scale=x), scenarios)) for x in LAUNCH_TIME_SCALES]
+    at = front_work(m["peak_jerk"].mean(), np.array([r["peak_jerk_mean"] for r in front]),
+                    np.array([r["friction_work_mean"] for r in front]))
+    assert m["friction_work"].mean() <= 0.9 * at
 
 
 def test_shipped_plan_agent_keeps_its_observation_layout_and_its_plans():
