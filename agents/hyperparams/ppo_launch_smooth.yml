@@ -1,9 +1,10 @@
-# The smooth stage of ppo_launch (agents/recipes/ppo_launch.yml): the polish stage's PPO and
-# weights (ppo_launch_polish.yml), started from its agent, with the comfort bound of the step and
-# peak terms at 7 m/s^3 instead of 8.5 and half its friction weight. The polished agent keeps its
-# launches' peaks at 9-11 m/s^3, on the judged 10 m/s^3 bound; the lower bound of the terms moves
-# them below it, paid for in friction work, of which the agent had 25-30 % in hand below the
-# launch controller's front.
+# A variant of ppo_launch's fine stage, not in its recipe (docs/agents.md, Launch agents): the
+# polish stage's PPO and weights (ppo_launch_polish.yml), started from its agent, with the comfort
+# bound of the step and peak terms at 7 m/s^3 instead of 8.5 and half its friction weight.
+#   python train.py --init-from POLISH_AGENT --hyperparams agents/hyperparams/ppo_launch_smooth.yml --seed 4 --total-timesteps 2000000 --eval-freq 100000 --checkpoint-freq 100000 --no-progress-bar --torch-threads 1
+# It brings most launches' peaks below 10 m/s^3, but from its second validation on it fails
+# 5-48 % of the validation launches: the engine drags below stall while the clutch closes
+# slowly. ppo_launch_fine.yml takes the smaller step (8 m/s^3, the polish's friction weight).
 DDCTLaunch-v0:
   n_envs: 64
   n_timesteps: !!float 2e6
