@@ -3,8 +3,12 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
-# Shipped policies: the baselines, plus every agent folder under agents/pretrained/.
-RUN_POLICIES := --policy paper --policy ramp $(foreach d,$(wildcard agents/pretrained/*/config.json),--policy $(dir $(d)))
+# Shipped policies: the baselines, plus every agent folder under agents/pretrained/ (launch
+# agents, whose config.json names DDCTLaunch-v0, on the launch suites with the launch controller).
+AGENT_CONFIGS := $(wildcard agents/pretrained/*/config.json)
+LAUNCH_CONFIGS := $(shell grep -l '"DDCTLaunch-v0"' $(AGENT_CONFIGS) /dev/null)
+RUN_POLICIES := --policy paper --policy ramp $(foreach d,$(filter-out $(LAUNCH_CONFIGS),$(AGENT_CONFIGS)),--policy $(dir $(d)))
+LAUNCH_POLICIES := --policy launch $(foreach d,$(LAUNCH_CONFIGS),--policy $(dir $(d)))
 
 .PHONY: install run demo test test-slow bench lint docs clean
 
@@ -21,9 +25,11 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-# The main job: every shipped policy on the realistic, paper, standard and robust suites -> out/eval/report.md
+# The main job: every shipped shift policy on the realistic, paper, standard and robust suites
+# -> out/eval/report.md, and the launch policies on launch and launch_abuse -> out/eval_launch/report.md
 run: $(STAMP)
 	$(PY) evaluate.py $(RUN_POLICIES) --suite realistic,paper,standard,robust --front --out out/eval --overwrite
+	$(PY) evaluate.py $(LAUNCH_POLICIES) --suite launch,launch_abuse --front --out out/eval_launch --overwrite
 
 demo: $(STAMP)
 	$(PY) -m ddct_gym.demo --out out/demo

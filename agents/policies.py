@@ -37,6 +37,9 @@ def make_policy(spec: str, trust_pickles: bool = False) -> tuple[Any, Any, dict[
         from agents.sb3_loading import acting_env_kwargs
 
         policy, wrap, config = load_agent(spec, trust_pickles=trust_pickles)
+        if config.get("env_id") == "DDCTLaunch-v0":
+            raise ValueError(f"policy {spec!r} is a DDCTLaunch-v0 agent: evaluate it on launch suites "
+                             "(--suite launch,launch_abuse), or in a drive's launch windows as SHIFT+LAUNCH")
         return policy, wrap, acting_env_kwargs(config)
     hint = f" (no folder {spec})" if ("/" in spec or Path(spec).exists()) else ""
     raise ValueError(f"unknown policy {spec!r}{hint}: use paper, paper:time_scale=X, ramp, an agent folder "

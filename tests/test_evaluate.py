@@ -4,6 +4,7 @@ and inputs that are refused with one line instead of a wrong or partial report."
 import csv
 import json
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -287,8 +288,11 @@ def test_launch_suites_write_their_table_and_front(tmp_path, capsys):
     assert traces["metric_start_temp"][2] > traces["metric_start_temp"][1] + 2.0
     assert (out / "front_launches.png").is_file() and "launch front" in (out / "report.md").read_text()
     capsys.readouterr()
+    launch_agent = Path(evaluate.__file__).parent / "agents" / "pretrained" / "ppo_launch"
     for argv, message in ((["--suite", f"{suite},standard"], "mixes shift and launch"),
-                          (["--suite", str(suite), "--policy", "paper"], "does not drive launches")):
+                          (["--suite", str(suite), "--policy", "paper"], "does not drive launches"),
+                          (["--suite", "paper", "--policy", str(launch_agent)], "is a DDCTLaunch-v0 agent")):
         with pytest.raises(SystemExit):
             evaluate.main([*argv, "--out", str(tmp_path / "other")])
         assert message in capsys.readouterr().err
+    assert not (tmp_path / "other").exists()
