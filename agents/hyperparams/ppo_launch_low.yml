@@ -1,9 +1,8 @@
-# The low-pedal stage of ppo_launch (agents/recipes/ppo_launch.yml): the fine stage's PPO and
-# weights (ppo_launch_fine.yml), started from its agent, with the comfort terms' bound at
-# 7.5 m/s^3 instead of 8 and the learning rate at 3e-5. Run with --pedal-max 0.7: each grade's
-# pedal is drawn from its least pedal to 0.7, so the light launches on gentle grades, the ones
-# the fine agent peaks highest on, are drawn more often, while the steep grades are drawn at
-# their least pedal, the hardest to climb.
+# A fifth stage of ppo_launch tried from its fine agent: the fine stage's PPO and weights
+# (ppo_launch_fine.yml) with the comfort terms' bound at 7.5 m/s^3 instead of 8 and the learning
+# rate at 3e-5. Run with --pedal-max 0.7: each grade's pedal is drawn from its least pedal to
+# 0.7, so the light launches on gentle grades, the ones the fine agent peaks highest on, are
+# drawn more often, while the steep grades are drawn at their least pedal, the hardest to climb.
 DDCTLaunch-v0:
   n_envs: 64
   n_timesteps: !!float 3e6
