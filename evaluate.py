@@ -267,7 +267,10 @@ def cycle_policy(spec: str, trust_pickles: bool = False) -> Any:
                 raise ValueError(f"policy {spec!r}: the launch controller drives launches, not shifts")
             parts.append((InShiftFrame(launch_policy(part)), SHIFT_SIZE))
             continue
-        policy, wrap, env_kwargs = make_policy(part, trust_pickles)
+        if role == "launch" and policy_path(part) is not None:  # a DDCTLaunch-v0 agent folder
+            (policy, env_kwargs), wrap = launch_agent(part, trust_pickles), None
+        else:
+            policy, wrap, env_kwargs = make_policy(part, trust_pickles)
         if isinstance(policy, PaperController):  # see PaperGains.sync_on_crossing
             policy = PaperController(policy.time_scale, gains=policy.gains, sync_on_crossing=True)
         if wrap is not None or env_kwargs.get("action_mode", "shift" if policy_path(part) is None else "absolute") \

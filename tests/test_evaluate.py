@@ -296,3 +296,13 @@ def test_launch_suites_write_their_table_and_front(tmp_path, capsys):
             evaluate.main([*argv, "--out", str(tmp_path / "other")])
         assert message in capsys.readouterr().err
     assert not (tmp_path / "other").exists()
+
+
+def test_a_drive_takes_a_launch_agent_in_its_launch_windows_only():
+    from ddct_gym.drive_policy import WindowPolicies
+
+    launch_agent = str(Path(evaluate.__file__).parent / "agents" / "pretrained" / "ppo_launch")
+    policies = evaluate.cycle_policy(f"paper+{launch_agent}")
+    assert isinstance(policies, WindowPolicies) and policies.sizes[1] == 23
+    with pytest.raises(ValueError, match="is a DDCTLaunch-v0 agent"):
+        evaluate.cycle_policy(launch_agent)

@@ -194,3 +194,20 @@ def test_a_held_out_launch_suite_is_drawn_from_its_own_seed(tmp_path):
     assert grades.min() >= 0.0 and grades.max() <= 20.0 and np.ptp(grades) > 5.0
     assert all(s["pedal"] >= least_pedal(s["grade"]) - 1e-5 for s in held)  # to the written rounding
     assert {s["seed"] for s in held}.isdisjoint(s["seed"] for s in suites.load("launch"))
+
+
+def test_the_launch_validation_holds_the_distributions_ends_on_seeds_of_its_own():
+    import math
+
+    from agents.launch_validation import VALIDATION_LAUNCHES, LaunchValidation
+    from ddct_gym import suites
+    from ddct_gym.launch_scenarios import least_pedal
+
+    scenarios = LaunchValidation({}).scenarios
+    light, steep = scenarios[VALIDATION_LAUNCHES:VALIDATION_LAUNCHES + 10], scenarios[VALIDATION_LAUNCHES + 10:]
+    assert len(scenarios) == VALIDATION_LAUNCHES + 20 and len({s["seed"] for s in scenarios}) == len(scenarios)
+    assert all(0.1 <= s["pedal"] <= 0.3 and 0.0 <= math.tan(s["grade"]) < 0.03 for s in light)
+    assert all(0.17 <= math.tan(s["grade"]) <= 0.2 and 0.0 <= s["pedal"] - least_pedal(s["grade"]) <= 0.03 + 1e-6
+               for s in steep)
+    tested = {s["seed"] for s in suites.load("launch") + suites.holdout("launch")}
+    assert not tested & {s["seed"] for s in scenarios}

@@ -69,10 +69,9 @@ def test_a_launch_agent_ships():
 
 @pytest.mark.parametrize("folder", LAUNCH_AGENTS, ids=[p.name for p in LAUNCH_AGENTS])
 def test_shipped_launch_agent_completes_the_launch_suite_below_the_launch_front(folder):
-    """Every launch of the ``launch`` suite succeeds, with at least 10 % less friction work than
-    the launch controller's time_scale front at its own mean peak jerk; its peaks stay near the
-    comfort bound (ppo_launch: 12 of the 14 within 10 m/s^3, the two lightest flat launches
-    beyond it; its model card)."""
+    """Every launch of the ``launch`` suite succeeds within 10 m/s^3 (the model card's floor is
+    95 %: all 14), with at least 10 % less friction work than the launch controller's time_scale
+    front at its own mean peak jerk."""
     from agents.policies import launch_agent
     from baselines.launch_controller import LAUNCH_TIME_SCALES, LaunchController
     from ddct_gym.launch_rollout import launch_rollout, summarize_launches
@@ -84,7 +83,7 @@ def test_shipped_launch_agent_completes_the_launch_suite_below_the_launch_front(
     scenarios = suites.load("launch")
     m = launch_rollout(policy, scenarios, env_kwargs).metrics
     assert m["success"].all()
-    assert m["comfort"].mean() >= 0.85 and m["peak_jerk"].max() < 12.0
+    assert m["comfort"].mean() >= 0.95 and m["peak_jerk"].max() <= 10.0
     front = [summarize_launches(launch_rollout(LaunchController(time_scale=x), scenarios)) for x in LAUNCH_TIME_SCALES]
     at = front_work(m["peak_jerk"].mean(), np.array([r["peak_jerk_mean"] for r in front]),
                     np.array([r["friction_work_mean"] for r in front]))

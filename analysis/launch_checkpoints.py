@@ -1,0 +1,72 @@
+"""Every checkpoint of a DDCTLaunch-v0 run on its validation launches, and the one to ship.
+
+    python -m analysis.launch_checkpoints RUN [--out DIR]
+
+Writes each checkpoint of the train.py run folder ``RUN`` as an agent folder under ``--out``
+(default ``out/launch_checkpoints/<run name>``), runs it on ``agents.launch_validation``'s
+launches (40 of the default distribution and the 20 at its ends, all from validation seeds, none
+of a test suite) and prints per checkpoint: success and the share within 10 m/s^3 on each part,
+the mean peak jerk and friction work. The chosen checkpoint completes every validation launch
+with the most within the bound (ties: the least friction work).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from agents.folder import CONFIG_FILE, POLICY_FILE, RunFolder
+from agents.launch_validation import VALIDATION_LAUNCHES, LaunchValidation
+from agents.loading import load_agent
+from agents.sb3_loading import acting_env_kwargs, export_checkpoint
+from ddct_gym.launch_rollout import launch_rollout
+from ddct_gym.metrics import COMFORT_JERK
+
+
+def score(agent: Path, scenarios: list[dict]) -> dict[str, float]:
+    """Success and within-bound shares of the default draw and the edge launches, mean peak jerk
+    (m/s^3) and mean friction work (J) of one agent folder."""
+    policy, _, config = load_agent(agent)
+    m = launch_rollout(policy, scenarios, acting_env_kwargs(config)).metrics
+    ok, peak = np.asarray(m["success"], dtype=bool), np.asarray(m["peak_jerk"], dtype=float)
+    within = ok & (peak <= COMFORT_JERK)
+    head = slice(0, VALIDATION_LAUNCHES)
+    tail = slice(VALIDATION_LAUNCHES, None)
+    return {"success": float(ok[head].mean()), "within": float(within[head].mean()),
+            "edge_success": float(ok[tail].mean()), "edge_within": float(within[tail].mean()),
+            "all_success": bool(ok.all()), "all_within": float(within.mean()),
+            "peak_jerk_mean": float(peak.mean()), "friction_work_mean": float(np.mean(m["friction_work"]))}
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m analysis.launch_checkpoints", description=__doc__.splitlines()[0])
+    parser.add_argument("run", type=Path)
+    parser.add_argument("--out", type=Path, default=None)
+    args = parser.parse_args(argv)
+    out = args.out or Path("out") / "launch_checkpoints" / args.run.name
+    algo = json.loads((args.run / CONFIG_FILE).read_text())["algo"]
+    scenarios = LaunchValidation({}).scenarios
+    rows = []
+    print("| steps | success | within 10 m/s^3 | edges: success | edges: within | peak jerk mean | friction work (J) |")
+    print("|---|---|---|---|---|---|---|")
+    for steps in RunFolder(args.run).checkpoint_steps(algo):
+        agent = out / str(steps)
+        if not (agent / POLICY_FILE).is_file():
+            export_checkpoint(args.run, steps, agent)
+        r = score(agent, scenarios)
+        rows.append((steps, r))
+        print(f"| {steps} | {r['success']:.1%} | {r['within']:.1%} | {r['edge_success']:.0%} | {r['edge_within']:.0%} "
+              f"| {r['peak_jerk_mean']:.2f} | {r['friction_work_mean']:.0f} |", flush=True)
+    complete = [(steps, r) for steps, r in rows if r["all_success"]]
+    if complete:
+        steps, r = max(complete, key=lambda x: (x[1]["all_within"], -x[1]["friction_work_mean"]))
+        print(f"chosen: {steps} steps ({r['all_within']:.1%} of the {len(scenarios)} within 10 m/s^3)")
+    else:
+        print("no checkpoint completes every validation launch")
+
+
+if __name__ == "__main__":
+    main()
