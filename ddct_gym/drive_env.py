@@ -108,11 +108,11 @@ from ddct_gym.drive import PREVIEW_S, DriveCore
 from ddct_gym.env import (
     ACTION_SPACE,
     ResetNeededError,
-    _action_array,
     _integer,
     _seed_list,
     final_step,
     per_env_options,
+    single_action,
 )
 
 CONTEXT_NAMES = ("window", "progress", "v_trace", "v_trace_ahead")
@@ -152,9 +152,7 @@ class DDCTDriveEnv(gym.Env):
         if self._ended:
             raise ResetNeededError("no cycle to drive (never reset, a failed reset, or the cycle has ended): call "
                                    "reset() before step()")
-        a = _action_array(action, (3,))
-        if a.shape != (3,):
-            raise ValueError(f"action must have shape (3,), got {a.shape}")
+        a = single_action(action)
         window_steps = self.core.windows.driveline.steps[0]
         obs, reward, terminated = self.core.step(a[None])
         done = self._ended = bool(terminated[0])

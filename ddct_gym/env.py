@@ -427,6 +427,14 @@ def _action_array(action: Any, shape: tuple[int, ...]) -> np.ndarray:
         raise ValueError(f"action must be a real numeric array of shape {shape}, got {action!r}") from None
 
 
+def single_action(action: Any) -> np.ndarray:
+    """A single env's action as a float array of shape (3,), else ``ValueError``."""
+    a = _action_array(action, (3,))
+    if a.shape != (3,):
+        raise ValueError(f"action must have shape (3,), got {a.shape}")
+    return a
+
+
 def _seed_list(seed: Any, n: int) -> list[int | None]:
     """A vector reset's ``seed``: an int (sub-env i gets seed + i) or a list of ``n`` ints or
     None, else a ``ValueError``."""
@@ -1322,9 +1330,7 @@ class DDCTShiftEnv(gym.Env):
         if self._ended:
             raise ResetNeededError("the episode has terminated: call reset() before step() (stepping on would simulate "
                               "past the shift's end and pay its terminal reward again)")
-        a = _action_array(action, (3,))
-        if a.shape != (3,):
-            raise ValueError(f"action must have shape (3,), got {a.shape}")
+        a = single_action(action)
         obs, reward, terminated, _ = self.core.step(a[None], [self.np_random])
         done = self._ended = bool(terminated[0])
         info = self.core.info_row(0, done)
