@@ -33,7 +33,7 @@ from agents.sb3_loading import ACTIVATIONS, ALGOS, agent_spec, outside, policy_k
 from agents.validation import VALIDATION_SEED_BASE
 from ddct_gym.env import ACTION_MODES, TASK_KWARGS, RewardWeights
 from ddct_gym.launch import LAUNCH_REWARD
-from ddct_gym.scenarios import MAX_SPEED_SPREAD, SHIFTS, parse_shift
+from ddct_gym.scenarios import MAX_SPEED_SPREAD, SHIFTS, parse_shift, temperature_range
 
 DEFAULT_TIMESTEPS = 200_000  # a run's steps when neither the flag nor the hyperparameter file gives them
 SHIFT_ENV, LAUNCH_ENV = "DDCTShift-v0", "DDCTLaunch-v0"
@@ -323,7 +323,7 @@ def reward_weights(spec: str, base: dict[str, float] | None = None) -> RewardWei
 
 _ACTIVATION_PREFIXES = ("nn", "th.nn", "torch.nn")
 _NORMALIZE_KEYS = ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "epsilon")
-_PRESET_ENV_KEYS = ("action_mode", "randomize", "reward_weights")
+_PRESET_ENV_KEYS = ("action_mode", "randomize", "reward_weights", "clutch_temperature_range")
 # The kind's settings a preset may hold, beside SB3's hyperparameters: section -> its keys.
 _PRESET_SECTIONS = {"correction": ("scale", "throttle_share"), "plan": ("tempo_range", "release_max")}
 
@@ -446,6 +446,11 @@ def load_hyperparams(args: Args) -> dict[str, Any]:
         raise ValueError(f"{path}: env_kwargs.action_mode must be one of {ACTION_MODES}")
     if "reward_weights" in env:
         env["reward_weights"] = _checked_weights(env["reward_weights"], path, "env_kwargs.reward_weights")
+    if env.get("clutch_temperature_range") is not None:
+        try:
+            env["clutch_temperature_range"] = list(temperature_range(env["clutch_temperature_range"]))
+        except ValueError as e:
+            raise ValueError(f"{path}: env_kwargs.{e}") from None
     if hp.get("comfort_reward_weights") is not None:
         hp["comfort_reward_weights"] = _checked_weights(hp["comfort_reward_weights"], path, "comfort_reward_weights")
     if hp.get("curriculum") is not None:
@@ -515,7 +520,7 @@ def _launch_env_kwargs(args: Args, env_kwargs: dict[str, Any], curriculum: str |
             raise ValueError(f"{flag(name)} shapes DDCTShift-v0's shifts; {source} trains on {LAUNCH_ENV}")
     if curriculum or spec.kind != "direct":
         raise ValueError(f"{source}: a {LAUNCH_ENV} run takes --agent direct and no curriculum")
-    keys = ("pedal_range", "randomize", "action_mode", "reward_weights", "shield")
+    keys = ("pedal_range", "randomize", "clutch_temperature_range", "action_mode", "reward_weights", "shield")
     return {k: env_kwargs[k] for k in keys if k in env_kwargs}
 
 
@@ -609,6 +614,8 @@ class RunConfig:
                                                                                task["reward_weights"]))}
         if args.shield:  # only where on: an unshielded run's config.json stays as it was
             env_kwargs["shield"] = True
+        if preset.get("clutch_temperature_range") is not None:  # likewise: only where a preset draws them
+            env_kwargs["clutch_temperature_range"] = preset["clutch_temperature_range"]
         if args.start_stage and not curriculum:
             raise ValueError(f"--start-stage: {hyperparams_path(args)} has no curriculum")
         if env_id == LAUNCH_ENV:

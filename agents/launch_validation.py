@@ -6,7 +6,9 @@ Its launches come from a generator seed of their own and from the validation see
 (``agents.validation.VALIDATION_SEED_BASE``), so that no checkpoint is chosen on a test suite:
 ``VALIDATION_LAUNCHES`` of the default distribution, and ``EDGE_LAUNCHES`` at its two ends, which
 a uniform draw of 40 rarely reaches: light launches (pedal 0.1-0.3) on grades below 3 %, and
-grades of 17-20 % within 0.03 of their least pedal, the hardest to climb.
+grades of 17-20 % within 0.03 of their least pedal, the hardest to climb; and
+``RANDOMIZED_LAUNCHES`` of the default distribution on randomized cars from drawn start
+temperatures, as the ``launch_randomized`` held-out suites draw them.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from agents.sb3_loading import SB3Policy
 from agents.validation import VALIDATION_SEED_BASE
 from ddct_gym import suites
 from ddct_gym.launch_rollout import launch_rollout, summarize_launches
-from ddct_gym.launch_scenarios import least_pedal
+from ddct_gym.launch_scenarios import LAUNCH_RANDOMIZATION, least_pedal
 from ddct_gym.metrics import front_work
 
 VALIDATION_LAUNCHES = 40
@@ -28,8 +30,13 @@ EDGE_LAUNCHES = 20  # half light and gentle, half steep at the least pedal
 LAUNCH_VALIDATION_GENERATOR_SEED = suites.VALIDATION_GENERATOR_SEED + 1
 EDGE_GENERATOR_SEED = 77
 EDGE_SEED_OFFSET = 5000  # edge launches' scenario seeds: VALIDATION_SEED_BASE + this + i
+RANDOMIZED_LAUNCHES = 40
+RANDOMIZED_GENERATOR_SEED = LAUNCH_VALIDATION_GENERATOR_SEED + 1
+RANDOMIZED_SEED_OFFSET = 6000  # randomized launches' scenario seeds: VALIDATION_SEED_BASE + this + i
+# the validation's parts, in the order of its scenarios: (name, number of launches)
+PARTS = (("default", VALIDATION_LAUNCHES), ("edges", EDGE_LAUNCHES), ("randomized", RANDOMIZED_LAUNCHES))
 # env arguments that only shape which training launches are drawn
-LAUNCH_DISTRIBUTION_KEYS = ("pedal_range", "randomize")
+LAUNCH_DISTRIBUTION_KEYS = ("pedal_range", "randomize", "clutch_temperature_range")
 
 
 def edge_launches() -> list[dict[str, Any]]:
@@ -45,15 +52,23 @@ def edge_launches() -> list[dict[str, Any]]:
     return [{**launch, "seed": base + i} for i, launch in enumerate(out)]
 
 
+def randomized_launches() -> list[dict[str, Any]]:
+    """The ``RANDOMIZED_LAUNCHES`` validation launches on randomized cars from drawn start temperatures."""
+    return suites.drawn_launches(RANDOMIZED_GENERATOR_SEED, RANDOMIZED_LAUNCHES,
+                                 VALIDATION_SEED_BASE + RANDOMIZED_SEED_OFFSET, LAUNCH_RANDOMIZATION,
+                                 suites.LAUNCH_RANDOMIZED_TEMPERATURE_C)
+
+
 class LaunchValidation:
     """Runs the current policy on ``VALIDATION_LAUNCHES`` launches of DDCTLaunch-v0's default
-    distribution (``suites.drawn_launches``) and the ``edge_launches``, and logs the launch metrics and ``below_front``:
+    distribution (``suites.drawn_launches``), the ``edge_launches`` and the
+    ``randomized_launches``, and logs the launch metrics and ``below_front``:
     the share of friction work the policy saves against the launch controller's front on the
     same launches, read at the policy's own mean peak jerk (as ``evaluate.py --front`` draws it)."""
 
     def __init__(self, env_kwargs: dict[str, Any]) -> None:
         self.scenarios = suites.drawn_launches(LAUNCH_VALIDATION_GENERATOR_SEED, VALIDATION_LAUNCHES,
-                                               VALIDATION_SEED_BASE) + edge_launches()
+                                               VALIDATION_SEED_BASE) + edge_launches() + randomized_launches()
         self.env_kwargs = {k: v for k, v in env_kwargs.items() if k not in LAUNCH_DISTRIBUTION_KEYS}
         self._front: tuple[np.ndarray, np.ndarray] | None = None
 

@@ -4,10 +4,11 @@
 
 Writes each checkpoint of the train.py run folder ``RUN`` as an agent folder under ``--out``
 (default ``out/launch_checkpoints/<run name>``), runs it on ``agents.launch_validation``'s
-launches (40 of the default distribution and the 20 at its ends, all from validation seeds, none
-of a test suite) and prints per checkpoint: success and the share within 10 m/s^3 on each part,
-the mean peak jerk and friction work. The chosen checkpoint completes every validation launch
-with the most within the bound (ties: the least friction work).
+launches (40 of the default distribution, the 20 at its ends and 40 on randomized cars from drawn
+start temperatures, all from validation seeds, none of a test suite) and prints per checkpoint:
+success and the share within 10 m/s^3 on each part, the mean peak jerk and friction work. The
+chosen checkpoint completes every validation launch with the most within the bound (ties: the
+least friction work).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from agents.folder import CONFIG_FILE, POLICY_FILE, RunFolder
-from agents.launch_validation import VALIDATION_LAUNCHES, LaunchValidation
+from agents.launch_validation import PARTS, LaunchValidation
 from agents.loading import load_agent
 from agents.sb3_loading import acting_env_kwargs, export_checkpoint
 from ddct_gym.launch_rollout import launch_rollout
@@ -27,18 +28,21 @@ from ddct_gym.metrics import COMFORT_JERK
 
 
 def score(agent: Path, scenarios: list[dict]) -> dict[str, float]:
-    """Success and within-bound shares of the default draw and the edge launches, mean peak jerk
-    (m/s^3) and mean friction work (J) of one agent folder."""
+    """Success and within-bound shares of each part of the validation (``PARTS``), mean peak
+    jerk (m/s^3) and mean friction work (J) of one agent folder."""
     policy, _, config = load_agent(agent)
     m = launch_rollout(policy, scenarios, acting_env_kwargs(config)).metrics
     ok, peak = np.asarray(m["success"], dtype=bool), np.asarray(m["peak_jerk"], dtype=float)
     within = ok & (peak <= COMFORT_JERK)
-    head = slice(0, VALIDATION_LAUNCHES)
-    tail = slice(VALIDATION_LAUNCHES, None)
-    return {"success": float(ok[head].mean()), "within": float(within[head].mean()),
-            "edge_success": float(ok[tail].mean()), "edge_within": float(within[tail].mean()),
-            "all_success": bool(ok.all()), "all_within": float(within.mean()),
-            "peak_jerk_mean": float(peak.mean()), "friction_work_mean": float(np.mean(m["friction_work"]))}
+    out: dict[str, float] = {"all_success": bool(ok.all()), "all_within": float(within.mean()),
+                             "peak_jerk_mean": float(peak.mean()),
+                             "friction_work_mean": float(np.mean(m["friction_work"]))}
+    start = 0
+    for name, count in PARTS:
+        part = slice(start, start + count)
+        out[f"{name}_success"], out[f"{name}_within"] = float(ok[part].mean()), float(within[part].mean())
+        start += count
+    return out
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -50,16 +54,17 @@ def main(argv: list[str] | None = None) -> None:
     algo = json.loads((args.run / CONFIG_FILE).read_text())["algo"]
     scenarios = LaunchValidation({}).scenarios
     rows = []
-    print("| steps | success | within 10 m/s^3 | edges: success | edges: within | peak jerk mean | friction work (J) |")
-    print("|---|---|---|---|---|---|---|")
+    heads = " | ".join(f"{name}: success | {name}: within 10 m/s^3" for name, _ in PARTS)
+    print(f"| steps | {heads} | peak jerk mean | friction work (J) |")
+    print("|---|" + "---|" * (2 * len(PARTS) + 2))
     for steps in RunFolder(args.run).checkpoint_steps(algo):
         agent = out / str(steps)
         if not (agent / POLICY_FILE).is_file():
             export_checkpoint(args.run, steps, agent)
         r = score(agent, scenarios)
         rows.append((steps, r))
-        print(f"| {steps} | {r['success']:.1%} | {r['within']:.1%} | {r['edge_success']:.0%} | {r['edge_within']:.0%} "
-              f"| {r['peak_jerk_mean']:.2f} | {r['friction_work_mean']:.0f} |", flush=True)
+        parts = " | ".join(f"{r[f'{name}_success']:.1%} | {r[f'{name}_within']:.1%}" for name, _ in PARTS)
+        print(f"| {steps} | {parts} | {r['peak_jerk_mean']:.2f} | {r['friction_work_mean']:.0f} |", flush=True)
     complete = [(steps, r) for steps, r in rows if r["all_success"]]
     if complete:
         steps, r = max(complete, key=lambda x: (x[1]["all_within"], -x[1]["friction_work_mean"]))

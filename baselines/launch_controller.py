@@ -19,8 +19,10 @@ IEEE CDC 2001):
 2. Landing. Once the slip falls below ``slip_land``, the target becomes the disc speed plus a
    slip reference, a quadratic from the slip and its rate now to zero at ``land_rate``: the
    clutch locks at a small slip rate, without a shock.
-3. Hand-back. Locked (the observed slip is zero), the CL1 force ramps to its clamp and the
-   throttle back to the pedal over ``t_hb``; CL2 stays open throughout.
+3. Hand-back. Locked, the CL1 force ramps to its clamp and the throttle back to the pedal
+   over ``t_hb``; CL2 stays open throughout. The lock is an observed slip of zero, or, under
+   sensor noise, a filtered slip below zero: a launch slips one way until it locks, so only
+   noise about a locked clutch's zero slip takes the filter below it.
 
 It sees only the observation and the nominal parameters (the clutch's torque per newton, the
 car's mass, the engine map) and a running estimate of the clutch's friction from the engine
@@ -74,6 +76,7 @@ class LaunchGains:
     mu_min_torque: float = 10.0      # N m: estimate only while the clutch carries at least this ...
     mu_min_slip: float = 5.0         # rad/s: ... and slips at least this fast
     mu_range: tuple[float, float] = (0.3, 1.5)  # the estimate's bounds (ratio to nominal)
+    slip_filter_gain: float = 0.2    # gain of the slip filter that detects the lock under noise
 
 
 def _smooth(x: np.ndarray) -> np.ndarray:
@@ -101,6 +104,7 @@ class _State:
     torque_cmd: np.ndarray
     k_mu: np.ndarray
     last_omega_e: np.ndarray
+    slip_mean: np.ndarray
 
     @classmethod
     def allocate(cls, n: int) -> _State:
@@ -155,7 +159,8 @@ class LaunchController:
         accel = g.accel_low + (g.accel_high - g.accel_low) * pedal
         torque = p.vehicle_mass * (accel + grade_accel + rolling) * p.wheel_radius / self.ratio
         full = self.engine.torque_range(w_launch)[1]
-        for name, value in (("t", 0.0), ("phase", SLIP), ("integral", 0.0), ("torque_cmd", 0.0), ("k_mu", 1.0)):
+        for name, value in (("t", 0.0), ("phase", SLIP), ("integral", 0.0), ("torque_cmd", 0.0), ("k_mu", 1.0),
+                            ("slip_mean", raw[idx, INDEX["slip1"]])):
             getattr(s, name)[idx] = value
         s.w_launch[idx] = w_launch
         s.launch_torque[idx] = torque = np.minimum(torque, g.full_load_share * full)
@@ -180,7 +185,8 @@ class LaunchController:
         w_e, w_disc, pedal = raw[:, INDEX["omega_e"]], raw[:, INDEX["omega_cl1"]], raw[:, INDEX["pedal"]]
         slip = raw[:, INDEX["slip1"]]
         w_idle = g.rpm_idle * RPM_TO_RAD_S
-        locked = (np.abs(slip) < 1e-9) & (s.t > 0)
+        s.slip_mean += g.slip_filter_gain * (slip - s.slip_mean)
+        locked = ((np.abs(slip) < 1e-9) | (s.slip_mean < 0.0)) & (s.t > 0)
         disc_rate = raw[:, INDEX["accel"]] / self.params.wheel_radius * self.ratio
         # phase changes
         landing = (s.phase == SLIP) & (slip < g.slip_land * k) & (s.t > 0.5 * s.ramp_s)

@@ -58,9 +58,11 @@ from ddct_gym.scenarios import (
     SHIFTS,
     Randomization,
     ScenarioDistribution,
+    draw_temperatures,
     parse_shift,
     randomized_options,
     scenario_dicts,
+    temperature_range,
     written_out,
 )
 
@@ -84,7 +86,13 @@ _REALISTIC_GENERATOR_SEED = 14_142_135
 REALISTIC_PER_SHIFT = 20
 REALISTIC_SEED_OFFSET = 400_000
 HOLDOUT_GENERATOR_SEED = 271_828  # the default draw of a held-out suite (python -m ddct_gym.suites --holdout)
-HOLDOUT_SEED_OFFSETS = {"robust": 100_000, "robust_wide": 300_000, "realistic": 500_000, "launch": 700_000}
+HOLDOUT_SEED_OFFSETS = {"robust": 100_000, "robust_wide": 300_000, "realistic": 500_000, "launch": 700_000,
+                        "launch_randomized": 800_000}
+LAUNCH_DISTRIBUTIONS = ("launch", "launch_randomized")
+# Launches as cars meet them: DDCTLaunch-v0's randomized cars (mass, friction, static over
+# kinetic friction), each clutch starting between a cold morning's temperature and a warm city
+# stint's (C).
+LAUNCH_RANDOMIZED_TEMPERATURE_C = (30.0, 150.0)
 HOLDOUT_REALISTIC_PER_SHIFT = 40  # a 400-shift held-out realistic suite
 HOLDOUT_LAUNCHES = 40  # a held-out launch suite: launches of DDCTLaunch-v0's default distribution
 # robust was drawn with static and kinetic friction scaled together: kept so for comparison
@@ -151,17 +159,29 @@ def launch_suite(name: str) -> list[dict[str, Any]]:
     return [{**s, "seed": EVAL_SEED_BASE + offset + i} for i, s in enumerate(scen)]
 
 
-def drawn_launches(generator_seed: int, count: int, seed_base: int) -> list[dict[str, Any]]:
+def drawn_launches(generator_seed: int, count: int, seed_base: int, randomization: Randomization | None = None,
+                   clutch_temperature_range: tuple[float, float] | None = None) -> list[dict[str, Any]]:
     """``count`` launches of DDCTLaunch-v0's default distribution (grade uniform in 0..20 %, the
-    pedal uniform from the grade's least pedal to 1, the nominal car from the default start
-    temperature), drawn from ``generator_seed`` and written out as ``pedal`` and ``grade``, with
-    scenario seeds from ``seed_base``: a held-out launch suite, or a training run's validation."""
+    pedal uniform from the grade's least pedal to 1), drawn from ``generator_seed`` and written
+    out as ``pedal`` and ``grade``, with scenario seeds from ``seed_base``: a held-out launch
+    suite, or a training run's validation. The car is the nominal one from the default start
+    temperature unless ``randomization`` (its grade off) draws it, written out as ``params``,
+    ``actuators`` and ``obs_noise`` (``randomized_options``), and ``clutch_temperature_range``
+    (C) draws each clutch's start temperature."""
     from ddct_gym.launch_scenarios import LaunchDistribution
 
     distribution, nominal, rng = LaunchDistribution(), DDCTParams(), np.random.default_rng(generator_seed)
-    launches = [distribution.draw(rng, nominal) for _ in range(count)]
-    return [{"pedal": round(x.pedal, 6), "grade": round(x.grade, 6), "seed": seed_base + i}
-            for i, x in enumerate(launches)]
+    out = []
+    for i in range(count):
+        x = distribution.draw(rng, nominal)
+        launch: dict[str, Any] = {"pedal": round(x.pedal, 6), "grade": round(x.grade, 6)}
+        if randomization is not None:
+            launch.update(randomized_options(randomization, rng, nominal))
+        temperatures = draw_temperatures(temperature_range(clutch_temperature_range), rng)
+        if temperatures is not None:
+            launch["clutch_temperature"] = [round(t, 3) for t in temperatures]
+        out.append({**launch, "seed": seed_base + i})
+    return out
 
 
 def holdout(distribution: str = "robust", generator_seed: int = HOLDOUT_GENERATOR_SEED, draws: int | None = None,
@@ -172,6 +192,11 @@ def holdout(distribution: str = "robust", generator_seed: int = HOLDOUT_GENERATO
     offset = HOLDOUT_SEED_OFFSETS[distribution]
     if distribution == "launch":
         return drawn_launches(generator_seed, draws or HOLDOUT_LAUNCHES, EVAL_SEED_BASE + offset)
+    if distribution == "launch_randomized":
+        from ddct_gym.launch_scenarios import LAUNCH_RANDOMIZATION
+
+        return drawn_launches(generator_seed, draws or HOLDOUT_LAUNCHES, EVAL_SEED_BASE + offset,
+                              LAUNCH_RANDOMIZATION, LAUNCH_RANDOMIZED_TEMPERATURE_C)
     if distribution == "realistic":
         return drawn(REALISTIC, generator_seed, draws or HOLDOUT_REALISTIC_PER_SHIFT, EVAL_SEED_BASE + offset, shifts)
     rnd = Randomization.wide() if distribution == "robust_wide" else ROBUST_RANDOMIZATION
@@ -342,8 +367,9 @@ def save(scenarios: list[dict[str, Any]], path: str | Path) -> None:
 
 def main() -> None:
     """``python -m ddct_gym.suites`` rewrites the shipped suites; ``--holdout FILE
-    [--distribution robust|robust_wide|realistic|launch] [--generator-seed S] [--draws D]`` writes a
-    held-out suite of robust's (default), robust_wide's, realistic's or DDCTLaunch-v0's distribution instead."""
+    [--distribution robust|robust_wide|realistic|launch|launch_randomized] [--generator-seed S] [--draws D]`` writes a
+    held-out suite of robust's (default), robust_wide's, realistic's or DDCTLaunch-v0's distribution
+    (on the nominal car, or on randomized cars from drawn start temperatures) instead."""
     import argparse
 
     parser = argparse.ArgumentParser(description=main.__doc__)
@@ -352,11 +378,13 @@ def main() -> None:
     parser.add_argument("--draws", type=int, default=None,
                         help="draws per shift and pedal (robust, robust_wide; default 10), per shift "
                              f"(realistic; default {HOLDOUT_REALISTIC_PER_SHIFT}: 400 shifts), or launches "
-                             f"(launch; default {HOLDOUT_LAUNCHES})")
+                             f"(launch, launch_randomized; default {HOLDOUT_LAUNCHES})")
     parser.add_argument("--distribution", choices=tuple(HOLDOUT_SEED_OFFSETS), default="robust",
                         help="the held-out suite's distribution: robust's (default), robust_wide's, realistic's "
                              "(pedals uniform, speeds around the schedule, the wide randomization), or launch "
-                             "(DDCTLaunch-v0's launches: grade 0..20 %%, pedal from the grade's least, nominal car)")
+                             "(DDCTLaunch-v0's launches: grade 0..20 %%, pedal from the grade's least, nominal car) or "
+                             "launch_randomized (those launches on DDCTLaunch-v0's randomized cars, each clutch "
+                             "from 30-150 C)")
     parser.add_argument("--shifts", default=",".join(SHIFTS), help="comma-separated shifts (default: all ten)")
     parser.add_argument("--pedals", default=PEDALS_TEXT,
                         help="comma-separated pedals in [0, 1] (default: 0,0.3,0.6,0.9)")
@@ -364,12 +392,12 @@ def main() -> None:
     if args.holdout:
         if args.generator_seed in RESERVED_GENERATOR_SEEDS:
             parser.error("that generator seed draws a shipped randomized suite or the training validation")
-        realistic, launch = args.distribution == "realistic", args.distribution == "launch"
+        realistic, launch = args.distribution == "realistic", args.distribution in LAUNCH_DISTRIBUTIONS
         if (realistic or launch) and args.pedals != PEDALS_TEXT:
             parser.error(f"--pedals applies to the grid suites (robust, robust_wide); {args.distribution} draws its "
                          "pedals")
         if launch and args.shifts != ",".join(SHIFTS):
-            parser.error("--shifts does not apply to --distribution launch")
+            parser.error(f"--shifts does not apply to --distribution {args.distribution}")
         if args.draws is not None and args.draws < 1:
             parser.error(f"--draws must be >= 1, got {args.draws}")
         shifts = tuple(x.strip() for x in args.shifts.split(","))

@@ -168,6 +168,16 @@ def test_launch_controller_completes_the_launch_suite() -> None:
     assert work[~flat].min() > work[flat].max() * 0.9 and result.metrics["temp_rise"].min() > 50.0
 
 
+def test_launch_controller_finds_the_lock_through_sensor_noise() -> None:
+    # with noise the observed slip of a locked clutch is never zero: the filter's sign finds it
+    scenarios = [{**s, "obs_noise": 0.002} for s in suites.load("launch")[::3]]
+    result = launch_rollout(LaunchController(), scenarios)
+    assert result.metrics["success"].all(), result.failure
+    clean = launch_rollout(LaunchController(), suites.load("launch")[::3])
+    duration, clean_duration = result.metrics["launch_duration"], clean.metrics["launch_duration"]
+    assert np.all(np.abs(duration / clean_duration - 1.0) < 0.2)  # the hand-back starts near the true lock
+
+
 def test_abuse_chain_starts_each_launch_from_the_last_ones_heat() -> None:
     scenarios = suites.load("launch_abuse")[:3]
     result = launch_rollout(LaunchController(), scenarios)
@@ -196,18 +206,41 @@ def test_a_held_out_launch_suite_is_drawn_from_its_own_seed(tmp_path):
     assert {s["seed"] for s in held}.isdisjoint(s["seed"] for s in suites.load("launch"))
 
 
-def test_the_launch_validation_holds_the_distributions_ends_on_seeds_of_its_own():
+def test_a_randomized_held_out_launch_suite_draws_cars_and_start_temperatures_the_env_resets_on(tmp_path):
+    import subprocess
+    import sys
+
+    path = tmp_path / "holdout.json"
+    subprocess.run([sys.executable, "-m", "ddct_gym.suites", "--holdout", str(path), "--distribution",
+                    "launch_randomized", "--generator-seed", "7", "--draws", "12"], check=True, capture_output=True)
+    held = suites.load(str(path))  # load validates: the launch env resets on every scenario
+    plain = suites.drawn_launches(7, 12, 0)
+    assert len(held) == 12 and suites.is_launch_suite(held)
+    assert [s["grade"] for s in held] != [s["grade"] for s in plain]  # the cars' draws interleave
+    low, high = suites.LAUNCH_RANDOMIZED_TEMPERATURE_C
+    temperatures = np.array([s["clutch_temperature"] for s in held])
+    assert temperatures.min() >= low and temperatures.max() <= high and np.ptp(temperatures) > 30.0
+    masses = np.array([s["params"]["vehicle_mass"] for s in held]) / DDCTParams().vehicle_mass
+    assert masses.min() >= 0.85 and masses.max() <= 1.15 and np.ptp(masses) > 0.05
+    assert all(s["params"]["mu_static"] >= s["params"]["mu_kinetic"] for s in held)
+    assert {s["seed"] for s in held}.isdisjoint(s["seed"] for s in suites.holdout("launch"))
+
+
+def test_the_launch_validation_holds_the_distributions_ends_and_randomized_cars_on_seeds_of_its_own():
     import math
 
-    from agents.launch_validation import VALIDATION_LAUNCHES, LaunchValidation
+    from agents.launch_validation import PARTS, VALIDATION_LAUNCHES, LaunchValidation
     from ddct_gym import suites
     from ddct_gym.launch_scenarios import least_pedal
 
     scenarios = LaunchValidation({}).scenarios
-    light, steep = scenarios[VALIDATION_LAUNCHES:VALIDATION_LAUNCHES + 10], scenarios[VALIDATION_LAUNCHES + 10:]
-    assert len(scenarios) == VALIDATION_LAUNCHES + 20 and len({s["seed"] for s in scenarios}) == len(scenarios)
+    light, steep = scenarios[VALIDATION_LAUNCHES:VALIDATION_LAUNCHES + 10], scenarios[VALIDATION_LAUNCHES + 10:][:10]
+    randomized = scenarios[VALIDATION_LAUNCHES + 20:]
+    assert len(scenarios) == sum(n for _, n in PARTS) and len({s["seed"] for s in scenarios}) == len(scenarios)
     assert all(0.1 <= s["pedal"] <= 0.3 and 0.0 <= math.tan(s["grade"]) < 0.03 for s in light)
     assert all(0.17 <= math.tan(s["grade"]) <= 0.2 and 0.0 <= s["pedal"] - least_pedal(s["grade"]) <= 0.03 + 1e-6
                for s in steep)
-    tested = {s["seed"] for s in suites.load("launch") + suites.holdout("launch")}
+    assert len(randomized) == PARTS[-1][1] and all("params" in s and "clutch_temperature" in s for s in randomized)
+    assert not any("params" in s or "clutch_temperature" in s for s in scenarios[:VALIDATION_LAUNCHES + 20])
+    tested = {s["seed"] for s in suites.load("launch") + suites.holdout("launch") + suites.holdout("launch_randomized")}
     assert not tested & {s["seed"] for s in scenarios}
