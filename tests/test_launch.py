@@ -244,3 +244,22 @@ def test_the_launch_validation_holds_the_distributions_ends_and_randomized_cars_
     assert not any("params" in s or "clutch_temperature" in s for s in scenarios[:VALIDATION_LAUNCHES + 20])
     tested = {s["seed"] for s in suites.load("launch") + suites.holdout("launch") + suites.holdout("launch_randomized")}
     assert not tested & {s["seed"] for s in scenarios}
+
+
+def test_the_launch_checkpoint_choice_keeps_every_part_comfortable_before_it_saves_work():
+    from agents.launch_validation import PARTS
+    from analysis.launch_checkpoints import choose
+
+    def row(success: bool, within: list[float], below: float, work: float) -> dict:
+        r = {"all_success": success, "all_within": float(np.mean(within)), "below_front": below,
+             "friction_work_mean": work}
+        r.update({f"{name}_within": w for (name, _), w in zip(PARTS, within, strict=True)})
+        return r
+
+    saving_but_rough = row(True, [1.0, 1.0, 0.9], 0.3, 9000.0)
+    smooth = row(True, [1.0, 0.95, 0.95], 0.12, 12000.0)
+    smoother = row(True, [1.0, 1.0, 1.0], 0.05, 14000.0)
+    failing = row(False, [1.0, 1.0, 1.0], 0.5, 8000.0)
+    assert choose([(1, saving_but_rough), (2, smooth), (3, smoother), (4, failing)])[0] == 2
+    assert choose([(1, saving_but_rough), (4, failing)])[0] == 1  # none comfortable: the most within
+    assert choose([(4, failing)]) is None
