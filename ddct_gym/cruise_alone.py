@@ -54,6 +54,7 @@ class LoneCruise:
         self.cooling = core.cooling
         self.ambient = core.cooling.ambient_c
         self.capacities = core.cooling.capacities.tolist()
+        self._pending: dict[tuple[int, int], list[list[float]]] = {}  # pending_matrix by (fine, coarse) steps
 
     # ---------------------------------------------------------------- lookups
     def speed(self, t: float) -> float:
@@ -201,6 +202,21 @@ class LoneCruise:
         heat[3] += dt * (hottest > HOT_C)
         heat[4] = max(heat[4], hottest)
         return heat
+
+    def take_heat(self, core: DriveCore, i: int) -> None:
+        """``DriveCore._take_heat`` of car ``i``: its pending cooling steps taken (as
+        ``CruiseCooling.taken``, the same bits)."""
+        pending = core.cooling.pending[i].tolist()
+        if pending == [0, 0]:
+            return
+        heat = [core.nodes[i].tolist(), core.estimate[i].tolist(), float(core.lost_j[i])]
+        key = (pending[0], pending[1])
+        m = self._pending.get(key)
+        if m is None:
+            m = self._pending[key] = self.cooling.pending_matrix(*key).tolist()
+        self._advance(heat, m)
+        core.nodes[i], core.estimate[i], core.lost_j[i] = heat
+        core.cooling.pending[i] = 0
 
     def _advance(self, heat: list, m: list[list[float]]) -> None:
         amb = self.ambient

@@ -329,7 +329,7 @@ class DriveCore:
             for i in idx.tolist():
                 target = self._alone.run(self, i)
                 rows = np.array([i])
-                self._take_heat(rows)
+                self._alone.take_heat(self, i)
                 if target == ENDED:
                     ended.append(i)
                 else:

@@ -163,7 +163,8 @@ class Driveline(Integrator, EventResolution, DrivelineModel):
 
     def _index(self, index: np.ndarray | Sequence[int] | None) -> np.ndarray:
         idx = np.arange(self.num_vehicles) if index is None else np.asarray(index, dtype=int).reshape(-1)
-        if idx.size and (idx.min() < 0 or idx.max() >= self.num_vehicles or np.unique(idx).size != idx.size):
+        if idx.size and (idx.min() < 0 or idx.max() >= self.num_vehicles
+                         or (idx.size > 1 and np.unique(idx).size != idx.size)):
             raise ValueError(f"index must hold distinct vehicle numbers in 0..{self.num_vehicles - 1}")
         return idx
 
@@ -252,6 +253,11 @@ class Driveline(Integrator, EventResolution, DrivelineModel):
             raise ValueError(f"clutch time_constant must be finite and >= 0 s, got {time_constant!r}")
         if np.isnan(rate).any() or (rate <= 0).any():
             raise ValueError(f"clutch rate_limit must be > 0 N/s (or None / inf), got {rate_limit!r}")
+        if (self._clutch_tau[idx] == tau).all() and (self._clutch_rate[idx] == rate).all():
+            # Every window of a drive starts so: the gains stay, only the cars' products may move.
+            if self._by_car and not (self.reference or self._actuated) and (self._own != self._non_nominal).any():
+                self._choose_products()
+            return
         self._clutch_tau[idx], self._clutch_rate[idx] = tau, rate
         self._clutch_dynamics(idx)
 

@@ -228,6 +228,7 @@ class DrivelineModel:
         self.even_gear = np.full(n, 2, dtype=np.int8)
         self.ratios = np.ones((n, 2))
         self.params_list: list[DDCTParams] = [self.params] * n
+        self._loaded: list[DDCTParams | None] = [None] * n  # the parameters ``_load_car`` loaded, per vehicle
         self._kinetic_per_newton = np.zeros((n, 2))
         self._static_per_newton = np.zeros((n, 2))
         # ... at the parameters' own coefficients; scale_friction moves the ones above
@@ -251,10 +252,24 @@ class DrivelineModel:
                      keys: np.ndarray) -> None:
         """Per-vehicle parameters of vehicles ``idx``, then their step matrices (``_table_rows``);
         ``keys`` are their ``_matrix_keys``."""
-        for i, p in zip(idx.tolist(), plist, strict=False):
+        fresh = []
+        for k, (i, p) in enumerate(zip(idx.tolist(), plist, strict=False)):
             self.params_list[i] = p
+            if self._loaded[i] is not p:
+                fresh.append(k)
         self.odd_gear[idx], self.even_gear[idx] = odd, even
         self.ratios[idx] = keys[:, 2:4]
+        if fresh:
+            # A vehicle's numbers below depend on its parameters alone (every operation is
+            # elementwise): a vehicle that keeps its car between resets keeps them.
+            self._load_car(idx[fresh], [plist[k] for k in fresh])
+        self._kinetic_per_newton[idx] = self._nominal_kinetic_per_newton[idx]
+        self._static_per_newton[idx] = self._nominal_static_per_newton[idx]
+        self._table_rows(idx, keys, odd, even)
+
+    def _load_car(self, idx: np.ndarray, plist: list[DDCTParams]) -> None:
+        """The numbers of vehicles ``idx`` that follow from their parameters ``plist`` alone:
+        friction per newton, force limit, engine torque factor and road load."""
         scal = np.array([(p.n_surfaces * p.mu_kinetic, p.n_surfaces * p.mu_static, p.friction_radius_cl1,
                           p.friction_radius_cl2, p.clutch_force_max, p.wheel_radius, p.vehicle_mass, p.gravity,
                           p.rolling_resistance, p.road_grade, p.air_density * p.drag_coefficient * p.frontal_area)
@@ -263,13 +278,12 @@ class DrivelineModel:
         self._engine_factor[idx] = [p.engine_torque_factor for p in plist]
         self._nominal_kinetic_per_newton[idx] = np.stack((n_mu_k * rf1, n_mu_k * rf2), axis=1)
         self._nominal_static_per_newton[idx] = np.stack((n_mu_s * rf1, n_mu_s * rf2), axis=1)
-        self._kinetic_per_newton[idx] = self._nominal_kinetic_per_newton[idx]
-        self._static_per_newton[idx] = self._nominal_static_per_newton[idx]
         self._force_max[idx, 0] = fmax
         self._road_rolling[idx] = radius * roll * mass * grav * np.cos(grade)
         self._road_grade[idx] = radius * mass * grav * np.sin(grade)
         self._drag[idx] = 0.5 * rho_cda * radius**3
-        self._table_rows(idx, keys, odd, even)
+        for i, p in zip(idx.tolist(), plist, strict=True):
+            self._loaded[i] = p
 
     def _road_torque(self, idx: np.ndarray, omega_w: np.ndarray) -> np.ndarray:
         return (self._road_rolling[idx] * rolling_direction(omega_w) + self._road_grade[idx]

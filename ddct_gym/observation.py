@@ -79,6 +79,10 @@ THERMAL_NAMES, THERMAL_INDEX, THERMAL_SCALE, THERMAL_LOW, THERMAL_HIGH, THERMAL_
     _LAYOUT + _TEMPERATURES)
 (SHIFT_THERMAL_NAMES, SHIFT_THERMAL_INDEX, SHIFT_THERMAL_SCALE, SHIFT_THERMAL_LOW, SHIFT_THERMAL_HIGH,
  SHIFT_THERMAL_SIZE) = _columns(_SHIFT_LAYOUT + _SHIFT_TEMPERATURES)
+
+# clutch_frame's column order where the off-going clutch is CL2: each clutch pair swapped
+_SWAP = np.array([{1: 2, 2: 1, 3: 4, 4: 3, 8: 9, 9: 8, 16: 17, 17: 16}.get(k, k) for k in range(SIZE)])
+
 # Entries a sensor measures; optional sensor noise acts on these only.
 MEASURED = np.array([INDEX[n] for n in ("omega_e", "omega_cl1", "omega_cl2", "slip1", "slip2", "v", "accel")])
 
@@ -103,7 +107,4 @@ def clutch_frame(obs: np.ndarray, old_is_cl1: np.ndarray) -> np.ndarray:
     which sub-envs shift away from CL1: for controllers written for the CL1/CL2 frame."""
     obs = np.asarray(obs)
     framed = obs[:, :SIZE]
-    swapped = framed.copy()
-    for off, on in ((1, 2), (3, 4), (8, 9), (16, 17)):
-        swapped[:, [off, on]] = framed[:, [on, off]]
-    return np.where(np.asarray(old_is_cl1, dtype=bool)[:, None], framed, swapped)
+    return np.where(np.asarray(old_is_cl1, dtype=bool)[:, None], framed, framed[:, _SWAP])
