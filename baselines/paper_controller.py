@@ -78,6 +78,7 @@ FRONT_TIME_SCALES = (0.3, 0.35, 0.4, 0.45, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.25, 1
 
 _G = 81  # grid points of an inertia-phase plan over tau in [0, 1]
 _TAU = np.linspace(0.0, 1.0, _G)
+_DTAU = np.diff(_TAU).reshape(1, _G - 1)
 
 
 @dataclass(frozen=True)
@@ -229,6 +230,12 @@ def _peak(shape: str) -> float:
     return 1.5 if shape == "cubic" else 1.875
 
 
+def _trapezoid_rows(y: np.ndarray) -> np.ndarray:
+    """``np.trapezoid(y, _TAU, axis=1)`` of rows ``y`` (n, G): numpy's own formula, without its
+    argument handling (an inertia-phase plan takes it three times)."""
+    return (_DTAU * (y[:, 1:] + y[:, :-1]) / 2.0).sum(1)
+
+
 def _interp_rows(tau: np.ndarray, grid: np.ndarray) -> np.ndarray:
     """Row-wise linear interpolation of ``grid`` (n, G) on _TAU at ``tau`` (n,)."""
     x = np.clip(tau, 0.0, 1.0) * (_G - 1)
@@ -266,7 +273,9 @@ class PaperController:
         rise = _smooth(_TAU / max(g.ramp_in, 1e-6), "cubic")
         fall = 1.0 - _smooth((_TAU - (1.0 - g.ramp_out)) / max(g.ramp_out, 1e-6), "cubic")
         self._window = rise * fall
+        self._window_mean = np.trapezoid(self._window, _TAU)
         self._sm_grid = _smooth(_TAU, g.shape)
+        self._dip_plan: tuple[np.ndarray, float] | None = None  # flow D's dip shape and its window mean, made once
         self.shift = ShiftState.allocate(0, self.time_scale, g.t_release)
 
     def reset(self, mask: np.ndarray | None = None) -> None:
@@ -351,9 +360,8 @@ class PaperController:
         eq20 = T0 * r_o / r_n
         # upshifts: the clutch torque the inertia phase needs to finish in its nominal time
         t_ip = ts * np.where(T0 > 0, g.t_ipn, g.t_ipn_off)
-        w_mean = np.trapezoid(self._window, _TAU)
         sigma0 = np.abs(we - w_new)
-        t_lo = (1.0 + g.ip_slack) * self.inertia * sigma0 / (t_ip * w_mean) + drag_new + g.margin_lo
+        t_lo = (1.0 + g.ip_slack) * self.inertia * sigma0 / (t_ip * self._window_mean) + drag_new + g.margin_lo
         tn1 = np.where(up, np.clip(np.maximum(eq20, t_lo), 0.0, np.maximum(t_max, 0.0)), np.minimum(eq20, 0.0))
         s.Tn1[idx] = tn1
         d_out = np.abs(r_o * T0 - r_n * tn1)
@@ -379,7 +387,7 @@ class PaperController:
             rise = _smooth(_TAU[None, :] / share_in, "cubic")
             window = rise * (1.0 - _smooth((_TAU[None, :] - (1.0 - share)) / share, "cubic"))
             wa = window * head
-            integral = np.trapezoid(wa, _TAU, axis=1)
+            integral = _trapezoid_rows(wa)
             t_min = (1.0 + g.ip_slack) * self.inertia * np.abs(dsig) / integral
             dur = np.minimum(np.maximum(t_des, t_min), g.t_ip_max)
         b = wa / integral[:, None]
@@ -423,9 +431,11 @@ class PaperController:
         dsig = w_new - we  # > 0
         need = (1.0 + g.ip_slack) * self.inertia * dsig
         phi = g.dip_share
-        s_phi = _smooth(_TAU / phi, g.shape)
-        w_mean = np.trapezoid(self._window, _TAU)
-        ws_mean = np.trapezoid(self._window * s_phi, _TAU)
+        if self._dip_plan is None:
+            shape = _smooth(_TAU / phi, g.shape)
+            self._dip_plan = shape, np.trapezoid(self._window * shape, _TAU)
+        s_phi, ws_mean = self._dip_plan
+        w_mean = self._window_mean
         k = np.arange(g.t_ipo_count)
         t_c = ts[:, None] * g.t_ipo * (1.0 + g.t_ipo_step * k)[None, :]  # candidate durations
         head0 = (t_hi - T0)[:, None]
@@ -587,21 +597,26 @@ class PaperController:
         """Phase changes at this step: ends of planned phases, and locks of the new clutch."""
         g, s = self.gains, self.shift
 
-        def tau() -> np.ndarray:
+        def tau() -> np.ndarray:  # again after each plan, which moves t0 and dur
             return (t - s.t0) / np.maximum(s.dur, 1e-6)
 
-        m = (s.phase == TP) & (tau() >= 1.0)
+        tau_now = tau()
+        m = (s.phase == TP) & (tau_now >= 1.0)
         if m.any():
             self._plan_ipn(np.flatnonzero(m), raw)
-        synced = locked_new | ((tau() >= 1.0) & (np.sign(s.dsig) * s_new > 0.0)) if g.sync_on_crossing else locked_new
-        m = (s.phase == IPO) & (tau() > g.ipo_lock_share) & synced
+            tau_now = tau()
+        synced = (locked_new | ((tau_now >= 1.0) & (np.sign(s.dsig) * s_new > 0.0)) if g.sync_on_crossing
+                  else locked_new)
+        m = (s.phase == IPO) & (tau_now > g.ipo_lock_share) & synced
         if m.any():
             self._plan_tpl(np.flatnonzero(m), raw)
-        ipn_synced = (s.phase == IPN) & (tau() > g.ipn_lock_share) & synced
-        m = ipn_synced | ((s.phase == TPL) & (tau() >= 1.0) & locked_new)
+            tau_now = tau()
+        ipn_synced = (s.phase == IPN) & (tau_now > g.ipn_lock_share) & synced
+        m = ipn_synced | ((s.phase == TPL) & (tau_now >= 1.0) & locked_new)
         if m.any():
             self._plan_hb(np.flatnonzero(m), raw)
-        m = (s.phase == HB) & (tau() >= 1.0) & ((t - s.t0) >= g.t_clamp)
+            tau_now = tau()
+        m = (s.phase == HB) & (tau_now >= 1.0) & ((t - s.t0) >= g.t_clamp)
         s.phase[m] = DONE
 
     def _step(self, raw: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

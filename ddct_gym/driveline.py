@@ -249,15 +249,16 @@ class Driveline(Integrator, EventResolution, DrivelineModel):
         idx = np.asarray(index, dtype=int).reshape(-1)
         tau = np.broadcast_to(np.asarray(time_constant, dtype=float), idx.shape)
         rate = np.broadcast_to(np.asarray(np.inf if rate_limit is None else rate_limit, dtype=float), idx.shape)
+        if (self._clutch_tau[idx] == tau).all() and (self._clutch_rate[idx] == rate).all():
+            # The settings held (checked when set; NaN never equals): every window of a drive
+            # starts so. The gains stay, only the cars' products may move.
+            if self._by_car and not (self.reference or self._actuated) and (self._own != self._non_nominal).any():
+                self._choose_products()
+            return
         if not (np.isfinite(tau).all() and (tau >= 0).all()):
             raise ValueError(f"clutch time_constant must be finite and >= 0 s, got {time_constant!r}")
         if np.isnan(rate).any() or (rate <= 0).any():
             raise ValueError(f"clutch rate_limit must be > 0 N/s (or None / inf), got {rate_limit!r}")
-        if (self._clutch_tau[idx] == tau).all() and (self._clutch_rate[idx] == rate).all():
-            # Every window of a drive starts so: the gains stay, only the cars' products may move.
-            if self._by_car and not (self.reference or self._actuated) and (self._own != self._non_nominal).any():
-                self._choose_products()
-            return
         self._clutch_tau[idx], self._clutch_rate[idx] = tau, rate
         self._clutch_dynamics(idx)
 

@@ -77,7 +77,7 @@ class EngineMap:
     def torque_at_throttle_nodes(self, omega_e: np.ndarray) -> np.ndarray:
         """Torque at every throttle node for each speed, shape (..., n_throttle), no fuel cut."""
         omega_e = np.asarray(omega_e, dtype=float)
-        cell = np.searchsorted(self._inner_speeds, omega_e, side="right")
+        cell = self._inner_speeds.searchsorted(omega_e, side="right")
         weight = ((omega_e - self.speed_nodes[cell]) * self._inv_dspeed[cell])[..., None]
         return self.table[cell] + weight * (self.table[cell + 1] - self.table[cell])
 
@@ -91,8 +91,9 @@ class EngineMap:
         nodes = self.torque_at_throttle_nodes(omega_e)
         torque = np.asarray(torque, dtype=float)
         col = (nodes[..., 1:-1] <= torque[..., None]).sum(axis=-1)
-        t_lo = np.take_along_axis(nodes, col[..., None], axis=-1)[..., 0]
-        t_hi = np.take_along_axis(nodes, col[..., None] + 1, axis=-1)[..., 0]
+        # each speed's two nodes around the torque, by flat index into its row of nodes
+        at = col + np.arange(0, nodes.size, self._n_throttle).reshape(col.shape)
+        t_lo, t_hi = nodes.take(at), nodes.take(at + 1)
         span = t_hi - t_lo
         frac = np.clip((torque - t_lo) / np.where(span > 0, span, 1.0), 0.0, 1.0)
         return self.throttle_nodes[col] + frac * (self.throttle_nodes[col + 1] - self.throttle_nodes[col])

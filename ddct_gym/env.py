@@ -1056,11 +1056,15 @@ class ShiftCore:
         if self.thermal is None:
             return None, None
         p = self.thermal.params
-        clutch_c = np.array([s.clutch_temperature or (p.start_c, p.start_c) for s in scen], dtype=float)
-        nodes = start_temperatures(p, clutch_c.reshape(-1, 2))
-        for k, s in enumerate(scen):
-            if getattr(s, "thermal_nodes", None) is not None:
-                nodes[k] = s.thermal_nodes
+        carried = [getattr(s, "thermal_nodes", None) for s in scen]
+        if all(c is not None for c in carried):  # a drive's windows: every node carried in
+            nodes = np.array(carried, dtype=float).reshape(-1, 6)
+        else:
+            clutch_c = np.array([s.clutch_temperature or (p.start_c, p.start_c) for s in scen], dtype=float)
+            nodes = start_temperatures(p, clutch_c.reshape(-1, 2))
+            for k, c in enumerate(carried):
+                if c is not None:
+                    nodes[k] = c
         interface = nodes[:, INTERFACE_COLUMNS]
         fade = self.friction.factors(idx, interface, np.zeros_like(interface))[1]
         return nodes, (fade, fade)
