@@ -106,17 +106,24 @@ class LoneCruise:
         heat = None  # a hot car's [truth, estimate, lost, hot_s, peak], stepped one step at a time
         steps, answer = 0, ENDED
         inv_rpm, rfs = 1.0 / RPM_TO_RAD_S, 1.0 / ROLLING_FULL_SPEED
+        # the loop's constants as locals (the arithmetic below is the vectorized cruise's, in its order)
+        speed, preview, inv_preview = self.speed, self.preview, self.inv_preview
+        pedal_and_torque = self.pedal_and_torque
+        launch_kmh, stop_decel, brake_decel = d.launch_speed_kmh, d.stop_decel_m_s2, d.brake_decel_max_m_s2
+        speed_gain, integral_gain, integral_limit = d.speed_gain_per_s, d.integral_gain_per_s2, d.integral_limit_m
+        up_lines, down_lines, nominal_mass = self.up, self.down, self.nominal_mass
+        open_rpm, open_kmh, lag = self.open_rpm, self.open_kmh, self.lag
         while True:
-            v_ref, v_ahead = self.speed(t), self.speed(t + self.preview)
+            v_ref, v_ahead = speed(t), speed(t + preview)
             kmh = v * KMH
             g = max(gear, 1)
             if g < GEARS:
-                off, slope = self.up[min(g, GEARS - 1) - 1]
+                off, slope = up_lines[min(g, GEARS - 1) - 1]
                 up = off + slope * load
             else:
                 up = math.inf
             if g > 1:
-                off, slope = self.down[max(g, 2) - 2]
+                off, slope = down_lines[max(g, 2) - 2]
                 down = off + slope * load
             else:
                 down = -math.inf
@@ -126,29 +133,29 @@ class LoneCruise:
             if gear > 0 and target != gear and not dwelling and not at_end:
                 answer = target
                 break
-            if (gear == 0 and v <= 0.0 and not at_end and v_ahead * KMH > d.launch_speed_kmh
+            if (gear == 0 and v <= 0.0 and not at_end and v_ahead * KMH > launch_kmh
                     and v_ahead > v_ref):
                 answer = 0
                 break
             if at_end:
                 break
-            reach = (abs(v_ahead - v_ref) * self.inv_preview + COARSE_SLACK_M_S2) * coarse * KMH
+            reach = (abs(v_ahead - v_ref) * inv_preview + COARSE_SLACK_M_S2) * coarse * KMH
             near = gear == 0 or v < NEAR_STOP_M_S or dwelling or up - kmh < reach or kmh - down < reach
             dt = min(fine if near else coarse, end - t)
             # ddct_gym.cruise.cruise_step
             ratio = ratios[gear]
             omega_e = ratio * v / radius
-            a_dem = ((v_ahead - v_ref) * self.inv_preview + d.speed_gain_per_s * (v_ref - v)
-                     + d.integral_gain_per_s2 * integral)
+            a_dem = ((v_ahead - v_ref) * inv_preview + speed_gain * (v_ref - v)
+                     + integral_gain * integral)
             if gear == 0:
-                a_dem = min(a_dem, -d.stop_decel_m_s2)
+                a_dem = min(a_dem, -stop_decel)
             direction = min(max(v * rfs / n_radius, -1.0), 1.0)
-            f_dem = self.nominal_mass[gear] * a_dem + (n_rolling * direction + n_grade + n_drag * v * abs(v))
-            new_pedal, torque = self.pedal_and_torque(omega_e, f_dem * radius / ratios[max(gear, 1)])
+            f_dem = nominal_mass[gear] * a_dem + (n_rolling * direction + n_grade + n_drag * v * abs(v))
+            new_pedal, torque = pedal_and_torque(omega_e, f_dem * radius / ratios[max(gear, 1)])
             new_pedal *= gear > 0
             f_drive = torque * factor * ratio / radius
             mass = masses[gear]
-            brake_max = d.brake_decel_max_m_s2 * mass
+            brake_max = brake_decel * mass
             brake = min(max(f_drive - f_dem, 0.0), brake_max) * (new_pedal <= 0.0)
             direction = min(max(v * rfs / radius, -1.0), 1.0)
             accel = (f_drive - brake - (rolling * direction + grade + drag * v * abs(v))) / mass
@@ -156,7 +163,7 @@ class LoneCruise:
             error = (v_ref - v) * dt  # ddct_gym.driver.integrated_error
             if (new_pedal >= 1.0 and error > 0) or (brake >= brake_max and error < 0):
                 error = 0.0
-            integral = min(max(integral + error, -d.integral_limit_m), d.integral_limit_m)
+            integral = min(max(integral + error, -integral_limit), integral_limit)
             # DriveCore._cruise's bookkeeping
             e = v - v_ref
             sq_err += e * e * dt
@@ -172,9 +179,9 @@ class LoneCruise:
             steps += 1
             t = t + dt
             v, pedal = v_new, new_pedal
-            load += (pedal - load) * min(dt * self.lag, 1.0)
+            load += (pedal - load) * min(dt * lag, 1.0)
             rpm = ratio * v / radius * inv_rpm
-            if gear > 0 and (rpm < self.open_rpm or (gear == 1 and v * KMH < self.open_kmh and pedal <= 0)):
+            if gear > 0 and (rpm < open_rpm or (gear == 1 and v * KMH < open_kmh and pedal <= 0)):
                 gear = 0
         if heat is not None:
             self._store_heat(core, i, heat)
