@@ -236,12 +236,16 @@ def _trapezoid_rows(y: np.ndarray) -> np.ndarray:
     return (_DTAU * (y[:, 1:] + y[:, :-1]) / 2.0).sum(1)
 
 
-def _interp_rows(tau: np.ndarray, grid: np.ndarray) -> np.ndarray:
-    """Row-wise linear interpolation of ``grid`` (n, G) on _TAU at ``tau`` (n,)."""
+def _grid_cells(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The _TAU cell (n,) of each ``tau`` (n,) and the share of the cell below it."""
     x = np.clip(tau, 0.0, 1.0) * (_G - 1)
     k = np.minimum(x.astype(int), _G - 2)
-    f = x - k
-    rows = np.arange(grid.shape[0])
+    return k, x - k
+
+
+def _interp_rows(grid: np.ndarray, rows: np.ndarray, cells: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """Linear interpolation of the rows ``rows`` of ``grid`` (on _TAU) in their ``_grid_cells``."""
+    k, f = cells
     return grid[rows, k] * (1.0 - f) + grid[rows, k + 1] * f
 
 
@@ -274,6 +278,8 @@ class PaperController:
         fall = 1.0 - _smooth((_TAU - (1.0 - g.ramp_out)) / max(g.ramp_out, 1e-6), "cubic")
         self._window = rise * fall
         self._window_mean = np.trapezoid(self._window, _TAU)
+        # an inertia phase's rise without a rise time: the share ramp_in of the plan
+        self._ip_rise = _smooth(_TAU[None, :] / np.clip(np.maximum(g.ramp_in, 0.0), 1e-6, 0.4), "cubic")
         self._sm_grid = _smooth(_TAU, g.shape)
         self._dip_plan: tuple[np.ndarray, float] | None = None  # flow D's dip shape and its window mean, made once
         self.shift = ShiftState.allocate(0, self.time_scale, g.t_release)
@@ -381,10 +387,15 @@ class PaperController:
         head = np.maximum(np.where(direction[:, None] > 0, bound[:, None] - c_grid, c_grid - bound[:, None]), 1.0)
         t_des = np.maximum(t_des, s.time_scale[idx] * g.t_ip_min)
         dur = np.full(idx.size, 0.5)
+        # without a rise time (a float 0) the rise is the same for every duration (t_rise / dur = 0)
+        fixed_rise = isinstance(t_rise, float) and t_rise == 0.0
+        if fixed_rise:
+            rise = self._ip_rise
         for _ in range(3):  # the window depends on the duration (a landing of at least t_land)
             share = np.clip(np.maximum(g.ramp_out, g.t_land / dur), 0.0, 0.6)[:, None]
-            share_in = np.clip(np.maximum(g.ramp_in, t_rise / dur), 1e-6, 0.4)[:, None]
-            rise = _smooth(_TAU[None, :] / share_in, "cubic")
+            if not fixed_rise:
+                share_in = np.clip(np.maximum(g.ramp_in, t_rise / dur), 1e-6, 0.4)[:, None]
+                rise = _smooth(_TAU[None, :] / share_in, "cubic")
             window = rise * (1.0 - _smooth((_TAU[None, :] - (1.0 - share)) / share, "cubic"))
             wa = window * head
             integral = _trapezoid_rows(wa)
@@ -392,7 +403,7 @@ class PaperController:
             dur = np.minimum(np.maximum(t_des, t_min), g.t_ip_max)
         b = wa / integral[:, None]
         B = np.concatenate((np.zeros((b.shape[0], 1)),
-                            np.cumsum(0.5 * (b[:, 1:] + b[:, :-1]) * np.diff(_TAU)[None, :], axis=1)), axis=1)
+                            np.cumsum(0.5 * (b[:, 1:] + b[:, :-1]) * _DTAU, axis=1)), axis=1)
         B /= B[:, -1:]
         s.b_grid[idx], s.B_grid[idx], s.c_grid[idx] = b, B, c_grid
         return dur
@@ -659,10 +670,11 @@ class PaperController:
         idx = np.flatnonzero(m)
         ta = x.tau[m]
         inside = ta <= 1.0
-        c = np.where(inside, _interp_rows(ta, s.c_grid[idx]), s.c_grid[idx, -1])
+        cells = _grid_cells(ta)
+        c = np.where(inside, _interp_rows(s.c_grid, idx, cells), s.c_grid[idx, -1])
         ta_mid = ta + 0.5 * CONTROL_DT / s.dur[m]  # the command holds over the coming step
-        b = _interp_rows(ta_mid, s.b_grid[idx])
-        B = np.where(inside, _interp_rows(ta, s.B_grid[idx]), 1.0)
+        b = _interp_rows(s.b_grid, idx, _grid_cells(ta_mid))
+        B = np.where(inside, _interp_rows(s.B_grid, idx, cells), 1.0)
         dsig, dur = s.dsig[m], s.dur[m]
         land = np.sign(dsig)
         past = np.maximum(x.t[m] - s.t0[m] - dur, 0.0)
