@@ -325,15 +325,17 @@ class DriveCore:
         started = time.perf_counter()
         self.calm[idx] = self.cooling.is_calm(self.nodes[idx], self.peak_temp[idx])
         if idx.size < ALONE_MAX and not self.record:
-            ended = []
+            ended, opening, targets = [], [], []
             for i in idx.tolist():
                 target = self._alone.run(self, i)
-                rows = np.array([i])
                 self._alone.take_heat(self, i)
                 if target == ENDED:
                     ended.append(i)
                 else:
-                    self._open(rows, np.array([target]))
+                    opening.append(i)
+                    targets.append(target)
+            if opening:  # one batched start: a window starts the same in any batch
+                self._open(np.array(opening), np.array(targets))
             self.cruise_seconds += time.perf_counter() - started
             return np.array(ended, dtype=np.int64)
         end = self.cycle.duration_s
