@@ -400,7 +400,9 @@ class PaperController:
             wa = window * head
             integral = _trapezoid_rows(wa)
             t_min = (1.0 + g.ip_slack) * self.inertia * np.abs(dsig) / integral
-            dur = np.minimum(np.maximum(t_des, t_min), g.t_ip_max)
+            dur, last = np.minimum(np.maximum(t_des, t_min), g.t_ip_max), dur
+            if np.array_equal(dur, last):  # a fixed point: the next rounds would repeat this one exactly
+                break
         b = wa / integral[:, None]
         B = np.concatenate((np.zeros((b.shape[0], 1)),
                             np.cumsum(0.5 * (b[:, 1:] + b[:, :-1]) * _DTAU, axis=1)), axis=1)
