@@ -308,6 +308,13 @@ class PaperController:
         per_newton = self.torque_per_newton[clutch] * self.shift.k_mu[rows, clutch]
         return np.minimum(np.abs(torque) / per_newton, self.force_max)
 
+    def _ranges(self, w_new: np.ndarray, we: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(closed-throttle and full-load torque at the new disc speed ``w_new``, full-load torque
+        at the engine speed ``we``), N m: the engine map looked up once for both speeds."""
+        closed, full = self.engine.torque_range(np.concatenate((w_new, we)))
+        n = w_new.shape[0]
+        return closed[:n], full[:n], full[n:]
+
     def _speeds(self, x: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(engine speed, old disc speed, new disc speed) of observation rows ``x`` of ``idx``."""
         c_old = self.shift.c_old[idx]
@@ -360,8 +367,7 @@ class PaperController:
         x = raw[idx]
         we, _, w_new = self._speeds(x, idx)
         T0, r_o, r_n, up = s.T0[idx], s.r_old[idx], s.r_new[idx], s.up[idx]
-        drag_new, full_new = self.engine.torque_range(w_new)
-        _, full_now = self.engine.torque_range(we)
+        drag_new, full_new, full_now = self._ranges(w_new, we)
         t_max = np.minimum(full_now, full_new) - g.margin_hi
         eq20 = T0 * r_o / r_n
         # upshifts: the clutch torque the inertia phase needs to finish in its nominal time
@@ -417,8 +423,7 @@ class PaperController:
         x = raw[idx]
         we, _, w_new = self._speeds(x, idx)
         up, Tn1, r_n = s.up[idx], s.Tn1[idx], s.r_new[idx]
-        drag_new, full_new = self.engine.torque_range(w_new)
-        _, full_now = self.engine.torque_range(we)
+        drag_new, full_new, full_now = self._ranges(w_new, we)
         t_post = self._post_clutch(idx, self.engine.torque(w_new, s.pedal[idx]), r_n)
         Tn2 = t_post + np.where(s.T0[idx] > 0, g.hold, g.hold_off) * (Tn1 - t_post)
         Tn2 = np.where(up, np.maximum(Tn2, 1.0), np.minimum(Tn2, -1.0))
@@ -438,8 +443,7 @@ class PaperController:
         x = raw[idx]
         we, _, w_new = self._speeds(x, idx)
         T0, r_o = s.T0[idx], s.r_old[idx]
-        _, full_now = self.engine.torque_range(we)
-        _, full_new = self.engine.torque_range(w_new)
+        _, full_new, full_now = self._ranges(w_new, we)
         t_hi = np.minimum(full_now, full_new) - g.margin_hi
         dsig = w_new - we  # > 0
         need = (1.0 + g.ip_slack) * self.inertia * dsig
