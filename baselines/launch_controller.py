@@ -41,6 +41,7 @@ import numpy as np
 from baselines.observations import CONTROL_DT, as_batch, new_episodes
 from ddct_gym.engine import EngineMap
 from ddct_gym.env import action_from_commands
+from ddct_gym.kernels import clip
 from ddct_gym.observation import INDEX, decode
 from ddct_gym.params import RPM_TO_RAD_S, DDCTParams
 
@@ -77,7 +78,7 @@ class LaunchGains:
 
 
 def _smooth(x: np.ndarray) -> np.ndarray:
-    x = np.clip(x, 0.0, 1.0)
+    x = clip(x, 0.0, 1.0)
     return x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)
 
 
@@ -172,7 +173,7 @@ class LaunchController:
         measured = raw[:, INDEX["T_e_est"]] - self.inertia * (raw[:, INDEX["omega_e"]] - s.last_omega_e) / CONTROL_DT
         use = ok & (s.phase == SLIP) & (nominal > g.mu_min_torque) & (raw[:, INDEX["slip1"]] > g.mu_min_slip)
         if use.any():
-            ratio = np.clip(measured[use] / nominal[use], *g.mu_range)
+            ratio = clip(measured[use] / nominal[use], *g.mu_range)
             s.k_mu[use] += g.mu_gain * (ratio - s.k_mu[use])
 
     def _step(self, raw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -204,7 +205,7 @@ class LaunchController:
         # engine-speed target and its rate
         # (the engine rises with the clutch torque: the slip during the ramp stays small)
         ramp = np.maximum(s.ramp_s, 1e-9)
-        x = np.clip(s.t / ramp, 0.0, 1.0)
+        x = clip(s.t / ramp, 0.0, 1.0)
         w_target = w_idle + (s.w_launch - w_idle) * _smooth(x)
         rate = (s.w_launch - w_idle) * 30.0 * (x * (1.0 - x)) ** 2 / ramp
         tau = np.minimum(s.t - s.land_t0, s.land_s)
@@ -217,7 +218,7 @@ class LaunchController:
         torque = s.launch_torque * _smooth(x)
         s.torque_cmd = np.where(s.phase == HAND_BACK, s.torque_cmd, torque)
         error = w_target - w_e
-        s.integral = np.clip(s.integral + g.ki * error * CONTROL_DT, -g.i_limit, g.i_limit)
+        s.integral = clip(s.integral + g.ki * error * CONTROL_DT, -g.i_limit, g.i_limit)
         engine_torque = s.torque_cmd + self.inertia * rate + g.kp * error + s.integral
         throttle = self.engine.throttle_for_torque(w_e, engine_torque)
         # hand-back: clamp ramp, throttle to the pedal
@@ -228,5 +229,5 @@ class LaunchController:
         throttle = np.where(hb, s.lock_throttle + (pedal - s.lock_throttle) * y, throttle)
         torque_cl1 = np.where(hb, lock_force, s.torque_cmd)
         force = np.zeros((raw.shape[0], 2))
-        force[:, 0] = np.clip(torque_cl1 / (self.torque_per_newton * s.k_mu), 0.0, self.force_max)
-        return force, np.clip(throttle, 0.0, 1.0)
+        force[:, 0] = clip(torque_cl1 / (self.torque_per_newton * s.k_mu), 0.0, self.force_max)
+        return force, clip(throttle, 0.0, 1.0)

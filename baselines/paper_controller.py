@@ -67,6 +67,7 @@ from baselines.observations import CONTROL_DT, as_batch, new_episodes
 from baselines.shift_frame import in_shift_frame
 from ddct_gym.engine import EngineMap
 from ddct_gym.env import action_from_commands
+from ddct_gym.kernels import clip
 from ddct_gym.observation import INDEX, SIZE, decode
 from ddct_gym.params import DDCTParams
 
@@ -219,7 +220,7 @@ class ShiftState:
 
 
 def _smooth(x: np.ndarray, shape: str) -> np.ndarray:
-    x = np.clip(x, 0.0, 1.0)
+    x = clip(x, 0.0, 1.0)
     if shape == "cubic":
         return x * x * (3.0 - 2.0 * x)
     return x * x * x * (10.0 + x * (-15.0 + 6.0 * x))
@@ -238,7 +239,7 @@ def _trapezoid_rows(y: np.ndarray) -> np.ndarray:
 
 def _grid_cells(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The _TAU cell (n,) of each ``tau`` (n,) and the share of the cell below it."""
-    x = np.clip(tau, 0.0, 1.0) * (_G - 1)
+    x = clip(tau, 0.0, 1.0) * (_G - 1)
     k = np.minimum(x.astype(int), _G - 2)
     return k, x - k
 
@@ -279,7 +280,7 @@ class PaperController:
         self._window = rise * fall
         self._window_mean = np.trapezoid(self._window, _TAU)
         # an inertia phase's rise without a rise time: the share ramp_in of the plan
-        self._ip_rise = _smooth(_TAU[None, :] / np.clip(np.maximum(g.ramp_in, 0.0), 1e-6, 0.4), "cubic")
+        self._ip_rise = _smooth(_TAU[None, :] / clip(np.maximum(g.ramp_in, 0.0), 1e-6, 0.4), "cubic")
         self._sm_grid = _smooth(_TAU, g.shape)
         self._dip_plan: tuple[np.ndarray, float] | None = None  # flow D's dip shape and its window mean, made once
         self.shift = ShiftState.allocate(0, self.time_scale, g.t_release)
@@ -374,7 +375,7 @@ class PaperController:
         t_ip = ts * np.where(T0 > 0, g.t_ipn, g.t_ipn_off)
         sigma0 = np.abs(we - w_new)
         t_lo = (1.0 + g.ip_slack) * self.inertia * sigma0 / (t_ip * self._window_mean) + drag_new + g.margin_lo
-        tn1 = np.where(up, np.clip(np.maximum(eq20, t_lo), 0.0, np.maximum(t_max, 0.0)), np.minimum(eq20, 0.0))
+        tn1 = np.where(up, clip(np.maximum(eq20, t_lo), 0.0, np.maximum(t_max, 0.0)), np.minimum(eq20, 0.0))
         s.Tn1[idx] = tn1
         d_out = np.abs(r_o * T0 - r_n * tn1)
         t_j = _peak(g.shape) * d_out / (self._mass(idx, r_n, False) * g.jerk_budget)
@@ -398,9 +399,9 @@ class PaperController:
         if fixed_rise:
             rise = self._ip_rise
         for _ in range(3):  # the window depends on the duration (a landing of at least t_land)
-            share = np.clip(np.maximum(g.ramp_out, g.t_land / dur), 0.0, 0.6)[:, None]
+            share = clip(np.maximum(g.ramp_out, g.t_land / dur), 0.0, 0.6)[:, None]
             if not fixed_rise:
-                share_in = np.clip(np.maximum(g.ramp_in, t_rise / dur), 1e-6, 0.4)[:, None]
+                share_in = clip(np.maximum(g.ramp_in, t_rise / dur), 1e-6, 0.4)[:, None]
                 rise = _smooth(_TAU[None, :] / share_in, "cubic")
             window = rise * (1.0 - _smooth((_TAU[None, :] - (1.0 - share)) / share, "cubic"))
             wa = window * head
@@ -605,7 +606,7 @@ class PaperController:
         use = ok & (np.abs(nom) > g.mu_min_torque) & (np.abs(slips[rows, c]) > g.mu_min_slip) & \
             (np.abs(slips0[rows, c]) > g.mu_min_slip) & (np.sign(slips[rows, c]) == np.sign(slips0[rows, c]))
         if use.any():
-            sample = np.clip(t_c[use] / nom[use], g.mu_ratio_min, g.mu_ratio_max)
+            sample = clip(t_c[use] / nom[use], g.mu_ratio_min, g.mu_ratio_max)
             k = s.k_mu[rows[use], c[use]]
             s.k_mu[rows[use], c[use]] = k + g.mu_gain * (sample - k)
 
@@ -711,11 +712,11 @@ class PaperController:
         engine can do; the saturation excess goes to the slipping clutch's planned torque."""
         g, s = self.gains, self.shift
         pid = (ph >= TP) & (ph <= TPL)
-        s.integ = np.where(pid, np.clip(s.integ + g.ki * ref.err * CONTROL_DT, -g.i_limit, g.i_limit), 0.0)
+        s.integ = np.where(pid, clip(s.integ + g.ki * ref.err * CONTROL_DT, -g.i_limit, g.i_limit), 0.0)
         u = np.where(pid, g.kp * ref.err + s.integ, 0.0)
         te_need = ref.T_old + ref.T_new + self.inertia * ref.ff_rate + u
         t_min, t_max = self.engine.torque_range(x.we)
-        te_cmd = np.clip(te_need, t_min, t_max)
+        te_cmd = clip(te_need, t_min, t_max)
         excess = te_cmd - te_need
         sgn_old = np.where(s.T0 >= 0, 1.0, -1.0)
         sgn_new = s.sgn_new

@@ -15,6 +15,7 @@ import numpy as np
 
 from baselines.observations import as_batch
 from ddct_gym.env import shift_action_from_commands
+from ddct_gym.kernels import clip
 from ddct_gym.observation import SHIFT_INDEX, SHIFT_SCALE, SHIFT_SIZE, clutch_frame
 from ddct_gym.params import DDCTParams
 
@@ -35,7 +36,7 @@ class InShiftFrame:
         old_is_cl1 = old_gear % 2 == 1
         action, state = self.policy.predict(clutch_frame(obs, old_is_cl1).astype(np.float32), state=state,
                                             episode_start=episode_start, deterministic=deterministic)
-        x = np.clip((np.asarray(action, dtype=float).reshape(-1, 3) + 0.9) / 1.9, 0.0, 1.0)
+        x = clip((np.asarray(action, dtype=float).reshape(-1, 3) + 0.9) / 1.9, 0.0, 1.0)
         force = x[:, :2] * self.params.clutch_force_max
         off_on = np.where(old_is_cl1[:, None], force, force[:, ::-1])
         now = obs[:, [SHIFT_INDEX["F_off"], SHIFT_INDEX["F_on"]]] * SHIFT_SCALE[SHIFT_INDEX["F_off"]]

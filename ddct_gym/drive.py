@@ -42,6 +42,7 @@ from ddct_gym.env import (
     _fields_of,
     params_argument,
 )
+from ddct_gym.kernels import clip
 from ddct_gym.launch import launch_randomization
 from ddct_gym.launch_scenarios import LaunchDistribution, LaunchScenario
 from ddct_gym.params import RPM_TO_RAD_S, DDCTParams, real_number
@@ -294,7 +295,7 @@ class DriveCore:
                                            params=p, thermal_nodes=nodes))
             else:
                 scen.append(DriveShift(shift=f"{self.gear[i]}-{target[k]}", speed_kmh=float(self.v[i] * KMH),
-                                       pedal=float(np.clip(self.pedal[i], 0.0, 1.0)), grade=p.road_grade, params=p,
+                                       pedal=float(clip(self.pedal[i], 0.0, 1.0)), grade=p.road_grade, params=p,
                                        thermal_nodes=nodes))
         self.windows.start(idx, scen, self.estimate[idx], [self.rngs[i] for i in idx.tolist()])
         self.kind[idx] = np.where(target == 0, LAUNCH_WINDOW, SHIFT_WINDOW)
@@ -311,7 +312,7 @@ class DriveCore:
         v = LAUNCH_RPM * RPM_TO_RAD_S * self.cars.radius[rows] / self.cars.ratio[rows, 1]
         pedal, _, _ = pedal_for(self.cars, self.nominal, self.engine, rows, gear, v, a_dem,
                              np.full(rows.size, LAUNCH_RPM * RPM_TO_RAD_S))
-        return np.clip(pedal, *LAUNCH_PEDAL_RANGE)
+        return clip(pedal, *LAUNCH_PEDAL_RANGE)
 
     # ----------------------------------------------------------------- cruise
     def _cruise(self, idx: np.ndarray) -> np.ndarray:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ddct_gym.kernels import clip
 from ddct_gym.params import RPM_TO_RAD_S, DDCTParams
 
 _FAR = 1.0e9  # rad/s; sentinel nodes make the torque flat outside the table
@@ -95,5 +96,5 @@ class EngineMap:
         at = col + np.arange(0, nodes.size, self._n_throttle).reshape(col.shape)
         t_lo, t_hi = nodes.take(at), nodes.take(at + 1)
         span = t_hi - t_lo
-        frac = np.clip((torque - t_lo) / np.where(span > 0, span, 1.0), 0.0, 1.0)
+        frac = clip((torque - t_lo) / np.where(span > 0, span, 1.0), 0.0, 1.0)
         return self.throttle_nodes[col] + frac * (self.throttle_nodes[col + 1] - self.throttle_nodes[col])

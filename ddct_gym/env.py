@@ -241,6 +241,7 @@ from gymnasium.vector.utils import batch_space
 from ddct_gym import observation as ob
 from ddct_gym.driveline import SIGNALS, ActuatorConfig, Driveline, StartError
 from ddct_gym.friction import ClutchFriction
+from ddct_gym.kernels import clip
 from ddct_gym.params import RPM_TO_RAD_S, DDCTParams, real_number, with_overrides
 from ddct_gym.scenarios import SHIFTS, WIDE, HardShiftReplay, Randomization, Scenario, ScenarioDistribution, parse_shift
 from ddct_gym.shield import Measured as ShieldMeasured
@@ -554,7 +555,7 @@ def action_from_commands(force: np.ndarray, throttle: np.ndarray, force_max: flo
     exactly zero (float32 -0.9 lies just above the band's edge).
     """
     x = np.concatenate((np.asarray(force, dtype=float) / force_max, np.asarray(throttle, dtype=float)[..., None]), -1)
-    return np.where(x > 0.0, np.clip(x, 0.0, 1.0) * 1.9 - 0.9, -1.0).astype(np.float32)
+    return np.where(x > 0.0, clip(x, 0.0, 1.0) * 1.9 - 0.9, -1.0).astype(np.float32)
 
 
 def shift_action_from_commands(force: np.ndarray, force_now: np.ndarray, throttle: np.ndarray,
@@ -563,7 +564,7 @@ def shift_action_from_commands(force: np.ndarray, force_now: np.ndarray, throttl
     (off-going, oncoming), N, toward ``force`` as fast as the rate allows, and sets the throttle
     target ``throttle`` for the driver's ``pedal`` (throttle = pedal maps to 0, the middle of
     the no-intervention band, so that a command held there tolerates action noise)."""
-    u_force = np.clip((np.asarray(force, dtype=float) - np.asarray(force_now, dtype=float)) / SHIFT_FORCE_RATE,
+    u_force = clip((np.asarray(force, dtype=float) - np.asarray(force_now, dtype=float)) / SHIFT_FORCE_RATE,
                       -1.0, 1.0)
     u_force = np.where(np.asarray(force) <= 0.0, -1.0, u_force)  # open: always the full release rate
     thr, ped = np.asarray(throttle, dtype=float), np.asarray(pedal, dtype=float)
@@ -572,7 +573,7 @@ def shift_action_from_commands(force: np.ndarray, force_now: np.ndarray, throttl
     down = -SHIFT_NO_INTERVENTION - rest * (ped - thr) / np.maximum(ped, 1e-9)
     # within 0.005 of the pedal (well inside the success tolerance): no intervention
     u_throttle = np.where(np.abs(thr - ped) < 0.005, 0.0, np.where(thr > ped, up, down))
-    return np.concatenate((u_force, u_throttle[..., None]), -1).clip(-1.0, 1.0).astype(np.float32)
+    return clip(np.concatenate((u_force, u_throttle[..., None]), -1), -1.0, 1.0).astype(np.float32)
 
 
 def _normals(rngs: Sequence[np.random.Generator], which: Sequence[int]) -> np.ndarray:
@@ -906,8 +907,8 @@ class ShiftCore:
             np.multiply(x, self._cmd_scale, out=self._cmd)
         elif self.action_mode == "delta":
             a = np.minimum(np.maximum(a, -1.0), 1.0)
-            np.clip(self._cmd_force + a[:, :2] * DELTA_FORCE, 0.0, self.force_max, out=self._cmd_force)
-            np.clip(self._cmd_throttle + a[:, 2] * DELTA_THROTTLE, 0.0, 1.0, out=self._cmd_throttle)
+            clip(self._cmd_force + a[:, :2] * DELTA_FORCE, 0.0, self.force_max, out=self._cmd_force)
+            clip(self._cmd_throttle + a[:, 2] * DELTA_THROTTLE, 0.0, 1.0, out=self._cmd_throttle)
         else:
             self._shift_commands(a)
         return self._cmd_force, self._cmd_throttle
@@ -918,7 +919,7 @@ class ShiftCore:
         rate = np.minimum(np.maximum(a[:, :2], -1.0), 1.0) * SHIFT_FORCE_RATE
         # (off, on) -> (CL1, CL2): reversed where the off-going clutch is CL2
         rate = np.where(self._off_col[:, None] == 0, rate, rate[:, ::-1])
-        np.clip(self._cmd_force + rate, 0.0, self.force_max, out=self._cmd_force)
+        clip(self._cmd_force + rate, 0.0, self.force_max, out=self._cmd_force)
         u = a[:, 2]
         band = 1.0 / (1.0 - SHIFT_NO_INTERVENTION)
         raise_ = np.minimum(np.maximum((u - SHIFT_NO_INTERVENTION) * band, 0.0), 1.0)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ddct_gym.kernels import clip
 from ddct_gym.params import FADE_REFERENCE_C, DDCTParams
 
 FADE_SLOPE_SPAN = 2.0  # the fade goes on past 350 C at its slope, to twice its depth at the most
@@ -23,7 +24,7 @@ def fade_factor(interface_c: np.ndarray, onset_c: np.ndarray, depth: np.ndarray)
     ``1 - depth`` (N, 1) at 350 C, and on to ``1 - 2 depth`` at the most."""
     x = np.subtract(interface_c, onset_c)
     x /= FADE_REFERENCE_C - onset_c
-    np.clip(x, 0.0, FADE_SLOPE_SPAN, out=x)
+    clip(x, 0.0, FADE_SLOPE_SPAN, out=x)
     x *= depth
     return np.subtract(1.0, x, out=x)
 

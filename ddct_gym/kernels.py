@@ -1,4 +1,5 @@
-"""The two numpy kernels of the driveline's event path, ``einsum`` and ``clip``, chosen at import."""
+"""Two numpy kernels, ``einsum`` and ``clip``, chosen at import: the driveline's event path, and
+the env and controllers that clip a few rows every control step, call them."""
 
 from __future__ import annotations
 
@@ -12,9 +13,10 @@ def array_kernels() -> tuple[Any, Any]:
     """(einsum, clip) for the event path: the C functions behind ``np.einsum`` and ``np.clip``
     where numpy 2.x and 1.x keep them (private API), else the public wrappers.
 
-    The event path calls them hundreds of times per step on a few rows each, where the Python
-    wrappers cost more than the arithmetic; the wrappers call these same functions, so the
-    results are the same bit for bit (``tests/test_grouped_products.py`` runs both).
+    The event path calls them hundreds of times per step on a few rows each (the controllers
+    and the env's action maps some twenty times), where the Python wrappers cost more than the
+    arithmetic; the wrappers call these same functions, so the results are the same bit for bit
+    (``tests/test_grouped_products.py`` runs both).
     """
     for private in ("numpy._core", "numpy.core"):  # numpy >= 2, numpy 1.x
         try:

@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ddct_gym.kernels import einsum
+from ddct_gym.kernels import clip, einsum
 from ddct_gym.params import DDCTParams, real_number
 
 # State z (8) and the full vector w = [z, inputs] (15) that the matrices act on. The
@@ -105,7 +105,7 @@ ROLLING_FULL_SPEED = 0.3
 def rolling_direction(omega_w: np.ndarray) -> np.ndarray:
     """The share and sign of the rolling resistance at wheel speeds ``omega_w`` (rad/s): +-1
     beyond ``ROLLING_FULL_SPEED``, exactly as the sign, and linear through 0 at rest."""
-    return np.clip(omega_w * (1.0 / ROLLING_FULL_SPEED), -1.0, 1.0)
+    return clip(omega_w * (1.0 / ROLLING_FULL_SPEED), -1.0, 1.0)
 
 
 def _matrix_key(p: DDCTParams, odd_gear: int, even_gear: int) -> tuple:
@@ -318,7 +318,7 @@ class DrivelineModel:
         dirs[np.arange(n), 2 - locked] = np.where(other_slip < 0, -1.0, 1.0)
         force_max = self._force_max[idx, 0]
         per_newton = self._kinetic_per_newton[idx, locked - 1]
-        clamp = np.clip(1.3 * np.abs(t_clutch) / per_newton, 0.03 * force_max, force_max)
+        clamp = clip(1.3 * np.abs(t_clutch) / per_newton, 0.03 * force_max, force_max)
         capacity = clamp * self._static_per_newton[idx, locked - 1]
         short = np.flatnonzero(np.abs(t_clutch) > capacity)
         if short.size:
@@ -387,7 +387,7 @@ class DrivelineModel:
             lagged = self.force + (target - self.force) * self._lag_gain
             target = lagged if self._all_lag else np.where(self._has_lag, lagged, target)
         if self._any_rate:
-            target = np.clip(target, self.force - self._rate_step, self.force + self._rate_step)
+            target = clip(target, self.force - self._rate_step, self.force + self._rate_step)
         return target
 
     def _transition(self, veh: np.ndarray, fired: np.ndarray, z: np.ndarray, t: np.ndarray) -> np.ndarray:
