@@ -250,7 +250,14 @@ class Integrator:
         hold = np.zeros((*a.shape[:2], _S_OUT.stop))
         hold[..., _S_EV] = g1[..., 0, G_SLIP1:]
         hold[..., _S_Z] = g1[..., 0, :N_STATE]
-        rows = dict(a=a, b=b, cg=cg, s=s, step=step, hold=hold, scaling=scaling)
+        # The per-vehicle products' matrices in their own layout (``_load_mode`` copies them at
+        # every mode change): the step matrix over w, the hold response, capacity and signal rows.
+        own_step = np.zeros((*a.shape[:2], N_W, N_Y))
+        own_step[..., :N_STATE] = np.swapaxes(step[..., _S_Z, :], -1, -2)
+        own_step[..., G_SLIP1:] = np.swapaxes(step[..., _S_EV, :], -1, -2)
+        own_hold = np.concatenate((hold[..., _S_Z], hold[..., _S_EV]), axis=-1)
+        rows = dict(a=a, b=b, cg=cg, s=s, step=step, hold=hold, scaling=scaling, own_step=own_step, own_hold=own_hold,
+                    own_check=np.swapaxes(cg[..., 2:4, :], -1, -2), own_signals=np.swapaxes(s, -1, -2))
         for name, arr in rows.items():
             old = self._tab.get(name)
             if old is None:
@@ -435,20 +442,16 @@ class Integrator:
             return
         keys, mode = self._key[idx], self.lock[idx]
         dirs = self._event_dirs(idx)
-        step = self._tab["step"][keys, mode]
-        m = np.zeros((idx.size, N_W, N_Y))
-        m[:, :, :N_STATE] = np.swapaxes(step[:, _S_Z], -1, -2)
-        m[:, :, G_SLIP1:] = np.swapaxes(step[:, _S_EV], -1, -2)
+        m = self._tab["own_step"][keys, mode]
         m[:, :, G_SLIP1:G_SLIP2 + 1] *= dirs[:, None, :]
         self._m_eff[idx] = m[:, :N_V]
         self._m_engine_row[idx], self._m_wheel_row[idx], self._m_one_row[idx] = m[:, W_E], m[:, W_W], m[:, U_ONE]
         self._m_te[idx], self._m_troad[idx] = m[:, U_TE], m[:, U_TROAD]
-        hold = self._tab["hold"][keys, mode]
-        g1 = np.concatenate((hold[:, _S_Z], hold[:, _S_EV]), axis=1)
+        g1 = self._tab["own_hold"][keys, mode]
         g1[:, G_SLIP1:G_SLIP2 + 1] *= dirs
         self._g1_cur[idx] = g1
-        self._check_cur[idx] = np.swapaxes(self._tab["cg"][keys, mode, 2:4], -1, -2)
-        self._s_cur[idx] = np.swapaxes(self._tab["s"][keys, mode], -1, -2)
+        self._check_cur[idx] = self._tab["own_check"][keys, mode]
+        self._s_cur[idx] = self._tab["own_signals"][keys, mode]
         self._fold(idx)
 
     def _fold(self, idx: np.ndarray | slice) -> None:
