@@ -34,6 +34,10 @@ class LoneCruise:
     def __init__(self, core: DriveCore) -> None:
         c, d, s, e = core.cycle, core.driver, core.schedule, core.engine
         self.trace_t, self.trace_v = c.time_s.tolist(), c.speed_m_s.tolist()
+        xp, fp = self.trace_t, self.trace_v
+        # each segment's slope, as np.interp computes it at every lookup
+        self._trace_slope = [(fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j]) for j in range(len(xp) - 1)]
+        self._trace_ends = xp[0], xp[-1], fp[0], fp[-1]
         self.end = c.duration_s
         self.preview, self.inv_preview = d.preview_s, 1.0 / d.preview_s
         self.driver = d
@@ -59,13 +63,14 @@ class LoneCruise:
     # ---------------------------------------------------------------- lookups
     def speed(self, t: float) -> float:
         """``DriveCycle.speed``: np.interp's formula, held at the ends."""
-        xp, fp = self.trace_t, self.trace_v
-        if t <= xp[0]:
-            return fp[0]
-        if t >= xp[-1]:
-            return fp[-1]
+        first_t, last_t, first_v, last_v = self._trace_ends
+        if t <= first_t:
+            return first_v
+        if t >= last_t:
+            return last_v
+        xp = self.trace_t
         j = bisect.bisect_right(xp, t) - 1
-        return (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j]) * (t - xp[j]) + fp[j]
+        return self._trace_slope[j] * (t - xp[j]) + self.trace_v[j]
 
     def throttle_nodes_torque(self, omega_e: float) -> list[float]:
         """``EngineMap.torque_at_throttle_nodes`` of one speed."""
