@@ -217,8 +217,9 @@ class DriveCore:
         v = w.driveline.signal("v")
         self.sq_err += (v - self.cycle.speed(t)) ** 2 * CONTROL_DT
         interface = w.thermal.interface_c
-        self.hot_s += CONTROL_DT * (interface.max(axis=1) > HOT_C)
-        reward = reward - self._peak_rise(interface.max(axis=1))
+        hottest = interface.max(axis=1)
+        self.hot_s += CONTROL_DT * (hottest > HOT_C)
+        reward = reward - self._peak_rise(hottest)
         if self.record:
             self._log_window(t, v, interface)
         terminated = np.zeros(self.num_envs, dtype=bool)
