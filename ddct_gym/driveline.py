@@ -36,6 +36,13 @@ __all__ = ["ROLLING_FULL_SPEED", "SIGNALS", "SIGNAL_INDEX", "ActuatorConfig", "D
            "rolling_direction"]
 
 
+def _rows(value: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """``value`` broadcast to ``shape``, or ``value`` itself where it has that shape already (a
+    reset's per-vehicle arrays mostly do: ``np.broadcast_to`` costs more than the rest of a
+    check); the callers copy what they keep."""
+    return value if value.shape == shape else np.broadcast_to(value, shape)
+
+
 class Driveline(Integrator, EventResolution, DrivelineModel):
     """N DDCT drivelines stepped together; ``ddct_gym.integrator`` describes the method.
 
@@ -110,7 +117,7 @@ class Driveline(Integrator, EventResolution, DrivelineModel):
         plist = self._param_list(params, n)
         odd = self._gears(odd_gear, n, "odd_gear", 1)
         even = self._gears(even_gear, n, "even_gear", 0)
-        locked = np.broadcast_to(np.asarray(locked_clutch), (n,)).astype(int)
+        locked = _rows(np.asarray(locked_clutch), (n,)).astype(int)
         if not ((locked == 1) | (locked == 2)).all():
             raise ValueError(f"locked_clutch must be 1 or 2, got {locked_clutch!r}")
         speed = self._finite(speed, n, "speed")
@@ -203,7 +210,7 @@ class Driveline(Integrator, EventResolution, DrivelineModel):
 
     @staticmethod
     def _gears(gear: int | np.ndarray, n: int, name: str, parity: int) -> np.ndarray:
-        gears = np.broadcast_to(np.asarray(gear), (n,))
+        gears = _rows(np.asarray(gear), (n,))
         if gears.dtype.kind in "iu" and n and gears.min() >= 1 and gears.max() <= 6:
             out = gears.astype(int)
         else:
@@ -214,7 +221,7 @@ class Driveline(Integrator, EventResolution, DrivelineModel):
 
     @staticmethod
     def _finite(value: float | np.ndarray, n: int, name: str) -> np.ndarray:
-        arr = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
+        arr = _rows(np.asarray(value, dtype=float), (n,)).copy()
         if not np.isfinite(arr).all():
             raise ValueError(f"{name} must be finite, got {value!r}")
         return arr
@@ -247,8 +254,8 @@ class Driveline(Integrator, EventResolution, DrivelineModel):
         actuator dynamics, every vehicle runs the actuated substeps (events resolved in the
         substep they occur in); a vehicle without dynamics there follows its commands at once."""
         idx = np.asarray(index, dtype=int).reshape(-1)
-        tau = np.broadcast_to(np.asarray(time_constant, dtype=float), idx.shape)
-        rate = np.broadcast_to(np.asarray(np.inf if rate_limit is None else rate_limit, dtype=float), idx.shape)
+        tau = _rows(np.asarray(time_constant, dtype=float), idx.shape)
+        rate = _rows(np.asarray(np.inf if rate_limit is None else rate_limit, dtype=float), idx.shape)
         if (self._clutch_tau[idx] == tau).all() and (self._clutch_rate[idx] == rate).all():
             # The settings held (checked when set; NaN never equals): every window of a drive
             # starts so. The gains stay, only the cars' products may move.
