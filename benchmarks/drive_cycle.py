@@ -22,7 +22,7 @@ import ddct_gym  # noqa: F401  (registers DDCTDrive-v0)
 from baselines import LaunchController, PaperController
 from baselines.shift_frame import InShiftFrame
 from ddct_gym.cycles import CYCLES
-from ddct_gym.drive_policy import WindowPolicies
+from ddct_gym.drive_policy import WINDOW_INDEX, WindowPolicies
 
 
 def run(cars: int, cycle: str, randomize: str | bool, seed: int) -> dict[str, float]:
@@ -33,8 +33,9 @@ def run(cars: int, cycle: str, randomize: str | bool, seed: int) -> dict[str, fl
     started, cpu_started = time.perf_counter(), time.process_time()
     obs, _ = env.reset(seed=seed)
     done = np.zeros(cars, dtype=bool)
-    steps, policy_s, windows, ok = 0, 0.0, 0, 0
+    steps, policy_s, windows, ok, launching = 0, 0.0, 0, 0, 0
     while not done.all():
+        launching += bool((obs[:, WINDOW_INDEX] < 0).any())  # the launch controller runs in this step
         t = time.perf_counter()
         action, _ = policy.predict(obs)
         policy_s += time.perf_counter() - t
@@ -50,7 +51,7 @@ def run(cars: int, cycle: str, randomize: str | bool, seed: int) -> dict[str, fl
     return {"total_s": total, "cpu_s": time.process_time() - cpu_started, "vector_steps": steps,
             "windows_s": core.window_seconds, "cruise_s": core.cruise_seconds,
             "policy_s": policy_s, "window_car_steps": core.window_steps, "cruise_car_steps": core.cruise_steps,
-            "windows": windows, "completed": ok}
+            "windows": windows, "completed": ok, "launch_steps": launching}
 
 
 def main() -> None:
@@ -63,8 +64,8 @@ def main() -> None:
     r = run(args.cars, args.cycle, False if args.randomize == "none" else args.randomize, args.seed)
     rest = r["total_s"] - r["windows_s"] - r["cruise_s"] - r["policy_s"]
     print(f"{args.cycle}, {args.cars} cars (randomize {args.randomize}): {r['total_s']:.1f} s wall "
-          f"({r['cpu_s']:.1f} s of CPU), {r['vector_steps']} vector steps, {r['windows']} windows of which "
-          f"{r['completed']} completed")
+          f"({r['cpu_s']:.1f} s of CPU), {r['vector_steps']} vector steps ({r['launch_steps']} with a car in a launch "
+          f"window), {r['windows']} windows of which {r['completed']} completed")
     print("| part | s | share | car-steps |\n|---|---|---|---|")
     for name, seconds, count in (("windows (physics)", r["windows_s"], r["window_car_steps"]),
                                  ("cruise", r["cruise_s"], r["cruise_car_steps"]), ("policies", r["policy_s"], ""),
