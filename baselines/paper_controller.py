@@ -602,9 +602,9 @@ class PaperController:
         c = np.where(ph == IPN, 1 - s.c_old, s.c_old)  # the clutch that carries the torque
         other = 1 - c
         t_c = t_c - nominal[rows, other] * s.k_mu[rows, other]
-        nom = nominal[rows, c]
-        use = ok & (np.abs(nom) > g.mu_min_torque) & (np.abs(slips[rows, c]) > g.mu_min_slip) & \
-            (np.abs(slips0[rows, c]) > g.mu_min_slip) & (np.sign(slips[rows, c]) == np.sign(slips0[rows, c]))
+        nom, slip, slip0 = nominal[rows, c], slips[rows, c], slips0[rows, c]
+        use = ok & (np.abs(nom) > g.mu_min_torque) & (np.abs(slip) > g.mu_min_slip) & \
+            (np.abs(slip0) > g.mu_min_slip) & (np.sign(slip) == np.sign(slip0))
         if use.any():
             sample = clip(t_c[use] / nom[use], g.mu_ratio_min, g.mu_ratio_max)
             k = s.k_mu[rows[use], c[use]]
@@ -674,27 +674,27 @@ class PaperController:
         if not m.any():
             return
         g, s = self.gains, self.shift
-        idx = np.flatnonzero(m)
-        ta = x.tau[m]
+        idx = np.flatnonzero(m)  # the rows by index: cheaper than by mask, the same elements
+        ta = x.tau[idx]
         inside = ta <= 1.0
         cells = _grid_cells(ta)
         c = np.where(inside, _interp_rows(s.c_grid, idx, cells), s.c_grid[idx, -1])
-        ta_mid = ta + 0.5 * CONTROL_DT / s.dur[m]  # the command holds over the coming step
+        dsig, dur = s.dsig[idx], s.dur[idx]
+        ta_mid = ta + 0.5 * CONTROL_DT / dur  # the command holds over the coming step
         b = _interp_rows(s.b_grid, idx, _grid_cells(ta_mid))
         B = np.where(inside, _interp_rows(s.B_grid, idx, cells), 1.0)
-        dsig, dur = s.dsig[m], s.dur[m]
         land = np.sign(dsig)
-        past = np.maximum(x.t[m] - s.t0[m] - dur, 0.0)
-        sig_ref = s.sig0[m] + dsig * B + land * g.land_rate * past
+        past = np.maximum(x.t[idx] - s.t0[idx] - dur, 0.0)
+        sig_ref = s.sig0[idx] + dsig * B + land * g.land_rate * past
         rate = np.where(ta_mid <= 1.0, dsig * b / dur, land * g.land_rate)
-        ref.err[m] = sig_ref - (x.we[m] - x.w_new[m])
-        ref.ff_rate[m] = rate + s.r_new[m] * x.accel[m] / self._R
-        ipn = s.phase[m] == IPN
+        ref.err[idx] = sig_ref - (x.we[idx] - x.w_new[idx])
+        ref.ff_rate[idx] = rate + s.r_new[idx] * x.accel[idx] / self._R
+        ipn = s.phase[idx] == IPN
         # flow D: pre-fill the new clutch near the end (its slip is negative: it pulls up)
         pre = g.prefill * _smooth((ta - (1.0 - g.prefill_share)) / g.prefill_share, "cubic")
-        ref.T_new[m] = np.where(ipn, c, -pre)
-        ref.T_old[m] = np.where(ipn, 0.0, c)
-        ref.absorb[m] = np.where(ipn, 2, 1)
+        ref.T_new[idx] = np.where(ipn, c, -pre)
+        ref.T_old[idx] = np.where(ipn, 0.0, c)
+        ref.absorb[idx] = np.where(ipn, 2, 1)
 
     def _lock_phase(self, m: np.ndarray, x: _Measured, ref: _Reference) -> None:
         """TP(lock) (flow D): eq. 20 exchange with the new clutch locked, T_old T_o1 -> 0."""
