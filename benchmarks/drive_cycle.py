@@ -7,7 +7,8 @@ Runs the native DDCTDrive-v0 vector env (``ddct_gym.drive_env``) with
 ``WindowPolicies(InShiftFrame(PaperController(sync_on_crossing=True)), InShiftFrame(LaunchController()))`` until every
 car has finished its first cycle, and prints the wall time and its split: the windows' physics
 (the shift and launch steps of every car, one batched step each), the cruise between windows,
-the policies, and the env layer around them (observations, infos, window bookkeeping).
+the policies, and the env layer around them (observations, infos, window bookkeeping), and how
+many vector steps have a car in a launch window (the steps the launch controller runs in).
 """
 
 from __future__ import annotations
