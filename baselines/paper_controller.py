@@ -67,6 +67,7 @@ from baselines.observations import CONTROL_DT, as_batch, new_episodes
 from baselines.shift_frame import in_shift_frame
 from ddct_gym.engine import EngineMap
 from ddct_gym.env import action_from_commands
+from ddct_gym.kernels import clip
 from ddct_gym.observation import INDEX, SIZE, decode
 from ddct_gym.params import DDCTParams
 
@@ -78,6 +79,7 @@ FRONT_TIME_SCALES = (0.3, 0.35, 0.4, 0.45, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.25, 1
 
 _G = 81  # grid points of an inertia-phase plan over tau in [0, 1]
 _TAU = np.linspace(0.0, 1.0, _G)
+_DTAU = np.diff(_TAU).reshape(1, _G - 1)
 
 
 @dataclass(frozen=True)
@@ -218,7 +220,7 @@ class ShiftState:
 
 
 def _smooth(x: np.ndarray, shape: str) -> np.ndarray:
-    x = np.clip(x, 0.0, 1.0)
+    x = clip(x, 0.0, 1.0)
     if shape == "cubic":
         return x * x * (3.0 - 2.0 * x)
     return x * x * x * (10.0 + x * (-15.0 + 6.0 * x))
@@ -229,12 +231,22 @@ def _peak(shape: str) -> float:
     return 1.5 if shape == "cubic" else 1.875
 
 
-def _interp_rows(tau: np.ndarray, grid: np.ndarray) -> np.ndarray:
-    """Row-wise linear interpolation of ``grid`` (n, G) on _TAU at ``tau`` (n,)."""
-    x = np.clip(tau, 0.0, 1.0) * (_G - 1)
+def _trapezoid_rows(y: np.ndarray) -> np.ndarray:
+    """``np.trapezoid(y, _TAU, axis=1)`` of rows ``y`` (n, G): numpy's own formula, without its
+    argument handling (an inertia-phase plan takes it three times)."""
+    return (_DTAU * (y[:, 1:] + y[:, :-1]) / 2.0).sum(1)
+
+
+def _grid_cells(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The _TAU cell (n,) of each ``tau`` (n,) and the share of the cell below it."""
+    x = clip(tau, 0.0, 1.0) * (_G - 1)
     k = np.minimum(x.astype(int), _G - 2)
-    f = x - k
-    rows = np.arange(grid.shape[0])
+    return k, x - k
+
+
+def _interp_rows(grid: np.ndarray, rows: np.ndarray, cells: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """Linear interpolation of the rows ``rows`` of ``grid`` (on _TAU) in their ``_grid_cells``."""
+    k, f = cells
     return grid[rows, k] * (1.0 - f) + grid[rows, k + 1] * f
 
 
@@ -266,7 +278,11 @@ class PaperController:
         rise = _smooth(_TAU / max(g.ramp_in, 1e-6), "cubic")
         fall = 1.0 - _smooth((_TAU - (1.0 - g.ramp_out)) / max(g.ramp_out, 1e-6), "cubic")
         self._window = rise * fall
+        self._window_mean = np.trapezoid(self._window, _TAU)
+        # an inertia phase's rise without a rise time: the share ramp_in of the plan
+        self._ip_rise = _smooth(_TAU[None, :] / clip(np.maximum(g.ramp_in, 0.0), 1e-6, 0.4), "cubic")
         self._sm_grid = _smooth(_TAU, g.shape)
+        self._dip_plan: tuple[np.ndarray, float] | None = None  # flow D's dip shape and its window mean, made once
         self.shift = ShiftState.allocate(0, self.time_scale, g.t_release)
 
     def reset(self, mask: np.ndarray | None = None) -> None:
@@ -292,6 +308,13 @@ class PaperController:
         ``rows``: the nominal friction model times the running friction estimate."""
         per_newton = self.torque_per_newton[clutch] * self.shift.k_mu[rows, clutch]
         return np.minimum(np.abs(torque) / per_newton, self.force_max)
+
+    def _ranges(self, w_new: np.ndarray, we: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(closed-throttle and full-load torque at the new disc speed ``w_new``, full-load torque
+        at the engine speed ``we``), N m: the engine map looked up once for both speeds."""
+        closed, full = self.engine.torque_range(np.concatenate((w_new, we)))
+        n = w_new.shape[0]
+        return closed[:n], full[:n], full[n:]
 
     def _speeds(self, x: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(engine speed, old disc speed, new disc speed) of observation rows ``x`` of ``idx``."""
@@ -345,16 +368,14 @@ class PaperController:
         x = raw[idx]
         we, _, w_new = self._speeds(x, idx)
         T0, r_o, r_n, up = s.T0[idx], s.r_old[idx], s.r_new[idx], s.up[idx]
-        drag_new, full_new = self.engine.torque_range(w_new)
-        _, full_now = self.engine.torque_range(we)
+        drag_new, full_new, full_now = self._ranges(w_new, we)
         t_max = np.minimum(full_now, full_new) - g.margin_hi
         eq20 = T0 * r_o / r_n
         # upshifts: the clutch torque the inertia phase needs to finish in its nominal time
         t_ip = ts * np.where(T0 > 0, g.t_ipn, g.t_ipn_off)
-        w_mean = np.trapezoid(self._window, _TAU)
         sigma0 = np.abs(we - w_new)
-        t_lo = (1.0 + g.ip_slack) * self.inertia * sigma0 / (t_ip * w_mean) + drag_new + g.margin_lo
-        tn1 = np.where(up, np.clip(np.maximum(eq20, t_lo), 0.0, np.maximum(t_max, 0.0)), np.minimum(eq20, 0.0))
+        t_lo = (1.0 + g.ip_slack) * self.inertia * sigma0 / (t_ip * self._window_mean) + drag_new + g.margin_lo
+        tn1 = np.where(up, clip(np.maximum(eq20, t_lo), 0.0, np.maximum(t_max, 0.0)), np.minimum(eq20, 0.0))
         s.Tn1[idx] = tn1
         d_out = np.abs(r_o * T0 - r_n * tn1)
         t_j = _peak(g.shape) * d_out / (self._mass(idx, r_n, False) * g.jerk_budget)
@@ -373,18 +394,25 @@ class PaperController:
         head = np.maximum(np.where(direction[:, None] > 0, bound[:, None] - c_grid, c_grid - bound[:, None]), 1.0)
         t_des = np.maximum(t_des, s.time_scale[idx] * g.t_ip_min)
         dur = np.full(idx.size, 0.5)
+        # without a rise time (a float 0) the rise is the same for every duration (t_rise / dur = 0)
+        fixed_rise = isinstance(t_rise, float) and t_rise == 0.0
+        if fixed_rise:
+            rise = self._ip_rise
         for _ in range(3):  # the window depends on the duration (a landing of at least t_land)
-            share = np.clip(np.maximum(g.ramp_out, g.t_land / dur), 0.0, 0.6)[:, None]
-            share_in = np.clip(np.maximum(g.ramp_in, t_rise / dur), 1e-6, 0.4)[:, None]
-            rise = _smooth(_TAU[None, :] / share_in, "cubic")
+            share = clip(np.maximum(g.ramp_out, g.t_land / dur), 0.0, 0.6)[:, None]
+            if not fixed_rise:
+                share_in = clip(np.maximum(g.ramp_in, t_rise / dur), 1e-6, 0.4)[:, None]
+                rise = _smooth(_TAU[None, :] / share_in, "cubic")
             window = rise * (1.0 - _smooth((_TAU[None, :] - (1.0 - share)) / share, "cubic"))
             wa = window * head
-            integral = np.trapezoid(wa, _TAU, axis=1)
+            integral = _trapezoid_rows(wa)
             t_min = (1.0 + g.ip_slack) * self.inertia * np.abs(dsig) / integral
-            dur = np.minimum(np.maximum(t_des, t_min), g.t_ip_max)
+            dur, last = np.minimum(np.maximum(t_des, t_min), g.t_ip_max), dur
+            if np.array_equal(dur, last):  # a fixed point: the next rounds would repeat this one exactly
+                break
         b = wa / integral[:, None]
         B = np.concatenate((np.zeros((b.shape[0], 1)),
-                            np.cumsum(0.5 * (b[:, 1:] + b[:, :-1]) * np.diff(_TAU)[None, :], axis=1)), axis=1)
+                            np.cumsum(0.5 * (b[:, 1:] + b[:, :-1]) * _DTAU, axis=1)), axis=1)
         B /= B[:, -1:]
         s.b_grid[idx], s.B_grid[idx], s.c_grid[idx] = b, B, c_grid
         return dur
@@ -396,8 +424,7 @@ class PaperController:
         x = raw[idx]
         we, _, w_new = self._speeds(x, idx)
         up, Tn1, r_n = s.up[idx], s.Tn1[idx], s.r_new[idx]
-        drag_new, full_new = self.engine.torque_range(w_new)
-        _, full_now = self.engine.torque_range(we)
+        drag_new, full_new, full_now = self._ranges(w_new, we)
         t_post = self._post_clutch(idx, self.engine.torque(w_new, s.pedal[idx]), r_n)
         Tn2 = t_post + np.where(s.T0[idx] > 0, g.hold, g.hold_off) * (Tn1 - t_post)
         Tn2 = np.where(up, np.maximum(Tn2, 1.0), np.minimum(Tn2, -1.0))
@@ -417,15 +444,16 @@ class PaperController:
         x = raw[idx]
         we, _, w_new = self._speeds(x, idx)
         T0, r_o = s.T0[idx], s.r_old[idx]
-        _, full_now = self.engine.torque_range(we)
-        _, full_new = self.engine.torque_range(w_new)
+        _, full_new, full_now = self._ranges(w_new, we)
         t_hi = np.minimum(full_now, full_new) - g.margin_hi
         dsig = w_new - we  # > 0
         need = (1.0 + g.ip_slack) * self.inertia * dsig
         phi = g.dip_share
-        s_phi = _smooth(_TAU / phi, g.shape)
-        w_mean = np.trapezoid(self._window, _TAU)
-        ws_mean = np.trapezoid(self._window * s_phi, _TAU)
+        if self._dip_plan is None:
+            shape = _smooth(_TAU / phi, g.shape)
+            self._dip_plan = shape, np.trapezoid(self._window * shape, _TAU)
+        s_phi, ws_mean = self._dip_plan
+        w_mean = self._window_mean
         k = np.arange(g.t_ipo_count)
         t_c = ts[:, None] * g.t_ipo * (1.0 + g.t_ipo_step * k)[None, :]  # candidate durations
         head0 = (t_hi - T0)[:, None]
@@ -574,11 +602,11 @@ class PaperController:
         c = np.where(ph == IPN, 1 - s.c_old, s.c_old)  # the clutch that carries the torque
         other = 1 - c
         t_c = t_c - nominal[rows, other] * s.k_mu[rows, other]
-        nom = nominal[rows, c]
-        use = ok & (np.abs(nom) > g.mu_min_torque) & (np.abs(slips[rows, c]) > g.mu_min_slip) & \
-            (np.abs(slips0[rows, c]) > g.mu_min_slip) & (np.sign(slips[rows, c]) == np.sign(slips0[rows, c]))
+        nom, slip, slip0 = nominal[rows, c], slips[rows, c], slips0[rows, c]
+        use = ok & (np.abs(nom) > g.mu_min_torque) & (np.abs(slip) > g.mu_min_slip) & \
+            (np.abs(slip0) > g.mu_min_slip) & (np.sign(slip) == np.sign(slip0))
         if use.any():
-            sample = np.clip(t_c[use] / nom[use], g.mu_ratio_min, g.mu_ratio_max)
+            sample = clip(t_c[use] / nom[use], g.mu_ratio_min, g.mu_ratio_max)
             k = s.k_mu[rows[use], c[use]]
             s.k_mu[rows[use], c[use]] = k + g.mu_gain * (sample - k)
 
@@ -587,21 +615,26 @@ class PaperController:
         """Phase changes at this step: ends of planned phases, and locks of the new clutch."""
         g, s = self.gains, self.shift
 
-        def tau() -> np.ndarray:
+        def tau() -> np.ndarray:  # again after each plan, which moves t0 and dur
             return (t - s.t0) / np.maximum(s.dur, 1e-6)
 
-        m = (s.phase == TP) & (tau() >= 1.0)
+        tau_now = tau()
+        m = (s.phase == TP) & (tau_now >= 1.0)
         if m.any():
             self._plan_ipn(np.flatnonzero(m), raw)
-        synced = locked_new | ((tau() >= 1.0) & (np.sign(s.dsig) * s_new > 0.0)) if g.sync_on_crossing else locked_new
-        m = (s.phase == IPO) & (tau() > g.ipo_lock_share) & synced
+            tau_now = tau()
+        synced = (locked_new | ((tau_now >= 1.0) & (np.sign(s.dsig) * s_new > 0.0)) if g.sync_on_crossing
+                  else locked_new)
+        m = (s.phase == IPO) & (tau_now > g.ipo_lock_share) & synced
         if m.any():
             self._plan_tpl(np.flatnonzero(m), raw)
-        ipn_synced = (s.phase == IPN) & (tau() > g.ipn_lock_share) & synced
-        m = ipn_synced | ((s.phase == TPL) & (tau() >= 1.0) & locked_new)
+            tau_now = tau()
+        ipn_synced = (s.phase == IPN) & (tau_now > g.ipn_lock_share) & synced
+        m = ipn_synced | ((s.phase == TPL) & (tau_now >= 1.0) & locked_new)
         if m.any():
             self._plan_hb(np.flatnonzero(m), raw)
-        m = (s.phase == HB) & (tau() >= 1.0) & ((t - s.t0) >= g.t_clamp)
+            tau_now = tau()
+        m = (s.phase == HB) & (tau_now >= 1.0) & ((t - s.t0) >= g.t_clamp)
         s.phase[m] = DONE
 
     def _step(self, raw: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -641,26 +674,27 @@ class PaperController:
         if not m.any():
             return
         g, s = self.gains, self.shift
-        idx = np.flatnonzero(m)
-        ta = x.tau[m]
+        idx = np.flatnonzero(m)  # the rows by index: cheaper than by mask, the same elements
+        ta = x.tau[idx]
         inside = ta <= 1.0
-        c = np.where(inside, _interp_rows(ta, s.c_grid[idx]), s.c_grid[idx, -1])
-        ta_mid = ta + 0.5 * CONTROL_DT / s.dur[m]  # the command holds over the coming step
-        b = _interp_rows(ta_mid, s.b_grid[idx])
-        B = np.where(inside, _interp_rows(ta, s.B_grid[idx]), 1.0)
-        dsig, dur = s.dsig[m], s.dur[m]
+        cells = _grid_cells(ta)
+        c = np.where(inside, _interp_rows(s.c_grid, idx, cells), s.c_grid[idx, -1])
+        dsig, dur = s.dsig[idx], s.dur[idx]
+        ta_mid = ta + 0.5 * CONTROL_DT / dur  # the command holds over the coming step
+        b = _interp_rows(s.b_grid, idx, _grid_cells(ta_mid))
+        B = np.where(inside, _interp_rows(s.B_grid, idx, cells), 1.0)
         land = np.sign(dsig)
-        past = np.maximum(x.t[m] - s.t0[m] - dur, 0.0)
-        sig_ref = s.sig0[m] + dsig * B + land * g.land_rate * past
+        past = np.maximum(x.t[idx] - s.t0[idx] - dur, 0.0)
+        sig_ref = s.sig0[idx] + dsig * B + land * g.land_rate * past
         rate = np.where(ta_mid <= 1.0, dsig * b / dur, land * g.land_rate)
-        ref.err[m] = sig_ref - (x.we[m] - x.w_new[m])
-        ref.ff_rate[m] = rate + s.r_new[m] * x.accel[m] / self._R
-        ipn = s.phase[m] == IPN
+        ref.err[idx] = sig_ref - (x.we[idx] - x.w_new[idx])
+        ref.ff_rate[idx] = rate + s.r_new[idx] * x.accel[idx] / self._R
+        ipn = s.phase[idx] == IPN
         # flow D: pre-fill the new clutch near the end (its slip is negative: it pulls up)
         pre = g.prefill * _smooth((ta - (1.0 - g.prefill_share)) / g.prefill_share, "cubic")
-        ref.T_new[m] = np.where(ipn, c, -pre)
-        ref.T_old[m] = np.where(ipn, 0.0, c)
-        ref.absorb[m] = np.where(ipn, 2, 1)
+        ref.T_new[idx] = np.where(ipn, c, -pre)
+        ref.T_old[idx] = np.where(ipn, 0.0, c)
+        ref.absorb[idx] = np.where(ipn, 2, 1)
 
     def _lock_phase(self, m: np.ndarray, x: _Measured, ref: _Reference) -> None:
         """TP(lock) (flow D): eq. 20 exchange with the new clutch locked, T_old T_o1 -> 0."""
@@ -678,11 +712,11 @@ class PaperController:
         engine can do; the saturation excess goes to the slipping clutch's planned torque."""
         g, s = self.gains, self.shift
         pid = (ph >= TP) & (ph <= TPL)
-        s.integ = np.where(pid, np.clip(s.integ + g.ki * ref.err * CONTROL_DT, -g.i_limit, g.i_limit), 0.0)
+        s.integ = np.where(pid, clip(s.integ + g.ki * ref.err * CONTROL_DT, -g.i_limit, g.i_limit), 0.0)
         u = np.where(pid, g.kp * ref.err + s.integ, 0.0)
         te_need = ref.T_old + ref.T_new + self.inertia * ref.ff_rate + u
         t_min, t_max = self.engine.torque_range(x.we)
-        te_cmd = np.clip(te_need, t_min, t_max)
+        te_cmd = clip(te_need, t_min, t_max)
         excess = te_cmd - te_need
         sgn_old = np.where(s.T0 >= 0, 1.0, -1.0)
         sgn_new = s.sgn_new

@@ -42,6 +42,7 @@ from ddct_gym.env import (
     _fields_of,
     params_argument,
 )
+from ddct_gym.kernels import clip
 from ddct_gym.launch import launch_randomization
 from ddct_gym.launch_scenarios import LaunchDistribution, LaunchScenario
 from ddct_gym.params import RPM_TO_RAD_S, DDCTParams, real_number
@@ -216,8 +217,9 @@ class DriveCore:
         v = w.driveline.signal("v")
         self.sq_err += (v - self.cycle.speed(t)) ** 2 * CONTROL_DT
         interface = w.thermal.interface_c
-        self.hot_s += CONTROL_DT * (interface.max(axis=1) > HOT_C)
-        reward = reward - self._peak_rise(interface.max(axis=1))
+        hottest = interface.max(axis=1)
+        self.hot_s += CONTROL_DT * (hottest > HOT_C)
+        reward = reward - self._peak_rise(hottest)
         if self.record:
             self._log_window(t, v, interface)
         terminated = np.zeros(self.num_envs, dtype=bool)
@@ -294,7 +296,7 @@ class DriveCore:
                                            params=p, thermal_nodes=nodes))
             else:
                 scen.append(DriveShift(shift=f"{self.gear[i]}-{target[k]}", speed_kmh=float(self.v[i] * KMH),
-                                       pedal=float(np.clip(self.pedal[i], 0.0, 1.0)), grade=p.road_grade, params=p,
+                                       pedal=float(clip(self.pedal[i], 0.0, 1.0)), grade=p.road_grade, params=p,
                                        thermal_nodes=nodes))
         self.windows.start(idx, scen, self.estimate[idx], [self.rngs[i] for i in idx.tolist()])
         self.kind[idx] = np.where(target == 0, LAUNCH_WINDOW, SHIFT_WINDOW)
@@ -311,7 +313,7 @@ class DriveCore:
         v = LAUNCH_RPM * RPM_TO_RAD_S * self.cars.radius[rows] / self.cars.ratio[rows, 1]
         pedal, _, _ = pedal_for(self.cars, self.nominal, self.engine, rows, gear, v, a_dem,
                              np.full(rows.size, LAUNCH_RPM * RPM_TO_RAD_S))
-        return np.clip(pedal, *LAUNCH_PEDAL_RANGE)
+        return clip(pedal, *LAUNCH_PEDAL_RANGE)
 
     # ----------------------------------------------------------------- cruise
     def _cruise(self, idx: np.ndarray) -> np.ndarray:
@@ -325,15 +327,17 @@ class DriveCore:
         started = time.perf_counter()
         self.calm[idx] = self.cooling.is_calm(self.nodes[idx], self.peak_temp[idx])
         if idx.size < ALONE_MAX and not self.record:
-            ended = []
+            ended, opening, targets = [], [], []
             for i in idx.tolist():
                 target = self._alone.run(self, i)
-                rows = np.array([i])
-                self._take_heat(rows)
+                self._alone.take_heat(self, i)
                 if target == ENDED:
                     ended.append(i)
                 else:
-                    self._open(rows, np.array([target]))
+                    opening.append(i)
+                    targets.append(target)
+            if opening:  # one batched start: a window starts the same in any batch
+                self._open(np.array(opening), np.array(targets))
             self.cruise_seconds += time.perf_counter() - started
             return np.array(ended, dtype=np.int64)
         end = self.cycle.duration_s
