@@ -11,7 +11,7 @@ import gymnasium as _gym
 from ddct_gym.env import TASK_KWARGS as _TASK_KWARGS
 
 # id, entry point, vector entry point, the task's arguments
-_ENVS = (("DDCTShift-v0", "ddct_gym.env:DDCTShiftEnv", "ddct_gym.env:DDCTShiftVectorEnv", _TASK_KWARGS),
+_ENVS = (("DDCTShift-v0", "ddct_gym.env:DDCTShiftEnv", "ddct_gym.sharded:make_vector_env", _TASK_KWARGS),
          ("DDCTLaunch-v0", "ddct_gym.launch:DDCTLaunchEnv", "ddct_gym.launch:DDCTLaunchVectorEnv", None),
          ("DDCTDrive-v0", "ddct_gym.drive_env:DDCTDriveEnv", "ddct_gym.drive_env:DDCTDriveVectorEnv", None))
 for _id, _entry_point, _vector_entry_point, _kwargs in _ENVS:

@@ -435,6 +435,24 @@ def single_action(action: Any) -> np.ndarray:
     return a
 
 
+def batch_action(action: Any, n: int) -> np.ndarray:
+    """A batch of ``n`` actions as a float array of shape (n, 3), else ``ValueError`` (wrong
+    shape, NaN or inf)."""
+    shape = (3,) if n == 1 else (n, 3)
+    a = _action_array(action, shape)
+    if a.shape != (n, 3):
+        raise ValueError(f"action must have shape {shape}, got {np.shape(action)}")
+    if np.count_nonzero(np.isfinite(a)) < a.size:
+        raise ValueError(f"action must be finite, got {action!r}")
+    return a
+
+
+def reset_needed(missing: list[int]) -> ResetNeededError:
+    """The error of a step while sub-envs ``missing`` have no episode."""
+    return ResetNeededError(f"sub-env(s) {missing} have no episode to step (never reset, or the last reset "
+                            "failed): call reset() before step()")
+
+
 def _seed_list(seed: Any, n: int) -> list[int | None]:
     """A vector reset's ``seed``: an int (sub-env i gets seed + i) or a list of ``n`` ints or
     None, else a ``ValueError``."""
@@ -891,12 +909,7 @@ class ShiftCore:
     # ------------------------------------------------------------------- step
     def commands(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Validate the actions (N, 3) and map them to forces (N, 2) and throttle (N,)."""
-        a = _action_array(action, (3,) if self.num_envs == 1 else (self.num_envs, 3))
-        if a.shape != (self.num_envs, 3):
-            raise ValueError(f"action must have shape {(3,) if self.num_envs == 1 else (self.num_envs, 3)}, "
-                             f"got {np.shape(action)}")
-        if np.count_nonzero(np.isfinite(a)) < a.size:
-            raise ValueError(f"action must be finite, got {action!r}")
+        a = batch_action(action, self.num_envs)
         if self.action_mode == "absolute":
             # Clipping x to [0, 1] also clips the action to [-1, 1]; the throttle's scale is 1.
             x = a + 0.9
@@ -934,9 +947,7 @@ class ShiftCore:
         ``failed`` marks terminations by stall, over-rev or time limit.
         """
         if not self._all_started:
-            missing = np.flatnonzero(~self._started).tolist()
-            raise ResetNeededError(f"sub-env(s) {missing} have no episode to step (never reset, or the last reset "
-                              "failed): call reset() before step()")
+            raise reset_needed(np.flatnonzero(~self._started).tolist())
         force, throttle = self.commands(action)
         if self.shield is not None:
             self._shield_step()
