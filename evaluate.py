@@ -98,6 +98,7 @@ class Args:
     trust_pickles: bool = False
     cycle: str | None = None  # drive cycles, comma-separated: DDCTDrive-v0 instead of the suites
     cars: int = 5
+    workers: int = 1  # processes that step each suite's batch (ddct_gym.sharded); the same results
     labels: dict[str, str] = field(default_factory=dict)
     """each policy spec's label in the tables and file names (``policy_labels``)"""
     sweep: list[str] = field(default_factory=list)
@@ -123,6 +124,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--cycle", help="drive cycles, comma-separated (wltc_3b, wltc_3a, nedc, ftp75): run "
                                         "DDCTDrive-v0 with SHIFT[+LAUNCH] policies instead of the suites")
     parser.add_argument("--cars", type=int, default=Args.cars, help="randomized cars per cycle (with --cycle)")
+    parser.add_argument("--workers", type=int, default=Args.workers,
+                        help="processes that step each shift suite's batch in shards (the same results; at most one "
+                             "per scenario)")
     return parser
 
 
@@ -166,13 +170,13 @@ def label_of(spec: str, args: Args) -> str:
     return args.labels.get(spec, spec)
 
 
-def run(spec: str, scenarios: list[dict[str, Any]], trust_pickles: bool = False, shield: bool = False
-        ) -> RolloutResult:
+def run(spec: str, scenarios: list[dict[str, Any]], trust_pickles: bool = False, shield: bool = False,
+        workers: int = 1) -> RolloutResult:
     policy, wrap, env_kwargs = make_policy(spec, trust_pickles)
     if not shield:
-        return rollout(policy, scenarios, env_kwargs, wrap=wrap)
+        return rollout(policy, scenarios, env_kwargs, wrap=wrap, workers=workers)
     return rollout(policy, scenarios, {**env_kwargs, "shield": True}, wrap=wrap,
-                   trace_keys=(*TRACE_KEYS, "shield_active"))
+                   trace_keys=(*TRACE_KEYS, "shield_active"), workers=workers)
 
 
 def shield_share(result: RolloutResult) -> float:
@@ -194,6 +198,8 @@ def prepare(args: Args) -> tuple[list[str], dict[str, list[dict[str, Any]]]]:
     """Check every input before any work: (suite names, their scenarios). Sets ``args.labels``
     and ``args.sweep`` and clears ``--out`` (with ``--overwrite``). Raises ``ValueError``."""
 
+    if not (type(args.workers) is int and args.workers >= 1):
+        raise ValueError(f"--workers must be an integer >= 1, got {args.workers!r}")
     suite_names = [s.strip() for s in args.suite.split(",") if s.strip()]
     if not suite_names:
         raise ValueError(f"--suite {args.suite!r} names no suite: give paper, standard, robust or JSON files")
@@ -210,6 +216,8 @@ def prepare(args: Args) -> tuple[list[str], dict[str, list[dict[str, Any]]]]:
     if any(launches):
         if not all(launches):
             raise ValueError(f"--suite {args.suite!r} mixes shift and launch suites: evaluate them in separate runs")
+        if args.workers > 1:
+            raise ValueError("--workers shards the shift suites' batches; launch suites run in one process")
         if args.policy == ["paper", "ramp"]:  # the default policies are the shift baselines
             args.policy = ["launch"]
         for spec in args.policy:
@@ -336,6 +344,8 @@ def main(argv: list[str] | None = None) -> None:
 
     args = parse_args(argv)
     if args.cycle is not None:
+        if args.workers != 1:
+            _fail("--workers shards the shift suites' batches; drive cycles run in one process")
         run_cycles(args)
         return
     try:
@@ -366,7 +376,7 @@ def run_all(args: Args, suite_names: list[str], loaded: dict[str, list[dict[str,
     for spec, suite in tqdm(jobs, desc="evaluating", unit="run"):
         if (spec, suite) not in results:
             start = time.perf_counter()
-            results[(spec, suite)] = run(spec, loaded[suite], args.trust_pickles, args.shield)
+            results[(spec, suite)] = run(spec, loaded[suite], args.trust_pickles, args.shield, args.workers)
             seconds[(spec, suite)] = time.perf_counter() - start
 
     rows = []

@@ -28,7 +28,7 @@ On Ctrl-C (SIGINT), SIGTERM or an error inside training, the model and its stati
 are saved, ``config.json`` marks the run unfinished, and train.py exits with one line.
 ``--resume RUN_DIR`` continues a run from its latest checkpoint or saved model with every flag
 of its ``config.json`` (a flag given that contradicts them is refused; ``--total-timesteps``,
-``--torch-threads`` and ``--[no-]progress-bar`` may change), appending to its ``progress.csv``
+``--torch-threads``, ``--workers`` and ``--[no-]progress-bar`` may change), appending to its ``progress.csv``
 (rows logged after the save it continues from move to ``progress.trimmed.csv``).
 
 ``--recipe FILE --out OUT`` runs a training recipe (``agents/recipe.py``): several runs in

@@ -123,11 +123,14 @@ class Args:
     """a run folder (an earlier --out) to continue, with its own flags, from its latest checkpoint or saved model"""
     progress_bar: bool = True
     torch_threads: int = 2
+    workers: int = 1
+    """worker processes that step the training env's sub-envs in shards (1: one process); the
+    results are the same to the bit for any count, so a resumed run may change it"""
 
 
 # Flags of one invocation, never restored by --resume; and the ones a resumed run may change.
 PER_INVOCATION = ("resume", "out", "overwrite", "init_from", "start_stage")
-RUNTIME_FLAGS = ("total_timesteps", "progress_bar", "torch_threads")
+RUNTIME_FLAGS = ("total_timesteps", "progress_bar", "torch_threads", "workers")
 
 
 def parse_args(argv: list[str] | None = None, description: str | None = None) -> Args:
@@ -172,7 +175,7 @@ def _restored(parser: argparse.ArgumentParser, args: Args, given: dict[str, Any]
         elif value != restored[name]:
             parser.error(f"{flag(name)} {value!r} contradicts {run / CONFIG_FILE}, where the run has "
                          f"{restored[name]!r}: --resume continues a run with its own flags (only --total-timesteps, "
-                         "--torch-threads and --[no-]progress-bar may change)")
+                         "--torch-threads, --workers and --[no-]progress-bar may change)")
     if "out" in given and Path(given["out"]).resolve() != run.resolve():
         parser.error(f"--out {given['out']} is not the run folder {run}: a resumed run stays in its folder")
     restored.update(resume=str(run), out=str(run), overwrite=False)
@@ -199,7 +202,7 @@ def tempo_range(spec: str) -> tuple[float, float]:
 
 # The numeric flags' ranges: name -> (lowest, highest, whether the lowest is allowed).
 _INTERVALS = {"n_envs": (0, math.inf, True), "eval_freq": (0, math.inf, True), "checkpoint_freq": (0, math.inf, True),
-              "torch_threads": (1, math.inf, True), "residual_scale": (0, 2, False),
+              "torch_threads": (1, math.inf, True), "workers": (1, math.inf, True), "residual_scale": (0, 2, False),
               "residual_throttle_share": (0, math.inf, False), "release_max": (0, math.inf, True),
               "power_off_share": (0, 1, True), "replay_hard": (0, 1, True), "speed_spread": (0, MAX_SPEED_SPREAD, True)}
 
@@ -534,6 +537,20 @@ def _checked_weights(weights: Any, path: Path, what: str) -> dict[str, float]:
     return run_folder.plain_data(weights, f"{path}: {what}")
 
 
+def _check_workers(args: Args, env_id: str, spec: AgentSpec, n_envs: int) -> None:
+    """``ValueError`` naming ``--workers`` where the sharded training env cannot run the run."""
+    if env_id != SHIFT_ENV:
+        raise ValueError(f"--workers {args.workers}: the sharded vector env runs {SHIFT_ENV} only, not {env_id}")
+    if spec.shift_steps:
+        raise ValueError(f"--workers {args.workers}: the {spec.kind} agent steps the one-process env's core; "
+                         "use --workers 1")
+    if args.replay_hard:
+        raise ValueError(f"--workers {args.workers}: --replay-hard draws from the whole batch's pool of hard shifts; "
+                         "use --workers 1")
+    if args.workers > n_envs:
+        raise ValueError(f"--workers {args.workers} must be at most the run's sub-envs (n_envs {n_envs})")
+
+
 # ---------------------------------------------------------------------------------------------
 # The run configuration
 
@@ -616,6 +633,8 @@ class RunConfig:
             env_kwargs["shield"] = True
         if preset.get("clutch_temperature_range") is not None:  # likewise: only where a preset draws them
             env_kwargs["clutch_temperature_range"] = preset["clutch_temperature_range"]
+        if args.workers > 1:
+            _check_workers(args, env_id, spec, n_envs)
         if args.start_stage and not curriculum:
             raise ValueError(f"--start-stage: {hyperparams_path(args)} has no curriculum")
         if env_id == LAUNCH_ENV:

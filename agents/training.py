@@ -206,7 +206,8 @@ def build_model(cfg: RunConfig) -> tuple[Any, Any, EnvTimer]:
     """(SB3 model, its VecNormalize, the env timer) of a run, from fresh weights."""
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    venv = gym.make_vec(cfg.env_id, num_envs=cfg.n_envs, **cfg.env_kwargs)
+    sharded = {"workers": cfg.args.workers} if cfg.args.workers > 1 else {}
+    venv = gym.make_vec(cfg.env_id, num_envs=cfg.n_envs, **cfg.env_kwargs, **sharded)
     adapter = SB3VecEnv(cfg.spec.training_env(venv), final_info_keys=(*EPISODE_KEYS, "shift_duration"))
     adapter.seed(cfg.seed)
     timer = EnvTimer(adapter)

@@ -46,6 +46,12 @@ process, under the paper controller: the shield checks every step and acts on no
 ``--block`` sets the steps per turn (default 50; 10 pairs the turns closer on a loaded machine):
 
     python benchmarks/bench_env.py --shield --sizes 4096 --steps 200 --repeats 5 --block 10
+
+``--workers 1 2`` times the sharded vector env (``workers=K``) for each K in turns, in one run,
+and prints each rate over the first K's; ``--costs`` adds the per-step costs that bound the
+scaling and an estimate up to 16 workers (``benchmarks/sharding.py``):
+
+    python benchmarks/bench_env.py --workers 1 2 --sizes 4096 --steps 200 --repeats 3 --block 10 [--costs]
 """
 
 from __future__ import annotations
@@ -311,7 +317,21 @@ def main() -> None:
     parser.add_argument("--shield", action="store_true", help="paired A/B: the safety shield off and on")
     parser.add_argument("--block", type=int, default=50,
                         help="(--shield) steps per turn of the paired A/B: shorter turns share the load closer")
+    parser.add_argument("--workers", type=int, nargs="+",
+                        help="time the sharded vector env with each of these worker counts, in turns")
+    parser.add_argument("--costs", action="store_true",
+                        help="(--workers) the per-step costs of sharding and the estimate to 16 workers")
     args = parser.parse_args()
+    if args.workers:
+        if min(args.workers) < 1 or args.block < 1 or args.repeats < 1:
+            parser.error("--workers, --block and --repeats must be >= 1")
+        from sharding import costs, speed  # benchmarks/sharding.py, beside this script
+
+        sizes = [4096] if args.sizes == parser.get_default("sizes") else args.sizes
+        speed(sizes, args.workers, args.steps, args.repeats, args.block)
+        if args.costs:
+            costs(sizes, args.steps, args.repeats, args.block)
+        return
     if args.ratios:
         print_ratios(args)
         return

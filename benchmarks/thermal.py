@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -92,24 +94,32 @@ def _step_seconds(env: object, controller: PaperController, obs: np.ndarray, ste
     return total, obs
 
 
-def paired(make: object, steps: int, repeats: int, block: int = 50) -> tuple[float, float]:
-    """Steps per second of the env ``make(thermal)`` makes, thermal off and on, in turns."""
-    envs, obs, controllers, seconds = {}, {}, {}, {False: [], True: []}
-    for on in (False, True):
-        envs[on] = make(on)
-        obs[on] = envs[on].reset(seed=0)[0]
-        controllers[on] = PaperController()
+def in_turns(makes: dict[Any, Callable[[], Any]], steps: int, repeats: int, block: int = 50) -> dict[Any, float]:
+    """Steps per second of each env ``makes`` builds, the envs stepped in turns of ``block``
+    steps (the fastest of ``repeats`` rounds); the envs are closed at the end."""
+    envs, obs, controllers, seconds = {}, {}, {}, {key: [] for key in makes}
+    for key, make in makes.items():
+        envs[key] = make()
+        obs[key] = envs[key].reset(seed=0)[0]
+        controllers[key] = PaperController()
     for _ in range(repeats):
-        total = {False: 0.0, True: 0.0}
+        total = dict.fromkeys(makes, 0.0)
         for _ in range(max(steps // block, 1)):
-            for on in (False, True):
-                dt, obs[on] = _step_seconds(envs[on], controllers[on], obs[on], block)
-                total[on] += dt
-        for on in (False, True):
-            seconds[on].append(total[on])
+            for key in makes:
+                dt, obs[key] = _step_seconds(envs[key], controllers[key], obs[key], block)
+                total[key] += dt
+        for key in makes:
+            seconds[key].append(total[key])
     per = max(steps // block, 1) * block
-    n = getattr(envs[False], "num_envs", 1)
-    return tuple(per * n / min(seconds[on]) for on in (False, True))
+    for env in envs.values():
+        env.close()
+    return {key: per * getattr(envs[key], "num_envs", 1) / min(seconds[key]) for key in makes}
+
+
+def paired(make: Callable[[bool], Any], steps: int, repeats: int, block: int = 50) -> tuple[float, float]:
+    """Steps per second of the env ``make(thermal)`` makes, thermal off and on, in turns."""
+    rates = in_turns({on: (lambda on=on: make(on)) for on in (False, True)}, steps, repeats, block)
+    return rates[False], rates[True]
 
 
 def speed(sizes: list[int], steps: int, repeats: int) -> None:

@@ -8,6 +8,7 @@ The metrics are those of ``ddct_gym.metrics`` (defined in docs/environment.md).
 
 from __future__ import annotations
 
+import operator
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -16,6 +17,7 @@ import numpy as np
 
 from ddct_gym import metrics
 from ddct_gym.env import CONTROL_DT, DDCTShiftVectorEnv
+from ddct_gym.sharded import ShardedShiftVectorEnv
 
 TRACE_KEYS = ("time", "omega_e", "omega_in", "omega_cl1", "omega_cl2", "omega_out", "omega_w", "v", "accel", "jerk",
               "T_e", "T_in", "T_cl1", "T_cl2", "T_out", "F1", "F2", "throttle", "lock", "friction_work")
@@ -72,17 +74,33 @@ class RolloutResult:
 def rollout(policy: Policy, scenarios: Sequence[dict[str, Any]], env_kwargs: dict[str, Any] | None = None,
             wrap: Callable[[Any], Any] | None = None, deterministic: bool = True, max_steps: int = 400,
             env_class: type = DDCTShiftVectorEnv, measure: Callable[..., RolloutResult] | None = None,
-            trace_keys: tuple[str, ...] = TRACE_KEYS) -> RolloutResult:
+            trace_keys: tuple[str, ...] = TRACE_KEYS, workers: int = 1) -> RolloutResult:
     """Run ``policy`` once on every scenario (one sub-env each) and measure the shifts.
 
     ``wrap`` may wrap the vector env (e.g. a residual agent's observation augmentation)
     before the policy sees it; the measurements always come from the base env's info.
     ``env_class``, ``measure`` (``_measure``'s arguments) and ``trace_keys`` serve other tasks
-    on the same core (``ddct_gym.launch_rollout``).
+    on the same core (``ddct_gym.launch_rollout``). ``workers`` > 1 steps the batch in that
+    many processes (``ddct_gym.sharded``; at most one per scenario), to the same results.
     """
     scenarios = [dict(s) for s in scenarios]
     n = len(scenarios)
-    base = env_class(num_envs=n, **(env_kwargs or {}))
+    if workers == 1:
+        return _rollout(policy, scenarios, env_class(num_envs=n, **(env_kwargs or {})), wrap, deterministic,
+                        max_steps, measure, trace_keys)
+    if measure is not None:
+        raise ValueError("workers > 1 measures with the shift rollout's own measure only")
+    base = ShardedShiftVectorEnv(n, min(workers, n), env_class=env_class, **(env_kwargs or {}))
+    try:
+        return _rollout(policy, scenarios, base, wrap, deterministic, max_steps, measure, trace_keys)
+    finally:
+        base.close()
+
+
+def _rollout(policy: Policy, scenarios: list[dict[str, Any]], base: Any, wrap: Callable[[Any], Any] | None,
+             deterministic: bool, max_steps: int, measure: Callable[..., RolloutResult] | None,
+             trace_keys: tuple[str, ...]) -> RolloutResult:
+    n = len(scenarios)
     env = wrap(base) if wrap is not None else base
     seeds = [int(s.get("seed", i)) for i, s in enumerate(scenarios)]
     options = [{k: v for k, v in s.items() if k != "seed"} for s in scenarios]
@@ -116,14 +134,21 @@ def rollout(policy: Policy, scenarios: Sequence[dict[str, Any]], env_kwargs: dic
     return (measure or _measure)(base, scenarios, traces, final, length)
 
 
+def _core_arrays(env: Any, *paths: str) -> list[Any]:
+    """Attributes of the env's core by dotted path, of every sub-env (a sharded env's joined)."""
+    if isinstance(env, ShardedShiftVectorEnv):
+        return env.gather_core(*paths)
+    return [operator.attrgetter(path)(env.core) for path in paths]
+
+
 def _record(traces: dict[str, np.ndarray], info: dict[str, Any], step: int, mask: np.ndarray,
             keys: tuple[str, ...]) -> None:
     for k in keys:
         traces[k][mask, step] = np.asarray(info[k], dtype=float)[mask]
 
 
-def _measure(env: DDCTShiftVectorEnv, scenarios: list[dict[str, Any]], traces: dict[str, np.ndarray],
-             final: dict[str, np.ndarray], length: np.ndarray) -> RolloutResult:
+def _measure(env: DDCTShiftVectorEnv | ShardedShiftVectorEnv, scenarios: list[dict[str, Any]],
+             traces: dict[str, np.ndarray], final: dict[str, np.ndarray], length: np.ndarray) -> RolloutResult:
     n = len(scenarios)
     steps = traces["time"].shape[1]
     valid = np.arange(steps)[None, :] <= length[:, None]
@@ -131,20 +156,20 @@ def _measure(env: DDCTShiftVectorEnv, scenarios: list[dict[str, Any]], traces: d
     t_out = np.where(valid, traces["T_out"], np.nan)
     hole = metrics.torque_hole(t_out, t_out[:, 0], t_out[np.arange(n), length])
     vdv = metrics.vibration_dose_value(accel, accel[:, 0], CONTROL_DT)
-    core = env.core
     # Autoreset restarted every sub-env with its own scenario, so the gear pair is the same.
-    ratios = core.driveline.ratios
-    old_is_cl1 = core.old_clutch == 1
+    ratios, old_clutch, pedal, engine = _core_arrays(env, "driveline.ratios", "old_clutch", "pedal",
+                                                     "driveline.engine")
+    old_is_cl1 = old_clutch == 1
     ratio_old = np.where(old_is_cl1, ratios[:, 0], ratios[:, 1])
     ratio_new = np.where(old_is_cl1, ratios[:, 1], ratios[:, 0])
     omega_w0 = traces["omega_w"][:, 0]
     delta = metrics.shift_speed_change(ratio_old, ratio_new, omega_w0)
-    p = core.params
+    p = env.params
     work = final["friction_work"]
     success = final["success"].astype(bool)
     duration = np.where(success, final["shift_duration"], 2.0)
     peak = final["peak_jerk"]
-    omega_e, engine = final["omega_e"], core.driveline.engine
+    omega_e = final["omega_e"]
     failure = np.select([success, omega_e < engine.stall_speed, omega_e > engine.overrev_speed],
                         ["", "stall", "overrev"], "timeout").tolist()
     m = {
@@ -158,7 +183,7 @@ def _measure(env: DDCTShiftVectorEnv, scenarios: list[dict[str, Any]], traces: d
         "torque_hole": hole,
         "vdv": vdv,
     }
-    kinds = list(zip(core.pedal.tolist(), (ratio_new < ratio_old).tolist(), strict=True))
+    kinds = list(zip(pedal.tolist(), (ratio_new < ratio_old).tolist(), strict=True))
     return RolloutResult(scenarios, m, {k: np.where(valid, v, np.nan) for k, v in traces.items()}, failure,
                          [shift_group(*k) for k in kinds], [banded_group(*k) for k in kinds])
 

@@ -205,3 +205,56 @@ def test_close_joins_every_worker():
     env.close()
     assert all(p.exitcode == 0 for p in procs)  # each left its loop on the close command
     env.close()  # closing twice is harmless
+
+
+def test_sb3_adapter_sees_the_same_steps():
+    from ddct_gym.sb3 import SB3VecEnv
+
+    adapters = [SB3VecEnv(gym.make_vec("DDCTShift-v0", num_envs=6, workers=k, max_episode_steps=40),
+                          final_info_keys=("success", "peak_jerk", "shift_duration")) for k in (1, 2)]
+    try:
+        for adapter in adapters:
+            adapter.seed(7)
+        assert_same(adapters[0].reset(), adapters[1].reset())
+        rng = np.random.default_rng(4)
+        for _ in range(100):
+            action = rng.uniform(-1, 1, size=(6, 3)).astype(np.float32)
+            out = [adapter.step(action) for adapter in adapters]
+            assert_same(out[0][:3], out[1][:3])
+            assert_same(out[0][3], out[1][3])  # the per-sub-env info dicts, terminal observations included
+    finally:
+        for adapter in adapters:
+            adapter.close()
+
+
+def test_rollout_metrics_are_identical_with_workers():
+    from baselines import PaperController
+    from ddct_gym import suites
+    from ddct_gym.rollout import rollout
+
+    scenarios = suites.load("standard")
+    one, sharded = (rollout(PaperController(), scenarios, workers=k) for k in (1, 3))
+    assert_same(one.metrics, sharded.metrics)
+    assert_same(one.traces, sharded.traces)
+    assert (one.failure, one.groups, one.bands) == (sharded.failure, sharded.groups, sharded.bands)
+
+
+def test_train_with_workers_trains_the_same_policy(tmp_path):
+    import json
+
+    import torch
+
+    import train
+
+    runs = []
+    for workers in (1, 2):
+        out = tmp_path / f"w{workers}"
+        train.main(["--algo", "ppo", "--total-timesteps", "256", "--n-envs", "4", "--eval-freq", "0",
+                    "--checkpoint-freq", "0", "--out", str(out), "--no-progress-bar", "--shifts", "1-2,2-1",
+                    "--torch-threads", "1", "--workers", str(workers)])
+        runs.append(out)
+    assert json.loads((runs[1] / "config.json").read_text())["args"]["workers"] == 2
+    weights = [torch.load(run / "policy.pth", weights_only=True) for run in runs]
+    flat = [{k: v for k, v in w.items() if isinstance(v, torch.Tensor)} for w in weights]
+    assert flat[0] and list(flat[0]) == list(flat[1])
+    assert all(torch.equal(flat[0][k], flat[1][k]) for k in flat[0])
