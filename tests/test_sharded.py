@@ -258,3 +258,18 @@ def test_train_with_workers_trains_the_same_policy(tmp_path):
     flat = [{k: v for k, v in w.items() if isinstance(v, torch.Tensor)} for w in weights]
     assert flat[0] and list(flat[0]) == list(flat[1])
     assert all(torch.equal(flat[0][k], flat[1][k]) for k in flat[0])
+
+
+def test_rllib_env_creator_with_workers_gives_the_same_samples():
+    from agents.integrations.rllib import make_env
+
+    envs = [make_env({"num_envs": 6, "action_mode": "shift", "randomize": True, "max_episode_steps": 30,
+                      **({"workers": 2} if k == 2 else {})}) for k in (1, 2)]
+    try:
+        assert_same(envs[0].reset(seed=9), envs[1].reset(seed=9))
+        rng = np.random.default_rng(5)
+        for _ in range(90):  # three episodes each: the pending resets of NextStepAutoreset go to the shards
+            action = rng.uniform(-1, 1, size=(6, 3)).astype(np.float32)
+            assert_same(envs[0].step(action), envs[1].step(action))
+    finally:
+        envs[1].close()

@@ -8,7 +8,8 @@ How RLlib gets the native vector env: ``gym_env_vectorize_mode="vector_entry_poi
 registers the env creator (``make_env`` here) under a gymnasium id of its own, with
 ``vector_entry_point=lambda num_envs: make_env({..., "num_envs": num_envs})``, and calls
 ``gym.make_vec(..., vectorization_mode="vector_entry_point")``: one ``DDCTShiftVectorEnv`` per
-env runner, with ``num_envs_per_env_runner`` sub-environments stepped as one batch. Two things
+env runner, with ``num_envs_per_env_runner`` sub-environments stepped as one batch (``--workers K``:
+in K processes, ``ddct_gym.sharded``, to the same samples; not part of the saved env arguments). Two things
 sit between it and RLlib, in ``NextStepAutoreset``:
 
 * RLlib's ``SingleAgentEnvRunner`` reads the env the ``NEXT_STEP`` way (a sub-env that ended
@@ -149,6 +150,9 @@ class Args:
     """remote env runners (Ray actors, 1 CPU each); 0: sample in the driver"""
     num_envs_per_env_runner: int = 64
     """sub-environments of each env runner's native vector env"""
+    workers: int = 1
+    """(vector_entry_point) processes that step each env runner's vector env in shards
+    (ddct_gym.sharded; the same samples); each runner then reserves this many CPUs"""
     vectorize: str = "vector_entry_point"
     """gym_env_vectorize_mode: vector_entry_point (the native vector env), or sync/async (gymnasium
     vectorizes single DDCTShiftEnv's), for comparison"""
@@ -180,6 +184,10 @@ def parse_args(argv: list[str] | None = None) -> Args:
     args, parser = parse(Args, argv, "python -m agents.integrations.rllib", __doc__)
     if args.vectorize not in ("vector_entry_point", "sync", "async"):
         parser.error(f"--vectorize must be vector_entry_point, sync or async, got {args.vectorize!r}")
+    if args.workers < 1 or args.workers > args.num_envs_per_env_runner:
+        parser.error(f"--workers must be in [1, --num-envs-per-env-runner], got {args.workers}")
+    if args.workers > 1 and args.vectorize != "vector_entry_point":
+        parser.error("--workers shards the native vector env: it needs --vectorize vector_entry_point")
     if args.env_config:
         try:
             if not isinstance(json.loads(args.env_config), dict):
@@ -213,10 +221,11 @@ def ppo_config(args: Args) -> Any:
     batch = runners * args.num_envs_per_env_runner * args.rollout_fragment_length
     return (
         PPOConfig()
-        .environment(env=ENV_ID, env_config=env_config_of(args))
+        .environment(env=ENV_ID, env_config={**env_config_of(args),
+                                             **({"workers": args.workers} if args.workers > 1 else {})})
         .env_runners(num_env_runners=args.num_env_runners, num_envs_per_env_runner=args.num_envs_per_env_runner,
                      gym_env_vectorize_mode=args.vectorize, rollout_fragment_length=args.rollout_fragment_length,
-                     num_cpus_per_env_runner=1)
+                     num_cpus_per_env_runner=args.workers)
         .training(train_batch_size_per_learner=batch, minibatch_size=min(args.minibatch_size, batch),
                   num_epochs=args.num_epochs, lr=args.lr, gamma=args.gamma, lambda_=args.lambda_,
                   clip_param=args.clip_param, entropy_coeff=args.entropy_coeff, vf_clip_param=args.vf_clip_param)
