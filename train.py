@@ -1,4 +1,4 @@
-"""Train a PPO, SAC or TQC shift policy on DDCTShift-v0 (native vector env, no subprocesses).
+"""Train a PPO, SAC or TQC shift policy on DDCTShift-v0 (native vector env; ``--workers K`` shards it).
 
     python train.py --algo ppo --total-timesteps 2000000 --out runs/ppo
     python train.py --agent plan --total-timesteps 300000 --out runs/plan

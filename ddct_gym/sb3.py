@@ -17,7 +17,8 @@ Why an adapter and not ``DummyVecEnv`` / ``SubprocVecEnv``: the DDCT physics is 
 ``VectorEnv.step`` advances all N shifts with a few array operations. SB3's own vector envs loop
 over N single environments in Python (or in N processes), which would throw that away. This
 adapter runs the batched env in the calling process (no subprocesses, no pickling) and only
-translates the calling convention.
+translates the calling convention; ``make_vec(..., workers=K)`` shards the env itself over K
+processes (``ddct_gym.sharded``), to the same results.
 
 Semantics (the contract the wrapped vector env must follow):
 

@@ -10,6 +10,7 @@ errors and warnings).
 from __future__ import annotations
 
 import operator
+import pickle
 import warnings
 from collections.abc import Sequence
 from typing import Any
@@ -133,4 +134,8 @@ def serve(conn: Any, env_class: type, num_envs: int, kwargs: dict[str, Any], buf
             except Exception as e:  # the parent raises it
                 status, payload = "error", e
         sent = [(str(w.message), w.category) for w in caught]
-        conn.send((status, payload, sent, getattr(env, "impossible_redraws", 0)))
+        try:
+            conn.send((status, payload, sent, getattr(env, "impossible_redraws", 0)))
+        except (pickle.PicklingError, TypeError, AttributeError) as e:  # an answer pickle cannot carry
+            conn.send(("error", RuntimeError(f"{command}: the answer cannot be sent to the parent ({e}): "
+                                             f"{payload!r}"), sent, getattr(env, "impossible_redraws", 0)))
