@@ -112,7 +112,13 @@ class ShardedShiftVectorEnv(VectorEnv):
         self._options: list[Mapping[str, Any] | None] = [None] * n
         self._redraws = [0] * workers
         self._others_now: list[dict[str, Any]] = [{} for _ in range(workers)]
-        for status, payload in self._answers(range(workers)):
+        try:
+            ready = self._answers(range(workers))
+        except RuntimeError as e:
+            raise RuntimeError(f"{e}: a worker that dies at its start is often a script that builds the env outside "
+                               "`if __name__ == \"__main__\":` (the spawn start method runs the script's top level "
+                               "again in every worker)") from None
+        for status, payload in ready:
             if status == "error":
                 self._terminate()
                 raise payload

@@ -86,7 +86,7 @@ def test_sharded_equals_one_process_with_options_seed_list_and_reset_mask(random
     scenarios = [{"shift": s, "pedal": p} for s, p in zip(("1-2", "3-2", "2-3", "6-5", "4-5", "2-1", "5-6"),
                                                            (0.3, 0.0, 0.8, 0.5, 0.2, 0.6, 1.0), strict=True)]
     scenarios[4] = None  # drawn
-    run_both(one, sharded, 150, seed=[5, 4, 7, 2, 9, 8, 1], options={"scenarios": scenarios}, action_seed=1)
+    run_both(one, sharded, 300, seed=[5, 4, 7, 2, 9, 8, 1], options={"scenarios": scenarios}, action_seed=1)
     # every sub-env's autoresets reuse its own scenario: sub-env 6 (worker 1) always shifts 5-6
     run_both(one, sharded, 0, seed=None, options={"reset_mask": [False, True, False, False, True, True, False]})
     run_both(one, sharded, 120, seed=3, options={"shift": "2-3"}, action_seed=2)
