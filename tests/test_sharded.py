@@ -239,6 +239,7 @@ def test_rollout_metrics_are_identical_with_workers():
     assert (one.failure, one.groups, one.bands) == (sharded.failure, sharded.groups, sharded.bands)
 
 
+@pytest.mark.slow  # two trainings
 def test_train_with_workers_trains_the_same_policy(tmp_path):
     import json
 
