@@ -274,3 +274,15 @@ def test_rllib_env_creator_with_workers_gives_the_same_samples():
             assert_same(envs[0].step(action), envs[1].step(action))
     finally:
         envs[1].close()
+
+
+@pytest.mark.parametrize("kwargs", [{"thermal": True, "clutch_temperature_range": (40.0, 160.0)},
+                                    {"shield": True, "randomize": "wide"},
+                                    {"obs_noise": 0.01, "obs_delay": True, "action_mode": "delta"}])
+def test_sharded_equals_one_process_with_thermal_shield_and_noise(kwargs):
+    one = DDCTShiftVectorEnv(5, max_episode_steps=50, **kwargs)
+    sharded = ShardedShiftVectorEnv(5, 2, max_episode_steps=50, **kwargs)
+    try:
+        assert run_both(one, sharded, 120, seed=21) > 5
+    finally:
+        sharded.close()
