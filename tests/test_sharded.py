@@ -286,3 +286,15 @@ def test_sharded_equals_one_process_with_thermal_shield_and_noise(kwargs):
         assert run_both(one, sharded, 120, seed=21) > 5
     finally:
         sharded.close()
+
+
+def test_render_draws_sub_env_zero_as_the_one_process_env_does():
+    one = DDCTShiftVectorEnv(3, render_mode="rgb_array")
+    sharded = ShardedShiftVectorEnv(3, 2, render_mode="rgb_array")
+    try:
+        run_both(one, sharded, 30, seed=1)
+        frame = one.render()
+        assert frame.ndim == 3 and frame.size > 0
+        assert_same(frame, sharded.render())
+    finally:
+        sharded.close()
