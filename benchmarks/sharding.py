@@ -7,9 +7,10 @@
 actions, the bare defaults) under the paper controller for every K, the envs stepped in turns
 of ``--block`` steps in one run (the controller's own time not counted), and prints the rates
 over the first K's. ``--costs`` measures what a step of K shards adds to a shard's own step:
-the per-shard step time at N/K, the parent's copy cost per MB and the bytes it copies per
-step, and the step barrier (a command to every worker and their answers); from them it
-estimates the rate up to 16 workers, one core each.
+the per-shard step time at N/K (CPU seconds of one process, what the step takes with a core
+of its own), the parent's copy cost per MB and the bytes it copies per step, and the step
+barrier (a command to every worker and their answers); from them it estimates the rate up
+to 16 workers, one core each.
 """
 
 from __future__ import annotations
@@ -64,7 +65,9 @@ def costs(sizes: list[int], steps: int, repeats: int, block: int) -> None:
     per_mb = copy_seconds_per_mb()
     for n in sizes:
         shards = [n // k for k in ESTIMATED_WORKERS]
-        rates = in_turns({m: (lambda m=m: make_vector_env(m, 1)) for m in shards}, steps, repeats, block)
+        # CPU seconds: what a shard's step takes with a core of its own, also on a loaded machine
+        rates = in_turns({m: (lambda m=m: make_vector_env(m, 1)) for m in shards}, steps, repeats, block,
+                         time.process_time)
         shard_step = {m: m / rates[m] for m in shards}
         env = ShardedShiftVectorEnv(n, 2)
         barrier, moved = barrier_seconds(env), step_bytes(env)
@@ -72,10 +75,10 @@ def costs(sizes: list[int], steps: int, repeats: int, block: int) -> None:
         copy = per_mb * moved / 2**20
         print(f"N={n}: copy {per_mb * 1e6:.0f} us/MB x {moved / 2**20:.2f} MB/step = {copy * 1e6:.0f} us; "
               f"barrier {barrier * 1e6:.0f} us at 2 workers")
-        print(f"  {'workers':>7} {'shard N':>8} {'shard us':>9} {'step us':>8} {'env-steps/s':>12} {'x 1':>6}")
+        print(f"  {'workers':>7} {'shard N':>8} {'shard CPU us':>12} {'step us':>8} {'env-steps/s':>12} {'x 1':>6}")
         for k, m in zip(ESTIMATED_WORKERS, shards, strict=True):
             # the parent's copies are serial, each worker writes its share; the parent's pipe
             # traffic grows with the workers it waits on
             total = shard_step[m] + (0.0 if k == 1 else copy + copy / k + barrier * k / 2)
-            print(f"  {k:>7} {m:>8} {shard_step[m] * 1e6:>9.0f} {total * 1e6:>8.0f} {n / total:>12,.0f} "
+            print(f"  {k:>7} {m:>8} {shard_step[m] * 1e6:>12.0f} {total * 1e6:>8.0f} {n / total:>12,.0f} "
                   f"{shard_step[n] / total:>6.2f}")

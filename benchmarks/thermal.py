@@ -76,17 +76,18 @@ def calibration() -> None:
           "constants " + " ".join(f"{x:.3g}" for x in p.time_constants()) + " s")
 
 
-def _step_seconds(env: object, controller: PaperController, obs: np.ndarray, steps: int) -> tuple[float, np.ndarray]:
-    """Seconds of ``steps`` env steps (the controller not counted) and the last observation;
-    the single env is reset where its episode ends."""
+def _step_seconds(env: object, controller: PaperController, obs: np.ndarray, steps: int,
+                  clock: Callable[[], float] = time.perf_counter) -> tuple[float, np.ndarray]:
+    """Seconds of ``steps`` env steps by ``clock`` (the controller not counted) and the last
+    observation; the single env is reset where its episode ends."""
     total = 0.0
     for _ in range(steps):
         action = controller.predict(obs if obs.ndim == 2 else obs[None])[0]
         if obs.ndim == 1:
             action = action[0]
-        start = time.perf_counter()
+        start = clock()
         result = env.step(action)
-        total += time.perf_counter() - start
+        total += clock() - start
         obs = result[0]
         if obs.ndim == 1 and (result[2] or result[3]):
             obs = env.reset()[0]
@@ -94,9 +95,11 @@ def _step_seconds(env: object, controller: PaperController, obs: np.ndarray, ste
     return total, obs
 
 
-def in_turns(makes: dict[Any, Callable[[], Any]], steps: int, repeats: int, block: int = 50) -> dict[Any, float]:
+def in_turns(makes: dict[Any, Callable[[], Any]], steps: int, repeats: int, block: int = 50,
+             clock: Callable[[], float] = time.perf_counter) -> dict[Any, float]:
     """Steps per second of each env ``makes`` builds, the envs stepped in turns of ``block``
-    steps (the fastest of ``repeats`` rounds); the envs are closed at the end."""
+    steps (the fastest of ``repeats`` rounds; seconds by ``clock``, e.g. ``time.process_time``
+    for the CPU time of this process); the envs are closed at the end."""
     envs, obs, controllers, seconds = {}, {}, {}, {key: [] for key in makes}
     for key, make in makes.items():
         envs[key] = make()
@@ -106,7 +109,7 @@ def in_turns(makes: dict[Any, Callable[[], Any]], steps: int, repeats: int, bloc
         total = dict.fromkeys(makes, 0.0)
         for _ in range(max(steps // block, 1)):
             for key in makes:
-                dt, obs[key] = _step_seconds(envs[key], controllers[key], obs[key], block)
+                dt, obs[key] = _step_seconds(envs[key], controllers[key], obs[key], block, clock)
                 total[key] += dt
         for key in makes:
             seconds[key].append(total[key])
