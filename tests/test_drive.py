@@ -215,3 +215,15 @@ def test_the_shield_guards_every_window_and_counts_what_it_changed() -> None:
         assert not terminated.any()
     assert acted > 0 and reasons & 1  # the tie-up bound acted
     assert info["shield_delta"].dtype == float
+
+
+def test_the_drive_benchmarks_shards_give_each_car_the_cycle_of_the_whole_batch():
+    from benchmarks.drive_cycle import run, run_sharded
+
+    whole = run(5, "wltc_3b[0:150]", "default", 3)
+    sharded = run_sharded(5, "wltc_3b[0:150]", "default", 3, workers=2)  # cars 0-2 and 3-4
+    assert whole["windows"] > 5 and sharded["windows"] == whole["windows"]
+    assert sharded["per_car"] == whole["per_car"]
+    assert len({car["cycle_friction_work"] for car in whole["per_car"]}) == 5  # five different cars
+    with pytest.raises(ValueError, match="workers"):
+        run_sharded(2, "wltc_3b[0:150]", "default", 3, workers=3)
