@@ -470,11 +470,18 @@ def written_out(distribution: ScenarioDistribution, rng: np.random.Generator, no
     the pedal, the speed (km/h, rounded to 1e-6) and the car (``randomized_options``)."""
     pedal = round(distribution._pedal(float(rng.random())), 6)
     u_speed = float(rng.random()) if distribution.speed_spread > 0.0 else None
-    out: dict[str, Any] = {"shift": shift, "speed_kmh": round(distribution.speed_kmh(shift, pedal, u_speed), 6),
-                           "pedal": pedal}
-    if distribution.randomization is not None:
-        out.update(randomized_options(distribution.randomization, rng, nominal))
-    temperatures = draw_temperatures(distribution.clutch_temperature_range, rng)
+    return {"shift": shift, "speed_kmh": round(distribution.speed_kmh(shift, pedal, u_speed), 6), "pedal": pedal,
+            **written_car(distribution.randomization, distribution.clutch_temperature_range, rng, nominal)}
+
+
+def written_car(randomization: Randomization | None, clutch_temperature_range: tuple[float, float] | None,
+                rng: np.random.Generator, nominal: DDCTParams) -> dict[str, Any]:
+    """A drawn car and start temperatures written out as reset options for fixed suites: the
+    car of ``randomization`` (``randomized_options``; none without it), then each clutch's start
+    temperature uniform in the checked ``clutch_temperature_range`` (C, rounded to 1e-3; none
+    without it)."""
+    out = randomized_options(randomization, rng, nominal) if randomization is not None else {}
+    temperatures = draw_temperatures(clutch_temperature_range, rng)
     if temperatures is not None:
         out["clutch_temperature"] = [round(t, 3) for t in temperatures]
     return out

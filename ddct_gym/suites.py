@@ -58,11 +58,11 @@ from ddct_gym.scenarios import (
     SHIFTS,
     Randomization,
     ScenarioDistribution,
-    draw_temperatures,
     parse_shift,
     randomized_options,
     scenario_dicts,
     temperature_range,
+    written_car,
     written_out,
 )
 
@@ -171,16 +171,11 @@ def drawn_launches(generator_seed: int, count: int, seed_base: int, randomizatio
     from ddct_gym.launch_scenarios import LaunchDistribution
 
     distribution, nominal, rng = LaunchDistribution(), DDCTParams(), np.random.default_rng(generator_seed)
-    out = []
+    bounds, out = temperature_range(clutch_temperature_range), []
     for i in range(count):
         x = distribution.draw(rng, nominal)
-        launch: dict[str, Any] = {"pedal": round(x.pedal, 6), "grade": round(x.grade, 6)}
-        if randomization is not None:
-            launch.update(randomized_options(randomization, rng, nominal))
-        temperatures = draw_temperatures(temperature_range(clutch_temperature_range), rng)
-        if temperatures is not None:
-            launch["clutch_temperature"] = [round(t, 3) for t in temperatures]
-        out.append({**launch, "seed": seed_base + i})
+        out.append({"pedal": round(x.pedal, 6), "grade": round(x.grade, 6),
+                    **written_car(randomization, bounds, rng, nominal), "seed": seed_base + i})
     return out
 
 
