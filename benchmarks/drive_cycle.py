@@ -112,8 +112,8 @@ def main() -> None:
         except ValueError as e:
             parser.error(str(e))
     # the split is in seconds of the shards' processes: with workers, it adds up to more than the wall time
-    rest = (r["cpu_s"] if args.workers > 1 else r["total_s"]) - r["windows_s"] - r["cruise_s"] - r["policy_s"]
     whole = r["cpu_s"] if args.workers > 1 else r["total_s"]
+    rest = whole - r["windows_s"] - r["cruise_s"] - r["policy_s"]
     print(f"{args.cycle}, {args.cars} cars (randomize {args.randomize}, {args.workers} worker"
           f"{'s' if args.workers > 1 else ''}): {r['total_s']:.1f} s wall "
           f"({r['cpu_s']:.1f} s of CPU), {r['vector_steps']} vector steps ({r['launch_steps']} with a car in a launch "
