@@ -537,13 +537,10 @@ def _checked_weights(weights: Any, path: Path, what: str) -> dict[str, float]:
     return run_folder.plain_data(weights, f"{path}: {what}")
 
 
-def _check_workers(args: Args, env_id: str, spec: AgentSpec, n_envs: int) -> None:
+def _check_workers(args: Args, env_id: str, n_envs: int) -> None:
     """``ValueError`` naming ``--workers`` where the sharded training env cannot run the run."""
     if env_id != SHIFT_ENV:
         raise ValueError(f"--workers {args.workers}: the sharded vector env runs {SHIFT_ENV} only, not {env_id}")
-    if spec.shift_steps:
-        raise ValueError(f"--workers {args.workers}: the {spec.kind} agent steps the one-process env's core; "
-                         "use --workers 1")
     if args.replay_hard:
         raise ValueError(f"--workers {args.workers}: --replay-hard draws from the whole batch's pool of hard shifts; "
                          "use --workers 1")
@@ -634,7 +631,7 @@ class RunConfig:
         if preset.get("clutch_temperature_range") is not None:  # likewise: only where a preset draws them
             env_kwargs["clutch_temperature_range"] = preset["clutch_temperature_range"]
         if args.workers > 1:
-            _check_workers(args, env_id, spec, n_envs)
+            _check_workers(args, env_id, n_envs)
         if args.start_stage and not curriculum:
             raise ValueError(f"--start-stage: {hyperparams_path(args)} has no curriculum")
         if env_id == LAUNCH_ENV:

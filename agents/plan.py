@@ -113,7 +113,7 @@ class PlanBanditVectorEnv(gym.vector.VectorEnv):
         # Every autoreset within the step starts a discarded shift: the nominal car makes it
         # cheap (its matrices are cached), and the wanted shifts are reset from their seeds.
         n, native = self.num_envs, self.env.unwrapped
-        randomization = native.core.distribution.randomization
+        randomization = native.distribution.randomization
         native.set_distribution(randomize=False)
         total, done = np.zeros(n), np.zeros(n, dtype=bool)
         final = {k: np.zeros(n) for k in FINAL_KEYS}

@@ -1481,6 +1481,11 @@ class DDCTShiftVectorEnv(VectorEnv):
 
         return render_rgb(self._trace)
 
+    @property
+    def distribution(self) -> ScenarioDistribution:
+        """The scenario distribution later (auto)resets draw from (``set_distribution`` changes it)."""
+        return self.core.distribution
+
     def initial_action(self) -> np.ndarray:
         """Actions (N, 3) that hold the states reached by the last reset of each sub-env."""
         return self.core.initial_action()

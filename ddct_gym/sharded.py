@@ -25,8 +25,9 @@ from __future__ import annotations
 import contextlib
 import itertools
 import multiprocessing as mp
+import os
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from multiprocessing.connection import wait
 from typing import Any, ClassVar
 
@@ -39,6 +40,23 @@ from ddct_gym.shard_worker import Field, block_bytes, block_views, numeric, serv
 
 TIMEOUT_S = 600.0  # a worker silent this long is taken as hung (a reset of 10^5 sub-envs takes seconds)
 START_METHOD = "spawn"
+# A worker's BLAS runs on one thread: the shards already take the cores, and an idle BLAS thread
+# waits for work by spinning on a core, which would take it from the other shards. Variables the
+# user set are kept.
+WORKER_THREADS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+@contextlib.contextmanager
+def _worker_environment() -> Iterator[None]:
+    """``os.environ`` with ``WORKER_THREADS`` where unset, for starting workers (a spawned
+    process reads its environment when its numpy loads)."""
+    added = [k for k in WORKER_THREADS if k not in os.environ]
+    os.environ.update({k: WORKER_THREADS[k] for k in added})
+    try:
+        yield
+    finally:
+        for k in added:
+            os.environ.pop(k, None)
 
 
 def shard_sizes(num_envs: int, workers: int) -> list[int]:
@@ -103,7 +121,8 @@ class ShardedShiftVectorEnv(VectorEnv):
             proc = ctx.Process(target=serve, name=f"ddct-shard-{k}", daemon=True,
                                args=(child, env_class, sizes[k], kwargs, buffer, fields, n, rows.start,
                                      self._numeric))
-            proc.start()
+            with _worker_environment():
+                proc.start()
             child.close()
             self._conns.append(parent)
             self._procs.append(proc)
@@ -271,6 +290,11 @@ class ShardedShiftVectorEnv(VectorEnv):
     def impossible_redraws(self) -> int:
         """Autoresets drawn again because the clutches could not start them, over all shards."""
         return sum(self._redraws)
+
+    @property
+    def distribution(self) -> Any:
+        """The scenario distribution later (auto)resets draw from, the same in every shard."""
+        return self._probe.distribution
 
     def initial_action(self) -> np.ndarray:
         """Actions (N, 3) that hold the states reached by the last reset of each sub-env."""

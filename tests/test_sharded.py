@@ -298,3 +298,24 @@ def test_render_draws_sub_env_zero_as_the_one_process_env_does():
         assert_same(frame, sharded.render())
     finally:
         sharded.close()
+
+
+def test_plan_bandit_over_shards_equals_the_one_process_bandit():
+    from agents.plan import PlanBanditVectorEnv
+    from agents.plan_residual import PlanSpace
+
+    space = PlanSpace((0.3, 2.0), release_max=0.15)
+    envs = [gym.make_vec("DDCTShift-v0", num_envs=5, randomize=True, **({"workers": 2} if k == 2 else {}))
+            for k in (1, 2)]
+    bandits = [PlanBanditVectorEnv(env, space) for env in envs]
+    try:
+        assert_same(bandits[0].reset(seed=4), bandits[1].reset(seed=4))
+        rng = np.random.default_rng(2)
+        for _ in range(3):  # every bandit step runs each sub-env's shift to its end, then starts the next
+            plan = rng.uniform(-1, 1, size=(5, space.n_actions)).astype(np.float32)
+            out = bandits[0].step(plan)
+            assert_same(out, bandits[1].step(plan))
+            assert out[2].all()
+        assert envs[1].distribution.randomization == envs[0].distribution.randomization is not None
+    finally:
+        envs[1].close()
