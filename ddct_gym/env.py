@@ -1172,11 +1172,10 @@ class ShiftCore:
                 scaled[np.ix_(on, ob.MEASURED)] += std[on, None] * _normals(rngs, on.tolist())
         if self.obs_delay:
             self._prev_obs[idx] = self._obs[idx]
-        np.maximum(scaled, self._obs_low, out=scaled)
         if isinstance(idx, slice):
-            np.minimum(scaled, self._obs_high, out=self._obs[idx])
+            clip(scaled, self._obs_low, self._obs_high, out=self._obs[idx])
         else:
-            self._obs[idx] = np.minimum(scaled, self._obs_high, out=scaled)
+            self._obs[idx] = clip(scaled, self._obs_low, self._obs_high, out=scaled)
 
     def observation(self) -> np.ndarray:
         """The observations (N, 18) of the last step (or the delayed ones), a copy."""

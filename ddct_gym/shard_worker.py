@@ -19,6 +19,7 @@ import numpy as np
 
 Field = tuple[str, str, tuple[int, ...]]  # name, NumPy dtype string, shape of one sub-env's entry
 ALIGN_BYTES = 64  # each array starts on its own cache line
+_FINAL_KEYS = ("final_obs", "final_info")
 
 
 def block_bytes(fields: Sequence[Field], n: int) -> int:
@@ -56,10 +57,11 @@ class Shard:
         self.info_keys = tuple(info_keys)  # the numeric info keys, in shared memory
 
     def _write_info(self, info: dict[str, Any], prefix: str) -> dict[str, Any]:
-        """Numeric entries to shared memory; the others (no ``_`` masks) are returned for the pipe."""
+        """Numeric entries to shared memory; the others (no ``_`` masks, and not the step's final
+        observations and info, which ``step`` sends apart, ended rows only) are returned for the pipe."""
         for key in self.info_keys:
             self.rows[prefix + key][:] = info[key]
-        return {k: v for k, v in info.items() if not k.startswith("_") and not numeric(v)}
+        return {k: v for k, v in info.items() if not k.startswith("_") and k not in _FINAL_KEYS and not numeric(v)}
 
     def reset(self, seed: Any, options: dict[str, Any]) -> dict[str, Any]:
         obs, info = self.env.reset(seed=seed, options=options)

@@ -319,3 +319,28 @@ def test_plan_bandit_over_shards_equals_the_one_process_bandit():
         assert envs[1].distribution.randomization == envs[0].distribution.randomization is not None
     finally:
         envs[1].close()
+
+
+def test_a_shard_sends_the_final_observations_and_info_once():
+    """On a step where sub-envs end, the pipe carries their final observations and info apart
+    (ended rows only), not also the whole batch's copies inside the step's other info."""
+    import multiprocessing as mp
+
+    from ddct_gym.shard_worker import Shard, block_bytes, block_views, numeric
+
+    env = DDCTShiftVectorEnv(4, max_episode_steps=3)
+    env.reset(seed=0)
+    template = env.core.info_arrays()
+    keys = [k for k, v in template.items() if not k.startswith("_") and numeric(v)]
+    fields = [("actions", "f8", (3,)), ("obs", "<f4", env.single_observation_space.shape), ("reward", "f8", ()),
+              ("terminated", "?", ()), ("truncated", "?", ()),
+              *((f"{p}:{k}", template[k].dtype.str, ()) for p in ("info", "final") for k in keys),
+              ("final:shift_duration", "f8", ())]
+    views = block_views(mp.RawArray("b", block_bytes(fields, 4)), fields, 4)
+    shard = Shard(env, views, slice(0, 4), keys)
+    views["actions"][:] = env.initial_action()
+    finals = [shard.step() for _ in range(3)]
+    others, final = finals[-1]
+    assert final is not None and final[0].tolist() == [0, 1, 2, 3]  # every sub-env truncated at step 3
+    assert set(others) == {"shift"}
+    assert all(set(o) == {"shift"} for o, _ in finals)
