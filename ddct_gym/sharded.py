@@ -151,6 +151,11 @@ class ShardedShiftVectorEnv(VectorEnv):
         rows = self._slices[k]
         return f"worker {k} (pid {self._procs[k].pid}, sub-envs {rows.start}..{rows.stop - 1})"
 
+    def _died(self, k: int) -> RuntimeError:
+        """The error of worker ``k`` found dead, at a command or while answering one."""
+        self._procs[k].join(1.0)
+        return self._fail(f"{self._worker(k)} died (exit code {self._procs[k].exitcode}); the sharded env is closed")
+
     def _send(self, workers: Sequence[int], command: str, args: Sequence[Any]) -> None:
         if self.closed:
             raise RuntimeError("the sharded env is closed (close() was called, or a worker failed)")
@@ -158,7 +163,7 @@ class ShardedShiftVectorEnv(VectorEnv):
             try:
                 self._conns[k].send((command, a))
             except (BrokenPipeError, ConnectionError, OSError):
-                raise self._fail(f"{self._worker(k)} is gone (exit code {self._procs[k].exitcode})") from None
+                raise self._died(k) from None
 
     def _answers(self, workers: Sequence[int]) -> list[tuple[str, Any]]:
         """Each worker's ``(status, payload)``, waiting on the pipes and the processes: a worker
@@ -177,9 +182,7 @@ class ShardedShiftVectorEnv(VectorEnv):
                 except (EOFError, ConnectionError, OSError):
                     pass
                 if answer is None:
-                    self._procs[k].join(1.0)
-                    raise self._fail(f"{self._worker(k)} died (exit code {self._procs[k].exitcode}); the sharded "
-                                     "env is closed")
+                    raise self._died(k)
                 pending.remove(k)
                 status, payload, caught, self._redraws[k] = answer
                 out[k] = (status, payload)

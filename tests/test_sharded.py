@@ -182,11 +182,16 @@ def test_step_before_reset_names_the_sub_envs_without_an_episode():
         env.close()
 
 
-def test_a_killed_worker_raises_within_seconds_and_close_leaves_no_child():
+@pytest.mark.parametrize("reaped", [False, True], ids=["while-answering", "at-the-command"])
+def test_a_killed_worker_raises_within_seconds_and_close_leaves_no_child(reaped):
+    """A worker killed before the step is found dead at the step's command (its pipe is broken) or
+    while the parent waits for its answer; either way the same error names it."""
     env = ShardedShiftVectorEnv(4, 2)
     env.reset(seed=0)
     procs = list(env._procs)
     os.kill(procs[1].pid, signal.SIGKILL)
+    if reaped:
+        procs[1].join(5.0)
     start = time.monotonic()
     with pytest.raises(RuntimeError, match=r"worker 1 \(pid \d+, sub-envs 2\.\.3\) died"):
         env.step(np.zeros((4, 3)))
