@@ -98,13 +98,34 @@ class Shard:
         return self.env.core._started.copy()
 
 
+def answer(shard: Shard, command: str, args: Any) -> tuple[str, Any, list[tuple[str, type]], int]:
+    """Run ``command`` on ``shard``: ``(status, payload, warnings, impossible_redraws)``, an
+    exception answered with status ``"error"`` (the parent raises it)."""
+    env = shard.env
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            if command == "step":
+                payload: Any = shard.step()
+            elif command == "reset":
+                payload = shard.reset(*args)
+            elif command == "started":
+                payload = shard.started()
+            elif command == "gather":
+                payload = shard.gather(args)
+            else:  # a method of the env: (name, args, kwargs)
+                name, call_args, call_kwargs = args
+                payload = getattr(env, name)(*call_args, **call_kwargs)
+            status = "ok"
+        except Exception as e:  # the parent raises it
+            status, payload = "error", e
+    return status, payload, [(str(w.message), w.category) for w in caught], getattr(env, "impossible_redraws", 0)
+
+
 def serve(conn: Any, env_class: type, num_envs: int, kwargs: dict[str, Any], buffer: Any,
           fields: Sequence[Field], total_envs: int, first: int, info_keys: Sequence[str]) -> None:
-    """A worker process's loop: build the shard's env, then answer commands until ``close``.
-
-    Each answer is ``(status, payload, warnings, impossible_redraws)``; an exception is
-    answered with status ``"error"`` and re-raised by the parent.
-    """
+    """A worker process's loop: build the shard's env, then answer commands (``answer``) until
+    ``close``."""
     try:
         env = env_class(num_envs=num_envs, **kwargs)
         shard = Shard(env, block_views(buffer, fields, total_envs), slice(first, first + num_envs), info_keys)
@@ -114,30 +135,16 @@ def serve(conn: Any, env_class: type, num_envs: int, kwargs: dict[str, Any], buf
     conn.send(("ok", None, [], 0))
     while True:
         command, args = conn.recv()
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            try:
-                if command == "close":
-                    env.close()
-                    conn.send(("ok", None, [], 0))
-                    return
-                if command == "step":
-                    payload: Any = shard.step()
-                elif command == "reset":
-                    payload = shard.reset(*args)
-                elif command == "started":
-                    payload = shard.started()
-                elif command == "gather":
-                    payload = shard.gather(args)
-                else:  # a method of the env: (name, args, kwargs)
-                    name, call_args, call_kwargs = args
-                    payload = getattr(env, name)(*call_args, **call_kwargs)
-                status = "ok"
-            except Exception as e:  # the parent raises it
-                status, payload = "error", e
-        sent = [(str(w.message), w.category) for w in caught]
+        closing = command == "close"
+        status, payload, sent, redraws = answer(shard, "call", ("close", (), {})) if closing else \
+            answer(shard, command, args)
+        if closing:
+            conn.send((status, None if status == "ok" else payload, sent, redraws))
+            if status == "ok":
+                return
+            continue
         try:
-            conn.send((status, payload, sent, getattr(env, "impossible_redraws", 0)))
+            conn.send((status, payload, sent, redraws))
         except (pickle.PicklingError, TypeError, AttributeError) as e:  # an answer pickle cannot carry
             conn.send(("error", RuntimeError(f"{command}: the answer cannot be sent to the parent ({e}): "
-                                             f"{payload!r}"), sent, getattr(env, "impossible_redraws", 0)))
+                                             f"{payload!r}"), sent, redraws))

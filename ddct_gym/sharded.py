@@ -1,11 +1,14 @@
-"""A sharded native vector env: N sub-envs over K worker processes, stepped in parallel.
+"""A sharded native vector env: N sub-envs in K shards, stepped in parallel on K cores.
 
 ``gymnasium.make_vec("DDCTShift-v0", num_envs=N, workers=K)`` splits the N sub-envs into K
 shards (N // K each, one more for each of the first N % K) and runs each shard as a native
-``DDCTShiftVectorEnv`` in a worker process. Actions, observations, rewards, terminations,
-truncations and every numeric info entry pass through shared memory (``RawArray``); a pipe
-per worker carries the commands and the rest of the info (shift names, final observations).
-``workers=1`` (the default) builds the one-process env itself.
+``DDCTShiftVectorEnv``: shard 0 in the calling process, the others in K - 1 worker processes.
+The caller sends a command to the workers, runs it on its own shard meanwhile, then waits for
+their answers: one process per core, and no idle parent whose wake-ups of its workers stall it.
+Actions, observations, rewards, terminations, truncations and every numeric info entry pass
+through shared memory (``RawArray``); a pipe per worker carries the commands and the rest of
+the info (shift names, final observations). ``workers=1`` (the default) builds the
+one-process env itself.
 
 A vehicle's result does not depend on the batch it is stepped in, so the sharded env equals
 the one-process env to the bit: sub-env i keeps its seed (``seed + i``) and its reset options,
@@ -36,7 +39,8 @@ from gymnasium.vector import VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ddct_gym.env import DDCTShiftVectorEnv, _integer, _seed_list, batch_action, per_env_options, reset_needed
-from ddct_gym.shard_worker import Field, block_bytes, block_views, numeric, serve
+from ddct_gym.shard_worker import Field, Shard, block_bytes, block_views, numeric, serve
+from ddct_gym.shard_worker import answer as shard_answer
 
 TIMEOUT_S = 600.0  # a worker silent this long is taken as hung (a reset of 10^5 sub-envs takes seconds)
 START_METHOD = "spawn"
@@ -115,8 +119,11 @@ class ShardedShiftVectorEnv(VectorEnv):
         sizes = shard_sizes(n, workers)
         starts = np.cumsum([0, *sizes]).tolist()
         self._slices = [slice(a, b) for a, b in itertools.pairwise(starts)]
-        self._conns, self._procs = [], []
+        self._pending: tuple[str, Any] | None = None
+        self._conns, self._procs = [None], [None]  # shard 0 runs in this process
         for k, rows in enumerate(self._slices):
+            if k == 0:
+                continue
             parent, child = ctx.Pipe()
             proc = ctx.Process(target=serve, name=f"ddct-shard-{k}", daemon=True,
                                args=(child, env_class, sizes[k], kwargs, buffer, fields, n, rows.start,
@@ -126,13 +133,21 @@ class ShardedShiftVectorEnv(VectorEnv):
             child.close()
             self._conns.append(parent)
             self._procs.append(proc)
+        try:
+            # Shard 0 runs in this process, between the command to the workers and their answers:
+            # one process per core, and one wake-up fewer per step (a woken worker can stall its waker).
+            self._local = Shard(env_class(num_envs=sizes[0], **kwargs), self._arrays, self._slices[0],
+                                self._numeric)
+        except BaseException:
+            self._terminate()
+            raise
         self.closed = False
         self._started = np.zeros(n, dtype=bool)
         self._options: list[Mapping[str, Any] | None] = [None] * n
         self._redraws = [0] * workers
         self._others_now: list[dict[str, Any]] = [{} for _ in range(workers)]
         try:
-            ready = self._answers(range(workers))
+            ready = self._answers(range(1, workers))
         except RuntimeError as e:
             raise RuntimeError(f"{e}: a worker that dies at its start is often a script that builds the env outside "
                                "`if __name__ == \"__main__\":` (the spawn start method runs the script's top level "
@@ -157,9 +172,13 @@ class ShardedShiftVectorEnv(VectorEnv):
         return self._fail(f"{self._worker(k)} died (exit code {self._procs[k].exitcode}); the sharded env is closed")
 
     def _send(self, workers: Sequence[int], command: str, args: Sequence[Any]) -> None:
+        """``command`` to ``workers``; shard 0's (this process's) runs in ``_answers``."""
         if self.closed:
             raise RuntimeError("the sharded env is closed (close() was called, or a worker failed)")
         for k, a in zip(workers, args, strict=True):
+            if k == 0:
+                self._pending = (command, a)
+                continue
             try:
                 self._conns[k].send((command, a))
             except (BrokenPipeError, ConnectionError, OSError):
@@ -168,7 +187,14 @@ class ShardedShiftVectorEnv(VectorEnv):
     def _answers(self, workers: Sequence[int]) -> list[tuple[str, Any]]:
         """Each worker's ``(status, payload)``, waiting on the pipes and the processes: a worker
         that exits or is silent for ``timeout_s`` raises ``RuntimeError``; warnings are re-issued."""
-        pending, out = list(workers), {}
+        pending, out = [k for k in workers if k != 0], {}
+        if 0 in workers:
+            command, args = self._pending
+            self._pending = None
+            status, payload, caught, self._redraws[0] = shard_answer(self._local, command, args)
+            out[0] = (status, payload)
+            for message, category in caught:
+                warnings.warn(message, category, stacklevel=4)
         while pending:
             ready = set(wait([*(self._conns[k] for k in pending), *(self._procs[k].sentinel for k in pending)],
                              self.timeout_s))
@@ -335,20 +361,24 @@ class ShardedShiftVectorEnv(VectorEnv):
     # ------------------------------------------------------------------ close
     def _terminate(self) -> None:
         self.closed = True
-        for proc in self._procs:
+        procs = self._procs[1:]
+        for proc in procs:
             if proc.is_alive():
                 proc.terminate()
-        for proc in self._procs:
+        for proc in procs:
             proc.join(5.0)
             if proc.is_alive():
                 proc.kill()
                 proc.join()
-        for conn in self._conns:
+        for conn in self._conns[1:]:
             conn.close()
 
     def close_extras(self, **kwargs: Any) -> None:
         """Ask every worker to close its env and exit, then join them (terminating any that hang)."""
+        self._local.env.close()
         for k, conn in enumerate(self._conns):
+            if k == 0:
+                continue
             try:
                 conn.send(("close", None))
             except (BrokenPipeError, ConnectionError, OSError):

@@ -188,10 +188,10 @@ def test_a_killed_worker_raises_within_seconds_and_close_leaves_no_child(reaped)
     while the parent waits for its answer; either way the same error names it."""
     env = ShardedShiftVectorEnv(4, 2)
     env.reset(seed=0)
-    procs = list(env._procs)
-    os.kill(procs[1].pid, signal.SIGKILL)
+    procs = env._procs[1:]  # the worker processes (shard 0 runs in this one)
+    os.kill(procs[0].pid, signal.SIGKILL)
     if reaped:
-        procs[1].join(5.0)
+        procs[0].join(5.0)
     start = time.monotonic()
     with pytest.raises(RuntimeError, match=r"worker 1 \(pid \d+, sub-envs 2\.\.3\) died"):
         env.step(np.zeros((4, 3)))
@@ -205,8 +205,8 @@ def test_a_killed_worker_raises_within_seconds_and_close_leaves_no_child(reaped)
 def test_close_joins_every_worker():
     env = gym.make_vec("DDCTShift-v0", num_envs=4, workers=2)
     env.reset(seed=0)
-    procs = list(env.unwrapped._procs)
-    assert all(p.is_alive() for p in procs)
+    procs = env.unwrapped._procs[1:]
+    assert procs and all(p.is_alive() for p in procs)
     env.close()
     assert all(p.exitcode == 0 for p in procs)  # each left its loop on the close command
     env.close()  # closing twice is harmless
