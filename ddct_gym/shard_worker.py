@@ -135,14 +135,13 @@ def serve(conn: Any, env_class: type, num_envs: int, kwargs: dict[str, Any], buf
     conn.send(("ok", None, [], 0))
     while True:
         command, args = conn.recv()
-        closing = command == "close"
-        status, payload, sent, redraws = answer(shard, "call", ("close", (), {})) if closing else \
-            answer(shard, command, args)
-        if closing:
+        if command == "close":
+            status, payload, sent, redraws = answer(shard, "call", ("close", (), {}))
             conn.send((status, None if status == "ok" else payload, sent, redraws))
             if status == "ok":
                 return
             continue
+        status, payload, sent, redraws = answer(shard, command, args)
         try:
             conn.send((status, payload, sent, redraws))
         except (pickle.PicklingError, TypeError, AttributeError) as e:  # an answer pickle cannot carry
