@@ -26,6 +26,7 @@ from typing import Any
 from agents import folder as run_folder
 from agents.flags import flag, parse, parser_of, to_argv
 from agents.folder import CONFIG_FILE, AgentFormatError, check_clearable, check_out_folder, read_config, read_yaml
+from agents.frame_stack import FRAME_STACK_KEY, frame_stack_of
 from agents.kinds import KINDS, AgentSpec
 from agents.plan_residual import PlanSpace
 from agents.residual import THROTTLE_SHARE, Correction
@@ -431,6 +432,8 @@ def load_hyperparams(args: Args) -> dict[str, Any]:
         raise ValueError(f"{path}: normalize must be a dict with keys among {', '.join(_NORMALIZE_KEYS)}, "
                          f"got {normalize!r}")
     hp["normalize"] = run_folder.plain_data(normalize, f"{path}: normalize")
+    if FRAME_STACK_KEY in hp:
+        frame_stack_of(hp, str(path))
     if isinstance(hp.get("policy_kwargs"), str):  # rl-zoo3 writes them as Python expressions
         hp["policy_kwargs"] = parse_policy_kwargs(hp["policy_kwargs"], str(path))
     elif "policy_kwargs" in hp:
@@ -592,7 +595,7 @@ class RunConfig:
 
     def sb3_kwargs(self) -> dict[str, Any]:
         """The keyword arguments of SB3's algorithm class (beside the policy name and the env)."""
-        hp = {k: v for k, v in self.hyperparams.items() if k not in ("policy", "normalize", "n_envs")}
+        hp = {k: v for k, v in self.hyperparams.items() if k not in ("policy", "normalize", "n_envs", FRAME_STACK_KEY)}
         if "policy_kwargs" in hp:
             hp["policy_kwargs"] = policy_kwargs_for_sb3(hp["policy_kwargs"])
         return hp

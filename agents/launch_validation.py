@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.sb3_loading import SB3Policy
+from agents.sb3_loading import training_policy
 from agents.validation import VALIDATION_SEED_BASE
 from ddct_gym import suites
 from ddct_gym.launch_rollout import launch_rollout, summarize_launches
@@ -84,8 +84,7 @@ class LaunchValidation:
         return self._front
 
     def __call__(self, model: Any, vecnorm: Any) -> dict[str, float]:
-        obs_rms = vecnorm.obs_rms if vecnorm.norm_obs else None
-        policy = SB3Policy(model, obs_rms, vecnorm.clip_obs, vecnorm.epsilon)
+        policy = training_policy(model, vecnorm)
         metrics = summarize_launches(launch_rollout(policy, self.scenarios, self.env_kwargs))
         at = front_work(metrics["peak_jerk_mean"], *self.front())
         return {**metrics, "below_front": 1.0 - metrics["friction_work_mean"] / at}

@@ -28,6 +28,7 @@ import numpy as np
 
 from agents import folder as agent_folder
 from agents.folder import CONFIG_FILE, LEGACY_NORMALIZATION_FILE, NORMALIZATION_FILE, POLICY_FILE, AgentFormatError
+from agents.frame_stack import ObservationStack, frame_stack_of, stacked_space
 
 ALGOS = ("ppo", "sac", "tqc")
 # Policy classes a config may name, per algorithm ("MlpPolicy" is SB3's, or sb3-contrib's, for each).
@@ -42,13 +43,18 @@ ACTIVATIONS = ("ReLU", "Tanh", "ELU", "LeakyReLU", "GELU", "SiLU", "Sigmoid")
 
 class SB3Policy:
     """A trained SB3 model, or an SB3 policy (which acts through the same ``predict``), behind the
-    observation normalization it was trained with."""
+    observation normalization it was trained with and, with ``frame_stack`` k > 1, the stack of
+    its last k normalized observations (``agents.frame_stack``: ``predict`` then needs the
+    ``episode_start`` flags of each step)."""
 
-    def __init__(self, model: Any, obs_rms: Any | None = None, clip_obs: float = 10.0, epsilon: float = 1e-8) -> None:
+    def __init__(self, model: Any, obs_rms: Any | None = None, clip_obs: float = 10.0, epsilon: float = 1e-8,
+                 frame_stack: int = 1) -> None:
         self.model = model
         self.obs_rms = obs_rms
         self.clip_obs = clip_obs
         self.epsilon = epsilon
+        self.frame_stack = frame_stack
+        self._stack = ObservationStack(frame_stack) if frame_stack > 1 else None
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
@@ -56,8 +62,20 @@ class SB3Policy:
         if self.obs_rms is not None:
             obs = np.clip((obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon),
                           -self.clip_obs, self.clip_obs).astype(np.float32)
+        if self._stack is not None:
+            single = obs.ndim == 1
+            obs = self._stack.update(obs[None] if single else obs, episode_start)
+            obs = obs[0] if single else obs
         action, state = self.model.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
         return np.asarray(action, dtype=np.float32), state
+
+
+def training_policy(model: Any, vecnorm: Any) -> SB3Policy:
+    """The policy of a model in training, behind its ``VecNormalize`` (``vecnorm``), stacking as
+    many observations as the model sees in one of its inputs."""
+    frame_stack = model.observation_space.shape[0] // vecnorm.observation_space.shape[0]
+    return SB3Policy(model, vecnorm.obs_rms if vecnorm.norm_obs else None, vecnorm.clip_obs, vecnorm.epsilon,
+                     frame_stack=frame_stack)
 
 
 def acting_env_kwargs(config: dict[str, Any]) -> dict[str, Any]:
@@ -131,7 +149,8 @@ def agent_spaces(config: dict[str, Any]) -> tuple[Any, Any]:
     """(observation space, action space) of one sub-env as the agent acts in it: the env in the
     agent's action mode (``ddct_gym.env.observation_space(mode)``, ``ACTION_SPACE``), through its
     kind's wrapper. A plan agent's are those it trained with in ``PlanBanditVectorEnv``; a
-    DDCTLaunch-v0 agent's (``env_id``) those of the launch env, thermal network on."""
+    DDCTLaunch-v0 agent's (``env_id``) those of the launch env, thermal network on; with a
+    ``frame_stack`` of k, k stacked observations (``agents.frame_stack``)."""
     from ddct_gym.env import DDCTShiftVectorEnv
     from ddct_gym.launch import DDCTLaunchVectorEnv
 
@@ -140,7 +159,8 @@ def agent_spaces(config: dict[str, Any]) -> tuple[Any, Any]:
     wrap = agent_spec(config).wrapper()
     if wrap is not None:
         venv = wrap(venv)
-    return venv.single_observation_space, venv.single_action_space
+    k = frames(config, CONFIG_FILE)
+    return stacked_space(venv.single_observation_space, k), venv.single_action_space
 
 
 def build_policy(config: dict[str, Any], observation_space: Any, action_space: Any,
@@ -376,10 +396,24 @@ def _check_normalization(norm: Normalization | None, config: dict[str, Any], nor
     return norm
 
 
-def _policy_with(model: Any, norm: Normalization | None) -> SB3Policy:
+def _policy_with(model: Any, norm: Normalization | None, frame_stack: int) -> SB3Policy:
     if norm is not None and norm.norm_obs:
-        return SB3Policy(model, norm.obs_rms, norm.clip_obs, norm.epsilon)
-    return SB3Policy(model)
+        return SB3Policy(model, norm.obs_rms, norm.clip_obs, norm.epsilon, frame_stack=frame_stack)
+    return SB3Policy(model, frame_stack=frame_stack)
+
+
+def frames(config: dict[str, Any], source: str = CONFIG_FILE) -> int:
+    """The number of stacked observations an agent's config sets (``agents.frame_stack``)."""
+    try:
+        return frame_stack_of(config.get("hyperparams"), f"{source}: hyperparams")
+    except ValueError as e:
+        raise AgentFormatError(str(e)) from None
+
+
+def _one_observation(shape: tuple, config: dict[str, Any]) -> tuple:
+    """The shape of one observation of an agent that sees ``shape`` (its frames stacked)."""
+    k = frames(config, CONFIG_FILE)
+    return (shape[0] // k, *shape[1:])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -487,8 +521,9 @@ def load_model(weights: Path, norm_path: Path, config: dict[str, Any], folder: P
     policy = build_policy(config, observation_space, action_space, source)
     load_weights(policy, weights, config, source, state)
     norm = Normalization.read(norm_path) if norm_path.exists() else None
-    norm = _check_normalization(norm, config, norm_path, observation_space.shape, source)
-    return _policy_with(policy, norm), agent_spec(config).wrapper(), config
+    norm = _check_normalization(norm, config, norm_path, _one_observation(observation_space.shape, config), source)
+    return (_policy_with(policy, norm, frames(config, source)),
+            agent_spec(config).wrapper(), config)
 
 
 def _load_legacy(model_path: Path, norm_path: Path, config: dict[str, Any], folder: Path
@@ -499,8 +534,11 @@ def _load_legacy(model_path: Path, norm_path: Path, config: dict[str, Any], fold
                   "this runs any code they hold", UserWarning, stacklevel=3)
     model = algo_class(config["algo"]).load(model_path, device="cpu")
     norm = _read_pickled_normalization(norm_path)
-    norm = _check_normalization(norm, config, norm_path, model.observation_space.shape, str(folder / CONFIG_FILE))
-    return _policy_with(model, norm), agent_spec(config).wrapper(), config
+    source = str(folder / CONFIG_FILE)
+    norm = _check_normalization(norm, config, norm_path, _one_observation(model.observation_space.shape, config),
+                                source)
+    return _policy_with(model, norm, frames(config, source)), agent_spec(config).wrapper(), \
+        config
 
 
 def _read_pickled_normalization(path: Path) -> Normalization | None:

@@ -40,10 +40,12 @@ from agents.folder import (
     SaveFiles,
     clear_folder,
     read_config,
+    read_weights,
     restore_training_state,
     save_policy,
     save_training_state,
 )
+from agents.frame_stack import FRAME_STACK_KEY, frame_stack_of, widen
 from agents.launch_validation import LaunchValidation
 from agents.learning_curve import plot
 from agents.sb3_loading import (
@@ -140,11 +142,14 @@ def init_source(folder: Path, cfg: RunConfig) -> tuple[dict[str, Any], Normaliza
         pairs = (("agent kind", config["agent"], cfg.spec.kind), ("action_mode", mode, action_mode))
         differ = [f"{what} {theirs!r} (this run: {mine!r})" for what, theirs, mine in pairs if theirs != mine]
         if not differ:
+            k, theirs_k = frame_stack_of(cfg.hyperparams), frame_stack_of(config.get("hyperparams"), str(source))
             run = {"algo": cfg.algo, **cfg.spec.to_config(), "env_kwargs": {"action_mode": action_mode},
-                   "env_id": cfg.env_id}
+                   "env_id": cfg.env_id, "hyperparams": {FRAME_STACK_KEY: theirs_k if theirs_k == 1 else k}}
             theirs_space, mine_space = agent_spaces(config)[0], agent_spaces(run)[0]
             if theirs_space != mine_space:
                 differ.append(f"observations {theirs_space} (this run: {mine_space})")
+            elif theirs_k not in (1, k):
+                differ.append(f"{FRAME_STACK_KEY} {theirs_k} (this run: {k})")
         if differ:
             raise AgentFormatError(f"{source} holds an agent with {', '.join(differ)}: its observations or actions "
                                    "would mean other things here; start from an agent of the same algo, --agent and "
@@ -156,9 +161,18 @@ def init_source(folder: Path, cfg: RunConfig) -> tuple[dict[str, Any], Normaliza
 
 
 def init_weights(model: Any, vecnorm: Any, folder: Path, config: dict[str, Any], norm: Normalization | None) -> None:
-    """Start ``model`` from the policy weights and normalization statistics ``init_source`` checked."""
+    """Start ``model`` from the policy weights and normalization statistics ``init_source`` checked;
+    an agent without memory starts a run with a ``frame_stack`` acting on the current observation
+    (``agents.frame_stack.widen``)."""
     try:
-        load_weights(model.policy, folder / POLICY_FILE, config, str(folder / CONFIG_FILE))
+        path, source = folder / POLICY_FILE, str(folder / CONFIG_FILE)
+        k = model.observation_space.shape[0] // vecnorm.observation_space.shape[0]
+        if k > 1 and frame_stack_of(config.get("hyperparams"), source) == 1:
+            state = widen(read_weights(path), model.policy.state_dict(), k)
+            config = {**config, "hyperparams": {**(config.get("hyperparams") or {}), FRAME_STACK_KEY: k}}
+            load_weights(model.policy, path, config, source, state)
+        else:
+            load_weights(model.policy, path, config, source)
         if norm is not None:
             norm.apply_to(vecnorm)
     except (AgentFormatError, ValueError, KeyError, RuntimeError) as e:
@@ -204,7 +218,7 @@ def _curriculum(cfg: RunConfig) -> Any:
 
 def build_model(cfg: RunConfig) -> tuple[Any, Any, EnvTimer]:
     """(SB3 model, its VecNormalize, the env timer) of a run, from fresh weights."""
-    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+    from stable_baselines3.common.vec_env import VecFrameStack, VecMonitor, VecNormalize
 
     sharded = {"workers": cfg.args.workers} if cfg.args.workers > 1 else {}
     venv = gym.make_vec(cfg.env_id, num_envs=cfg.n_envs, **cfg.env_kwargs, **sharded)
@@ -213,8 +227,10 @@ def build_model(cfg: RunConfig) -> tuple[Any, Any, EnvTimer]:
     timer = EnvTimer(adapter)
     monitored = VecMonitor(timer, info_keywords=EPISODE_KEYS)
     vecnorm = VecNormalize(monitored, gamma=cfg.hyperparams.get("gamma", 0.99), **cfg.hyperparams["normalize"])
+    k = frame_stack_of(cfg.hyperparams)
+    acting = VecFrameStack(vecnorm, k) if k > 1 else vecnorm
     try:
-        model = algo_class(cfg.algo)(cfg.hyperparams["policy"], vecnorm, seed=cfg.seed, device="cpu", verbose=0,
+        model = algo_class(cfg.algo)(cfg.hyperparams["policy"], acting, seed=cfg.seed, device="cpu", verbose=0,
                                      **cfg.sb3_kwargs())
     except (TypeError, ValueError) as e:
         raise RunError(f"{cfg.hyperparams_file}: {cfg.algo.upper()} does not take these hyperparameters ({e})") \

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.sb3_loading import SB3Policy
+from agents.sb3_loading import training_policy
 from ddct_gym import suites
 from ddct_gym.env import WIDE, randomize_argument
 from ddct_gym.metrics import front_work
@@ -75,8 +75,7 @@ class Validation:
         comfort share above the controller's best setting's) and ``groups_behind`` (the kinds of
         shift, by pedal band too, where the controller at time_scale 1.0 keeps more shifts within
         the comfort bound)."""
-        obs_rms = vecnorm.obs_rms if vecnorm.norm_obs else None
-        policy = SB3Policy(model, obs_rms, vecnorm.clip_obs, vecnorm.epsilon)
+        policy = training_policy(model, vecnorm)
         result = rollout(policy, self.scenarios, self.env_kwargs, wrap=self.wrap)
         metrics = summarize(result)
         sweep = {x: summarize(r) for x, r in self.sweep().items()}

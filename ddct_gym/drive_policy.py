@@ -11,7 +11,10 @@ Both policies are asked for the whole batch at every step, so that a controller 
 per-sub-env state in its own rows: a sub-env in the other kind of window shows a policy the
 last observation of its own kind that sub-env had (its time unchanged, so no controller starts
 a new plan there), or, before it had any, another sub-env's current one; the actions for those
-rows are dropped. A policy whose kind no sub-env is in is not asked.
+rows are dropped. A policy whose kind no sub-env is in is not asked. A sub-env that enters a
+window (or starts its drive, or a new window of the kind it was in) is flagged in
+``episode_start`` to the window's policy, so that a policy with memory (``agents.frame_stack``)
+starts a new stack there.
 """
 
 from __future__ import annotations
@@ -20,9 +23,10 @@ from typing import Any
 
 import numpy as np
 
-from ddct_gym.observation import SHIFT_SIZE
+from ddct_gym.observation import SHIFT_INDEX, SHIFT_SIZE
 
 WINDOW_INDEX = 23  # the observation's window entry: +1 shift, -1 launch
+TIME = SHIFT_INDEX["time"]
 
 
 class WindowPolicies:
@@ -37,6 +41,7 @@ class WindowPolicies:
         self.policies = (shift_policy, launch_policy)
         self.sizes = (shift_size, launch_size)
         self._held: list[np.ndarray | None] = [None, None]
+        self._kind: np.ndarray | None = None  # each sub-env's window kind at the last step
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
@@ -45,6 +50,11 @@ class WindowPolicies:
         obs = obs[None] if single else obs
         launch = obs[:, WINDOW_INDEX] < 0
         action = np.zeros((obs.shape[0], 3), dtype=np.float32)
+        last = self._kind if self._kind is not None and self._kind.shape == launch.shape else ~launch
+        entered = launch != last
+        if episode_start is not None:
+            entered |= np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), launch.shape)
+        self._kind = launch.copy()
         for kind, (policy, size) in enumerate(zip(self.policies, self.sizes, strict=True)):
             mine = launch if kind else ~launch
             if not mine.any():
@@ -52,8 +62,10 @@ class WindowPolicies:
             held = self._held[kind]
             if held is None or held.shape[0] != obs.shape[0]:
                 held = np.repeat(obs[np.flatnonzero(mine)[:1], :size], obs.shape[0], axis=0)
+            restarted = mine & (held[:, TIME] > obs[:, TIME])  # a new window after one of its kind
             held[mine] = obs[mine, :size]
             self._held[kind] = held
-            out, _ = policy.predict(held.copy(), deterministic=deterministic)
+            out, _ = policy.predict(held.copy(), episode_start=mine & (entered | restarted),
+                                    deterministic=deterministic)
             action[mine] = np.asarray(out, dtype=np.float32).reshape(-1, 3)[mine]
         return (action[0] if single else action), state
