@@ -30,7 +30,7 @@ EDGE_LAUNCHES = 20  # half light and gentle, half steep at the least pedal
 LAUNCH_VALIDATION_GENERATOR_SEED = suites.VALIDATION_GENERATOR_SEED + 1
 EDGE_GENERATOR_SEED = 77
 EDGE_SEED_OFFSET = 5000  # edge launches' scenario seeds: VALIDATION_SEED_BASE + this + i
-RANDOMIZED_LAUNCHES = 40
+RANDOMIZED_LAUNCHES = 120  # a failure rate of 2-3 % shows in it; 40 draws often miss it
 RANDOMIZED_GENERATOR_SEED = LAUNCH_VALIDATION_GENERATOR_SEED + 1
 RANDOMIZED_SEED_OFFSET = 6000  # randomized launches' scenario seeds: VALIDATION_SEED_BASE + this + i
 # the validation's parts, in the order of its scenarios: (name, number of launches)

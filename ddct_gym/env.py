@@ -1396,6 +1396,7 @@ class DDCTShiftVectorEnv(VectorEnv):
         self.rngs: list[np.random.Generator] = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
         self._all = np.arange(self.num_envs)
         self._options: list[Mapping[str, Any] | None] = [None] * self.num_envs
+        self._possible: set[str] = set()  # (distribution, reset options) pairs set_distribution checked
         self._steps = np.zeros(self.num_envs, dtype=np.int64)
         self._replays = np.zeros(self.num_envs, dtype=np.int64)  # times each sub-env's shift was replayed
         self.impossible_redraws = 0  # autoresets drawn again because the clutches could not start them
@@ -1497,8 +1498,14 @@ class DDCTShiftVectorEnv(VectorEnv):
         and the old one kept: an autoreset would meet the impossible start mid-run."""
         old = self.core.distribution
         self.core.set_distribution(shifts, pedal_range, randomize, power_off_share, speed_spread)
+        # A curriculum or the plan bandit switches between a few distributions many times: each
+        # pair of distribution and reset options is checked once.
+        key = repr((self.core.distribution, list({repr(o): None for o in self._options})))
+        if key in self._possible:
+            return
         corners = start_corners(self.core.distribution, self.core.params, self._options)
         if not corners:
+            self._possible.add(key)
             return
         scratch = ShiftCore(len(corners), params=self.core.params, actuators=self.core.actuators)
         rng = np.random.default_rng(0)
@@ -1510,6 +1517,7 @@ class DDCTShiftVectorEnv(VectorEnv):
             raise ValueError(f"set_distribution: the new distribution reaches a start that is impossible under the "
                              f"reset options {given}: {str(e).removesuffix(NEEDS_RESET)}; narrow the "
                              "randomization or the pedal range, or reset with other options first") from None
+        self._possible.add(key)
 
     def set_reward_weights(self, weights: RewardWeights) -> None:
         """Change the reward weights from the next step on; for curricula."""

@@ -19,7 +19,14 @@ from hypothesis import strategies as st
 import ddct_gym  # noqa: F401  (registers DDCTShift-v0)
 from ddct_gym import suites
 from ddct_gym.driveline import ActuatorConfig, Driveline, StartError
-from ddct_gym.env import DDCTShiftEnv, DDCTShiftVectorEnv, ResetNeededError, RewardWeights, action_from_commands
+from ddct_gym.env import (
+    DDCTShiftEnv,
+    DDCTShiftVectorEnv,
+    ResetNeededError,
+    RewardWeights,
+    action_from_commands,
+    start_corners,
+)
 from ddct_gym.params import DDCTParams, with_overrides
 from ddct_gym.sb3 import SB3VecEnv
 from ddct_gym.scenarios import SHIFTS, WIDE, Randomization
@@ -470,6 +477,26 @@ def test_a_distribution_that_cannot_start_under_the_options_is_refused_when_set(
     assert venv.impossible_redraws == 0
     venv.set_distribution(randomize={"mu_kinetic": (0.9, 1.1)})  # a possible one is taken
     assert venv.core.distribution.randomization.mu_kinetic == (0.9, 1.1)
+
+
+def test_a_distribution_is_checked_once_per_set_of_reset_options(monkeypatch):
+    """Switching back and forth between distributions checks each once; new reset options check
+    it again, and a start they make impossible is refused."""
+    import ddct_gym.env as env_module
+
+    calls = []
+    monkeypatch.setattr(env_module, "start_corners", lambda *args: calls.append(1) or start_corners(*args))
+    venv = DDCTShiftVectorEnv(4)
+    venv.reset(seed=0, options={"shift": "1-2", "pedal": 0.0})
+    low = {"mu_kinetic": (0.15, 0.2)}
+    for _ in range(3):
+        venv.set_distribution(randomize=low)
+        venv.set_distribution(randomize=False)
+    assert len(calls) == 2
+    venv.reset(seed=0, options={"shift": "3-4", "pedal": 1.0})
+    with pytest.raises(ValueError, match=r"set_distribution: .*impossible.*'shift': '3-4'"):
+        venv.set_distribution(randomize=low)
+    assert len(calls) == 3 and venv.core.distribution.randomization is None
 
 
 def test_the_shipped_randomizations_are_accepted_mid_run():
