@@ -43,7 +43,7 @@ ENV_IDS = (SHIFT_ENV, LAUNCH_ENV)  # the envs a run trains on: its preset's sect
 LAUNCH_TASK_KWARGS: dict[str, Any] = {"action_mode": "absolute", "randomize": False,
                                       "reward_weights": dataclasses.asdict(LAUNCH_REWARD)}
 # train.py's flags that shape DDCTShift-v0's shifts: a launch run leaves them at their defaults
-_SHIFT_ONLY_FLAGS = {"shifts": "all", "power_off_share": 0.0, "speed_spread": 0.0, "replay_hard": 0.0}
+_SHIFT_ONLY_FLAGS = {"shifts": "all", "power_off_share": 0.0, "speed_spread": 0.0}
 
 
 @dataclass(frozen=True)
@@ -519,15 +519,17 @@ def agent_settings(args: Args, hp: dict[str, Any], source: Path) -> AgentSpec:
 def _launch_env_kwargs(args: Args, env_kwargs: dict[str, Any], curriculum: str | None, spec: AgentSpec,
                        source: Path) -> dict[str, Any]:
     """DDCTLaunch-v0's arguments of a run: the pedal range, randomization, action mode, reward
-    weights and the shield where on; ``ValueError`` for what shapes shifts only (the shift flags, a curriculum, a kind
-    other than direct)."""
+    weights, and the shield and the hard-launch replay where on; ``ValueError`` for what shapes
+    shifts only (the shift flags, a curriculum, a kind other than direct)."""
     for name, default in _SHIFT_ONLY_FLAGS.items():
         if getattr(args, name) != default:
             raise ValueError(f"{flag(name)} shapes DDCTShift-v0's shifts; {source} trains on {LAUNCH_ENV}")
     if curriculum or spec.kind != "direct":
         raise ValueError(f"{source}: a {LAUNCH_ENV} run takes --agent direct and no curriculum")
     keys = ("pedal_range", "randomize", "clutch_temperature_range", "action_mode", "reward_weights", "shield")
-    return {k: env_kwargs[k] for k in keys if k in env_kwargs}
+    # the hard-launch replay only where on: a run without it keeps the config.json it had
+    return {**{k: env_kwargs[k] for k in keys if k in env_kwargs},
+            **({"replay_hard": env_kwargs["replay_hard"]} if env_kwargs.get("replay_hard") else {})}
 
 
 def _checked_weights(weights: Any, path: Path, what: str) -> dict[str, float]:

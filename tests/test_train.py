@@ -591,10 +591,13 @@ def test_the_launch_preset_trains_on_ddctlaunch_with_launch_arguments(tmp_path):
     assert again.env_id == cfg.env_id and again.differences(cfg) == []
     shift = agent_config.RunConfig.build(agent_config.parse_args(["--out", str(tmp_path / "b")]))
     assert shift.env_id == "DDCTShift-v0" and "env_id" not in shift.to_json()
-    for flags in (["--shifts", "1-2"], ["--power-off-share", "0.2"], ["--replay-hard", "0.1"]):
+    for flags in (["--shifts", "1-2"], ["--power-off-share", "0.2"]):
         with pytest.raises(ValueError, match="shapes DDCTShift-v0's shifts"):
             agent_config.RunConfig.build(agent_config.parse_args(["--preset", "launch", *flags,
                                                                   "--out", str(tmp_path / "c")]))
+    replayed = agent_config.RunConfig.build(agent_config.parse_args(["--preset", "launch", "--replay-hard", "0.25",
+                                                                     "--out", str(tmp_path / "d")]))
+    assert replayed.env_kwargs["replay_hard"] == 0.25  # hard launches come back (DDCTLaunch-v0's vector env)
 
 
 @pytest.mark.slow
