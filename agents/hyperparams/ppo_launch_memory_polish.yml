@@ -1,5 +1,7 @@
 # A polish of ppo_launch with a memory (ppo_launch_memory.yml): friction work at 2 per kJ and
-# the learning rate at 1e-5, from the first stage's checkpoint. Run with --pedal-max 0.7.
+# the learning rate at 1e-5, from a checkpoint of a memory stage; with --pedal-max 0.7 or on
+# the whole pedal range (docs/experiments.md, "Does a memory bring the launch agent below the
+# front on randomized cars?").
 DDCTLaunch-v0:
   n_envs: 64
   n_timesteps: !!float 2e6
