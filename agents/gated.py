@@ -146,6 +146,9 @@ def load_experts(folders: dict[str, Path], trust_pickles: bool = False
         if wrap is not None or config.get("agent") == GATED:
             raise AgentFormatError(f"{sub}: a gated agent's experts must act on the env directly (got the "
                                    f"{config.get('agent')!r} kind)")
+        if policy.frame_stack > 1:  # an expert is asked only on the steps it is chosen: its stack would skip steps
+            raise AgentFormatError(f"{sub}: a gated agent's experts see one observation a step (this one stacks "
+                                   f"{policy.frame_stack}: frame_stack)")
         policies[name], modes[name], configs[name] = policy, acting_env_kwargs(config), config
     for name, mode in modes.items():
         if mode != modes[POWER_ON]:

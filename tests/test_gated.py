@@ -112,6 +112,26 @@ def test_gated_folders_refuse_what_they_cannot_hold(tmp_path, other_scratch):
         load_agent(gated)
 
 
+def test_an_expert_with_a_memory_is_refused(tmp_path):
+    """An expert is asked only on the steps it is chosen, so a stack of its observations would skip
+    steps: an expert with a frame_stack is refused by name."""
+    from agents.frame_stack import widen
+    from agents.sb3_loading import agent_spaces, build_policy
+
+    folder = tmp_path / "stacked"
+    shutil.copytree(SCRATCH, folder)
+    config = json.loads((folder / "config.json").read_text())
+    config["hyperparams"]["frame_stack"] = 2
+    (folder / "config.json").write_text(json.dumps(config))
+    space, actions = agent_spaces(config)
+    target = build_policy(config, space, actions).state_dict()
+    torch.save(widen(torch.load(folder / "policy.pth", weights_only=True), target, 2), folder / "policy.pth")
+    assert load_agent(folder)[0].frame_stack == 2
+    with pytest.raises(AgentFormatError, match="stacked: a gated agent's experts see one observation a step"):
+        write_gated(tmp_path / "gated", SCRATCH, folder)
+    assert not (tmp_path / "gated").exists()
+
+
 def test_a_three_expert_folder_drives_each_shift_with_its_expert(tmp_path, other_scratch):
     third = tmp_path / "third"
     shutil.copytree(SCRATCH, third)
