@@ -286,8 +286,8 @@ def cycle_policy(spec: str, trust_pickles: bool = False) -> Any:
             raise ValueError(f"policy {part!r} acts in the absolute mode or through an env wrapper; DDCTDrive-v0's "
                              "windows take shift-frame policies (action_mode='shift')")
         size = getattr(getattr(policy, "model", None), "observation_space", None)
-        parts.append((policy, SHIFT_THERMAL_SIZE if size is not None and size.shape == (SHIFT_THERMAL_SIZE,)
-                      else SHIFT_SIZE))
+        one = (size.shape[0] // getattr(policy, "frame_stack", 1),) if size is not None else None  # one step's
+        parts.append((policy, SHIFT_THERMAL_SIZE if one == (SHIFT_THERMAL_SIZE,) else SHIFT_SIZE))
     (shift, shift_size), (launch, launch_size) = parts
     return WindowPolicies(shift, launch, shift_size, launch_size)
 

@@ -174,6 +174,7 @@ class _Constant:
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         self.seen.append(np.array(observation))
+        self.starts = None if episode_start is None else np.array(episode_start)
         return np.full((len(observation), 3), self.value, dtype=np.float32), state
 
 
@@ -195,6 +196,26 @@ def test_window_policies_route_each_kind_and_hold_the_other_kinds_rows() -> None
     np.testing.assert_array_equal(shift.seen[-1][:, 15], np.array([0.1, 0.1, 0.6], dtype=np.float32))
     with pytest.raises(ValueError, match="shift_size"):
         WindowPolicies(shift, launch, shift_size=18)
+
+
+def test_window_policies_flag_each_windows_first_step_to_its_policy() -> None:
+    """So that a policy with memory (a frame_stack) starts a new stack in each window: at the drive's
+    first step, where a sub-env changes kind, and where a window follows one of its own kind."""
+    shift, launch = _Constant(0.25), _Constant(-0.5)
+    policy = WindowPolicies(shift, launch)
+    obs = np.zeros((3, 27), dtype=np.float32)
+    obs[:, WINDOW_INDEX] = [1.0, -1.0, 1.0]
+    policy.predict(obs)
+    np.testing.assert_array_equal(shift.starts, [True, False, True])
+    np.testing.assert_array_equal(launch.starts, [False, True, False])
+    obs[:, 15] = 0.01  # one step on in every window
+    policy.predict(obs)
+    assert not shift.starts.any() and not launch.starts.any()
+    obs[:, WINDOW_INDEX] = [-1.0, -1.0, 1.0]  # row 0 enters a launch window
+    obs[:, 15] = [0.0, 0.02, 0.0]  # row 2 begins a new shift window after its last
+    policy.predict(obs)
+    np.testing.assert_array_equal(launch.starts, [True, False, False])
+    np.testing.assert_array_equal(shift.starts, [False, False, True])
 
 
 def test_the_shield_guards_every_window_and_counts_what_it_changed() -> None:

@@ -79,6 +79,10 @@ def test_a_stacked_run_starts_from_an_agent_without_memory_and_reloads_with_its_
     assert policy.frame_stack == 4 and policy.model.observation_space.shape == (4 * 23,)
     result = launch_rollout(policy, suites.load("launch")[:2], {"action_mode": "shift"})
     assert result.metrics["success"].shape == (2,)
+    import evaluate
+
+    windows = evaluate.cycle_policy(f"paper+{out}")  # a drive's launch windows: 23 entries a step, stacked
+    assert windows.sizes == (21, 23) and windows.policies[1].frame_stack == 4
 
 
 @pytest.mark.parametrize("value", [0, 17, 2.5, "4", True])
