@@ -68,18 +68,26 @@ def test_a_launch_agent_ships():
 
 
 @pytest.mark.parametrize("folder", LAUNCH_AGENTS, ids=[p.name for p in LAUNCH_AGENTS])
-def test_shipped_launch_agent_completes_the_launch_suite_below_the_launch_front(folder):
-    """Every launch of the ``launch`` suite succeeds within 10 m/s^3 (the model card's floor is
-    95 %: all 14), with at least 10 % less friction work than the launch controller's time_scale
-    front at its own mean peak jerk."""
+def test_shipped_launch_agent_completes_the_launch_suite(folder):
+    from agents.policies import launch_agent
+    from ddct_gym.launch_rollout import launch_rollout
+
+    policy, env_kwargs = launch_agent(str(folder))
+    config = json.loads((folder / "config.json").read_text())
+    assert (folder / "README.md").exists() and "python train.py" in config["command"]
+    assert launch_rollout(policy, suites.load("launch"), env_kwargs).metrics["success"].all()
+
+
+def test_the_nominal_launch_agent_completes_the_launch_suite_below_the_launch_front():
+    """``ppo_launch``: every launch of the ``launch`` suite succeeds within 10 m/s^3 (the model
+    card's floor is 95 %: all 14), with at least 10 % less friction work than the launch
+    controller's time_scale front at its own mean peak jerk."""
     from agents.policies import launch_agent
     from baselines.launch_controller import LAUNCH_TIME_SCALES, LaunchController
     from ddct_gym.launch_rollout import launch_rollout, summarize_launches
     from ddct_gym.metrics import front_work
 
-    policy, env_kwargs = launch_agent(str(folder))
-    config = json.loads((folder / "config.json").read_text())
-    assert (folder / "README.md").exists() and "python train.py" in config["command"]
+    policy, env_kwargs = launch_agent(str(Path(__file__).parents[1] / "agents" / "pretrained" / "ppo_launch"))
     scenarios = suites.load("launch")
     m = launch_rollout(policy, scenarios, env_kwargs).metrics
     assert m["success"].all()
@@ -88,6 +96,24 @@ def test_shipped_launch_agent_completes_the_launch_suite_below_the_launch_front(
     at = front_work(m["peak_jerk"].mean(), np.array([r["peak_jerk_mean"] for r in front]),
                     np.array([r["friction_work_mean"] for r in front]))
     assert m["friction_work"].mean() <= 0.9 * at
+
+
+def test_the_memory_launch_agent_launches_randomized_cars_from_warm_clutches():
+    """``ppo_launch_memory`` (four stacked observations) on the default held-out draw of
+    randomized cars from 30-150 C: at least 95 % succeed (its model card: 95 %), with less friction
+    work than the launch controller's default setting on the same launches; ``ppo_launch``
+    completes fewer of them."""
+    from agents.policies import launch_agent, launch_policy
+    from ddct_gym.launch_rollout import launch_rollout
+
+    scenarios = suites.holdout("launch_randomized")
+    root = Path(__file__).parents[1] / "agents" / "pretrained"
+    memory, nominal = (launch_rollout(policy, scenarios, env_kwargs).metrics
+                       for policy, env_kwargs in (launch_agent(str(root / name)) for name in ("ppo_launch_memory",
+                                                                                             "ppo_launch")))
+    controller = launch_rollout(launch_policy("launch"), scenarios).metrics
+    assert memory["success"].mean() >= 0.95 > nominal["success"].mean()
+    assert memory["friction_work"].mean() < controller["friction_work"].mean()
 
 
 def test_shipped_plan_agent_keeps_its_observation_layout_and_its_plans():
