@@ -4,7 +4,7 @@
 
 Writes each checkpoint of the train.py run folder ``RUN`` as an agent folder under ``--out``
 (default ``out/launch_checkpoints/<run name>``), runs it on ``agents.launch_validation``'s
-launches (40 of the default distribution, the 20 at its ends and 40 on randomized cars from drawn
+launches (40 of the default distribution, the 20 at its ends and 120 on randomized cars from drawn
 start temperatures, all from validation seeds, none of a test suite) and prints per checkpoint:
 success and the share within 10 m/s^3 on each part, the mean peak jerk and friction work, and how
 far that work lies below the launch controller's front at the checkpoint's mean peak jerk. The
