@@ -72,8 +72,10 @@ class SB3Policy:
 
 def training_policy(model: Any, vecnorm: Any) -> SB3Policy:
     """The policy of a model in training, behind its ``VecNormalize`` (``vecnorm``), stacking as
-    many observations as the model sees in one of its inputs."""
-    frame_stack = model.observation_space.shape[0] // vecnorm.observation_space.shape[0]
+    many observations as the model sees in one of its inputs (one, for a policy without spaces
+    such as a controller)."""
+    seen, one = getattr(model, "observation_space", None), getattr(vecnorm, "observation_space", None)
+    frame_stack = seen.shape[0] // one.shape[0] if seen is not None and one is not None else 1
     return SB3Policy(model, vecnorm.obs_rms if vecnorm.norm_obs else None, vecnorm.clip_obs, vecnorm.epsilon,
                      frame_stack=frame_stack)
 
