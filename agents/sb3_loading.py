@@ -524,8 +524,7 @@ def load_model(weights: Path, norm_path: Path, config: dict[str, Any], folder: P
     load_weights(policy, weights, config, source, state)
     norm = Normalization.read(norm_path) if norm_path.exists() else None
     norm = _check_normalization(norm, config, norm_path, _one_observation(observation_space.shape, config), source)
-    return (_policy_with(policy, norm, frames(config, source)),
-            agent_spec(config).wrapper(), config)
+    return _policy_with(policy, norm, frames(config, source)), agent_spec(config).wrapper(), config
 
 
 def _load_legacy(model_path: Path, norm_path: Path, config: dict[str, Any], folder: Path
@@ -539,8 +538,7 @@ def _load_legacy(model_path: Path, norm_path: Path, config: dict[str, Any], fold
     source = str(folder / CONFIG_FILE)
     norm = _check_normalization(norm, config, norm_path, _one_observation(model.observation_space.shape, config),
                                 source)
-    return _policy_with(model, norm, frames(config, source)), agent_spec(config).wrapper(), \
-        config
+    return _policy_with(model, norm, frames(config, source)), agent_spec(config).wrapper(), config
 
 
 def _read_pickled_normalization(path: Path) -> Normalization | None:

@@ -147,9 +147,9 @@ def init_source(folder: Path, cfg: RunConfig) -> tuple[dict[str, Any], Normaliza
                    "env_id": cfg.env_id, "hyperparams": {FRAME_STACK_KEY: theirs_k if theirs_k == 1 else k}}
             theirs_space, mine_space = agent_spaces(config)[0], agent_spaces(run)[0]
             if theirs_space != mine_space:
-                differ.append(f"observations {theirs_space} (this run: {mine_space})")
-            elif theirs_k not in (1, k):
-                differ.append(f"{FRAME_STACK_KEY} {theirs_k} (this run: {k})")
+                differ.append(f"observations of shape {theirs_space.shape} and frame_stack {theirs_k} (this run: "
+                              f"{mine_space.shape}, frame_stack {k})" if theirs_space.shape != mine_space.shape else
+                              "observations of another layout (other bounds)")
         if differ:
             raise AgentFormatError(f"{source} holds an agent with {', '.join(differ)}: its observations or actions "
                                    "would mean other things here; start from an agent of the same algo, --agent and "

@@ -97,3 +97,20 @@ def test_a_bad_frame_stack_is_refused_naming_the_file(value, tmp_path):
     config["hyperparams"]["frame_stack"] = value
     with pytest.raises(AgentFormatError, match="frame_stack must be an integer"):
         agent_spaces(config)
+
+
+def test_a_stacked_agent_starts_only_a_run_with_its_own_stack(tmp_path):
+    """``ppo_launch_memory`` stacks four observations: a run of another stack is refused before
+    anything is built, naming both observation spaces."""
+    from agents import training
+
+    memory = agent_config.Path(PPO_LAUNCH).parent / "ppo_launch_memory"
+    plain = agent_config.RunConfig.build(agent_config.parse_args(["--preset", "launch", "--out", str(tmp_path / "a")]))
+    refusal = r"ppo_launch_memory.*observations of shape \(92,\) and frame_stack 4 \(this run: \(23,\), frame_stack 1\)"
+    with pytest.raises(training.RunError, match=refusal):
+        training.init_source(memory, plain)
+    polish = str(agent_config.HYPERPARAMS_DIR / "ppo_launch_memory_polish.yml")
+    stacked = agent_config.RunConfig.build(agent_config.parse_args(["--hyperparams", polish,
+                                                                    "--out", str(tmp_path / "b")]))
+    config, _ = training.init_source(memory, stacked)
+    assert config["hyperparams"]["frame_stack"] == 4
