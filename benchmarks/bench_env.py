@@ -321,13 +321,18 @@ def main() -> None:
                         help="time the sharded vector env with each of these worker counts, in turns")
     parser.add_argument("--costs", action="store_true",
                         help="(--workers) the per-step costs of sharding and the estimate to 16 workers")
+    parser.add_argument("--independent", action="store_true",
+                        help="(--workers) K independent processes of N/K envs at once: the ceiling of sharding")
     args = parser.parse_args()
     if args.workers:
         if min(args.workers) < 1 or args.block < 1 or args.repeats < 1:
             parser.error("--workers, --block and --repeats must be >= 1")
-        from sharding import costs, speed  # benchmarks/sharding.py, beside this script
+        from sharding import costs, independent, speed  # benchmarks/sharding.py, beside this script
 
         sizes = [4096] if args.sizes == parser.get_default("sizes") else args.sizes
+        if args.independent:
+            independent(sizes, args.workers, args.steps, args.repeats)
+            return
         speed(sizes, args.workers, args.steps, args.repeats, args.block)
         if args.costs:
             costs(sizes, args.steps, args.repeats, args.block)
