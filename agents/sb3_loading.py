@@ -70,14 +70,18 @@ class SB3Policy:
         return np.asarray(action, dtype=np.float32), state
 
 
+def model_frames(model: Any, vecnorm: Any) -> int:
+    """How many observations a model in training sees in one of its inputs: its observation
+    width over that of its ``VecNormalize`` (one, for a policy without spaces such as a controller)."""
+    seen, one = getattr(model, "observation_space", None), getattr(vecnorm, "observation_space", None)
+    return seen.shape[0] // one.shape[0] if seen is not None and one is not None else 1
+
+
 def training_policy(model: Any, vecnorm: Any) -> SB3Policy:
     """The policy of a model in training, behind its ``VecNormalize`` (``vecnorm``), stacking as
-    many observations as the model sees in one of its inputs (one, for a policy without spaces
-    such as a controller)."""
-    seen, one = getattr(model, "observation_space", None), getattr(vecnorm, "observation_space", None)
-    frame_stack = seen.shape[0] // one.shape[0] if seen is not None and one is not None else 1
+    many observations as the model sees (``model_frames``)."""
     return SB3Policy(model, vecnorm.obs_rms if vecnorm.norm_obs else None, vecnorm.clip_obs, vecnorm.epsilon,
-                     frame_stack=frame_stack)
+                     frame_stack=model_frames(model, vecnorm))
 
 
 def acting_env_kwargs(config: dict[str, Any]) -> dict[str, Any]:

@@ -54,6 +54,7 @@ from agents.sb3_loading import (
     agent_spaces,
     algo_class,
     load_weights,
+    model_frames,
     normalized_config,
 )
 from agents.validation import COMFORT_FLOOR, Validation
@@ -166,7 +167,7 @@ def init_weights(model: Any, vecnorm: Any, folder: Path, config: dict[str, Any],
     (``agents.frame_stack.widen``)."""
     try:
         path, source = folder / POLICY_FILE, str(folder / CONFIG_FILE)
-        k = model.observation_space.shape[0] // vecnorm.observation_space.shape[0]
+        k = model_frames(model, vecnorm)
         if k > 1 and frame_stack_of(config.get("hyperparams"), source) == 1:
             state = widen(read_weights(path), model.policy.state_dict(), k)
             config = {**config, "hyperparams": {**(config.get("hyperparams") or {}), FRAME_STACK_KEY: k}}
